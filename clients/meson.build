@@ -1,0 +1,1 @@
+# specl2 CLI

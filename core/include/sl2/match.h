@@ -1,0 +1,94 @@
+/* sl2/match.h: stage 4, the spectral l2-distance d_n and direct surface maps.
+ *
+ * For embeddings w (of M, N vertices) and w~ (of M~) and a sign vector
+ * gamma in {+1,-1}^n applied to M~'s coordinates:
+ *   ab(gamma) = sum_i A_i  min_{y in w~_gamma(M~)} |w_i - y|    (eq. 3.3/3.4)
+ *   ba(gamma) = sum_j A~_j min_{x in w(M)}        |x - w~_gamma,j| (eq. 3.5/3.6)
+ *   d_n(M, M~) = min_gamma max(ab, ba)                           (eq. 3.2)
+ * where the inner minimum is the exact point-to-triangle distance in R^n
+ * over all triangles of the other embedded mesh (the nearest point may lie
+ * inside a triangle, on an edge or at a vertex), and A_i are the unit-area
+ * vertex weights. Exhaustive search tries all 2^n sign vectors; the
+ * frequency band-wise search (FBS) fixes n0 signs at a time (the last band
+ * may be shorter). Both are computed exactly: acceleration (a BVH, sign
+ * flips applied to the query side, branch-and-bound on partial sums,
+ * threads) never changes a result, and results do not depend on the thread
+ * count.
+ *
+ * Signs: bit i of `signs` (i = 0 .. n-1) set means eigenfunction i+1 of the
+ * second surface is negated. The first surface is never flipped (flipping
+ * both is the same isometry).
+ *
+ * Thread safety: all functions are reentrant; they start and join their
+ * own threads (opts.threads) and leave none running.
+ */
+#ifndef SL2_MATCH_H
+#define SL2_MATCH_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include <stdbool.h>
+
+#include "sl2/error.h"
+#include "sl2/embed.h"
+#include "sl2/eigen.h" /* sl2_progress_fn */
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef enum sl2_search {
+    SL2_SEARCH_FBS = 0,       /* frequency band-wise search, band width n0 */
+    SL2_SEARCH_EXHAUSTIVE = 1 /* all 2^n sign vectors */
+} sl2_search;
+
+typedef struct sl2_distance_opts {
+    int n;             /* embedding dimension used; default 20; <= dims of both embeddings */
+    int n0;            /* FBS band width; default 4; 1 <= n0 <= n */
+    sl2_search method; /* default SL2_SEARCH_FBS */
+    int threads;       /* worker threads; 0 = number of online CPUs; default 0 */
+    sl2_progress_fn progress; /* may be NULL; return nonzero to cancel */
+    void *progress_user;
+} sl2_distance_opts;
+
+void sl2_distance_opts_init(sl2_distance_opts *opts);
+
+typedef struct sl2_distance_result {
+    double distance;   /* d_n = max(ab, ba) at the minimising signs */
+    double ab;         /* directed mean from the first surface to the second */
+    double ba;         /* directed mean from the second to the first */
+    uint64_t signs;    /* minimising sign vector (see above) */
+    int n, n0;
+    sl2_search method;
+    uint64_t sign_vectors;  /* sign vectors considered */
+    uint64_t pruned;        /* of which abandoned early by branch-and-bound */
+    double search_s;        /* wall time of the sign search */
+    double build_s;         /* wall time building the hierarchies */
+} sl2_distance_result;
+
+/* d_n between two embeddings (which may have more dimensions than n).
+ * Errors: SL2_EINVAL (n, n0 out of range), SL2_ECANCELED, SL2_ENOMEM. */
+sl2_status sl2_distance(const sl2_embed *a, const sl2_embed *b, const sl2_distance_opts *opts,
+                        sl2_distance_result *res, sl2_error *err);
+
+/* The pre-distance (max of the directed means) for one given sign vector,
+ * no search. ab/ba may be NULL. */
+sl2_status sl2_distance_signed(const sl2_embed *a, const sl2_embed *b, int n, uint64_t signs,
+                               int threads, double *ab, double *ba, sl2_error *err);
+
+/* Direct surface map (section 6): for every vertex of `a`, the nearest
+ * point of `b`'s embedded surface with `signs` applied to b, in the first n
+ * dimensions. Arrays have sl2_embed_vertex_count(a) entries (compact
+ * vertices of a): triangle[] compact face index of b, bary[3*i..] its
+ * barycentric weights (w0,w1,w2 for the face's vertices in order),
+ * nearest_vertex[] the compact vertex of b closest to the mapped point in
+ * the embedding, dist[] the embedding distance (may be NULL). */
+sl2_status sl2_map(const sl2_embed *a, const sl2_embed *b, int n, uint64_t signs, int threads,
+                   int32_t *triangle, double *bary, int32_t *nearest_vertex, double *dist,
+                   sl2_error *err);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif

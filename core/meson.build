@@ -1,0 +1,21 @@
+# libspecl2: numerical geometry only. No HTTP, JSON or SQLite here: the
+# dependency list below is what keeps it that way.
+core_inc = include_directories('include')
+
+core_sources = files(
+  'src/util.c',
+)
+
+core_deps = [m_dep, thread_dep, zlib_dep, arpack_dep, openblas_dep, lapacke_dep,
+             cholmod_dep, gifti_dep]
+
+libspecl2 = static_library('specl2', core_sources,
+  include_directories: core_inc,
+  dependencies: core_deps,
+)
+
+sl2core_dep = declare_dependency(
+  link_with: libspecl2,
+  include_directories: core_inc,
+  dependencies: [m_dep, thread_dep],
+)

@@ -1,0 +1,42 @@
+/* core/src/util.h: internal helpers shared by core's .c files (prefix sl2i_).
+ * Not installed, not API. Knows nothing of geometry. */
+#ifndef SL2_UTIL_H
+#define SL2_UTIL_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include <stdbool.h>
+
+#include "sl2/error.h"
+
+/* Record an error (first error wins). `where` may be NULL. Returns code so
+ * that callers can write `return SL2_ERR(err, SL2_EMESH, "face 7", "...")`. */
+sl2_status sl2i_error_set(sl2_error *err, sl2_status code, const char *file, int line,
+                          const char *where, const char *fmt, ...)
+    __attribute__((format(printf, 6, 7)));
+
+#define SL2_ERR(err, code, where, ...) \
+    sl2i_error_set((err), (code), __FILE__, __LINE__, (where), __VA_ARGS__)
+
+/* Record an out-of-memory error for an allocation of `what`. */
+#define SL2_ENOMEM_ERR(err, what) \
+    SL2_ERR((err), SL2_ENOMEM, NULL, "out of memory while allocating %s", (what))
+
+/* All allocation in core goes through these so tests can inject failures.
+ * sl2i_malloc_array returns NULL on overflow of n*size as well. */
+void *sl2i_malloc(size_t size);
+void *sl2i_calloc(size_t n, size_t size);
+void *sl2i_realloc(void *p, size_t size);
+void *sl2i_malloc_array(size_t n, size_t size);
+void sl2i_free(void *p);
+
+/* true when a*b overflows size_t. */
+static inline bool sl2i_mul_overflow(size_t a, size_t b, size_t *out)
+{
+    return __builtin_mul_overflow(a, b, out);
+}
+
+/* Monotonic wall clock in seconds. */
+double sl2i_now(void);
+
+#endif

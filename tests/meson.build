@@ -1,0 +1,17 @@
+# Test suites: `meson test --suite unit`, `--suite readers`, `--suite eigen`, ...
+tests_env = environment()
+tests_env.set('SL2_DATA_DIR', data_dir)
+tests_env.set('SL2_TEST_DATA', meson.current_source_dir() / 'data')
+tests_env.set('OPENBLAS_NUM_THREADS', '1')
+
+test_util = static_library('sl2test', 'unit/tap.c', include_directories: core_inc)
+test_util_dep = declare_dependency(link_with: test_util, include_directories: include_directories('unit'))
+
+unit_tests = {
+  'error': {'src': 'unit/test_error.c', 'suite': 'unit'},
+}
+foreach name, t : unit_tests
+  exe = executable('test_' + name, t['src'], dependencies: [sl2core_dep, test_util_dep, m_dep])
+  test(name, exe, protocol: 'tap', suite: [t['suite']], env: tests_env,
+       timeout: t.get('timeout', 120), is_parallel: t.get('parallel', true))
+endforeach
