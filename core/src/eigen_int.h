@@ -1,0 +1,24 @@
+/* core/src/eigen_int.h: the sl2_eigen object, private to core. */
+#ifndef SL2_EIGEN_INT_H
+#define SL2_EIGEN_INT_H
+
+#include "sl2/eigen.h"
+
+struct sl2_eigen {
+    size_t n;          /* vertices (rows) */
+    size_t count;      /* eigenpairs */
+    double *lambda;    /* count, ascending */
+    double *phi;       /* n*count, column-major */
+    double *residual;  /* count */
+    sl2_eigen_timings timings;
+    int iterations;
+    int solves;
+    double sigma;
+    int64_t inertia_count; /* -1: not checked */
+    double inertia_tau;
+};
+
+/* Allocate an eigen object with uninitialised arrays (residuals zeroed). */
+sl2_status sl2i_eigen_alloc(size_t n, size_t count, sl2_eigen **out, sl2_error *err);
+
+#endif
