@@ -5,6 +5,7 @@ core_inc = include_directories('include')
 core_sources = files(
   'src/util.c',
   'src/eigen_obj.c',
+  'src/mesh.c',
 )
 
 core_deps = [m_dep, thread_dep, zlib_dep, arpack_dep, openblas_dep, lapacke_dep,

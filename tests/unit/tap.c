@@ -90,8 +90,9 @@ path_in(const char *var, const char *rel)
     static char buf[4096];
     const char *dir = getenv(var);
     if (!dir || !*dir) {
+        tap_n++;
         printf("not ok %d - environment variable %s is not set (run through meson test)\n",
-               ++tap_n, var);
+               tap_n, var);
         printf("1..%d\n", tap_n);
         exit(1);
     }
@@ -116,7 +117,8 @@ tap_slurp(const char *path, size_t *size)
 {
     FILE *f = fopen(path, "rb");
     if (!f) {
-        printf("not ok %d - cannot open %s\n1..%d\n", ++tap_n, path, tap_n);
+        tap_n++;
+        printf("not ok %d - cannot open %s\n1..%d\n", tap_n, path, tap_n);
         exit(1);
     }
     size_t cap = 1 << 16, len = 0;
@@ -131,7 +133,8 @@ tap_slurp(const char *path, size_t *size)
     }
     fclose(f);
     if (!buf) {
-        printf("not ok %d - out of memory reading %s\n1..%d\n", ++tap_n, path, tap_n);
+        tap_n++;
+        printf("not ok %d - out of memory reading %s\n1..%d\n", tap_n, path, tap_n);
         exit(1);
     }
     buf[len] = '\0';

@@ -1,0 +1,846 @@
+/* core/src/mesh.c: validation of triangle soups into sl2_mesh, and the
+ * sl2_mesh queries.
+ *
+ * Order of checks (the first failure is reported):
+ *   limits -> no faces -> non-finite coordinates -> index range -> repeated
+ *   vertex in a face -> zero-area faces -> duplicate faces -> components.
+ * Then the tolerated conditions are measured and turned into warnings:
+ *   unreferenced vertices, non-manifold edges, inconsistent orientation,
+ *   boundaries.
+ * "face N" in messages is the face (polygon) number in the input, 0-based,
+ * and "vertex N" the input vertex number, so users can find it in the file.
+ */
+#include <float.h>
+#include <inttypes.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "mesh_int.h"
+
+struct sl2_mesh {
+    size_t nv, nf;        /* compact vertices, triangles */
+    size_t nv_in, nf_in;  /* as in the input */
+    double *pos;          /* 3*nv */
+    int32_t *faces;       /* 3*nf, compact */
+    size_t *input_index;  /* nv: compact -> input */
+    int64_t *compact;     /* nv_in: input -> compact or -1 */
+    double area;
+    size_t components, edges, boundary_edges, boundary_loops, nonmanifold_edges;
+    int genus;
+    bool orientable;
+    const char *format;
+    char **warnings;
+    size_t nwarnings;
+};
+
+/* ------------------------------------------------------------------ soup */
+
+void
+sl2i_soup_init(sl2i_soup *s, const sl2_mesh_opts *opts, const char *format)
+{
+    memset(s, 0, sizeof(*s));
+    s->opts = opts;
+    s->format = format;
+}
+
+void
+sl2i_soup_finish(sl2i_soup *s)
+{
+    if (!s) {
+        return;
+    }
+    sl2i_free(s->xyz);
+    sl2i_free(s->tri);
+    sl2i_free(s->tri_face);
+    s->xyz = NULL;
+    s->tri = NULL;
+    s->tri_face = NULL;
+    s->nv = s->nt = s->cap_v = s->cap_t = s->nfaces = 0;
+}
+
+static size_t
+max_vertices(const sl2i_soup *s)
+{
+    return s->opts ? s->opts->max_vertices : SL2_DEFAULT_MAX_VERTICES;
+}
+
+static size_t
+max_faces(const sl2i_soup *s)
+{
+    return s->opts ? s->opts->max_faces : SL2_DEFAULT_MAX_FACES;
+}
+
+sl2_status
+sl2i_soup_reserve(sl2i_soup *s, size_t more_v, size_t more_t, const char *name, sl2_error *err)
+{
+    if (more_v > max_vertices(s) || s->nv + more_v > max_vertices(s)) {
+        return SL2_ERR(err, SL2_ELIMIT, name,
+                       "%s has more than %zu vertices, the configured limit; decimate the mesh or raise max_vertices",
+                       name ? name : "the mesh", max_vertices(s));
+    }
+    if (more_t > max_faces(s) || s->nt + more_t > max_faces(s)) {
+        return SL2_ERR(err, SL2_ELIMIT, name,
+                       "%s has more than %zu triangles, the configured limit; decimate the mesh or raise max_faces",
+                       name ? name : "the mesh", max_faces(s));
+    }
+    if (s->nv + more_v > s->cap_v) {
+        size_t cap = s->nv + more_v;
+        double *p = sl2i_realloc(s->xyz, cap * 3 * sizeof(double));
+        if (!p) {
+            return SL2_ENOMEM_ERR(err, "vertices");
+        }
+        s->xyz = p;
+        s->cap_v = cap;
+    }
+    if (s->nt + more_t > s->cap_t) {
+        size_t cap = s->nt + more_t;
+        int64_t *t = sl2i_realloc(s->tri, cap * 3 * sizeof(int64_t));
+        if (!t) {
+            return SL2_ENOMEM_ERR(err, "faces");
+        }
+        s->tri = t;
+        size_t *f = sl2i_realloc(s->tri_face, cap * sizeof(size_t));
+        if (!f) {
+            return SL2_ENOMEM_ERR(err, "faces");
+        }
+        s->tri_face = f;
+        s->cap_t = cap;
+    }
+    return SL2_OK;
+}
+
+/* Amortised growth: double the capacity, but never past the limits (so a
+ * reader adding one item at a time meets SL2_ELIMIT exactly at the limit). */
+static sl2_status
+grow(sl2i_soup *s, size_t need_v, size_t need_t, const char *name, sl2_error *err)
+{
+    size_t add_v = 0, add_t = 0;
+    if (s->nv + need_v > s->cap_v) {
+        size_t cap = s->cap_v ? 2 * s->cap_v : 1024;
+        if (cap < s->nv + need_v) {
+            cap = s->nv + need_v;
+        }
+        if (cap > max_vertices(s) && s->nv + need_v <= max_vertices(s)) {
+            cap = max_vertices(s);
+        }
+        add_v = cap - s->nv;
+    }
+    if (s->nt + need_t > s->cap_t) {
+        size_t cap = s->cap_t ? 2 * s->cap_t : 2048;
+        if (cap < s->nt + need_t) {
+            cap = s->nt + need_t;
+        }
+        if (cap > max_faces(s) && s->nt + need_t <= max_faces(s)) {
+            cap = max_faces(s);
+        }
+        add_t = cap - s->nt;
+    }
+    if (add_v == 0 && add_t == 0) {
+        return SL2_OK;
+    }
+    return sl2i_soup_reserve(s, add_v, add_t, name, err);
+}
+
+sl2_status
+sl2i_soup_add_vertex(sl2i_soup *s, double x, double y, double z, const char *name, sl2_error *err)
+{
+    sl2_status st = grow(s, 1, 0, name, err);
+    if (st != SL2_OK) {
+        return st;
+    }
+    double *p = s->xyz + 3 * s->nv++;
+    p[0] = x;
+    p[1] = y;
+    p[2] = z;
+    return SL2_OK;
+}
+
+sl2_status
+sl2i_soup_add_polygon(sl2i_soup *s, const int64_t *idx, size_t n, const char *name,
+                      const char *where, sl2_error *err)
+{
+    if (n < 3) {
+        return SL2_ERR(err, SL2_EFORMAT, where,
+                       "face %zu has %zu vertices; a face needs at least 3", s->nfaces, n);
+    }
+    sl2_status st = grow(s, 0, n - 2, name, err);
+    if (st != SL2_OK) {
+        return st;
+    }
+    for (size_t i = 1; i + 1 < n; i++) {
+        int64_t *t = s->tri + 3 * s->nt;
+        t[0] = idx[0];
+        t[1] = idx[i];
+        t[2] = idx[i + 1];
+        s->tri_face[s->nt] = s->nfaces;
+        s->nt++;
+    }
+    s->nfaces++;
+    return SL2_OK;
+}
+
+/* ------------------------------------------------------------ validation */
+
+typedef struct {
+    int64_t v[3]; /* sorted */
+    size_t t;
+} tri_key;
+
+static int
+cmp_tri_key(const void *pa, const void *pb)
+{
+    const tri_key *a = pa, *b = pb;
+    for (int i = 0; i < 3; i++) {
+        if (a->v[i] != b->v[i]) {
+            return a->v[i] < b->v[i] ? -1 : 1;
+        }
+    }
+    return a->t < b->t ? -1 : (a->t > b->t);
+}
+
+typedef struct {
+    uint64_t key; /* min << 32 | max */
+    uint32_t t;   /* triangle (kept numbering) */
+    uint8_t fwd;  /* 1 when the triangle traverses min -> max */
+} half_edge;
+
+static int
+cmp_half_edge(const void *pa, const void *pb)
+{
+    const half_edge *a = pa, *b = pb;
+    if (a->key != b->key) {
+        return a->key < b->key ? -1 : 1;
+    }
+    return a->t < b->t ? -1 : (a->t > b->t);
+}
+
+static size_t
+uf_find(size_t *parent, size_t x)
+{
+    while (parent[x] != x) {
+        parent[x] = parent[parent[x]];
+        x = parent[x];
+    }
+    return x;
+}
+
+static void
+uf_union(size_t *parent, size_t a, size_t b)
+{
+    a = uf_find(parent, a);
+    b = uf_find(parent, b);
+    if (a != b) {
+        if (a < b) {
+            parent[b] = a;
+        } else {
+            parent[a] = b;
+        }
+    }
+}
+
+static sl2_status
+add_warning(sl2_mesh *m, sl2_error *err, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+
+static sl2_status
+add_warning(sl2_mesh *m, sl2_error *err, const char *fmt, ...)
+{
+    char buf[512];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof(buf), fmt, ap);
+    va_end(ap);
+    char **w = sl2i_realloc(m->warnings, (m->nwarnings + 1) * sizeof(char *));
+    if (!w) {
+        return SL2_ENOMEM_ERR(err, "a warning");
+    }
+    m->warnings = w;
+    size_t len = strlen(buf) + 1;
+    char *copy = sl2i_malloc(len);
+    if (!copy) {
+        return SL2_ENOMEM_ERR(err, "a warning");
+    }
+    memcpy(copy, buf, len);
+    m->warnings[m->nwarnings++] = copy;
+    return SL2_OK;
+}
+
+static double
+tri_area2(const double *a, const double *b, const double *c, double *scale2)
+{
+    double u[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
+    double v[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+    double w[3] = {u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]};
+    if (scale2) {
+        *scale2 = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]) * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+    }
+    return sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+}
+
+static const char *
+plural(size_t n, const char *one, const char *many)
+{
+    return n == 1 ? one : many;
+}
+
+sl2_status
+sl2i_mesh_build(const sl2i_soup *s, const sl2_mesh_opts *opts, sl2_mesh **out, sl2_error *err)
+{
+    sl2_mesh_opts defaults;
+    if (!opts) {
+        sl2_mesh_opts_init(&defaults);
+        opts = &defaults;
+    }
+    *out = NULL;
+    sl2_status st = SL2_OK;
+    char where[64];
+    const size_t nv = s->nv, nt = s->nt;
+    sl2_mesh *m = NULL;
+    tri_key *keys = NULL;
+    size_t *parent = NULL, *comp_size = NULL;
+    size_t *kept = NULL;
+    half_edge *he = NULL;
+    int8_t *orient = NULL;
+    size_t *queue = NULL;
+
+    if (nv > opts->max_vertices) {
+        return SL2_ERR(err, SL2_ELIMIT, NULL,
+                       "the mesh has %zu vertices but the limit is %zu; decimate it or raise max_vertices",
+                       nv, opts->max_vertices);
+    }
+    if (nt > opts->max_faces) {
+        return SL2_ERR(err, SL2_ELIMIT, NULL,
+                       "the mesh has %zu triangles but the limit is %zu; decimate it or raise max_faces",
+                       nt, opts->max_faces);
+    }
+    if (nv > INT32_MAX || nt > UINT32_MAX / 3) {
+        return SL2_ERR(err, SL2_ELIMIT, NULL, "the mesh has %zu vertices and %zu triangles, more than specl2 can index", nv, nt);
+    }
+    if (nt == 0) {
+        return SL2_ERR(err, SL2_EMESH, NULL,
+                       "the mesh has no faces (%zu vertices); specl2 needs a triangulated surface, not a point cloud",
+                       nv);
+    }
+    for (size_t i = 0; i < nv; i++) {
+        const double *p = s->xyz + 3 * i;
+        if (!isfinite(p[0]) || !isfinite(p[1]) || !isfinite(p[2])) {
+            snprintf(where, sizeof(where), "vertex %zu", i);
+            return SL2_ERR(err, SL2_EMESH, where,
+                           "vertex %zu has a non-finite coordinate (%g, %g, %g); fix or remove it", i,
+                           p[0], p[1], p[2]);
+        }
+    }
+    for (size_t t = 0; t < nt; t++) {
+        const int64_t *v = s->tri + 3 * t;
+        size_t f = s->tri_face[t];
+        for (int j = 0; j < 3; j++) {
+            if (v[j] < 0) {
+                snprintf(where, sizeof(where), "face %zu", f);
+                return SL2_ERR(err, SL2_EMESH, where,
+                               "face %zu uses vertex %" PRId64 "; vertex indices start at 0", f, v[j]);
+            }
+            if ((uint64_t)v[j] >= nv) {
+                snprintf(where, sizeof(where), "face %zu", f);
+                return SL2_ERR(err, SL2_EMESH, where,
+                               "face %zu uses vertex %" PRId64 " but the mesh has %zu vertices", f,
+                               v[j], nv);
+            }
+        }
+        if (v[0] == v[1] || v[0] == v[2] || v[1] == v[2]) {
+            int64_t r = (v[0] == v[1] || v[0] == v[2]) ? v[0] : v[1];
+            snprintf(where, sizeof(where), "face %zu", f);
+            return SL2_ERR(err, SL2_EMESH, where,
+                           "face %zu uses vertex %" PRId64 " twice; a face needs 3 distinct vertices", f, r);
+        }
+    }
+    for (size_t t = 0; t < nt; t++) {
+        const int64_t *v = s->tri + 3 * t;
+        double scale2;
+        double a2 = tri_area2(s->xyz + 3 * v[0], s->xyz + 3 * v[1], s->xyz + 3 * v[2], &scale2);
+        /* Relative test: |u x v| against |u||v|. Catches exactly collinear or
+         * coincident vertices (and slivers at rounding level), not small faces. */
+        if (!(a2 > 1e-14 * sqrt(scale2))) {
+            size_t f = s->tri_face[t];
+            snprintf(where, sizeof(where), "face %zu", f);
+            return SL2_ERR(err, SL2_EMESH, where,
+                           "face %zu has zero area (vertices %" PRId64 ", %" PRId64 ", %" PRId64
+                           " are collinear or coincide); remove it or fix the coordinates",
+                           f, v[0], v[1], v[2]);
+        }
+    }
+
+    /* duplicate faces */
+    keys = sl2i_malloc_array(nt, sizeof(*keys));
+    if (!keys) {
+        st = SL2_ENOMEM_ERR(err, "face keys");
+        goto fail;
+    }
+    for (size_t t = 0; t < nt; t++) {
+        int64_t a = s->tri[3 * t], b = s->tri[3 * t + 1], c = s->tri[3 * t + 2], x;
+        if (a > b) { x = a; a = b; b = x; }
+        if (b > c) { x = b; b = c; c = x; }
+        if (a > b) { x = a; a = b; b = x; }
+        keys[t].v[0] = a;
+        keys[t].v[1] = b;
+        keys[t].v[2] = c;
+        keys[t].t = t;
+    }
+    qsort(keys, nt, sizeof(*keys), cmp_tri_key);
+    {
+        /* report the duplicate with the smallest later face number */
+        size_t best = SIZE_MAX, first = 0;
+        for (size_t i = 1; i < nt; i++) {
+            if (memcmp(keys[i].v, keys[i - 1].v, sizeof(keys[i].v)) == 0) {
+                size_t j = i;
+                while (j > 0 && memcmp(keys[j - 1].v, keys[i].v, sizeof(keys[i].v)) == 0) {
+                    j--;
+                }
+                if (keys[i].t < best) {
+                    best = keys[i].t;
+                    first = keys[j].t;
+                }
+            }
+        }
+        if (best != SIZE_MAX) {
+            const int64_t *v = s->tri + 3 * best;
+            snprintf(where, sizeof(where), "face %zu", s->tri_face[best]);
+            st = SL2_ERR(err, SL2_EMESH, where,
+                         "face %zu repeats face %zu (vertices %" PRId64 ", %" PRId64 ", %" PRId64
+                         "); remove the duplicate",
+                         s->tri_face[best], s->tri_face[first], v[0], v[1], v[2]);
+            goto fail;
+        }
+    }
+    sl2i_free(keys);
+    keys = NULL;
+
+    /* connected components over vertices, joined by faces */
+    parent = sl2i_malloc_array(nv, sizeof(size_t));
+    comp_size = sl2i_calloc(nv, sizeof(size_t));
+    if (!parent || !comp_size) {
+        st = SL2_ENOMEM_ERR(err, "component labels");
+        goto fail;
+    }
+    for (size_t i = 0; i < nv; i++) {
+        parent[i] = i;
+    }
+    for (size_t t = 0; t < nt; t++) {
+        const int64_t *v = s->tri + 3 * t;
+        uf_union(parent, (size_t)v[0], (size_t)v[1]);
+        uf_union(parent, (size_t)v[0], (size_t)v[2]);
+    }
+    bool *used = (bool *)sl2i_calloc(nv, sizeof(bool));
+    if (!used) {
+        st = SL2_ENOMEM_ERR(err, "vertex flags");
+        goto fail;
+    }
+    for (size_t t = 0; t < 3 * nt; t++) {
+        used[s->tri[t]] = true;
+    }
+    size_t ncomp = 0, unused = 0, largest_root = SIZE_MAX;
+    for (size_t i = 0; i < nv; i++) {
+        if (!used[i]) {
+            unused++;
+            continue;
+        }
+        size_t r = uf_find(parent, i);
+        if (comp_size[r]++ == 0) {
+            ncomp++;
+        }
+    }
+    for (size_t i = 0; i < nv; i++) {
+        if (comp_size[i] && (largest_root == SIZE_MAX || comp_size[i] > comp_size[largest_root])) {
+            largest_root = i;
+        }
+    }
+    if (ncomp > 1 && !opts->largest_component) {
+        /* list up to 5 sizes, largest first */
+        size_t top[5] = {0};
+        for (size_t i = 0; i < nv; i++) {
+            size_t c = comp_size[i];
+            for (int k = 0; k < 5; k++) {
+                if (c > top[k]) {
+                    memmove(top + k + 1, top + k, (4 - k) * sizeof(size_t));
+                    top[k] = c;
+                    break;
+                }
+            }
+        }
+        char sizes[128] = "";
+        size_t off = 0;
+        for (int k = 0; k < 5 && k < (int)ncomp; k++) {
+            off += (size_t)snprintf(sizes + off, sizeof(sizes) - off, "%s%zu", k ? ", " : "", top[k]);
+        }
+        if (ncomp > 5 && off < sizeof(sizes)) {
+            snprintf(sizes + off, sizeof(sizes) - off, ", ...");
+        }
+        sl2i_free(used);
+        st = SL2_ERR(err, SL2_EMESH, NULL,
+                     "the mesh has %zu connected components (sizes %s vertices); the spectrum needs one: keep the largest (--largest-component) or send each part separately",
+                     ncomp, sizes);
+        goto fail;
+    }
+
+    /* keep: all triangles, or those of the largest component */
+    m = sl2i_calloc(1, sizeof(*m));
+    if (!m) {
+        sl2i_free(used);
+        st = SL2_ENOMEM_ERR(err, "a mesh");
+        goto fail;
+    }
+    m->nv_in = nv;
+    m->nf_in = s->nfaces;
+    m->components = ncomp;
+    m->format = s->format ? s->format : "arrays";
+    m->compact = sl2i_malloc_array(nv ? nv : 1, sizeof(int64_t));
+    if (!m->compact) {
+        sl2i_free(used);
+        st = SL2_ENOMEM_ERR(err, "the vertex map");
+        goto fail;
+    }
+    size_t dropped_comp_vertices = 0;
+    for (size_t i = 0; i < nv; i++) {
+        bool keep = used[i] && (ncomp <= 1 || uf_find(parent, i) == largest_root);
+        if (used[i] && !keep) {
+            dropped_comp_vertices++;
+        }
+        m->compact[i] = keep ? 0 : -1;
+    }
+    sl2i_free(used);
+    size_t cnv = 0;
+    for (size_t i = 0; i < nv; i++) {
+        if (m->compact[i] >= 0) {
+            m->compact[i] = (int64_t)cnv++;
+        }
+    }
+    size_t cnf = 0;
+    for (size_t t = 0; t < nt; t++) {
+        if (m->compact[s->tri[3 * t]] >= 0) {
+            cnf++;
+        }
+    }
+    m->nv = cnv;
+    m->nf = cnf;
+    m->pos = sl2i_malloc_array(3 * cnv, sizeof(double));
+    m->input_index = sl2i_malloc_array(cnv, sizeof(size_t));
+    m->faces = sl2i_malloc_array(3 * cnf, sizeof(int32_t));
+    kept = sl2i_malloc_array(cnf, sizeof(size_t));
+    if (!m->pos || !m->input_index || !m->faces || !kept) {
+        st = SL2_ENOMEM_ERR(err, "the mesh arrays");
+        goto fail;
+    }
+    for (size_t i = 0; i < nv; i++) {
+        if (m->compact[i] >= 0) {
+            size_t c = (size_t)m->compact[i];
+            memcpy(m->pos + 3 * c, s->xyz + 3 * i, 3 * sizeof(double));
+            m->input_index[c] = i;
+        }
+    }
+    cnf = 0;
+    for (size_t t = 0; t < nt; t++) {
+        if (m->compact[s->tri[3 * t]] >= 0) {
+            for (int j = 0; j < 3; j++) {
+                m->faces[3 * cnf + j] = (int32_t)m->compact[s->tri[3 * t + j]];
+            }
+            kept[cnf++] = t;
+        }
+    }
+    for (size_t t = 0; t < cnf; t++) {
+        const int32_t *v = m->faces + 3 * t;
+        m->area += 0.5 * tri_area2(m->pos + 3 * v[0], m->pos + 3 * v[1], m->pos + 3 * v[2], NULL);
+    }
+
+    /* edges: boundary, non-manifold, orientation */
+    he = sl2i_malloc_array(3 * cnf, sizeof(*he));
+    if (!he) {
+        st = SL2_ENOMEM_ERR(err, "edges");
+        goto fail;
+    }
+    for (size_t t = 0; t < cnf; t++) {
+        for (int j = 0; j < 3; j++) {
+            uint32_t a = (uint32_t)m->faces[3 * t + j], b = (uint32_t)m->faces[3 * t + (j + 1) % 3];
+            half_edge *h = he + 3 * t + j;
+            h->fwd = a < b;
+            h->key = a < b ? ((uint64_t)a << 32 | b) : ((uint64_t)b << 32 | a);
+            h->t = (uint32_t)t;
+        }
+    }
+    qsort(he, 3 * cnf, sizeof(*he), cmp_half_edge);
+    /* Orientation: BFS over manifold edges; neighbour across a consistent edge
+     * keeps the orientation, across an inconsistent one it flips. */
+    orient = sl2i_calloc(cnf, 1);
+    queue = sl2i_malloc_array(cnf, sizeof(size_t));
+    size_t *adj_start = sl2i_calloc(cnf + 1, sizeof(size_t));
+    if (!orient || !queue || !adj_start) {
+        sl2i_free(adj_start);
+        st = SL2_ENOMEM_ERR(err, "orientation state");
+        goto fail;
+    }
+    size_t inconsistent_edges = 0;
+    bool orientable = true;
+    {
+        for (size_t i = 0; i < 3 * cnf;) {
+            size_t j = i;
+            while (j < 3 * cnf && he[j].key == he[i].key) {
+                j++;
+            }
+            size_t c = j - i;
+            m->edges++;
+            if (c == 1) {
+                m->boundary_edges++;
+            } else if (c > 2) {
+                m->nonmanifold_edges++;
+            } else if (he[i].fwd == he[i + 1].fwd) {
+                inconsistent_edges++;
+            }
+            if (c == 2) {
+                adj_start[he[i].t]++;
+                adj_start[he[i + 1].t]++;
+            }
+            i = j;
+        }
+        /* CSR adjacency over manifold edges; entry = neighbour*2 + same_dir */
+        size_t total = 0;
+        for (size_t t = 0; t < cnf; t++) {
+            size_t c = adj_start[t];
+            adj_start[t] = total;
+            total += c;
+        }
+        adj_start[cnf] = total;
+        size_t *adj = sl2i_malloc_array(total ? total : 1, sizeof(size_t));
+        size_t *fill = sl2i_calloc(cnf, sizeof(size_t));
+        if (!adj || !fill) {
+            sl2i_free(adj);
+            sl2i_free(fill);
+            sl2i_free(adj_start);
+            st = SL2_ENOMEM_ERR(err, "face adjacency");
+            goto fail;
+        }
+        for (size_t i = 0; i < 3 * cnf;) {
+            size_t j = i;
+            while (j < 3 * cnf && he[j].key == he[i].key) {
+                j++;
+            }
+            if (j - i == 2) {
+                size_t a = he[i].t, b = he[i + 1].t, same = he[i].fwd == he[i + 1].fwd;
+                adj[adj_start[a] + fill[a]++] = b * 2 + same;
+                adj[adj_start[b] + fill[b]++] = a * 2 + same;
+            }
+            i = j;
+        }
+        size_t flipped = 0;
+        for (size_t seed = 0; seed < cnf; seed++) {
+            if (orient[seed]) {
+                continue;
+            }
+            size_t qh = 0, qt = 0, plus = 0, minus = 0;
+            orient[seed] = 1;
+            queue[qt++] = seed;
+            while (qh < qt) {
+                size_t f = queue[qh++];
+                if (orient[f] > 0) {
+                    plus++;
+                } else {
+                    minus++;
+                }
+                for (size_t e = adj_start[f]; e < adj_start[f + 1]; e++) {
+                    size_t g = adj[e] / 2;
+                    int8_t want = (adj[e] & 1) ? (int8_t)-orient[f] : orient[f];
+                    if (!orient[g]) {
+                        orient[g] = want;
+                        queue[qt++] = g;
+                    } else if (orient[g] != want) {
+                        orientable = false;
+                    }
+                }
+            }
+            flipped += plus < minus ? plus : minus;
+        }
+        sl2i_free(adj);
+        sl2i_free(fill);
+        sl2i_free(adj_start);
+        m->orientable = orientable;
+
+        /* boundary loops: components of the boundary-edge graph */
+        size_t *bp = parent; /* reuse: nv >= cnv */
+        for (size_t i = 0; i < cnv; i++) {
+            bp[i] = i;
+        }
+        bool *onb = sl2i_calloc(cnv ? cnv : 1, sizeof(bool));
+        if (!onb) {
+            st = SL2_ENOMEM_ERR(err, "boundary flags");
+            goto fail;
+        }
+        for (size_t i = 0; i < 3 * cnf;) {
+            size_t j = i;
+            while (j < 3 * cnf && he[j].key == he[i].key) {
+                j++;
+            }
+            if (j - i == 1) {
+                size_t a = (size_t)(he[i].key >> 32), b = (size_t)(he[i].key & 0xffffffffu);
+                onb[a] = onb[b] = true;
+                uf_union(bp, a, b);
+            }
+            i = j;
+        }
+        for (size_t i = 0; i < cnv; i++) {
+            if (onb[i] && uf_find(bp, i) == i) {
+                m->boundary_loops++;
+            }
+        }
+        sl2i_free(onb);
+
+        if (m->nonmanifold_edges == 0 && orientable) {
+            long chi = (long)cnv - (long)m->edges + (long)cnf;
+            m->genus = (int)((2 - chi - (long)m->boundary_loops) / 2);
+        } else {
+            m->genus = -1;
+        }
+
+        /* warnings, in a fixed order */
+        if (unused) {
+            st = add_warning(m, err, "%zu %s not used by any face and %s dropped; per-vertex outputs stay indexed like the input",
+                             unused, plural(unused, "vertex is", "vertices are"), plural(unused, "was", "were"));
+        }
+        if (st == SL2_OK && ncomp > 1) {
+            st = add_warning(m, err, "kept the largest of %zu connected components (%zu of %zu vertices); %zu vertices of the other components were dropped",
+                             ncomp, cnv, cnv + dropped_comp_vertices, dropped_comp_vertices);
+        }
+        if (st == SL2_OK && m->nonmanifold_edges) {
+            st = add_warning(m, err, "%zu non-manifold %s (shared by more than two faces); the operator is still defined there",
+                             m->nonmanifold_edges, plural(m->nonmanifold_edges, "edge", "edges"));
+        }
+        if (st == SL2_OK && !orientable) {
+            st = add_warning(m, err, "the surface is not orientable; the operator does not need an orientation");
+        } else if (st == SL2_OK && inconsistent_edges) {
+            st = add_warning(m, err, "%zu %s inconsistent orientation with %s neighbours (%zu %s); the spectrum does not depend on it",
+                             flipped, plural(flipped, "face has", "faces have"), plural(flipped, "its", "their"),
+                             inconsistent_edges, plural(inconsistent_edges, "edge", "edges"));
+        }
+        if (st == SL2_OK && m->boundary_edges) {
+            st = add_warning(m, err, "the surface has %zu boundary %s in %zu %s; Neumann boundary conditions are used",
+                             m->boundary_edges, plural(m->boundary_edges, "edge", "edges"), m->boundary_loops,
+                             plural(m->boundary_loops, "loop", "loops"));
+        }
+        if (st != SL2_OK) {
+            goto fail;
+        }
+    }
+
+    sl2i_free(he);
+    sl2i_free(orient);
+    sl2i_free(queue);
+    sl2i_free(kept);
+    sl2i_free(parent);
+    sl2i_free(comp_size);
+    *out = m;
+    return SL2_OK;
+
+fail:
+    sl2i_free(keys);
+    sl2i_free(he);
+    sl2i_free(orient);
+    sl2i_free(queue);
+    sl2i_free(kept);
+    sl2i_free(parent);
+    sl2i_free(comp_size);
+    sl2_mesh_destroy(m);
+    return st;
+}
+
+/* -------------------------------------------------------------- public */
+
+void
+sl2_mesh_opts_init(sl2_mesh_opts *opts)
+{
+    opts->max_vertices = SL2_DEFAULT_MAX_VERTICES;
+    opts->max_faces = SL2_DEFAULT_MAX_FACES;
+    opts->largest_component = false;
+}
+
+sl2_status
+sl2_mesh_from_arrays(size_t nv, const double *xyz, size_t nf, const int64_t *tri,
+                     const sl2_mesh_opts *opts, sl2_mesh **out, sl2_error *err)
+{
+    if (!out || (nv && !xyz) || (nf && !tri)) {
+        return SL2_ERR(err, SL2_EINVAL, NULL, "sl2_mesh_from_arrays: NULL argument");
+    }
+    sl2_mesh_opts defaults;
+    if (!opts) {
+        sl2_mesh_opts_init(&defaults);
+        opts = &defaults;
+    }
+    *out = NULL;
+    if (nv > opts->max_vertices || nf > opts->max_faces) {
+        return SL2_ERR(err, SL2_ELIMIT, NULL,
+                       "the mesh has %zu vertices and %zu faces but the limits are %zu and %zu; decimate it or raise the limits",
+                       nv, nf, opts->max_vertices, opts->max_faces);
+    }
+    sl2i_soup s;
+    sl2i_soup_init(&s, opts, "arrays");
+    s.xyz = (double *)xyz; /* borrowed: build only reads */
+    s.nv = s.cap_v = nv;
+    s.tri = (int64_t *)tri;
+    s.nt = s.cap_t = nf;
+    s.nfaces = nf;
+    s.tri_face = sl2i_malloc_array(nf ? nf : 1, sizeof(size_t));
+    if (!s.tri_face) {
+        return SL2_ENOMEM_ERR(err, "face numbers");
+    }
+    for (size_t t = 0; t < nf; t++) {
+        s.tri_face[t] = t;
+    }
+    sl2_status st = sl2i_mesh_build(&s, opts, out, err);
+    sl2i_free(s.tri_face);
+    return st;
+}
+
+void
+sl2_mesh_destroy(sl2_mesh *m)
+{
+    if (!m) {
+        return;
+    }
+    sl2i_free(m->pos);
+    sl2i_free(m->faces);
+    sl2i_free(m->input_index);
+    sl2i_free(m->compact);
+    for (size_t i = 0; i < m->nwarnings; i++) {
+        sl2i_free(m->warnings[i]);
+    }
+    sl2i_free(m->warnings);
+    sl2i_free(m);
+}
+
+size_t sl2_mesh_vertex_count(const sl2_mesh *m) { return m->nv; }
+size_t sl2_mesh_face_count(const sl2_mesh *m) { return m->nf; }
+size_t sl2_mesh_input_vertex_count(const sl2_mesh *m) { return m->nv_in; }
+size_t sl2_mesh_input_face_count(const sl2_mesh *m) { return m->nf_in; }
+const double *sl2_mesh_positions(const sl2_mesh *m) { return m->pos; }
+const int32_t *sl2_mesh_faces(const sl2_mesh *m) { return m->faces; }
+size_t sl2_mesh_input_index(const sl2_mesh *m, size_t c) { return m->input_index[c]; }
+
+int64_t
+sl2_mesh_compact_index(const sl2_mesh *m, size_t i)
+{
+    return i < m->nv_in ? m->compact[i] : -1;
+}
+
+double sl2_mesh_area(const sl2_mesh *m) { return m->area; }
+size_t sl2_mesh_components(const sl2_mesh *m) { return m->components; }
+size_t sl2_mesh_boundary_edges(const sl2_mesh *m) { return m->boundary_edges; }
+size_t sl2_mesh_boundary_loops(const sl2_mesh *m) { return m->boundary_loops; }
+size_t sl2_mesh_nonmanifold_edges(const sl2_mesh *m) { return m->nonmanifold_edges; }
+size_t sl2_mesh_edge_count(const sl2_mesh *m) { return m->edges; }
+int sl2_mesh_genus(const sl2_mesh *m) { return m->genus; }
+bool sl2_mesh_orientable(const sl2_mesh *m) { return m->orientable; }
+const char *sl2_mesh_format(const sl2_mesh *m) { return m->format; }
+size_t sl2_mesh_warning_count(const sl2_mesh *m) { return m->nwarnings; }
+
+const char *
+sl2_mesh_warning(const sl2_mesh *m, size_t i)
+{
+    return i < m->nwarnings ? m->warnings[i] : NULL;
+}
