@@ -6,6 +6,7 @@ core_sources = files(
   'src/util.c',
   'src/eigen_obj.c',
   'src/mesh.c',
+  'src/store.c',
 )
 
 core_deps = [m_dep, thread_dep, zlib_dep, arpack_dep, openblas_dep, lapacke_dep,

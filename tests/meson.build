@@ -10,6 +10,7 @@ test_util_dep = declare_dependency(link_with: test_util, include_directories: in
 unit_tests = {
   'error': {'src': 'unit/test_error.c', 'suite': 'unit'},
   'mesh': {'src': 'unit/test_mesh.c', 'suite': 'unit'},
+  'store': {'src': 'unit/test_store.c', 'suite': 'unit'},
 }
 foreach name, t : unit_tests
   exe = executable('test_' + name, t['src'], dependencies: [sl2core_dep, test_util_dep, m_dep])

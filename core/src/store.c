@@ -1,0 +1,294 @@
+/* core/src/store.c: the spectrum file (see sl2/store.h for the layout).
+ *
+ * The stored mesh is the kept part of the input: every input vertex slot
+ * (dropped ones as 0,0,0, which nothing references) and the kept triangles
+ * in input numbering. Rebuilding it gives the same compact numbering,
+ * because compact order is input order of the referenced vertices. */
+#define _POSIX_C_SOURCE 200809L
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "sl2/store.h"
+#include "util.h"
+
+#define HEADER_SIZE 48
+
+static void
+put_u32(unsigned char *p, uint32_t v)
+{
+    for (int i = 0; i < 4; i++) {
+        p[i] = (unsigned char)(v >> (8 * i));
+    }
+}
+
+static void
+put_u64(unsigned char *p, uint64_t v)
+{
+    for (int i = 0; i < 8; i++) {
+        p[i] = (unsigned char)(v >> (8 * i));
+    }
+}
+
+static uint32_t
+get_u32(const unsigned char *p)
+{
+    uint32_t v = 0;
+    for (int i = 0; i < 4; i++) {
+        v |= (uint32_t)p[i] << (8 * i);
+    }
+    return v;
+}
+
+static uint64_t
+get_u64(const unsigned char *p)
+{
+    uint64_t v = 0;
+    for (int i = 0; i < 8; i++) {
+        v |= (uint64_t)p[i] << (8 * i);
+    }
+    return v;
+}
+
+static void
+put_f64(unsigned char *p, double d)
+{
+    uint64_t v;
+    memcpy(&v, &d, 8);
+    put_u64(p, v);
+}
+
+static double
+get_f64(const unsigned char *p)
+{
+    uint64_t v = get_u64(p);
+    double d;
+    memcpy(&d, &v, 8);
+    return d;
+}
+
+bool
+sl2_spectrum_sniff(const void *data, size_t size)
+{
+    return size >= 8 && memcmp(data, SL2_SPECTRUM_MAGIC, 8) == 0;
+}
+
+sl2_status
+sl2_spectrum_pack(const sl2_mesh *m, const sl2_eigen *e, bool lumped, void **data, size_t *size,
+                  sl2_error *err)
+{
+    *data = NULL;
+    *size = 0;
+    size_t nv_in = sl2_mesh_input_vertex_count(m), nf = sl2_mesh_face_count(m);
+    size_t n = sl2_eigen_size(e), count = sl2_eigen_count(e);
+    if (n != sl2_mesh_vertex_count(m)) {
+        return SL2_ERR(err, SL2_EINVAL, NULL,
+                       "the eigen-system has %zu rows but the mesh has %zu vertices", n,
+                       sl2_mesh_vertex_count(m));
+    }
+    size_t total = HEADER_SIZE + 8 * (3 * nv_in + 3 * nf + 2 * count) + 8 * n * count;
+    unsigned char *buf = sl2i_calloc(1, total);
+    if (!buf) {
+        return SL2_ENOMEM_ERR(err, "the spectrum buffer");
+    }
+    memcpy(buf, SL2_SPECTRUM_MAGIC, 8);
+    put_u32(buf + 8, SL2_SPECTRUM_VERSION);
+    put_u32(buf + 12, lumped ? 1u : 0u);
+    put_u64(buf + 16, nv_in);
+    put_u64(buf + 24, nf);
+    put_u64(buf + 32, n);
+    put_u64(buf + 40, count);
+    unsigned char *p = buf + HEADER_SIZE;
+    const double *pos = sl2_mesh_positions(m);
+    /* input slots: kept vertices at their input index, others zero */
+    for (size_t c = 0; c < n; c++) {
+        size_t i = sl2_mesh_input_index(m, c);
+        for (int j = 0; j < 3; j++) {
+            put_f64(p + 8 * (3 * i + (size_t)j), pos[3 * c + (size_t)j]);
+        }
+    }
+    p += 8 * 3 * nv_in;
+    const int32_t *f = sl2_mesh_faces(m);
+    for (size_t t = 0; t < 3 * nf; t++) {
+        put_u64(p, (uint64_t)sl2_mesh_input_index(m, (size_t)f[t]));
+        p += 8;
+    }
+    const double *lam = sl2_eigen_values(e), *res = sl2_eigen_residuals(e), *phi = sl2_eigen_vectors(e);
+    for (size_t i = 0; i < count; i++) {
+        put_f64(p, lam[i]);
+        p += 8;
+    }
+    for (size_t i = 0; i < count; i++) {
+        put_f64(p, res[i]);
+        p += 8;
+    }
+    for (size_t i = 0; i < n * count; i++) {
+        put_f64(p, phi[i]);
+        p += 8;
+    }
+    *data = buf;
+    *size = total;
+    return SL2_OK;
+}
+
+sl2_status
+sl2_spectrum_unpack(const void *data, size_t size, const char *name, sl2_mesh **mout,
+                    sl2_eigen **eout, sl2_error *err)
+{
+    const unsigned char *b = data;
+    *mout = NULL;
+    *eout = NULL;
+    if (!name) {
+        name = "<spectrum>";
+    }
+    if (!sl2_spectrum_sniff(data, size) || size < HEADER_SIZE) {
+        return SL2_ERR(err, SL2_EFORMAT, name, "%s is not a specl2 spectrum file (bad magic); write one with `specl2 eigen MESH -o FILE`", name);
+    }
+    uint32_t version = get_u32(b + 8);
+    if (version != SL2_SPECTRUM_VERSION) {
+        return SL2_ERR(err, SL2_EFORMAT, name, "%s has spectrum format version %u but this specl2 reads version %u; recompute it with `specl2 eigen`", name, version, SL2_SPECTRUM_VERSION);
+    }
+    uint64_t nv_in = get_u64(b + 16), nf = get_u64(b + 24), n = get_u64(b + 32), count = get_u64(b + 40);
+    /* every count is bounded by the bytes present before any multiplication can overflow */
+    uint64_t avail = (size - HEADER_SIZE) / 8;
+    if (nv_in > avail / 3 || nf > avail / 3 || count > avail || n > avail ||
+        (count && n > avail / count) ||
+        3 * nv_in + 3 * nf + 2 * count + n * count != avail || (size - HEADER_SIZE) % 8) {
+        return SL2_ERR(err, SL2_EFORMAT, name,
+                       "%s is truncated or corrupt: its header describes %llu input vertices, %llu triangles and %llu x %llu eigenvectors, which does not match its %zu bytes",
+                       name, (unsigned long long)nv_in, (unsigned long long)nf,
+                       (unsigned long long)n, (unsigned long long)count, size);
+    }
+    sl2_status st = SL2_OK;
+    double *xyz = sl2i_malloc_array(3 * nv_in, sizeof(double));
+    int64_t *tri = sl2i_malloc_array(3 * nf, sizeof(int64_t));
+    double *lam = sl2i_malloc_array(count, sizeof(double));
+    double *res = sl2i_malloc_array(count, sizeof(double));
+    double *phi = sl2i_malloc_array(n * count, sizeof(double));
+    if (!xyz || !tri || !lam || !res || !phi) {
+        st = SL2_ENOMEM_ERR(err, "a spectrum");
+        goto done;
+    }
+    const unsigned char *p = b + HEADER_SIZE;
+    for (uint64_t i = 0; i < 3 * nv_in; i++, p += 8) {
+        xyz[i] = get_f64(p);
+    }
+    for (uint64_t i = 0; i < 3 * nf; i++, p += 8) {
+        tri[i] = (int64_t)get_u64(p);
+    }
+    for (uint64_t i = 0; i < count; i++, p += 8) {
+        lam[i] = get_f64(p);
+    }
+    for (uint64_t i = 0; i < count; i++, p += 8) {
+        res[i] = get_f64(p);
+    }
+    for (uint64_t i = 0; i < n * count; i++, p += 8) {
+        phi[i] = get_f64(p);
+    }
+    st = sl2_mesh_from_arrays(nv_in, xyz, nf, tri, NULL, mout, err);
+    if (st != SL2_OK) {
+        goto done;
+    }
+    if (sl2_mesh_vertex_count(*mout) != n) {
+        st = SL2_ERR(err, SL2_EFORMAT, name, "%s is corrupt: its mesh has %zu vertices but its eigenvectors %llu rows", name, sl2_mesh_vertex_count(*mout), (unsigned long long)n);
+        goto done;
+    }
+    st = sl2_eigen_from_arrays(n, count, lam, phi, res, eout, err);
+done:
+    if (st != SL2_OK) {
+        sl2_mesh_destroy(*mout);
+        *mout = NULL;
+        sl2_eigen_destroy(*eout);
+        *eout = NULL;
+    }
+    sl2i_free(xyz);
+    sl2i_free(tri);
+    sl2i_free(lam);
+    sl2i_free(res);
+    sl2i_free(phi);
+    return st;
+}
+
+sl2_status
+sl2_spectrum_write(const char *path, const sl2_mesh *m, const sl2_eigen *e, bool lumped,
+                   sl2_error *err)
+{
+    void *buf;
+    size_t size;
+    sl2_status st = sl2_spectrum_pack(m, e, lumped, &buf, &size, err);
+    if (st != SL2_OK) {
+        return st;
+    }
+    /* write to a temporary name and rename, so a crash never leaves half a file */
+    char tmp[4096];
+    snprintf(tmp, sizeof(tmp), "%s.tmp%ld", path, (long)getpid());
+    FILE *f = fopen(tmp, "wb");
+    if (!f) {
+        int e2 = errno;
+        sl2i_free(buf);
+        st = SL2_ERR(err, SL2_EIO, path, "cannot create %s: %s", path, strerror(e2));
+        if (err) {
+            err->detail = e2;
+        }
+        return st;
+    }
+    size_t w = fwrite(buf, 1, size, f);
+    int close_rc = fclose(f);
+    sl2i_free(buf);
+    if (w != size || close_rc != 0) {
+        int e2 = errno;
+        remove(tmp);
+        return SL2_ERR(err, SL2_EIO, path, "cannot write %s: %s", path, strerror(e2));
+    }
+    if (rename(tmp, path) != 0) {
+        int e2 = errno;
+        remove(tmp);
+        return SL2_ERR(err, SL2_EIO, path, "cannot rename %s to %s: %s", tmp, path, strerror(e2));
+    }
+    return SL2_OK;
+}
+
+sl2_status
+sl2_spectrum_read(const char *path, sl2_mesh **m, sl2_eigen **e, sl2_error *err)
+{
+    *m = NULL;
+    *e = NULL;
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        int e2 = errno;
+        sl2_status st = SL2_ERR(err, SL2_EIO, path, "cannot open %s: %s", path, strerror(e2));
+        if (err) {
+            err->detail = e2;
+        }
+        return st;
+    }
+    size_t cap = 1 << 20, len = 0, r;
+    unsigned char *buf = sl2i_malloc(cap);
+    while (buf && (r = fread(buf + len, 1, cap - len, f)) > 0) {
+        len += r;
+        if (len == cap) {
+            unsigned char *nb = sl2i_realloc(buf, cap * 2);
+            if (!nb) {
+                sl2i_free(buf);
+                buf = NULL;
+                break;
+            }
+            buf = nb;
+            cap *= 2;
+        }
+    }
+    int rerr = ferror(f);
+    fclose(f);
+    if (!buf) {
+        return SL2_ENOMEM_ERR(err, "the spectrum file");
+    }
+    if (rerr) {
+        sl2i_free(buf);
+        return SL2_ERR(err, SL2_EIO, path, "cannot read %s", path);
+    }
+    sl2_status st = sl2_spectrum_unpack(buf, len, path, m, e, err);
+    sl2i_free(buf);
+    return st;
+}
