@@ -27,6 +27,7 @@ struct sl2_mesh {
     int32_t *faces;       /* 3*nf, compact */
     size_t *input_index;  /* nv: compact -> input */
     int64_t *compact;     /* nv_in: input -> compact or -1 */
+    size_t *tri_input;    /* nf: triangle number in the (fan-triangulated) input */
     double area;
     size_t components, edges, boundary_edges, boundary_loops, nonmanifold_edges;
     int genus;
@@ -732,7 +733,7 @@ sl2i_mesh_build(const sl2i_soup *s, const sl2_mesh_opts *opts, sl2_mesh **out, s
     sl2i_free(he);
     sl2i_free(orient);
     sl2i_free(queue);
-    sl2i_free(kept);
+    m->tri_input = kept;
     sl2i_free(parent);
     sl2i_free(comp_size);
     *out = m;
@@ -807,6 +808,7 @@ sl2_mesh_destroy(sl2_mesh *m)
     sl2i_free(m->faces);
     sl2i_free(m->input_index);
     sl2i_free(m->compact);
+    sl2i_free(m->tri_input);
     for (size_t i = 0; i < m->nwarnings; i++) {
         sl2i_free(m->warnings[i]);
     }
@@ -828,6 +830,7 @@ sl2_mesh_compact_index(const sl2_mesh *m, size_t i)
     return i < m->nv_in ? m->compact[i] : -1;
 }
 
+size_t sl2_mesh_triangle_input_index(const sl2_mesh *m, size_t t) { return m->tri_input[t]; }
 double sl2_mesh_area(const sl2_mesh *m) { return m->area; }
 size_t sl2_mesh_components(const sl2_mesh *m) { return m->components; }
 size_t sl2_mesh_boundary_edges(const sl2_mesh *m) { return m->boundary_edges; }

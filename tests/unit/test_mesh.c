@@ -107,6 +107,7 @@ main(void)
     tap_ok(sl2_mesh_vertex_count(m) == 4 && sl2_mesh_input_vertex_count(m) == 12, "kept 4 of 12 input vertices");
     tap_ok(sl2_mesh_input_index(m, 0) == 4 && sl2_mesh_compact_index(m, 4) == 0 && sl2_mesh_compact_index(m, 0) == -1 && sl2_mesh_compact_index(m, 9) == -1,
            "index maps: ties keep the component with the lowest vertex");
+    tap_ok(sl2_mesh_face_count(m) == 4 && sl2_mesh_triangle_input_index(m, 3) == 3, "kept triangles keep their input numbers");
     tap_ok(sl2_mesh_warning_count(m) == 2, "two warnings (unused vertices, dropped component)");
     tap_str(sl2_mesh_warning(m, 0), "4 vertices are not used by any face and were dropped; per-vertex outputs stay indexed like the input", "unused warning");
     tap_str(sl2_mesh_warning(m, 1), "kept the largest of 2 connected components (4 of 8 vertices); 4 vertices of the other components were dropped", "component warning");

@@ -93,6 +93,9 @@ const int32_t *sl2_mesh_faces(const sl2_mesh *m);
 size_t sl2_mesh_input_index(const sl2_mesh *m, size_t c);
 /* Compact index of input vertex i, or -1 when it was dropped. */
 int64_t sl2_mesh_compact_index(const sl2_mesh *m, size_t i);
+/* Number of triangle t in the input's fan-triangulated face list (equal to
+ * the file's face number for a triangle mesh when nothing was dropped). */
+size_t sl2_mesh_triangle_input_index(const sl2_mesh *m, size_t t);
 
 double sl2_mesh_area(const sl2_mesh *m);          /* total area, file units squared */
 size_t sl2_mesh_components(const sl2_mesh *m);    /* components in the file (before largest_component) */
