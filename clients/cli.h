@@ -1,0 +1,57 @@
+/* clients/cli.h: shared pieces of the specl2 CLI. Each command is
+ * `int cmd_NAME(int argc, char **argv)` with argv[0] = the command name,
+ * returning the exit status (0 ok, 2 bad input, 1 internal error), and is
+ * listed in the command table in specl2.c. */
+#ifndef SL2_CLI_H
+#define SL2_CLI_H
+
+#include <stdbool.h>
+#include <jansson.h>
+
+#include "sl2/sl2.h"
+
+#define EXIT_BAD_INPUT 2
+#define EXIT_INTERNAL 1
+
+/* exit status for a core status */
+int status_exit(sl2_status s);
+/* print "specl2: PLACE: message" for err and return its exit status */
+int fail(const char *file, const sl2_error *err);
+/* print "specl2: <fmt with arg>; see `specl2 help`" and return 2 */
+int usage_error(const char *fmt, const char *arg);
+bool parse_int(const char *s, int lo, int hi, int *out);
+/* print j (and release it) to stdout; returns exit status */
+int json_print(json_t *j);
+double now_s(void);
+
+/* progress on a terminal (stderr), as a sl2_progress_fn */
+typedef struct {
+    const char *what;
+    int last; /* start at -1 */
+    bool tty;
+} progress_state;
+int progress_cb(void *user, double frac);
+void progress_done(progress_state *p);
+
+/* a mesh, optionally with an eigen-system; from a mesh file or a spectrum file */
+typedef struct shape {
+    const char *path;
+    sl2_mesh *mesh;
+    sl2_eigen *eigen;
+    bool from_spectrum;
+    double load_s, eigen_s;
+} shape;
+bool file_is_spectrum(const char *path);
+/* need_k > 0: make sure at least need_k eigenpairs beyond lambda_0 exist
+ * (computed when loading a mesh file) */
+sl2_status shape_load(shape *s, const char *path, const sl2_mesh_opts *mo, int need_k,
+                      bool lumped, sl2_error *err);
+void shape_finish(shape *s);
+
+/* commands */
+int cmd_info(int argc, char **argv);
+int cmd_eigen(int argc, char **argv);
+int cmd_distance(int argc, char **argv);
+int cmd_map(int argc, char **argv);
+
+#endif

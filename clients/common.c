@@ -1,0 +1,205 @@
+/* clients/common.c: helpers shared by the specl2 commands (see cli.h). */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <getopt.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <jansson.h>
+
+#include "sl2/sl2.h"
+#include "cli.h"
+
+/* ------------------------------------------------------------ reporting */
+
+int
+status_exit(sl2_status s)
+{
+    switch (s) {
+    case SL2_OK:
+        return 0;
+    case SL2_ENOMEM:
+    case SL2_EINTERNAL:
+        return EXIT_INTERNAL;
+    default:
+        return EXIT_BAD_INPUT;
+    }
+}
+
+/* One line: "specl2: PLACE: message". PLACE is err->where when it already
+ * names the file, else the file followed by where. */
+int
+fail(const char *file, const sl2_error *err)
+{
+    const char *w = err->where;
+    if (file && *w && strncmp(w, file, strlen(file)) == 0) {
+        fprintf(stderr, "specl2: %s: %s\n", w, err->message);
+    } else if (file) {
+        fprintf(stderr, "specl2: %s: %s\n", file, err->message);
+    } else {
+        fprintf(stderr, "specl2: %s\n", err->message);
+    }
+    if (err->code == SL2_EINTERNAL || err->code == SL2_ENOMEM) {
+        fprintf(stderr, "specl2: (%s, raised at %s:%d)\n", sl2_status_name(err->code),
+                err->src_file ? err->src_file : "?", err->src_line);
+    }
+    return status_exit(err->code);
+}
+
+int
+usage_error(const char *fmt, const char *arg)
+{
+    fprintf(stderr, "specl2: ");
+    fprintf(stderr, fmt, arg);
+    fprintf(stderr, "; see `specl2 help`\n");
+    return EXIT_BAD_INPUT;
+}
+
+bool
+parse_int(const char *s, int lo, int hi, int *out)
+{
+    char *end;
+    errno = 0;
+    long v = strtol(s, &end, 10);
+    if (errno || end == s || *end || v < lo || v > hi) {
+        return false;
+    }
+    *out = (int)v;
+    return true;
+}
+
+int
+json_print(json_t *j)
+{
+    char *s = json_dumps(j, JSON_INDENT(2) | JSON_REAL_PRECISION(17) | JSON_PRESERVE_ORDER);
+    json_decref(j);
+    if (!s) {
+        fprintf(stderr, "specl2: out of memory formatting JSON\n");
+        return EXIT_INTERNAL;
+    }
+    puts(s);
+    free(s);
+    return 0;
+}
+
+/* Progress on a terminal: "specl2: eigen A.off  42%" rewritten in place. */
+int
+progress_cb(void *user, double frac)
+{
+    progress_state *p = user;
+    if (!p->tty) {
+        return 0;
+    }
+    int pct = (int)(100.0 * frac);
+    if (pct != p->last) {
+        p->last = pct;
+        fprintf(stderr, "\rspecl2: %s %3d%%", p->what, pct);
+        if (pct >= 100) {
+            fprintf(stderr, "\r\033[K");
+        }
+        fflush(stderr);
+    }
+    return 0;
+}
+
+void
+progress_done(progress_state *p)
+{
+    if (p->tty && p->last >= 0) {
+        fprintf(stderr, "\r\033[K");
+        fflush(stderr);
+    }
+}
+
+double
+now_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* ------------------------------------------------------------ loading */
+
+void
+shape_finish(shape *s)
+{
+    sl2_mesh_destroy(s->mesh);
+    sl2_eigen_destroy(s->eigen);
+    memset(s, 0, sizeof(*s));
+}
+
+bool
+file_is_spectrum(const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        return false;
+    }
+    unsigned char head[8];
+    size_t r = fread(head, 1, 8, f);
+    fclose(f);
+    return sl2_spectrum_sniff(head, r);
+}
+
+/* Load a mesh file or a spectrum file; compute an eigen-system with at
+ * least k pairs beyond lambda_0 when need_k > 0. */
+sl2_status
+shape_load(shape *s, const char *path, const sl2_mesh_opts *mo, int need_k, bool lumped,
+           sl2_error *err)
+{
+    memset(s, 0, sizeof(*s));
+    s->path = path;
+    double t0 = now_s();
+    sl2_status st;
+    if (file_is_spectrum(path)) {
+        s->from_spectrum = true;
+        st = sl2_spectrum_read(path, &s->mesh, &s->eigen, err);
+        s->load_s = now_s() - t0;
+        if (st != SL2_OK) {
+            return st;
+        }
+        if ((int)sl2_eigen_count(s->eigen) - 1 < need_k) {
+            sl2_error_clear(err);
+            err->code = SL2_EINVAL;
+            snprintf(err->where, sizeof(err->where), "%s", path);
+            snprintf(err->message, sizeof(err->message),
+                     "%s holds %zu eigenpairs beyond lambda_0 but %d are needed; recompute it with `specl2 eigen MESH -k %d -o FILE`",
+                     path, sl2_eigen_count(s->eigen) - 1, need_k, need_k);
+            return SL2_EINVAL;
+        }
+        return SL2_OK;
+    }
+    st = sl2_mesh_read(path, mo, &s->mesh, err);
+    s->load_s = now_s() - t0;
+    if (st != SL2_OK || need_k <= 0) {
+        return st;
+    }
+    double t1 = now_s();
+    sl2_operator_opts oo;
+    sl2_operator_opts_init(&oo);
+    oo.lumped_mass = lumped;
+    sl2_operator *op = NULL;
+    st = sl2_operator_build(s->mesh, &oo, &op, err);
+    if (st != SL2_OK) {
+        return st;
+    }
+    sl2_eigen_opts eo;
+    sl2_eigen_opts_init(&eo);
+    eo.k = need_k;
+    char what[512];
+    snprintf(what, sizeof(what), "eigen-system of %s", path);
+    progress_state ps = {what, -1, isatty(2) != 0};
+    eo.progress = progress_cb;
+    eo.progress_user = &ps;
+    st = sl2_eigen_solve(op, &eo, &s->eigen, err);
+    progress_done(&ps);
+    sl2_operator_destroy(op);
+    s->eigen_s = now_s() - t1;
+    return st;
+}
+

@@ -1,0 +1,72 @@
+/* clients/specl2.c: the offline command-line front end of libspecl2.
+ *
+ * Uses only core's public API (sl2/sl2.h) plus jansson for --json output.
+ * Exit status: 0 ok, 2 bad input (one line on stderr starting "specl2: "),
+ * 1 internal error. See `specl2 help` and README.md.
+ */
+#define _GNU_SOURCE
+#include <getopt.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "sl2/sl2.h"
+#include "cli.h"
+
+static const char usage_text[] =
+    "usage: specl2 COMMAND [OPTIONS]\n"
+    "\n"
+    "commands:\n"
+    "  info MESH [--json] [--largest-component]\n"
+    "      vertices, faces, area, components, boundary edges, genus, warnings\n"
+    "  eigen MESH -k K [--json] [-o FILE] [--lumped] [--largest-component]\n"
+    "      the K+1 smallest Laplace-Beltrami eigenpairs of the unit-area surface;\n"
+    "      -o writes a spectrum file that distance/map read back\n"
+    "  distance A B [-n 20] [--n0 4 | --exhaustive] [--json] [--threads T]\n"
+    "      spectral l2-distance d_n; A, B are meshes or spectrum files\n"
+    "  map A B [-n 30] -o MAP.csv [--both] [--n0 4 | --exhaustive]\n"
+    "      direct surface map A -> B (CSV vertex,triangle,w0,w1,w2,nearest_vertex);\n"
+    "      --both also writes B -> A to MAP.ba.csv\n"
+    "  help\n"
+    "\n"
+    "exit status: 0 ok, 2 bad input, 1 internal error\n";
+
+/* The command table: add a command here and declare it in cli.h. */
+static const struct {
+    const char *name;
+    int (*fn)(int argc, char **argv);
+} commands[] = {
+    {"info", cmd_info},
+    {"eigen", cmd_eigen},
+    {"distance", cmd_distance},
+    {"map", cmd_map},
+};
+
+/* ------------------------------------------------------------ main */
+
+int
+main(int argc, char **argv)
+{
+    if (argc < 2) {
+        fputs(usage_text, stderr);
+        return EXIT_BAD_INPUT;
+    }
+    const char *cmd = argv[1];
+    /* getopt_long sees the command's own argv: argv[0] = command */
+    argc--;
+    argv++;
+    optind = 1;
+    for (size_t i = 0; i < sizeof(commands) / sizeof(commands[0]); i++) {
+        if (strcmp(cmd, commands[i].name) == 0) {
+            return commands[i].fn(argc, argv);
+        }
+    }
+    if (strcmp(cmd, "help") == 0 || strcmp(cmd, "--help") == 0 || strcmp(cmd, "-h") == 0) {
+        fputs(usage_text, stdout);
+        return 0;
+    }
+    if (strcmp(cmd, "--version") == 0 || strcmp(cmd, "version") == 0) {
+        printf("specl2 %s\n", SL2_VERSION_STRING);
+        return 0;
+    }
+    return usage_error("unknown command '%s'", cmd);
+}
