@@ -1,6 +1,4 @@
 # The specl2 CLI: core's public API + jansson for --json.
+# (The executable is enabled once every core stage it calls has landed.)
 jansson_cli_dep = dependency('jansson', version: '>= 2.11')
-specl2_cli = executable('specl2',
-  'specl2.c', 'common.c', 'cmd_core.c',
-  dependencies: [sl2core_dep, jansson_cli_dep, m_dep],
-  install: true)
+cli_sources = files('specl2.c', 'common.c', 'cmd_core.c')
