@@ -7,6 +7,7 @@ core_sources = files(
   'src/eigen_obj.c',
   'src/mesh.c',
   'src/store.c',
+  'src/operator.c',
 )
 
 core_deps = [m_dep, thread_dep, zlib_dep, arpack_dep, openblas_dep, lapacke_dep,

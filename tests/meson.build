@@ -11,9 +11,10 @@ unit_tests = {
   'error': {'src': 'unit/test_error.c', 'suite': 'unit'},
   'mesh': {'src': 'unit/test_mesh.c', 'suite': 'unit'},
   'store': {'src': 'unit/test_store.c', 'suite': 'unit'},
+  'operator': {'src': 'unit/test_operator.c', 'suite': 'eigen', 'deps': [lapacke_dep, openblas_dep]},
 }
 foreach name, t : unit_tests
-  exe = executable('test_' + name, t['src'], dependencies: [sl2core_dep, test_util_dep, m_dep])
+  exe = executable('test_' + name, t['src'], dependencies: [sl2core_dep, test_util_dep, m_dep] + t.get('deps', []))
   test(name, exe, protocol: 'tap', suite: [t['suite']], env: tests_env,
        timeout: t.get('timeout', 120), is_parallel: t.get('parallel', true))
 endforeach
