@@ -40,7 +40,7 @@ endif
 
 # libgiftiio has no .pc file on Debian.
 gifti_lib = cc.find_library('giftiio', required: true)
-gifti_inc = include_directories('/usr/include/gifti')
+gifti_inc = include_directories('/usr/include/gifti', '/usr/include/nifti')
 gifti_dep = declare_dependency(dependencies: gifti_lib, include_directories: gifti_inc)
 
 data_dir = get_option('data_dir')

@@ -8,10 +8,18 @@ core_sources = files(
   'src/mesh.c',
   'src/store.c',
   'src/operator.c',
+  'src/read.c',
+  'src/read_off.c',
+  'src/read_obj.c',
+  'src/read_ply.c',
+  'src/read_stl.c',
+  'src/read_gifti.c',
+  'src/read_freesurfer.c',
+  'src/read_vtk.c',
 )
 
 core_deps = [m_dep, thread_dep, zlib_dep, arpack_dep, openblas_dep, lapacke_dep,
-             cholmod_dep, gifti_dep]
+             cholmod_dep, gifti_dep, dependency('expat')]
 
 libspecl2 = static_library('specl2', core_sources,
   include_directories: core_inc,

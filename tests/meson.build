@@ -12,6 +12,7 @@ unit_tests = {
   'mesh': {'src': 'unit/test_mesh.c', 'suite': 'unit'},
   'store': {'src': 'unit/test_store.c', 'suite': 'unit'},
   'operator': {'src': 'unit/test_operator.c', 'suite': 'eigen', 'deps': [lapacke_dep, openblas_dep]},
+  'readers': {'src': 'unit/test_readers.c', 'suite': 'readers'},
 }
 foreach name, t : unit_tests
   exe = executable('test_' + name, t['src'], dependencies: [sl2core_dep, test_util_dep, m_dep] + t.get('deps', []))

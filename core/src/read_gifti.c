@@ -1,0 +1,323 @@
+/* core/src/read_gifti.c: GIfTI surfaces (.gii; .gii.gz arrives here
+ * already gunzipped by read.c) through libgiftiio.
+ *
+ * libgiftiio only reads from a named file (fopen) and has no buffer API,
+ * so the bytes go to a private temporary file (mkstemp, mode 0600, removed
+ * before returning). It also keeps global state and is not thread-safe:
+ * every call is serialised behind one mutex.
+ *
+ * Safety: a GIfTI file may point to external data files
+ * (ExternalFileBinary), which would let an uploaded file read the server's
+ * files; those are refused. Array sizes declared in the XML are checked
+ * (a first pass without data) against the limits and against what the
+ * file can hold before libgiftiio allocates for them.
+ *
+ * We take the first NIFTI_INTENT_POINTSET array (n x 3, float32/float64)
+ * and the first NIFTI_INTENT_TRIANGLE array (m x 3, integer), in row- or
+ * column-major order.
+ */
+#define _GNU_SOURCE /* memmem, mkstemp */
+#include "read_int.h"
+
+#include <errno.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include <expat.h>
+#include <gifti_io.h>
+
+static pthread_mutex_t gifti_lock = PTHREAD_MUTEX_INITIALIZER;
+
+/* base64+zlib can expand a file by about 1000:1 (deflate's limit is 1032:1). */
+#define MAX_EXPANSION 1100
+
+/* Well-formedness first, with expat (which libgiftiio uses too): a clear
+ * message with the line, and libgiftiio never sees broken XML (it would
+ * print its own complaint to stderr). */
+static sl2_status
+check_xml(const char *data, size_t size, const char *name, sl2_error *err)
+{
+    XML_Parser p = XML_ParserCreate(NULL);
+    if (!p) {
+        return SL2_ENOMEM_ERR(err, "the XML parser");
+    }
+    sl2_status st = SL2_OK;
+    size_t off = 0;
+    do {
+        size_t chunk = size - off > (1u << 30) ? (1u << 30) : size - off;
+        if (XML_Parse(p, data + off, (int)chunk, off + chunk == size) == XML_STATUS_ERROR) {
+            char where[SL2_ERROR_WHERE_LEN];
+            size_t line = (size_t)XML_GetCurrentLineNumber(p);
+            sl2i_where_line(where, sizeof where, name, line);
+            st = SL2_ERR(err, SL2_EFORMAT, where, "%s:%zu: the GIfTI XML is not well-formed (%s)",
+                         name, line, XML_ErrorString(XML_GetErrorCode(p)));
+            break;
+        }
+        off += chunk;
+    } while (off < size);
+    XML_ParserFree(p);
+    return st;
+}
+
+static sl2_status
+write_temp(const char *data, size_t size, char *path, size_t pathsize, sl2_error *err)
+{
+    const char *dir = getenv("TMPDIR");
+    if (!dir || !*dir) {
+        dir = "/tmp";
+    }
+    snprintf(path, pathsize, "%s/specl2-gifti-XXXXXX", dir);
+    int fd = mkstemp(path);
+    if (fd < 0) {
+        int e = errno;
+        sl2_status st = SL2_ERR(err, SL2_EIO, path,
+                                "cannot create a temporary file in %s for libgiftiio: %s", dir,
+                                strerror(e));
+        if (err) {
+            err->detail = e;
+        }
+        return st;
+    }
+    size_t done = 0;
+    while (done < size) {
+        ssize_t w = write(fd, data + done, size - done);
+        if (w < 0 && errno == EINTR) {
+            continue;
+        }
+        if (w <= 0) {
+            int e = errno;
+            close(fd);
+            unlink(path);
+            sl2_status st = SL2_ERR(err, SL2_EIO, path, "cannot write the temporary file %s: %s",
+                                    path, strerror(e));
+            if (err) {
+                err->detail = e;
+            }
+            return st;
+        }
+        done += (size_t)w;
+    }
+    if (close(fd) != 0) {
+        int e = errno;
+        unlink(path);
+        sl2_status st = SL2_ERR(err, SL2_EIO, path, "cannot write the temporary file %s: %s",
+                                path, strerror(e));
+        if (err) {
+            err->detail = e;
+        }
+        return st;
+    }
+    return SL2_OK;
+}
+
+static bool
+get_double(const giiDataArray *da, long long i, double *out)
+{
+    switch (da->datatype) {
+    case NIFTI_TYPE_FLOAT32: *out = ((const float *)da->data)[i]; return true;
+    case NIFTI_TYPE_FLOAT64: *out = ((const double *)da->data)[i]; return true;
+    default: return false;
+    }
+}
+
+static bool
+get_int(const giiDataArray *da, long long i, int64_t *out)
+{
+    switch (da->datatype) {
+    case NIFTI_TYPE_INT32: *out = ((const int32_t *)da->data)[i]; return true;
+    case NIFTI_TYPE_UINT32: *out = ((const uint32_t *)da->data)[i]; return true;
+    case NIFTI_TYPE_INT64: *out = ((const int64_t *)da->data)[i]; return true;
+    case NIFTI_TYPE_UINT64: {
+        uint64_t u = ((const uint64_t *)da->data)[i];
+        *out = u > (uint64_t)INT64_MAX ? INT64_MAX : (int64_t)u;
+        return true;
+    }
+    case NIFTI_TYPE_INT16: *out = ((const int16_t *)da->data)[i]; return true;
+    case NIFTI_TYPE_UINT16: *out = ((const uint16_t *)da->data)[i]; return true;
+    case NIFTI_TYPE_UINT8: *out = ((const uint8_t *)da->data)[i]; return true;
+    case NIFTI_TYPE_INT8: *out = ((const int8_t *)da->data)[i]; return true;
+    default: return false;
+    }
+}
+
+/* Index of element (row r, column c) of an n x 3 array. */
+static long long
+at(const giiDataArray *da, long long r, int c)
+{
+    return da->ind_ord == GIFTI_IND_ORD_COL_MAJOR ? (long long)c * da->dims[0] + r : 3 * r + c;
+}
+
+static const char *
+intent_name(int intent)
+{
+    return intent == NIFTI_INTENT_POINTSET ? "NIFTI_INTENT_POINTSET" : "NIFTI_INTENT_TRIANGLE";
+}
+
+static sl2_status
+check_shape(const giiDataArray *da, const char *name, sl2_error *err)
+{
+    if (da->num_dim != 2 || da->dims[1] != 3 || da->dims[0] < 0 ||
+        da->nvals != 3 * (long long)da->dims[0]) {
+        return SL2_ERR(err, SL2_EFORMAT, name,
+                       "%s: the %s array must be n x 3, found %d dimensions (%d x %d)", name,
+                       intent_name(da->intent), da->num_dim, da->dims[0],
+                       da->num_dim > 1 ? da->dims[1] : 1);
+    }
+    return SL2_OK;
+}
+
+/* Check the arrays' declared sizes (pass 1, no data read yet). */
+static sl2_status
+check_sizes(const gifti_image *g, size_t file_size, const sl2i_soup *s, const char *name,
+            sl2_error *err)
+{
+    uint64_t total = 0;
+    for (int i = 0; i < g->numDA; i++) {
+        const giiDataArray *da = g->darray[i];
+        if (!da) {
+            continue;
+        }
+        if (da->encoding == GIFTI_ENCODING_EXTBIN || (da->ext_fname && da->ext_fname[0])) {
+            return SL2_ERR(err, SL2_EFORMAT, name,
+                           "%s: data array %d refers to an external data file, which specl2 "
+                           "does not read; embed the data (Base64Binary or GZipBase64Binary)",
+                           name, i);
+        }
+        if (da->nvals < 0 || da->nbyper <= 0 ||
+            (uint64_t)da->nvals > UINT64_MAX / 16) {
+            return SL2_ERR(err, SL2_EFORMAT, name, "%s: data array %d has an invalid size", name,
+                           i);
+        }
+        total += (uint64_t)da->nvals * (uint64_t)da->nbyper;
+        if (da->intent == NIFTI_INTENT_POINTSET && da->num_dim >= 1 && da->dims[0] >= 0 &&
+            (size_t)da->dims[0] > s->opts->max_vertices) {
+            return SL2_ERR(err, SL2_ELIMIT, name,
+                           "%s: header claims %d vertices, more than the limit of %zu", name,
+                           da->dims[0], s->opts->max_vertices);
+        }
+        if (da->intent == NIFTI_INTENT_TRIANGLE && da->num_dim >= 1 && da->dims[0] >= 0 &&
+            (size_t)da->dims[0] > s->opts->max_faces) {
+            return SL2_ERR(err, SL2_ELIMIT, name,
+                           "%s: header claims %d faces, more than the limit of %zu", name,
+                           da->dims[0], s->opts->max_faces);
+        }
+    }
+    if (total > (uint64_t)file_size * MAX_EXPANSION + 4096) {
+        return SL2_ERR(err, SL2_EFORMAT, name,
+                       "%s: the data arrays claim %llu bytes but the file holds only %zu bytes",
+                       name, (unsigned long long)total, file_size);
+    }
+    return SL2_OK;
+}
+
+static sl2_status
+fill_soup(gifti_image *g, const char *name, sl2i_soup *s, sl2_error *err)
+{
+    giiDataArray *pts = gifti_find_DA(g, NIFTI_INTENT_POINTSET, 0);
+    giiDataArray *tri = gifti_find_DA(g, NIFTI_INTENT_TRIANGLE, 0);
+    sl2_status st;
+    if (!pts) {
+        return SL2_ERR(err, SL2_EFORMAT, name,
+                       "%s: the GIfTI file has no NIFTI_INTENT_POINTSET array; it holds data, "
+                       "not a surface (read the matching surface .gii instead)", name);
+    }
+    if (!tri) {
+        return SL2_ERR(err, SL2_EFORMAT, name,
+                       "%s: the GIfTI file has no NIFTI_INTENT_TRIANGLE array, so no faces",
+                       name);
+    }
+    if ((st = check_shape(pts, name, err)) != SL2_OK || (st = check_shape(tri, name, err)) != SL2_OK) {
+        return st;
+    }
+    if (!pts->data || !tri->data) {
+        return SL2_ERR(err, SL2_EFORMAT, name, "%s: a GIfTI data array has no data", name);
+    }
+    long long nv = pts->dims[0], nf = tri->dims[0];
+    if ((st = sl2i_soup_reserve(s, (size_t)nv, (size_t)nf, name, err)) != SL2_OK) {
+        return st;
+    }
+    double d;
+    int64_t k;
+    if (!get_double(pts, 0, &d) && nv > 0) {
+        return SL2_ERR(err, SL2_EFORMAT, name,
+                       "%s: NIFTI_INTENT_POINTSET data must be NIFTI_TYPE_FLOAT32 or FLOAT64, "
+                       "found type code %d", name, pts->datatype);
+    }
+    if (!get_int(tri, 0, &k) && nf > 0) {
+        return SL2_ERR(err, SL2_EFORMAT, name,
+                       "%s: NIFTI_INTENT_TRIANGLE data must be an integer type, found type code "
+                       "%d", name, tri->datatype);
+    }
+    for (long long i = 0; i < nv; i++) {
+        double xyz[3];
+        for (int c = 0; c < 3; c++) {
+            get_double(pts, at(pts, i, c), &xyz[c]);
+        }
+        if ((st = sl2i_soup_add_vertex(s, xyz[0], xyz[1], xyz[2], name, err)) != SL2_OK) {
+            return st;
+        }
+    }
+    for (long long f = 0; f < nf; f++) {
+        int64_t idx[3];
+        for (int c = 0; c < 3; c++) {
+            get_int(tri, at(tri, f, c), &idx[c]);
+        }
+        if ((st = sl2i_soup_add_polygon(s, idx, 3, name, name, err)) != SL2_OK) {
+            return st;
+        }
+    }
+    return SL2_OK;
+}
+
+sl2_status
+sl2i_read_gifti(const char *data, size_t size, const char *name, sl2i_soup *s, sl2_error *err)
+{
+    char path[4096];
+    sl2_status st;
+    gifti_image *g = NULL;
+
+    s->format = "gifti";
+    /* Cheap pre-check, before libgiftiio might open a file named in the XML. */
+    if (memmem(data, size, "ExternalFileBinary", 18)) {
+        return SL2_ERR(err, SL2_EFORMAT, name,
+                       "%s: the GIfTI file keeps its data in external files "
+                       "(ExternalFileBinary), which specl2 does not read; embed the data", name);
+    }
+    if ((st = check_xml(data, size, name, err)) != SL2_OK ||
+        (st = write_temp(data, size, path, sizeof path, err)) != SL2_OK) {
+        return st;
+    }
+    pthread_mutex_lock(&gifti_lock);
+    int old_verb = gifti_get_verb(), old_gxml = gxml_get_verb();
+    gifti_set_verb(0);
+    gxml_set_verb(0);
+    g = gifti_read_image(path, 0);
+    if (!g) {
+        st = SL2_ERR(err, SL2_EFORMAT, name,
+                     "%s: libgiftiio could not parse the file as GIfTI XML", name);
+        goto done;
+    }
+    if ((st = check_sizes(g, size, s, name, err)) != SL2_OK) {
+        goto done;
+    }
+    gifti_free_image(g);
+    g = gifti_read_image(path, 1);
+    if (!g) {
+        st = SL2_ERR(err, SL2_EFORMAT, name,
+                     "%s: libgiftiio could not decode the GIfTI data arrays", name);
+        goto done;
+    }
+    st = fill_soup(g, name, s, err);
+done:
+    if (g) {
+        gifti_free_image(g);
+    }
+    gifti_set_verb(old_verb);
+    gxml_set_verb(old_gxml);
+    pthread_mutex_unlock(&gifti_lock);
+    unlink(path);
+    return st;
+}

@@ -1,0 +1,836 @@
+/* Mesh readers: every format and variant on files this test writes itself
+ * (a square pyramid with a quad base: exact counts, coordinates, faces and
+ * fan triangulation), the real GIfTI surfaces in the shared data compared
+ * with their OFF conversions, tests/data/valid/ (MANIFEST: name nv nf), and
+ * robustness (every truncation and random byte flips of every generated
+ * file must give a clean status, never a crash; run under ASan/valgrind).
+ */
+#define _GNU_SOURCE
+#include <dirent.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+#include <zlib.h>
+
+#include "sl2/sl2.h"
+#include "../../core/src/read_int.h"
+#include "tap.h"
+
+/* ---------------------------------------------------------------- reference */
+
+/* Square pyramid: base quad (0,3,2,1) facing down, four sides; values that
+ * float32 cannot hold exactly, so float formats are checked for rounding. */
+static const double V[5][3] = {
+    {0.1, 0.2, -0.3}, {1.1, 0.2, -0.3}, {1.1, 1.3, -0.3}, {0.1, 1.3, -0.3}, {0.6, 0.75, 0.9},
+};
+static const int QUAD[4] = {0, 3, 2, 1};
+static const int SIDES[4][3] = {{0, 1, 4}, {1, 2, 4}, {2, 3, 4}, {3, 0, 4}};
+/* After fan triangulation of the quad: */
+static const int TRIS[6][3] = {{0, 3, 2}, {0, 2, 1}, {0, 1, 4}, {1, 2, 4}, {2, 3, 4}, {3, 0, 4}};
+static const size_t TRI_FACE_POLY[6] = {0, 0, 1, 2, 3, 4}; /* quad written as a quad */
+static const size_t TRI_FACE_TRIS[6] = {0, 1, 2, 3, 4, 5}; /* quad written as 2 triangles */
+
+static char tmpdir[256];
+
+static const char *
+tmp(const char *name)
+{
+    static char buf[512];
+    snprintf(buf, sizeof buf, "%s/%s", tmpdir, name);
+    return buf;
+}
+
+static double
+want(int v, int c, bool f32)
+{
+    return f32 ? (double)(float)V[v][c] : V[v][c];
+}
+
+static sl2_mesh_opts opts;
+
+static sl2_status
+read_file_soup(const char *path, sl2i_soup *s, sl2_error *err)
+{
+    size_t n;
+    char *d = tap_slurp(path, &n);
+    sl2i_soup_init(s, &opts, "unknown");
+    sl2_error_clear(err);
+    sl2_status st = sl2i_read_soup(d, n, path, s, err);
+    free(d);
+    return st;
+}
+
+/* indexed: vertex order and indices must be the file's; otherwise (STL,
+ * welded) triangles are compared by corner positions. */
+static void
+check_pyramid(const char *label, const char *path, const char *format, bool f32, bool quad,
+              bool indexed)
+{
+    sl2i_soup s;
+    sl2_error err;
+    sl2_status st = read_file_soup(path, &s, &err);
+    if (!tap_ok(st == SL2_OK, "%s: reads (%s)", label, st ? err.message : "ok")) {
+        sl2i_soup_finish(&s);
+        return;
+    }
+    tap_str(s.format, format, "%s: format sniffed", label);
+    bool ok = s.nv == 5 && s.nt == 6 && s.nfaces == (quad ? 5u : 6u);
+    tap_ok(ok, "%s: counts nv=%zu nt=%zu nfaces=%zu", label, s.nv, s.nt, s.nfaces);
+    if (!ok) {
+        sl2i_soup_finish(&s);
+        return;
+    }
+    bool cok = true, fok = true;
+    for (size_t t = 0; t < 6; t++) {
+        for (int k = 0; k < 3; k++) {
+            int64_t got = s.tri[3 * t + k];
+            if (got < 0 || got >= 5) {
+                fok = false;
+                continue;
+            }
+            if (indexed) {
+                fok &= got == TRIS[t][k];
+            }
+            for (int c = 0; c < 3; c++) {
+                cok &= s.xyz[3 * got + c] == want(TRIS[t][k], c, f32);
+            }
+        }
+        fok &= s.tri_face[t] == (quad ? TRI_FACE_POLY[t] : TRI_FACE_TRIS[t]);
+    }
+    if (indexed) {
+        for (int v = 0; v < 5; v++) {
+            for (int c = 0; c < 3; c++) {
+                cok &= s.xyz[3 * v + c] == want(v, c, f32);
+            }
+        }
+    }
+    tap_ok(cok, "%s: coordinates exact%s", label, f32 ? " (float32 rounding)" : "");
+    tap_ok(fok, "%s: faces and triangle->face map exact", label);
+    sl2i_soup_finish(&s);
+
+    /* The whole path, validation included. */
+    sl2_mesh *m = NULL;
+    sl2_error_clear(&err);
+    st = sl2_mesh_read(path, &opts, &m, &err);
+    if (tap_ok(st == SL2_OK, "%s: sl2_mesh_read accepts it (%s)", label, st ? err.message : "ok")) {
+        tap_ok(sl2_mesh_vertex_count(m) == 5 && sl2_mesh_face_count(m) == 6 &&
+                   sl2_mesh_input_face_count(m) == (quad ? 5u : 6u),
+               "%s: mesh counts", label);
+        tap_str(sl2_mesh_format(m), format, "%s: mesh format", label);
+    }
+    sl2_mesh_destroy(m);
+}
+
+static FILE *
+open_w(const char *name)
+{
+    FILE *f = fopen(tmp(name), "wb");
+    if (!f) {
+        tap_ok(false, "cannot write %s", tmp(name));
+        exit(tap_done());
+    }
+    return f;
+}
+
+/* ---------------------------------------------------------------- writers */
+
+static void
+write_off(const char *name, int variant)
+{
+    FILE *f = open_w(name);
+    const char *kw = variant == 2 ? "COFF" : variant == 3 ? "NOFF" : "OFF";
+    if (variant == 1) {
+        fprintf(f, "# leading comment\n%s # keyword comment\n\n# between\n5 5 8 # counts\n", kw);
+    } else if (variant == 4) {
+        fprintf(f, "%s 5 5 8\n", kw);
+    } else if (variant == 5) {
+        fprintf(f, "%s\n5 5\n", kw); /* no edge count */
+    } else {
+        fprintf(f, "%s\n5 5 8\n", kw);
+    }
+    for (int v = 0; v < 5; v++) {
+        fprintf(f, "%.17g %.17g %.17g", V[v][0], V[v][1], V[v][2]);
+        if (variant == 2) {
+            fprintf(f, " 255 0 0 255");
+        } else if (variant == 3) {
+            fprintf(f, " 0 0 1");
+        } else if (variant == 1) {
+            fprintf(f, "   # vertex %d\n\n", v);
+            continue;
+        }
+        fprintf(f, "\n");
+    }
+    fprintf(f, "4 %d %d %d %d%s\n", QUAD[0], QUAD[1], QUAD[2], QUAD[3],
+            variant == 2 ? " 0.5 0.5 0.5" : "");
+    for (int t = 0; t < 4; t++) {
+        fprintf(f, "3\t%d %d  %d%s\n", SIDES[t][0], SIDES[t][1], SIDES[t][2],
+                variant == 1 ? "# side" : "");
+    }
+    fclose(f);
+}
+
+static void
+write_obj(const char *name, int variant)
+{
+    FILE *f = open_w(name);
+    fprintf(f, "# OBJ test\nmtllib x.mtl\no pyramid\n");
+    for (int v = 0; v < 5; v++) {
+        fprintf(f, "v %.17g %.17g %.17g%s\n", V[v][0], V[v][1], V[v][2], variant == 2 ? " 1.0" : "");
+        fprintf(f, "vt 0.5 0.5\nvn 0 0 1\n");
+    }
+    fprintf(f, "g base\nusemtl m\ns 1\n");
+    /* variant 0: plain 1-based; 1: v/vt/vn and v//vn; 2: negative (relative) */
+    for (int p = 0; p < 5; p++) {
+        int n = p == 0 ? 4 : 3;
+        const int *ix = p == 0 ? QUAD : SIDES[p - 1];
+        fprintf(f, "f");
+        for (int k = 0; k < n; k++) {
+            int i = ix[k] + 1;
+            if (variant == 0) {
+                fprintf(f, " %d", i);
+            } else if (variant == 1) {
+                fprintf(f, (p + k) % 2 ? " %d/%d/%d" : " %d//%d", i, i, i);
+            } else {
+                fprintf(f, " %d/%d", ix[k] - 5, i);
+            }
+        }
+        fprintf(f, "\n");
+    }
+    fprintf(f, "l 1 2\n");
+    fclose(f);
+}
+
+static void
+put(FILE *f, const void *p, size_t n, bool big)
+{
+    const unsigned char *b = p;
+    for (size_t i = 0; i < n; i++) {
+        fputc(b[big ? n - 1 - i : i], f);
+    }
+}
+
+static void
+put_int(FILE *f, int64_t v, size_t size, bool big)
+{
+    if (size == 1) {
+        uint8_t x = (uint8_t)v;
+        put(f, &x, 1, big);
+    } else if (size == 2) {
+        uint16_t x = (uint16_t)v;
+        put(f, &x, 2, big);
+    } else if (size == 4) {
+        uint32_t x = (uint32_t)v;
+        put(f, &x, 4, big);
+    } else {
+        uint64_t x = (uint64_t)v;
+        put(f, &x, 8, big);
+    }
+}
+
+static void
+put_real(FILE *f, double v, bool f32, bool big)
+{
+    if (f32) {
+        float x = (float)v;
+        put(f, &x, 4, big);
+    } else {
+        put(f, &v, 8, big);
+    }
+}
+
+/* fmt: 0 ascii, 1 le, 2 be. */
+static void
+write_ply(const char *name, int fmt, bool f32, const char *count_t, size_t count_sz,
+          const char *idx_t, size_t idx_sz, const char *list_name)
+{
+    FILE *f = open_w(name);
+    bool big = fmt == 2;
+    const char *real = f32 ? "float" : "double";
+    fprintf(f, "ply\nformat %s 1.0\ncomment made by test_readers\n",
+            fmt == 0 ? "ascii" : fmt == 1 ? "binary_little_endian" : "binary_big_endian");
+    fprintf(f, "element vertex 5\nproperty %s x\nproperty %s y\nproperty %s z\n", real, real, real);
+    fprintf(f, "property uchar red\nproperty float nx\nproperty list uchar int dummy\n");
+    fprintf(f, "element face 5\nproperty uchar flags\nproperty list %s %s %s\n", count_t, idx_t,
+            list_name);
+    fprintf(f, "property float quality\n");
+    fprintf(f, "element edge 2\nproperty int vertex1\nproperty int vertex2\nend_header\n");
+    for (int v = 0; v < 5; v++) {
+        if (fmt == 0) {
+            fprintf(f, "%.17g %.17g %.17g 200 0.5 2 7 8\n", V[v][0], V[v][1], V[v][2]);
+        } else {
+            for (int c = 0; c < 3; c++) {
+                put_real(f, V[v][c], f32, big);
+            }
+            put_int(f, 200, 1, big);
+            put_real(f, 0.5, true, big);
+            put_int(f, 2, 1, big);
+            put_int(f, 7, 4, big);
+            put_int(f, 8, 4, big);
+        }
+    }
+    for (int p = 0; p < 5; p++) {
+        int n = p == 0 ? 4 : 3;
+        const int *ix = p == 0 ? QUAD : SIDES[p - 1];
+        if (fmt == 0) {
+            fprintf(f, "1 %d", n);
+            for (int k = 0; k < n; k++) {
+                fprintf(f, " %d", ix[k]);
+            }
+            fprintf(f, " 0.25\n");
+        } else {
+            put_int(f, 1, 1, big);
+            put_int(f, n, count_sz, big);
+            for (int k = 0; k < n; k++) {
+                put_int(f, ix[k], idx_sz, big);
+            }
+            put_real(f, 0.25, true, big);
+        }
+    }
+    for (int e = 0; e < 2; e++) {
+        if (fmt == 0) {
+            fprintf(f, "%d %d\n", e, e + 1);
+        } else {
+            put_int(f, e, 4, big);
+            put_int(f, e + 1, 4, big);
+        }
+    }
+    fclose(f);
+}
+
+static void
+write_stl(const char *name, bool binary, bool solid_header)
+{
+    FILE *f = open_w(name);
+    if (binary) {
+        char hdr[80];
+        memset(hdr, ' ', sizeof hdr);
+        memcpy(hdr, solid_header ? "solid binary but not ascii" : "binary STL", solid_header ? 26 : 10);
+        fwrite(hdr, 1, 80, f);
+        put_int(f, 6, 4, false);
+        for (int t = 0; t < 6; t++) {
+            for (int c = 0; c < 3; c++) {
+                put_real(f, 0.0, true, false);
+            }
+            for (int k = 0; k < 3; k++) {
+                for (int c = 0; c < 3; c++) {
+                    put_real(f, V[TRIS[t][k]][c], true, false);
+                }
+            }
+            put_int(f, 0, 2, false);
+        }
+    } else {
+        fprintf(f, "solid pyramid\n");
+        for (int t = 0; t < 6; t++) {
+            fprintf(f, "  facet normal 0 0 0\n    outer loop\n");
+            for (int k = 0; k < 3; k++) {
+                fprintf(f, "      vertex %.17g %.17g %.17g\n", V[TRIS[t][k]][0], V[TRIS[t][k]][1],
+                        V[TRIS[t][k]][2]);
+            }
+            fprintf(f, "    endloop\n  endfacet\n");
+        }
+        fprintf(f, "endsolid pyramid\n");
+    }
+    fclose(f);
+}
+
+static void
+write_freesurfer(const char *name)
+{
+    FILE *f = open_w(name);
+    fputc(0xFF, f);
+    fputc(0xFF, f);
+    fputc(0xFE, f);
+    fprintf(f, "created by test on today\n\n");
+    put_int(f, 5, 4, true);
+    put_int(f, 6, 4, true);
+    for (int v = 0; v < 5; v++) {
+        for (int c = 0; c < 3; c++) {
+            put_real(f, V[v][c], true, true);
+        }
+    }
+    for (int t = 0; t < 6; t++) {
+        for (int k = 0; k < 3; k++) {
+            put_int(f, TRIS[t][k], 4, true);
+        }
+    }
+    fprintf(f, "trailing tags are ignored");
+    fclose(f);
+}
+
+/* layout: 0 classic POLYGONS, 1 VTK 5.1 OFFSETS/CONNECTIVITY, 2 classic with
+ * the sides as one TRIANGLE_STRIPS-free polygon list plus VERTICES/LINES. */
+static void
+write_vtk(const char *name, bool binary, bool f32, int layout)
+{
+    FILE *f = open_w(name);
+    fprintf(f, "# vtk DataFile Version %s\npyramid\n%s\nDATASET POLYDATA\n",
+            layout == 1 ? "5.1" : "3.0", binary ? "BINARY" : "ASCII");
+    if (layout == 2) {
+        fprintf(f, "FIELD FieldData 1\nTIME 1 1 double\n");
+        if (binary) {
+            put_real(f, 2.5, false, true);
+            fprintf(f, "\n");
+        } else {
+            fprintf(f, "2.5\n");
+        }
+    }
+    fprintf(f, "POINTS 5 %s\n", f32 ? "float" : "double");
+    for (int v = 0; v < 5; v++) {
+        for (int c = 0; c < 3; c++) {
+            if (binary) {
+                put_real(f, V[v][c], f32, true);
+            } else {
+                fprintf(f, "%.17g ", V[v][c]);
+            }
+        }
+        if (!binary) {
+            fprintf(f, "\n");
+        }
+    }
+    if (binary) {
+        fprintf(f, "\n");
+    }
+    if (layout == 1) {
+        fprintf(f, "METADATA\nINFORMATION 0\n\n");
+        fprintf(f, "POLYGONS 6 16\nOFFSETS vtktypeint64\n");
+        int64_t off[6] = {0, 4, 7, 10, 13, 16};
+        for (int i = 0; i < 6; i++) {
+            if (binary) {
+                put_int(f, off[i], 8, true);
+            } else {
+                fprintf(f, "%lld ", (long long)off[i]);
+            }
+        }
+        fprintf(f, "\nCONNECTIVITY vtktypeint64\n");
+        for (int p = 0; p < 5; p++) {
+            int n = p == 0 ? 4 : 3;
+            const int *ix = p == 0 ? QUAD : SIDES[p - 1];
+            for (int k = 0; k < n; k++) {
+                if (binary) {
+                    put_int(f, ix[k], 8, true);
+                } else {
+                    fprintf(f, "%d ", ix[k]);
+                }
+            }
+        }
+        fprintf(f, "\n");
+    } else {
+        if (layout == 2) {
+            fprintf(f, "VERTICES 1 2\n");
+            if (binary) {
+                put_int(f, 1, 4, true);
+                put_int(f, 0, 4, true);
+                fprintf(f, "\n");
+            } else {
+                fprintf(f, "1 0\n");
+            }
+            fprintf(f, "LINES 1 3\n");
+            if (binary) {
+                put_int(f, 2, 4, true);
+                put_int(f, 0, 4, true);
+                put_int(f, 1, 4, true);
+                fprintf(f, "\n");
+            } else {
+                fprintf(f, "2 0 1\n");
+            }
+        }
+        fprintf(f, "POLYGONS 5 21\n");
+        for (int p = 0; p < 5; p++) {
+            int n = p == 0 ? 4 : 3;
+            const int *ix = p == 0 ? QUAD : SIDES[p - 1];
+            if (binary) {
+                put_int(f, n, 4, true);
+            } else {
+                fprintf(f, "%d", n);
+            }
+            for (int k = 0; k < n; k++) {
+                if (binary) {
+                    put_int(f, ix[k], 4, true);
+                } else {
+                    fprintf(f, " %d", ix[k]);
+                }
+            }
+            if (!binary) {
+                fprintf(f, "\n");
+            }
+        }
+        if (binary) {
+            fprintf(f, "\n");
+        }
+    }
+    fprintf(f, "POINT_DATA 5\nSCALARS s float 1\nLOOKUP_TABLE default\n0 1 2 3 4\n");
+    fclose(f);
+}
+
+/* A triangle strip covering the same surface: 0 1 4 ... is not one strip, so
+ * write the sides as the strip 0 1 4 2? No: strips are checked on their own
+ * little mesh (a quad as the strip a b c d = triangles abc, cbd). */
+static void
+check_vtk_strip(bool binary)
+{
+    const char *path = tmp(binary ? "strip_bin.vtk" : "strip.vtk");
+    FILE *f = fopen(path, "wb");
+    fprintf(f, "# vtk DataFile Version 3.0\nstrip\n%s\nDATASET POLYDATA\nPOINTS 5 float\n",
+            binary ? "BINARY" : "ASCII");
+    for (int v = 0; v < 5; v++) {
+        for (int c = 0; c < 3; c++) {
+            if (binary) {
+                put_real(f, V[v][c], true, true);
+            } else {
+                fprintf(f, "%.9g ", (double)(float)V[v][c]);
+            }
+        }
+    }
+    fprintf(f, "\nTRIANGLE_STRIPS 1 6\n");
+    int strip[6] = {5, 0, 1, 3, 2, 4};
+    for (int i = 0; i < 6; i++) {
+        if (binary) {
+            put_int(f, strip[i], 4, true);
+        } else {
+            fprintf(f, "%d ", strip[i]);
+        }
+    }
+    fprintf(f, "\n");
+    fclose(f);
+    sl2i_soup s;
+    sl2_error err;
+    sl2_status st = read_file_soup(path, &s, &err);
+    /* strip 0 1 3 2 4: (0,1,3), (3,1,2) reversed, (3,2,4) */
+    static const int64_t wt[9] = {0, 1, 3, 3, 1, 2, 3, 2, 4};
+    bool ok = st == SL2_OK && s.nv == 5 && s.nt == 3 && memcmp(s.tri, wt, sizeof wt) == 0;
+    tap_ok(ok, "vtk %s TRIANGLE_STRIPS: alternate triangles reversed (%s)",
+           binary ? "binary" : "ascii", st ? err.message : "ok");
+    sl2i_soup_finish(&s);
+}
+
+static void
+write_gifti_ascii(const char *name, bool col_major)
+{
+    FILE *f = open_w(name);
+    fprintf(f, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
+               "<!DOCTYPE GIFTI SYSTEM \"http://www.nitrc.org/frs/download.php/115/gifti.dtd\">\n"
+               "<GIFTI Version=\"1.0\" NumberOfDataArrays=\"2\">\n");
+    const char *order = col_major ? "ColumnMajorOrder" : "RowMajorOrder";
+    fprintf(f, "<DataArray Intent=\"NIFTI_INTENT_POINTSET\" DataType=\"NIFTI_TYPE_FLOAT32\" "
+               "ArrayIndexingOrder=\"%s\" Dimensionality=\"2\" Dim0=\"5\" Dim1=\"3\" "
+               "Encoding=\"ASCII\" Endian=\"LittleEndian\" ExternalFileName=\"\" "
+               "ExternalFileOffset=\"\">\n<Data>", order);
+    for (int i = 0; i < 15; i++) {
+        int v = col_major ? i % 5 : i / 3, c = col_major ? i / 5 : i % 3;
+        fprintf(f, "%.9g ", (double)(float)V[v][c]);
+    }
+    fprintf(f, "</Data>\n</DataArray>\n");
+    fprintf(f, "<DataArray Intent=\"NIFTI_INTENT_TRIANGLE\" DataType=\"NIFTI_TYPE_INT32\" "
+               "ArrayIndexingOrder=\"%s\" Dimensionality=\"2\" Dim0=\"6\" Dim1=\"3\" "
+               "Encoding=\"ASCII\" Endian=\"LittleEndian\" ExternalFileName=\"\" "
+               "ExternalFileOffset=\"\">\n<Data>", order);
+    for (int i = 0; i < 18; i++) {
+        int t = col_major ? i % 6 : i / 3, k = col_major ? i / 6 : i % 3;
+        fprintf(f, "%d ", TRIS[t][k]);
+    }
+    fprintf(f, "</Data>\n</DataArray>\n</GIFTI>\n");
+    fclose(f);
+}
+
+/* gzip a file with zlib (the gzip container, not a raw deflate stream). */
+static void
+gzip_file(const char *src_name, const char *dst_name)
+{
+    size_t n;
+    char *d = tap_slurp(tmp(src_name), &n);
+    gzFile g = gzopen(tmp(dst_name), "wb");
+    gzwrite(g, d, (unsigned)n);
+    gzclose(g);
+    free(d);
+}
+
+/* ---------------------------------------------------------------- real GIfTI */
+
+static void
+compare_gifti_off(const char *gii, const char *off)
+{
+    sl2i_soup a, b;
+    sl2_error err;
+    char gpath[1024];
+    snprintf(gpath, sizeof gpath, "%s", tap_data(gii));
+    sl2_status sa = read_file_soup(gpath, &a, &err);
+    tap_ok(sa == SL2_OK, "%s reads (%s)", gii, sa ? err.message : "ok");
+    sl2_status sb = read_file_soup(tap_data(off), &b, &err);
+    tap_ok(sb == SL2_OK, "%s reads (%s)", off, sb ? err.message : "ok");
+    if (sa == SL2_OK && sb == SL2_OK) {
+        tap_ok(a.nv == b.nv && a.nt == b.nt, "%s: %zu vertices %zu triangles, OFF has %zu %zu",
+               gii, a.nv, a.nt, b.nv, b.nt);
+        if (a.nv == b.nv && a.nt == b.nt) {
+            double worst = 0;
+            for (size_t i = 0; i < 3 * a.nv; i++) {
+                /* The OFF files were written from the float32 GIfTI data with
+                 * limited digits: equal to float precision, relative 1e-6. */
+                double d = fabs(a.xyz[i] - b.xyz[i]) / fmax(1.0, fabs(b.xyz[i]));
+                worst = fmax(worst, d);
+            }
+            tap_ok(worst <= 1e-6, "%s: coordinates match the OFF to float precision (worst "
+                   "relative difference %.2g)", gii, worst);
+            tap_ok(memcmp(a.tri, b.tri, 3 * a.nt * sizeof(int64_t)) == 0,
+                   "%s: faces identical to the OFF", gii);
+        }
+    }
+    sl2i_soup_finish(&a);
+    sl2i_soup_finish(&b);
+}
+
+/* ---------------------------------------------------------------- valid/ */
+
+static void
+check_valid_folder(void)
+{
+    char mpath[1024];
+    snprintf(mpath, sizeof mpath, "%s", tap_testdata("valid/MANIFEST"));
+    FILE *f = fopen(mpath, "r");
+    if (!tap_ok(f != NULL, "tests/data/valid/MANIFEST exists")) {
+        return;
+    }
+    char line[512], fname[256], fmt[32];
+    size_t nv, nf, nin, count = 0;
+    while (fgets(line, sizeof line, f)) {
+        if (line[0] == '#' || line[0] == '\n') {
+            continue;
+        }
+        if (sscanf(line, "%255s %31s %zu %zu %zu", fname, fmt, &nv, &nf, &nin) != 5) {
+            tap_ok(false, "MANIFEST line '%s' has 5 fields", line);
+            continue;
+        }
+        char rel[300];
+        snprintf(rel, sizeof rel, "valid/%s", fname);
+        sl2_mesh *m = NULL;
+        sl2_error err;
+        sl2_error_clear(&err);
+        sl2_status st = sl2_mesh_read(tap_testdata(rel), &opts, &m, &err);
+        if (tap_ok(st == SL2_OK, "valid/%s reads (%s)", fname, st ? err.message : "ok")) {
+            tap_ok(sl2_mesh_vertex_count(m) == nv && sl2_mesh_face_count(m) == nf &&
+                       sl2_mesh_input_face_count(m) == nin,
+                   "valid/%s: %zu vertices, %zu triangles, %zu input faces (want %zu %zu %zu)",
+                   fname, sl2_mesh_vertex_count(m), sl2_mesh_face_count(m),
+                   sl2_mesh_input_face_count(m), nv, nf, nin);
+            tap_str(sl2_mesh_format(m), fmt, "valid/%s: format", fname);
+        }
+        sl2_mesh_destroy(m);
+        count++;
+    }
+    fclose(f);
+    tap_ok(count >= 5, "MANIFEST lists %zu files", count);
+}
+
+/* ---------------------------------------------------------------- robustness */
+
+static uint64_t rng = 0x9E3779B97F4A7C15u;
+
+static uint64_t
+next_rand(void)
+{
+    rng ^= rng << 13;
+    rng ^= rng >> 7;
+    rng ^= rng << 17;
+    return rng;
+}
+
+static void
+torture(const char *name)
+{
+    size_t n;
+    char *d = tap_slurp(tmp(name), &n);
+    size_t bad = 0;
+    /* Every prefix, as its own allocation so ASan sees reads past the end. */
+    for (size_t len = 0; len < n; len++) {
+        char *c = malloc(len ? len : 1);
+        memcpy(c, d, len);
+        sl2i_soup s;
+        sl2_error err;
+        sl2i_soup_init(&s, &opts, "unknown");
+        sl2_error_clear(&err);
+        sl2_status st = sl2i_read_soup(c, len, "cut", &s, &err);
+        if (st != SL2_OK && (err.code != st || err.message[0] == '\0')) {
+            bad++;
+        }
+        sl2i_soup_finish(&s);
+        free(c);
+    }
+    for (int r = 0; r < 300; r++) {
+        char *c = malloc(n);
+        memcpy(c, d, n);
+        int flips = 1 + (int)(next_rand() % 4);
+        for (int k = 0; k < flips; k++) {
+            size_t at = next_rand() % n;
+            uint64_t how = next_rand();
+            c[at] = how & 1 ? (char)(how >> 8) : (char)"0123456789-. \n#e/xFf"[(how >> 8) % 20];
+        }
+        sl2i_soup s;
+        sl2_error err;
+        sl2i_soup_init(&s, &opts, "unknown");
+        sl2_error_clear(&err);
+        sl2_status st = sl2i_read_soup(c, n, "flip", &s, &err);
+        if (st != SL2_OK && (err.code != st || err.message[0] == '\0')) {
+            bad++;
+        }
+        sl2i_soup_finish(&s);
+        free(c);
+    }
+    tap_ok(bad == 0, "%s: %zu truncations and 300 mutations give clean statuses (%zu bad)", name,
+           n, bad);
+    free(d);
+}
+
+/* ---------------------------------------------------------------- main */
+
+int
+main(void)
+{
+    snprintf(tmpdir, sizeof tmpdir, "%s/sl2readersXXXXXX", getenv("TMPDIR") ? getenv("TMPDIR") : "/tmp");
+    if (!mkdtemp(tmpdir)) {
+        tap_ok(false, "mkdtemp");
+        return tap_done();
+    }
+    sl2_mesh_opts_init(&opts);
+
+    static const char *const off_names[] = {"plain.off", "comments.off", "colors.coff",
+                                            "normals.noff", "inline.off", "noedges.off"};
+    for (int v = 0; v < 6; v++) {
+        write_off(off_names[v], v);
+        check_pyramid(off_names[v], tmp(off_names[v]), "off", false, true, true);
+    }
+    static const char *const obj_names[] = {"plain.obj", "slashes.obj", "relative.obj"};
+    for (int v = 0; v < 3; v++) {
+        write_obj(obj_names[v], v);
+        check_pyramid(obj_names[v], tmp(obj_names[v]), "obj", false, true, true);
+    }
+    write_ply("ascii.ply", 0, false, "uchar", 1, "int", 4, "vertex_indices");
+    write_ply("le_float_uchar.ply", 1, true, "uchar", 1, "int", 4, "vertex_indices");
+    write_ply("le_double_int.ply", 1, false, "int", 4, "uint", 4, "vertex_index");
+    write_ply("be_float_ushort.ply", 2, true, "ushort", 2, "short", 2, "vertex_indices");
+    write_ply("be_double_uchar.ply", 2, false, "uint8", 1, "int32", 4, "vertex_indices");
+    check_pyramid("ply ascii", tmp("ascii.ply"), "ply", false, true, true);
+    check_pyramid("ply le float/uchar", tmp("le_float_uchar.ply"), "ply", true, true, true);
+    check_pyramid("ply le double/int/vertex_index", tmp("le_double_int.ply"), "ply", false, true, true);
+    check_pyramid("ply be float/ushort", tmp("be_float_ushort.ply"), "ply", true, true, true);
+    check_pyramid("ply be double/uchar", tmp("be_double_uchar.ply"), "ply", false, true, true);
+
+    write_stl("ascii.stl", false, false);
+    write_stl("binary.stl", true, false);
+    write_stl("binary_solid.stl", true, true);
+    check_pyramid("stl ascii", tmp("ascii.stl"), "stl", false, false, false);
+    check_pyramid("stl binary", tmp("binary.stl"), "stl", true, false, false);
+    check_pyramid("stl binary with 'solid' header", tmp("binary_solid.stl"), "stl", true, false, false);
+
+    write_freesurfer("lh.test");
+    check_pyramid("freesurfer", tmp("lh.test"), "freesurfer", true, false, true);
+
+    write_vtk("ascii.vtk", false, false, 0);
+    write_vtk("binary.vtk", true, true, 0);
+    write_vtk("ascii51.vtk", false, false, 1);
+    write_vtk("binary51.vtk", true, false, 1);
+    write_vtk("field.vtk", false, true, 2); /* POINTS float, but ASCII text keeps double */
+    write_vtk("field_bin.vtk", true, false, 2);
+    check_pyramid("vtk ascii", tmp("ascii.vtk"), "vtk", false, true, true);
+    check_pyramid("vtk binary float", tmp("binary.vtk"), "vtk", true, true, true);
+    check_pyramid("vtk 5.1 ascii", tmp("ascii51.vtk"), "vtk", false, true, true);
+    check_pyramid("vtk 5.1 binary double", tmp("binary51.vtk"), "vtk", false, true, true);
+    check_pyramid("vtk FIELD/VERTICES/LINES skipped", tmp("field.vtk"), "vtk", false, true, true);
+    check_pyramid("vtk binary FIELD/VERTICES/LINES", tmp("field_bin.vtk"), "vtk", false, true, true);
+    check_vtk_strip(false);
+    check_vtk_strip(true);
+
+    write_gifti_ascii("row.gii", false);
+    write_gifti_ascii("col.gii", true);
+    check_pyramid("gifti ascii row-major", tmp("row.gii"), "gifti", true, false, true);
+    check_pyramid("gifti ascii column-major", tmp("col.gii"), "gifti", true, false, true);
+
+    /* gzip is undone for any format, and the name plays no part. */
+    gzip_file("comments.off", "comments.off.gz");
+    gzip_file("be_float_ushort.ply", "mesh.stl");
+    gzip_file("row.gii", "row.gii.gz");
+    check_pyramid("gzipped OFF", tmp("comments.off.gz"), "off", false, true, true);
+    check_pyramid("gzipped PLY named .stl", tmp("mesh.stl"), "ply", true, true, true);
+    check_pyramid("gzipped GIfTI", tmp("row.gii.gz"), "gifti", true, false, true);
+
+    /* Limits are checked before anything is allocated. */
+    {
+        sl2_mesh_opts small = opts;
+        small.max_vertices = 4;
+        sl2_mesh *m = NULL;
+        sl2_error err;
+        static const char *const names[] = {"plain.off", "ascii.ply", "lh.test", "ascii.vtk",
+                                            "row.gii", "plain.obj", "binary.stl"};
+        for (size_t i = 0; i < sizeof names / sizeof names[0]; i++) {
+            sl2_error_clear(&err);
+            sl2_status st = sl2_mesh_read(tmp(names[i]), &small, &m, &err);
+            tap_ok(st == SL2_ELIMIT && m == NULL, "%s with max_vertices=4: limit_exceeded (%s)",
+                   names[i], err.message);
+        }
+        small = opts;
+        small.max_faces = 5;
+        sl2_error_clear(&err);
+        sl2_status st = sl2_mesh_read(tmp("plain.off"), &small, &m, &err);
+        tap_ok(st == SL2_ELIMIT, "6 triangles with max_faces=5: limit_exceeded (%s)", err.message);
+    }
+
+    /* Missing file: io_error with errno. */
+    {
+        sl2_mesh *m = NULL;
+        sl2_error err;
+        sl2_error_clear(&err);
+        sl2_status st = sl2_mesh_read(tmp("does-not-exist.off"), &opts, &m, &err);
+        tap_ok(st == SL2_EIO && err.detail != 0, "missing file: io_error with errno (%s)",
+               err.message);
+        sl2_error_clear(&err);
+        st = sl2_mesh_read(tmpdir, &opts, &m, &err);
+        tap_ok(st == SL2_EIO, "a directory: io_error (%s)", err.message);
+    }
+
+    /* Real GIfTI surfaces against their OFF conversions. */
+    compare_gifti_off("originals/gifti/pial_left.gii.gz", "fsaverage5/lh.pial.off");
+    compare_gifti_off("originals/gifti/white_right.gii.gz", "fsaverage5/rh.white.off");
+    compare_gifti_off("originals/gifti/flat_left.gii.gz", "fsaverage5/lh.flat.off");
+    compare_gifti_off("originals/gifti/conte69_5k_left_hemisphere.gii", "conte69_5k/lh.midthickness.off");
+    compare_gifti_off("originals/gifti/conte69_32k_rh_sphere.gii", "conte69_32k/rh.sphere.off");
+    {
+        sl2_mesh *m = NULL;
+        sl2_error err;
+        sl2_error_clear(&err);
+        sl2_status st = sl2_mesh_read(tap_data("originals/gifti/sulc_left.gii.gz"), &opts, &m, &err);
+        tap_ok(st == SL2_EFORMAT && strstr(err.message, "no NIFTI_INTENT_POINTSET"),
+               "a GIfTI data map (sulc) is refused as not a surface (%s)", err.message);
+        sl2_error_clear(&err);
+        st = sl2_mesh_read(tap_data("originals/gifti/pial_left.gii.gz"), &opts, &m, &err);
+        if (tap_ok(st == SL2_OK, "pial_left.gii.gz through sl2_mesh_read (%s)", err.message)) {
+            tap_ok(sl2_mesh_vertex_count(m) == 10242 && sl2_mesh_face_count(m) == 20480,
+                   "pial_left.gii.gz: 10242 vertices, 20480 faces");
+        }
+        sl2_mesh_destroy(m);
+    }
+
+    check_valid_folder();
+
+    static const char *const tort[] = {"comments.off", "slashes.obj", "relative.obj", "ascii.ply",
+                                       "le_float_uchar.ply", "be_double_uchar.ply", "ascii.stl",
+                                       "binary.stl", "lh.test", "ascii.vtk", "binary.vtk",
+                                       "ascii51.vtk", "binary51.vtk", "field_bin.vtk",
+                                       "comments.off.gz", "row.gii"};
+    for (size_t i = 0; i < sizeof tort / sizeof tort[0]; i++) {
+        torture(tort[i]);
+    }
+
+    /* Clean up the temporary folder. */
+    DIR *dir = opendir(tmpdir);
+    if (dir) {
+        struct dirent *e;
+        while ((e = readdir(dir))) {
+            if (e->d_name[0] != '.') {
+                unlink(tmp(e->d_name));
+            }
+        }
+        closedir(dir);
+    }
+    rmdir(tmpdir);
+    return tap_done();
+}
