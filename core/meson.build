@@ -16,6 +16,9 @@ core_sources = files(
   'src/read_gifti.c',
   'src/read_freesurfer.c',
   'src/read_vtk.c',
+  'src/embed.c',
+  'src/bvh.c',
+  'src/match.c',
 )
 
 core_deps = [m_dep, thread_dep, zlib_dep, arpack_dep, openblas_dep, lapacke_dep,

@@ -13,6 +13,8 @@ unit_tests = {
   'store': {'src': 'unit/test_store.c', 'suite': 'unit'},
   'operator': {'src': 'unit/test_operator.c', 'suite': 'eigen', 'deps': [lapacke_dep, openblas_dep]},
   'readers': {'src': 'unit/test_readers.c', 'suite': 'readers'},
+  'embed': {'src': 'unit/test_embed.c', 'suite': 'match'},
+  'match': {'src': 'unit/test_match.c', 'suite': 'match'},
 }
 foreach name, t : unit_tests
   exe = executable('test_' + name, t['src'], dependencies: [sl2core_dep, test_util_dep, m_dep] + t.get('deps', []))

@@ -42,6 +42,16 @@ const double *sl2_embed_points(const sl2_embed *em);  /* borrowed, row-major nv 
 const int32_t *sl2_embed_faces(const sl2_embed *em);  /* borrowed, 3*nf compact indices */
 const double *sl2_embed_weights(const sl2_embed *em); /* borrowed, nv, sum 1 */
 
+/* Build an embedding directly from arrays (tests, storage, synthetic data):
+ * nv points in `dim` dimensions (row-major nv x dim), nf triangles (3*nf
+ * indices into the points), weights[nv] >= 0 (normalised to sum 1; NULL:
+ * uniform). Copies everything. Errors: SL2_EINVAL (dim out of range, an
+ * index out of range, non-finite values, weights summing to 0), SL2_ELIMIT,
+ * SL2_ENOMEM. */
+sl2_status sl2_embed_from_arrays(size_t nv, int dim, const double *points, size_t nf,
+                                 const int32_t *faces, const double *weights, sl2_embed **out,
+                                 sl2_error *err);
+
 #ifdef __cplusplus
 }
 #endif

@@ -1,0 +1,78 @@
+/* core/src/bvh_int.h: bounding-volume hierarchy over embedded triangles in
+ * R^m (m <= SL2_MAX_DIM), exact nearest-point queries. Private to core.
+ *
+ * The tree is an axis-aligned box hierarchy built top-down by median
+ * splits of the triangle centroids along the widest centroid extent
+ * (leaves of at most SL2I_BVH_LEAF triangles). Each leaf slot stores the
+ * triangle as p0, e0 = p1 - p0, e1 = p2 - p0 plus its Gram entries so a
+ * query costs one pass over the coordinates.
+ *
+ * Exactness. A query returns exactly what a brute-force scan over all
+ * triangles with the same point-triangle routine returns: the minimum
+ * computed squared distance, ties broken by the lowest face index. Boxes
+ * are pruned only when their distance exceeds the best distance by more
+ * than a rounding tolerance (tol, proportional to the coordinate scale),
+ * so no triangle that could win or tie is ever skipped; the answer does
+ * not depend on the hint or on the traversal order.
+ *
+ * Immutable after build; queries from any number of threads.
+ */
+#ifndef SL2_BVH_INT_H
+#define SL2_BVH_INT_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "sl2/error.h"
+
+#define SL2I_BVH_LEAF 4
+
+typedef struct sl2i_bvh {
+    int dim;           /* m */
+    size_t nt;         /* triangles */
+    size_t gstride;    /* doubles per slot: 3*m + 5 */
+    double *geo;       /* nt slots: p0[m] e0[m] e1[m] a b c det e12 */
+    int32_t *face;     /* slot -> face index */
+    int32_t *slot;     /* face index -> slot */
+    int32_t *vid;      /* 3 per slot: vertex ids of the face */
+    size_t nnodes;
+    double *box;       /* 2*m per node: lo[m] hi[m] */
+    int32_t *node;     /* 2 per node: (first, count); count > 0: leaf slots
+                          [first, first+count); count == 0: children first, first+1 */
+    double tol;        /* absolute distance tolerance for pruning */
+    const double *pts; /* borrowed vertex coordinates (row stride `stride`) */
+    int stride;
+} sl2i_bvh;
+
+typedef struct sl2i_hit {
+    double d2;     /* squared distance to the nearest point */
+    int32_t face;  /* its face; -1: nothing within the bound */
+    double s, t;   /* nearest point = p0 + s (p1 - p0) + t (p2 - p0) */
+} sl2i_hit;
+
+/* Build over nf faces (3 indices each) of nv points given row-wise with
+ * `stride` doubles per row, using the first m coordinates. The points stay
+ * borrowed (nearest-vertex queries read them). scale: max |coordinate|
+ * (for the rounding tolerance). */
+sl2_status sl2i_bvh_build(const double *pts, size_t nv, int stride, int m, const int32_t *faces,
+                          size_t nf, double scale, sl2i_bvh **out, sl2_error *err);
+void sl2i_bvh_destroy(sl2i_bvh *b);
+
+/* Nearest point of the triangles to q (m coordinates). hint: a face to try
+ * first (-1: none), only a speed-up. bound2: only triangles with squared
+ * distance <= bound2 count (INFINITY: no bound); when none does, hit->face
+ * is -1 and hit->d2 = bound2. `visits`, if not NULL, is incremented by
+ * the triangles tested. */
+void sl2i_bvh_nearest(const sl2i_bvh *b, const double *q, int32_t hint, double bound2,
+                      sl2i_hit *hit, uint64_t *visits);
+
+/* Nearest vertex (of any face) to q; ties: lowest vertex id. */
+int32_t sl2i_bvh_nearest_vertex(const sl2i_bvh *b, const double *q, double *d2);
+
+/* Exact squared distance from q to the triangle p0 p1 p2 in R^m; the
+ * nearest point is p0 + s (p1 - p0) + t (p2 - p0), s, t >= 0, s + t <= 1.
+ * Degenerate (collinear or point) triangles are handled. */
+double sl2i_point_triangle(const double *q, const double *p0, const double *p1, const double *p2,
+                           int m, double *s, double *t);
+
+#endif

@@ -1,0 +1,836 @@
+/* Stage 4: point-triangle distance, BVH nearest queries, d_n, sign search
+ * and maps, each checked against an independent truth coded here:
+ *  - point-triangle in R^m against an accelerated projected-gradient QP and
+ *    dense barycentric sampling (interior, edge, vertex, degenerate cases);
+ *  - hierarchy queries against a brute-force scan over all triangles;
+ *  - ab, ba, d_n against a direct implementation of eqs. 3.2-3.6 (all
+ *    triangles, all 2^n sign vectors, its own point-triangle routine);
+ *  - structural facts: symmetry, FBS >= exhaustive, planted sign flips,
+ *    vertex-permuted copies, thread-count independence, triangle
+ *    inequality. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "sl2/sl2.h"
+#include "tap.h"
+#include "synth.h"
+#include "../../core/src/bvh_int.h"
+
+/* ------------------------------------------------ reference point-triangle */
+
+/* Euclidean projection of (s, t) onto the triangle s, t >= 0, s + t <= 1. */
+static void
+proj_simplex(double *s, double *t)
+{
+    if (*s >= 0 && *t >= 0 && *s + *t <= 1) {
+        return;
+    }
+    double best = INFINITY, bs = 0, bt = 0;
+    /* three edges as segments in the (s,t) plane */
+    const double P[3][2] = {{0, 0}, {1, 0}, {0, 1}};
+    for (int e = 0; e < 3; e++) {
+        const double *a = P[e], *b = P[(e + 1) % 3];
+        double dx = b[0] - a[0], dy = b[1] - a[1];
+        double u = ((*s - a[0]) * dx + (*t - a[1]) * dy) / (dx * dx + dy * dy);
+        u = u < 0 ? 0 : (u > 1 ? 1 : u);
+        double x = a[0] + u * dx, y = a[1] + u * dy;
+        double d = (x - *s) * (x - *s) + (y - *t) * (y - *t);
+        if (d < best) {
+            best = d;
+            bs = x;
+            bt = y;
+        }
+    }
+    *s = bs;
+    *t = bt;
+}
+
+static double
+tri_f(const double *q, const double *p0, const double *p1, const double *p2, int m, double s, double t)
+{
+    double f = 0;
+    for (int k = 0; k < m; k++) {
+        double y = (1 - s - t) * p0[k] + s * p1[k] + t * p2[k];
+        f += (q[k] - y) * (q[k] - y);
+    }
+    return f;
+}
+
+/* FISTA on the 2-variable QP. */
+static double
+qp_reference(const double *q, const double *p0, const double *p1, const double *p2, int m)
+{
+    double a = 0, b = 0, c = 0;
+    for (int k = 0; k < m; k++) {
+        double e0 = p1[k] - p0[k], e1 = p2[k] - p0[k];
+        a += e0 * e0;
+        b += e0 * e1;
+        c += e1 * e1;
+    }
+    double L = 2 * (a + c) + 1e-300;
+    double s = 1.0 / 3, t = 1.0 / 3, ys = s, yt = t, tk = 1;
+    for (int it = 0; it < 20000; it++) {
+        double gs = 0, gt = 0;
+        for (int k = 0; k < m; k++) {
+            double e0 = p1[k] - p0[k], e1 = p2[k] - p0[k];
+            double r = q[k] - p0[k] - ys * e0 - yt * e1;
+            gs -= 2 * r * e0;
+            gt -= 2 * r * e1;
+        }
+        double ns = ys - gs / L, nt = yt - gt / L;
+        proj_simplex(&ns, &nt);
+        double tn = 0.5 * (1 + sqrt(1 + 4 * tk * tk));
+        ys = ns + (tk - 1) / tn * (ns - s);
+        yt = nt + (tk - 1) / tn * (nt - t);
+        s = ns;
+        t = nt;
+        tk = tn;
+    }
+    double f = tri_f(q, p0, p1, p2, m, s, t);
+    /* the vertices too, in case the iteration stalls on a degenerate case */
+    f = fmin(f, fmin(tri_f(q, p0, p1, p2, m, 0, 0), fmin(tri_f(q, p0, p1, p2, m, 1, 0), tri_f(q, p0, p1, p2, m, 0, 1))));
+    return f;
+}
+
+static double
+sampled_reference(const double *q, const double *p0, const double *p1, const double *p2, int m)
+{
+    const int R = 300;
+    double best = INFINITY;
+    for (int i = 0; i <= R; i++) {
+        for (int j = 0; i + j <= R; j++) {
+            best = fmin(best, tri_f(q, p0, p1, p2, m, (double)i / R, (double)j / R));
+        }
+    }
+    return best;
+}
+
+static void
+rand_vec(double *v, int m, double scale)
+{
+    for (int k = 0; k < m; k++) {
+        v[k] = scale * synth_sym();
+    }
+}
+
+/* A vector orthogonal to e0, e1 (Gram-Schmidt of a random vector). */
+static void
+normal_vec(double *nrm, const double *e0, const double *e1, int m)
+{
+    double u[64], w[64];
+    memcpy(u, e0, (size_t)m * sizeof(double));
+    double uu = 0;
+    for (int k = 0; k < m; k++) {
+        uu += u[k] * u[k];
+    }
+    double uw = 0, ww;
+    for (int k = 0; k < m; k++) {
+        w[k] = e1[k];
+        uw += u[k] * e1[k];
+    }
+    for (int k = 0; k < m; k++) {
+        w[k] -= uw / uu * u[k];
+    }
+    ww = 0;
+    for (int k = 0; k < m; k++) {
+        ww += w[k] * w[k];
+    }
+    rand_vec(nrm, m, 1.0);
+    double pu = 0, pw = 0;
+    for (int k = 0; k < m; k++) {
+        pu += nrm[k] * u[k];
+        pw += nrm[k] * w[k];
+    }
+    for (int k = 0; k < m; k++) {
+        nrm[k] -= pu / uu * u[k] + pw / ww * w[k];
+    }
+}
+
+static void
+test_point_triangle(void)
+{
+    const int dims[] = {1, 2, 3, 5, 10, 20};
+    int bad_qp = 0, bad_sample = 0, bad_bary = 0, total = 0;
+    double worst = 0;
+    for (size_t di = 0; di < sizeof(dims) / sizeof(dims[0]); di++) {
+        int m = dims[di];
+        for (int trial = 0; trial < 60; trial++) {
+            double p0[64], p1[64], p2[64], q[64];
+            rand_vec(p0, m, 1.0);
+            rand_vec(p1, m, 1.0);
+            rand_vec(p2, m, 1.0);
+            int kind = trial % 6;
+            if (kind == 3) { /* exactly collinear, p2 beyond p1 */
+                for (int k = 0; k < m; k++) {
+                    p2[k] = p0[k] + 1.7 * (p1[k] - p0[k]);
+                }
+            } else if (kind == 4) { /* a point */
+                memcpy(p1, p0, sizeof(double) * (size_t)m);
+                memcpy(p2, p0, sizeof(double) * (size_t)m);
+            } else if (kind == 5) { /* nearly collinear */
+                for (int k = 0; k < m; k++) {
+                    p2[k] = p0[k] + 0.4 * (p1[k] - p0[k]) + 1e-9 * synth_sym();
+                }
+            }
+            rand_vec(q, m, 1.5 * (trial % 3 + 1) / 2.0);
+            double s, t;
+            double f = sl2i_point_triangle(q, p0, p1, p2, m, &s, &t);
+            double fq = qp_reference(q, p0, p1, p2, m);
+            double fs = sampled_reference(q, p0, p1, p2, m);
+            double fb = tri_f(q, p0, p1, p2, m, s, t);
+            total++;
+            /* exact minimum: never above a feasible point, and the QP
+             * converges to it (squared distances, O(1) scale) */
+            if (!(f <= fq + 1e-13 && fq - f <= 1e-9 * fmax(1.0, f))) { /* FISTA stalls ~1e-10 relative on nearly collinear cases */
+                bad_qp++;
+                tap_diag("m=%d kind=%d f=%.17g qp=%.17g", m, kind, f, fq);
+            }
+            if (!(f <= fs + 1e-13)) {
+                bad_sample++;
+            }
+            if (!(s >= 0 && t >= 0 && s + t <= 1 + 1e-15 && fabs(fb - f) <= 1e-12)) {
+                bad_bary++;
+            }
+            worst = fmax(worst, fq - f);
+        }
+    }
+    tap_ok(bad_qp == 0, "point-triangle equals the projected-gradient QP on %d random cases incl. degenerate (worst gap %.3g)", total, worst);
+    tap_ok(bad_sample == 0, "point-triangle never above dense sampling");
+    tap_ok(bad_bary == 0, "returned (s, t) feasible and reproduce the distance");
+
+    /* constructed cases with known answers */
+    int bad = 0;
+    for (int m = 3; m <= 20; m += 17) {
+        for (int trial = 0; trial < 20; trial++) {
+            double p0[64], p1[64], p2[64], e0[64], e1[64], nrm[64], q[64];
+            rand_vec(p0, m, 1);
+            rand_vec(p1, m, 1);
+            rand_vec(p2, m, 1);
+            for (int k = 0; k < m; k++) {
+                e0[k] = p1[k] - p0[k];
+                e1[k] = p2[k] - p0[k];
+            }
+            normal_vec(nrm, e0, e1, m);
+            double nn = 0;
+            for (int k = 0; k < m; k++) {
+                nn += nrm[k] * nrm[k];
+            }
+            /* interior: q = p0 + 0.2 e0 + 0.3 e1 + h n */
+            double h = 0.5 / sqrt(nn);
+            for (int k = 0; k < m; k++) {
+                q[k] = p0[k] + 0.2 * e0[k] + 0.3 * e1[k] + h * nrm[k];
+            }
+            double s, t;
+            double f = sl2i_point_triangle(q, p0, p1, p2, m, &s, &t);
+            if (fabs(f - 0.25) > 1e-12 || fabs(s - 0.2) > 1e-10 || fabs(t - 0.3) > 1e-10) {
+                bad++;
+                tap_diag("interior m=%d f=%.17g s=%g t=%g", m, f, s, t);
+            }
+            /* on the surface: distance 0 */
+            for (int k = 0; k < m; k++) {
+                q[k] = p0[k] + 0.5 * e0[k] + 0.25 * e1[k];
+            }
+            f = sl2i_point_triangle(q, p0, p1, p2, m, &s, &t);
+            if (f > 1e-28) {
+                bad++;
+                tap_diag("on-surface m=%d f=%.3g", m, f);
+            }
+            /* at a vertex: q = p1 exactly */
+            f = sl2i_point_triangle(p1, p0, p1, p2, m, &s, &t);
+            if (f > 1e-28) {
+                bad++;
+            }
+            /* vertex region: q = p2 + normal offset + outward (away from both edges) */
+            for (int k = 0; k < m; k++) {
+                q[k] = p2[k] + 0.3 * (e1[k] - 0.0 * e0[k]) / 1.0 + h * nrm[k];
+            }
+            f = sl2i_point_triangle(q, p0, p1, p2, m, &s, &t);
+            double fq = qp_reference(q, p0, p1, p2, m);
+            if (!(f <= fq + 1e-13 && fq - f < 1e-9)) {
+                bad++;
+            }
+        }
+    }
+    tap_ok(bad == 0, "interior, on-surface, vertex and vertex-region cases exact");
+}
+
+/* ------------------------------------------------------ BVH vs brute force */
+
+static void
+brute_nearest(const double *pts, int stride, int m, const int32_t *faces, size_t nf, const double *q,
+              double *d2, int32_t *face)
+{
+    *d2 = INFINITY;
+    *face = -1;
+    for (size_t f = 0; f < nf; f++) {
+        double s, t;
+        double d = sl2i_point_triangle(q, pts + (size_t)faces[3 * f] * stride, pts + (size_t)faces[3 * f + 1] * stride,
+                                       pts + (size_t)faces[3 * f + 2] * stride, m, &s, &t);
+        if (d < *d2) {
+            *d2 = d;
+            *face = (int32_t)f;
+        }
+    }
+}
+
+static void
+check_bvh(const char *what, const double *pts, size_t nv, int stride, int m, const int32_t *faces, size_t nf,
+          const double *queries, size_t nq, int qstride)
+{
+    double scale = 0;
+    for (size_t i = 0; i < nv * (size_t)stride; i++) {
+        scale = fmax(scale, fabs(pts[i]));
+    }
+    sl2i_bvh *b = NULL;
+    sl2_error err;
+    if (!tap_ok(sl2i_bvh_build(pts, nv, stride, m, faces, nf, scale, &b, &err) == SL2_OK, "%s: build", what)) {
+        return;
+    }
+    int bad_d = 0, bad_f = 0, bad_hint = 0, bad_bound = 0, bad_v = 0;
+    uint64_t visits = 0;
+    for (size_t i = 0; i < nq; i++) {
+        const double *q = queries + i * (size_t)qstride;
+        double bd;
+        int32_t bf;
+        brute_nearest(pts, stride, m, faces, nf, q, &bd, &bf);
+        sl2i_hit h;
+        sl2i_bvh_nearest(b, q, -1, INFINITY, &h, &visits);
+        if (h.d2 != bd) {
+            bad_d++;
+        }
+        if (h.face != bf) {
+            bad_f++;
+        }
+        sl2i_hit h2;
+        sl2i_bvh_nearest(b, q, (int32_t)(i % nf), INFINITY, &h2, NULL);
+        if (h2.d2 != bd || h2.face != bf) {
+            bad_hint++;
+        }
+        /* bound just below / at the minimum */
+        sl2i_hit h3, h4;
+        sl2i_bvh_nearest(b, q, -1, bd * 0.999 - 1e-300, &h3, NULL);
+        sl2i_bvh_nearest(b, q, -1, bd, &h4, NULL);
+        if ((bd > 0 && h3.face != -1) || h4.face != bf) {
+            bad_bound++;
+        }
+        double vd2 = INFINITY;
+        int32_t bv = -1;
+        for (size_t v = 0; v < nv; v++) {
+            bool used = false;
+            for (size_t f = 0; f < 3 * nf && !used; f++) {
+                used = faces[f] == (int32_t)v;
+            }
+            if (!used) {
+                continue; /* only vertices of faces count */
+            }
+            double d = 0;
+            for (int k = 0; k < m; k++) {
+                d += (q[k] - pts[v * (size_t)stride + (size_t)k]) * (q[k] - pts[v * (size_t)stride + (size_t)k]);
+            }
+            if (d < vd2) {
+                vd2 = d;
+                bv = (int32_t)v;
+            }
+        }
+        double gd2;
+        if (sl2i_bvh_nearest_vertex(b, q, &gd2) != bv || gd2 != vd2) {
+            bad_v++;
+        }
+    }
+    tap_ok(bad_d == 0 && bad_f == 0, "%s: nearest equals brute force (distance bit-equal, same face) on %zu queries "
+           "(%d/%d bad; %.1f triangle tests per query vs %zu)", what, nq, bad_d, bad_f, (double)visits / (double)nq, nf);
+    tap_ok(bad_hint == 0, "%s: result independent of the hint", what);
+    tap_ok(bad_bound == 0, "%s: distance bound honoured", what);
+    tap_ok(bad_v == 0, "%s: nearest vertex equals brute force", what);
+    sl2i_bvh_destroy(b);
+}
+
+static void
+test_bvh(void)
+{
+    /* random point clouds joined by random triangles (overlapping boxes) */
+    const int dims[] = {1, 2, 3, 7, 20};
+    for (size_t di = 0; di < 5; di++) {
+        int m = dims[di];
+        size_t nv = 300, nf = 500, nq = 200;
+        double *pts = malloc(nv * (size_t)m * sizeof(double));
+        int32_t *faces = malloc(3 * nf * sizeof(int32_t));
+        double *qs = malloc(nq * (size_t)m * sizeof(double));
+        rand_vec(pts, (int)(nv * (size_t)m), 1.0);
+        for (size_t f = 0; f < nf; f++) {
+            for (int j = 0; j < 3; j++) {
+                faces[3 * f + (size_t)j] = (int32_t)(synth_unif() * (double)nv);
+            }
+        }
+        rand_vec(qs, (int)(nq * (size_t)m), 1.3);
+        char what[64];
+        snprintf(what, sizeof(what), "random soup m=%d", m);
+        check_bvh(what, pts, nv, m, m, faces, nf, qs, nq, m);
+        free(pts);
+        free(faces);
+        free(qs);
+    }
+    /* embedded surfaces, queried with another surface's flipped vertices
+     * (the real use) and with their own vertices (distance 0, ties) */
+    synth_shape A, B;
+    synth_seed(11);
+    tap_ok(synth_shape_make(&A, synth_torus(30, 20, 0.15), 21, 20, NULL, NULL) == 0, "shape A");
+    tap_ok(synth_shape_make(&B, synth_torus(25, 18, 0.2), 21, 20, NULL, NULL) == 0, "shape B");
+    const int mdims[] = {2, 4, 11, 20};
+    for (size_t di = 0; di < 4; di++) {
+        int m = mdims[di];
+        size_t nq = 150;
+        double *qs = malloc(nq * 20 * sizeof(double));
+        for (size_t i = 0; i < nq; i++) {
+            const double *w = sl2_embed_points(B.emb) + (i * 7 % B.nv) * 20;
+            for (int k = 0; k < 20; k++) {
+                qs[i * 20 + (size_t)k] = ((i >> (k % 5)) & 1) ? -w[k] : w[k];
+            }
+        }
+        char what[64];
+        snprintf(what, sizeof(what), "embedded torus m=%d, other surface", m);
+        check_bvh(what, sl2_embed_points(A.emb), A.nv, 20, m, sl2_embed_faces(A.emb), sl2_embed_face_count(A.emb), qs,
+                  nq, 20);
+        snprintf(what, sizeof(what), "embedded torus m=%d, own vertices", m);
+        check_bvh(what, sl2_embed_points(A.emb), A.nv, 20, m, sl2_embed_faces(A.emb), sl2_embed_face_count(A.emb),
+                  sl2_embed_points(A.emb), 120, 20);
+        free(qs);
+    }
+    synth_shape_free(&A);
+    synth_shape_free(&B);
+}
+
+/* ------------------------------------------- reference d_n (eqs. 3.2-3.6) */
+
+/* Independent point-triangle: minimum over the interior stationary point
+ * (Cramer), the three clamped edge projections and the three vertices. */
+static double
+ref_pt_tri(const double *q, const double *A, const double *B, const double *C, int m)
+{
+    double best = INFINITY;
+    const double *V[3] = {A, B, C};
+    for (int i = 0; i < 3; i++) {
+        double d = 0;
+        for (int k = 0; k < m; k++) {
+            d += (q[k] - V[i][k]) * (q[k] - V[i][k]);
+        }
+        best = fmin(best, d);
+    }
+    for (int i = 0; i < 3; i++) {
+        const double *P = V[i], *Q = V[(i + 1) % 3];
+        double num = 0, den = 0;
+        for (int k = 0; k < m; k++) {
+            num += (q[k] - P[k]) * (Q[k] - P[k]);
+            den += (Q[k] - P[k]) * (Q[k] - P[k]);
+        }
+        if (den > 0) {
+            double u = num / den;
+            if (u > 0 && u < 1) {
+                double d = 0;
+                for (int k = 0; k < m; k++) {
+                    double y = P[k] + u * (Q[k] - P[k]);
+                    d += (q[k] - y) * (q[k] - y);
+                }
+                best = fmin(best, d);
+            }
+        }
+    }
+    double a = 0, b = 0, c = 0, d0 = 0, d1 = 0;
+    for (int k = 0; k < m; k++) {
+        double e0 = B[k] - A[k], e1 = C[k] - A[k], r = q[k] - A[k];
+        a += e0 * e0;
+        b += e0 * e1;
+        c += e1 * e1;
+        d0 += e0 * r;
+        d1 += e1 * r;
+    }
+    double det = a * c - b * b;
+    if (det > 1e-14 * a * c) {
+        double s = (c * d0 - b * d1) / det, t = (a * d1 - b * d0) / det;
+        if (s > 0 && t > 0 && s + t < 1) {
+            double d = 0;
+            for (int k = 0; k < m; k++) {
+                double y = A[k] + s * (B[k] - A[k]) + t * (C[k] - A[k]);
+                d += (q[k] - y) * (q[k] - y);
+            }
+            best = fmin(best, d);
+        }
+    }
+    return sqrt(best);
+}
+
+/* sum_i A_i min_T |S w_i - T| : queries from `from`, flipped, against `to`. */
+static double
+ref_directed(const sl2_embed *from, const sl2_embed *to, int n, uint64_t signs)
+{
+    const double *w = sl2_embed_points(from), *x = sl2_embed_points(to);
+    int df = sl2_embed_dim(from), dt = sl2_embed_dim(to);
+    const int32_t *f = sl2_embed_faces(to);
+    double sum = 0;
+    for (size_t i = 0; i < sl2_embed_vertex_count(from); i++) {
+        double q[64];
+        for (int k = 0; k < n; k++) {
+            q[k] = ((signs >> k) & 1) ? -w[i * (size_t)df + (size_t)k] : w[i * (size_t)df + (size_t)k];
+        }
+        double best = INFINITY;
+        for (size_t t = 0; t < sl2_embed_face_count(to); t++) {
+            best = fmin(best, ref_pt_tri(q, x + (size_t)f[3 * t] * dt, x + (size_t)f[3 * t + 1] * dt,
+                                         x + (size_t)f[3 * t + 2] * dt, n));
+        }
+        sum += sl2_embed_weights(from)[i] * best;
+    }
+    return sum;
+}
+
+static double
+ref_distance(const sl2_embed *a, const sl2_embed *b, int n, uint64_t *signs, double *vals)
+{
+    double best = INFINITY;
+    for (uint64_t g = 0; g < ((uint64_t)1 << n); g++) {
+        double v = fmax(ref_directed(a, b, n, g), ref_directed(b, a, n, g));
+        if (vals) {
+            vals[g] = v;
+        }
+        if (v < best) {
+            best = v;
+            *signs = g;
+        }
+    }
+    return best;
+}
+
+static sl2_distance_result
+dist(const sl2_embed *a, const sl2_embed *b, int n, int n0, sl2_search method, int threads)
+{
+    sl2_distance_opts o;
+    sl2_distance_opts_init(&o);
+    o.n = n;
+    o.n0 = n0;
+    o.method = method;
+    o.threads = threads;
+    sl2_distance_result r;
+    sl2_error err;
+    if (sl2_distance(a, b, &o, &r, &err) != SL2_OK) {
+        tap_diag("sl2_distance failed: %s", err.message);
+        r.distance = NAN;
+    }
+    return r;
+}
+
+static void
+test_reference(void)
+{
+    synth_shape A, B;
+    synth_seed(21);
+    synth_shape_make(&A, synth_torus(10, 7, 0.15), 9, 8, NULL, NULL);
+    synth_shape_make(&B, synth_torus(9, 8, 0.25), 9, 8, NULL, NULL);
+    const int n = 5;
+    uint64_t rs = 0;
+    double vals[32];
+    double rd = ref_distance(A.emb, B.emb, n, &rs, vals);
+    sl2_distance_result ex = dist(A.emb, B.emb, n, 2, SL2_SEARCH_EXHAUSTIVE, 2);
+    tap_near(ex.distance, rd, 1e-12 * rd, "exhaustive d_5 equals the reference (%.12g)", rd);
+    tap_ok(ex.signs == rs, "exhaustive signs equal the reference (%llx vs %llx)", (unsigned long long)ex.signs,
+           (unsigned long long)rs);
+    tap_near(fmax(ex.ab, ex.ba), ex.distance, 0, "distance = max(ab, ba)");
+    tap_near(ex.ab, ref_directed(A.emb, B.emb, n, ex.signs), 1e-12, "ab equals eq. 3.4 reference");
+    tap_near(ex.ba, ref_directed(B.emb, A.emb, n, ex.signs), 1e-12, "ba equals eq. 3.6 reference");
+    tap_ok(ex.pruned <= ex.sign_vectors && ex.sign_vectors >= 32, "counts: %llu considered, %llu pruned",
+           (unsigned long long)ex.sign_vectors, (unsigned long long)ex.pruned);
+    int bad = 0;
+    for (uint64_t g = 0; g < 32; g++) {
+        double ab, ba;
+        sl2_error err;
+        sl2_distance_signed(A.emb, B.emb, n, g, 1, &ab, &ba, &err);
+        if (fabs(fmax(ab, ba) - vals[g]) > 1e-12) {
+            bad++;
+        }
+    }
+    tap_ok(bad == 0, "sl2_distance_signed equals the reference for all 32 sign vectors");
+    for (int n0 = 1; n0 <= 5; n0++) {
+        sl2_distance_result fb = dist(A.emb, B.emb, n, n0, SL2_SEARCH_FBS, 1);
+        tap_ok(fb.distance >= ex.distance, "FBS n0=%d (%.10g) never below exhaustive (%.10g)", n0, fb.distance,
+               ex.distance);
+        tap_near(fb.distance, vals[fb.signs], 1e-12, "FBS n0=%d value is the reference value of its signs", n0);
+    }
+    /* symmetry: the same sign vector, directions swapped, bit-equal */
+    sl2_distance_result ba = dist(B.emb, A.emb, n, 2, SL2_SEARCH_EXHAUSTIVE, 1);
+    tap_ok(ba.distance == ex.distance && ba.signs == ex.signs && ba.ab == ex.ba && ba.ba == ex.ab,
+           "d(A,B) = d(B,A) exactly, same signs, directions swapped");
+    sl2_distance_result fab = dist(A.emb, B.emb, 7, 3, SL2_SEARCH_FBS, 1);
+    sl2_distance_result fba = dist(B.emb, A.emb, 7, 3, SL2_SEARCH_FBS, 1);
+    tap_ok(fab.distance == fba.distance && fab.signs == fba.signs, "FBS symmetric too");
+    synth_shape_free(&A);
+    synth_shape_free(&B);
+}
+
+/* --------------------------------------------- planted flips, permutations */
+
+static void
+test_planted(void)
+{
+    synth_shape A, B;
+    synth_seed(31);
+    synth_shape_make(&A, synth_torus(24, 16, 0.2), 21, 20, NULL, NULL);
+    double *phi = malloc(21 * A.nv * sizeof(double));
+    memcpy(phi, A.phi, 21 * A.nv * sizeof(double));
+    uint64_t planted = 0x5a3c9ull & ((1u << 20) - 1);
+    for (int k = 0; k < 20; k++) {
+        if ((planted >> k) & 1) {
+            for (size_t v = 0; v < A.nv; v++) {
+                phi[(size_t)(k + 1) * A.nv + v] *= -1;
+            }
+        }
+    }
+    synth_mesh raw = {A.raw.nv, A.raw.nf, malloc(3 * A.nv * sizeof(double)), malloc(3 * A.raw.nf * sizeof(int64_t))};
+    memcpy(raw.xyz, A.raw.xyz, 3 * A.nv * sizeof(double));
+    memcpy(raw.tri, A.raw.tri, 3 * A.raw.nf * sizeof(int64_t));
+    synth_shape_make(&B, raw, 21, 20, A.lambda, phi);
+    sl2_distance_result r = dist(A.emb, B.emb, 20, 4, SL2_SEARCH_FBS, 2);
+    tap_ok(r.distance < 1e-12, "planted flips: FBS d_20 = %.3g", r.distance);
+    tap_ok(r.signs == planted, "planted flips recovered by FBS (%llx)", (unsigned long long)r.signs);
+    sl2_distance_result r3 = dist(A.emb, B.emb, 11, 3, SL2_SEARCH_FBS, 1);
+    tap_ok(r3.distance < 1e-12 && r3.signs == (planted & 0x7ff), "FBS n0=3, n=11 (partial last band) recovers them");
+    sl2_distance_result e = dist(A.emb, B.emb, 10, 4, SL2_SEARCH_EXHAUSTIVE, 2);
+    tap_ok(e.distance < 1e-12 && e.signs == (planted & 0x3ff), "exhaustive d_10 recovers them (%.3g, %llx)",
+           e.distance, (unsigned long long)e.signs);
+    free(phi);
+    synth_shape_free(&A);
+    synth_shape_free(&B);
+}
+
+static void
+test_permuted(void)
+{
+    synth_shape A, B;
+    synth_seed(41);
+    synth_shape_make(&A, synth_torus(22, 15, 0.2), 16, 15, NULL, NULL);
+    size_t nv = A.nv, nf = A.raw.nf;
+    size_t *perm = malloc(nv * sizeof(size_t)), *pinv = malloc(nv * sizeof(size_t)); /* B vertex j = A vertex perm[j] */
+    for (size_t i = 0; i < nv; i++) {
+        perm[i] = i;
+    }
+    for (size_t i = nv - 1; i > 0; i--) {
+        size_t j = (size_t)(synth_unif() * (double)(i + 1));
+        size_t t = perm[i];
+        perm[i] = perm[j];
+        perm[j] = t;
+    }
+    for (size_t j = 0; j < nv; j++) {
+        pinv[perm[j]] = j;
+    }
+    synth_mesh raw = {nv, nf, malloc(3 * nv * sizeof(double)), malloc(3 * nf * sizeof(int64_t))};
+    for (size_t j = 0; j < nv; j++) {
+        memcpy(raw.xyz + 3 * j, A.raw.xyz + 3 * perm[j], 3 * sizeof(double));
+    }
+    for (size_t f = 0; f < nf; f++) { /* faces in reverse order, rotated corners */
+        const int64_t *t = A.raw.tri + 3 * (nf - 1 - f);
+        raw.tri[3 * f] = (int64_t)pinv[t[1]];
+        raw.tri[3 * f + 1] = (int64_t)pinv[t[2]];
+        raw.tri[3 * f + 2] = (int64_t)pinv[t[0]];
+    }
+    double *phi = malloc(16 * nv * sizeof(double));
+    for (size_t k = 0; k < 16; k++) {
+        for (size_t j = 0; j < nv; j++) {
+            phi[k * nv + j] = A.phi[k * nv + perm[j]] * (k == 3 || k == 7 ? -1 : 1);
+        }
+    }
+    synth_shape_make(&B, raw, 16, 15, A.lambda, phi);
+    uint64_t planted = (1u << 2) | (1u << 6);
+    sl2_distance_result r = dist(A.emb, B.emb, 15, 4, SL2_SEARCH_FBS, 2);
+    tap_ok(r.distance < 1e-8 && r.signs == planted, "re-ordered copy: FBS d_15 = %.3g, signs %llx", r.distance,
+           (unsigned long long)r.signs);
+    sl2_distance_result e = dist(A.emb, B.emb, 8, 4, SL2_SEARCH_EXHAUSTIVE, 2);
+    tap_ok(e.distance < 1e-8 && e.signs == (planted & 0xff), "re-ordered copy: exhaustive d_8 = %.3g", e.distance);
+    int32_t *tri = malloc(nv * sizeof(int32_t)), *nvtx = malloc(nv * sizeof(int32_t));
+    double *bary = malloc(3 * nv * sizeof(double)), *dd = malloc(nv * sizeof(double));
+    sl2_error err;
+    tap_ok(sl2_map(A.emb, B.emb, 15, r.signs, 2, tri, bary, nvtx, dd, &err) == SL2_OK, "map runs");
+    int badv = 0, badb = 0;
+    double maxd = 0;
+    const int32_t *bf = sl2_embed_faces(B.emb);
+    for (size_t i = 0; i < nv; i++) {
+        if ((size_t)nvtx[i] != pinv[i]) {
+            badv++;
+        }
+        /* the barycentric weight of the corresponding vertex is 1 */
+        double wv = 0;
+        for (int k = 0; k < 3; k++) {
+            if ((size_t)bf[3 * (size_t)tri[i] + (size_t)k] == pinv[i]) {
+                wv = bary[3 * i + (size_t)k];
+            }
+        }
+        if (fabs(wv - 1) > 1e-9) {
+            badb++;
+        }
+        maxd = fmax(maxd, dd[i]);
+    }
+    tap_ok(badv == 0, "map recovers the permutation (%d of %zu wrong)", badv, nv);
+    tap_ok(badb == 0, "map lands on the corresponding vertex (barycentric weight 1)");
+    tap_ok(maxd < 1e-8, "map distances ~0 (max %.3g)", maxd);
+    free(tri);
+    free(nvtx);
+    free(bary);
+    free(dd);
+    free(phi);
+    free(perm);
+    free(pinv);
+    synth_shape_free(&A);
+    synth_shape_free(&B);
+}
+
+/* ------------------------------------------------------- threads, metric */
+
+static void
+test_threads(void)
+{
+    synth_shape A, B;
+    synth_seed(51);
+    synth_shape_make(&A, synth_torus(26, 17, 0.15), 13, 12, NULL, NULL);
+    synth_shape_make(&B, synth_torus(23, 19, 0.25), 13, 12, NULL, NULL);
+    sl2_distance_result r[3], e[3];
+    for (int t = 1; t <= 3; t++) {
+        r[t - 1] = dist(A.emb, B.emb, 12, 3, SL2_SEARCH_FBS, t);
+        e[t - 1] = dist(A.emb, B.emb, 8, 3, SL2_SEARCH_EXHAUSTIVE, t);
+    }
+    for (int t = 1; t < 3; t++) {
+        tap_ok(memcmp(&r[t].distance, &r[0].distance, sizeof(double)) == 0 && r[t].ab == r[0].ab &&
+                   r[t].ba == r[0].ba && r[t].signs == r[0].signs,
+               "FBS with %d threads bit-equal to 1 thread", t + 1);
+        tap_ok(memcmp(&e[t].distance, &e[0].distance, sizeof(double)) == 0 && e[t].ab == e[0].ab &&
+                   e[t].ba == e[0].ba && e[t].signs == e[0].signs,
+               "exhaustive with %d threads bit-equal to 1 thread", t + 1);
+    }
+    size_t nv = A.nv;
+    double *d1 = malloc(nv * sizeof(double)), *d3 = malloc(nv * sizeof(double));
+    int32_t *t1 = malloc(nv * sizeof(int32_t)), *t3 = malloc(nv * sizeof(int32_t));
+    sl2_error err;
+    sl2_map(A.emb, B.emb, 12, r[0].signs, 1, t1, NULL, NULL, d1, &err);
+    sl2_map(A.emb, B.emb, 12, r[0].signs, 3, t3, NULL, NULL, d3, &err);
+    tap_ok(memcmp(d1, d3, nv * sizeof(double)) == 0 && memcmp(t1, t3, nv * sizeof(int32_t)) == 0,
+           "map with 3 threads bit-equal to 1 thread");
+    double ab1, ba1, ab3, ba3;
+    sl2_distance_signed(A.emb, B.emb, 12, 0x5a5, 1, &ab1, &ba1, &err);
+    sl2_distance_signed(A.emb, B.emb, 12, 0x5a5, 3, &ab3, &ba3, &err);
+    tap_ok(ab1 == ab3 && ba1 == ba3, "signed distance thread-independent");
+    free(d1);
+    free(d3);
+    free(t1);
+    free(t3);
+    synth_shape_free(&A);
+    synth_shape_free(&B);
+}
+
+static void
+test_triangle_inequality(void)
+{
+    synth_shape S[3];
+    synth_seed(61);
+    synth_mesh raw0 = synth_torus(20, 14, 0.1);
+    synth_shape_make(&S[0], raw0, 8, 7, NULL, NULL);
+    /* the others: perturbed versions of the same eigen-functions, so the
+     * distances are of comparable size */
+    for (int s = 1; s < 3; s++) {
+        synth_mesh raw = synth_torus(18 + 2 * s, 13 + s, 0.1 + 0.1 * s);
+        synth_shape_make(&S[s], raw, 8, 7, NULL, NULL);
+    }
+    double d[3][3];
+    for (int i = 0; i < 3; i++) {
+        for (int j = 0; j < 3; j++) {
+            d[i][j] = i == j ? 0 : dist(S[i].emb, S[j].emb, 7, 3, SL2_SEARCH_EXHAUSTIVE, 2).distance;
+        }
+    }
+    int bad = 0;
+    for (int i = 0; i < 3; i++) {
+        for (int j = 0; j < 3; j++) {
+            for (int k = 0; k < 3; k++) {
+                if (d[i][k] > d[i][j] + d[j][k] + 1e-12) {
+                    bad++;
+                    tap_diag("d(%d,%d)=%.6g > d(%d,%d)+d(%d,%d)=%.6g", i, k, d[i][k], i, j, j, k, d[i][j] + d[j][k]);
+                }
+            }
+        }
+    }
+    tap_ok(bad == 0, "triangle inequality on a triple (d01 %.4g d12 %.4g d02 %.4g)", d[0][1], d[1][2], d[0][2]);
+    for (int s = 0; s < 3; s++) {
+        synth_shape_free(&S[s]);
+    }
+}
+
+static int
+cancel_cb(void *user, double f)
+{
+    (void)f;
+    return ++*(int *)user > 3;
+}
+
+static void
+test_errors(void)
+{
+    synth_shape A;
+    synth_seed(71);
+    synth_shape_make(&A, synth_torus(8, 6, 0.1), 7, 6, NULL, NULL);
+    sl2_distance_opts o;
+    sl2_distance_opts_init(&o);
+    tap_ok(o.n == 20 && o.n0 == 4 && o.method == SL2_SEARCH_FBS && o.threads == 0, "option defaults");
+    sl2_distance_result r;
+    sl2_error err;
+    sl2_error_clear(&err);
+    tap_ok(sl2_distance(A.emb, A.emb, &o, &r, &err) == SL2_EINVAL, "n = 20 > 6 dims rejected");
+    tap_str(err.message, "n = 20 is out of range; the embeddings have 6 and 6 dimensions (use 1 <= n <= 6)", "message");
+    o.n = 6;
+    o.n0 = 7;
+    sl2_error_clear(&err);
+    tap_ok(sl2_distance(A.emb, A.emb, &o, &r, &err) == SL2_EINVAL, "n0 > n rejected");
+    o.n0 = 0;
+    sl2_error_clear(&err);
+    tap_ok(sl2_distance(A.emb, A.emb, &o, &r, &err) == SL2_EINVAL, "n0 = 0 rejected");
+    o.n0 = 2;
+    int calls = 0;
+    o.progress = cancel_cb;
+    o.progress_user = &calls;
+    sl2_error_clear(&err);
+    tap_ok(sl2_distance(A.emb, A.emb, &o, &r, &err) == SL2_ECANCELED, "progress callback cancels");
+    double ab;
+    sl2_error_clear(&err);
+    tap_ok(sl2_distance_signed(A.emb, A.emb, 0, 0, 1, &ab, NULL, &err) == SL2_EINVAL, "signed: n = 0 rejected");
+    sl2_error_clear(&err);
+    tap_ok(sl2_map(A.emb, A.emb, 7, 0, 1, NULL, NULL, NULL, NULL, &err) == SL2_EINVAL, "map: n = 7 rejected");
+    /* exhaustive beyond 32 dimensions */
+    size_t nv = 5;
+    double *pts = calloc(nv * 40, sizeof(double));
+    for (size_t i = 0; i < nv * 40; i++) {
+        pts[i] = synth_sym();
+    }
+    int32_t faces[] = {0, 1, 2, 2, 3, 4};
+    sl2_embed *big = NULL;
+    tap_ok(sl2_embed_from_arrays(nv, 40, pts, 2, faces, NULL, &big, &err) == SL2_OK, "40-dim embedding");
+    sl2_distance_opts_init(&o);
+    o.n = 33;
+    o.method = SL2_SEARCH_EXHAUSTIVE;
+    sl2_error_clear(&err);
+    tap_ok(sl2_distance(big, big, &o, &r, &err) == SL2_EINVAL, "exhaustive n = 33 rejected: %s", err.message);
+    o.n = 40;
+    o.method = SL2_SEARCH_FBS;
+    tap_ok(sl2_distance(big, big, &o, &r, &err) == SL2_OK && r.distance == 0, "FBS n = 40 on a tiny self pair is 0");
+    sl2_embed_destroy(big);
+    free(pts);
+    synth_shape_free(&A);
+}
+
+int
+main(void)
+{
+    synth_seed(1);
+    test_point_triangle();
+    test_bvh();
+    test_reference();
+    test_planted();
+    test_permuted();
+    test_threads();
+    test_triangle_inequality();
+    test_errors();
+    return tap_done();
+}
