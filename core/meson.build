@@ -21,6 +21,14 @@ core_sources = files(
   'src/match.c',
 )
 
+# surface analysis (issue 6): sl2/surface.h
+core_sources += files(
+  'src/fem.c',
+  'src/geodesic.c',
+  'src/curvature.c',
+  'src/export.c',
+)
+
 core_deps = [m_dep, thread_dep, zlib_dep, arpack_dep, openblas_dep, lapacke_dep,
              cholmod_dep, gifti_dep, dependency('expat')]
 

@@ -11,6 +11,7 @@ unit_tests = {
   'error': {'src': 'unit/test_error.c', 'suite': 'unit'},
   'mesh': {'src': 'unit/test_mesh.c', 'suite': 'unit'},
   'store': {'src': 'unit/test_store.c', 'suite': 'unit'},
+  'surface': {'src': 'unit/test_surface.c', 'suite': 'surface'},
   'operator': {'src': 'unit/test_operator.c', 'suite': 'eigen', 'deps': [lapacke_dep, openblas_dep]},
   'readers': {'src': 'unit/test_readers.c', 'suite': 'readers'},
   'embed': {'src': 'unit/test_embed.c', 'suite': 'match'},
