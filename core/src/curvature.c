@@ -1,5 +1,9 @@
 /* core/src/curvature.c: mean curvature from the cotangent Laplacian of the
- * coordinates (Meyer, Desbrun, Schroeder, Barr 2003, with the lumped mass).
+ * coordinates (Meyer, Desbrun, Schroeder, Barr 2003). The lumped mass here is
+ * their "mixed" Voronoi area (Voronoi cell inside non-obtuse triangles, half
+ * / quarter of an obtuse one), not one third of the triangle areas: with the
+ * barycentric third, vertices of unusual valence (the 12 of an icosphere)
+ * are off by ~15%, with the mixed area by well under 1%.
  *
  * Laplace(x) = -2 H_geo n for the outward normal n and H_geo = (k1 + k2)/2
  * (positive on a sphere). Discretely Laplace(x) ~ -B^-1 A x, so
@@ -50,7 +54,8 @@ sl2_mean_curvature(const sl2_mesh *m, double *H, sl2_error *err)
         sl2i_fem_finish(&f);
         return SL2_ENOMEM_ERR(err, "the mean curvature");
     }
-    double *xc = buf, *nrm = buf + 2 * n, *lap = buf + 5 * n; /* n, 3n, 3n */
+    double *xc = buf, *mixed = buf + n, *nrm = buf + 2 * n, *lap = buf + 5 * n; /* n,n,3n,3n */
+    memset(mixed, 0, n * sizeof(double));
     /* vertex normals (area weighted) and the signed volume */
     memset(nrm, 0, 3 * n * sizeof(double));
     double vol = 0;
@@ -65,6 +70,33 @@ sl2_mean_curvature(const sl2_mesh *m, double *H, sl2_error *err)
             for (int d = 0; d < 3; d++) {
                 nrm[3 * (size_t)v[k] + d] += c[d];
             }
+        }
+        /* mixed area: squared edge lengths l2[k] opposite vertex k, cot at k */
+        const double *P[3] = {p, q, r};
+        double l2[3], dotk[3];
+        for (int k = 0; k < 3; k++) {
+            const double *a = P[(k + 1) % 3], *b = P[(k + 2) % 3], *o = P[k];
+            l2[k] = (a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+                    (a[2] - b[2]) * (a[2] - b[2]);
+            dotk[k] = (a[0] - o[0]) * (b[0] - o[0]) + (a[1] - o[1]) * (b[1] - o[1]) +
+                      (a[2] - o[2]) * (b[2] - o[2]);
+        }
+        double twoA = sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]), ta = 0.5 * twoA;
+        int obtuse = -1;
+        for (int k = 0; k < 3; k++) {
+            if (dotk[k] < 0) {
+                obtuse = k;
+            }
+        }
+        for (int k = 0; k < 3; k++) {
+            double ak;
+            if (obtuse < 0 && twoA > 0) { /* Voronoi: (|e_j|^2 cot_j + |e_l|^2 cot_l) / 8 */
+                int j = (k + 1) % 3, l = (k + 2) % 3;
+                ak = (l2[j] * dotk[j] / twoA + l2[l] * dotk[l] / twoA) / 8.0;
+            } else {
+                ak = (obtuse == k) ? ta / 2 : ta / 4;
+            }
+            mixed[v[k]] += ak;
         }
         vol += (p[0] * (q[1] * r[2] - q[2] * r[1]) - p[1] * (q[0] * r[2] - q[2] * r[0]) +
                 p[2] * (q[0] * r[1] - q[1] * r[0])) / 6.0;
@@ -85,7 +117,7 @@ sl2_mean_curvature(const sl2_mesh *m, double *H, sl2_error *err)
         for (int d = 0; d < 3; d++) {
             dot += lap[d * n + i] * nn[d];
         }
-        H[i] = (len > 0 && f.mass[i] > 0) ? -0.5 * orient * dot / (len * f.mass[i]) : 0.0;
+        H[i] = (len > 0 && mixed[i] > 0) ? -0.5 * orient * dot / (len * mixed[i]) : 0.0;
     }
     /* boundary vertices: the Laplacian there carries the boundary term */
     if (f.nboundary) {

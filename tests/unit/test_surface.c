@@ -144,10 +144,11 @@ test_curvature(void)
             mean += H[i] / n;
             mx = fmax(mx, fabs(H[i] + 1 / r));
         }
-        /* convex: H = -1/r in FreeSurfer's sign; the cotangent formula on an
-         * icosphere is accurate to O(h^2) (a few parts in 1e3 here) */
-        tap_near(mean, -1 / r, 0.005 / r, "sphere r=%g: mean H %.5f = -1/r", r, mean);
-        tap_ok(mx < 0.02 / r, "sphere r=%g: max |H + 1/r| %.2e < 2%%", r, mx);
+        /* convex: H = -1/r in FreeSurfer's sign. With the mixed Voronoi area the
+         * cotangent formula is exact up to the chord/arc difference (~1e-5 here);
+         * the barycentric third would miss by 15% at the 12 valence-5 vertices */
+        tap_near(mean, -1 / r, 1e-4 / r, "sphere r=%g: mean H %.6f = -1/r", r, mean);
+        tap_ok(mx < 1e-3 / r, "sphere r=%g: max |H + 1/r| %.2e < 0.1%%", r, mx);
         free(H);
         sl2_mesh_destroy(m);
     }
@@ -193,8 +194,9 @@ test_curvature(void)
                 mx = fmax(mx, e);
             }
         }
-        tap_ok(mx < 0.02, "cylinder r=0.5: max |H + 1/(2r)| %.2e < 0.02 (interior)", mx);
-        tap_ok(mxall < 0.05, "cylinder: rims (copied from inner ring) within %.2e", mxall);
+        /* O(h^2) discretisation error: h = 0.05 here */
+        tap_ok(mx < 1e-3, "cylinder r=0.5: max |H + 1/(2r)| %.2e < 1e-3 (interior)", mx);
+        tap_ok(mxall < 1e-3, "cylinder: rims (averaged from the inner ring) within %.2e", mxall);
         free(H);
         sl2_mesh_destroy(m);
     }
@@ -212,6 +214,50 @@ test_curvature(void)
         free(H);
         sl2_mesh_destroy(m);
     }
+}
+
+/* FreeSurfer's own curvature of fsaverage5 lh.white (lh.curv, positive in
+ * sulci) against ours: same sign convention, so strongly positively correlated
+ * (FreeSurfer smooths differently, so not equal). */
+static void
+test_curvature_freesurfer(void)
+{
+    sl2_mesh *m = NULL;
+    sl2_error err;
+    sl2_error_clear(&err);
+    tap_ok(sl2_mesh_read(tap_data("fsaverage5/lh.white.off"), NULL, &m, &err) == SL2_OK,
+           "fsaverage5 lh.white reads: %s", err.message);
+    if (!m) {
+        return;
+    }
+    size_t n = sl2_mesh_vertex_count(m);
+    double *H = malloc(n * sizeof(double)), *c = malloc(n * sizeof(double));
+    sl2_mean_curvature(m, H, &err);
+    FILE *fp = fopen(tap_data("fsaverage5/lh.curv.txt"), "r");
+    size_t k = 0;
+    while (fp && k < n && fscanf(fp, "%lf", &c[k]) == 1) {
+        k++;
+    }
+    if (fp) {
+        fclose(fp);
+    }
+    tap_ok(k == n, "lh.curv has a value per vertex (%zu)", k);
+    double sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0;
+    size_t agree = 0;
+    for (size_t i = 0; i < k; i++) {
+        sa += H[i];
+        sb += c[i];
+        saa += H[i] * H[i];
+        sbb += c[i] * c[i];
+        sab += H[i] * c[i];
+        agree += (H[i] > 0) == (c[i] > 0);
+    }
+    double r = (sab - sa * sb / k) / sqrt((saa - sa * sa / k) * (sbb - sb * sb / k));
+    tap_ok(r > 0.8, "correlation with FreeSurfer's curv: %.3f > 0.8", r);
+    tap_ok(agree > 0.85 * k, "same sign at %.1f%% of the vertices (> 85%%)", 100.0 * agree / k);
+    free(H);
+    free(c);
+    sl2_mesh_destroy(m);
 }
 
 /* ------------------------------------------------------------------ export */
@@ -317,6 +363,7 @@ main(void)
     test_geodesic_sphere();
     test_geodesic_plane();
     test_curvature();
+    test_curvature_freesurfer();
     test_export();
     return tap_done();
 }
