@@ -469,6 +469,18 @@ looks_gifti(const char *data, size_t size)
 }
 
 static bool
+stl_header_like(const char *data)
+{
+    for (size_t i = 0; i < 80; i++) {
+        unsigned char c = (unsigned char)data[i];
+        if (c != 0 && (c < 0x20 || c >= 0x7f) && c != '\n' && c != '\r' && c != '\t') {
+            return false;
+        }
+    }
+    return true;
+}
+
+static bool
 stl_binary_size_matches(const char *data, size_t size)
 {
     if (size < 84) {
@@ -521,9 +533,11 @@ sl2i_read_any(const char *data, size_t size, const char *name, sl2i_soup *s, sl2
     if (text && looks_obj(data, size)) {
         return sl2i_read_obj(data, size, name, s, err);
     }
-    /* Binary bytes after an 80-byte header and no other signature: a binary
-     * STL whose triangle count does not match its size; read_stl says so. */
-    if (size >= 84 && !is_text(data + 80, size - 80 < 4096 ? size - 80 : 4096)) {
+    /* A text (or NUL-padded) 80-byte header, binary bytes after it and no
+     * other signature: a binary STL whose triangle count does not match its
+     * size; read_stl says so. Other binary garbage is an unknown format. */
+    if (size >= 84 && stl_header_like(data) &&
+        !is_text(data + 80, size - 80 < 4096 ? size - 80 : 4096)) {
         return sl2i_read_stl(data, size, name, s, err);
     }
     return SL2_ERR(err, SL2_EFORMAT, name,
@@ -633,7 +647,8 @@ gunzip(const char *data, size_t size, const char *name, size_t limit, char **out
         if (r == Z_BUF_ERROR && z.avail_out != 0 && in_left == 0) {
             sl2i_where_byte(where, sizeof where, name, size);
             st = SL2_ERR(err, SL2_EFORMAT, where,
-                         "%s is a truncated gzip file (the compressed stream ends early)", name);
+                         "%s: byte %zu: the gzip stream ends early; the file is truncated", name,
+                         size);
             break;
         }
         if (r == Z_MEM_ERROR) {
@@ -642,8 +657,8 @@ gunzip(const char *data, size_t size, const char *name, size_t limit, char **out
         }
         if (r != Z_OK && r != Z_BUF_ERROR) {
             sl2i_where_byte(where, sizeof where, name, size - in_left);
-            st = SL2_ERR(err, SL2_EFORMAT, where, "%s has corrupt gzip data (zlib: %s)", name,
-                         z.msg ? z.msg : "unknown error");
+            st = SL2_ERR(err, SL2_EFORMAT, where, "%s: byte %zu: corrupt gzip data (zlib: %s)",
+                         name, size - in_left, z.msg ? z.msg : "unknown error");
             break;
         }
     }

@@ -56,6 +56,17 @@ sl2i_read_freesurfer(const char *data, size_t size, const char *name, sl2i_soup 
                        "%s: byte %zu: negative FreeSurfer counts (%d vertices, %d faces)", name,
                        off, (int)nv, (int)nf);
     }
+    size_t left = size - off - 8;
+    if ((uint64_t)nv * 12 > left) {
+        return SL2_ERR(err, SL2_EFORMAT, where,
+                       "%s: header claims %d vertices but the file holds only %zu bytes after "
+                       "the header", name, (int)nv, left);
+    }
+    if ((uint64_t)nv * 12 + (uint64_t)nf * 12 > left) {
+        return SL2_ERR(err, SL2_EFORMAT, where,
+                       "%s: header claims %d vertices and %d faces but the file holds only %zu "
+                       "bytes after the header", name, (int)nv, (int)nf, left);
+    }
     if ((size_t)nv > s->opts->max_vertices) {
         return SL2_ERR(err, SL2_ELIMIT, where,
                        "%s: header claims %d vertices, more than the limit of %zu", name, (int)nv,
@@ -67,17 +78,6 @@ sl2i_read_freesurfer(const char *data, size_t size, const char *name, sl2i_soup 
                        s->opts->max_faces);
     }
     off += 8;
-    size_t left = size - off;
-    if ((uint64_t)nv * 12 > left) {
-        return SL2_ERR(err, SL2_EFORMAT, where,
-                       "%s: header claims %d vertices but the file holds only %zu bytes after "
-                       "the header", name, (int)nv, left);
-    }
-    if ((uint64_t)nv * 12 + (uint64_t)nf * 12 > left) {
-        return SL2_ERR(err, SL2_EFORMAT, where,
-                       "%s: header claims %d vertices and %d faces but the file holds only %zu "
-                       "bytes after the header", name, (int)nv, (int)nf, left);
-    }
     if ((st = sl2i_soup_reserve(s, (size_t)nv, (size_t)nf, name, err)) != SL2_OK) {
         return st;
     }

@@ -169,7 +169,9 @@ check_shape(const giiDataArray *da, const char *name, sl2_error *err)
     return SL2_OK;
 }
 
-/* Check the arrays' declared sizes (pass 1, no data read yet). */
+/* Check the arrays' declared sizes (pass 1, no data read yet): first
+ * against the bytes of the file (a lying header is a broken file), then
+ * against the limits. */
 static sl2_status
 check_sizes(const gifti_image *g, size_t file_size, const sl2i_soup *s, const char *name,
             sl2_error *err)
@@ -186,29 +188,45 @@ check_sizes(const gifti_image *g, size_t file_size, const sl2i_soup *s, const ch
                            "does not read; embed the data (Base64Binary or GZipBase64Binary)",
                            name, i);
         }
-        if (da->nvals < 0 || da->nbyper <= 0 ||
-            (uint64_t)da->nvals > UINT64_MAX / 16) {
+        if (da->nvals < 0 || da->nbyper <= 0 || (uint64_t)da->nvals > UINT64_MAX / 16) {
             return SL2_ERR(err, SL2_EFORMAT, name, "%s: data array %d has an invalid size", name,
                            i);
         }
-        total += (uint64_t)da->nvals * (uint64_t)da->nbyper;
-        if (da->intent == NIFTI_INTENT_POINTSET && da->num_dim >= 1 && da->dims[0] >= 0 &&
-            (size_t)da->dims[0] > s->opts->max_vertices) {
-            return SL2_ERR(err, SL2_ELIMIT, name,
-                           "%s: header claims %d vertices, more than the limit of %zu", name,
-                           da->dims[0], s->opts->max_vertices);
+        uint64_t bytes = (uint64_t)da->nvals * (uint64_t)da->nbyper;
+        if (bytes > (uint64_t)file_size * MAX_EXPANSION + 4096) {
+            if (da->intent == NIFTI_INTENT_POINTSET || da->intent == NIFTI_INTENT_TRIANGLE) {
+                return SL2_ERR(err, SL2_EFORMAT, name,
+                               "%s: header claims %d %s but the file holds only %zu bytes", name,
+                               da->num_dim > 0 ? da->dims[0] : 0,
+                               da->intent == NIFTI_INTENT_POINTSET ? "vertices" : "faces",
+                               file_size);
+            }
+            return SL2_ERR(err, SL2_EFORMAT, name,
+                           "%s: data array %d claims %llu bytes but the file holds only %zu "
+                           "bytes", name, i, (unsigned long long)bytes, file_size);
         }
-        if (da->intent == NIFTI_INTENT_TRIANGLE && da->num_dim >= 1 && da->dims[0] >= 0 &&
-            (size_t)da->dims[0] > s->opts->max_faces) {
-            return SL2_ERR(err, SL2_ELIMIT, name,
-                           "%s: header claims %d faces, more than the limit of %zu", name,
-                           da->dims[0], s->opts->max_faces);
-        }
+        total += bytes;
     }
     if (total > (uint64_t)file_size * MAX_EXPANSION + 4096) {
         return SL2_ERR(err, SL2_EFORMAT, name,
                        "%s: the data arrays claim %llu bytes but the file holds only %zu bytes",
                        name, (unsigned long long)total, file_size);
+    }
+    for (int i = 0; i < g->numDA; i++) {
+        const giiDataArray *da = g->darray[i];
+        if (!da || da->num_dim < 1 || da->dims[0] < 0) {
+            continue;
+        }
+        if (da->intent == NIFTI_INTENT_POINTSET && (size_t)da->dims[0] > s->opts->max_vertices) {
+            return SL2_ERR(err, SL2_ELIMIT, name,
+                           "%s: header claims %d vertices, more than the limit of %zu", name,
+                           da->dims[0], s->opts->max_vertices);
+        }
+        if (da->intent == NIFTI_INTENT_TRIANGLE && (size_t)da->dims[0] > s->opts->max_faces) {
+            return SL2_ERR(err, SL2_ELIMIT, name,
+                           "%s: header claims %d faces, more than the limit of %zu", name,
+                           da->dims[0], s->opts->max_faces);
+        }
     }
     return SL2_OK;
 }

@@ -12,9 +12,10 @@
 
 #include <string.h>
 
-/* Minimal bytes a vertex ("0 0 0\n") and a face ("3 0 1 2\n") take. */
+/* Fewest bytes a vertex ("0 0 0\n") and a face line ("0\n", an error, but
+ * the bound must hold for any file that gets as far as the faces) take. */
 #define MIN_VERTEX_BYTES 6
-#define MIN_FACE_BYTES 8
+#define MIN_FACE_BYTES 2
 
 /* Skip blanks, newlines and comments up to the next content line. */
 static void
@@ -108,6 +109,18 @@ sl2i_read_off(const char *data, size_t size, const char *name, sl2i_soup *s, sl2
     size_t nv = (size_t)cnt[0], nf = (size_t)cnt[1];
     size_t left = sl2i_text_left(&t);
     sl2i_where_line(where, sizeof where, name, t.line);
+    /* A header that lies about its counts is a broken file (bad_format), not
+     * a big one: check the bytes first. cnt <= INT64_MAX, so no overflow in uint64. */
+    if ((uint64_t)nv * MIN_VERTEX_BYTES > (uint64_t)left + 1) {
+        return SL2_ERR(err, SL2_EFORMAT, where,
+                       "%s: header claims %zu vertices but the file holds only %zu bytes after "
+                       "the header", name, nv, left);
+    }
+    if ((uint64_t)nv * MIN_VERTEX_BYTES + (uint64_t)nf * MIN_FACE_BYTES > (uint64_t)left + 1) {
+        return SL2_ERR(err, SL2_EFORMAT, where,
+                       "%s: header claims %zu vertices and %zu faces but the file holds only "
+                       "%zu bytes after the header", name, nv, nf, left);
+    }
     if ((uint64_t)cnt[0] > s->opts->max_vertices) {
         return SL2_ERR(err, SL2_ELIMIT, where,
                        "%s: header claims %zu vertices, more than the limit of %zu", name, nv,
@@ -117,17 +130,6 @@ sl2i_read_off(const char *data, size_t size, const char *name, sl2i_soup *s, sl2
         return SL2_ERR(err, SL2_ELIMIT, where,
                        "%s: header claims %zu faces, more than the limit of %zu", name, nf,
                        s->opts->max_faces);
-    }
-    /* Limits are far below SIZE_MAX / 8, so these products do not overflow. */
-    if (nv * MIN_VERTEX_BYTES > left + 1) {
-        return SL2_ERR(err, SL2_EFORMAT, where,
-                       "%s: header claims %zu vertices but the file holds only %zu bytes after "
-                       "the header", name, nv, left);
-    }
-    if (nv * MIN_VERTEX_BYTES + nf * MIN_FACE_BYTES > left + 1) {
-        return SL2_ERR(err, SL2_EFORMAT, where,
-                       "%s: header claims %zu vertices and %zu faces but the file holds only "
-                       "%zu bytes after the header", name, nv, nf, left);
     }
     if ((st = sl2i_soup_reserve(s, nv, nf, name, err)) != SL2_OK) {
         return st;

@@ -459,6 +459,15 @@ sl2i_read_ply(const char *data, size_t size, const char *name, sl2i_soup *s, sl2
     sl2i_where_line(where, sizeof where, name, t.line);
     for (size_t i = 0; i < h->nelems; i++) {
         const elem *e = &h->elems[i];
+        uint64_t m = elem_min_bytes(e, binary);
+        /* m <= 8 * MAX_PROPS, so count <= left keeps the product in range. */
+        if (m > 0 && (e->count > left + 1 || need + e->count * m > (uint64_t)left + !binary)) {
+            st = SL2_ERR(err, SL2_EFORMAT, where,
+                         "%s: header claims %llu %s but the file holds only %zu bytes after the "
+                         "header", name, (unsigned long long)e->count,
+                         elem_noun(e, noun, sizeof noun), left);
+            goto done;
+        }
         if (e->kind == ELEM_VERTEX && e->count > s->opts->max_vertices) {
             st = SL2_ERR(err, SL2_ELIMIT, where,
                          "%s: header claims %llu vertices, more than the limit of %zu", name,
@@ -469,15 +478,6 @@ sl2i_read_ply(const char *data, size_t size, const char *name, sl2i_soup *s, sl2
             st = SL2_ERR(err, SL2_ELIMIT, where,
                          "%s: header claims %llu faces, more than the limit of %zu", name,
                          (unsigned long long)e->count, s->opts->max_faces);
-            goto done;
-        }
-        uint64_t m = elem_min_bytes(e, binary);
-        /* m <= 8 * MAX_PROPS, so count <= left keeps the product in range. */
-        if (m > 0 && (e->count > left + 1 || need + e->count * m > (uint64_t)left + !binary)) {
-            st = SL2_ERR(err, SL2_EFORMAT, where,
-                         "%s: header claims %llu %s but the file holds only %zu bytes after the "
-                         "header", name, (unsigned long long)e->count,
-                         elem_noun(e, noun, sizeof noun), left);
             goto done;
         }
         need += e->count * m;

@@ -153,15 +153,15 @@ read_points(vtk *v)
         return VTK_ERR(v, SL2_EFORMAT, "unknown POINTS data type %s",
                        sl2i_tok_desc(v->desc, sizeof v->desc, tok, len, false));
     }
-    if ((uint64_t)n > v->s->opts->max_vertices) {
-        return VTK_ERR(v, SL2_ELIMIT, "header claims %lld vertices, more than the limit of %zu",
-                       (long long)n, v->s->opts->max_vertices);
-    }
     begin_data(v);
     if (!fits(v, 3 * (uint64_t)n, type)) {
         return VTK_ERR(v, SL2_EFORMAT,
                        "header claims %lld vertices but the file holds only %zu more bytes",
                        (long long)n, sl2i_text_left(&v->t));
+    }
+    if ((uint64_t)n > v->s->opts->max_vertices) {
+        return VTK_ERR(v, SL2_ELIMIT, "header claims %lld vertices, more than the limit of %zu",
+                       (long long)n, v->s->opts->max_vertices);
     }
     sl2_status st = sl2i_soup_reserve(v->s, (size_t)n, 0, v->name, v->err);
     for (int64_t i = 0; i < n && st == SL2_OK; i++) {
@@ -251,10 +251,6 @@ read_cells(vtk *v, const char *kwname, cell_kind kind)
     if (!count_token(v, &n) || !count_token(v, &size)) {
         return VTK_ERR(v, SL2_EFORMAT, "expected two counts after %s", kwname);
     }
-    if (kind != CELLS_SKIP && (uint64_t)n > v->s->opts->max_faces) {
-        return VTK_ERR(v, SL2_ELIMIT, "header claims %lld %s, more than the face limit of %zu",
-                       (long long)n, kwname, v->s->opts->max_faces);
-    }
     /* Which layout? 5.1 files follow the counts with an OFFSETS line. */
     sl2i_text probe = v->t;
     const char *tok;
@@ -271,6 +267,10 @@ read_cells(vtk *v, const char *kwname, cell_kind kind)
             return VTK_ERR(v, SL2_EFORMAT,
                            "%s claims %lld offsets but the file holds only %zu more bytes",
                            kwname, (long long)n, sl2i_text_left(&v->t));
+        }
+        if (kind != CELLS_SKIP && (uint64_t)n > v->s->opts->max_faces) {
+            return VTK_ERR(v, SL2_ELIMIT, "header claims %lld %s, more than the face limit of %zu",
+                           (long long)n, kwname, v->s->opts->max_faces);
         }
         if ((st = grow(&offs, &ocap, (size_t)n, v->err)) != SL2_OK) {
             return st;
@@ -324,6 +324,10 @@ read_cells(vtk *v, const char *kwname, cell_kind kind)
     if ((uint64_t)n > (uint64_t)size) {
         return VTK_ERR(v, SL2_EFORMAT, "%s claims %lld cells in only %lld values", kwname,
                        (long long)n, (long long)size);
+    }
+    if (kind != CELLS_SKIP && (uint64_t)n > v->s->opts->max_faces) {
+        return VTK_ERR(v, SL2_ELIMIT, "header claims %lld %s, more than the face limit of %zu",
+                       (long long)n, kwname, v->s->opts->max_faces);
     }
     int64_t used = 0;
     for (int64_t c = 0; c < n && st == SL2_OK; c++) {
