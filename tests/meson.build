@@ -23,3 +23,14 @@ foreach name, t : unit_tests
   test(name, exe, protocol: 'tap', suite: [t['suite']], env: tests_env,
        timeout: t.get('timeout', 120), is_parallel: t.get('parallel', true))
 endforeach
+
+# specl2d (server/): unit tests of its non-HTTP pieces, then the integration
+# suite against the real daemon (tests/integration, bash + curl + jq).
+if get_option('server')
+  server_env = tests_env
+  server_env.set('SPECL2D_CONF', meson.project_source_root() / 'etc' / 'specl2d.conf')
+  test('server_base',
+       executable('test_server_base', 'server/test_server_base.c',
+                  dependencies: [specl2d_base_dep, test_util_dep]),
+       protocol: 'tap', suite: ['unit', 'server'], env: server_env, timeout: 60)
+endif

@@ -1,0 +1,349 @@
+/* server/cache.c: the in-memory cache of loaded shapes ("bundles").
+ *
+ * A bundle holds a ready shape's mesh and eigen-system, unpacked from its
+ * spectrum BLOB once, and the embeddings built from them, one per dimension
+ * n, built on first use. Bundles are shared by reference count (atomic):
+ * cache_get() returns a new reference, bundle_unref() drops it, and the
+ * cache itself holds one reference per entry. Entries are evicted least
+ * recently used first when the total size passes cache_mb; an evicted
+ * bundle lives on until its last user drops it.
+ *
+ * Locking: g.mu guards the hash table, the LRU list and g.bytes; b->mu
+ * guards b->emb[] (so one thread builds an embedding while others wait for
+ * it). Mesh and eigen-system are immutable and read without locks.
+ */
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "specl2d.h"
+
+#define BUCKETS 4096
+
+struct bundle {
+    char id[65];
+    atomic_int refs;
+    sl2_mesh *m;
+    sl2_eigen *e;
+    pthread_mutex_t mu;
+    sl2_embed *emb[SL2_MAX_DIM + 1];
+    size_t bytes;
+    bool cached;
+    bundle *hnext;        /* hash chain */
+    bundle *prev, *next;  /* LRU, most recent at head */
+};
+
+static struct {
+    pthread_mutex_t mu;
+    bundle *table[BUCKETS];
+    bundle *head, *tail;
+    size_t bytes, entries;
+} g = {.mu = PTHREAD_MUTEX_INITIALIZER};
+
+static unsigned
+bucket(const char *id)
+{
+    unsigned h = 2166136261u;
+    for (; *id; id++) {
+        h = (h ^ (unsigned char)*id) * 16777619u;
+    }
+    return h % BUCKETS;
+}
+
+static void
+bundle_free(bundle *b)
+{
+    for (int i = 0; i <= SL2_MAX_DIM; i++) {
+        sl2_embed_destroy(b->emb[i]);
+    }
+    sl2_mesh_destroy(b->m);
+    sl2_eigen_destroy(b->e);
+    pthread_mutex_destroy(&b->mu);
+    free(b);
+}
+
+void
+bundle_unref(bundle *b)
+{
+    if (b && atomic_fetch_sub(&b->refs, 1) == 1) {
+        bundle_free(b);
+    }
+}
+
+const sl2_mesh *
+bundle_mesh(const bundle *b)
+{
+    return b->m;
+}
+
+const sl2_eigen *
+bundle_eigen(const bundle *b)
+{
+    return b->e;
+}
+
+/* under g.mu */
+static void
+lru_unlink(bundle *b)
+{
+    if (b->prev) {
+        b->prev->next = b->next;
+    } else {
+        g.head = b->next;
+    }
+    if (b->next) {
+        b->next->prev = b->prev;
+    } else {
+        g.tail = b->prev;
+    }
+    b->prev = b->next = NULL;
+}
+
+static void
+lru_push(bundle *b)
+{
+    b->next = g.head;
+    b->prev = NULL;
+    if (g.head) {
+        g.head->prev = b;
+    }
+    g.head = b;
+    if (!g.tail) {
+        g.tail = b;
+    }
+}
+
+/* Remove b from the table and list; returns the cache's reference to drop. */
+static bundle *
+detach(bundle *b)
+{
+    bundle **pp = &g.table[bucket(b->id)];
+    while (*pp && *pp != b) {
+        pp = &(*pp)->hnext;
+    }
+    if (*pp) {
+        *pp = b->hnext;
+    }
+    lru_unlink(b);
+    b->cached = false;
+    g.bytes -= b->bytes;
+    g.entries--;
+    return b;
+}
+
+static void
+evict_locked(bundle **drop, int *ndrop, int maxdrop)
+{
+    while (g.bytes > g_cfg.cache_bytes && g.tail && *ndrop < maxdrop) {
+        drop[(*ndrop)++] = detach(g.tail);
+    }
+}
+
+static bundle *
+lookup_locked(const char *id)
+{
+    for (bundle *b = g.table[bucket(id)]; b; b = b->hnext) {
+        if (strcmp(b->id, id) == 0) {
+            return b;
+        }
+    }
+    return NULL;
+}
+
+static const char *const SQL_LOAD =
+    "SELECT s.status, s.error_message, e.spectrum FROM shapes s "
+    "LEFT JOIN eigen e ON e.shape_id = s.id WHERE s.id = ?";
+
+int
+cache_get(db *d, const char *id, bundle **out, apierr *e)
+{
+    *out = NULL;
+    pthread_mutex_lock(&g.mu);
+    bundle *b = lookup_locked(id);
+    if (b) {
+        atomic_fetch_add(&b->refs, 1);
+        lru_unlink(b);
+        lru_push(b);
+        pthread_mutex_unlock(&g.mu);
+        metrics_shape_cache(true);
+        *out = b;
+        return 0;
+    }
+    pthread_mutex_unlock(&g.mu);
+    metrics_shape_cache(false);
+
+    sqlite3_stmt *st = db_stmt(d, SQL_LOAD);
+    if (!st) {
+        apierr_set(e, 500, "internal_error", "", "internal error reading the database");
+        return -1;
+    }
+    sqlite3_bind_text(st, 1, id, -1, SQLITE_TRANSIENT);
+    int rc = sqlite3_step(st);
+    if (rc != SQLITE_ROW) {
+        sqlite3_reset(st);
+        if (rc == SQLITE_DONE) {
+            apierr_set(e, 404, "not_found", id, "no shape with id %.64s", id);
+        } else {
+            log_msg(LOG_ERROR, "loading shape %s: %s", id, db_errmsg(d));
+            apierr_set(e, 500, "internal_error", "", "internal error reading the database");
+        }
+        return -1;
+    }
+    const char *status = (const char *)sqlite3_column_text(st, 0);
+    if (!status || strcmp(status, "ready") != 0 || sqlite3_column_type(st, 2) != SQLITE_BLOB) {
+        if (status && strcmp(status, "failed") == 0) {
+            const char *msg = (const char *)sqlite3_column_text(st, 1);
+            apierr_set(e, 409, "shape_failed", id,
+                       "shape %.64s has no eigen-system: its computation failed (%.200s)", id,
+                       msg ? msg : "unknown error");
+        } else {
+            apierr_set(e, 409, "shape_not_ready", id,
+                       "shape %.64s is still %s; retry when GET /v1/shapes/%.64s says ready", id,
+                       status ? status : "queued", id);
+            e->retry_after = g_cfg.retry_after_s;
+        }
+        sqlite3_reset(st);
+        return -1;
+    }
+    sl2_error err;
+    sl2_error_clear(&err);
+    sl2_mesh *m = NULL;
+    sl2_eigen *eg = NULL;
+    sl2_status s = sl2_spectrum_unpack(sqlite3_column_blob(st, 2),
+                                       (size_t)sqlite3_column_bytes(st, 2), id, &m, &eg, &err);
+    sqlite3_reset(st);
+    if (s != SL2_OK) {
+        if (s == SL2_ENOMEM) {
+            apierr_set(e, 503, "out_of_memory", "", "out of memory loading shape %.64s; retry later", id);
+        } else {
+            log_msg(LOG_ERROR, "stored spectrum of %s does not unpack: %s", id, err.message);
+            apierr_set(e, 500, "internal_error", "", "internal error: a stored spectrum is unreadable");
+        }
+        return -1;
+    }
+    b = calloc(1, sizeof *b);
+    if (!b) {
+        sl2_mesh_destroy(m);
+        sl2_eigen_destroy(eg);
+        apierr_set(e, 503, "out_of_memory", "", "out of memory loading shape %.64s; retry later", id);
+        return -1;
+    }
+    snprintf(b->id, sizeof b->id, "%s", id);
+    b->m = m;
+    b->e = eg;
+    pthread_mutex_init(&b->mu, NULL);
+    b->bytes = sizeof *b + 24 * sl2_mesh_input_vertex_count(m) + 12 * sl2_mesh_face_count(m) +
+               8 * sl2_eigen_size(eg) * (sl2_eigen_count(eg) + 2);
+    atomic_store(&b->refs, 2); /* the caller's and the cache's */
+
+    bundle *drop[16];
+    int ndrop = 0;
+    pthread_mutex_lock(&g.mu);
+    bundle *other = lookup_locked(id);
+    if (other) { /* another thread loaded it meanwhile: use that one */
+        atomic_fetch_add(&other->refs, 1);
+        pthread_mutex_unlock(&g.mu);
+        bundle_free(b);
+        *out = other;
+        return 0;
+    }
+    unsigned h = bucket(id);
+    b->hnext = g.table[h];
+    g.table[h] = b;
+    b->cached = true;
+    lru_push(b);
+    g.bytes += b->bytes;
+    g.entries++;
+    evict_locked(drop, &ndrop, 16);
+    /* never evict the one just loaded from under its caller: it has 2 refs */
+    pthread_mutex_unlock(&g.mu);
+    for (int i = 0; i < ndrop; i++) {
+        bundle_unref(drop[i]);
+    }
+    *out = b;
+    return 0;
+}
+
+bundle *
+bundle_new(const char *id, sl2_mesh *m, sl2_eigen *e)
+{
+    bundle *b = calloc(1, sizeof *b);
+    if (!b) {
+        sl2_mesh_destroy(m);
+        sl2_eigen_destroy(e);
+        return NULL;
+    }
+    snprintf(b->id, sizeof b->id, "%s", id);
+    b->m = m;
+    b->e = e;
+    pthread_mutex_init(&b->mu, NULL);
+    atomic_store(&b->refs, 1);
+    return b;
+}
+
+const sl2_embed *
+bundle_embed(bundle *b, int n, sl2_error *err)
+{
+    if (n < 1 || n > SL2_MAX_DIM) {
+        sl2_error_clear(err);
+        err->code = SL2_EINVAL;
+        snprintf(err->message, sizeof err->message, "embedding dimension %d is not in [1, %d]",
+                 n, SL2_MAX_DIM);
+        return NULL;
+    }
+    pthread_mutex_lock(&b->mu);
+    sl2_embed *em = b->emb[n];
+    if (!em) {
+        if (sl2_embed_build(b->m, b->e, n, &em, err) == SL2_OK) {
+            b->emb[n] = em;
+            size_t add = 8 * sl2_embed_vertex_count(em) * ((size_t)n + 1) +
+                         12 * sl2_embed_face_count(em);
+            pthread_mutex_lock(&g.mu);
+            b->bytes += add;
+            if (b->cached) {
+                g.bytes += add;
+            }
+            pthread_mutex_unlock(&g.mu);
+        } else {
+            em = NULL;
+        }
+    }
+    pthread_mutex_unlock(&b->mu);
+    return em;
+}
+
+void
+cache_forget(const char *id)
+{
+    pthread_mutex_lock(&g.mu);
+    bundle *b = lookup_locked(id);
+    if (b) {
+        detach(b);
+    }
+    pthread_mutex_unlock(&g.mu);
+    bundle_unref(b);
+}
+
+void
+cache_stats(size_t *entries, size_t *bytes)
+{
+    pthread_mutex_lock(&g.mu);
+    *entries = g.entries;
+    *bytes = g.bytes;
+    pthread_mutex_unlock(&g.mu);
+}
+
+void
+cache_clear(void)
+{
+    for (;;) {
+        pthread_mutex_lock(&g.mu);
+        bundle *b = g.head ? detach(g.head) : NULL;
+        pthread_mutex_unlock(&g.mu);
+        if (!b) {
+            break;
+        }
+        bundle_unref(b);
+    }
+}

@@ -1,0 +1,152 @@
+/* server/codec.c: JSON in and out.
+ *
+ * Request bodies are parsed with json_loadb(JSON_REJECT_DUPLICATES): a key
+ * given twice is an error, not "last one wins". Unknown keys are errors
+ * too (a typo like "n_0" must not silently mean the default). Numbers go
+ * out with JSON_REAL_PRECISION(17), enough digits to round-trip a double:
+ * the daemon's distances are bit-identical to the CLI's.
+ */
+#include <errno.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "specl2d.h"
+
+json_t *
+codec_parse_object(const char *body, size_t len, const char *const *allowed, apierr *e)
+{
+    json_error_t je;
+    json_t *j = json_loadb(body ? body : "", len, JSON_REJECT_DUPLICATES, &je);
+    if (!j) {
+        char where[64];
+        snprintf(where, sizeof where, "body: line %d column %d", je.line, je.column);
+        apierr_set(e, 400, "bad_json", where, "the body is not valid JSON: %s", je.text);
+        return NULL;
+    }
+    if (!json_is_object(j)) {
+        apierr_set(e, 400, "bad_json", "body", "the body must be a JSON object");
+        json_decref(j);
+        return NULL;
+    }
+    const char *k;
+    json_t *v;
+    json_object_foreach(j, k, v) {
+        bool ok = false;
+        for (const char *const *a = allowed; *a; a++) {
+            if (strcmp(*a, k) == 0) {
+                ok = true;
+                break;
+            }
+        }
+        if (!ok) {
+            char list[256] = "";
+            for (const char *const *a = allowed; *a; a++) {
+                strncat(list, *a, sizeof list - strlen(list) - 3);
+                if (a[1]) {
+                    strncat(list, ", ", sizeof list - strlen(list) - 1);
+                }
+            }
+            apierr_set(e, 400, "unknown_field", k,
+                       "unknown field '%.64s'; this endpoint takes: %s", k, list);
+            json_decref(j);
+            return NULL;
+        }
+    }
+    return j;
+}
+
+int
+codec_int(json_t *o, const char *key, long def, long lo, long hi, long *out, apierr *e)
+{
+    json_t *v = json_object_get(o, key);
+    if (!v || json_is_null(v)) {
+        *out = def;
+        return 0;
+    }
+    if (!json_is_integer(v)) {
+        apierr_set(e, 400, "bad_parameter", key, "%s must be an integer in [%ld, %ld]", key, lo,
+                   hi);
+        return -1;
+    }
+    json_int_t x = json_integer_value(v);
+    if (x < lo || x > hi) {
+        apierr_set(e, 400, "bad_parameter", key, "%s = %lld is out of range [%ld, %ld]", key,
+                   (long long)x, lo, hi);
+        return -1;
+    }
+    *out = (long)x;
+    return 0;
+}
+
+int
+codec_str(json_t *o, const char *key, const char *def, const char **out, apierr *e)
+{
+    json_t *v = json_object_get(o, key);
+    if (!v || json_is_null(v)) {
+        *out = def;
+        return 0;
+    }
+    if (!json_is_string(v)) {
+        apierr_set(e, 400, "bad_parameter", key, "%s must be a string", key);
+        return -1;
+    }
+    *out = json_string_value(v);
+    return 0;
+}
+
+int
+codec_param_int(const char *name, const char *s, long def, long lo, long hi, long *out,
+                apierr *e)
+{
+    if (!s) {
+        *out = def;
+        return 0;
+    }
+    char *end;
+    errno = 0;
+    long v = strtol(s, &end, 10);
+    if (errno || end == s || *end) {
+        apierr_set(e, 400, "bad_parameter", name, "query parameter %s must be an integer, not '%.32s'",
+                   name, s);
+        return -1;
+    }
+    if (v < lo || v > hi) {
+        apierr_set(e, 400, "bad_parameter", name, "query parameter %s = %ld is out of range [%ld, %ld]",
+                   name, v, lo, hi);
+        return -1;
+    }
+    *out = v;
+    return 0;
+}
+
+char *
+codec_dump(json_t *j, size_t *len)
+{
+    char *s = json_dumps(j, JSON_COMPACT | JSON_REAL_PRECISION(17));
+    if (s && len) {
+        *len = strlen(s);
+    }
+    return s;
+}
+
+json_t *
+codec_doubles(const double *v, size_t n)
+{
+    json_t *a = json_array();
+    for (size_t i = 0; a && i < n; i++) {
+        json_array_append_new(a, json_real(v[i]));
+    }
+    return a;
+}
+
+bool
+codec_is_hex_id(const char *s)
+{
+    size_t i = 0;
+    for (; s[i]; i++) {
+        if (!((s[i] >= '0' && s[i] <= '9') || (s[i] >= 'a' && s[i] <= 'f'))) {
+            return false;
+        }
+    }
+    return i == 64;
+}

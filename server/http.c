@@ -1,0 +1,693 @@
+/* server/http.c: libmicrohttpd glue and the route table.
+ *
+ * MHD runs with an internal polling thread pool (MHD_USE_AUTO_INTERNAL_THREAD:
+ * epoll on Linux; config http_threads threads) and MHD_ALLOW_SUSPEND_RESUME.
+ *
+ * The access handler is entered several times per request (MHD's contract):
+ *  1. first call (*con_cls == NULL): allocate the request, match the route;
+ *     a Content-Length over max_body_bytes is answered 413 at once;
+ *  2. upload calls: append the raw body (no post processor: a mesh sent by
+ *     `curl --data-binary` arrives as application/x-www-form-urlencoded and
+ *     is still just bytes); past the limit the body is dropped and 413 queued;
+ *  3. final call (*upload_data_size == 0): authorise, run the handler, queue
+ *     the reply.
+ * A handler that needs numerics calls http_defer(): the connection is
+ * suspended while the pool lock is held, the task is queued, and the worker
+ * that runs it replies and resumes the connection; MHD then enters the
+ * handler once more and the reply is queued (step 3 again, req->resumed).
+ * A suspended connection cannot see its client go away, which is why every
+ * request carries a deadline (config request_timeout_s) that the worker's
+ * progress callback enforces. The NOTIFY_COMPLETED callback frees the request
+ * whatever the outcome.
+ *
+ * Ownership: a req belongs to the MHD thread, except between http_defer()
+ * and MHD_resume_connection(), when it belongs to the worker.
+ */
+#include <arpa/inet.h>
+#include <ctype.h>
+#include <netinet/in.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <strings.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <microhttpd.h>
+#include <openssl/rand.h>
+
+#include "specl2d.h"
+
+const route g_routes[] = {
+    {"GET", "/v1/health", route_health, SCOPE_NONE},
+    {"GET", "/metrics", route_metrics, SCOPE_READ},
+    {"POST", "/v1/shapes", route_shapes_post, SCOPE_WRITE},
+    {"GET", "/v1/shapes", route_shapes_list, SCOPE_READ},
+    {"GET", "/v1/shapes/*", route_shape_get, SCOPE_READ},
+    {"DELETE", "/v1/shapes/*", route_shape_delete, SCOPE_WRITE},
+    {"GET", "/v1/shapes/*/eigen", route_shape_eigen, SCOPE_READ},
+    {"GET", "/v1/shapes/*/spectrum", route_shape_spectrum, SCOPE_READ},
+    {"POST", "/v1/distance", route_distance, SCOPE_READ},
+    {"POST", "/v1/nearest", route_nearest, SCOPE_READ},
+    {"POST", "/v1/map", route_map, SCOPE_READ},
+    {"POST", "/v1/jobs", route_jobs_post, SCOPE_WRITE},
+    {"GET", "/v1/jobs/*", route_job_get, SCOPE_READ},
+    {"DELETE", "/v1/jobs/*", route_job_delete, SCOPE_WRITE},
+};
+const int g_route_count = (int)(sizeof g_routes / sizeof g_routes[0]);
+
+#define MAX_ARGS 3
+#define MAX_HEADERS 6
+
+struct req {
+    struct MHD_Connection *conn;
+    int route;                 /* index in g_routes, -1 none, -2 path known but not method */
+    char method[16];
+    char path[1024];
+    char args[MAX_ARGS][160];
+    char *body;
+    size_t len, cap;
+    bool too_big;
+    char request_id[24];
+    double t0, deadline;
+    /* reply */
+    bool replied, queued;
+    int status;
+    char *rbody;
+    size_t rlen;
+    char rtype[64];
+    char hname[MAX_HEADERS][32];
+    char hval[MAX_HEADERS][160];
+    int nheaders;
+    /* deferred work */
+    task t;
+    void (*deferred)(req *, bool);
+    bool pending;  /* handed to the pool, connection suspended */
+    bool resumed;
+    void *state;
+    void (*state_free)(void *);
+};
+
+static struct MHD_Daemon *g_daemon;
+static int g_port;
+static atomic_uint_fast64_t g_req_counter;
+static unsigned g_req_prefix;
+
+/* ---- route matching ---- */
+
+static bool
+match(const char *pattern, const char *path, char args[MAX_ARGS][160])
+{
+    int na = 0;
+    const char *p = pattern, *s = path;
+    while (*p && *s) {
+        if (*p == '*') {
+            const char *e = strchr(s, '/');
+            size_t n = e ? (size_t)(e - s) : strlen(s);
+            if (n == 0 || n >= 160 || na >= MAX_ARGS) {
+                return false;
+            }
+            if (args) {
+                memcpy(args[na], s, n);
+                args[na][n] = '\0';
+            }
+            na++;
+            s += n;
+            p++;
+            continue;
+        }
+        if (*p != *s) {
+            return false;
+        }
+        p++;
+        s++;
+    }
+    return *p == '\0' && *s == '\0';
+}
+
+static void
+route_request(req *r)
+{
+    bool path_known = false;
+    for (int i = 0; i < g_route_count; i++) {
+        if (match(g_routes[i].pattern, r->path, NULL)) {
+            path_known = true;
+            if (strcmp(g_routes[i].method, r->method) == 0) {
+                match(g_routes[i].pattern, r->path, r->args);
+                r->route = i;
+                return;
+            }
+        }
+    }
+    r->route = path_known ? -2 : -1;
+}
+
+/* ---- accessors ---- */
+
+const char *
+http_method(const req *r)
+{
+    return r->method;
+}
+
+const char *
+http_path_arg(const req *r, int i)
+{
+    return (i >= 0 && i < MAX_ARGS) ? r->args[i] : "";
+}
+
+const char *
+http_query(const req *r, const char *name)
+{
+    return MHD_lookup_connection_value(r->conn, MHD_GET_ARGUMENT_KIND, name);
+}
+
+const char *
+http_header(const req *r, const char *name)
+{
+    return MHD_lookup_connection_value(r->conn, MHD_HEADER_KIND, name);
+}
+
+const char *
+http_body(const req *r, size_t *len)
+{
+    *len = r->len;
+    return r->body ? r->body : "";
+}
+
+const char *
+http_request_id(const req *r)
+{
+    return r->request_id;
+}
+
+double
+http_deadline(const req *r)
+{
+    return r->deadline;
+}
+
+struct qcheck {
+    const char *const *allowed;
+    const char *bad;
+};
+
+static enum MHD_Result
+query_iter(void *cls, enum MHD_ValueKind kind, const char *key, const char *value)
+{
+    (void)kind;
+    (void)value;
+    struct qcheck *q = cls;
+    for (const char *const *a = q->allowed; *a; a++) {
+        if (strcmp(*a, key) == 0) {
+            return MHD_YES;
+        }
+    }
+    q->bad = key;
+    return MHD_NO;
+}
+
+int
+http_check_query(req *r, const char *const *allowed)
+{
+    struct qcheck q = {allowed, NULL};
+    MHD_get_connection_values(r->conn, MHD_GET_ARGUMENT_KIND, query_iter, &q);
+    if (q.bad) {
+        char list[256] = "";
+        for (const char *const *a = allowed; *a; a++) {
+            strncat(list, *a, sizeof list - strlen(list) - 3);
+            if (a[1]) {
+                strncat(list, ", ", sizeof list - strlen(list) - 1);
+            }
+        }
+        http_error(r, 400, "unknown_parameter", q.bad,
+                   "unknown query parameter '%.64s'; this endpoint takes: %s", q.bad,
+                   allowed[0] ? list : "none");
+        return -1;
+    }
+    return 0;
+}
+
+bool
+http_accepts(const req *r, const char *type)
+{
+    const char *a = http_header(r, "Accept");
+    if (!a) {
+        return false;
+    }
+    size_t n = strlen(type);
+    for (const char *p = a; *p; p++) {
+        if (strncasecmp(p, type, n) == 0) {
+            char after = p[n];
+            if ((p == a || p[-1] == ' ' || p[-1] == ',') &&
+                (after == '\0' || after == ',' || after == ';' || after == ' ')) {
+                return true;
+            }
+        }
+    }
+    return false;
+}
+
+void
+http_content_type(const req *r, char *out, size_t outlen)
+{
+    const char *ct = http_header(r, "Content-Type");
+    size_t i = 0;
+    if (ct) {
+        while (*ct == ' ') {
+            ct++;
+        }
+        for (; ct[i] && ct[i] != ';' && ct[i] != ' ' && i + 1 < outlen; i++) {
+            out[i] = (char)tolower((unsigned char)ct[i]);
+        }
+    }
+    out[i] = '\0';
+}
+
+void
+http_set_state(req *r, void *state, void (*free_fn)(void *))
+{
+    r->state = state;
+    r->state_free = free_fn;
+}
+
+void *
+http_state(const req *r)
+{
+    return r->state;
+}
+
+/* ---- replies ---- */
+
+void
+http_add_header(req *r, const char *name, const char *value)
+{
+    if (r->nheaders < MAX_HEADERS) {
+        snprintf(r->hname[r->nheaders], sizeof r->hname[0], "%s", name);
+        snprintf(r->hval[r->nheaders], sizeof r->hval[0], "%s", value);
+        r->nheaders++;
+    }
+}
+
+void
+http_reply(req *r, int status, const char *type, char *body, size_t len)
+{
+    if (r->replied) {
+        log_msg(LOG_ERROR, "request %s: second reply (%d) ignored", r->request_id, status);
+        free(body);
+        return;
+    }
+    r->replied = true;
+    r->status = status;
+    r->rbody = body;
+    r->rlen = len;
+    snprintf(r->rtype, sizeof r->rtype, "%s", type ? type : "application/json");
+}
+
+void
+http_reply_json(req *r, int status, json_t *j)
+{
+    size_t len = 0;
+    char *s = j ? codec_dump(j, &len) : NULL;
+    json_decref(j);
+    if (!s) {
+        log_msg(LOG_ERROR, "request %s: cannot encode the JSON reply", r->request_id);
+        apierr e;
+        apierr_set(&e, 500, "internal_error", "", "internal error: the reply could not be encoded");
+        json_t *env = errors_envelope(&e, r->request_id);
+        s = codec_dump(env, &len);
+        json_decref(env);
+        status = 500;
+    }
+    http_reply(r, status, "application/json", s, len);
+}
+
+void
+http_reply_err(req *r, const apierr *e)
+{
+    if (e->retry_after > 0) {
+        char v[16];
+        snprintf(v, sizeof v, "%d", e->retry_after);
+        http_add_header(r, "Retry-After", v);
+    }
+    if (e->status == 401) {
+        http_add_header(r, "WWW-Authenticate", "Bearer realm=\"specl2d\"");
+    }
+    http_reply_json(r, e->status, errors_envelope(e, r->request_id));
+}
+
+void
+http_error(req *r, int status, const char *code, const char *where, const char *fmt, ...)
+{
+    apierr e;
+    apierr_set(&e, status, code, where, "%s", "");
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(e.message, sizeof e.message, fmt, ap);
+    va_end(ap);
+    http_reply_err(r, &e);
+}
+
+static enum MHD_Result
+queue_reply(req *r)
+{
+    if (!r->replied) {
+        log_msg(LOG_ERROR, "request %s %s %s: handler gave no reply", r->request_id, r->method,
+                r->path);
+        http_error(r, 500, "internal_error", "", "internal error: no reply was produced");
+    }
+    struct MHD_Response *resp =
+        MHD_create_response_from_buffer(r->rlen, r->rbody, MHD_RESPMEM_MUST_FREE);
+    if (!resp) {
+        free(r->rbody);
+        r->rbody = NULL;
+        return MHD_NO;
+    }
+    r->rbody = NULL; /* MHD frees it */
+    MHD_add_response_header(resp, "Content-Type", r->rtype);
+    MHD_add_response_header(resp, "X-Request-Id", r->request_id);
+    for (int i = 0; i < r->nheaders; i++) {
+        MHD_add_response_header(resp, r->hname[i], r->hval[i]);
+    }
+    enum MHD_Result ret = MHD_queue_response(r->conn, (unsigned)r->status, resp);
+    MHD_destroy_response(resp);
+    r->queued = true;
+    double dt = now_s() - r->t0;
+    metrics_request(r->route, r->status, dt);
+    int level = r->status >= 500 ? LOG_ERROR : r->status >= 400 ? LOG_INFO : LOG_DEBUG;
+    log_msg(level, "%s %s %s -> %d (%.3f ms)", r->request_id, r->method, r->path, r->status,
+            1e3 * dt);
+    return ret;
+}
+
+/* ---- deferred work ---- */
+
+static void
+suspend_cb(void *arg)
+{
+    req *r = arg;
+    r->pending = true;
+    MHD_suspend_connection(r->conn);
+}
+
+static void
+run_deferred(task *t, bool canceled)
+{
+    req *r = t->arg;
+    if (canceled) {
+        if (pool_stopping()) {
+            http_error(r, 503, "shutting_down", "", "the server is stopping; retry shortly");
+        } else {
+            http_error(r, 504, "deadline_exceeded", "",
+                       "the request waited in the queue past its deadline of %g s; retry later",
+                       g_cfg.request_timeout_s);
+        }
+    } else {
+        r->deferred(r, false);
+    }
+    if (!r->replied) {
+        http_error(r, 500, "internal_error", "", "internal error: no reply was produced");
+    }
+    r->resumed = true;
+    MHD_resume_connection(r->conn); /* r belongs to MHD again from here */
+}
+
+void
+http_defer(req *r, void (*fn)(req *, bool))
+{
+    r->deferred = fn;
+    r->t.fn = run_deferred;
+    r->t.arg = r;
+    r->t.deadline = r->deadline;
+    if (pool_submit(&r->t, suspend_cb, r) != 0) {
+        apierr e;
+        if (pool_stopping()) {
+            apierr_set(&e, 503, "shutting_down", "", "the server is stopping; retry shortly");
+        } else {
+            apierr_set(&e, 503, "overloaded", "",
+                       "the work queue is full (%d requests); retry after the Retry-After delay",
+                       g_cfg.queue_size);
+        }
+        http_reply_err(r, &e);
+    }
+}
+
+int
+http_progress(void *user, double fraction)
+{
+    (void)fraction;
+    req *r = user;
+    return (now_s() > r->deadline || pool_stopping()) ? 1 : 0;
+}
+
+/* ---- MHD callbacks ---- */
+
+static bool
+authorise(req *r)
+{
+    int need = g_routes[r->route].scope;
+    if (need == SCOPE_READ && !g_cfg.auth_reads) {
+        need = SCOPE_NONE;
+    }
+    if (need == SCOPE_NONE) {
+        return true;
+    }
+    db *d = db_thread();
+    if (!d) {
+        http_error(r, 503, "unavailable", "", "the database cannot be opened; retry later");
+        return false;
+    }
+    if (!tokens_any(d)) {
+        return true; /* no token yet: the daemon is open (see README, Security) */
+    }
+    const char *h = http_header(r, "Authorization");
+    if (!h || strncasecmp(h, "Bearer ", 7) != 0) {
+        http_error(r, 401, "unauthorized", "Authorization",
+                   "this endpoint needs 'Authorization: Bearer TOKEN' with a %s token "
+                   "(create one with: specl2d token create --db FILE --scope %s)",
+                   scope_name(need), scope_name(need));
+        return false;
+    }
+    const char *tok = h + 7;
+    while (*tok == ' ') {
+        tok++;
+    }
+    int have = tokens_check(d, tok);
+    if (have == SCOPE_NONE) {
+        http_error(r, 401, "unauthorized", "Authorization", "the bearer token is not recognised");
+        return false;
+    }
+    if (have < need) {
+        http_error(r, 403, "forbidden", "Authorization",
+                   "this endpoint needs a %s token; the one given has scope %s",
+                   scope_name(need), scope_name(have));
+        return false;
+    }
+    return true;
+}
+
+static void
+dispatch(req *r)
+{
+    if (r->route == -1) {
+        http_error(r, 404, "not_found", r->path, "no such endpoint: %s %.200s (see schema/openapi.yaml)",
+                   r->method, r->path);
+        return;
+    }
+    if (r->route == -2) {
+        char allow[96] = "";
+        for (int i = 0; i < g_route_count; i++) {
+            if (match(g_routes[i].pattern, r->path, NULL)) {
+                if (allow[0]) {
+                    strncat(allow, ", ", sizeof allow - strlen(allow) - 1);
+                }
+                strncat(allow, g_routes[i].method, sizeof allow - strlen(allow) - 1);
+            }
+        }
+        http_add_header(r, "Allow", allow);
+        http_error(r, 405, "method_not_allowed", r->method, "%s is not allowed on %.200s; use %s",
+                   r->method, r->path, allow);
+        return;
+    }
+    if (r->too_big) {
+        http_error(r, 413, "payload_too_large", "body",
+                   "the request body is over max_body_bytes = %zu bytes", g_cfg.max_body_bytes);
+        return;
+    }
+    if (!authorise(r)) {
+        return;
+    }
+    g_routes[r->route].fn(r);
+}
+
+static enum MHD_Result
+on_request(void *cls, struct MHD_Connection *conn, const char *url, const char *method,
+           const char *version, const char *upload_data, size_t *upload_data_size,
+           void **con_cls)
+{
+    (void)cls;
+    (void)version;
+    req *r = *con_cls;
+    if (!r) {
+        r = calloc(1, sizeof *r);
+        if (!r) {
+            return MHD_NO;
+        }
+        *con_cls = r;
+        r->conn = conn;
+        r->t0 = now_s();
+        r->deadline = r->t0 + g_cfg.request_timeout_s;
+        snprintf(r->method, sizeof r->method, "%s", method);
+        snprintf(r->path, sizeof r->path, "%s", url);
+        uint64_t n = atomic_fetch_add(&g_req_counter, 1) + 1;
+        snprintf(r->request_id, sizeof r->request_id, "%08x%08llx", g_req_prefix,
+                 (unsigned long long)n);
+        route_request(r);
+        const char *cl = MHD_lookup_connection_value(conn, MHD_HEADER_KIND, "Content-Length");
+        if (cl && strtoull(cl, NULL, 10) > g_cfg.max_body_bytes) {
+            r->too_big = true;
+            dispatch(r); /* 413 (or 404/405) without reading the body */
+            return queue_reply(r);
+        }
+        return MHD_YES;
+    }
+    if (r->queued) {
+        *upload_data_size = 0; /* already answered (413): drop the rest */
+        return MHD_YES;
+    }
+    if (*upload_data_size > 0) {
+        size_t n = *upload_data_size;
+        *upload_data_size = 0;
+        if (r->too_big) {
+            return MHD_YES;
+        }
+        if (r->len + n > g_cfg.max_body_bytes) {
+            r->too_big = true;
+            free(r->body);
+            r->body = NULL;
+            r->len = r->cap = 0;
+            dispatch(r);
+            return queue_reply(r);
+        }
+        if (r->len + n + 1 > r->cap) {
+            size_t cap = r->cap ? r->cap : 4096;
+            while (cap < r->len + n + 1) {
+                cap *= 2;
+            }
+            char *b = realloc(r->body, cap);
+            if (!b) {
+                r->too_big = true;
+                free(r->body);
+                r->body = NULL;
+                r->len = r->cap = 0;
+                return MHD_YES;
+            }
+            r->body = b;
+            r->cap = cap;
+        }
+        memcpy(r->body + r->len, upload_data, n);
+        r->len += n;
+        r->body[r->len] = '\0';
+        return MHD_YES;
+    }
+    if (r->resumed) {
+        return queue_reply(r);
+    }
+    dispatch(r);
+    if (r->pending) {
+        return MHD_YES; /* suspended; the worker replies and resumes */
+    }
+    return queue_reply(r);
+}
+
+static void
+on_completed(void *cls, struct MHD_Connection *conn, void **con_cls,
+             enum MHD_RequestTerminationCode toe)
+{
+    (void)cls;
+    (void)conn;
+    (void)toe;
+    req *r = *con_cls;
+    if (r) {
+        if (r->state && r->state_free) {
+            r->state_free(r->state);
+        }
+        free(r->body);
+        free(r->rbody);
+        free(r);
+        *con_cls = NULL;
+    }
+}
+
+static void
+mhd_log(void *cls, const char *fmt, va_list ap)
+{
+    (void)cls;
+    char text[512];
+    vsnprintf(text, sizeof text, fmt, ap);
+    size_t n = strlen(text);
+    while (n > 0 && (text[n - 1] == '\n' || text[n - 1] == '\r')) {
+        text[--n] = '\0';
+    }
+    log_msg(LOG_WARN, "libmicrohttpd: %s", text);
+}
+
+int
+http_start(char *msg, size_t msglen)
+{
+    unsigned char rnd[4];
+    if (RAND_bytes(rnd, sizeof rnd) == 1) {
+        g_req_prefix = ((unsigned)rnd[0] << 24) | ((unsigned)rnd[1] << 16) |
+                       ((unsigned)rnd[2] << 8) | rnd[3];
+    }
+    struct sockaddr_in sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sin_family = AF_INET;
+    sa.sin_port = htons((uint16_t)g_cfg.listen_port);
+    if (inet_pton(AF_INET, g_cfg.listen_addr, &sa.sin_addr) != 1) {
+        snprintf(msg, msglen, "listen address %s is not an IPv4 address", g_cfg.listen_addr);
+        return -1;
+    }
+    unsigned flags = MHD_USE_AUTO_INTERNAL_THREAD | MHD_ALLOW_SUSPEND_RESUME | MHD_USE_ERROR_LOG;
+    g_daemon = MHD_start_daemon(
+        flags, (uint16_t)g_cfg.listen_port, NULL, NULL, on_request, NULL,
+        MHD_OPTION_SOCK_ADDR, (struct sockaddr *)&sa,
+        MHD_OPTION_THREAD_POOL_SIZE, (unsigned)g_cfg.http_threads,
+        MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)g_cfg.connection_timeout_s,
+        MHD_OPTION_CONNECTION_MEMORY_LIMIT, (size_t)(128 * 1024),
+        MHD_OPTION_NOTIFY_COMPLETED, on_completed, NULL,
+        MHD_OPTION_EXTERNAL_LOGGER, mhd_log, NULL,
+        MHD_OPTION_END);
+    if (!g_daemon) {
+        snprintf(msg, msglen, "cannot listen on %s:%d (in use? permission?)", g_cfg.listen_addr,
+                 g_cfg.listen_port);
+        return -1;
+    }
+    const union MHD_DaemonInfo *info = MHD_get_daemon_info(g_daemon, MHD_DAEMON_INFO_BIND_PORT);
+    g_port = info ? info->port : g_cfg.listen_port;
+    return 0;
+}
+
+int
+http_port(void)
+{
+    return g_port;
+}
+
+void
+http_stop(void)
+{
+    if (!g_daemon) {
+        return;
+    }
+    /* Stop accepting, let the pool answer or cancel what it holds (that
+     * resumes every suspended connection), then stop MHD. */
+    MHD_socket s = MHD_quiesce_daemon(g_daemon);
+    if (s != MHD_INVALID_SOCKET) {
+        close(s);
+    }
+    pool_stop();
+    MHD_stop_daemon(g_daemon);
+    g_daemon = NULL;
+}

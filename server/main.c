@@ -1,0 +1,222 @@
+/* server/main.c: specl2d, the specl2 shape database daemon.
+ *
+ *   specl2d [--db FILE] [--listen ADDR:PORT] [--config FILE] [--port-file FILE]
+ *   specl2d token create --db FILE --scope read|write|admin
+ *
+ * Startup: defaults, then the config file, then the options; open the
+ * database (creating it with the schema, or upgrading it in place), put
+ * interrupted work back in the queue, start the worker pool, then listen.
+ * The first line on stdout is "listening on ADDR:PORT" (the real port when
+ * --listen asks for port 0); --port-file writes the port alone to a file.
+ * SIGTERM/SIGINT stop it cleanly: stop accepting, cancel or finish what
+ * runs, close.
+ */
+#include <errno.h>
+#include <getopt.h>
+#include <pthread.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "specl2d.h"
+
+/* OpenBLAS's global thread count: the worker pool provides the
+ * parallelism, so BLAS inside one solve runs single-threaded. */
+void openblas_set_num_threads(int num_threads);
+
+static void
+usage(FILE *f)
+{
+    fprintf(f,
+            "usage: specl2d [--db FILE] [--listen ADDR:PORT] [--config FILE] [--port-file FILE]\n"
+            "       specl2d token create --db FILE --scope read|write|admin\n"
+            "\n"
+            "  --db FILE          SQLite database (default ./specl2.db; created on first start)\n"
+            "  --listen ADDR:PORT address to listen on (default 127.0.0.1:8080; port 0 = any free)\n"
+            "  --config FILE      settings file (see etc/specl2d.conf)\n"
+            "  --port-file FILE   write the port listened on to FILE once listening\n"
+            "  --version          print the version\n");
+}
+
+static int
+cmd_token(int argc, char **argv)
+{
+    if (argc < 3 || strcmp(argv[2], "create") != 0) {
+        fprintf(stderr, "specl2d: usage: specl2d token create --db FILE --scope read|write|admin\n");
+        return 2;
+    }
+    const char *dbpath = NULL;
+    int scope = -1;
+    for (int i = 3; i < argc; i++) {
+        if (strcmp(argv[i], "--db") == 0 && i + 1 < argc) {
+            dbpath = argv[++i];
+        } else if (strcmp(argv[i], "--scope") == 0 && i + 1 < argc) {
+            scope = scope_parse(argv[++i]);
+            if (scope < 0) {
+                fprintf(stderr, "specl2d: --scope must be read, write or admin, not '%s'\n", argv[i]);
+                return 2;
+            }
+        } else {
+            fprintf(stderr, "specl2d: token create: unexpected argument '%s'\n", argv[i]);
+            return 2;
+        }
+    }
+    if (!dbpath || scope < 0) {
+        fprintf(stderr, "specl2d: token create needs --db FILE and --scope read|write|admin\n");
+        return 2;
+    }
+    char msg[512];
+    db *d = db_open(dbpath, 10000, msg, sizeof msg);
+    if (!d) {
+        fprintf(stderr, "specl2d: %s\n", msg);
+        return 1;
+    }
+    if (db_migrate(d, msg, sizeof msg) < 0) {
+        fprintf(stderr, "specl2d: %s\n", msg);
+        db_close(d);
+        return 1;
+    }
+    char token[128];
+    if (tokens_create(d, scope, token, sizeof token, msg, sizeof msg) != 0) {
+        fprintf(stderr, "specl2d: %s\n", msg);
+        db_close(d);
+        return 1;
+    }
+    db_close(d);
+    printf("%s\n", token);
+    return 0;
+}
+
+static int
+write_port_file(const char *path, int port)
+{
+    char tmp[4200];
+    snprintf(tmp, sizeof tmp, "%s.tmp", path);
+    FILE *f = fopen(tmp, "w");
+    if (!f) {
+        return -1;
+    }
+    fprintf(f, "%d\n", port);
+    if (fclose(f) != 0) {
+        return -1;
+    }
+    return rename(tmp, path);
+}
+
+int
+main(int argc, char **argv)
+{
+    if (argc >= 2 && strcmp(argv[1], "token") == 0) {
+        config_defaults(&g_cfg);
+        log_set_level(LOG_WARN);
+        return cmd_token(argc, argv);
+    }
+    config_defaults(&g_cfg);
+    static const struct option opts[] = {
+        {"db", required_argument, NULL, 'd'},
+        {"listen", required_argument, NULL, 'l'},
+        {"config", required_argument, NULL, 'c'},
+        {"port-file", required_argument, NULL, 'p'},
+        {"help", no_argument, NULL, 'h'},
+        {"version", no_argument, NULL, 'V'},
+        {NULL, 0, NULL, 0},
+    };
+    char msg[1024];
+    /* pass 1: the config file, so that options override it */
+    int c;
+    opterr = 0;
+    while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
+        if (c == 'c' && config_load_file(&g_cfg, optarg, msg, sizeof msg) != 0) {
+            fprintf(stderr, "specl2d: %s\n", msg);
+            return 2;
+        }
+    }
+    optind = 1;
+    opterr = 1;
+    while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
+        switch (c) {
+        case 'd':
+            if (config_set(&g_cfg, "db", optarg, msg, sizeof msg) != 0) {
+                fprintf(stderr, "specl2d: %s\n", msg);
+                return 2;
+            }
+            break;
+        case 'l':
+            if (config_parse_listen(&g_cfg, optarg, msg, sizeof msg) != 0) {
+                fprintf(stderr, "specl2d: %s\n", msg);
+                return 2;
+            }
+            break;
+        case 'p':
+            if (config_set(&g_cfg, "port_file", optarg, msg, sizeof msg) != 0) {
+                fprintf(stderr, "specl2d: %s\n", msg);
+                return 2;
+            }
+            break;
+        case 'c': break;
+        case 'h': usage(stdout); return 0;
+        case 'V': printf("specl2d %s\n", SPECL2D_VERSION); return 0;
+        default: usage(stderr); return 2;
+        }
+    }
+    if (optind != argc) {
+        fprintf(stderr, "specl2d: unexpected argument '%s'\n", argv[optind]);
+        usage(stderr);
+        return 2;
+    }
+    log_set_level(g_cfg.log_level);
+    openblas_set_num_threads(1);
+    signal(SIGPIPE, SIG_IGN);
+
+    db *d = db_open(g_cfg.db_path, g_cfg.busy_timeout_ms, msg, sizeof msg);
+    if (!d) {
+        fprintf(stderr, "specl2d: %s\n", msg);
+        return 1;
+    }
+    int version = db_migrate(d, msg, sizeof msg);
+    if (version < 0) {
+        fprintf(stderr, "specl2d: %s\n", msg);
+        db_close(d);
+        return 1;
+    }
+    work_recover(d);
+    db_close(d);
+
+    /* Signals go to the main thread only: block them before any thread starts. */
+    sigset_t set;
+    sigemptyset(&set);
+    sigaddset(&set, SIGINT);
+    sigaddset(&set, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &set, NULL);
+
+    if (pool_start(g_cfg.workers, g_cfg.queue_size, work_background) != 0) {
+        fprintf(stderr, "specl2d: cannot start %d worker threads\n", g_cfg.workers);
+        return 1;
+    }
+    if (http_start(msg, sizeof msg) != 0) {
+        fprintf(stderr, "specl2d: %s\n", msg);
+        pool_stop();
+        return 1;
+    }
+    printf("listening on %s:%d\n", g_cfg.listen_addr, http_port());
+    fflush(stdout);
+    if (g_cfg.port_file[0] && write_port_file(g_cfg.port_file, http_port()) != 0) {
+        log_msg(LOG_ERROR, "cannot write the port file %s: %s", g_cfg.port_file, strerror(errno));
+    }
+    log_msg(LOG_INFO, "specl2d %s: database %s (schema %d), %d HTTP threads, %d workers, k_max %d",
+            SPECL2D_VERSION, g_cfg.db_path, version, g_cfg.http_threads, g_cfg.workers,
+            g_cfg.k_max);
+
+    int sig = 0;
+    sigwait(&set, &sig);
+    log_msg(LOG_INFO, "signal %d: stopping", sig);
+    http_stop(); /* also stops the pool */
+    cache_clear();
+    if (g_cfg.port_file[0]) {
+        unlink(g_cfg.port_file);
+    }
+    log_msg(LOG_INFO, "stopped");
+    return 0;
+}

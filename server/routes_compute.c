@@ -1,0 +1,854 @@
+/* server/routes_compute.c: POST /v1/distance, /v1/nearest, /v1/map.
+ *
+ * The HTTP thread parses and validates the request and answers from the
+ * SQLite distance cache when it can (a cached distance never touches the
+ * pool). Anything that needs numerics is deferred to the worker pool with
+ * the request's deadline; the sign search checks it through its progress
+ * callback and gives up with 504.
+ *
+ * Numbers are the CLI's: the same core calls with the same options
+ * (sl2_embed_build, sl2_distance with n, n0, method), on the stored
+ * eigen-system of each shape (k = min(k_max, vertices - 2) pairs).
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "specl2d.h"
+
+const char *
+method_name(sl2_search m)
+{
+    return m == SL2_SEARCH_EXHAUSTIVE ? "exhaustive" : "fbs";
+}
+
+int
+method_parse(const char *s, sl2_search *m)
+{
+    if (strcmp(s, "fbs") == 0) {
+        *m = SL2_SEARCH_FBS;
+        return 0;
+    }
+    if (strcmp(s, "exhaustive") == 0) {
+        *m = SL2_SEARCH_EXHAUSTIVE;
+        return 0;
+    }
+    return -1;
+}
+
+/* Exhaustive search tries 2^n sign vectors: past 2^30 it cannot finish in
+ * any deadline worth having (the CLI has the same limit). */
+#define MAX_EXHAUSTIVE_N 30
+
+static const char *const SQL_DIST_GET =
+    "SELECT distance, ab, ba, signs, sign_vectors, search_s FROM distances "
+    "WHERE a = ? AND b = ? AND n = ? AND n0 = ? AND method = ? AND version = ?";
+static const char *const SQL_DIST_PUT =
+    "INSERT OR REPLACE INTO distances (a, b, n, n0, method, version, distance, ab, ba, signs, "
+    "sign_vectors, search_s, created) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)";
+
+static bool
+cache_lookup(db *d, const dist_req *q, dist_out *out)
+{
+    sqlite3_stmt *st = db_stmt(d, SQL_DIST_GET);
+    if (!st) {
+        return false;
+    }
+    sqlite3_bind_text(st, 1, q->a, -1, SQLITE_STATIC);
+    sqlite3_bind_text(st, 2, q->b, -1, SQLITE_STATIC);
+    sqlite3_bind_int(st, 3, q->n);
+    sqlite3_bind_int(st, 4, q->n0);
+    sqlite3_bind_text(st, 5, method_name(q->method), -1, SQLITE_STATIC);
+    sqlite3_bind_int(st, 6, DISTANCE_VERSION);
+    bool hit = false;
+    if (sqlite3_step(st) == SQLITE_ROW) {
+        memset(out, 0, sizeof *out);
+        out->res.distance = sqlite3_column_double(st, 0);
+        out->res.ab = sqlite3_column_double(st, 1);
+        out->res.ba = sqlite3_column_double(st, 2);
+        out->res.signs = (uint64_t)sqlite3_column_int64(st, 3);
+        out->res.sign_vectors = (uint64_t)sqlite3_column_int64(st, 4);
+        out->res.search_s = sqlite3_column_double(st, 5);
+        out->res.n = q->n;
+        out->res.n0 = q->n0;
+        out->res.method = q->method;
+        out->cached = true;
+        hit = true;
+    }
+    sqlite3_reset(st);
+    metrics_distance_cache(hit);
+    return hit;
+}
+
+static void
+cache_store(db *d, const char *a, const char *b, const dist_req *q, const sl2_distance_result *res)
+{
+    sqlite3_stmt *st = db_stmt(d, SQL_DIST_PUT);
+    if (!st) {
+        return;
+    }
+    sqlite3_bind_text(st, 1, a, -1, SQLITE_STATIC);
+    sqlite3_bind_text(st, 2, b, -1, SQLITE_STATIC);
+    sqlite3_bind_int(st, 3, q->n);
+    sqlite3_bind_int(st, 4, q->n0);
+    sqlite3_bind_text(st, 5, method_name(q->method), -1, SQLITE_STATIC);
+    sqlite3_bind_int(st, 6, DISTANCE_VERSION);
+    sqlite3_bind_double(st, 7, res->distance);
+    sqlite3_bind_double(st, 8, res->ab);
+    sqlite3_bind_double(st, 9, res->ba);
+    sqlite3_bind_int64(st, 10, (sqlite3_int64)res->signs);
+    sqlite3_bind_int64(st, 11, (sqlite3_int64)res->sign_vectors);
+    sqlite3_bind_double(st, 12, res->search_s);
+    sqlite3_bind_double(st, 13, wall_s());
+    int rc = sqlite3_step(st);
+    if (rc != SQLITE_DONE && rc != SQLITE_CONSTRAINT) {
+        /* CONSTRAINT: a shape was deleted meanwhile; nothing to cache */
+        log_msg(LOG_WARN, "caching a distance failed: %s", db_errmsg(d));
+    }
+    sqlite3_reset(st);
+}
+
+int
+compute_distance_bundles(db *d, bundle *ba, bundle *bb, const char *ida, const char *idb,
+                         const dist_req *q, sl2_progress_fn progress, void *user, dist_out *out,
+                         apierr *e)
+{
+    double t0 = now_s();
+    sl2_error err;
+    sl2_error_clear(&err);
+    const sl2_embed *ea = bundle_embed(ba, q->n, &err);
+    const sl2_embed *eb = ea ? bundle_embed(bb, q->n, &err) : NULL;
+    if (!ea || !eb) {
+        if (err.code == SL2_EINVAL) {
+            /* n beyond the eigenpairs a (small) shape holds */
+            apierr_set(e, 400, "bad_parameter", "n", "%s", err.message);
+        } else {
+            apierr_from_sl2(e, &err);
+        }
+        return -1;
+    }
+    sl2_distance_opts o;
+    sl2_distance_opts_init(&o);
+    o.n = q->n;
+    o.n0 = q->n0;
+    o.method = q->method;
+    o.threads = g_cfg.distance_threads;
+    o.progress = progress;
+    o.progress_user = user;
+    memset(out, 0, sizeof *out);
+    if (sl2_distance(ea, eb, &o, &out->res, &err) != SL2_OK) {
+        if (err.code == SL2_EINVAL) {
+            apierr_set(e, 400, "bad_parameter", "n", "%s", err.message);
+        } else {
+            apierr_from_sl2(e, &err);
+        }
+        return -1;
+    }
+    out->cached = false;
+    out->total_s = now_s() - t0;
+    if (ida && idb && d) {
+        cache_store(d, ida, idb, q, &out->res);
+    }
+    return 0;
+}
+
+int
+compute_distance(db *d, const dist_req *q, sl2_progress_fn progress, void *user, dist_out *out,
+                 apierr *e)
+{
+    double t0 = now_s();
+    if (cache_lookup(d, q, out)) {
+        out->total_s = now_s() - t0;
+        return 0;
+    }
+    bundle *ba = NULL, *bb = NULL;
+    if (cache_get(d, q->a, &ba, e) != 0) {
+        strncpy(e->where, "a", sizeof e->where);
+        return -1;
+    }
+    if (cache_get(d, q->b, &bb, e) != 0) {
+        bundle_unref(ba);
+        strncpy(e->where, "b", sizeof e->where);
+        return -1;
+    }
+    double load_s = now_s() - t0;
+    int rc = compute_distance_bundles(d, ba, bb, q->a, q->b, q, progress, user, out, e);
+    bundle_unref(ba);
+    bundle_unref(bb);
+    out->load_s = load_s;
+    out->total_s = now_s() - t0;
+    return rc;
+}
+
+static json_t *
+signs_json(uint64_t signs, int n)
+{
+    json_t *a = json_array();
+    for (int i = 0; i < n; i++) {
+        json_array_append_new(a, json_integer((signs >> i) & 1 ? -1 : 1));
+    }
+    return a;
+}
+
+/* ---- shared parameter parsing ---- */
+
+typedef struct params {
+    char a[65], b[65];
+    char label[257];
+    bool has_label;
+    dist_req q;
+    long k;
+    /* nearest by mesh */
+    sl2_mesh *mesh;
+    char mesh_id[65];
+    bool csv;
+} params;
+
+static void
+params_free(void *p)
+{
+    params *pp = p;
+    sl2_mesh_destroy(pp->mesh);
+    free(pp);
+}
+
+/* n, n0, method from a JSON object (or query values), checked together. */
+static int
+parse_nm(json_t *o, long def_n, params *p, apierr *e)
+{
+    long n, n0;
+    long nmax = g_cfg.max_n < g_cfg.k_max ? g_cfg.max_n : g_cfg.k_max;
+    json_t *jn = json_object_get(o, "n");
+    if (jn && json_is_integer(jn) && json_integer_value(jn) > nmax) {
+        apierr_set(e, 400, "bad_parameter", "n",
+                   "n = %lld exceeds the largest embedding dimension this server offers, %ld "
+                   "(min of k_max = %d and max_n = %d)",
+                   (long long)json_integer_value(jn), nmax, g_cfg.k_max, g_cfg.max_n);
+        return -1;
+    }
+    if (codec_int(o, "n", def_n, 1, nmax, &n, e) != 0) {
+        return -1;
+    }
+    const char *m = "fbs";
+    if (codec_str(o, "method", "fbs", &m, e) != 0) {
+        return -1;
+    }
+    if (method_parse(m, &p->q.method) != 0) {
+        apierr_set(e, 400, "bad_parameter", "method", "method must be \"fbs\" or \"exhaustive\", not \"%.32s\"", m);
+        return -1;
+    }
+    json_t *jn0 = json_object_get(o, "n0");
+    if (jn0 && json_is_integer(jn0) && json_integer_value(jn0) > n) {
+        apierr_set(e, 400, "bad_parameter", "n0", "n0 = %lld must not exceed n = %ld",
+                   (long long)json_integer_value(jn0), n);
+        return -1;
+    }
+    if (codec_int(o, "n0", n < 4 ? n : 4, 1, n, &n0, e) != 0) {
+        return -1;
+    }
+    if (p->q.method == SL2_SEARCH_EXHAUSTIVE) {
+        if (n > MAX_EXHAUSTIVE_N) {
+            apierr_set(e, 400, "bad_parameter", "n",
+                       "exhaustive search tries 2^n sign vectors; use n <= %d or method \"fbs\"",
+                       MAX_EXHAUSTIVE_N);
+            return -1;
+        }
+        n0 = n; /* the band is everything; one cache key per (a, b, n) */
+    }
+    p->q.n = (int)n;
+    p->q.n0 = (int)n0;
+    return 0;
+}
+
+static int
+parse_id(json_t *o, const char *key, char out[65], bool required, apierr *e)
+{
+    const char *s = NULL;
+    if (codec_str(o, key, NULL, &s, e) != 0) {
+        return -1;
+    }
+    if (!s) {
+        if (required) {
+            apierr_set(e, 400, "missing_field", key, "field \"%s\" (a shape id) is required", key);
+            return -1;
+        }
+        out[0] = '\0';
+        return 0;
+    }
+    if (!codec_is_hex_id(s)) {
+        apierr_set(e, 404, "not_found", key, "no shape with id \"%.80s\" (ids are 64 lowercase hex digits)", s);
+        return -1;
+    }
+    snprintf(out, 65, "%s", s);
+    return 0;
+}
+
+static bool
+json_body_ok(req *r)
+{
+    char ct[128];
+    http_content_type(r, ct, sizeof ct);
+    if (ct[0] && strcmp(ct, "application/json") != 0 &&
+        strcmp(ct, "application/x-www-form-urlencoded") != 0 && strcmp(ct, "text/plain") != 0) {
+        http_error(r, 415, "unsupported_media_type", "Content-Type",
+                   "this endpoint takes a JSON body (application/json), not %.64s", ct);
+        return false;
+    }
+    return true;
+}
+
+/* 404/409 for a shape that cannot be used, checked by the HTTP thread. */
+static int
+check_ready(db *d, const char *id, const char *field, apierr *e)
+{
+    sqlite3_stmt *st = db_stmt(d, "SELECT status, error_message FROM shapes WHERE id = ?");
+    if (!st) {
+        apierr_set(e, 500, "internal_error", "", "internal error reading the database");
+        return -1;
+    }
+    sqlite3_bind_text(st, 1, id, -1, SQLITE_STATIC);
+    int rc = sqlite3_step(st);
+    if (rc != SQLITE_ROW) {
+        sqlite3_reset(st);
+        apierr_set(e, 404, "not_found", field, "no shape with id %.64s", id);
+        return -1;
+    }
+    const char *status = (const char *)sqlite3_column_text(st, 0);
+    int ret = 0;
+    if (strcmp(status, "failed") == 0) {
+        const char *msg = (const char *)sqlite3_column_text(st, 1);
+        apierr_set(e, 409, "shape_failed", field, "shape %.64s has no eigen-system: %.200s", id,
+                   msg ? msg : "its computation failed");
+        ret = -1;
+    } else if (strcmp(status, "ready") != 0) {
+        apierr_set(e, 409, "shape_not_ready", field,
+                   "shape %.64s is still %s; retry when GET /v1/shapes/%.64s says ready", id,
+                   status, id);
+        e->retry_after = g_cfg.retry_after_s;
+        ret = -1;
+    }
+    sqlite3_reset(st);
+    return ret;
+}
+
+/* ---- POST /v1/distance ---- */
+
+static json_t *
+distance_json(const params *p, const dist_out *o)
+{
+    return json_pack("{s:s,s:s,s:i,s:i,s:s,s:f,s:o,s:f,s:f,s:b,s:I,s:{s:f,s:f,s:f,s:f}}", "a",
+                     p->q.a, "b", p->q.b, "n", p->q.n, "n0", p->q.n0, "method",
+                     method_name(p->q.method), "distance", o->res.distance, "signs",
+                     signs_json(o->res.signs, p->q.n), "ab", o->res.ab, "ba", o->res.ba,
+                     "cached", o->cached, "sign_vectors", (json_int_t)o->res.sign_vectors,
+                     "timings", "load_s", o->load_s, "build_s", o->res.build_s, "search_s",
+                     o->res.search_s, "total_s", o->total_s);
+}
+
+static void
+distance_work(req *r, bool canceled)
+{
+    (void)canceled;
+    params *p = http_state(r);
+    db *d = db_thread();
+    if (!d) {
+        http_error(r, 503, "unavailable", "database", "the database cannot be opened; retry later");
+        return;
+    }
+    dist_out o;
+    apierr e;
+    if (compute_distance(d, &p->q, http_progress, r, &o, &e) != 0) {
+        http_reply_err(r, &e);
+        return;
+    }
+    http_reply_json(r, 200, distance_json(p, &o));
+}
+
+void
+route_distance(req *r)
+{
+    static const char *const fields[] = {"a", "b", "n", "n0", "method", NULL};
+    static const char *const qp[] = {NULL};
+    if (http_check_query(r, qp) != 0 || !json_body_ok(r)) {
+        return;
+    }
+    size_t len;
+    const char *body = http_body(r, &len);
+    apierr e;
+    json_t *o = codec_parse_object(body, len, fields, &e);
+    params *p = calloc(1, sizeof *p);
+    if (!o || !p || parse_id(o, "a", p->a, true, &e) != 0 || parse_id(o, "b", p->b, true, &e) != 0 ||
+        parse_nm(o, 20, p, &e) != 0) {
+        if (o && !p) {
+            apierr_set(&e, 503, "out_of_memory", "", "out of memory; retry later");
+        }
+        json_decref(o);
+        free(p);
+        http_reply_err(r, &e);
+        return;
+    }
+    json_decref(o);
+    p->q.a = p->a;
+    p->q.b = p->b;
+    http_set_state(r, p, params_free);
+    db *d = db_thread();
+    if (!d) {
+        http_error(r, 503, "unavailable", "database", "the database cannot be opened; retry later");
+        return;
+    }
+    dist_out out;
+    double t0 = now_s();
+    if (cache_lookup(d, &p->q, &out)) {
+        out.total_s = now_s() - t0;
+        http_reply_json(r, 200, distance_json(p, &out));
+        return;
+    }
+    if (check_ready(d, p->a, "a", &e) != 0 || check_ready(d, p->b, "b", &e) != 0) {
+        http_reply_err(r, &e);
+        return;
+    }
+    http_defer(r, distance_work);
+}
+
+/* ---- POST /v1/nearest ---- */
+
+typedef struct hit {
+    double d;
+    char id[65];
+    char *name, *label;
+} hit;
+
+static int
+hit_cmp(const void *x, const void *y)
+{
+    const hit *a = x, *b = y;
+    if (a->d < b->d) {
+        return -1;
+    }
+    if (a->d > b->d) {
+        return 1;
+    }
+    return strcmp(a->id, b->id); /* ties: by id, so the order is stable */
+}
+
+static const char *const SQL_CANDIDATES =
+    "SELECT id, name, label FROM shapes WHERE status = 'ready' AND id != ?1 "
+    "AND (?2 IS NULL OR label = ?2) ORDER BY rowid";
+
+static void
+nearest_work(req *r, bool canceled)
+{
+    (void)canceled;
+    params *p = http_state(r);
+    db *d = db_thread();
+    if (!d) {
+        http_error(r, 503, "unavailable", "database", "the database cannot be opened; retry later");
+        return;
+    }
+    double t0 = now_s();
+    apierr e;
+    bundle *qb = NULL;
+    const char *qid = p->a;
+    bool stored = true;
+    double eigen_s = 0;
+    if (p->mesh) {
+        /* a mesh body: use the stored shape if it is one, else solve here */
+        qid = p->mesh_id;
+        if (check_ready(d, qid, "body", &e) != 0 || cache_get(d, qid, &qb, &e) != 0) {
+            stored = false;
+            sl2_error err;
+            sl2_error_clear(&err);
+            void *blob = NULL;
+            size_t bs = 0;
+            sl2_eigen *eg = NULL;
+            if (pipeline_eigen(p->mesh, http_progress, r, &blob, &bs, &eg, &eigen_s, &err) != SL2_OK) {
+                apierr_from_sl2(&e, &err);
+                http_reply_err(r, &e);
+                return;
+            }
+            free(blob);
+            qb = bundle_new(qid, p->mesh, eg);
+            p->mesh = NULL; /* owned by the bundle now */
+            if (!qb) {
+                http_error(r, 503, "out_of_memory", "", "out of memory; retry later");
+                return;
+            }
+        }
+    } else if (cache_get(d, qid, &qb, &e) != 0) {
+        strncpy(e.where, "shape", sizeof e.where);
+        http_reply_err(r, &e);
+        return;
+    }
+    sqlite3_stmt *st = db_stmt(d, SQL_CANDIDATES);
+    if (!st) {
+        bundle_unref(qb);
+        http_error(r, 500, "internal_error", "", "internal error reading the database");
+        return;
+    }
+    sqlite3_bind_text(st, 1, qid, -1, SQLITE_STATIC);
+    if (p->has_label) {
+        sqlite3_bind_text(st, 2, p->label, -1, SQLITE_STATIC);
+    }
+    size_t cap = 64, nh = 0;
+    hit *hits = malloc(cap * sizeof *hits);
+    while (hits && sqlite3_step(st) == SQLITE_ROW) {
+        if (nh == cap) {
+            hit *h2 = realloc(hits, 2 * cap * sizeof *hits);
+            if (!h2) {
+                break;
+            }
+            hits = h2;
+            cap *= 2;
+        }
+        snprintf(hits[nh].id, 65, "%s", (const char *)sqlite3_column_text(st, 0));
+        hits[nh].name = strdup((const char *)sqlite3_column_text(st, 1));
+        hits[nh].label = strdup((const char *)sqlite3_column_text(st, 2));
+        hits[nh].d = INFINITY;
+        nh++;
+    }
+    sqlite3_reset(st);
+    int rc = 0;
+    size_t computed = 0;
+    for (size_t i = 0; hits && i < nh && rc == 0; i++) {
+        dist_out o;
+        dist_req q = p->q;
+        q.a = qid;
+        q.b = hits[i].id;
+        if (stored) {
+            if (compute_distance(d, &q, http_progress, r, &o, &e) != 0) {
+                rc = -1;
+            }
+        } else {
+            bundle *ob = NULL;
+            if (cache_get(d, hits[i].id, &ob, &e) != 0) {
+                rc = -1;
+            } else {
+                rc = compute_distance_bundles(d, qb, ob, NULL, NULL, &q, http_progress, r, &o, &e);
+                bundle_unref(ob);
+            }
+        }
+        if (rc == 0) {
+            hits[i].d = o.res.distance;
+            computed += o.cached ? 0 : 1;
+        } else if (e.status == 404 || e.status == 409) {
+            rc = 0; /* deleted or changed meanwhile: leave it out */
+            hits[i].d = NAN;
+        }
+    }
+    bundle_unref(qb);
+    if (!hits || rc != 0) {
+        for (size_t i = 0; hits && i < nh; i++) {
+            free(hits[i].name);
+            free(hits[i].label);
+        }
+        free(hits);
+        if (!hits) {
+            http_error(r, 503, "out_of_memory", "", "out of memory; retry later");
+        } else {
+            http_reply_err(r, &e);
+        }
+        return;
+    }
+    size_t kept = 0;
+    for (size_t i = 0; i < nh; i++) {
+        if (isnan(hits[i].d)) {
+            free(hits[i].name);
+            free(hits[i].label);
+        } else {
+            hits[kept++] = hits[i];
+        }
+    }
+    qsort(hits, kept, sizeof *hits, hit_cmp);
+    json_t *res = json_array();
+    for (size_t i = 0; i < kept; i++) {
+        if ((long)i < p->k) {
+            json_array_append_new(res, json_pack("{s:s,s:s,s:s,s:f}", "id", hits[i].id, "name",
+                                                 hits[i].name ? hits[i].name : "", "label",
+                                                 hits[i].label ? hits[i].label : "", "distance",
+                                                 hits[i].d));
+        }
+        free(hits[i].name);
+        free(hits[i].label);
+    }
+    free(hits);
+    json_t *j = json_pack("{s:s,s:b,s:i,s:i,s:s,s:I,s:I,s:o,s:{s:f,s:f}}", "query", qid, "stored",
+                          stored, "n", p->q.n, "n0", p->q.n0, "method", method_name(p->q.method),
+                          "candidates", (json_int_t)kept, "computed", (json_int_t)computed,
+                          "results", res, "timings", "eigen_s", eigen_s, "total_s", now_s() - t0);
+    http_reply_json(r, 200, j);
+}
+
+void
+route_nearest(req *r)
+{
+    static const char *const fields[] = {"shape", "k", "n", "n0", "method", "label", NULL};
+    static const char *const qp[] = {"k", "n", "n0", "method", "label", NULL};
+    if (http_check_query(r, qp) != 0) {
+        return;
+    }
+    size_t len;
+    const char *body = http_body(r, &len);
+    char ct[128];
+    http_content_type(r, ct, sizeof ct);
+    size_t skip = 0;
+    while (skip < len && (body[skip] == ' ' || body[skip] == '\n' || body[skip] == '\r' || body[skip] == '\t')) {
+        skip++;
+    }
+    bool is_json = strcmp(ct, "application/json") == 0 || (skip < len && body[skip] == '{');
+    if (strncmp(ct, "multipart/", 10) == 0) {
+        http_error(r, 415, "unsupported_media_type", "Content-Type",
+                   "send a JSON body or the mesh file itself (curl --data-binary @FILE), not a form");
+        return;
+    }
+    apierr e;
+    params *p = calloc(1, sizeof *p);
+    if (!p) {
+        http_error(r, 503, "out_of_memory", "", "out of memory; retry later");
+        return;
+    }
+    http_set_state(r, p, params_free);
+    json_t *o = NULL;
+    if (is_json) {
+        if (http_query(r, "k") || http_query(r, "n") || http_query(r, "n0") ||
+            http_query(r, "method") || http_query(r, "label")) {
+            http_error(r, 400, "bad_parameter", "query",
+                       "with a JSON body give k, n, n0, method and label in the body, not the query");
+            return;
+        }
+        o = codec_parse_object(body, len, fields, &e);
+        if (!o || parse_id(o, "shape", p->a, true, &e) != 0) {
+            json_decref(o);
+            http_reply_err(r, &e);
+            return;
+        }
+    } else {
+        /* a mesh body: parameters come from the query string */
+        if (len == 0) {
+            http_error(r, 400, "empty_body", "body",
+                       "send {\"shape\": ID, ...} or a mesh file as the body");
+            return;
+        }
+        o = json_object();
+        static const char *const ints[] = {"k", "n", "n0"};
+        for (int i = 0; i < 3; i++) {
+            const char *v = http_query(r, ints[i]);
+            long x;
+            if (v) {
+                if (codec_param_int(ints[i], v, 0, -(1L << 40), 1L << 40, &x, &e) != 0) {
+                    json_decref(o);
+                    http_reply_err(r, &e);
+                    return;
+                }
+                json_object_set_new(o, ints[i], json_integer(x));
+            }
+        }
+        const char *v = http_query(r, "method");
+        if (v) {
+            json_object_set_new(o, "method", json_string(v));
+        }
+        v = http_query(r, "label");
+        if (v) {
+            json_t *s = json_string(v);
+            if (!s) {
+                json_decref(o);
+                http_error(r, 400, "bad_parameter", "label", "label must be UTF-8 text");
+                return;
+            }
+            json_object_set_new(o, "label", s);
+        }
+    }
+    const char *label = NULL;
+    if (parse_nm(o, 20, p, &e) != 0 ||
+        codec_int(o, "k", 5, 1, g_cfg.max_results, &p->k, &e) != 0 ||
+        codec_str(o, "label", NULL, &label, &e) != 0) {
+        json_decref(o);
+        http_reply_err(r, &e);
+        return;
+    }
+    if (label) {
+        if (strlen(label) > 256) {
+            json_decref(o);
+            http_error(r, 400, "bad_parameter", "label", "label is longer than 256 bytes");
+            return;
+        }
+        snprintf(p->label, sizeof p->label, "%s", label);
+        p->has_label = true;
+    }
+    json_decref(o);
+    db *d = db_thread();
+    if (!d) {
+        http_error(r, 503, "unavailable", "database", "the database cannot be opened; retry later");
+        return;
+    }
+    if (!is_json) {
+        sl2_mesh_opts mo;
+        pipeline_mesh_opts(&mo);
+        sl2_error err;
+        sl2_error_clear(&err);
+        if (sl2_mesh_read_buffer(body, len, "<query>", &mo, &p->mesh, &err) != SL2_OK) {
+            apierr_from_sl2(&e, &err);
+            http_reply_err(r, &e);
+            return;
+        }
+        if ((long)sl2_mesh_vertex_count(p->mesh) - 2 < p->q.n) {
+            http_error(r, 400, "bad_parameter", "n",
+                       "the query mesh has %zu vertices, too few for n = %d eigenfunctions",
+                       sl2_mesh_vertex_count(p->mesh), p->q.n);
+            return;
+        }
+        pipeline_mesh_id(p->mesh, p->mesh_id);
+    } else if (check_ready(d, p->a, "shape", &e) != 0) {
+        http_reply_err(r, &e);
+        return;
+    }
+    http_defer(r, nearest_work);
+}
+
+/* ---- POST /v1/map ---- */
+
+static void
+map_work(req *r, bool canceled)
+{
+    (void)canceled;
+    params *p = http_state(r);
+    db *d = db_thread();
+    if (!d) {
+        http_error(r, 503, "unavailable", "database", "the database cannot be opened; retry later");
+        return;
+    }
+    apierr e;
+    dist_out o;
+    if (compute_distance(d, &p->q, http_progress, r, &o, &e) != 0) {
+        http_reply_err(r, &e);
+        return;
+    }
+    bundle *bs = NULL, *bt = NULL;
+    if (cache_get(d, p->a, &bs, &e) != 0 || cache_get(d, p->b, &bt, &e) != 0) {
+        bundle_unref(bs);
+        http_reply_err(r, &e);
+        return;
+    }
+    sl2_error err;
+    sl2_error_clear(&err);
+    const sl2_embed *es = bundle_embed(bs, p->q.n, &err);
+    const sl2_embed *et = es ? bundle_embed(bt, p->q.n, &err) : NULL;
+    size_t nv = es ? sl2_embed_vertex_count(es) : 0;
+    int32_t *tri = malloc((nv ? nv : 1) * sizeof *tri);
+    int32_t *near = malloc((nv ? nv : 1) * sizeof *near);
+    double *bary = malloc((nv ? nv : 1) * 3 * sizeof *bary);
+    if (!es || !et || !tri || !near || !bary ||
+        sl2_map(es, et, p->q.n, o.res.signs, g_cfg.distance_threads, tri, bary, near, NULL, &err) != SL2_OK) {
+        if (!tri || !near || !bary) {
+            apierr_set(&e, 503, "out_of_memory", "", "out of memory for a map of %zu vertices", nv);
+        } else {
+            apierr_from_sl2(&e, &err);
+        }
+        free(tri);
+        free(near);
+        free(bary);
+        bundle_unref(bs);
+        bundle_unref(bt);
+        http_reply_err(r, &e);
+        return;
+    }
+    const sl2_mesh *ms = bundle_mesh(bs), *mt = bundle_mesh(bt);
+    size_t nin = sl2_mesh_input_vertex_count(ms);
+    if (p->csv) {
+        /* the CLI's `specl2 map -o` format: a row per input vertex of the
+         * source; a vertex no face uses has an empty row */
+        size_t cap = 64 + nin * 200, len = 0; /* a row is at most 6 + 3*20 + 3*24 bytes */
+        char *buf = malloc(cap);
+        if (buf) {
+            len += (size_t)snprintf(buf, cap, "vertex,triangle,w0,w1,w2,nearest_vertex\n");
+            for (size_t i = 0; i < nin; i++) {
+                int64_t c = sl2_mesh_compact_index(ms, i);
+                if (c < 0) {
+                    len += (size_t)snprintf(buf + len, cap - len, "%zu,,,,,\n", i);
+                    continue;
+                }
+                len += (size_t)snprintf(buf + len, cap - len, "%zu,%zu,%.17g,%.17g,%.17g,%zu\n", i,
+                                        sl2_mesh_triangle_input_index(mt, (size_t)tri[c]),
+                                        bary[3 * c], bary[3 * c + 1], bary[3 * c + 2],
+                                        sl2_mesh_input_index(mt, (size_t)near[c]));
+            }
+        }
+        free(tri);
+        free(near);
+        free(bary);
+        bundle_unref(bs);
+        bundle_unref(bt);
+        if (!buf) {
+            http_error(r, 503, "out_of_memory", "", "out of memory; retry later");
+            return;
+        }
+        http_reply(r, 200, "text/csv", buf, len);
+        return;
+    }
+    json_t *jv = json_array(), *jt = json_array(), *jw0 = json_array(), *jw1 = json_array(),
+           *jw2 = json_array(), *jn = json_array();
+    for (size_t i = 0; i < nin; i++) {
+        int64_t c = sl2_mesh_compact_index(ms, i);
+        if (c < 0) {
+            continue;
+        }
+        json_array_append_new(jv, json_integer((json_int_t)i));
+        json_array_append_new(
+            jt, json_integer((json_int_t)sl2_mesh_triangle_input_index(mt, (size_t)tri[c])));
+        json_array_append_new(jw0, json_real(bary[3 * c]));
+        json_array_append_new(jw1, json_real(bary[3 * c + 1]));
+        json_array_append_new(jw2, json_real(bary[3 * c + 2]));
+        json_array_append_new(jn,
+                              json_integer((json_int_t)sl2_mesh_input_index(mt, (size_t)near[c])));
+    }
+    free(tri);
+    free(near);
+    free(bary);
+    bundle_unref(bs);
+    bundle_unref(bt);
+    json_t *j = json_pack("{s:s,s:s,s:i,s:i,s:s,s:f,s:o,s:{s:o,s:o,s:o,s:o,s:o,s:o}}", "source",
+                          p->a, "target", p->b, "n", p->q.n, "n0", p->q.n0, "method",
+                          method_name(p->q.method), "distance", o.res.distance, "signs",
+                          signs_json(o.res.signs, p->q.n), "map", "vertex", jv, "triangle", jt,
+                          "w0", jw0, "w1", jw1, "w2", jw2, "nearest_vertex", jn);
+    http_reply_json(r, 200, j);
+}
+
+void
+route_map(req *r)
+{
+    static const char *const fields[] = {"source", "target", "n", "n0", "method", NULL};
+    static const char *const qp[] = {NULL};
+    if (http_check_query(r, qp) != 0 || !json_body_ok(r)) {
+        return;
+    }
+    size_t len;
+    const char *body = http_body(r, &len);
+    apierr e;
+    params *p = calloc(1, sizeof *p);
+    if (!p) {
+        http_error(r, 503, "out_of_memory", "", "out of memory; retry later");
+        return;
+    }
+    http_set_state(r, p, params_free);
+    json_t *o = codec_parse_object(body, len, fields, &e);
+    if (!o || parse_id(o, "source", p->a, true, &e) != 0 ||
+        parse_id(o, "target", p->b, true, &e) != 0 || parse_nm(o, 30, p, &e) != 0) {
+        json_decref(o);
+        http_reply_err(r, &e);
+        return;
+    }
+    json_decref(o);
+    p->q.a = p->a;
+    p->q.b = p->b;
+    p->csv = http_accepts(r, "text/csv");
+    db *d = db_thread();
+    if (!d) {
+        http_error(r, 503, "unavailable", "database", "the database cannot be opened; retry later");
+        return;
+    }
+    if (check_ready(d, p->a, "source", &e) != 0 || check_ready(d, p->b, "target", &e) != 0) {
+        http_reply_err(r, &e);
+        return;
+    }
+    http_defer(r, map_work);
+}

@@ -1,0 +1,48 @@
+/* server/routes_misc.c: GET /v1/health and GET /metrics. */
+#include <stdlib.h>
+#include <string.h>
+
+#include "specl2d.h"
+
+static const char *const no_params[] = {NULL};
+static double g_started;
+
+void
+route_health(req *r)
+{
+    if (http_check_query(r, no_params) != 0) {
+        return;
+    }
+    if (g_started == 0) {
+        g_started = now_s();
+    }
+    db *d = db_thread();
+    long counts[4];
+    if (!d || work_shape_counts(d, counts) != 0) {
+        http_error(r, 503, "unavailable", "database", "the database is not answering; retry later");
+        return;
+    }
+    json_t *j = json_pack("{s:s,s:s,s:i,s:{s:I,s:I,s:I,s:I},s:I,s:i,s:i,s:i,s:i}", "status", "ok",
+                          "version", SPECL2D_VERSION, "schema_version", schema_migration_count,
+                          "shapes", "queued", (json_int_t)counts[0], "computing",
+                          (json_int_t)counts[1], "ready", (json_int_t)counts[2], "failed",
+                          (json_int_t)counts[3], "queue_depth", (json_int_t)pool_queue_depth(),
+                          "workers", g_cfg.workers, "workers_busy", pool_active(), "k_max",
+                          g_cfg.k_max, "max_n", g_cfg.max_n);
+    http_reply_json(r, 200, j);
+}
+
+void
+route_metrics(req *r)
+{
+    if (http_check_query(r, no_params) != 0) {
+        return;
+    }
+    size_t len = 0;
+    char *text = metrics_render(db_thread(), &len);
+    if (!text) {
+        http_error(r, 503, "out_of_memory", "", "out of memory rendering metrics; retry later");
+        return;
+    }
+    http_reply(r, 200, "text/plain; version=0.0.4; charset=utf-8", text, len);
+}

@@ -1,0 +1,528 @@
+/* server/routes_shapes.c: /v1/shapes -- upload, list, get, delete, eigen,
+ * spectrum.
+ *
+ * Upload (POST /v1/shapes?name=&label=): the body is a mesh file in any
+ * format the readers know, sniffed from its content whatever the
+ * Content-Type (curl --data-binary sends application/x-www-form-urlencoded;
+ * that is fine). The HTTP thread reads and validates the mesh, so a bad mesh
+ * is answered at once (400/413/422 with the reader's message); a good one is
+ * committed (synchronous=FULL) before the 202 goes out, and its eigen-system
+ * is computed by the pool in the background. The same surface uploaded
+ * again (same canonical mesh, so the same id) answers 200 with the
+ * existing record; its name and label are not changed.
+ */
+#include <stdlib.h>
+#include <string.h>
+
+#include "specl2d.h"
+
+static const char *const SQL_SHAPE =
+    "SELECT s.id, s.name, s.label, s.format, s.input_vertices, s.vertices, s.faces, s.area, "
+    "s.status, s.error_code, s.error_message, s.created, s.updated, e.k, e.count, "
+    "e.max_residual, e.solve_s, e.eigenvalues, s.rowid "
+    "FROM shapes s LEFT JOIN eigen e ON e.shape_id = s.id WHERE s.id = ?";
+
+static const char *const SQL_LIST =
+    "SELECT s.id, s.name, s.label, s.format, s.input_vertices, s.vertices, s.faces, s.area, "
+    "s.status, s.error_code, s.error_message, s.created, s.updated, NULL, NULL, NULL, NULL, "
+    "NULL, s.rowid FROM shapes s "
+    "WHERE (?1 IS NULL OR s.label = ?1) AND (?2 IS NULL OR s.status = ?2) AND s.rowid > ?3 "
+    "ORDER BY s.rowid LIMIT ?4 OFFSET ?5";
+
+static const char *
+col_text(sqlite3_stmt *st, int i)
+{
+    const char *s = (const char *)sqlite3_column_text(st, i);
+    return s ? s : "";
+}
+
+/* The JSON record of a shape from a SQL_SHAPE/SQL_LIST row. */
+static json_t *
+shape_json(sqlite3_stmt *st, bool with_eigenvalues)
+{
+    json_t *j = json_pack("{s:s,s:s,s:s,s:s,s:I,s:I,s:I,s:f,s:s,s:f,s:f}", "id", col_text(st, 0),
+                          "name", col_text(st, 1), "label", col_text(st, 2), "format",
+                          col_text(st, 3), "input_vertices",
+                          (json_int_t)sqlite3_column_int64(st, 4), "vertices",
+                          (json_int_t)sqlite3_column_int64(st, 5), "faces",
+                          (json_int_t)sqlite3_column_int64(st, 6), "area",
+                          sqlite3_column_double(st, 7), "status", col_text(st, 8), "created",
+                          sqlite3_column_double(st, 11), "updated", sqlite3_column_double(st, 12));
+    if (!j) {
+        return NULL;
+    }
+    if (strcmp(col_text(st, 8), "failed") == 0) {
+        json_object_set_new(j, "error", json_pack("{s:s,s:s}", "code", col_text(st, 9),
+                                                  "message", col_text(st, 10)));
+    }
+    if (with_eigenvalues && sqlite3_column_type(st, 17) == SQLITE_BLOB) {
+        size_t nb = (size_t)sqlite3_column_bytes(st, 17);
+        const double *v = sqlite3_column_blob(st, 17);
+        json_object_set_new(j, "k", json_integer(sqlite3_column_int64(st, 13)));
+        json_object_set_new(j, "count", json_integer(sqlite3_column_int64(st, 14)));
+        json_object_set_new(j, "max_residual", json_real(sqlite3_column_double(st, 15)));
+        json_object_set_new(j, "solve_s", json_real(sqlite3_column_double(st, 16)));
+        /* the blob is not guaranteed aligned: copy */
+        size_t n = nb / sizeof(double);
+        double *tmp = malloc(nb ? nb : 1);
+        if (tmp) {
+            memcpy(tmp, v, nb);
+            json_object_set_new(j, "eigenvalues", codec_doubles(tmp, n));
+            free(tmp);
+        }
+    }
+    return j;
+}
+
+/* name/label: up to 256 bytes of UTF-8 without control characters. */
+static bool
+valid_text(const char *s)
+{
+    if (strlen(s) > 256) {
+        return false;
+    }
+    for (const unsigned char *p = (const unsigned char *)s; *p; p++) {
+        if (*p < 0x20 || *p == 0x7f) {
+            return false;
+        }
+    }
+    json_t *t = json_string(s); /* NULL when not valid UTF-8 */
+    json_decref(t);
+    return t != NULL;
+}
+
+static int
+reply_shape(req *r, db *d, const char *id, int status)
+{
+    sqlite3_stmt *st = db_stmt(d, SQL_SHAPE);
+    if (!st) {
+        http_error(r, 500, "internal_error", "", "internal error reading the database");
+        return -1;
+    }
+    sqlite3_bind_text(st, 1, id, -1, SQLITE_TRANSIENT);
+    int rc = sqlite3_step(st);
+    if (rc == SQLITE_DONE) {
+        sqlite3_reset(st);
+        http_error(r, 404, "not_found", id, "no shape with id %.64s", id);
+        return -1;
+    }
+    if (rc != SQLITE_ROW) {
+        log_msg(LOG_ERROR, "reading shape %s: %s", id, db_errmsg(d));
+        sqlite3_reset(st);
+        http_error(r, 500, "internal_error", "", "internal error reading the database");
+        return -1;
+    }
+    json_t *j = shape_json(st, true);
+    sqlite3_reset(st);
+    http_reply_json(r, status, j);
+    return 0;
+}
+
+static bool
+reject_form(req *r)
+{
+    char ct[128];
+    http_content_type(r, ct, sizeof ct);
+    if (strncmp(ct, "multipart/", 10) == 0) {
+        http_error(r, 415, "unsupported_media_type", "Content-Type",
+                   "%s bodies are not read; send the mesh file itself as the body "
+                   "(curl --data-binary @FILE), not a form (curl -F)",
+                   ct);
+        return true;
+    }
+    return false;
+}
+
+void
+route_shapes_post(req *r)
+{
+    static const char *const params[] = {"name", "label", NULL};
+    if (http_check_query(r, params) != 0 || reject_form(r)) {
+        return;
+    }
+    const char *name = http_query(r, "name");
+    const char *label = http_query(r, "label");
+    name = name ? name : "";
+    label = label ? label : "";
+    if (!valid_text(name) || !valid_text(label)) {
+        http_error(r, 400, "bad_parameter", valid_text(name) ? "label" : "name",
+                   "name and label must be UTF-8 text of at most 256 bytes without control characters");
+        return;
+    }
+    size_t len;
+    const char *body = http_body(r, &len);
+    if (len == 0) {
+        http_error(r, 400, "empty_body", "body",
+                   "the body is empty; send a mesh file (curl --data-binary @mesh.off)");
+        return;
+    }
+    sl2_mesh_opts mo;
+    pipeline_mesh_opts(&mo);
+    sl2_mesh *m = NULL;
+    sl2_error err;
+    sl2_error_clear(&err);
+    if (sl2_mesh_read_buffer(body, len, "<upload>", &mo, &m, &err) != SL2_OK) {
+        apierr e;
+        apierr_from_sl2(&e, &err);
+        http_reply_err(r, &e);
+        return;
+    }
+    if (sl2_mesh_vertex_count(m) < 4) {
+        http_error(r, 422, "mesh_invalid", "",
+                   "the mesh has %zu vertices; a spectrum needs at least 4",
+                   sl2_mesh_vertex_count(m));
+        sl2_mesh_destroy(m);
+        return;
+    }
+    char id[65];
+    pipeline_mesh_id(m, id);
+    void *blob = NULL;
+    size_t blob_size = 0;
+    if (pipeline_mesh_pack(m, &blob, &blob_size) != 0) {
+        sl2_mesh_destroy(m);
+        http_error(r, 503, "out_of_memory", "", "out of memory storing the mesh; retry later");
+        return;
+    }
+    db *d = db_thread();
+    if (!d) {
+        free(blob);
+        sl2_mesh_destroy(m);
+        http_error(r, 503, "unavailable", "database", "the database cannot be opened; retry later");
+        return;
+    }
+    /* Already stored? Answer with the existing record. */
+    sqlite3_stmt *st = db_stmt(d, "SELECT 1 FROM shapes WHERE id = ?");
+    bool exists = false;
+    if (st) {
+        sqlite3_bind_text(st, 1, id, -1, SQLITE_TRANSIENT);
+        exists = sqlite3_step(st) == SQLITE_ROW;
+        sqlite3_reset(st);
+    }
+    if (!exists) {
+        st = db_stmt(d, "SELECT count(*) FROM shapes WHERE status IN ('queued', 'computing')");
+        long queued = 0;
+        if (st && sqlite3_step(st) == SQLITE_ROW) {
+            queued = sqlite3_column_int64(st, 0);
+        }
+        if (st) {
+            sqlite3_reset(st);
+        }
+        if (queued >= g_cfg.max_queued_shapes) {
+            free(blob);
+            sl2_mesh_destroy(m);
+            apierr e;
+            apierr_set(&e, 503, "overloaded", "",
+                       "%ld shapes are waiting for their eigen-system (max_queued_shapes); "
+                       "retry later", queued);
+            http_reply_err(r, &e);
+            return;
+        }
+    }
+    int rc = SQLITE_DONE;
+    bool inserted = false;
+    if (!exists) {
+        st = db_stmt(d,
+                     "INSERT INTO shapes (id, name, label, format, input_vertices, vertices, "
+                     "faces, area, mesh, status, created, updated) "
+                     "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'queued', ?, ?) "
+                     "ON CONFLICT (id) DO NOTHING");
+        if (!st) {
+            rc = SQLITE_ERROR;
+        } else {
+            double now = wall_s();
+            sqlite3_bind_text(st, 1, id, -1, SQLITE_TRANSIENT);
+            sqlite3_bind_text(st, 2, name, -1, SQLITE_TRANSIENT);
+            sqlite3_bind_text(st, 3, label, -1, SQLITE_TRANSIENT);
+            sqlite3_bind_text(st, 4, sl2_mesh_format(m), -1, SQLITE_TRANSIENT);
+            sqlite3_bind_int64(st, 5, (sqlite3_int64)sl2_mesh_input_vertex_count(m));
+            sqlite3_bind_int64(st, 6, (sqlite3_int64)sl2_mesh_vertex_count(m));
+            sqlite3_bind_int64(st, 7, (sqlite3_int64)sl2_mesh_face_count(m));
+            sqlite3_bind_double(st, 8, sl2_mesh_area(m));
+            sqlite3_bind_blob64(st, 9, blob, blob_size, SQLITE_STATIC);
+            sqlite3_bind_double(st, 10, now);
+            sqlite3_bind_double(st, 11, now);
+            rc = sqlite3_step(st); /* autocommit: durable (synchronous=FULL) when it returns */
+            inserted = rc == SQLITE_DONE && sqlite3_changes(db_sqlite(d)) == 1;
+            sqlite3_reset(st);
+        }
+    }
+    free(blob);
+    size_t nwarn = sl2_mesh_warning_count(m);
+    json_t *warnings = json_array();
+    for (size_t i = 0; i < nwarn && i < 20; i++) {
+        json_t *w = json_string(sl2_mesh_warning(m, i));
+        json_array_append_new(warnings, w ? w : json_string("(warning text is not UTF-8)"));
+    }
+    sl2_mesh_destroy(m);
+    if (rc != SQLITE_DONE) {
+        json_decref(warnings);
+        log_msg(LOG_ERROR, "storing shape %s: %s", id, db_errmsg(d));
+        if (rc == SQLITE_BUSY || rc == SQLITE_FULL) {
+            apierr e;
+            apierr_set(&e, 503, "unavailable", "database",
+                       "the database is busy or full; the shape was not stored, retry later");
+            http_reply_err(r, &e);
+        } else {
+            http_error(r, 500, "internal_error", "", "internal error storing the shape");
+        }
+        return;
+    }
+    if (inserted) {
+        pool_kick();
+        json_t *j = json_pack("{s:s,s:s,s:s,s:s,s:o}", "id", id, "status", "queued", "name", name,
+                              "label", label, "warnings", warnings);
+        char loc[96];
+        snprintf(loc, sizeof loc, "/v1/shapes/%s", id);
+        http_add_header(r, "Location", loc);
+        http_reply_json(r, 202, j);
+        return;
+    }
+    json_decref(warnings);
+    reply_shape(r, d, id, 200);
+}
+
+void
+route_shapes_list(req *r)
+{
+    static const char *const params[] = {"label", "status", "limit", "offset", "cursor", NULL};
+    if (http_check_query(r, params) != 0) {
+        return;
+    }
+    apierr e;
+    long limit, offset;
+    if (codec_param_int("limit", http_query(r, "limit"), 100, 1, 1000, &limit, &e) != 0 ||
+        codec_param_int("offset", http_query(r, "offset"), 0, 0, 1L << 40, &offset, &e) != 0) {
+        http_reply_err(r, &e);
+        return;
+    }
+    const char *label = http_query(r, "label");
+    const char *status = http_query(r, "status");
+    if (status && strcmp(status, "queued") != 0 && strcmp(status, "computing") != 0 &&
+        strcmp(status, "ready") != 0 && strcmp(status, "failed") != 0) {
+        http_error(r, 400, "bad_parameter", "status",
+                   "status must be queued, computing, ready or failed, not '%.32s'", status);
+        return;
+    }
+    long after = 0;
+    const char *cursor = http_query(r, "cursor");
+    if (cursor && codec_param_int("cursor", cursor, 0, 0, 1L << 62, &after, &e) != 0) {
+        http_reply_err(r, &e);
+        return;
+    }
+    db *d = db_thread();
+    sqlite3_stmt *st = d ? db_stmt(d, SQL_LIST) : NULL;
+    if (!st) {
+        http_error(r, 503, "unavailable", "database", "the database is not answering; retry later");
+        return;
+    }
+    if (label) {
+        sqlite3_bind_text(st, 1, label, -1, SQLITE_TRANSIENT);
+    }
+    if (status) {
+        sqlite3_bind_text(st, 2, status, -1, SQLITE_TRANSIENT);
+    }
+    sqlite3_bind_int64(st, 3, after);
+    sqlite3_bind_int64(st, 4, limit + 1); /* one more: is there a next page? */
+    sqlite3_bind_int64(st, 5, offset);
+    json_t *arr = json_array();
+    long n = 0;
+    sqlite3_int64 last = 0;
+    bool more = false;
+    int rc;
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+        if (n == limit) {
+            more = true;
+            break;
+        }
+        json_array_append_new(arr, shape_json(st, false));
+        last = sqlite3_column_int64(st, 18);
+        n++;
+    }
+    sqlite3_reset(st);
+    if (rc != SQLITE_ROW && rc != SQLITE_DONE) {
+        json_decref(arr);
+        log_msg(LOG_ERROR, "listing shapes: %s", db_errmsg(d));
+        http_error(r, 500, "internal_error", "", "internal error reading the database");
+        return;
+    }
+    json_t *j = json_pack("{s:o,s:I}", "shapes", arr, "count", (json_int_t)n);
+    if (more) {
+        char c[32];
+        snprintf(c, sizeof c, "%lld", (long long)last);
+        json_object_set_new(j, "next_cursor", json_string(c));
+    } else {
+        json_object_set_new(j, "next_cursor", json_null());
+    }
+    http_reply_json(r, 200, j);
+}
+
+static bool
+check_id(req *r, const char *id)
+{
+    if (!codec_is_hex_id(id)) {
+        http_error(r, 404, "not_found", id,
+                   "no shape with id '%.80s' (ids are 64 lowercase hex digits)", id);
+        return false;
+    }
+    return true;
+}
+
+void
+route_shape_get(req *r)
+{
+    static const char *const params[] = {NULL};
+    const char *id = http_path_arg(r, 0);
+    if (http_check_query(r, params) != 0 || !check_id(r, id)) {
+        return;
+    }
+    db *d = db_thread();
+    if (!d) {
+        http_error(r, 503, "unavailable", "database", "the database cannot be opened; retry later");
+        return;
+    }
+    reply_shape(r, d, id, 200);
+}
+
+void
+route_shape_delete(req *r)
+{
+    static const char *const params[] = {NULL};
+    const char *id = http_path_arg(r, 0);
+    if (http_check_query(r, params) != 0 || !check_id(r, id)) {
+        return;
+    }
+    db *d = db_thread();
+    sqlite3_stmt *st = d ? db_stmt(d, "DELETE FROM shapes WHERE id = ?") : NULL;
+    if (!st) {
+        http_error(r, 503, "unavailable", "database", "the database cannot be opened; retry later");
+        return;
+    }
+    sqlite3_bind_text(st, 1, id, -1, SQLITE_TRANSIENT);
+    int rc = sqlite3_step(st);
+    int changed = sqlite3_changes(db_sqlite(d));
+    sqlite3_reset(st);
+    if (rc != SQLITE_DONE) {
+        log_msg(LOG_ERROR, "deleting shape %s: %s", id, db_errmsg(d));
+        http_error(r, 500, "internal_error", "", "internal error deleting the shape");
+        return;
+    }
+    if (changed == 0) {
+        http_error(r, 404, "not_found", id, "no shape with id %.64s", id);
+        return;
+    }
+    cache_forget(id);
+    http_reply_json(r, 200, json_pack("{s:s,s:b}", "id", id, "deleted", 1));
+}
+
+void
+route_shape_eigen(req *r)
+{
+    static const char *const params[] = {"k", "vectors", NULL};
+    const char *id = http_path_arg(r, 0);
+    if (http_check_query(r, params) != 0 || !check_id(r, id)) {
+        return;
+    }
+    db *d = db_thread();
+    if (!d) {
+        http_error(r, 503, "unavailable", "database", "the database cannot be opened; retry later");
+        return;
+    }
+    bundle *b = NULL;
+    apierr e;
+    if (cache_get(d, id, &b, &e) != 0) {
+        http_reply_err(r, &e);
+        return;
+    }
+    const sl2_eigen *eg = bundle_eigen(b);
+    const sl2_mesh *m = bundle_mesh(b);
+    long maxk = (long)sl2_eigen_count(eg) - 1;
+    long k, vectors;
+    if (codec_param_int("k", http_query(r, "k"), maxk, 1, maxk, &k, &e) != 0 ||
+        codec_param_int("vectors", http_query(r, "vectors"), 0, 0, 1, &vectors, &e) != 0) {
+        bundle_unref(b);
+        http_reply_err(r, &e);
+        return;
+    }
+    size_t n = sl2_eigen_size(eg), cnt = (size_t)k + 1;
+    if (http_accepts(r, "application/octet-stream")) {
+        size_t bytes = 8 * cnt * (n + 1);
+        char *buf = malloc(bytes ? bytes : 1);
+        if (!buf) {
+            bundle_unref(b);
+            http_error(r, 503, "out_of_memory", "", "out of memory; retry later");
+            return;
+        }
+        memcpy(buf, sl2_eigen_values(eg), 8 * cnt);
+        memcpy(buf + 8 * cnt, sl2_eigen_vectors(eg), 8 * cnt * n); /* first cnt columns */
+        char hv[32];
+        snprintf(hv, sizeof hv, "%zu", n);
+        http_add_header(r, "X-Vertices", hv);
+        snprintf(hv, sizeof hv, "%zu", cnt);
+        http_add_header(r, "X-Eigenpairs", hv);
+        bundle_unref(b);
+        http_reply(r, 200, "application/octet-stream", buf, bytes);
+        return;
+    }
+    json_t *j = json_pack("{s:s,s:I,s:I,s:o}", "id", id, "k", (json_int_t)k, "vertices",
+                          (json_int_t)n, "eigenvalues", codec_doubles(sl2_eigen_values(eg), cnt));
+    if (vectors) {
+        json_t *idx = json_array(), *vecs = json_array();
+        for (size_t c = 0; c < n; c++) {
+            json_array_append_new(idx, json_integer((json_int_t)sl2_mesh_input_index(m, c)));
+        }
+        for (size_t i = 0; i < cnt; i++) {
+            json_array_append_new(vecs, codec_doubles(sl2_eigen_vectors(eg) + i * n, n));
+        }
+        json_object_set_new(j, "vertex_index", idx);
+        json_object_set_new(j, "eigenvectors", vecs);
+    }
+    bundle_unref(b);
+    http_reply_json(r, 200, j);
+}
+
+void
+route_shape_spectrum(req *r)
+{
+    static const char *const params[] = {NULL};
+    const char *id = http_path_arg(r, 0);
+    if (http_check_query(r, params) != 0 || !check_id(r, id)) {
+        return;
+    }
+    db *d = db_thread();
+    sqlite3_stmt *st = d ? db_stmt(d, "SELECT s.status, e.spectrum FROM shapes s LEFT JOIN eigen e "
+                                      "ON e.shape_id = s.id WHERE s.id = ?")
+                         : NULL;
+    if (!st) {
+        http_error(r, 503, "unavailable", "database", "the database cannot be opened; retry later");
+        return;
+    }
+    sqlite3_bind_text(st, 1, id, -1, SQLITE_TRANSIENT);
+    int rc = sqlite3_step(st);
+    if (rc != SQLITE_ROW) {
+        sqlite3_reset(st);
+        http_error(r, 404, "not_found", id, "no shape with id %.64s", id);
+        return;
+    }
+    if (sqlite3_column_type(st, 1) != SQLITE_BLOB) {
+        char status[16];
+        snprintf(status, sizeof status, "%s", col_text(st, 0));
+        sqlite3_reset(st);
+        apierr e;
+        apierr_set(&e, 409, "shape_not_ready", id, "shape %.64s is %s; it has no spectrum yet", id,
+                   status);
+        e.retry_after = strcmp(status, "failed") == 0 ? 0 : g_cfg.retry_after_s;
+        http_reply_err(r, &e);
+        return;
+    }
+    size_t n = (size_t)sqlite3_column_bytes(st, 1);
+    char *buf = malloc(n ? n : 1);
+    if (buf) {
+        memcpy(buf, sqlite3_column_blob(st, 1), n);
+    }
+    sqlite3_reset(st);
+    if (!buf) {
+        http_error(r, 503, "out_of_memory", "", "out of memory; retry later");
+        return;
+    }
+    http_reply(r, 200, "application/octet-stream", buf, n);
+}

@@ -1,0 +1,435 @@
+/* server/work.c: background work claimed by idle workers (see pool.c).
+ *
+ * The queues are tables, so they survive restarts:
+ *  - shapes with status 'queued' need their eigen-system. A worker claims
+ *    the oldest one by flipping it to 'computing' in one UPDATE ... RETURNING
+ *    (atomic in SQLite, so two workers never take the same shape), solves,
+ *    and stores eigen row + status 'ready' in one transaction. A crash
+ *    leaves it 'computing'; work_recover() puts it back to 'queued'.
+ *  - jobs with status 'queued' (and not_before passed). A worker runs a
+ *    whole matrix job, pair by pair, through the distance cache, so a job
+ *    resumed after a restart skips the pairs it already did. A job whose
+ *    shapes are still computing goes back to 'queued' for a few seconds.
+ * Eigen-systems go first: jobs wait for them anyway.
+ */
+#include <math.h>
+#include <pthread.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "specl2d.h"
+
+/* ---- eigen-systems ---- */
+
+static const char *const SQL_CLAIM_SHAPE =
+    "UPDATE shapes SET status = 'computing', updated = ?1 WHERE id = "
+    "(SELECT id FROM shapes WHERE status = 'queued' ORDER BY created, rowid LIMIT 1) "
+    "RETURNING id, mesh";
+
+static int
+stop_progress(void *user, double fraction)
+{
+    (void)user;
+    (void)fraction;
+    return pool_stopping() ? 1 : 0;
+}
+
+static void
+shape_set_status(db *d, const char *id, const char *status, const char *code, const char *msg)
+{
+    sqlite3_stmt *st = db_stmt(d, "UPDATE shapes SET status = ?2, error_code = ?3, "
+                                  "error_message = ?4, updated = ?5 WHERE id = ?1 "
+                                  "AND status = 'computing'");
+    if (!st) {
+        return;
+    }
+    sqlite3_bind_text(st, 1, id, -1, SQLITE_STATIC);
+    sqlite3_bind_text(st, 2, status, -1, SQLITE_STATIC);
+    if (code) {
+        sqlite3_bind_text(st, 3, code, -1, SQLITE_STATIC);
+        sqlite3_bind_text(st, 4, msg, -1, SQLITE_STATIC);
+    }
+    sqlite3_bind_double(st, 5, wall_s());
+    if (sqlite3_step(st) != SQLITE_DONE) {
+        log_msg(LOG_ERROR, "shape %s: cannot set status %s: %s", id, status, db_errmsg(d));
+    }
+    sqlite3_reset(st);
+}
+
+static bool
+run_one_eigen(db *d)
+{
+    sqlite3_stmt *st = db_stmt(d, SQL_CLAIM_SHAPE);
+    if (!st) {
+        return false;
+    }
+    sqlite3_bind_double(st, 1, wall_s());
+    int rc = sqlite3_step(st);
+    if (rc != SQLITE_ROW) {
+        if (rc != SQLITE_DONE) {
+            log_msg(LOG_WARN, "claiming a shape: %s", db_errmsg(d));
+        }
+        sqlite3_reset(st);
+        return false;
+    }
+    char id[65];
+    snprintf(id, sizeof id, "%s", (const char *)sqlite3_column_text(st, 0));
+    size_t mlen = (size_t)sqlite3_column_bytes(st, 1);
+    void *mblob = malloc(mlen ? mlen : 1);
+    if (mblob) {
+        memcpy(mblob, sqlite3_column_blob(st, 1), mlen);
+    }
+    /* finish the UPDATE statement so the write transaction ends */
+    while (sqlite3_step(st) == SQLITE_ROW) {
+    }
+    sqlite3_reset(st);
+    if (!mblob) {
+        shape_set_status(d, id, "queued", NULL, NULL);
+        return false;
+    }
+    log_msg(LOG_INFO, "eigen-system of %s: started", id);
+    sl2_error err;
+    sl2_error_clear(&err);
+    sl2_mesh *m = NULL;
+    sl2_status s = pipeline_mesh_unpack(mblob, mlen, &m, &err);
+    free(mblob);
+    void *blob = NULL;
+    size_t blob_size = 0;
+    sl2_eigen *e = NULL;
+    double solve_s = 0;
+    double t0 = now_s();
+    if (s == SL2_OK) {
+        s = pipeline_eigen(m, stop_progress, NULL, &blob, &blob_size, &e, &solve_s, &err);
+    }
+    sl2_mesh_destroy(m);
+    if (s == SL2_ECANCELED || (s == SL2_ENOMEM && pool_stopping())) {
+        shape_set_status(d, id, "queued", NULL, NULL); /* resumes at the next start */
+        return true;
+    }
+    if (s != SL2_OK) {
+        log_msg(LOG_WARN, "eigen-system of %s failed: %s: %s", id, sl2_status_name(s), err.message);
+        metrics_eigen_done(false, now_s() - t0);
+        shape_set_status(d, id, "failed", sl2_status_name(s), err.message);
+        return true;
+    }
+    size_t count = sl2_eigen_count(e);
+    sl2_eigen_opts eo;
+    sl2_eigen_opts_init(&eo);
+    bool ok = db_begin(d) == SQLITE_OK;
+    st = ok ? db_stmt(d, "INSERT OR REPLACE INTO eigen (shape_id, format_version, k, count, sigma, "
+                         "tol, lumped, max_residual, solve_s, eigenvalues, spectrum, created) "
+                         "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)")
+            : NULL;
+    if (st) {
+        sqlite3_bind_text(st, 1, id, -1, SQLITE_STATIC);
+        sqlite3_bind_int(st, 2, (int)SL2_SPECTRUM_VERSION);
+        sqlite3_bind_int(st, 3, pipeline_k_for(sl2_eigen_size(e)));
+        sqlite3_bind_int64(st, 4, (sqlite3_int64)count);
+        sqlite3_bind_double(st, 5, sl2_eigen_sigma(e));
+        sqlite3_bind_double(st, 6, eo.tol);
+        sqlite3_bind_int(st, 7, g_cfg.lumped_mass ? 1 : 0);
+        sqlite3_bind_double(st, 8, sl2_eigen_max_residual(e));
+        sqlite3_bind_double(st, 9, solve_s);
+        sqlite3_bind_blob64(st, 10, sl2_eigen_values(e), 8 * count, SQLITE_STATIC);
+        sqlite3_bind_blob64(st, 11, blob, blob_size, SQLITE_STATIC);
+        sqlite3_bind_double(st, 12, wall_s());
+        rc = sqlite3_step(st);
+        sqlite3_reset(st);
+        ok = rc == SQLITE_DONE;
+        if (!ok && rc != SQLITE_CONSTRAINT) {
+            log_msg(LOG_ERROR, "storing the eigen-system of %s: %s", id, db_errmsg(d));
+        }
+    } else {
+        ok = false;
+    }
+    int changed = 0;
+    if (ok) {
+        st = db_stmt(d, "UPDATE shapes SET status = 'ready', error_code = NULL, "
+                        "error_message = NULL, updated = ?2 WHERE id = ?1 AND status = 'computing'");
+        ok = st != NULL;
+        if (st) {
+            sqlite3_bind_text(st, 1, id, -1, SQLITE_STATIC);
+            sqlite3_bind_double(st, 2, wall_s());
+            ok = sqlite3_step(st) == SQLITE_DONE;
+            changed = sqlite3_changes(db_sqlite(d));
+            sqlite3_reset(st);
+        }
+    }
+    if (ok && changed == 1) {
+        ok = db_commit(d) == SQLITE_OK;
+    } else {
+        db_rollback(d); /* deleted meanwhile, or an error */
+    }
+    free(blob);
+    sl2_eigen_destroy(e);
+    metrics_eigen_done(ok, now_s() - t0);
+    if (ok && changed == 1) {
+        log_msg(LOG_INFO, "eigen-system of %s: %zu pairs in %.3f s", id, count, solve_s);
+        pool_kick(); /* jobs may be waiting for it */
+    } else if (!ok) {
+        shape_set_status(d, id, "queued", NULL, NULL);
+    }
+    return true;
+}
+
+/* ---- jobs ---- */
+
+#define MAX_RUNNING 64
+static struct {
+    pthread_mutex_t mu;
+    struct {
+        char id[40];
+        atomic_bool cancel;
+        bool used;
+    } slot[MAX_RUNNING];
+} g_run = {.mu = PTHREAD_MUTEX_INITIALIZER};
+
+void
+work_cancel_job(const char *id)
+{
+    pthread_mutex_lock(&g_run.mu);
+    for (int i = 0; i < MAX_RUNNING; i++) {
+        if (g_run.slot[i].used && strcmp(g_run.slot[i].id, id) == 0) {
+            atomic_store(&g_run.slot[i].cancel, true);
+        }
+    }
+    pthread_mutex_unlock(&g_run.mu);
+}
+
+static int
+slot_take(const char *id)
+{
+    pthread_mutex_lock(&g_run.mu);
+    int s = -1;
+    for (int i = 0; i < MAX_RUNNING && s < 0; i++) {
+        if (!g_run.slot[i].used) {
+            g_run.slot[i].used = true;
+            snprintf(g_run.slot[i].id, sizeof g_run.slot[i].id, "%s", id);
+            atomic_store(&g_run.slot[i].cancel, false);
+            s = i;
+        }
+    }
+    pthread_mutex_unlock(&g_run.mu);
+    return s;
+}
+
+static void
+slot_drop(int s)
+{
+    pthread_mutex_lock(&g_run.mu);
+    g_run.slot[s].used = false;
+    pthread_mutex_unlock(&g_run.mu);
+}
+
+static int
+job_progress(void *user, double fraction)
+{
+    (void)fraction;
+    atomic_bool *cancel = user;
+    return (atomic_load(cancel) || pool_stopping()) ? 1 : 0;
+}
+
+static void
+job_finish(db *d, const char *id, const char *status, const char *code, const char *msg,
+           const char *result, double run_s, double not_before)
+{
+    sqlite3_stmt *st =
+        db_stmt(d, "UPDATE jobs SET status = ?2, error_code = ?3, error_message = ?4, result = ?5, "
+                   "elapsed_s = elapsed_s + ?6, finished = ?7, not_before = ?8, started = "
+                   "CASE WHEN ?2 = 'queued' THEN NULL ELSE started END "
+                   "WHERE id = ?1 AND status = 'running'");
+    if (!st) {
+        return;
+    }
+    sqlite3_bind_text(st, 1, id, -1, SQLITE_STATIC);
+    sqlite3_bind_text(st, 2, status, -1, SQLITE_STATIC);
+    if (code) {
+        sqlite3_bind_text(st, 3, code, -1, SQLITE_STATIC);
+        sqlite3_bind_text(st, 4, msg, -1, SQLITE_STATIC);
+    }
+    if (result) {
+        sqlite3_bind_text(st, 5, result, -1, SQLITE_STATIC);
+    }
+    sqlite3_bind_double(st, 6, run_s);
+    if (strcmp(status, "queued") != 0) {
+        sqlite3_bind_double(st, 7, wall_s());
+    }
+    sqlite3_bind_double(st, 8, not_before);
+    if (sqlite3_step(st) != SQLITE_DONE) {
+        log_msg(LOG_ERROR, "job %s: cannot record status %s: %s", id, status, db_errmsg(d));
+    }
+    sqlite3_reset(st);
+}
+
+static bool
+run_one_job(db *d)
+{
+    double now = wall_s();
+    sqlite3_stmt *st = db_stmt(d, "UPDATE jobs SET status = 'running', started = ?1 WHERE id = "
+                                  "(SELECT id FROM jobs WHERE status = 'queued' AND not_before <= ?1 "
+                                  "ORDER BY created LIMIT 1) RETURNING id, params");
+    if (!st) {
+        return false;
+    }
+    sqlite3_bind_double(st, 1, now);
+    if (sqlite3_step(st) != SQLITE_ROW) {
+        sqlite3_reset(st);
+        return false;
+    }
+    char id[40];
+    snprintf(id, sizeof id, "%s", (const char *)sqlite3_column_text(st, 0));
+    json_error_t je;
+    json_t *params = json_loads((const char *)sqlite3_column_text(st, 1), 0, &je);
+    while (sqlite3_step(st) == SQLITE_ROW) {
+    }
+    sqlite3_reset(st);
+    double t0 = now_s();
+    json_t *ids = json_object_get(params, "shapes");
+    dist_req q = {0};
+    q.n = (int)json_integer_value(json_object_get(params, "n"));
+    q.n0 = (int)json_integer_value(json_object_get(params, "n0"));
+    const char *mname = json_string_value(json_object_get(params, "method"));
+    size_t m = json_array_size(ids);
+    if (!params || !json_is_array(ids) || m < 2 || !mname || method_parse(mname, &q.method) != 0) {
+        job_finish(d, id, "failed", "internal_error", "the stored job parameters are unreadable",
+                   NULL, 0, 0);
+        json_decref(params);
+        return true;
+    }
+    int slot = slot_take(id);
+    if (slot < 0) {
+        job_finish(d, id, "queued", NULL, NULL, NULL, 0, wall_s() + 1);
+        json_decref(params);
+        return false;
+    }
+    log_msg(LOG_INFO, "job %s: started (%zu shapes)", id, m);
+    double *D = calloc(m * m, sizeof *D);
+    size_t done = 0;
+    double last_update = 0;
+    const char *fail_code = NULL;
+    char fail_msg[420] = "";
+    bool requeue = false, stop = false;
+    for (size_t i = 0; D && i < m && !fail_code && !requeue && !stop; i++) {
+        for (size_t j = i + 1; j < m && !fail_code && !requeue && !stop; j++) {
+            if (atomic_load(&g_run.slot[slot].cancel) || pool_stopping()) {
+                stop = true;
+                break;
+            }
+            q.a = json_string_value(json_array_get(ids, i));
+            q.b = json_string_value(json_array_get(ids, j));
+            dist_out o;
+            apierr e;
+            if (compute_distance(d, &q, job_progress, &g_run.slot[slot].cancel, &o, &e) != 0) {
+                if (e.status == 409 && strcmp(e.code, "shape_not_ready") == 0) {
+                    requeue = true;
+                } else if (e.status == 504) {
+                    stop = true;
+                } else {
+                    fail_code = e.code;
+                    snprintf(fail_msg, sizeof fail_msg, "pair (%zu, %zu): %.360s", i, j, e.message);
+                }
+                break;
+            }
+            D[i * m + j] = D[j * m + i] = o.res.distance;
+            done++;
+            double t = now_s();
+            if (t - last_update > 0.25) {
+                last_update = t;
+                sqlite3_stmt *u = db_stmt(d, "UPDATE jobs SET done = ?2 WHERE id = ?1 AND status = 'running'");
+                if (u) {
+                    sqlite3_bind_text(u, 1, id, -1, SQLITE_STATIC);
+                    sqlite3_bind_int64(u, 2, (sqlite3_int64)done);
+                    sqlite3_step(u);
+                    if (sqlite3_changes(db_sqlite(d)) == 0) {
+                        stop = true; /* canceled or deleted */
+                    }
+                    sqlite3_reset(u);
+                }
+            }
+        }
+    }
+    double run_s = now_s() - t0;
+    if (!D) {
+        job_finish(d, id, "queued", NULL, NULL, NULL, run_s, wall_s() + 5);
+    } else if (fail_code) {
+        job_finish(d, id, "failed", fail_code, fail_msg, NULL, run_s, 0);
+        log_msg(LOG_WARN, "job %s failed: %s", id, fail_msg);
+    } else if (requeue) {
+        job_finish(d, id, "queued", NULL, NULL, NULL, run_s, wall_s() + 2);
+    } else if (stop) {
+        /* canceled (the row already says so) or the server is stopping:
+         * back to queued, so it resumes at the next start */
+        job_finish(d, id, "queued", NULL, NULL, NULL, run_s, 0);
+    } else {
+        json_t *mat = json_array();
+        for (size_t i = 0; i < m; i++) {
+            json_array_append_new(mat, codec_doubles(D + i * m, m));
+        }
+        json_t *res = json_pack("{s:O,s:o}", "ids", ids, "matrix", mat);
+        char *text = res ? codec_dump(res, NULL) : NULL;
+        json_decref(res);
+        sqlite3_stmt *u = db_stmt(d, "UPDATE jobs SET done = ?2 WHERE id = ?1 AND status = 'running'");
+        if (u) {
+            sqlite3_bind_text(u, 1, id, -1, SQLITE_STATIC);
+            sqlite3_bind_int64(u, 2, (sqlite3_int64)done);
+            sqlite3_step(u);
+            sqlite3_reset(u);
+        }
+        if (text) {
+            job_finish(d, id, "done", NULL, NULL, text, run_s, 0);
+            log_msg(LOG_INFO, "job %s: done, %zu pairs in %.3f s", id, done, run_s);
+        } else {
+            job_finish(d, id, "failed", "out_of_memory", "out of memory encoding the result", NULL,
+                       run_s, 0);
+        }
+        free(text);
+    }
+    free(D);
+    slot_drop(slot);
+    json_decref(params);
+    return true;
+}
+
+bool
+work_background(void)
+{
+    db *d = db_thread();
+    if (!d || pool_stopping()) {
+        return false;
+    }
+    if (run_one_eigen(d)) {
+        return true;
+    }
+    return run_one_job(d);
+}
+
+void
+work_recover(db *d)
+{
+    db_exec(d, "UPDATE shapes SET status = 'queued' WHERE status = 'computing'");
+    db_exec(d, "UPDATE jobs SET status = 'queued', started = NULL WHERE status = 'running'");
+}
+
+int
+work_shape_counts(db *d, long counts[4])
+{
+    static const char *const names[] = {"queued", "computing", "ready", "failed"};
+    for (int i = 0; i < 4; i++) {
+        counts[i] = 0;
+    }
+    sqlite3_stmt *st = db_stmt(d, "SELECT status, count(*) FROM shapes GROUP BY status");
+    if (!st) {
+        return -1;
+    }
+    int rc;
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+        const char *s = (const char *)sqlite3_column_text(st, 0);
+        for (int i = 0; i < 4; i++) {
+            if (s && strcmp(s, names[i]) == 0) {
+                counts[i] = sqlite3_column_int64(st, 1);
+            }
+        }
+    }
+    sqlite3_reset(st);
+    return rc == SQLITE_DONE ? 0 : -1;
+}

@@ -1,0 +1,236 @@
+/* specl2d's pieces that need no HTTP: configuration (and that
+ * etc/specl2d.conf states exactly the built-in defaults), migrations
+ * (fresh database and in-place upgrade from schema version 1), tokens
+ * (stored hashed, checked by hash), the status -> HTTP table, the error
+ * envelope and the JSON request codec. */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "specl2d.h"
+#include "tap.h"
+
+static char tmpdir[256];
+
+static int
+count_rows(db *d, const char *sql)
+{
+    sqlite3_stmt *st = NULL;
+    int n = -1;
+    if (sqlite3_prepare_v2(db_sqlite(d), sql, -1, &st, NULL) == SQLITE_OK &&
+        sqlite3_step(st) == SQLITE_ROW) {
+        n = sqlite3_column_int(st, 0);
+    }
+    sqlite3_finalize(st);
+    return n;
+}
+
+static void
+test_config(void)
+{
+    config a, b;
+    char msg[512];
+    config_defaults(&a);
+    config_defaults(&b);
+    const char *conf = getenv("SPECL2D_CONF");
+    tap_ok(conf != NULL, "SPECL2D_CONF is set");
+    if (conf) {
+        int rc = config_load_file(&b, conf, msg, sizeof msg);
+        tap_ok(rc == 0, "etc/specl2d.conf loads (%s)", rc ? msg : "ok");
+        tap_ok(memcmp(&a, &b, sizeof a) == 0, "etc/specl2d.conf states exactly the defaults");
+    }
+    tap_ok(a.listen_port == 8080 && strcmp(a.listen_addr, "127.0.0.1") == 0, "default listen 127.0.0.1:8080");
+    tap_str(a.db_path, "./specl2.db", "default database");
+    tap_ok(a.k_max == 100, "default k_max 100");
+    tap_ok(config_set(&a, "k_max", "20", msg, sizeof msg) == 0 && a.k_max == 20, "k_max = 20");
+    tap_ok(config_set(&a, "k_max", "1", msg, sizeof msg) != 0, "k_max = 1 rejected");
+    tap_str(msg, "k_max must be a number in [2, 1000], not '1'", "range message");
+    tap_ok(config_set(&a, "workers", "2.5", msg, sizeof msg) != 0, "fractional workers rejected");
+    tap_ok(config_set(&a, "no_such", "1", msg, sizeof msg) != 0, "unknown key rejected");
+    tap_str(msg, "unknown setting 'no_such' (see etc/specl2d.conf for the list)", "unknown key message");
+    tap_ok(config_set(&a, "auth_reads", "yes", msg, sizeof msg) == 0 && a.auth_reads, "bool yes");
+    tap_ok(config_set(&a, "auth_reads", "maybe", msg, sizeof msg) != 0, "bool maybe rejected");
+    tap_ok(config_set(&a, "cache_mb", "3", msg, sizeof msg) == 0 && a.cache_bytes == 3u << 20, "cache_mb in MiB");
+    tap_ok(config_parse_listen(&a, "0.0.0.0:0", msg, sizeof msg) == 0 && a.listen_port == 0 &&
+               strcmp(a.listen_addr, "0.0.0.0") == 0, "listen 0.0.0.0:0");
+    tap_ok(config_parse_listen(&a, "localhost:80", msg, sizeof msg) != 0, "host names rejected");
+    tap_ok(config_parse_listen(&a, "1.2.3.4:65536", msg, sizeof msg) != 0, "port 65536 rejected");
+    tap_ok(config_parse_listen(&a, "1.2.3.4", msg, sizeof msg) != 0, "missing port rejected");
+
+    char path[512];
+    snprintf(path, sizeof path, "%s/bad.conf", tmpdir);
+    FILE *f = fopen(path, "w");
+    fprintf(f, "# comment\n\nworkers = 3   # trailing comment\nqueue_size 7\n");
+    fclose(f);
+    config_defaults(&a);
+    tap_ok(config_load_file(&a, path, msg, sizeof msg) != 0, "line without '=' rejected");
+    char want[700];
+    snprintf(want, sizeof want, "%s:4: expected 'key = value', got 'queue_size 7'", path);
+    tap_str(msg, want, "message names file and line");
+    tap_ok(a.workers == 3, "lines before the error applied");
+}
+
+static void
+test_db(void)
+{
+    char msg[512], path[512];
+    config_defaults(&g_cfg);
+    snprintf(path, sizeof path, "%s/fresh.db", tmpdir);
+    db *d = db_open(path, 1000, msg, sizeof msg);
+    tap_ok(d != NULL, "open a new database");
+    if (!d) {
+        return;
+    }
+    tap_ok(db_migrate(d, msg, sizeof msg) == schema_migration_count, "migrations applied");
+    tap_ok(count_rows(d, "PRAGMA user_version") == schema_migration_count, "user_version = %d", schema_migration_count);
+    tap_ok(db_migrate(d, msg, sizeof msg) == schema_migration_count, "migrating again is a no-op");
+    tap_ok(count_rows(d, "SELECT count(*) FROM sqlite_master WHERE name IN ('shapes','eigen','distances','tokens','jobs')") == 5,
+           "all five tables exist");
+    sqlite3_stmt *st = NULL;
+    sqlite3_prepare_v2(db_sqlite(d), "PRAGMA journal_mode", -1, &st, NULL);
+    sqlite3_step(st);
+    tap_str((const char *)sqlite3_column_text(st, 0), "wal", "WAL mode");
+    sqlite3_finalize(st);
+    tap_ok(count_rows(d, "PRAGMA synchronous") == 2, "synchronous = FULL");
+    tap_ok(count_rows(d, "PRAGMA foreign_keys") == 1, "foreign keys on");
+    db_close(d);
+
+    /* an old database (schema 1, with a shape) upgrades in place */
+    snprintf(path, sizeof path, "%s/old.db", tmpdir);
+    d = db_open(path, 1000, msg, sizeof msg);
+    tap_ok(d != NULL, "open the old database");
+    sqlite3_exec(db_sqlite(d), schema_migrations[0], NULL, NULL, NULL);
+    sqlite3_exec(db_sqlite(d), "PRAGMA user_version=1", NULL, NULL, NULL);
+    sqlite3_exec(db_sqlite(d),
+                 "INSERT INTO shapes (id, format, input_vertices, vertices, faces, area, mesh, created, updated) "
+                 "VALUES ('abc', 'off', 3, 3, 1, 0.5, x'00', 1, 1)",
+                 NULL, NULL, NULL);
+    tap_ok(count_rows(d, "SELECT count(*) FROM sqlite_master WHERE name = 'jobs'") == 0, "version 1 has no jobs table");
+    tap_ok(db_migrate(d, msg, sizeof msg) == schema_migration_count, "old database upgraded");
+    tap_ok(count_rows(d, "SELECT count(*) FROM sqlite_master WHERE name = 'jobs'") == 1, "jobs table added");
+    tap_ok(count_rows(d, "SELECT count(*) FROM shapes WHERE id = 'abc'") == 1, "existing shape kept");
+    st = NULL;
+    sqlite3_prepare_v2(db_sqlite(d), "PRAGMA integrity_check", -1, &st, NULL);
+    sqlite3_step(st);
+    tap_str((const char *)sqlite3_column_text(st, 0), "ok", "integrity_check ok");
+    sqlite3_finalize(st);
+    /* a database from the future is refused */
+    sqlite3_exec(db_sqlite(d), "PRAGMA user_version=99", NULL, NULL, NULL);
+    tap_ok(db_migrate(d, msg, sizeof msg) < 0, "newer schema refused");
+    char want[200];
+    snprintf(want, sizeof want, "database schema version 99 is newer than this specl2d (%d); use a newer specl2d",
+             schema_migration_count);
+    tap_str(msg, want, "newer schema message");
+    db_close(d);
+}
+
+static void
+test_tokens(void)
+{
+    char msg[512], path[512], tok[128], tok2[128];
+    snprintf(path, sizeof path, "%s/tokens.db", tmpdir);
+    db *d = db_open(path, 1000, msg, sizeof msg);
+    db_migrate(d, msg, sizeof msg);
+    tap_ok(!tokens_any(d), "no tokens at first");
+    tap_ok(tokens_create(d, SCOPE_WRITE, tok, sizeof tok, msg, sizeof msg) == 0, "create a write token");
+    tap_ok(tokens_create(d, SCOPE_READ, tok2, sizeof tok2, msg, sizeof msg) == 0, "create a read token");
+    tap_ok(strlen(tok) == 85 && strncmp(tok, "sl2_", 4) == 0, "token shape sl2_<16>_<64>");
+    tap_ok(strcmp(tok, tok2) != 0, "tokens differ");
+    tap_ok(tokens_any(d), "a token exists");
+    tap_ok(tokens_check(d, tok) == SCOPE_WRITE, "write token has write scope");
+    tap_ok(tokens_check(d, tok2) == SCOPE_READ, "read token has read scope");
+    char bad[128];
+    snprintf(bad, sizeof bad, "%s", tok);
+    bad[84] = bad[84] == 'a' ? 'b' : 'a';
+    tap_ok(tokens_check(d, bad) == SCOPE_NONE, "one changed secret digit: rejected");
+    tap_ok(tokens_check(d, "sl2_x") == SCOPE_NONE, "short token rejected");
+    tap_ok(tokens_check(d, "") == SCOPE_NONE, "empty token rejected");
+    /* never stored in clear */
+    sqlite3_stmt *st = NULL;
+    sqlite3_prepare_v2(db_sqlite(d), "SELECT count(*) FROM tokens WHERE instr(hex(hash), upper(?)) > 0 OR id = ?", -1, &st, NULL);
+    sqlite3_bind_text(st, 1, tok + 21, -1, SQLITE_STATIC);
+    sqlite3_bind_text(st, 2, tok, -1, SQLITE_STATIC);
+    sqlite3_step(st);
+    tap_ok(sqlite3_column_int(st, 0) == 0, "the secret is not in the database");
+    sqlite3_finalize(st);
+    tap_ok(count_rows(d, "SELECT count(*) FROM tokens WHERE length(hash) = 32") == 2, "32-byte hashes stored");
+    tap_ok(scope_parse("admin") == SCOPE_ADMIN && scope_parse("root") < 0, "scope names");
+    db_close(d);
+}
+
+static void
+test_errors_codec(void)
+{
+    tap_ok(errors_http_status(SL2_EMESH) == 422, "EMESH -> 422");
+    tap_ok(errors_http_status(SL2_ELIMIT) == 413, "ELIMIT -> 413");
+    tap_ok(errors_http_status(SL2_EFORMAT) == 400, "EFORMAT -> 400");
+    tap_ok(errors_http_status(SL2_ENOMEM) == 503, "ENOMEM -> 503");
+    tap_ok(errors_http_status(SL2_ECANCELED) == 504, "ECANCELED -> 504");
+    tap_ok(errors_http_status(SL2_EINTERNAL) == 500, "EINTERNAL -> 500");
+    sl2_error err;
+    sl2_error_clear(&err);
+    err.code = SL2_EMESH;
+    snprintf(err.where, sizeof err.where, "face 7");
+    snprintf(err.message, sizeof err.message, "mesh has 3 connected components");
+    apierr e;
+    apierr_from_sl2(&e, &err);
+    tap_ok(e.status == 422, "mesh error status");
+    tap_str(e.code, "mesh_invalid", "mesh error code");
+    json_t *env = errors_envelope(&e, "rid1");
+    char *s = codec_dump(env, NULL);
+    tap_str(s, "{\"error\":{\"code\":\"mesh_invalid\",\"message\":\"mesh has 3 connected components\",\"where\":\"face 7\",\"request_id\":\"rid1\"}}",
+            "envelope");
+    free(s);
+    json_decref(env);
+    err.code = SL2_EINTERNAL;
+    snprintf(err.message, sizeof err.message, "secret detail");
+    apierr_from_sl2(&e, &err);
+    tap_ok(e.status == 500 && strstr(e.message, "secret") == NULL, "500 hides the detail");
+    apierr_set(&e, 400, NULL, "x", "bad byte \xff here");
+    env = errors_envelope(&e, "r");
+    tap_ok(env != NULL, "envelope survives non-UTF-8 bytes");
+    json_decref(env);
+
+    static const char *const allowed[] = {"a", "n", NULL};
+    json_t *o = codec_parse_object("{\"a\":1,\"a\":2}", 13, allowed, &e);
+    tap_ok(!o && e.status == 400 && strcmp(e.code, "bad_json") == 0, "duplicate key rejected");
+    o = codec_parse_object("{\"a\":1,\"m\":2}", 13, allowed, &e);
+    tap_ok(!o && strcmp(e.code, "unknown_field") == 0 && strcmp(e.where, "m") == 0, "unknown field rejected");
+    o = codec_parse_object("[1]", 3, allowed, &e);
+    tap_ok(!o && strcmp(e.code, "bad_json") == 0, "non-object rejected");
+    o = codec_parse_object("{\"n\": 7}", 8, allowed, &e);
+    long v;
+    tap_ok(o && codec_int(o, "n", 20, 1, 64, &v, &e) == 0 && v == 7, "integer read");
+    tap_ok(codec_int(o, "n", 20, 1, 5, &v, &e) != 0 && strcmp(e.where, "n") == 0, "out of range");
+    tap_ok(codec_int(o, "a", 20, 1, 64, &v, &e) == 0 && v == 20, "default when absent");
+    json_decref(o);
+    json_t *arr = codec_doubles((double[]){0.1, 1.0 / 3.0}, 2);
+    s = codec_dump(arr, NULL);
+    tap_str(s, "[0.10000000000000001,0.33333333333333331]", "17 significant digits");
+    free(s);
+    json_decref(arr);
+    tap_ok(codec_is_hex_id("0123456789abcdef0123456789abcdef0123456789abcdef0123456789abcdef"), "hex id");
+    tap_ok(!codec_is_hex_id("0123456789ABCDEF0123456789abcdef0123456789abcdef0123456789abcdef"), "uppercase refused");
+}
+
+int
+main(void)
+{
+    snprintf(tmpdir, sizeof tmpdir, "/tmp/specl2d_test_XXXXXX");
+    if (!mkdtemp(tmpdir)) {
+        tap_ok(false, "mkdtemp");
+        return tap_done();
+    }
+    log_set_level(LOG_ERROR);
+    test_config();
+    test_db();
+    test_tokens();
+    test_errors_codec();
+    char cmd[300];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", tmpdir);
+    if (system(cmd) != 0) {
+        tap_diag("could not remove %s", tmpdir);
+    }
+    return tap_done();
+}
