@@ -29,6 +29,9 @@ core_sources += files(
   'src/export.c',
 )
 
+# classification and retrieval (issue 5): sl2/retrieval.h
+core_sources += files('src/retrieval.c')
+
 core_deps = [m_dep, thread_dep, zlib_dep, arpack_dep, openblas_dep, lapacke_dep,
              cholmod_dep, gifti_dep, dependency('expat')]
 

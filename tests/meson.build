@@ -17,6 +17,7 @@ unit_tests = {
   'embed': {'src': 'unit/test_embed.c', 'suite': 'match'},
   'match': {'src': 'unit/test_match.c', 'suite': 'match'},
   'invalid': {'src': 'unit/test_invalid.c', 'suite': 'readers'},
+  'retrieval': {'src': 'unit/test_retrieval.c', 'suite': 'retrieval'},
 }
 foreach name, t : unit_tests
   exe = executable('test_' + name, t['src'], dependencies: [sl2core_dep, test_util_dep, m_dep] + t.get('deps', []))

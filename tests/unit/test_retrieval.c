@@ -1,0 +1,521 @@
+/* tests/unit/test_retrieval.c: classical MDS, retrieval metrics, ShapeDNA
+ * and pruned k-nearest search (sl2/retrieval.h).
+ *
+ * Truth used here: pairwise distances of the generating point sets (MDS is
+ * exact up to a rigid motion for Euclidean input), the eigenvalues of the
+ * centred Gram matrix computed in closed form (2x2), metrics worked out by
+ * hand for a small ranking (the numbers in the comments), and brute-force
+ * sorting of every candidate for k-nearest. */
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "sl2/retrieval.h"
+#include "sl2/alloc_test.h"
+#include "tap.h"
+
+/* deterministic pseudo-random numbers in [0,1) */
+static uint64_t rng_state = 0x9e3779b97f4a7c15ull;
+static double
+rnd(void)
+{
+    rng_state = rng_state * 6364136223846793005ull + 1442695040888963407ull;
+    return (double)(rng_state >> 11) / 9007199254740992.0;
+}
+
+static double
+edist(const double *a, const double *b, int dim)
+{
+    double s = 0;
+    for (int c = 0; c < dim; c++) {
+        s += (a[c] - b[c]) * (a[c] - b[c]);
+    }
+    return sqrt(s);
+}
+
+static double *
+dist_matrix(const double *pts, size_t n, int dim)
+{
+    double *d = malloc(n * n * sizeof(double));
+    for (size_t i = 0; i < n; i++) {
+        for (size_t j = 0; j < n; j++) {
+            d[i * n + j] = edist(pts + i * dim, pts + j * dim, dim);
+        }
+    }
+    return d;
+}
+
+/* largest |pairwise distance of coords - d| */
+static double
+max_dist_error(const double *coords, size_t n, int dim, const double *d)
+{
+    double e = 0;
+    for (size_t i = 0; i < n; i++) {
+        for (size_t j = 0; j < n; j++) {
+            e = fmax(e, fabs(edist(coords + i * dim, coords + j * dim, dim) - d[i * n + j]));
+        }
+    }
+    return e;
+}
+
+/* ------------------------------------------------------------ MDS */
+
+static void
+test_mds_planar(void)
+{
+    const size_t n = 40;
+    double pts[2 * 40];
+    for (size_t i = 0; i < 2 * n; i++) {
+        pts[i] = 10.0 * rnd() - 3.0;
+    }
+    double *d = dist_matrix(pts, n, 2);
+    double coords[2 * 40], ev[2];
+    sl2_error err;
+    sl2_error_clear(&err);
+    tap_ok(sl2_mds(n, d, 2, coords, ev, &err) == SL2_OK, "mds of 40 planar points: %s",
+           err.message);
+    tap_near(max_dist_error(coords, n, 2, d), 0, 1e-9,
+             "mds 2-D reproduces every pairwise distance of a planar set");
+    /* truth for the eigenvalues: B = Xc Xc' for the centred points, so its
+     * non-zero eigenvalues are those of the 2x2 scatter matrix Xc' Xc */
+    double mx = 0, my = 0;
+    for (size_t i = 0; i < n; i++) {
+        mx += pts[2 * i] / (double)n;
+        my += pts[2 * i + 1] / (double)n;
+    }
+    double sxx = 0, syy = 0, sxy = 0;
+    for (size_t i = 0; i < n; i++) {
+        double x = pts[2 * i] - mx, y = pts[2 * i + 1] - my;
+        sxx += x * x;
+        syy += y * y;
+        sxy += x * y;
+    }
+    double tr = sxx + syy, det = sxx * syy - sxy * sxy;
+    double l1 = 0.5 * tr + sqrt(0.25 * tr * tr - det), l2 = 0.5 * tr - sqrt(0.25 * tr * tr - det);
+    tap_near(ev[0], l1, 1e-9 * l1, "first MDS eigenvalue = largest scatter eigenvalue %.6g", l1);
+    tap_near(ev[1], l2, 1e-9 * l1, "second MDS eigenvalue = smallest scatter eigenvalue %.6g", l2);
+    /* the MDS configuration is centred */
+    double cx = 0, cy = 0;
+    for (size_t i = 0; i < n; i++) {
+        cx += coords[2 * i];
+        cy += coords[2 * i + 1];
+    }
+    tap_near(cx, 0, 1e-9, "MDS x coordinates sum to 0");
+    tap_near(cy, 0, 1e-9, "MDS y coordinates sum to 0");
+
+    /* a planar set asked for 3 dimensions: third eigenvalue ~0, distances exact */
+    double c3[3 * 40], ev3[3];
+    tap_ok(sl2_mds(n, d, 3, c3, ev3, &err) == SL2_OK, "mds of planar points into 3-D");
+    tap_ok(fabs(ev3[2]) < 1e-9 * l1, "third eigenvalue of a planar set is ~0 (%.3g)", ev3[2]);
+    tap_near(max_dist_error(c3, n, 3, d), 0, 1e-6,
+             "mds 3-D of a planar set reproduces the distances");
+
+    /* 1-D: collinear points are recovered up to reflection and shift */
+    double line[12], dl[144], cl[12];
+    for (int i = 0; i < 12; i++) {
+        line[i] = (double)(i * i) * 0.5;
+    }
+    for (int i = 0; i < 12; i++) {
+        for (int j = 0; j < 12; j++) {
+            dl[i * 12 + j] = fabs(line[i] - line[j]);
+        }
+    }
+    tap_ok(sl2_mds(12, dl, 1, cl, NULL, &err) == SL2_OK, "mds of 12 collinear points into 1-D");
+    tap_near(max_dist_error(cl, 12, 1, dl), 0, 1e-9, "1-D MDS reproduces a line");
+    /* orientation: the entry of largest magnitude is positive */
+    size_t best = 0;
+    for (size_t i = 1; i < 12; i++) {
+        if (fabs(cl[i]) > fabs(cl[best])) {
+            best = i;
+        }
+    }
+    tap_ok(cl[best] > 0, "MDS axis oriented with its largest entry positive");
+    free(d);
+}
+
+static void
+test_mds_space(void)
+{
+    /* points in R^3 embedded by a rotation into R^5: MDS into 3-D exact */
+    const size_t n = 30;
+    double p3[3 * 30], p5[5 * 30];
+    for (size_t i = 0; i < 3 * n; i++) {
+        p3[i] = rnd() * 4.0;
+    }
+    for (size_t i = 0; i < n; i++) {
+        double x = p3[3 * i], y = p3[3 * i + 1], z = p3[3 * i + 2];
+        double c = cos(0.7), s = sin(0.7);
+        p5[5 * i + 0] = c * x - s * y + 100;
+        p5[5 * i + 1] = s * x + c * y;
+        p5[5 * i + 2] = 0.6 * z;
+        p5[5 * i + 3] = 0.8 * z;
+        p5[5 * i + 4] = -7;
+    }
+    double *d = dist_matrix(p5, n, 5);
+    double c[3 * 30], ev[3];
+    sl2_error err;
+    sl2_error_clear(&err);
+    tap_ok(sl2_mds(n, d, 3, c, ev, &err) == SL2_OK, "mds of a 3-D set rotated into R^5");
+    tap_near(max_dist_error(c, n, 3, d), 0, 1e-9, "3-D MDS reproduces the distances");
+    tap_ok(ev[0] >= ev[1] && ev[1] >= ev[2] && ev[2] > 0, "eigenvalues descending and positive");
+    free(d);
+}
+
+static void
+test_mds_errors(void)
+{
+    double d[9] = {0, 1, 2, 1, 0, 1, 2, 1, 0};
+    double c[9];
+    sl2_error err;
+    sl2_error_clear(&err);
+    tap_ok(sl2_mds(3, d, 4, c, NULL, &err) == SL2_EINVAL, "dims > count is rejected");
+    sl2_error_clear(&err);
+    tap_ok(sl2_mds(3, d, 0, c, NULL, &err) == SL2_EINVAL, "dims 0 is rejected");
+    double bad[9];
+    memcpy(bad, d, sizeof(d));
+    bad[5] = NAN;
+    sl2_error_clear(&err);
+    tap_ok(sl2_mds(3, bad, 2, c, NULL, &err) == SL2_EINVAL, "a NaN distance is rejected");
+    tap_str(err.where, "entry (1,2)", "the error names the NaN entry");
+    memcpy(bad, d, sizeof(d));
+    bad[1] = 1.5;
+    sl2_error_clear(&err);
+    tap_ok(sl2_mds(3, bad, 2, c, NULL, &err) == SL2_EINVAL, "an asymmetric matrix is rejected");
+    tap_ok(strstr(err.message, "not symmetric") != NULL, "message says not symmetric: %s",
+           err.message);
+    memcpy(bad, d, sizeof(d));
+    bad[4] = 0.1;
+    sl2_error_clear(&err);
+    tap_ok(sl2_mds(3, bad, 2, c, NULL, &err) == SL2_EINVAL, "a non-zero diagonal is rejected");
+    memcpy(bad, d, sizeof(d));
+    bad[2] = bad[6] = -2;
+    sl2_error_clear(&err);
+    tap_ok(sl2_mds(3, bad, 2, c, NULL, &err) == SL2_EINVAL, "a negative distance is rejected");
+    sl2_error_clear(&err);
+    tap_ok(sl2_mds(0, d, 1, c, NULL, &err) == SL2_EINVAL, "an empty matrix is rejected");
+    /* a single shape: coordinate 0 */
+    double one = 0, c1 = 42;
+    sl2_error_clear(&err);
+    tap_ok(sl2_mds(1, &one, 1, &c1, NULL, &err) == SL2_OK && c1 == 0, "one shape sits at 0");
+    /* allocation failure is reported, not a crash */
+    for (int64_t k = 0; k < 5; k++) {
+        sl2_test_fail_alloc_after(k);
+        sl2_error_clear(&err);
+        sl2_status st = sl2_mds(3, d, 2, c, NULL, &err);
+        sl2_test_fail_alloc_after(-1);
+        tap_ok(st == SL2_ENOMEM, "allocation %d failing gives ENOMEM", (int)k);
+    }
+}
+
+/* ------------------------------------------------------------ evaluation */
+
+/* Points on a line, x = 0, 1, 5, 2, 6, 100 with labels A A A B B C:
+ * rankings (ties by lower index) and the hand-computed metrics:
+ *   q0: 1A 3B 2A 4B 5C   NN 1  FT 1/2  ST 1  AP (1 + 2/3)/2 = 5/6
+ *   q1: 0A 3B 2A 4B 5C   (0 and 3 tie at 1: index 0 first) same as q0
+ *   q2: 4B 3B 1A 0A 5C   NN 0  FT 0    ST 1  AP (1/3 + 2/4)/2 = 5/12
+ *   q3: 1A 0A 2A 4B 5C   NN 0  FT 0    ST 0  AP 1/4
+ *   q4: 2A 3B 1A 0A 5C   NN 0  FT 0    ST 1  AP 1/2
+ *   q5: singleton C: not a query; the 1-NN label is B (shape 4): wrong.
+ * means over 5 queries: NN 2/5, FT 1/5, ST 4/5, mAP 34/60; accuracy 2/6. */
+static void
+test_evaluate_hand(void)
+{
+    const double x[6] = {0, 1, 5, 2, 6, 100};
+    const int32_t lab[6] = {0, 0, 0, 1, 1, 2};
+    double d[36];
+    for (int i = 0; i < 6; i++) {
+        for (int j = 0; j < 6; j++) {
+            d[i * 6 + j] = fabs(x[i] - x[j]);
+        }
+    }
+    sl2_eval ev;
+    int32_t pred[6];
+    size_t conf[9];
+    sl2_error err;
+    sl2_error_clear(&err);
+    tap_ok(sl2_evaluate(6, d, lab, 3, &ev, pred, conf, &err) == SL2_OK, "evaluate hand ranking: %s",
+           err.message);
+    tap_ok(ev.count == 6 && ev.classes == 3 && ev.queries == 5 && ev.correct == 2,
+           "count 6, 3 classes, 5 queries, 2 correct");
+    tap_near(ev.accuracy, 2.0 / 6.0, 1e-15, "1-NN accuracy 2/6 (singleton counted wrong)");
+    tap_near(ev.nearest_neighbor, 0.4, 1e-15, "nearest neighbour 2/5");
+    tap_near(ev.first_tier, 0.2, 1e-15, "first tier 1/5");
+    tap_near(ev.second_tier, 0.8, 1e-15, "second tier 4/5");
+    tap_near(ev.mean_ap, 34.0 / 60.0, 1e-15, "mean average precision 34/60");
+    const int32_t want_pred[6] = {0, 0, 1, 0, 0, 1};
+    tap_ok(memcmp(pred, want_pred, sizeof(pred)) == 0, "1-NN predictions A A B A A B");
+    const size_t want_conf[9] = {2, 1, 0, 2, 0, 0, 0, 1, 0};
+    tap_ok(memcmp(conf, want_conf, sizeof(conf)) == 0,
+           "confusion rows A:[2 1 0] B:[2 0 0] C:[0 1 0]");
+
+    /* perfectly separated classes: every metric is 1 */
+    const double y[6] = {0, 0.1, 0.2, 10, 10.1, 10.3};
+    const int32_t lab2[6] = {1, 1, 1, 0, 0, 0};
+    for (int i = 0; i < 6; i++) {
+        for (int j = 0; j < 6; j++) {
+            d[i * 6 + j] = fabs(y[i] - y[j]);
+        }
+    }
+    tap_ok(sl2_evaluate(6, d, lab2, 2, &ev, NULL, NULL, &err) == SL2_OK, "evaluate separated set");
+    tap_ok(ev.accuracy == 1 && ev.nearest_neighbor == 1 && ev.first_tier == 1 &&
+               ev.second_tier == 1 && ev.mean_ap == 1,
+           "separated classes: accuracy, NN, FT, ST and mAP all 1");
+}
+
+static void
+test_evaluate_errors(void)
+{
+    double d[4] = {0, 1, 1, 0};
+    int32_t lab[2] = {0, 3};
+    sl2_eval ev;
+    sl2_error err;
+    sl2_error_clear(&err);
+    tap_ok(sl2_evaluate(2, d, lab, 2, &ev, NULL, NULL, &err) == SL2_EINVAL,
+           "a label out of range is rejected");
+    tap_str(err.where, "shape 1", "the error names the shape");
+    lab[1] = -1;
+    sl2_error_clear(&err);
+    tap_ok(sl2_evaluate(2, d, lab, 2, &ev, NULL, NULL, &err) == SL2_EINVAL,
+           "a negative label is rejected");
+    lab[1] = 1;
+    sl2_error_clear(&err);
+    tap_ok(sl2_evaluate(1, d, lab, 2, &ev, NULL, NULL, &err) == SL2_EINVAL,
+           "one shape cannot be evaluated");
+    /* two singletons: accuracy 0, no queries, retrieval metrics NaN */
+    sl2_error_clear(&err);
+    tap_ok(sl2_evaluate(2, d, lab, 2, &ev, NULL, NULL, &err) == SL2_OK && ev.queries == 0 &&
+               ev.accuracy == 0 && isnan(ev.mean_ap),
+           "only singletons: accuracy 0, no queries, mAP NaN");
+}
+
+/* ------------------------------------------------------------ ShapeDNA */
+
+static void
+test_shapedna(void)
+{
+    const double a[3] = {1, 2, 3}, b[3] = {2, 4, 6};
+    /* plain: sqrt(1 + 4 + 9); 1/i: sqrt(1 + 1 + 1) */
+    tap_near(sl2_shapedna_distance(a, b, 3, SL2_SHAPEDNA_PLAIN), sqrt(14.0), 1e-15,
+             "ShapeDNA plain = sqrt(14)");
+    tap_near(sl2_shapedna_distance(a, b, 3, SL2_SHAPEDNA_INVERSE), sqrt(3.0), 1e-15,
+             "ShapeDNA 1/i = sqrt(3)");
+    tap_near(sl2_shapedna_distance(a, a, 3, SL2_SHAPEDNA_PLAIN), 0, 0, "ShapeDNA of itself is 0");
+    tap_ok(isnan(sl2_shapedna_distance(a, b, 0, SL2_SHAPEDNA_PLAIN)), "m = 0 gives NaN");
+}
+
+/* ------------------------------------------------------------ k-nearest */
+
+typedef struct knn_ctx {
+    const double *pts;
+    const double *q;
+    int dim;
+    size_t calls;
+} knn_ctx;
+
+static sl2_status
+exact_euclid(void *user, size_t x, double *v, sl2_error *err)
+{
+    (void)err;
+    knn_ctx *c = user;
+    c->calls++;
+    *v = edist(c->q, c->pts + x * (size_t)c->dim, c->dim);
+    return SL2_OK;
+}
+
+static int
+cmp_pair(const void *pa, const void *pb)
+{
+    const double *a = pa, *b = pb;
+    if (a[0] != b[0]) {
+        return a[0] < b[0] ? -1 : 1;
+    }
+    return a[1] < b[1] ? -1 : (a[1] > b[1]);
+}
+
+/* Random clustered points in R^dim. Bounds as for shapes: the distance in
+ * the first m coordinates (projection, the analogue of d_m <= d_n) and the
+ * triangle inequality against pivots (distances stored). */
+static void
+test_knn_random(void)
+{
+    const int dim = 8;
+    const size_t n = 1000, npiv = 6, nq = 25;
+    double *pts = malloc(n * dim * sizeof(double));
+    for (size_t i = 0; i < n; i++) {
+        double centre = (double)(i % 17);
+        for (int c = 0; c < dim; c++) {
+            pts[i * dim + c] = centre * (c == 0 ? 1.0 : 0.3) + rnd();
+        }
+    }
+    double *dx = malloc(n * npiv * sizeof(double));
+    for (size_t i = 0; i < n; i++) {
+        for (size_t p = 0; p < npiv; p++) {
+            dx[i * npiv + p] = edist(pts + i * dim, pts + (p * 97) * dim, dim);
+        }
+    }
+    double *lower = malloc(n * sizeof(double));
+    double (*truth)[2] = malloc(n * sizeof(*truth));
+    int all_equal = 1, counts_ok = 1;
+    size_t total_calls = 0, total_calls_proj = 0;
+    for (size_t t = 0; t < nq; t++) {
+        double q[8];
+        for (int c = 0; c < dim; c++) {
+            q[c] = rnd() * 17.0 * (c == 0 ? 1.0 : 0.3);
+        }
+        /* exhaustive ranking */
+        for (size_t i = 0; i < n; i++) {
+            truth[i][0] = edist(q, pts + i * dim, dim);
+            truth[i][1] = (double)i;
+        }
+        qsort(truth, n, sizeof(*truth), cmp_pair);
+        size_t k = 1 + t % 7;
+        /* pivot bounds */
+        double dq[6];
+        for (size_t p = 0; p < npiv; p++) {
+            dq[p] = edist(q, pts + (p * 97) * dim, dim);
+        }
+        for (int mode = 0; mode < 3; mode++) {
+            for (size_t i = 0; i < n; i++) {
+                lower[i] = mode == 1 ? edist(q, pts + i * dim, 3) : 0.0;
+            }
+            if (mode != 1) {
+                sl2_knn_pivot_bounds(n, npiv, dq, dx, lower);
+            }
+            if (mode == 2) { /* both: max of projection and pivots */
+                for (size_t i = 0; i < n; i++) {
+                    lower[i] = fmax(lower[i], edist(q, pts + i * dim, 3));
+                }
+            }
+            knn_ctx c = {pts, q, dim, 0};
+            size_t idx[8];
+            double val[8];
+            sl2_knn_result res;
+            sl2_error err;
+            sl2_error_clear(&err);
+            sl2_status st = sl2_knn_pruned(n, lower, k, exact_euclid, &c, idx, val, &res, &err);
+            if (st != SL2_OK || res.found != k || res.computed != c.calls) {
+                counts_ok = 0;
+            }
+            for (size_t j = 0; j < k; j++) {
+                if (idx[j] != (size_t)truth[j][1] || val[j] != truth[j][0]) {
+                    all_equal = 0;
+                }
+            }
+            if (mode == 0) {
+                total_calls += res.computed;
+            } else if (mode == 2) {
+                total_calls_proj += res.computed;
+            }
+        }
+    }
+    tap_ok(counts_ok, "pruned search succeeded with found = k and computed = calls");
+    tap_ok(all_equal,
+           "pruned k-nearest (pivot, projection and both bounds) equals the exhaustive top k for %zu queries",
+           nq);
+    tap_diag("pivot bounds: %.1f%% of distances computed; pivots + projection: %.1f%%",
+             100.0 * (double)total_calls / (double)(n * nq),
+             100.0 * (double)total_calls_proj / (double)(n * nq));
+    tap_ok(total_calls < n * nq, "pivot bounds spared some full distances");
+
+    /* no bounds: every candidate computed, same answer */
+    knn_ctx c = {pts, pts, dim, 0};
+    size_t idx[3];
+    double val[3];
+    sl2_knn_result res;
+    sl2_error err;
+    sl2_error_clear(&err);
+    tap_ok(sl2_knn_pruned(n, NULL, 3, exact_euclid, &c, idx, val, &res, &err) == SL2_OK &&
+               res.computed == n && idx[0] == 0 && val[0] == 0,
+           "no bounds: all %zu computed, the point itself first", n);
+    free(pts);
+    free(dx);
+    free(lower);
+    free(truth);
+}
+
+static sl2_status
+exact_table(void *user, size_t x, double *v, sl2_error *err)
+{
+    (void)err;
+    *v = ((const double *)user)[x];
+    return SL2_OK;
+}
+
+static sl2_status
+exact_fails(void *user, size_t x, double *v, sl2_error *err)
+{
+    (void)user;
+    (void)v;
+    if (x == 2) {
+        err->code = SL2_ECANCELED;
+        snprintf(err->message, sizeof(err->message), "cancelled at 2");
+        return SL2_ECANCELED;
+    }
+    *v = (double)x;
+    return SL2_OK;
+}
+
+static void
+test_knn_edges(void)
+{
+    /* ties: equal values, the lower index wins, also across bound order */
+    const double vals[6] = {3, 1, 2, 1, 1, 5};
+    const double lb[6] = {0, 0.5, 0, 1, 0.2, 4};
+    size_t idx[6];
+    double val[6];
+    sl2_knn_result res;
+    sl2_error err;
+    sl2_error_clear(&err);
+    tap_ok(sl2_knn_pruned(6, lb, 2, exact_table, (void *)vals, idx, val, &res, &err) == SL2_OK &&
+               idx[0] == 1 && idx[1] == 3 && val[0] == 1 && val[1] == 1,
+           "ties broken by index: top 2 are 1 and 3 (got %zu, %zu)", idx[0], idx[1]);
+    /* k > count: all of them */
+    sl2_error_clear(&err);
+    tap_ok(sl2_knn_pruned(6, lb, 9, exact_table, (void *)vals, idx, val, &res, &err) == SL2_OK &&
+               res.found == 6 && res.computed == 6 && idx[5] == 5,
+           "k > count returns every candidate in order");
+    /* an invalid bound (above the exact value) is detected */
+    const double badlb[6] = {0, 0, 9, 0, 0, 0};
+    sl2_error_clear(&err);
+    tap_ok(sl2_knn_pruned(6, badlb, 6, exact_table, (void *)vals, idx, val, &res, &err) ==
+               SL2_EINVAL,
+           "a lower bound above the exact value is reported");
+    tap_ok(strstr(err.message, "below its lower bound") != NULL, "message: %s", err.message);
+    /* NaN / negative bounds mean no information */
+    const double nanlb[6] = {NAN, -1, NAN, -5, 0, 0};
+    sl2_error_clear(&err);
+    tap_ok(sl2_knn_pruned(6, nanlb, 1, exact_table, (void *)vals, idx, val, &res, &err) ==
+               SL2_OK && idx[0] == 1,
+           "NaN and negative bounds are treated as 0");
+    /* the exact function's error propagates */
+    sl2_error_clear(&err);
+    tap_ok(sl2_knn_pruned(6, NULL, 6, exact_fails, NULL, idx, val, &res, &err) == SL2_ECANCELED &&
+               res.found == 0,
+           "an error from the distance function stops the search");
+    sl2_error_clear(&err);
+    tap_ok(sl2_knn_pruned(6, NULL, 0, exact_table, (void *)vals, idx, val, &res, &err) ==
+               SL2_EINVAL,
+           "k = 0 is rejected");
+    /* pivot bounds arithmetic */
+    double lw[2] = {0.5, 0};
+    const double dq[2] = {1, 4}, dxx[4] = {3, 4, 1, NAN};
+    sl2_knn_pivot_bounds(2, 2, dq, dxx, lw);
+    tap_ok(lw[0] == 2 && lw[1] == 0, "pivot bounds: max(0.5, |1-3|, |4-4|) = 2; NaN skipped");
+}
+
+int
+main(void)
+{
+    test_mds_planar();
+    test_mds_space();
+    test_mds_errors();
+    test_evaluate_hand();
+    test_evaluate_errors();
+    test_shapedna();
+    test_knn_random();
+    test_knn_edges();
+    return tap_done();
+}
