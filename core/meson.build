@@ -27,6 +27,9 @@ core_sources += files(
   'src/geodesic.c',
   'src/curvature.c',
   'src/export.c',
+  'src/evaluate.c',
+  'src/segment.c',
+  'src/sulci.c',
 )
 
 # classification and retrieval (issue 5): sl2/retrieval.h

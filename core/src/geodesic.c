@@ -184,6 +184,12 @@ sl2_geodesic_size(const sl2_geodesic *g)
     return g->fem.nv;
 }
 
+const sl2i_fem *
+sl2i_geodesic_fem(const sl2_geodesic *g)
+{
+    return &g->fem;
+}
+
 double
 sl2_geodesic_time(const sl2_geodesic *g)
 {

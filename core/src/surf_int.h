@@ -39,6 +39,10 @@ void sl2i_fem_finish(sl2i_fem *f);
 /* y = A x (stiffness), x, y: nv */
 void sl2i_fem_stiffness_apply(const sl2i_fem *f, const double *x, double *y);
 
+struct sl2_geodesic;
+/* the finite-element tables inside a geodesic solver (borrowed) */
+const sl2i_fem *sl2i_geodesic_fem(const struct sl2_geodesic *g);
+
 /* the gradient of P1 field u on face t, out[3] */
 static inline void
 sl2i_fem_grad(const sl2i_fem *f, size_t t, const double *u, double *out)

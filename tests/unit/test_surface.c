@@ -260,6 +260,295 @@ test_curvature_freesurfer(void)
     sl2_mesh_destroy(m);
 }
 
+/* ------------------------------------------------------------ segmentation */
+
+/* deterministic pseudo-random numbers in [0,1) */
+static double
+rnd(unsigned *state)
+{
+    *state = *state * 1103515245u + 12345u;
+    return (double)((*state >> 8) & 0xffffff) / 16777216.0;
+}
+
+static void
+test_segment(void)
+{
+    sl2_mesh *m = gen_icosphere(4, 1.0); /* 2562 vertices */
+    size_t n = sl2_mesh_vertex_count(m);
+    const double *x = sl2_mesh_positions(m);
+    double *I = malloc(n * sizeof(double)), *u = malloc(n * sizeof(double));
+    uint8_t *mask = malloc(n), *truth = malloc(n);
+    int32_t *lab = malloc(n * sizeof(int32_t)), *tl = malloc(n * sizeof(int32_t));
+    double *area = malloc(n * sizeof(double));
+    unsigned seed = 12345;
+    /* two-region image: 3 on the cap z > 0.3 (35% of the area), 1 elsewhere,
+     * plus uniform noise of amplitude +-1.5 and 3% salt (values swapped to
+     * the other region's level): pixel-wise thresholding misclassifies ~20% */
+    size_t wrong_thresh = 0;
+    for (size_t i = 0; i < n; i++) {
+        truth[i] = x[3 * i + 2] > 0.3;
+        I[i] = (truth[i] ? 3.0 : 1.0) + 3.0 * (rnd(&seed) - 0.5);
+        if (rnd(&seed) < 0.03) {
+            I[i] = truth[i] ? 1.0 : 3.0;
+        }
+        wrong_thresh += (I[i] > 2.0) != truth[i];
+    }
+    sl2_segment_result res;
+    sl2_error err;
+    sl2_error_clear(&err);
+    sl2_segment_opts so;
+    sl2_segment_opts_init(&so);
+    /* mu: the cap (area 0.35, boundary 1.7 on the unit-area sphere) needs
+     * mu > ~3 to pay for its boundary; an isolated vertex (area ~4e-4,
+     * boundary ~0.08) needs mu > ~100 to survive, so mu = 20 keeps the cap
+     * and removes the salt */
+    so.mu = 20;
+    tap_ok(sl2_segment_chan_vese(m, I, &so, u, mask, &res, &err) == SL2_OK, "Chan-Vese runs: %s",
+           err.message);
+    size_t wrong = 0;
+    double umin = 1, umax = 0;
+    for (size_t i = 0; i < n; i++) {
+        wrong += mask[i] != truth[i];
+        umin = fmin(umin, u[i]);
+        umax = fmax(umax, u[i]);
+    }
+    tap_diag("thresholding alone: %zu of %zu wrong; Chan-Vese: %zu wrong, c1 %.3f c2 %.3f, "
+             "%d iterations, area %.3f", wrong_thresh, n, wrong, res.c1, res.c2, res.iterations,
+             res.mask_area);
+    tap_ok(wrong_thresh > n / 10, "the noise is strong: thresholding misses %zu > 10%%", wrong_thresh);
+    /* the boundary ring of the cap is ~2.5% of the vertices; allow it */
+    tap_ok(wrong < n / 40, "Chan-Vese recovers the cap: %zu of %zu vertices wrong (< 2.5%%)", wrong, n);
+    tap_ok(umin >= 0 && umax <= 1, "u stays in [0,1]");
+    tap_ok(res.c1 > res.c2, "mask is the region of the larger mean (c1 %.2f > c2 %.2f)", res.c1, res.c2);
+    /* the cap's area fraction: (1 - 0.3)/2 = 0.35 */
+    tap_near(res.mask_area, 0.35, 0.02, "mask area fraction %.3f ~ 0.35", res.mask_area);
+    /* invariance: scaling the mesh and affinely rescaling the image change nothing */
+    {
+        size_t nf = sl2_mesh_face_count(m);
+        double *x5 = malloc(3 * n * sizeof(double));
+        int64_t *f = malloc(3 * nf * sizeof(int64_t));
+        for (size_t i = 0; i < 3 * n; i++) {
+            x5[i] = 5 * x[i] + 1;
+        }
+        for (size_t i = 0; i < 3 * nf; i++) {
+            f[i] = sl2_mesh_faces(m)[i];
+        }
+        sl2_mesh *m5 = NULL;
+        sl2_mesh_from_arrays(n, x5, nf, f, NULL, &m5, NULL);
+        double *I5 = malloc(n * sizeof(double));
+        for (size_t i = 0; i < n; i++) {
+            I5[i] = 10 * I[i] - 7;
+        }
+        uint8_t *mask5 = malloc(n);
+        sl2_segment_chan_vese(m5, I5, &so, NULL, mask5, NULL, &err);
+        size_t diff = 0;
+        for (size_t i = 0; i < n; i++) {
+            diff += mask5[i] != mask[i];
+        }
+        tap_ok(diff <= n / 500, "scaled mesh + affine image: same mask (%zu differ)", diff);
+        free(mask5);
+        free(I5);
+        free(x5);
+        free(f);
+        sl2_mesh_destroy(m5);
+    }
+    /* components: caps at both poles -> 2 regions of equal area */
+    for (size_t i = 0; i < n; i++) {
+        mask[i] = fabs(x[3 * i + 2]) > 0.5;
+    }
+    size_t nc = 0;
+    tap_ok(sl2_mask_components(m, mask, 0, lab, &nc, &err) == SL2_OK && nc == 2,
+           "two polar caps: 2 components (%zu)", nc);
+    size_t top = 0, eq = 0;
+    for (size_t i = 0; i < n; i++) {
+        top = x[3 * i + 2] > x[3 * top + 2] ? i : top;
+        eq = fabs(x[3 * i + 2]) < fabs(x[3 * eq + 2]) ? i : eq;
+    }
+    bool okc = lab[top] == 1 || lab[top] == 2;
+    for (size_t i = 0; i < n; i++) {
+        if (!mask[i]) {
+            okc &= lab[i] == 0;
+        } else {
+            okc &= (x[3 * i + 2] > 0) ? lab[i] == lab[top] : (lab[i] == 3 - lab[top]);
+        }
+    }
+    tap_ok(okc, "component labels follow the caps, 0 outside");
+    /* a tiny extra region is dropped by min_area_fraction */
+    mask[eq] = 1; /* an equator vertex: its own component */
+    sl2_mask_components(m, mask, 0, lab, &nc, &err);
+    tap_ok(nc == 3 && lab[eq] == 3, "one-vertex region counted last (%zu regions, label %d)", nc,
+           lab[eq]);
+    sl2_mask_components(m, mask, 0.01, lab, &nc, &err);
+    tap_ok(nc == 2 && lab[eq] == 0, "min_area_fraction 0.01 drops it");
+    mask[eq] = 0;
+    sl2_mask_components(m, mask, 0, lab, &nc, &err);
+    /* assignment: target regions (two caps) vote with template labels */
+    sl2_vertex_areas(m, area, &err);
+    double tot = 0;
+    for (size_t i = 0; i < n; i++) {
+        tot += area[i];
+    }
+    tap_near(tot, sl2_mesh_area(m), 1e-9 * tot, "vertex areas sum to the mesh area");
+    int32_t *mapv = malloc(n * sizeof(int32_t)), *out = malloc(n * sizeof(int32_t));
+    for (size_t i = 0; i < n; i++) {
+        mapv[i] = (int32_t)i;
+        /* template: label 7 on z > 0.6 (most of the north cap), 4 on x > 0 (a
+         * sliver of each cap), 0 elsewhere */
+        tl[i] = x[3 * i + 2] > 0.6 ? 7 : x[3 * i] > 0.0 ? 4 : 0;
+    }
+    tap_ok(sl2_sulci_assign(n, lab, area, mapv, n, tl, 0.1, out, &err) == SL2_OK, "assign runs");
+    int32_t north = lab[0], south = 0;
+    for (size_t i = 0; i < n; i++) {
+        if (lab[i] && lab[i] != north) {
+            south = lab[i];
+        }
+    }
+    (void)south;
+    bool oka = true;
+    for (size_t i = 0; i < n; i++) {
+        if (!lab[i]) {
+            oka &= out[i] == 0;
+        } else if (x[3 * i + 2] > 0) {
+            oka &= out[i] == 7;
+        } else {
+            oka &= out[i] == 4; /* south cap: half of it has x > 0 */
+        }
+    }
+    tap_ok(oka, "north cap gets 7 (best overlap), south cap 4, outside 0");
+    tap_ok(sl2_sulci_assign(n, lab, area, mapv, n, tl, 0.9, out, &err) == SL2_OK, "assign, min 0.9");
+    bool okb = true;
+    for (size_t i = 0; i < n; i++) {
+        okb &= out[i] == 0 || x[3 * i + 2] > 0;
+    }
+    tap_ok(okb, "min_overlap 0.9: the half-covered south cap gets 0");
+    /* Dice */
+    int32_t a[6] = {1, 1, 2, 0, 2, 3}, b[6] = {1, 2, 2, 0, 0, 0};
+    double dice[4];
+    sl2_dice(6, a, b, NULL, 4, dice);
+    tap_ok(fabs(dice[0] - 2.0 / 3) < 1e-12 && fabs(dice[1] - 0.5) < 1e-12 && dice[2] == 0 &&
+           dice[3] == -1, "Dice per label: 2/3, 1/2, 0, absent (-1)");
+    /* bad input */
+    I[3] = NAN;
+    sl2_error_clear(&err);
+    tap_ok(sl2_segment_chan_vese(m, I, &so, u, mask, NULL, &err) == SL2_EINVAL,
+           "non-finite image: EINVAL (%s)", err.message);
+    free(mapv);
+    free(out);
+    free(I);
+    free(u);
+    free(mask);
+    free(truth);
+    free(lab);
+    free(tl);
+    free(area);
+    sl2_mesh_destroy(m);
+}
+
+/* --------------------------------------------------------- map evaluation */
+
+static double
+arc(const double *p, const double *q)
+{
+    double c = (p[0] * q[0] + p[1] * q[1] + p[2] * q[2]) /
+               sqrt((p[0] * p[0] + p[1] * p[1] + p[2] * p[2]) * (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]));
+    return acos(c > 1 ? 1 : c < -1 ? -1 : c);
+}
+
+static void
+test_evaluate(void)
+{
+    sl2_mesh *m = gen_icosphere(3, 1.0); /* 642 vertices */
+    size_t n = sl2_mesh_vertex_count(m);
+    const double *x = sl2_mesh_positions(m);
+    sl2_geodesic *g = NULL;
+    sl2_error err;
+    sl2_geodesic_build(m, NULL, &g, &err);
+    double area = sl2_mesh_area(m);
+    int32_t *truth = malloc(n * sizeof(int32_t)), *map = malloc(n * sizeof(int32_t));
+    int32_t *sym = malloc(n * sizeof(int32_t));
+    double *e = malloc(n * sizeof(double)), *es = malloc(n * sizeof(double));
+    for (size_t i = 0; i < n; i++) {
+        truth[i] = (int32_t)i;
+        map[i] = (int32_t)i;
+    }
+    sl2_map_eval r;
+    tap_ok(sl2_map_evaluate(g, area, n, map, NULL, NULL, truth, NULL, 1, &r, e, NULL, &err) == SL2_OK,
+           "identity map evaluates");
+    tap_ok(r.pairs == n && r.mean == 0 && r.max == 0 && r.curve[0] == 1 && r.curve[25] == 1,
+           "identity map: error 0, curve 1 at every threshold (mean %g)", r.mean);
+    /* mapped = the vertex nearest to the mirror image (x -> -x): errors known
+     * from great circles; the vertex's mirror is also its symmetric truth */
+    double want = 0;
+    for (size_t i = 0; i < n; i++) {
+        double q[3] = {-x[3 * i], x[3 * i + 1], x[3 * i + 2]};
+        double best = 1e9;
+        for (size_t j = 0; j < n; j++) {
+            double d = arc(q, x + 3 * j);
+            if (d < best) {
+                best = d;
+                map[i] = (int32_t)j;
+            }
+        }
+        sym[i] = map[i];
+        want += arc(x + 3 * i, x + 3 * (size_t)map[i]) / sqrt(area);
+    }
+    want /= n;
+    for (int thr = 1; thr <= 2; thr++) {
+        tap_ok(sl2_map_evaluate(g, area, n, map, NULL, NULL, truth, sym, thr, &r, e, es, &err) == SL2_OK,
+               "mirror map evaluates (%d threads)", thr);
+        /* the heat method underestimates long distances on this coarse sphere
+         * (h = 0.15) by ~1.6% (0.8% on the 2562-vertex one) */
+        tap_near(r.mean, want, 0.03 * want, "mirror map: mean %.5f = great-circle mean %.5f", r.mean,
+                 want);
+        tap_ok(r.mean_sym == 0 && r.curve_sym[0] == 1, "counting the symmetric image: error 0");
+    }
+    double e1 = e[5];
+    /* within-threshold fractions agree with the per-vertex errors */
+    size_t c10 = 0;
+    for (size_t i = 0; i < n; i++) {
+        c10 += e[i] <= 0.10 + 1e-12;
+    }
+    tap_near(r.curve[10], (double)c10 / n, 1e-12, "curve at 0.10 = fraction of errors <= 0.10");
+    /* barycentric form: weight 1 on the truth vertex in one of its faces -> 0 */
+    size_t nf = sl2_mesh_face_count(m);
+    const int32_t *tri = sl2_mesh_faces(m);
+    int32_t *mt = malloc(n * sizeof(int32_t));
+    double *bw = calloc(3 * n, sizeof(double));
+    for (size_t t = 0; t < nf; t++) {
+        for (int k = 0; k < 3; k++) {
+            mt[tri[3 * t + k]] = (int32_t)t;
+            bw[3 * (size_t)tri[3 * t + k]] = 0;
+        }
+    }
+    for (size_t i = 0; i < n; i++) {
+        const int32_t *v = tri + 3 * (size_t)mt[i];
+        for (int k = 0; k < 3; k++) {
+            bw[3 * i + k] = (v[k] == (int32_t)i);
+        }
+    }
+    tap_ok(sl2_map_evaluate(g, area, n, NULL, mt, bw, truth, NULL, 1, &r, e, NULL, &err) == SL2_OK &&
+           r.mean == 0, "barycentric points on the true vertex: error 0");
+    /* unknown truth is skipped */
+    for (size_t i = 0; i < n; i += 2) {
+        truth[i] = -1;
+    }
+    sl2_map_evaluate(g, area, n, map, NULL, NULL, truth, NULL, 1, &r, e, NULL, &err);
+    tap_ok(r.pairs == n / 2 && e[0] == -1 && e[5] == e1, "unknown truths skipped (%zu pairs)", r.pairs);
+    truth[1] = (int32_t)n;
+    sl2_error_clear(&err);
+    tap_ok(sl2_map_evaluate(g, area, n, map, NULL, NULL, truth, NULL, 1, &r, e, NULL, &err) == SL2_EINVAL,
+           "true vertex out of range: EINVAL (%s)", err.message);
+    free(mt);
+    free(bw);
+    free(truth);
+    free(map);
+    free(sym);
+    free(e);
+    free(es);
+    sl2_geodesic_destroy(g);
+    sl2_mesh_destroy(m);
+}
+
 /* ------------------------------------------------------------------ export */
 
 static void
@@ -364,6 +653,8 @@ main(void)
     test_geodesic_plane();
     test_curvature();
     test_curvature_freesurfer();
+    test_segment();
+    test_evaluate();
     test_export();
     return tap_done();
 }

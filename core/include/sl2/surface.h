@@ -141,6 +141,40 @@ sl2_status sl2_sulci_assign(size_t n_target, const int32_t *region, const double
                             const int32_t *map_vertex, size_t n_template, const int32_t *tlabel,
                             double min_overlap, int32_t *out, sl2_error *err);
 
+/* The whole pipeline of section 5 for one target: d_n between the template
+ * and target embeddings (optimal signs), the direct map target -> template
+ * in the optimal embedding, the Chan-Vese sulcal regions of the target
+ * (image: its mean curvature) and sl2_sulci_assign(). */
+typedef struct sl2_sulci_opts {
+    int n;                  /* embedding dimension; default 20 */
+    int n0;                 /* FBS band width; default 4 */
+    int threads;            /* 0: all CPUs; default 0 */
+    sl2_segment_opts segment;
+    double min_region;      /* drop target regions below this area fraction; default 1e-3 */
+    double min_overlap;     /* see sl2_sulci_assign; default 0.1 */
+    bool per_vertex;        /* label each sulcal vertex by its own mapped label instead of
+                             * the region vote; default false */
+} sl2_sulci_opts;
+
+void sl2_sulci_opts_init(sl2_sulci_opts *opts);
+
+typedef struct sl2_sulci_result {
+    double distance;   /* d_n(template, target) */
+    uint64_t signs;    /* optimal signs (applied to the target, see match.h) */
+    size_t regions;    /* sulcal regions of the target */
+    size_t labelled;   /* regions that received a template label */
+    double search_s, map_s, segment_s;
+} sl2_sulci_result;
+
+/* tmpl/tmpl_embed: template mesh and its embedding (dimension >= n),
+ * tlabel per template vertex (0 = none); target likewise. out: per target
+ * vertex. res may be NULL. Errors: those of sl2_distance, sl2_map and
+ * sl2_segment_chan_vese; SL2_EINVAL when sizes disagree. */
+sl2_status sl2_sulci_identify(const sl2_mesh *tmpl, const sl2_embed *tmpl_embed,
+                              const int32_t *tlabel, const sl2_mesh *target,
+                              const sl2_embed *target_embed, const sl2_sulci_opts *opts,
+                              int32_t *out, sl2_sulci_result *res, sl2_error *err);
+
 /* Dice coefficient per label (1..max_label) of two labelings of the same
  * vertices, weighted by area[] (NULL: counts). dice[l-1] for l = 1..max_label;
  * -1 when a label occurs in neither. */
@@ -170,14 +204,26 @@ typedef struct sl2_map_eval {
     double sqrt_area;               /* normaliser, file units */
 } sl2_map_eval;
 
-/* g: geodesics of the target (area: its total area). mapped[], truth[],
- * sym_truth[] have n_src entries of compact target vertices. errors (may be
- * NULL): per source vertex normalised error (-1 when skipped); errors_sym
- * likewise. Errors: SL2_EINVAL (index out of range, nothing to evaluate). */
+/* g: geodesics of the target (area: its total area). Arrays have n_src
+ * entries, compact target vertices/faces. The mapped point of source s is
+ * vertex mapped[s], or, when mapped_tri is not NULL, the point with
+ * barycentric weights mapped_bary[3s..3s+2] in face mapped_tri[s] (its error
+ * is the barycentric interpolation of the distance field at the face's
+ * corners). truth / sym_truth: true target vertex per source, < 0 unknown;
+ * sym_truth may be NULL. errors / errors_sym (may be NULL): per source the
+ * normalised error, -1 when skipped. threads: worker threads (0: 1).
+ * Errors: SL2_EINVAL (index out of range, nothing to evaluate), SL2_ENOMEM,
+ * SL2_ENUMERIC. */
 sl2_status sl2_map_evaluate(const sl2_geodesic *g, double area, size_t n_src,
-                            const int32_t *mapped, const int32_t *truth, const int32_t *sym_truth,
-                            sl2_map_eval *res, double *errors, double *errors_sym,
-                            sl2_error *err);
+                            const int32_t *mapped, const int32_t *mapped_tri,
+                            const double *mapped_bary, const int32_t *truth,
+                            const int32_t *sym_truth, int threads, sl2_map_eval *res,
+                            double *errors, double *errors_sym, sl2_error *err);
+
+/* The curve and statistics of precomputed per-source errors (e < 0:
+ * skipped) into res->curve, mean, median, max (and their _sym with e_sym,
+ * which may be NULL). */
+void sl2_map_eval_summarise(size_t n, const double *e, const double *e_sym, sl2_map_eval *res);
 
 /* ================================================================== export
  * Binary little-endian PLY: vertices (float x, y, z, uchar red, green, blue),

@@ -1,0 +1,888 @@
+/* clients/cmd_surface.c: specl2 geodesic, evaluate-map, export, segment,
+ * sulci (sl2/surface.h). Every per-vertex file here (input and output) is
+ * indexed like the mesh file's vertices, 0-based, one value per line;
+ * vertices the mesh dropped (unused or in dropped components) read as
+ * unknown and are written as "nan" (scalars) or 0 (labels). */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <getopt.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include <jansson.h>
+
+#include "sl2/sl2.h"
+#include "sl2/surface.h"
+#include "cli.h"
+
+/* ------------------------------------------------------------ small files */
+
+/* Whitespace-separated numbers ('#' starts a comment to the end of line).
+ * *vals new (free()). Prints the error and returns false on failure. */
+static bool
+read_numbers(const char *path, double **vals, size_t *count)
+{
+    FILE *f = fopen(path, "r");
+    if (!f) {
+        fprintf(stderr, "specl2: %s: cannot open: %s\n", path, strerror(errno));
+        return false;
+    }
+    size_t n = 0, cap = 1024;
+    double *v = malloc(cap * sizeof(double));
+    char line[4096];
+    size_t lineno = 0;
+    bool ok = v != NULL;
+    while (ok && fgets(line, sizeof(line), f)) {
+        lineno++;
+        char *hash = strchr(line, '#');
+        if (hash) {
+            *hash = 0;
+        }
+        char *p = line;
+        for (;;) {
+            while (*p == ' ' || *p == '\t' || *p == '\r' || *p == '\n' || *p == ',') {
+                p++;
+            }
+            if (!*p) {
+                break;
+            }
+            char *end;
+            errno = 0;
+            double x = strtod(p, &end);
+            if (end == p) {
+                fprintf(stderr, "specl2: %s:%zu: '%.20s' is not a number\n", path, lineno, p);
+                ok = false;
+                break;
+            }
+            if (n == cap) {
+                cap *= 2;
+                double *nv = realloc(v, cap * sizeof(double));
+                if (!nv) {
+                    ok = false;
+                    break;
+                }
+                v = nv;
+            }
+            v[n++] = x;
+            p = end;
+        }
+    }
+    fclose(f);
+    if (!ok) {
+        free(v);
+        return false;
+    }
+    *vals = v;
+    *count = n;
+    return true;
+}
+
+/* integers (1-based when one_based), as read_numbers */
+static bool
+read_ints(const char *path, int64_t **out, size_t *count, bool one_based)
+{
+    double *v;
+    size_t n;
+    if (!read_numbers(path, &v, &n)) {
+        return false;
+    }
+    int64_t *r = malloc((n ? n : 1) * sizeof(int64_t));
+    if (!r) {
+        free(v);
+        fprintf(stderr, "specl2: out of memory reading %s\n", path);
+        return false;
+    }
+    for (size_t i = 0; i < n; i++) {
+        if (v[i] != floor(v[i]) || fabs(v[i]) > 1e15) {
+            fprintf(stderr, "specl2: %s: value %zu (%g) is not an integer\n", path, i + 1, v[i]);
+            free(v);
+            free(r);
+            return false;
+        }
+        r[i] = (int64_t)v[i] - (one_based ? 1 : 0);
+    }
+    free(v);
+    *out = r;
+    *count = n;
+    return true;
+}
+
+/* A per-input-vertex file of scalars -> compact array (new). */
+static double *
+read_vertex_scalars(const char *path, const sl2_mesh *m)
+{
+    double *v;
+    size_t n;
+    if (!read_numbers(path, &v, &n)) {
+        return NULL;
+    }
+    size_t nin = sl2_mesh_input_vertex_count(m), nc = sl2_mesh_vertex_count(m);
+    if (n != nin) {
+        fprintf(stderr, "specl2: %s has %zu values but the mesh has %zu vertices\n", path, n, nin);
+        free(v);
+        return NULL;
+    }
+    double *c = malloc(nc * sizeof(double));
+    if (!c) {
+        free(v);
+        return NULL;
+    }
+    for (size_t i = 0; i < nc; i++) {
+        c[i] = v[sl2_mesh_input_index(m, i)];
+    }
+    free(v);
+    return c;
+}
+
+static int32_t *
+read_vertex_labels(const char *path, const sl2_mesh *m)
+{
+    int64_t *v;
+    size_t n;
+    if (!read_ints(path, &v, &n, false)) {
+        return NULL;
+    }
+    size_t nin = sl2_mesh_input_vertex_count(m), nc = sl2_mesh_vertex_count(m);
+    if (n != nin) {
+        fprintf(stderr, "specl2: %s has %zu labels but the mesh has %zu vertices\n", path, n, nin);
+        free(v);
+        return NULL;
+    }
+    int32_t *c = malloc(nc * sizeof(int32_t));
+    for (size_t i = 0; c && i < nc; i++) {
+        int64_t x = v[sl2_mesh_input_index(m, i)];
+        if (x < 0 || x > INT32_MAX) {
+            fprintf(stderr, "specl2: %s: label %lld of vertex %zu is negative or too large\n", path,
+                    (long long)x, sl2_mesh_input_index(m, i));
+            free(c);
+            c = NULL;
+        } else {
+            c[i] = (int32_t)x;
+        }
+    }
+    free(v);
+    return c;
+}
+
+static FILE *
+open_out(const char *path)
+{
+    if (!path || strcmp(path, "-") == 0) {
+        return stdout;
+    }
+    FILE *f = fopen(path, "w");
+    if (!f) {
+        fprintf(stderr, "specl2: %s: cannot create: %s\n", path, strerror(errno));
+    }
+    return f;
+}
+
+static int
+close_out(FILE *f, const char *path)
+{
+    int bad = ferror(f);
+    if (f != stdout) {
+        bad |= fclose(f);
+    } else {
+        fflush(f);
+    }
+    if (bad) {
+        fprintf(stderr, "specl2: %s: write failed\n", path ? path : "stdout");
+        return EXIT_BAD_INPUT;
+    }
+    return 0;
+}
+
+/* scalars per compact vertex -> one line per input vertex */
+static int
+write_vertex_scalars(const char *path, const sl2_mesh *m, const double *v)
+{
+    FILE *f = open_out(path);
+    if (!f) {
+        return EXIT_BAD_INPUT;
+    }
+    size_t nin = sl2_mesh_input_vertex_count(m);
+    for (size_t i = 0; i < nin; i++) {
+        int64_t c = sl2_mesh_compact_index(m, i);
+        if (c < 0) {
+            fputs("nan\n", f);
+        } else {
+            fprintf(f, "%.10g\n", v[c]);
+        }
+    }
+    return close_out(f, path);
+}
+
+static int
+write_vertex_labels(const char *path, const sl2_mesh *m, const int32_t *v)
+{
+    FILE *f = open_out(path);
+    if (!f) {
+        return EXIT_BAD_INPUT;
+    }
+    size_t nin = sl2_mesh_input_vertex_count(m);
+    for (size_t i = 0; i < nin; i++) {
+        int64_t c = sl2_mesh_compact_index(m, i);
+        fprintf(f, "%ld\n", c < 0 ? 0L : (long)v[c]);
+    }
+    return close_out(f, path);
+}
+
+/* input vertex -> compact, with a message when dropped/out of range */
+static bool
+to_compact(const sl2_mesh *m, int64_t in, int32_t *out, const char *what)
+{
+    if (in < 0 || (size_t)in >= sl2_mesh_input_vertex_count(m)) {
+        fprintf(stderr, "specl2: %s %lld is out of range; the mesh has %zu vertices\n", what,
+                (long long)in, sl2_mesh_input_vertex_count(m));
+        return false;
+    }
+    int64_t c = sl2_mesh_compact_index(m, (size_t)in);
+    if (c < 0) {
+        fprintf(stderr, "specl2: %s %lld is not part of the surface (unused or dropped)\n", what,
+                (long long)in);
+        return false;
+    }
+    *out = (int32_t)c;
+    return true;
+}
+
+/* ------------------------------------------------------------ geodesic */
+
+int
+cmd_geodesic(int argc, char **argv)
+{
+    static const struct option opts[] = {
+        {"source", required_argument, NULL, 's'},
+        {"output", required_argument, NULL, 'o'},
+        {"t-factor", required_argument, NULL, 't'},
+        {"largest-component", no_argument, NULL, 'L'},
+        {NULL, 0, NULL, 0},
+    };
+    const char *src_arg = NULL, *out = NULL;
+    sl2_geodesic_opts go;
+    sl2_geodesic_opts_init(&go);
+    sl2_mesh_opts mo;
+    sl2_mesh_opts_init(&mo);
+    int c;
+    while ((c = getopt_long(argc, argv, "s:o:", opts, NULL)) != -1) {
+        switch (c) {
+        case 's': src_arg = optarg; break;
+        case 'o': out = optarg; break;
+        case 't': go.t_factor = atof(optarg); break;
+        case 'L': mo.largest_component = true; break;
+        default: return usage_error("%s: unknown option", "geodesic");
+        }
+    }
+    if (optind + 1 != argc || !src_arg) {
+        return usage_error("%s needs MESH and --source V[,V...]", "geodesic");
+    }
+    const char *path = argv[optind];
+    sl2_error err;
+    sl2_error_clear(&err);
+    sl2_mesh *m = NULL;
+    if (sl2_mesh_read(path, &mo, &m, &err) != SL2_OK) {
+        return fail(path, &err);
+    }
+    size_t ns = 0;
+    int32_t src[256];
+    for (const char *p = src_arg; *p;) {
+        char *end;
+        long long v = strtoll(p, &end, 10);
+        if (end == p || ns == 256 || (*end && *end != ',')) {
+            sl2_mesh_destroy(m);
+            return usage_error("geodesic: --source '%s' must be up to 256 comma-separated vertex numbers",
+                               src_arg);
+        }
+        if (!to_compact(m, v, &src[ns], "source vertex")) {
+            sl2_mesh_destroy(m);
+            return EXIT_BAD_INPUT;
+        }
+        ns++;
+        p = *end ? end + 1 : end;
+    }
+    sl2_geodesic *g = NULL;
+    double *d = malloc(sl2_mesh_vertex_count(m) * sizeof(double));
+    int rc;
+    if (!d) {
+        fprintf(stderr, "specl2: out of memory\n");
+        rc = EXIT_INTERNAL;
+    } else if (sl2_geodesic_build(m, &go, &g, &err) != SL2_OK ||
+               sl2_geodesic_distance(g, ns, src, d, &err) != SL2_OK) {
+        rc = fail(path, &err);
+    } else {
+        rc = write_vertex_scalars(out, m, d);
+    }
+    free(d);
+    sl2_geodesic_destroy(g);
+    sl2_mesh_destroy(m);
+    return rc;
+}
+
+/* ------------------------------------------------------------ evaluate-map */
+
+typedef struct {
+    size_t n_src_in;   /* source input vertices (rows of the map) */
+    int64_t *vertex;   /* per row: source input vertex */
+    int64_t *tri;      /* target input triangle, -1 if none */
+    double *w;         /* 3 per row */
+    int64_t *nearest;  /* target input vertex, -1 if none */
+    size_t rows;
+} map_csv;
+
+static void
+map_csv_free(map_csv *mc)
+{
+    free(mc->vertex);
+    free(mc->tri);
+    free(mc->w);
+    free(mc->nearest);
+    memset(mc, 0, sizeof(*mc));
+}
+
+static bool
+read_map_csv(const char *path, map_csv *mc)
+{
+    memset(mc, 0, sizeof(*mc));
+    FILE *f = fopen(path, "r");
+    if (!f) {
+        fprintf(stderr, "specl2: %s: cannot open: %s\n", path, strerror(errno));
+        return false;
+    }
+    char line[1024];
+    if (!fgets(line, sizeof(line), f) ||
+        strncmp(line, "vertex,triangle,w0,w1,w2,nearest_vertex", 40) != 0) {
+        fprintf(stderr,
+                "specl2: %s:1: not a map (expected the header vertex,triangle,w0,w1,w2,nearest_vertex "
+                "written by `specl2 map`)\n",
+                path);
+        fclose(f);
+        return false;
+    }
+    size_t cap = 4096, lineno = 1;
+    mc->vertex = malloc(cap * sizeof(int64_t));
+    mc->tri = malloc(cap * sizeof(int64_t));
+    mc->w = malloc(3 * cap * sizeof(double));
+    mc->nearest = malloc(cap * sizeof(int64_t));
+    bool ok = mc->vertex && mc->tri && mc->w && mc->nearest;
+    while (ok && fgets(line, sizeof(line), f)) {
+        lineno++;
+        if (line[0] == '\n' || line[0] == '\r') {
+            continue;
+        }
+        if (mc->rows == cap) {
+            cap *= 2;
+            mc->vertex = realloc(mc->vertex, cap * sizeof(int64_t));
+            mc->tri = realloc(mc->tri, cap * sizeof(int64_t));
+            mc->w = realloc(mc->w, 3 * cap * sizeof(double));
+            mc->nearest = realloc(mc->nearest, cap * sizeof(int64_t));
+            if (!mc->vertex || !mc->tri || !mc->w || !mc->nearest) {
+                ok = false;
+                break;
+            }
+        }
+        size_t r = mc->rows;
+        long long v, t, nv;
+        double a, b, cc;
+        if (sscanf(line, "%lld,%lld,%lf,%lf,%lf,%lld", &v, &t, &a, &b, &cc, &nv) == 6) {
+            mc->vertex[r] = v;
+            mc->tri[r] = t;
+            mc->w[3 * r] = a;
+            mc->w[3 * r + 1] = b;
+            mc->w[3 * r + 2] = cc;
+            mc->nearest[r] = nv;
+        } else if (sscanf(line, "%lld,", &v) == 1 && strstr(line, ",,,,,")) {
+            mc->vertex[r] = v; /* a source vertex the map could not place */
+            mc->tri[r] = -1;
+            mc->nearest[r] = -1;
+            mc->w[3 * r] = mc->w[3 * r + 1] = mc->w[3 * r + 2] = 0;
+        } else {
+            fprintf(stderr, "specl2: %s:%zu: expected vertex,triangle,w0,w1,w2,nearest_vertex\n", path,
+                    lineno);
+            ok = false;
+            break;
+        }
+        if (mc->vertex[r] < 0) {
+            fprintf(stderr, "specl2: %s:%zu: negative source vertex\n", path, lineno);
+            ok = false;
+            break;
+        }
+        if ((size_t)mc->vertex[r] + 1 > mc->n_src_in) {
+            mc->n_src_in = (size_t)mc->vertex[r] + 1;
+        }
+        mc->rows++;
+    }
+    fclose(f);
+    if (!ok) {
+        map_csv_free(mc);
+    }
+    return ok;
+}
+
+/* input triangle numbering of a mesh -> compact triangles (new; -1 none) */
+static int64_t *
+triangle_inverse(const sl2_mesh *m, size_t *n_in)
+{
+    size_t nf = sl2_mesh_face_count(m), mx = 0;
+    for (size_t t = 0; t < nf; t++) {
+        size_t i = sl2_mesh_triangle_input_index(m, t);
+        mx = i + 1 > mx ? i + 1 : mx;
+    }
+    int64_t *inv = malloc((mx ? mx : 1) * sizeof(int64_t));
+    if (!inv) {
+        return NULL;
+    }
+    for (size_t i = 0; i < mx; i++) {
+        inv[i] = -1;
+    }
+    for (size_t t = 0; t < nf; t++) {
+        inv[sl2_mesh_triangle_input_index(m, t)] = (int64_t)t;
+    }
+    *n_in = mx;
+    return inv;
+}
+
+/* Truth per source input vertex (target input vertex, -1 unknown), n_src
+ * entries. spec: "identity", "A.vts:B.vts" (1-based pairs) or a text file
+ * (row i = target vertex of source vertex i, 0-based). */
+static int64_t *
+read_truth(const char *spec, size_t n_src)
+{
+    int64_t *t = malloc((n_src ? n_src : 1) * sizeof(int64_t));
+    if (!t) {
+        return NULL;
+    }
+    for (size_t i = 0; i < n_src; i++) {
+        t[i] = -1;
+    }
+    if (strcmp(spec, "identity") == 0) {
+        for (size_t i = 0; i < n_src; i++) {
+            t[i] = (int64_t)i;
+        }
+        return t;
+    }
+    const char *colon = strchr(spec, ':');
+    if (colon) {
+        char a[4096];
+        snprintf(a, sizeof(a), "%.*s", (int)(colon - spec), spec);
+        int64_t *va = NULL, *vb = NULL;
+        size_t na, nb;
+        if (!read_ints(a, &va, &na, true) || !read_ints(colon + 1, &vb, &nb, true)) {
+            free(va);
+            free(t);
+            return NULL;
+        }
+        if (na != nb) {
+            fprintf(stderr, "specl2: %s has %zu rows but %s has %zu; they must pair row by row\n", a,
+                    na, colon + 1, nb);
+            free(va);
+            free(vb);
+            free(t);
+            return NULL;
+        }
+        for (size_t k = 0; k < na; k++) {
+            if (va[k] < 0 || (size_t)va[k] >= n_src) {
+                fprintf(stderr, "specl2: %s:%zu: source vertex %lld (1-based) is out of range 1..%zu\n",
+                        a, k + 1, (long long)va[k] + 1, n_src);
+                free(va);
+                free(vb);
+                free(t);
+                return NULL;
+            }
+            t[va[k]] = vb[k];
+        }
+        free(va);
+        free(vb);
+        return t;
+    }
+    int64_t *v = NULL;
+    size_t n;
+    if (!read_ints(spec, &v, &n, false)) {
+        free(t);
+        return NULL;
+    }
+    for (size_t i = 0; i < n && i < n_src; i++) {
+        t[i] = v[i];
+    }
+    if (n != n_src) {
+        fprintf(stderr, "specl2: warning: %s has %zu rows for %zu source vertices\n", spec, n, n_src);
+    }
+    free(v);
+    return t;
+}
+
+static json_t *
+curve_json(const double *c)
+{
+    json_t *a = json_array();
+    for (int k = 0; k < SL2_EVAL_STEPS; k++) {
+        json_array_append_new(a, json_real(c[k]));
+    }
+    return a;
+}
+
+int
+cmd_evaluate_map(int argc, char **argv)
+{
+    static const struct option opts[] = {
+        {"truth", required_argument, NULL, 'T'},
+        {"symmetry", required_argument, NULL, 'S'},
+        {"json", no_argument, NULL, 'j'},
+        {"nearest-vertex", no_argument, NULL, 'n'},
+        {"samples", required_argument, NULL, 'N'},
+        {"threads", required_argument, NULL, 'p'},
+        {"errors", required_argument, NULL, 'e'},
+        {"largest-component", no_argument, NULL, 'L'},
+        {NULL, 0, NULL, 0},
+    };
+    const char *truth_spec = NULL, *sym_spec = NULL, *errors_out = NULL;
+    bool json = false, nearest = false;
+    int samples = 0, threads = 2;
+    sl2_mesh_opts mo;
+    sl2_mesh_opts_init(&mo);
+    int c;
+    while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
+        switch (c) {
+        case 'T': truth_spec = optarg; break;
+        case 'S': sym_spec = optarg; break;
+        case 'j': json = true; break;
+        case 'n': nearest = true; break;
+        case 'e': errors_out = optarg; break;
+        case 'L': mo.largest_component = true; break;
+        case 'N':
+            if (!parse_int(optarg, 1, 100000000, &samples)) {
+                return usage_error("evaluate-map: --samples '%s' must be a positive integer", optarg);
+            }
+            break;
+        case 'p':
+            if (!parse_int(optarg, 1, 64, &threads)) {
+                return usage_error("evaluate-map: --threads '%s' must be 1..64", optarg);
+            }
+            break;
+        default: return usage_error("%s: unknown option", "evaluate-map");
+        }
+    }
+    if (optind + 2 != argc || !truth_spec) {
+        return usage_error("%s needs MAP.csv TARGET --truth TRUTH", "evaluate-map");
+    }
+    const char *map_path = argv[optind], *tpath = argv[optind + 1];
+    map_csv mc;
+    if (!read_map_csv(map_path, &mc)) {
+        return EXIT_BAD_INPUT;
+    }
+    sl2_error err;
+    sl2_error_clear(&err);
+    sl2_mesh *m = NULL;
+    if (sl2_mesh_read(tpath, &mo, &m, &err) != SL2_OK) {
+        map_csv_free(&mc);
+        return fail(tpath, &err);
+    }
+    int rc = 0;
+    size_t ns = mc.n_src_in, rows = mc.rows;
+    int64_t *truth_in = read_truth(truth_spec, ns), *sym_in = NULL, *selfsym = NULL;
+    size_t nself = 0;
+    if (!truth_in) {
+        rc = EXIT_BAD_INPUT;
+        goto out0;
+    }
+    if (sym_spec) {
+        if (strchr(sym_spec, ':')) {
+            sym_in = read_truth(sym_spec, ns);
+            if (!sym_in) {
+                rc = EXIT_BAD_INPUT;
+                goto out0;
+            }
+        } else if (!read_ints(sym_spec, &selfsym, &nself, false)) {
+            rc = EXIT_BAD_INPUT;
+            goto out0;
+        } else if (nself != sl2_mesh_input_vertex_count(m)) {
+            fprintf(stderr, "specl2: %s has %zu rows but the target has %zu vertices (a symmetry "
+                            "file maps each target vertex to its mirror image)\n",
+                    sym_spec, nself, sl2_mesh_input_vertex_count(m));
+            rc = EXIT_BAD_INPUT;
+            goto out0;
+        }
+    }
+    size_t ntri_in = 0;
+    int64_t *tinv = triangle_inverse(m, &ntri_in);
+    int32_t *mapped = malloc((rows ? rows : 1) * sizeof(int32_t));
+    int32_t *mtri = malloc((rows ? rows : 1) * sizeof(int32_t));
+    double *bary = malloc(3 * (rows ? rows : 1) * sizeof(double));
+    int32_t *tr = malloc((rows ? rows : 1) * sizeof(int32_t));
+    int32_t *st = malloc((rows ? rows : 1) * sizeof(int32_t));
+    double *e = malloc((rows ? rows : 1) * sizeof(double)), *es = malloc((rows ? rows : 1) * sizeof(double));
+    if (!tinv || !mapped || !mtri || !bary || !tr || !st || !e || !es) {
+        fprintf(stderr, "specl2: out of memory\n");
+        rc = EXIT_INTERNAL;
+        goto out1;
+    }
+    /* rows with truth, deterministic even subsample when --samples */
+    size_t with = 0;
+    for (size_t r = 0; r < rows; r++) {
+        with += truth_in[mc.vertex[r]] >= 0 && mc.nearest[r] >= 0;
+    }
+    size_t stride = (samples > 0 && (size_t)samples < with) ? with / (size_t)samples : 1;
+    size_t seen = 0, used = 0;
+    for (size_t r = 0; r < rows; r++) {
+        int64_t s = mc.vertex[r], tv = truth_in[s];
+        tr[r] = -1;
+        st[r] = -1;
+        mapped[r] = 0;
+        mtri[r] = 0;
+        bary[3 * r] = 1;
+        bary[3 * r + 1] = bary[3 * r + 2] = 0;
+        if (tv < 0 || mc.nearest[r] < 0) {
+            continue;
+        }
+        if (seen++ % stride != 0 || (samples > 0 && used == (size_t)samples)) {
+            continue;
+        }
+        used++;
+        if (!to_compact(m, mc.nearest[r], &mapped[r], "mapped vertex") ||
+            !to_compact(m, tv, &tr[r], "true vertex")) {
+            rc = EXIT_BAD_INPUT;
+            goto out1;
+        }
+        if (mc.tri[r] < 0 || (size_t)mc.tri[r] >= ntri_in || tinv[mc.tri[r]] < 0) {
+            fprintf(stderr, "specl2: %s: row for vertex %lld names triangle %lld, not a triangle of %s\n",
+                    map_path, (long long)s, (long long)mc.tri[r], tpath);
+            rc = EXIT_BAD_INPUT;
+            goto out1;
+        }
+        mtri[r] = (int32_t)tinv[mc.tri[r]];
+        memcpy(bary + 3 * r, mc.w + 3 * r, 3 * sizeof(double));
+        int64_t sv = -1;
+        if (sym_in) {
+            sv = sym_in[s];
+        } else if (selfsym) {
+            sv = (tv < (int64_t)nself) ? selfsym[tv] : -1;
+        }
+        if (sv >= 0 && !to_compact(m, sv, &st[r], "symmetric true vertex")) {
+            rc = EXIT_BAD_INPUT;
+            goto out1;
+        }
+    }
+    sl2_geodesic *g = NULL;
+    sl2_map_eval ev;
+    double t0 = now_s();
+    if (sl2_geodesic_build(m, NULL, &g, &err) != SL2_OK ||
+        sl2_map_evaluate(g, sl2_mesh_area(m), rows, mapped, nearest ? NULL : mtri,
+                         nearest ? NULL : bary, tr, (sym_in || selfsym) ? st : NULL, threads, &ev,
+                         e, es, &err) != SL2_OK) {
+        sl2_geodesic_destroy(g);
+        rc = fail(tpath, &err);
+        goto out1;
+    }
+    double secs = now_s() - t0;
+    sl2_geodesic_destroy(g);
+    bool sym = sym_in || selfsym;
+    if (errors_out) {
+        FILE *f = open_out(errors_out);
+        if (!f) {
+            rc = EXIT_BAD_INPUT;
+            goto out1;
+        }
+        fprintf(f, "vertex,error%s\n", sym ? ",error_sym" : "");
+        for (size_t r = 0; r < rows; r++) {
+            if (e[r] < 0) {
+                continue;
+            }
+            fprintf(f, "%lld,%.6g", (long long)mc.vertex[r], e[r]);
+            if (sym) {
+                fprintf(f, ",%.6g", es[r]);
+            }
+            fputc('\n', f);
+        }
+        rc = close_out(f, errors_out);
+        if (rc) {
+            goto out1;
+        }
+    }
+    const char *point = nearest ? "nearest_vertex" : "barycentric";
+    if (json) {
+        json_t *th = json_array();
+        for (int k = 0; k < SL2_EVAL_STEPS; k++) {
+            json_array_append_new(th, json_real(0.01 * k));
+        }
+        json_t *j = json_pack("{s:s, s:s, s:s, s:I, s:f, s:f, s:f, s:f, s:o, s:o, s:f}",
+                              "map", map_path, "target", tpath, "point", point,
+                              "pairs", (json_int_t)ev.pairs, "mean", ev.mean, "median", ev.median,
+                              "max", ev.max, "sqrt_area", ev.sqrt_area, "thresholds", th,
+                              "curve", curve_json(ev.curve), "seconds", secs);
+        if (sym) {
+            json_object_set_new(j, "mean_sym", json_real(ev.mean_sym));
+            json_object_set_new(j, "median_sym", json_real(ev.median_sym));
+            json_object_set_new(j, "max_sym", json_real(ev.max_sym));
+            json_object_set_new(j, "curve_sym", curve_json(ev.curve_sym));
+        }
+        rc = json_print(j);
+    } else {
+        printf("map %s -> %s: %zu vertices with truth (point: %s), errors / sqrt(area) = %.6g\n",
+               map_path, tpath, ev.pairs, point, ev.sqrt_area);
+        printf("mean %.4f  median %.4f  max %.4f", ev.mean, ev.median, ev.max);
+        if (sym) {
+            printf("   symmetric-aware: mean %.4f  median %.4f  max %.4f", ev.mean_sym,
+                   ev.median_sym, ev.max_sym);
+        }
+        printf("\nthreshold  within%s\n", sym ? "   within_sym" : "");
+        for (int k = 0; k < SL2_EVAL_STEPS; k++) {
+            printf("%9.2f  %6.4f", 0.01 * k, ev.curve[k]);
+            if (sym) {
+                printf("   %6.4f", ev.curve_sym[k]);
+            }
+            putchar('\n');
+        }
+    }
+out1:
+    free(tinv);
+    free(mapped);
+    free(mtri);
+    free(bary);
+    free(tr);
+    free(st);
+    free(e);
+    free(es);
+out0:
+    free(truth_in);
+    free(sym_in);
+    free(selfsym);
+    sl2_mesh_destroy(m);
+    map_csv_free(&mc);
+    return rc;
+}
+
+/* ------------------------------------------------------------ export */
+
+int
+cmd_export(int argc, char **argv)
+{
+    static const struct option opts[] = {
+        {"color", required_argument, NULL, 'c'},
+        {"output", required_argument, NULL, 'o'},
+        {"source", required_argument, NULL, 's'},
+        {"largest-component", no_argument, NULL, 'L'},
+        {NULL, 0, NULL, 0},
+    };
+    const char *spec = "positions", *out = NULL, *src_path = NULL;
+    sl2_mesh_opts mo;
+    sl2_mesh_opts_init(&mo);
+    int c;
+    while ((c = getopt_long(argc, argv, "c:o:", opts, NULL)) != -1) {
+        switch (c) {
+        case 'c': spec = optarg; break;
+        case 'o': out = optarg; break;
+        case 's': src_path = optarg; break;
+        case 'L': mo.largest_component = true; break;
+        default: return usage_error("%s: unknown option", "export");
+        }
+    }
+    if (optind + 1 != argc || !out) {
+        return usage_error("%s needs MESH -o OUT.ply", "export");
+    }
+    const char *path = argv[optind];
+    const char *arg = strchr(spec, ':');
+    size_t kind_len = arg ? (size_t)(arg - spec) : strlen(spec);
+    arg = arg ? arg + 1 : "";
+    int K = 0;
+    bool is_eig = strncmp(spec, "eigenfunction", kind_len) == 0 && kind_len == 13;
+    if (is_eig && !parse_int(arg, 0, 10000, &K)) {
+        return usage_error("export: eigenfunction:K needs a number K, not '%s'", arg);
+    }
+    sl2_error err;
+    sl2_error_clear(&err);
+    shape s;
+    if (shape_load(&s, path, &mo, is_eig ? (K > 1 ? K : 1) : 0, false, &err) != SL2_OK) {
+        shape_finish(&s);
+        return fail(path, &err);
+    }
+    size_t n = sl2_mesh_vertex_count(s.mesh);
+    uint8_t *rgb = malloc(3 * (n ? n : 1));
+    int rc = 0;
+    if (!rgb) {
+        fprintf(stderr, "specl2: out of memory\n");
+        shape_finish(&s);
+        return EXIT_INTERNAL;
+    }
+    if (is_eig) {
+        sl2_color_scalar(n, sl2_eigen_vectors(s.eigen) + (size_t)K * n, rgb);
+    } else if (strncmp(spec, "labels", kind_len) == 0 && kind_len == 6) {
+        int32_t *lab = read_vertex_labels(arg, s.mesh);
+        if (!lab) {
+            rc = EXIT_BAD_INPUT;
+        } else {
+            sl2_color_labels(n, lab, rgb);
+        }
+        free(lab);
+    } else if (strncmp(spec, "scalar", kind_len) == 0 && kind_len == 6) {
+        double *v = read_vertex_scalars(arg, s.mesh);
+        if (!v) {
+            rc = EXIT_BAD_INPUT;
+        } else {
+            sl2_color_scalar(n, v, rgb);
+        }
+        free(v);
+    } else if (strcmp(spec, "curvature") == 0) {
+        double *H = malloc(n * sizeof(double));
+        if (!H || sl2_mean_curvature(s.mesh, H, &err) != SL2_OK) {
+            rc = H ? fail(path, &err) : EXIT_INTERNAL;
+        } else {
+            sl2_color_scalar(n, H, rgb);
+        }
+        free(H);
+    } else if (strcmp(spec, "positions") == 0) {
+        sl2_color_positions(n, sl2_mesh_positions(s.mesh), rgb);
+    } else if (strncmp(spec, "map", kind_len) == 0 && kind_len == 3) {
+        /* MESH is the map's target; colour it by the source's coordinates */
+        map_csv mc;
+        sl2_mesh *src = NULL;
+        if (!src_path) {
+            rc = usage_error("export: --color map:MAP.csv needs --source SOURCE (the map's first mesh)%s", "");
+        } else if (!read_map_csv(arg, &mc)) {
+            rc = EXIT_BAD_INPUT;
+        } else {
+            if (sl2_mesh_read(src_path, &mo, &src, &err) != SL2_OK) {
+                rc = fail(src_path, &err);
+            } else {
+                size_t ns = sl2_mesh_vertex_count(src);
+                uint8_t *srgb = malloc(3 * ns), *rrgb = malloc(3 * (mc.rows ? mc.rows : 1));
+                int32_t *near = malloc((mc.rows ? mc.rows : 1) * sizeof(int32_t));
+                sl2_color_positions(ns, sl2_mesh_positions(src), srgb);
+                size_t k = 0;
+                for (size_t r = 0; rc == 0 && r < mc.rows; r++) {
+                    int32_t sc, tc;
+                    if (mc.nearest[r] < 0) {
+                        continue;
+                    }
+                    if (!to_compact(src, mc.vertex[r], &sc, "map source vertex") ||
+                        !to_compact(s.mesh, mc.nearest[r], &tc, "map target vertex")) {
+                        rc = EXIT_BAD_INPUT;
+                        break;
+                    }
+                    memcpy(rrgb + 3 * k, srgb + 3 * (size_t)sc, 3);
+                    near[k++] = tc;
+                }
+                if (rc == 0 && sl2_color_map_target(s.mesh, k, near, rrgb, rgb, &err) != SL2_OK) {
+                    rc = fail(arg, &err);
+                }
+                free(srgb);
+                free(rrgb);
+                free(near);
+            }
+            sl2_mesh_destroy(src);
+            map_csv_free(&mc);
+        }
+    } else {
+        rc = usage_error("export: unknown --color '%s' (eigenfunction:K, labels:FILE, scalar:FILE, "
+                         "curvature, positions, map:MAP.csv)",
+                         spec);
+    }
+    if (rc == 0 && sl2_ply_write_colored(out, s.mesh, rgb, &err) != SL2_OK) {
+        rc = fail(out, &err);
+    }
+    free(rgb);
+    shape_finish(&s);
+    return rc;
+}

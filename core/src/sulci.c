@@ -1,0 +1,238 @@
+/* core/src/sulci.c: sulci identification by template matching in the
+ * optimal embedding (paper section 5), and Dice overlap.
+ *
+ * 1. sulcal regions of the target: Chan-Vese on its mean curvature
+ *    (FreeSurfer sign, so the u = 1 region, the larger mean, is concave),
+ *    connected components;
+ * 2. d_n(template, target) gives the optimal signs; the direct map sends
+ *    every target vertex to its nearest point on the template's embedded
+ *    surface (eq. 6.2), and we take the nearest template vertex;
+ * 3. each target region receives the template label it overlaps best there.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "sl2/surface.h"
+#include "sl2/match.h"
+#include "surf_int.h"
+
+void
+sl2_sulci_opts_init(sl2_sulci_opts *o)
+{
+    o->n = 20;
+    o->n0 = 4;
+    o->threads = 0;
+    sl2_segment_opts_init(&o->segment);
+    o->min_region = 1e-3;
+    o->min_overlap = 0.1;
+    o->per_vertex = false;
+}
+
+sl2_status
+sl2_sulci_assign(size_t n_target, const int32_t *region, const double *area,
+                 const int32_t *map_vertex, size_t n_template, const int32_t *tlabel,
+                 double min_overlap, int32_t *out, sl2_error *err)
+{
+    int32_t nreg = 0, nlab = 0;
+    for (size_t i = 0; i < n_target; i++) {
+        if (region[i] < 0) {
+            return SL2_ERR(err, SL2_EINVAL, NULL, "target region %ld of vertex %zu is negative",
+                           (long)region[i], i);
+        }
+        if (map_vertex[i] < 0 || (size_t)map_vertex[i] >= n_template) {
+            return SL2_ERR(err, SL2_EINVAL, NULL,
+                           "target vertex %zu maps to template vertex %ld but the template has "
+                           "%zu vertices",
+                           i, (long)map_vertex[i], n_template);
+        }
+        nreg = region[i] > nreg ? region[i] : nreg;
+    }
+    for (size_t j = 0; j < n_template; j++) {
+        if (tlabel[j] < 0) {
+            return SL2_ERR(err, SL2_EINVAL, NULL, "template label %ld of vertex %zu is negative",
+                           (long)tlabel[j], j);
+        }
+        nlab = tlabel[j] > nlab ? tlabel[j] : nlab;
+    }
+    size_t cells;
+    if (sl2i_mul_overflow((size_t)nreg + 1, (size_t)nlab + 1, &cells) || cells > ((size_t)1 << 28)) {
+        return SL2_ERR(err, SL2_ELIMIT, NULL,
+                       "%ld regions x %ld labels is too large an overlap table; use fewer labels",
+                       (long)nreg, (long)nlab);
+    }
+    double *ov = sl2i_calloc(cells, sizeof(double));
+    double *tot = sl2i_calloc((size_t)nreg + 1, sizeof(double));
+    int32_t *best = sl2i_malloc_array((size_t)nreg + 1, sizeof(int32_t));
+    if (!ov || !tot || !best) {
+        sl2i_free(ov);
+        sl2i_free(tot);
+        sl2i_free(best);
+        return SL2_ENOMEM_ERR(err, "the region overlap table");
+    }
+    size_t w = (size_t)nlab + 1;
+    for (size_t i = 0; i < n_target; i++) {
+        double a = area ? area[i] : 1.0;
+        ov[(size_t)region[i] * w + (size_t)tlabel[map_vertex[i]]] += a;
+        tot[region[i]] += a;
+    }
+    best[0] = 0;
+    for (int32_t r = 1; r <= nreg; r++) {
+        int32_t b = 0;
+        double bv = 0;
+        for (int32_t l = 1; l <= nlab; l++) { /* ties: the lower label */
+            if (ov[(size_t)r * w + (size_t)l] > bv) {
+                bv = ov[(size_t)r * w + (size_t)l];
+                b = l;
+            }
+        }
+        best[r] = (tot[r] > 0 && bv >= min_overlap * tot[r]) ? b : 0;
+    }
+    for (size_t i = 0; i < n_target; i++) {
+        out[i] = best[region[i]];
+    }
+    sl2i_free(ov);
+    sl2i_free(tot);
+    sl2i_free(best);
+    return SL2_OK;
+}
+
+void
+sl2_dice(size_t n, const int32_t *a, const int32_t *b, const double *area, int max_label,
+         double *dice)
+{
+    if (max_label <= 0) {
+        return;
+    }
+    double *sa = sl2i_calloc((size_t)max_label + 1, sizeof(double));
+    double *sb = sl2i_calloc((size_t)max_label + 1, sizeof(double));
+    double *sab = sl2i_calloc((size_t)max_label + 1, sizeof(double));
+    if (!sa || !sb || !sab) {
+        for (int l = 0; l < max_label; l++) {
+            dice[l] = NAN;
+        }
+        sl2i_free(sa);
+        sl2i_free(sb);
+        sl2i_free(sab);
+        return;
+    }
+    for (size_t i = 0; i < n; i++) {
+        double w = area ? area[i] : 1.0;
+        if (a[i] > 0 && a[i] <= max_label) {
+            sa[a[i]] += w;
+        }
+        if (b[i] > 0 && b[i] <= max_label) {
+            sb[b[i]] += w;
+        }
+        if (a[i] > 0 && a[i] == b[i] && a[i] <= max_label) {
+            sab[a[i]] += w;
+        }
+    }
+    for (int l = 1; l <= max_label; l++) {
+        double d = sa[l] + sb[l];
+        dice[l - 1] = d > 0 ? 2 * sab[l] / d : -1;
+    }
+    sl2i_free(sa);
+    sl2i_free(sb);
+    sl2i_free(sab);
+}
+
+sl2_status
+sl2_sulci_identify(const sl2_mesh *tmpl, const sl2_embed *tmpl_embed, const int32_t *tlabel,
+                   const sl2_mesh *target, const sl2_embed *target_embed,
+                   const sl2_sulci_opts *opts, int32_t *out, sl2_sulci_result *res,
+                   sl2_error *err)
+{
+    sl2_sulci_opts o;
+    sl2_sulci_opts_init(&o);
+    if (opts) {
+        o = *opts;
+    }
+    size_t nt = sl2_mesh_vertex_count(target), nm = sl2_mesh_vertex_count(tmpl);
+    if (sl2_embed_vertex_count(target_embed) != nt || sl2_embed_vertex_count(tmpl_embed) != nm) {
+        return SL2_ERR(err, SL2_EINVAL, NULL,
+                       "an embedding does not belong to its mesh (%zu/%zu and %zu/%zu vertices)",
+                       sl2_embed_vertex_count(tmpl_embed), nm, sl2_embed_vertex_count(target_embed),
+                       nt);
+    }
+    sl2_sulci_result r;
+    memset(&r, 0, sizeof(r));
+    double *H = sl2i_malloc_array(nt, sizeof(double));
+    double *area = sl2i_malloc_array(nt, sizeof(double));
+    uint8_t *mask = sl2i_malloc_array(nt, 1);
+    int32_t *region = sl2i_malloc_array(nt, sizeof(int32_t));
+    int32_t *tri = sl2i_malloc_array(nt, sizeof(int32_t));
+    double *bary = sl2i_malloc_array(3 * nt, sizeof(double));
+    int32_t *near = sl2i_malloc_array(nt, sizeof(int32_t));
+    sl2_status st = SL2_OK;
+    if (!H || !area || !mask || !region || !tri || !bary || !near) {
+        st = SL2_ENOMEM_ERR(err, "the sulci identification");
+        goto done;
+    }
+    /* 1. sulcal regions of the target */
+    double t0 = sl2i_now();
+    if ((st = sl2_mean_curvature(target, H, err)) != SL2_OK ||
+        (st = sl2_segment_chan_vese(target, H, &o.segment, NULL, mask, NULL, err)) != SL2_OK ||
+        (st = sl2_mask_components(target, mask, o.min_region, region, &r.regions, err)) !=
+            SL2_OK ||
+        (st = sl2_vertex_areas(target, area, err)) != SL2_OK) {
+        goto done;
+    }
+    r.segment_s = sl2i_now() - t0;
+    /* 2. optimal signs and the direct map target -> template */
+    sl2_distance_opts dop;
+    sl2_distance_opts_init(&dop);
+    dop.n = o.n;
+    dop.n0 = o.n0 < o.n ? o.n0 : o.n;
+    dop.threads = o.threads;
+    sl2_distance_result dr;
+    if ((st = sl2_distance(tmpl_embed, target_embed, &dop, &dr, err)) != SL2_OK) {
+        goto done;
+    }
+    r.distance = dr.distance;
+    r.signs = dr.signs;
+    r.search_s = dr.search_s + dr.build_s;
+    t0 = sl2i_now();
+    /* flipping the target by gamma relative to the template is the same
+     * isometry as flipping the template by gamma relative to the target */
+    if ((st = sl2_map(target_embed, tmpl_embed, o.n, dr.signs, o.threads, tri, bary, near, NULL,
+                      err)) != SL2_OK) {
+        goto done;
+    }
+    r.map_s = sl2i_now() - t0;
+    /* 3. labels */
+    if (o.per_vertex) {
+        for (size_t i = 0; i < nt; i++) {
+            out[i] = region[i] ? tlabel[near[i]] : 0;
+        }
+    } else if ((st = sl2_sulci_assign(nt, region, area, near, nm, tlabel, o.min_overlap, out,
+                                      err)) != SL2_OK) {
+        goto done;
+    }
+    {
+        /* count labelled regions */
+        int32_t *seen = sl2i_calloc(r.regions + 1, sizeof(int32_t));
+        if (seen) {
+            for (size_t i = 0; i < nt; i++) {
+                if (region[i] && out[i] && !seen[region[i]]) {
+                    seen[region[i]] = 1;
+                    r.labelled++;
+                }
+            }
+            sl2i_free(seen);
+        }
+    }
+    if (res) {
+        *res = r;
+    }
+done:
+    sl2i_free(H);
+    sl2i_free(area);
+    sl2i_free(mask);
+    sl2i_free(region);
+    sl2i_free(tri);
+    sl2i_free(bary);
+    sl2i_free(near);
+    return st;
+}
