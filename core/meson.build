@@ -19,6 +19,7 @@ core_sources = files(
   'src/embed.c',
   'src/bvh.c',
   'src/match.c',
+  'src/eigen.c',
 )
 
 # surface analysis (issue 6): sl2/surface.h

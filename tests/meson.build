@@ -18,6 +18,7 @@ unit_tests = {
   'match': {'src': 'unit/test_match.c', 'suite': 'match'},
   'invalid': {'src': 'unit/test_invalid.c', 'suite': 'readers'},
   'retrieval': {'src': 'unit/test_retrieval.c', 'suite': 'retrieval'},
+  'eigen': {'src': 'unit/test_eigen.c', 'suite': 'eigen', 'deps': [lapacke_dep, openblas_dep]},
 }
 foreach name, t : unit_tests
   exe = executable('test_' + name, t['src'], dependencies: [sl2core_dep, test_util_dep, m_dep] + t.get('deps', []))

@@ -19,8 +19,11 @@
  *
  * Thread safety: ARPACK keeps Fortran SAVE state and is NOT reentrant.
  * sl2_eigen_solve() serialises all ARPACK calls behind one process-wide
- * mutex; CHOLMOD work runs outside it. Several threads may call
- * sl2_eigen_solve() at once, the ARPACK iterations then run one at a time.
+ * mutex, held for a whole reverse-communication loop (including the
+ * CHOLMOD solves it drives, and progress callbacks made from it); the
+ * factorisations and the inertia check run outside it. Several threads
+ * may call sl2_eigen_solve() at once, the ARPACK iterations then run one
+ * at a time. The progress callback must not call sl2_eigen_solve().
  * Results are immutable and readable from any thread.
  */
 #ifndef SL2_EIGEN_H
