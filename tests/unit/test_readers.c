@@ -15,6 +15,7 @@
 #include <zlib.h>
 
 #include "sl2/sl2.h"
+#include "sl2/alloc_test.h"
 #include "../../core/src/read_int.h"
 #include "tap.h"
 
@@ -582,6 +583,35 @@ compare_gifti_off(const char *gii, const char *off)
 
 /* ---------------------------------------------------------------- valid/ */
 
+/* Corner positions of every triangle of m equal those of the same triangle
+ * of ref (triangle order is the file's in every format; vertex order is not
+ * for STL, which welds), to float precision. */
+static void
+compare_to_ref(const char *fname, const sl2_mesh *m, const char *ref_rel)
+{
+    sl2_mesh *r = NULL;
+    sl2_error err;
+    sl2_error_clear(&err);
+    if (!tap_ok(sl2_mesh_read(tap_data(ref_rel), &opts, &r, &err) == SL2_OK, "reference %s reads",
+                ref_rel)) {
+        return;
+    }
+    size_t nf = sl2_mesh_face_count(m);
+    bool same = nf == sl2_mesh_face_count(r);
+    double worst = 0;
+    const double *pm = sl2_mesh_positions(m), *pr = sl2_mesh_positions(r);
+    const int32_t *fm = sl2_mesh_faces(m), *fr = sl2_mesh_faces(r);
+    for (size_t i = 0; same && i < 3 * nf; i++) {
+        for (int c = 0; c < 3; c++) {
+            double a = pm[3 * (size_t)fm[i] + (size_t)c], b = pr[3 * (size_t)fr[i] + (size_t)c];
+            worst = fmax(worst, fabs(a - b) / fmax(1.0, fabs(b)));
+        }
+    }
+    tap_ok(same && worst <= 1e-6, "valid/%s: every triangle corner matches %s (worst relative "
+           "difference %.2g)", fname, ref_rel, worst);
+    sl2_mesh_destroy(r);
+}
+
 static void
 check_valid_folder(void)
 {
@@ -591,14 +621,15 @@ check_valid_folder(void)
     if (!tap_ok(f != NULL, "tests/data/valid/MANIFEST exists")) {
         return;
     }
-    char line[512], fname[256], fmt[32];
+    char line[512], fname[256], fmt[32], ref[256];
     size_t nv, nf, nin, count = 0;
     while (fgets(line, sizeof line, f)) {
         if (line[0] == '#' || line[0] == '\n') {
             continue;
         }
-        if (sscanf(line, "%255s %31s %zu %zu %zu", fname, fmt, &nv, &nf, &nin) != 5) {
-            tap_ok(false, "MANIFEST line '%s' has 5 fields", line);
+        int fields = sscanf(line, "%255s %31s %zu %zu %zu %255s", fname, fmt, &nv, &nf, &nin, ref);
+        if (fields < 5) {
+            tap_ok(false, "MANIFEST line '%s' has 5 or 6 fields", line);
             continue;
         }
         char rel[300];
@@ -614,6 +645,9 @@ check_valid_folder(void)
                    fname, sl2_mesh_vertex_count(m), sl2_mesh_face_count(m),
                    sl2_mesh_input_face_count(m), nv, nf, nin);
             tap_str(sl2_mesh_format(m), fmt, "valid/%s: format", fname);
+            if (fields == 6) {
+                compare_to_ref(fname, m, ref);
+            }
         }
         sl2_mesh_destroy(m);
         count++;
@@ -679,6 +713,34 @@ torture(const char *name)
     tap_ok(bad == 0, "%s: %zu truncations and 300 mutations give clean statuses (%zu bad)", name,
            n, bad);
     free(d);
+}
+
+/* Fail the 1st, 2nd, ... allocation of a whole read: every failure must be
+ * reported as out_of_memory (never a crash, a leak or another code), and the
+ * read must succeed once the failure point is past its last allocation. */
+static void
+chaos(const char *name)
+{
+    size_t bad = 0, n;
+    bool done = false;
+    for (n = 0; n < 2000 && !done; n++) {
+        sl2_mesh *m = NULL;
+        sl2_error err;
+        sl2_error_clear(&err);
+        sl2_test_fail_alloc_after((int64_t)n);
+        sl2_status st = sl2_mesh_read(tmp(name), &opts, &m, &err);
+        sl2_test_fail_alloc_after(-1);
+        if (st == SL2_OK) {
+            done = true;
+        } else if (st != SL2_ENOMEM) {
+            bad++;
+            tap_diag("%s: allocation %zu failed gives %s: %s", name, n, sl2_status_name(st),
+                     err.message);
+        }
+        sl2_mesh_destroy(m);
+    }
+    tap_ok(done && bad == 0, "%s: each of the first %zu allocations failing gives out_of_memory",
+           name, n - 1);
 }
 
 /* ---------------------------------------------------------------- main */
@@ -818,6 +880,13 @@ main(void)
                                        "comments.off.gz", "row.gii"};
     for (size_t i = 0; i < sizeof tort / sizeof tort[0]; i++) {
         torture(tort[i]);
+    }
+
+    static const char *const ch[] = {"comments.off", "slashes.obj", "be_double_uchar.ply",
+                                     "ascii.ply", "ascii.stl", "binary.stl", "lh.test",
+                                     "binary51.vtk", "field.vtk", "row.gii.gz", "comments.off.gz"};
+    for (size_t i = 0; i < sizeof ch / sizeof ch[0]; i++) {
+        chaos(ch[i]);
     }
 
     /* Clean up the temporary folder. */
