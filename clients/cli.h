@@ -53,5 +53,11 @@ int cmd_info(int argc, char **argv);
 int cmd_eigen(int argc, char **argv);
 int cmd_distance(int argc, char **argv);
 int cmd_map(int argc, char **argv);
+/* cmd_surface.c (sl2/surface.h) */
+int cmd_geodesic(int argc, char **argv);
+int cmd_evaluate_map(int argc, char **argv);
+int cmd_export(int argc, char **argv);
+int cmd_segment(int argc, char **argv);
+int cmd_sulci(int argc, char **argv);
 
 #endif

@@ -354,7 +354,7 @@ read_map_csv(const char *path, map_csv *mc)
     }
     char line[1024];
     if (!fgets(line, sizeof(line), f) ||
-        strncmp(line, "vertex,triangle,w0,w1,w2,nearest_vertex", 40) != 0) {
+        strncmp(line, "vertex,triangle,w0,w1,w2,nearest_vertex", 39) != 0) {
         fprintf(stderr,
                 "specl2: %s:1: not a map (expected the header vertex,triangle,w0,w1,w2,nearest_vertex "
                 "written by `specl2 map`)\n",
@@ -884,5 +884,305 @@ cmd_export(int argc, char **argv)
     }
     free(rgb);
     shape_finish(&s);
+    return rc;
+}
+
+/* ------------------------------------------------------------ segment */
+
+/* the image of `segment`/`sulci`: "curvature" or a per-vertex file */
+static double *
+load_image(const char *spec, const sl2_mesh *m, const char *path)
+{
+    size_t n = sl2_mesh_vertex_count(m);
+    if (strcmp(spec, "curvature") == 0) {
+        double *H = malloc((n ? n : 1) * sizeof(double));
+        sl2_error err;
+        sl2_error_clear(&err);
+        if (!H) {
+            fprintf(stderr, "specl2: out of memory\n");
+            return NULL;
+        }
+        if (sl2_mean_curvature(m, H, &err) != SL2_OK) {
+            fail(path, &err);
+            free(H);
+            return NULL;
+        }
+        return H;
+    }
+    return read_vertex_scalars(spec, m);
+}
+
+int
+cmd_segment(int argc, char **argv)
+{
+    static const struct option opts[] = {
+        {"output", required_argument, NULL, 'o'},
+        {"image", required_argument, NULL, 'i'},
+        {"mu", required_argument, NULL, 'm'},
+        {"regions", required_argument, NULL, 'r'},
+        {"min-region", required_argument, NULL, 'a'},
+        {"u", required_argument, NULL, 'u'},
+        {"json", no_argument, NULL, 'j'},
+        {"largest-component", no_argument, NULL, 'L'},
+        {NULL, 0, NULL, 0},
+    };
+    const char *out = NULL, *image = "curvature", *regions = NULL, *uout = NULL;
+    double min_region = 1e-3;
+    bool json = false;
+    sl2_segment_opts so;
+    sl2_segment_opts_init(&so);
+    sl2_mesh_opts mo;
+    sl2_mesh_opts_init(&mo);
+    int c;
+    while ((c = getopt_long(argc, argv, "o:", opts, NULL)) != -1) {
+        switch (c) {
+        case 'o': out = optarg; break;
+        case 'i': image = optarg; break;
+        case 'm': so.mu = atof(optarg); break;
+        case 'r': regions = optarg; break;
+        case 'a': min_region = atof(optarg); break;
+        case 'u': uout = optarg; break;
+        case 'j': json = true; break;
+        case 'L': mo.largest_component = true; break;
+        default: return usage_error("%s: unknown option", "segment");
+        }
+    }
+    if (optind + 1 != argc || (!out && !regions && !uout)) {
+        return usage_error("%s needs MESH -o MASK.txt (or --regions / --u)", "segment");
+    }
+    const char *path = argv[optind];
+    sl2_error err;
+    sl2_error_clear(&err);
+    sl2_mesh *m = NULL;
+    if (sl2_mesh_read(path, &mo, &m, &err) != SL2_OK) {
+        return fail(path, &err);
+    }
+    size_t n = sl2_mesh_vertex_count(m);
+    double *I = load_image(image, m, path);
+    double *u = malloc(n * sizeof(double));
+    uint8_t *mask = malloc(n);
+    int32_t *lab = malloc(n * sizeof(int32_t));
+    int rc = 0;
+    sl2_segment_result res;
+    size_t nreg = 0;
+    double t0 = now_s();
+    if (!I) {
+        rc = EXIT_BAD_INPUT;
+    } else if (!u || !mask || !lab) {
+        fprintf(stderr, "specl2: out of memory\n");
+        rc = EXIT_INTERNAL;
+    } else if (sl2_segment_chan_vese(m, I, &so, u, mask, &res, &err) != SL2_OK ||
+               sl2_mask_components(m, mask, min_region, lab, &nreg, &err) != SL2_OK) {
+        rc = fail(path, &err);
+    }
+    double secs = now_s() - t0;
+    if (rc == 0 && out) {
+        for (size_t i = 0; i < n; i++) {
+            lab[i] = mask[i];
+        }
+        rc = write_vertex_labels(out, m, lab);
+        sl2_mask_components(m, mask, min_region, lab, &nreg, &err);
+    }
+    if (rc == 0 && regions) {
+        rc = write_vertex_labels(regions, m, lab);
+    }
+    if (rc == 0 && uout) {
+        rc = write_vertex_scalars(uout, m, u);
+    }
+    if (rc == 0) {
+        if (json) {
+            rc = json_print(json_pack("{s:s, s:s, s:f, s:f, s:f, s:f, s:i, s:f, s:I, s:f}", "mesh",
+                                      path, "image", image, "mu", so.mu, "c1", res.c1, "c2",
+                                      res.c2, "energy", res.energy, "iterations", res.iterations,
+                                      "mask_area", res.mask_area, "regions", (json_int_t)nreg,
+                                      "seconds", secs));
+        } else {
+            fprintf(stderr,
+                    "specl2: segment %s: mask %.1f%% of the area, %zu regions (>= %g of the area), "
+                    "c1 %.3f c2 %.3f, %d iterations, %.2f s\n",
+                    path, 100 * res.mask_area, nreg, min_region, res.c1, res.c2, res.iterations,
+                    secs);
+        }
+    }
+    free(I);
+    free(u);
+    free(mask);
+    free(lab);
+    sl2_mesh_destroy(m);
+    return rc;
+}
+
+/* ------------------------------------------------------------ sulci */
+
+int
+cmd_sulci(int argc, char **argv)
+{
+    static const struct option opts[] = {
+        {"template", required_argument, NULL, 'T'},
+        {"labels", required_argument, NULL, 'l'},
+        {"output", required_argument, NULL, 'o'},
+        {"n0", required_argument, NULL, '0'},
+        {"mu", required_argument, NULL, 'm'},
+        {"min-region", required_argument, NULL, 'a'},
+        {"min-overlap", required_argument, NULL, 'v'},
+        {"per-vertex", no_argument, NULL, 'P'},
+        {"truth", required_argument, NULL, 't'},
+        {"threads", required_argument, NULL, 'p'},
+        {"json", no_argument, NULL, 'j'},
+        {NULL, 0, NULL, 0},
+    };
+    const char *tpath = NULL, *lpath = NULL, *out = NULL, *truth = NULL;
+    bool json = false;
+    sl2_sulci_opts so;
+    sl2_sulci_opts_init(&so);
+    int c;
+    while ((c = getopt_long(argc, argv, "n:o:", opts, NULL)) != -1) {
+        switch (c) {
+        case 'T': tpath = optarg; break;
+        case 'l': lpath = optarg; break;
+        case 'o': out = optarg; break;
+        case 'n':
+            if (!parse_int(optarg, 1, SL2_MAX_DIM, &so.n)) {
+                return usage_error("sulci: -n '%s' must be 1..64", optarg);
+            }
+            break;
+        case '0':
+            if (!parse_int(optarg, 1, 16, &so.n0)) {
+                return usage_error("sulci: --n0 '%s' must be 1..16", optarg);
+            }
+            break;
+        case 'm': so.segment.mu = atof(optarg); break;
+        case 'a': so.min_region = atof(optarg); break;
+        case 'v': so.min_overlap = atof(optarg); break;
+        case 'P': so.per_vertex = true; break;
+        case 't': truth = optarg; break;
+        case 'p':
+            if (!parse_int(optarg, 0, 256, &so.threads)) {
+                return usage_error("sulci: --threads '%s' must be 0..256", optarg);
+            }
+            break;
+        case 'j': json = true; break;
+        default: return usage_error("%s: unknown option", "sulci");
+        }
+    }
+    if (optind + 1 != argc || !tpath || !lpath || !out) {
+        return usage_error("%s needs --template T --labels T_LABELS.txt TARGET -o LABELS.txt", "sulci");
+    }
+    const char *gpath = argv[optind];
+    sl2_error err;
+    sl2_error_clear(&err);
+    shape st, sg;
+    memset(&sg, 0, sizeof(sg));
+    int rc = 0;
+    sl2_embed *et = NULL, *eg = NULL;
+    int32_t *tl = NULL, *lab = NULL, *tru = NULL;
+    double t0 = now_s();
+    if (shape_load(&st, tpath, NULL, so.n, false, &err) != SL2_OK) {
+        rc = fail(tpath, &err);
+        goto done;
+    }
+    if (shape_load(&sg, gpath, NULL, so.n, false, &err) != SL2_OK) {
+        rc = fail(gpath, &err);
+        goto done;
+    }
+    double eig_s = now_s() - t0;
+    tl = read_vertex_labels(lpath, st.mesh);
+    if (!tl) {
+        rc = EXIT_BAD_INPUT;
+        goto done;
+    }
+    if (truth && !(tru = read_vertex_labels(truth, sg.mesh))) {
+        rc = EXIT_BAD_INPUT;
+        goto done;
+    }
+    size_t n = sl2_mesh_vertex_count(sg.mesh);
+    lab = malloc(n * sizeof(int32_t));
+    sl2_sulci_result res;
+    if (!lab) {
+        fprintf(stderr, "specl2: out of memory\n");
+        rc = EXIT_INTERNAL;
+        goto done;
+    }
+    if (sl2_embed_build(st.mesh, st.eigen, so.n, &et, &err) != SL2_OK ||
+        sl2_embed_build(sg.mesh, sg.eigen, so.n, &eg, &err) != SL2_OK ||
+        sl2_sulci_identify(st.mesh, et, tl, sg.mesh, eg, &so, lab, &res, &err) != SL2_OK) {
+        rc = fail(gpath, &err);
+        goto done;
+    }
+    rc = write_vertex_labels(out, sg.mesh, lab);
+    if (rc) {
+        goto done;
+    }
+    double mean_dice = -1;
+    json_t *dj = NULL;
+    if (tru) {
+        int maxl = 0;
+        for (size_t i = 0; i < n; i++) {
+            maxl = tru[i] > maxl ? tru[i] : maxl;
+        }
+        double *dice = malloc((size_t)(maxl ? maxl : 1) * sizeof(double));
+        double *area = malloc(n * sizeof(double));
+        if (dice && area && sl2_vertex_areas(sg.mesh, area, &err) == SL2_OK) {
+            sl2_dice(n, lab, tru, area, maxl, dice);
+            double s = 0;
+            int k = 0;
+            dj = json_object();
+            for (int l = 1; l <= maxl; l++) {
+                /* labels present in the truth only */
+                bool in_truth = false;
+                for (size_t i = 0; i < n && !in_truth; i++) {
+                    in_truth = tru[i] == l;
+                }
+                if (!in_truth) {
+                    continue;
+                }
+                char key[16];
+                snprintf(key, sizeof(key), "%d", l);
+                json_object_set_new(dj, key, json_real(dice[l - 1]));
+                s += dice[l - 1];
+                k++;
+            }
+            mean_dice = k ? s / k : -1;
+        }
+        free(dice);
+        free(area);
+    }
+    if (json) {
+        json_t *j = json_pack("{s:s, s:s, s:i, s:f, s:I, s:I, s:I, s:f, s:f, s:f, s:f}", "template",
+                              tpath, "target", gpath, "n", so.n, "distance", res.distance,
+                              "signs", (json_int_t)res.signs, "regions", (json_int_t)res.regions,
+                              "labelled", (json_int_t)res.labelled, "eigen_s", eig_s,
+                              "search_s", res.search_s, "map_s", res.map_s, "segment_s",
+                              res.segment_s);
+        if (dj) {
+            json_object_set_new(j, "dice", dj);
+            json_object_set_new(j, "mean_dice", json_real(mean_dice));
+        }
+        rc = json_print(j);
+    } else {
+        fprintf(stderr,
+                "specl2: sulci %s -> %s: d_%d = %.6g, %zu target regions, %zu labelled (eigen %.1f s, "
+                "search %.2f s, map %.2f s, segment %.2f s)\n",
+                tpath, gpath, so.n, res.distance, res.regions, res.labelled, eig_s, res.search_s,
+                res.map_s, res.segment_s);
+        if (dj) {
+            const char *key;
+            json_t *v;
+            printf("label  dice\n");
+            json_object_foreach(dj, key, v) {
+                printf("%5s  %.4f\n", key, json_real_value(v));
+            }
+            printf("mean   %.4f\n", mean_dice);
+            json_decref(dj);
+        }
+    }
+done:
+    free(tl);
+    free(lab);
+    free(tru);
+    sl2_embed_destroy(et);
+    sl2_embed_destroy(eg);
+    shape_finish(&st);
+    shape_finish(&sg);
     return rc;
 }

@@ -26,6 +26,20 @@ static const char usage_text[] =
     "  map A B [-n 30] -o MAP.csv [--both] [--n0 4 | --exhaustive]\n"
     "      direct surface map A -> B (CSV vertex,triangle,w0,w1,w2,nearest_vertex);\n"
     "      --both also writes B -> A to MAP.ba.csv\n"
+    "  geodesic MESH --source V[,V...] [-o DIST.txt] [--t-factor F]\n"
+    "      geodesic distance (heat method) from the source vertices, one per vertex\n"
+    "  evaluate-map MAP.csv TARGET --truth TRUTH [--symmetry SYM] [--json] [--nearest-vertex]\n"
+    "               [--samples N] [--errors FILE] [--threads T]\n"
+    "      map error as geodesic distance / sqrt(area) (Kim-Lipman-Funkhouser 2011):\n"
+    "      TRUTH = identity | FILE (row i: target vertex of source i) | A.vts:B.vts;\n"
+    "      SYM = FILE (target vertex -> its mirror image) | A.vts:B.sym.vts\n"
+    "  export MESH --color SPEC -o OUT.ply [--source SRC]\n"
+    "      PLY with vertex colours; SPEC = eigenfunction:K | labels:FILE | scalar:FILE |\n"
+    "      curvature | positions | map:MAP.csv (MESH = the map's target, --source its source)\n"
+    "  segment MESH -o MASK.txt [--regions R.txt] [--image curvature|FILE] [--mu MU]\n"
+    "      convexified Chan-Vese segmentation of the mean curvature (sulci = 1)\n"
+    "  sulci --template T --labels T_LABELS.txt TARGET [-n 20] -o LABELS.txt [--truth L.txt]\n"
+    "      template labels of sulcal regions transferred in the optimal embedding\n"
     "  help\n"
     "\n"
     "exit status: 0 ok, 2 bad input, 1 internal error\n";
@@ -39,6 +53,11 @@ static const struct {
     {"eigen", cmd_eigen},
     {"distance", cmd_distance},
     {"map", cmd_map},
+    {"geodesic", cmd_geodesic},
+    {"evaluate-map", cmd_evaluate_map},
+    {"export", cmd_export},
+    {"segment", cmd_segment},
+    {"sulci", cmd_sulci},
 };
 
 /* ------------------------------------------------------------ main */
