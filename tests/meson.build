@@ -12,6 +12,7 @@ unit_tests = {
   'mesh': {'src': 'unit/test_mesh.c', 'suite': 'unit'},
   'store': {'src': 'unit/test_store.c', 'suite': 'unit'},
   'surface': {'src': 'unit/test_surface.c', 'suite': 'surface'},
+  'surface_sulci': {'src': 'unit/test_surface_sulci.c', 'suite': 'surface'},
   'operator': {'src': 'unit/test_operator.c', 'suite': 'eigen', 'deps': [lapacke_dep, openblas_dep]},
   'readers': {'src': 'unit/test_readers.c', 'suite': 'readers'},
   'embed': {'src': 'unit/test_embed.c', 'suite': 'match'},

@@ -11,7 +11,7 @@
 #include "sl2/mesh.h"
 
 /* icosphere of radius r, `level` midpoint subdivisions (10*4^level + 2 vertices) */
-static sl2_mesh *
+static inline sl2_mesh *
 gen_icosphere(int level, double r)
 {
     size_t nvmax = 10u * (1u << (2 * level)) + 2, nfmax = 20u * (1u << (2 * level));
@@ -87,7 +87,7 @@ gen_icosphere(int level, double r)
 
 /* (nx+1) x (ny+1) grid on [0,w] x [0,h] in the plane z = 0, each cell split
  * along alternating diagonals (no preferred direction) */
-static sl2_mesh *
+static inline sl2_mesh *
 gen_grid(int nx, int ny, double w, double h)
 {
     size_t nv = (size_t)(nx + 1) * (ny + 1), nf = 2 * (size_t)nx * ny;
@@ -124,7 +124,7 @@ gen_grid(int nx, int ny, double w, double h)
 
 /* open cylinder of radius r, height h around the z axis: na points around,
  * nz+1 rings, outward-facing triangles */
-static sl2_mesh *
+static inline sl2_mesh *
 gen_cylinder(int na, int nz, double r, double h)
 {
     size_t nv = (size_t)na * (nz + 1), nf = 2 * (size_t)na * nz;
