@@ -1,0 +1,104 @@
+#!/usr/bin/env bash
+# CLI contract tests (TAP): exit codes, the one-line stderr error, JSON
+# fields of info/eigen/distance, spectrum files read back, map CSV layout
+# and the recovery of a vertex permutation.
+# usage: test_cli.sh SPECL2_BINARY
+set -u
+SPECL2=$1
+DATA=${SL2_DATA_DIR:?}
+TDATA=${SL2_TEST_DATA:?}
+T=$(mktemp -d)
+trap 'rm -rf "$T"' EXIT
+n=0
+failed=0
+ok() { n=$((n+1)); if [ "$1" = 0 ]; then echo "ok $n - $2"; else echo "not ok $n - $2"; failed=$((failed+1)); fi; }
+check() { local d=$1; shift; "$@" >/dev/null 2>&1; ok $? "$d"; }
+
+ICO=$TDATA/valid/icosphere_320.off
+BOB=$DATA/classic/bob_small.off
+
+# --- info
+out=$("$SPECL2" info "$ICO" --json); rc=$?
+ok $rc "info --json exits 0"
+check "info: 162 vertices, 320 faces, genus 0, 1 component" \
+  jq -e '.vertices == 162 and .faces == 320 and .genus == 0 and .components == 1 and .boundary_edges == 0 and (.warnings|length) == 0' <<<"$out"
+out=$("$SPECL2" info "$DATA/classic/hemisphere.off" --json)
+check "info: hemisphere has a boundary and a warning" jq -e '.boundary_edges == 32 and .boundary_loops == 1 and (.warnings|length) == 1' <<<"$out"
+
+# --- bad input: exit 2, one line on stderr starting "specl2: "
+printf 'OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n' > "$T/bad.off"
+"$SPECL2" info "$T/bad.off" >"$T/out" 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && echo 0 || echo 1) "out-of-range index exits 2 (got $rc)"
+ok $([ "$(wc -l <"$T/err")" = 1 ] && grep -q '^specl2: ' "$T/err" && echo 0 || echo 1) "one stderr line starting 'specl2: '"
+ok $(grep -qF "face 0 uses vertex 7 but the mesh has 3 vertices" "$T/err" && echo 0 || echo 1) "message names face and vertex: $(cat "$T/err")"
+"$SPECL2" info /nonexistent.off >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && echo 0 || echo 1) "missing file exits 2"
+"$SPECL2" frobnicate >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && grep -q "^specl2: unknown command 'frobnicate'" "$T/err" && echo 0 || echo 1) "unknown command exits 2"
+"$SPECL2" eigen "$ICO" >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && grep -q "needs -k K" "$T/err" && echo 0 || echo 1) "eigen without -k exits 2"
+"$SPECL2" eigen "$ICO" -k 500 >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && [ "$(wc -l <"$T/err")" = 1 ] && echo 0 || echo 1) "k larger than the mesh allows exits 2 with one line: $(cat "$T/err")"
+
+# --- eigen
+out=$("$SPECL2" eigen "$ICO" -k 8 --json -o "$T/ico.sl2"); rc=$?
+ok $rc "eigen --json -o exits 0"
+check "eigen: 9 eigenvalues, lambda_0 ~ 0, l=1 and l=2 clusters near 8 pi and 24 pi" \
+  jq -e '(.eigenvalues|length) == 9 and (.eigenvalues[0]|fabs) < 1e-8 and ((.eigenvalues[1] - 25.13)|fabs) < 0.5 and ((.eigenvalues[8] - 75.4)|fabs) < 3 and (.timings.total_s >= 0) and .max_residual < 1e-8' <<<"$out"
+check "spectrum file written" test -s "$T/ico.sl2"
+
+# --- distance: mesh vs its rotated, scaled, translated, permuted copy
+python3 - "$BOB" "$T/bob_moved.off" "$T/perm.txt" <<'PY'
+import sys, math, random
+src, dst, permf = sys.argv[1:4]
+L = [l for l in open(src) if l.strip() and not l.startswith('#')]
+assert L[0].strip() == 'OFF'
+nv, nf = map(int, L[1].split()[:2])
+V = [list(map(float, l.split()[:3])) for l in L[2:2+nv]]
+F = [list(map(int, l.split()[1:4])) for l in L[2+nv:2+nv+nf]]
+random.seed(7)
+perm = list(range(nv)); random.shuffle(perm)       # new index of old vertex i is perm[i]
+a, b = 0.7, -1.3
+Rz = [[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]]
+Rx = [[1, 0, 0], [0, math.cos(b), -math.sin(b)], [0, math.sin(b), math.cos(b)]]
+def mul(M, v): return [sum(M[i][j]*v[j] for j in range(3)) for i in range(3)]
+W = [None]*nv
+for i, v in enumerate(V):
+    w = mul(Rx, mul(Rz, v))
+    W[perm[i]] = [3.5*w[0] + 10, 3.5*w[1] - 4, 3.5*w[2] + 1]
+with open(dst, 'w') as f:
+    f.write('OFF\n%d %d 0\n' % (nv, nf))
+    for w in W: f.write('%.17g %.17g %.17g\n' % tuple(w))
+    for t in F: f.write('3 %d %d %d\n' % tuple(perm[x] for x in t))
+with open(permf, 'w') as f:
+    for i in range(nv): f.write('%d\n' % perm[i])
+PY
+out=$("$SPECL2" distance "$BOB" "$T/bob_moved.off" -n 12 --json); rc=$?
+ok $rc "distance --json exits 0"
+check "distance fields present" jq -e 'has("distance") and has("signs") and has("ab") and has("ba") and (.timings|has("search_s")) and (.signs|length) == 12' <<<"$out"
+check "moved copy at distance < 1e-8 (FBS): $(jq -c .distance <<<"$out")" jq -e '.distance < 1e-8' <<<"$out"
+out=$("$SPECL2" distance "$BOB" "$T/bob_moved.off" -n 8 --exhaustive --json)
+check "moved copy at distance < 1e-8 (exhaustive): $(jq -c .distance <<<"$out")" jq -e '.distance < 1e-8 and .method == "exhaustive"' <<<"$out"
+
+# spectrum files are read back by distance and give the same numbers as meshes
+"$SPECL2" eigen "$BOB" -k 12 -o "$T/bob.sl2" >/dev/null
+"$SPECL2" eigen "$DATA/classic/sphere_small.off" -k 12 -o "$T/sph.sl2" >/dev/null
+d1=$("$SPECL2" distance "$T/bob.sl2" "$T/sph.sl2" -n 12 --json | jq .distance)
+d2=$("$SPECL2" distance "$BOB" "$DATA/classic/sphere_small.off" -n 12 --json | jq .distance)
+ok $([ -n "$d1" ] && [ "$d1" = "$d2" ] && echo 0 || echo 1) "spectrum files and meshes give the same distance ($d1 vs $d2)"
+d3=$("$SPECL2" distance "$T/sph.sl2" "$T/bob.sl2" -n 12 --json | jq .distance)
+ok $(python3 -c "import sys; a,b=float('$d1'),float('$d3'); sys.exit(0 if abs(a-b) <= 1e-12*max(1,abs(a)) else 1)" && echo 0 || echo 1) "d(A,B) = d(B,A) ($d1, $d3)"
+"$SPECL2" distance "$T/ico.sl2" "$T/bob.sl2" -n 12 >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && grep -q "holds 8 eigenpairs beyond lambda_0 but 12 are needed" "$T/err" && echo 0 || echo 1) "too few stored eigenpairs is a clear error"
+
+# --- map recovers the permutation
+"$SPECL2" map "$BOB" "$T/bob_moved.off" -n 12 -o "$T/map.csv" --both 2>/dev/null; rc=$?
+ok $rc "map exits 0"
+ok $([ "$(head -1 "$T/map.csv")" = "vertex,triangle,w0,w1,w2,nearest_vertex" ] && echo 0 || echo 1) "map CSV header"
+ok $([ "$(($(wc -l <"$T/map.csv") - 1))" = "$(sed -n 2p "$BOB" | cut -d' ' -f1)" ] && echo 0 || echo 1) "one row per vertex of A"
+wrong=$(tail -n +2 "$T/map.csv" | cut -d, -f6 | paste -d' ' - "$T/perm.txt" | awk '$1 != $2' | wc -l)
+ok $([ "$wrong" = 0 ] && echo 0 || echo 1) "map recovers the vertex permutation ($wrong wrong)"
+ok $([ -s "$T/map.ba.csv" ] && echo 0 || echo 1) "--both writes MAP.ba.csv"
+
+echo "1..$n"
+[ $failed = 0 ]
