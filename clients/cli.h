@@ -18,7 +18,7 @@ int status_exit(sl2_status s);
 /* print "specl2: PLACE: message" for err and return its exit status */
 int fail(const char *file, const sl2_error *err);
 /* print "specl2: <fmt with arg>; see `specl2 help`" and return 2 */
-int usage_error(const char *fmt, const char *arg);
+int usage_error(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
 bool parse_int(const char *s, int lo, int hi, int *out);
 /* print j (and release it) to stdout; returns exit status */
 int json_print(json_t *j);

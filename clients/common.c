@@ -3,6 +3,7 @@
 #include <errno.h>
 #include <getopt.h>
 #include <math.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -51,11 +52,14 @@ fail(const char *file, const sl2_error *err)
 }
 
 int
-usage_error(const char *fmt, const char *arg)
+usage_error(const char *fmt, ...)
 {
+    va_list ap;
+    va_start(ap, fmt);
     fprintf(stderr, "specl2: ");
-    fprintf(stderr, fmt, arg);
+    vfprintf(stderr, fmt, ap);
     fprintf(stderr, "; see `specl2 help`\n");
+    va_end(ap);
     return EXIT_BAD_INPUT;
 }
 

@@ -37,3 +37,7 @@ if get_option('server')
                   dependencies: [specl2d_base_dep, test_util_dep]),
        protocol: 'tap', suite: ['unit', 'server'], env: server_env, timeout: 60)
 endif
+
+# CLI contract tests (exit codes, messages, JSON fields, spectrum files, maps)
+test('cli', find_program('cli/test_cli.sh'), args: [specl2_cli], protocol: 'tap',
+     suite: ['cli'], env: tests_env, timeout: 300)
