@@ -14,7 +14,7 @@ unit_tests = {
   'surface': {'src': 'unit/test_surface.c', 'suite': 'surface'},
   'surface_sulci': {'src': 'unit/test_surface_sulci.c', 'suite': 'surface'},
   'operator': {'src': 'unit/test_operator.c', 'suite': 'eigen', 'deps': [lapacke_dep, openblas_dep]},
-  'readers': {'src': 'unit/test_readers.c', 'suite': 'readers'},
+  'readers': {'src': 'unit/test_readers.c', 'suite': 'readers', 'deps': [thread_dep, zlib_dep]},
   'embed': {'src': 'unit/test_embed.c', 'suite': 'match'},
   'match': {'src': 'unit/test_match.c', 'suite': 'match'},
   'invalid': {'src': 'unit/test_invalid.c', 'suite': 'readers'},

@@ -7,6 +7,7 @@
  */
 #define _GNU_SOURCE
 #include <dirent.h>
+#include <pthread.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -743,6 +744,74 @@ chaos(const char *name)
            name, n - 1);
 }
 
+/* Readers are reentrant (GIfTI serialises libgiftiio behind a lock): four
+ * threads reading different formats at once all get the right mesh. */
+static void *
+reader_thread(void *arg)
+{
+    const char *const *names = arg;
+    static _Atomic int failures;
+    for (int r = 0; r < 10; r++) {
+        for (int i = 0; names[i]; i++) {
+            char path[512];
+            snprintf(path, sizeof path, "%s/%s", tmpdir, names[i]);
+            sl2_mesh *m = NULL;
+            sl2_error err;
+            sl2_error_clear(&err);
+            if (sl2_mesh_read(path, &opts, &m, &err) != SL2_OK || sl2_mesh_vertex_count(m) != 5 ||
+                sl2_mesh_face_count(m) != 6) {
+                failures++;
+            }
+            sl2_mesh_destroy(m);
+        }
+    }
+    return (void *)(intptr_t)failures;
+}
+
+static void
+check_threads(void)
+{
+    static const char *const names[] = {"row.gii", "col.gii", "ascii.ply", "binary.stl",
+                                        "comments.off.gz", "ascii51.vtk", NULL};
+    pthread_t th[4];
+    for (int i = 0; i < 4; i++) {
+        pthread_create(&th[i], NULL, reader_thread, (void *)names);
+    }
+    intptr_t fails = 0;
+    for (int i = 0; i < 4; i++) {
+        void *r;
+        pthread_join(th[i], &r);
+        fails = (intptr_t)r > fails ? (intptr_t)r : fails;
+    }
+    tap_ok(fails == 0, "4 threads x 10 rounds x 6 files (GIfTI, PLY, STL, gzip OFF, VTK) read "
+           "concurrently: %ld failures", (long)fails);
+}
+
+/* A gzip bomb: 80 MB of blanks compress to ~80 kB; with tiny limits the
+ * decompression stops at the byte limit (limit_exceeded), not at memory. */
+static void
+check_gzip_bomb(void)
+{
+    gzFile g = gzopen(tmp("bomb.off.gz"), "wb1");
+    static char blanks[1 << 20];
+    memset(blanks, ' ', sizeof blanks);
+    gzwrite(g, "OFF\n", 4);
+    for (int i = 0; i < 80; i++) {
+        gzwrite(g, blanks, sizeof blanks);
+    }
+    gzclose(g);
+    sl2_mesh_opts small = opts;
+    small.max_vertices = 10;
+    small.max_faces = 10;
+    sl2_mesh *m = NULL;
+    sl2_error err;
+    sl2_error_clear(&err);
+    sl2_status st = sl2_mesh_read(tmp("bomb.off.gz"), &small, &m, &err);
+    tap_ok(st == SL2_ELIMIT && strstr(err.message, "decompresses to more than"),
+           "gzip bomb stops at the byte limit (%s)", err.message);
+    sl2_mesh_destroy(m);
+}
+
 /* ---------------------------------------------------------------- main */
 
 int
@@ -881,6 +950,9 @@ main(void)
     for (size_t i = 0; i < sizeof tort / sizeof tort[0]; i++) {
         torture(tort[i]);
     }
+
+    check_threads();
+    check_gzip_bomb();
 
     static const char *const ch[] = {"comments.off", "slashes.obj", "be_double_uchar.ply",
                                      "ascii.ply", "ascii.stl", "binary.stl", "lh.test",
