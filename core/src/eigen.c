@@ -93,6 +93,8 @@ typedef struct solver {
     double t_factor, t_arpack, t_verify;
     double t_solve;
     double last_fraction; /* progress reported so far */
+    struct mfront *mf;  /* multifrontal inertia workspace */
+    bool force_simplicial; /* tests: use CHOLMOD's simplicial LDL' for inertia */
     /* last window: got pairs, ascending; vectors n x got column-major */
     size_t got;
     double *lam;
@@ -286,10 +288,11 @@ factor_shift(solver *S, double sigma, sl2_error *err)
     return SL2_OK;
 }
 
-/* Number of eigenvalues below tau, by the inertia of an LDL' factor of
- * A - tau B. *zero_pivot is set when tau hit an eigenvalue numerically. */
+/* Number of eigenvalues below tau, by the inertia of CHOLMOD's simplicial
+ * LDL' factor of A - tau B. *zero_pivot is set when tau hit an eigenvalue
+ * numerically. */
 static sl2_status
-inertia_below(solver *S, double tau, int64_t *count, bool *zero_pivot, sl2_error *err)
+inertia_simplicial(solver *S, double tau, int64_t *count, bool *zero_pivot, sl2_error *err)
 {
     cholmod_common *cc = &S->cc;
     fill_c(S, tau);
@@ -335,6 +338,309 @@ inertia_below(solver *S, double tau, int64_t *count, bool *zero_pivot, sl2_error
     }
     *count = neg;
     return SL2_OK;
+}
+
+/* ---------------------------------------------------- multifrontal LDL'
+ *
+ * The simplicial LDL' above is CHOLMOD's up-looking factorisation, one
+ * column at a time: several seconds at 160k vertices. The inertia does not
+ * need L kept, so this is a multifrontal LDL' on the supernodal symbolic
+ * structure CHOLMOD already computed for the LL' factor of A - sigma B (the
+ * pattern of A - tau B is the same): each supernode's frontal matrix is
+ * assembled from the permuted matrix and its children's update matrices,
+ * its nscol pivots are eliminated without pivoting (like CHOLMOD's
+ * simplicial LDL') by blocked right-looking LDL' with dsyrk updates (the
+ * indefinite D split into its positive and negative parts), and the
+ * Schur complement goes to the parent. The count of negative pivots is the
+ * inertia of P (A - tau B) P', equal to that of A - tau B. */
+
+#define MF_NB 32 /* panel width of the dense front factorisation */
+
+typedef struct mfront {
+    size_t nsuper;
+    const SuiteSparse_long *super, *pi, *ls;
+    int64_t *child_head, *child_next; /* children of each supernode */
+    int64_t *Lp, *Li; /* permuted lower triangle of C */
+    double *Lx;
+    int64_t *pos;     /* C entry q -> its place in Lx */
+    int64_t *rowmap;  /* n: global row -> row of the current front */
+    double *F;        /* max front, nsrow^2 */
+    double *Y;        /* max nsrow x MF_NB */
+    double **upd;     /* update matrix of each supernode until its parent takes it */
+} mfront;
+
+static void
+mfront_free(mfront *M)
+{
+    if (!M) {
+        return;
+    }
+    if (M->upd) {
+        for (size_t s = 0; s < M->nsuper; s++) {
+            sl2i_free(M->upd[s]);
+        }
+    }
+    sl2i_free(M->upd);
+    sl2i_free(M->child_head);
+    sl2i_free(M->child_next);
+    sl2i_free(M->Lp);
+    sl2i_free(M->Li);
+    sl2i_free(M->Lx);
+    sl2i_free(M->pos);
+    sl2i_free(M->rowmap);
+    sl2i_free(M->F);
+    sl2i_free(M->Y);
+    sl2i_free(M);
+}
+
+static sl2_status
+mfront_build(solver *S, sl2_error *err)
+{
+    const cholmod_factor *L = S->L;
+    size_t n = S->n, nsuper = L->nsuper;
+    mfront *M = sl2i_calloc(1, sizeof(*M));
+    if (!M) {
+        return SL2_ENOMEM_ERR(err, "the inertia workspace");
+    }
+    M->nsuper = nsuper;
+    M->super = L->super;
+    M->pi = L->pi;
+    M->ls = L->s;
+    const SuiteSparse_long *Cp = S->C->p, *Ci = S->C->i, *Perm = L->Perm;
+    size_t nnz = (size_t)Cp[n];
+    M->child_head = sl2i_malloc_array(nsuper, sizeof(int64_t));
+    M->child_next = sl2i_malloc_array(nsuper, sizeof(int64_t));
+    M->Lp = sl2i_calloc(n + 1, sizeof(int64_t));
+    M->Li = sl2i_malloc_array(nnz, sizeof(int64_t));
+    M->Lx = sl2i_malloc_array(nnz, sizeof(double));
+    M->pos = sl2i_malloc_array(nnz, sizeof(int64_t));
+    M->rowmap = sl2i_malloc_array(n, sizeof(int64_t));
+    M->upd = sl2i_calloc(nsuper, sizeof(double *));
+    int64_t *supermap = sl2i_malloc_array(n, sizeof(int64_t));
+    int64_t *pinv = sl2i_malloc_array(n, sizeof(int64_t));
+    sl2_status st = SL2_OK;
+    if (!M->child_head || !M->child_next || !M->Lp || !M->Li || !M->Lx || !M->pos ||
+        !M->rowmap || !M->upd || !supermap || !pinv) {
+        st = SL2_ENOMEM_ERR(err, "the inertia workspace");
+        goto done;
+    }
+    for (size_t k = 0; k < n; k++) {
+        pinv[Perm[k]] = (int64_t)k;
+    }
+    /* P C P', lower triangle: entry (i, j) of C goes to column min, row max. */
+    for (size_t j = 0; j < n; j++) {
+        for (SuiteSparse_long q = Cp[j]; q < Cp[j + 1]; q++) {
+            int64_t a = pinv[Ci[q]], b = pinv[j];
+            M->Lp[(a < b ? a : b) + 1]++;
+        }
+    }
+    for (size_t j = 0; j < n; j++) {
+        M->Lp[j + 1] += M->Lp[j];
+    }
+    for (size_t j = 0; j < n; j++) {
+        M->rowmap[j] = M->Lp[j]; /* fill pointer, reused */
+    }
+    for (size_t j = 0; j < n; j++) {
+        for (SuiteSparse_long q = Cp[j]; q < Cp[j + 1]; q++) {
+            int64_t a = pinv[Ci[q]], b = pinv[j];
+            int64_t col = a < b ? a : b, row = a < b ? b : a;
+            int64_t t = M->rowmap[col]++;
+            M->Li[t] = row;
+            M->pos[q] = t;
+        }
+    }
+    /* Supernodal tree and the largest front. */
+    size_t maxrow = 1;
+    for (size_t s = 0; s < nsuper; s++) {
+        for (SuiteSparse_long k = M->super[s]; k < M->super[s + 1]; k++) {
+            supermap[k] = (int64_t)s;
+        }
+        M->child_head[s] = -1;
+        size_t nsrow = (size_t)(M->pi[s + 1] - M->pi[s]);
+        maxrow = nsrow > maxrow ? nsrow : maxrow;
+    }
+    for (size_t s = nsuper; s-- > 0;) {
+        size_t nscol = (size_t)(M->super[s + 1] - M->super[s]);
+        size_t nsrow = (size_t)(M->pi[s + 1] - M->pi[s]);
+        if (nsrow > nscol) {
+            int64_t parent = supermap[M->ls[M->pi[s] + (SuiteSparse_long)nscol]];
+            M->child_next[s] = M->child_head[parent];
+            M->child_head[parent] = (int64_t)s;
+        } else {
+            M->child_next[s] = -1;
+        }
+    }
+    size_t fsz;
+    if (sl2i_mul_overflow(maxrow, maxrow, &fsz)) {
+        st = SL2_ERR(err, SL2_ELIMIT, NULL, "a frontal matrix of %zu rows is not representable", maxrow);
+        goto done;
+    }
+    M->F = sl2i_malloc_array(fsz, sizeof(double));
+    M->Y = sl2i_malloc_array(maxrow * MF_NB, sizeof(double));
+    if (!M->F || !M->Y) {
+        st = SL2_ENOMEM_ERR(err, "the frontal matrices of the inertia check");
+        goto done;
+    }
+done:
+    sl2i_free(supermap);
+    sl2i_free(pinv);
+    if (st != SL2_OK) {
+        mfront_free(M);
+        return st;
+    }
+    S->mf = M;
+    return SL2_OK;
+}
+
+/* Eliminate the first nscol pivots of the ld x ld front F (lower triangle,
+ * column-major) without pivoting; the trailing block becomes the Schur
+ * complement. Counts negative pivots; false on a zero or non-finite one. */
+static bool
+front_ldl(double *F, size_t ld, size_t nscol, double *Y, int64_t *neg)
+{
+    for (size_t kb = 0; kb < nscol; kb += MF_NB) {
+        size_t w = nscol - kb < MF_NB ? nscol - kb : MF_NB;
+        double *P = F + kb + kb * ld;
+        size_t nr = ld - kb;
+        for (size_t j = 0; j < w; j++) {
+            double *cj = P + j * ld;
+            double d = cj[j];
+            if (!(d != 0.0) || !isfinite(d)) {
+                return false;
+            }
+            if (d < 0.0) {
+                (*neg)++;
+            }
+            for (size_t t = j + 1; t < w; t++) {
+                double f = cj[t] / d;
+                double *ct = P + t * ld;
+                for (size_t i = t; i < nr; i++) {
+                    ct[i] -= f * cj[i];
+                }
+            }
+            for (size_t i = j + 1; i < nr; i++) {
+                cj[i] /= d;
+            }
+        }
+        size_t m = nr - w;
+        if (m == 0) {
+            continue;
+        }
+        /* T -= L2 D L2' = Y+ Y+' - Y- Y-', Y = L2 sqrt|D|. */
+        size_t npos = 0, nneg = 0;
+        for (size_t j = 0; j < w; j++) {
+            npos += P[j + j * ld] > 0.0;
+        }
+        size_t ip = 0;
+        for (size_t j = 0; j < w; j++) {
+            double d = P[j + j * ld];
+            double sc = sqrt(fabs(d));
+            size_t dst = d > 0.0 ? ip++ : npos + nneg++;
+            const double *src = P + w + j * ld;
+            double *y = Y + dst * m;
+            for (size_t i = 0; i < m; i++) {
+                y[i] = src[i] * sc;
+            }
+        }
+        double *T = P + w + w * ld;
+        if (npos) {
+            cblas_dsyrk(CblasColMajor, CblasLower, CblasNoTrans, (int)m, (int)npos, -1.0, Y, (int)m,
+                        1.0, T, (int)ld);
+        }
+        if (nneg) {
+            cblas_dsyrk(CblasColMajor, CblasLower, CblasNoTrans, (int)m, (int)nneg, 1.0,
+                        Y + npos * m, (int)m, 1.0, T, (int)ld);
+        }
+    }
+    return true;
+}
+
+static sl2_status
+inertia_multifrontal(solver *S, double tau, int64_t *count, bool *zero_pivot, sl2_error *err)
+{
+    if (!S->mf) {
+        sl2_status st = mfront_build(S, err);
+        if (st != SL2_OK) {
+            return st;
+        }
+    }
+    double ti0 = sl2i_now();
+    mfront *M = S->mf;
+    fill_c(S, tau);
+    const double *Cx = S->C->x;
+    size_t nnz = (size_t)((const SuiteSparse_long *)S->C->p)[S->n];
+    for (size_t q = 0; q < nnz; q++) {
+        M->Lx[M->pos[q]] = Cx[q];
+    }
+    int64_t neg = 0;
+    bool ok = true;
+    for (size_t s = 0; s < M->nsuper && ok; s++) {
+        size_t k1 = (size_t)M->super[s], nscol = (size_t)M->super[s + 1] - k1;
+        const SuiteSparse_long *rows = M->ls + M->pi[s];
+        size_t nsrow = (size_t)(M->pi[s + 1] - M->pi[s]);
+        double *F = M->F;
+        for (size_t a = 0; a < nsrow; a++) {
+            M->rowmap[rows[a]] = (int64_t)a;
+        }
+        memset(F, 0, nsrow * nsrow * sizeof(double));
+        for (size_t j = 0; j < nscol; j++) {
+            for (int64_t q = M->Lp[k1 + j]; q < M->Lp[k1 + j + 1]; q++) {
+                F[(size_t)M->rowmap[M->Li[q]] + j * nsrow] += M->Lx[q];
+            }
+        }
+        for (int64_t c = M->child_head[s]; c >= 0; c = M->child_next[c]) {
+            size_t cn = (size_t)(M->super[c + 1] - M->super[c]);
+            const SuiteSparse_long *crow = M->ls + M->pi[c] + cn;
+            size_t m2 = (size_t)(M->pi[c + 1] - M->pi[c]) - cn;
+            const double *U = M->upd[c];
+            for (size_t b = 0; b < m2; b++) {
+                size_t cb = (size_t)M->rowmap[crow[b]];
+                for (size_t a = b; a < m2; a++) {
+                    size_t ca = (size_t)M->rowmap[crow[a]];
+                    if (ca >= cb) {
+                        F[ca + cb * nsrow] += U[a + b * m2];
+                    } else {
+                        F[cb + ca * nsrow] += U[a + b * m2];
+                    }
+                }
+            }
+            sl2i_free(M->upd[c]);
+            M->upd[c] = NULL;
+        }
+        ok = front_ldl(F, nsrow, nscol, M->Y, &neg);
+        size_t m2 = nsrow - nscol;
+        if (ok && m2 > 0) {
+            double *U = sl2i_malloc_array(m2 * m2, sizeof(double));
+            if (!U) {
+                return SL2_ENOMEM_ERR(err, "an update matrix of the inertia check");
+            }
+            for (size_t b = 0; b < m2; b++) {
+                memcpy(U + b * m2 + b, F + (nscol + b) * nsrow + nscol + b, (m2 - b) * sizeof(double));
+            }
+            M->upd[s] = U;
+        }
+    }
+    for (size_t s = 0; s < M->nsuper; s++) {
+        sl2i_free(M->upd[s]);
+        M->upd[s] = NULL;
+    }
+    if (TRACE) {
+        fprintf(stderr, "inertia (multifrontal): tau %g neg %lld ok %d %.3f s\n", tau, (long long)neg, ok, sl2i_now() - ti0);
+    }
+    *zero_pivot = !ok;
+    *count = neg;
+    return SL2_OK;
+}
+
+/* Eigenvalues below tau: multifrontal when the supernodal structure of the
+ * shift factor is at hand, CHOLMOD's simplicial LDL' otherwise. */
+static sl2_status
+inertia_below(solver *S, double tau, int64_t *count, bool *zero_pivot, sl2_error *err)
+{
+    if (S->L && S->L->is_super && !S->force_simplicial) {
+        return inertia_multifrontal(S, tau, count, zero_pivot, err);
+    }
+    return inertia_simplicial(S, tau, count, zero_pivot, err);
 }
 
 /* ---------------------------------------------------------------- ARPACK */
@@ -676,6 +982,8 @@ static void
 solver_finish(solver *S)
 {
     window_free(S);
+    mfront_free(S->mf);
+    S->mf = NULL;
     sl2i_free(S->tmp);
     sl2i_free(S->tmp2);
     if (S->cc_started) {
@@ -854,6 +1162,8 @@ sl2_eigen_solve(const sl2_operator *op, const sl2_eigen_opts *opts, sl2_eigen **
     }
 
     /* The factors are no longer needed: free them before the result grows. */
+    mfront_free(S.mf);
+    S.mf = NULL;
     cholmod_l_free_factor(&S.L, &S.cc);
     cholmod_l_free_factor(&S.Ls, &S.cc);
     double tv = sl2i_now();
@@ -884,6 +1194,36 @@ sl2_eigen_solve(const sl2_operator *op, const sl2_eigen_opts *opts, sl2_eigen **
     return SL2_OK;
 fail:
     sl2_eigen_destroy(e);
+    solver_finish(&S);
+    return s;
+}
+
+sl2_status
+sl2i_eigen_inertia(const sl2_operator *op, double tau, bool multifrontal, int64_t *count,
+                   sl2_error *err)
+{
+    solver S;
+    memset(&S, 0, sizeof(S));
+    sl2_eigen_opts o;
+    sl2_eigen_opts_init(&o);
+    S.op = op;
+    S.o = &o;
+    S.n = sl2_operator_size(op);
+    S.force_simplicial = !multifrontal;
+    cholmod_l_start(&S.cc);
+    S.cc_started = true;
+    S.cc.print = 0;
+    sl2_status s = build_c(&S, err);
+    if (s == SL2_OK) {
+        s = factor_shift(&S, o.sigma, err);
+    }
+    bool zero = false;
+    if (s == SL2_OK) {
+        s = inertia_below(&S, tau, count, &zero, err);
+    }
+    if (s == SL2_OK && zero) {
+        s = SL2_ERR(err, SL2_ENUMERIC, NULL, "A - tau B has a zero pivot at tau = %g", tau);
+    }
     solver_finish(&S);
     return s;
 }

@@ -21,4 +21,10 @@ struct sl2_eigen {
 /* Allocate an eigen object with uninitialised arrays (residuals zeroed). */
 sl2_status sl2i_eigen_alloc(size_t n, size_t count, sl2_eigen **out, sl2_error *err);
 
+/* Eigenvalues of (A, B) below tau, by the inertia of an LDL' factor of
+ * A - tau B: multifrontal (the solver's method) or CHOLMOD's simplicial
+ * LDL' (the reference). For tests. */
+sl2_status sl2i_eigen_inertia(const sl2_operator *op, double tau, bool multifrontal,
+                              int64_t *count, sl2_error *err);
+
 #endif

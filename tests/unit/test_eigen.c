@@ -11,6 +11,7 @@
 #include <lapacke.h>
 
 #include "sl2/sl2.h"
+#include "../../core/src/eigen_int.h"
 #include "meshgen.h"
 #include "tap.h"
 
@@ -476,6 +477,51 @@ test_completeness(void)
     tmesh_free(&t);
 }
 
+/* The multifrontal inertia count against CHOLMOD's simplicial LDL' and the
+ * dense spectrum, at shifts inside gaps, on either side of clusters. */
+static void
+test_inertia(void)
+{
+    const char *files[] = {"analytic/icosphere_320faces.off", "classic/hemisphere.off",
+                           "conte69_5k/lh.midthickness.off"};
+    for (size_t f = 0; f < 3; f++) {
+        tmesh t = tmesh_read_off(tap_data(files[f]));
+        sl2_operator *op = build_op(&t, false);
+        size_t n = t.nv;
+        double *ref = n <= 1000 ? dense_eigenvalues(op) : NULL;
+        sl2_eigen *e = ref ? NULL : solve_k(op, 40, files[f]);
+        const double *lam = ref ? ref : sl2_eigen_values(e);
+        size_t avail = ref ? n : sl2_eigen_count(e);
+        size_t cuts[] = {1, 2, 4, 9, 17, 30, 40, 100, 140};
+        bool all = true;
+        int checked = 0;
+        for (size_t q = 0; q < sizeof(cuts) / sizeof(cuts[0]); q++) {
+            size_t c = cuts[q];
+            if (c >= avail || !(lam[c] - lam[c - 1] > 1e-8 * lam[c])) {
+                continue;
+            }
+            double tau = 0.5 * (lam[c - 1] + lam[c]);
+            int64_t a = -1, b = -1;
+            sl2_error err;
+            sl2_error_clear(&err);
+            sl2_status s1 = sl2i_eigen_inertia(op, tau, true, &a, &err);
+            sl2_status s2 = sl2i_eigen_inertia(op, tau, false, &b, &err);
+            bool ok = s1 == SL2_OK && s2 == SL2_OK && a == (int64_t)c && b == (int64_t)c;
+            if (!ok) {
+                tap_diag("%s: tau %.10g: multifrontal %lld simplicial %lld want %zu (%s)", files[f], tau, (long long)a, (long long)b, c, err.message);
+            }
+            all = all && ok;
+            checked++;
+        }
+        tap_ok(all && checked >= 4, "%s: multifrontal and simplicial inertia agree with the %s spectrum at %d shifts",
+               files[f], ref ? "dense" : "computed", checked);
+        free(ref);
+        sl2_eigen_destroy(e);
+        sl2_operator_destroy(op);
+        tmesh_free(&t);
+    }
+}
+
 /* ------------------------------------------------------------ error paths */
 
 static int calls;
@@ -588,6 +634,7 @@ main(void)
     test_invariance();
     test_determinism();
     test_completeness();
+    test_inertia();
     test_errors();
     return tap_done();
 }
