@@ -2,6 +2,7 @@
 jansson_cli_dep = dependency('jansson', version: '>= 2.11')
 cli_sources = files('specl2.c', 'common.c', 'cmd_core.c')
 cli_sources += files('cmd_surface.c')
+cli_sources += files('cmd_retrieval.c')
 
 specl2_cli = executable('specl2', cli_sources,
   dependencies: [sl2core_dep, jansson_cli_dep, m_dep],

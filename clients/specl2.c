@@ -40,6 +40,14 @@ static const char usage_text[] =
     "      convexified Chan-Vese segmentation of the mean curvature (sulci = 1)\n"
     "  sulci --template T --labels T_LABELS.txt TARGET [-n 20] -o LABELS.txt [--truth L.txt]\n"
     "      template labels of sulcal regions transferred in the optimal embedding\n"
+    "  matrix FILES... [-n 20] [--n0 4 | --exhaustive] [--method l2|shapedna|shapedna-inv]\n"
+    "         [--labels CSV | --labels-from prefix|dir] [-o MATRIX.csv] [--json] [--jobs J]\n"
+    "      labelled distance matrix of meshes or spectrum files (CSV name,label,...);\n"
+    "      with -o and labels, also the retrieval evaluation\n"
+    "  mds MATRIX.csv [--dims 2] [-o mds.csv] [--svg mds.svg] [--json]\n"
+    "      classical MDS coordinates of a matrix; --svg draws a labelled scatter plot\n"
+    "  evaluate MATRIX.csv [--json] [--confusion OUT.csv]\n"
+    "      1-NN leave-one-out accuracy, nearest neighbour, first/second tier, mAP\n"
     "  help\n"
     "\n"
     "exit status: 0 ok, 2 bad input, 1 internal error\n";
@@ -58,6 +66,9 @@ static const struct {
     {"export", cmd_export},
     {"segment", cmd_segment},
     {"sulci", cmd_sulci},
+    {"matrix", cmd_matrix},
+    {"mds", cmd_mds},
+    {"evaluate", cmd_evaluate},
 };
 
 /* ------------------------------------------------------------ main */

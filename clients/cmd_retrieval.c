@@ -1,0 +1,1265 @@
+/* clients/cmd_retrieval.c: specl2 matrix, mds, evaluate (offline
+ * classification and retrieval, sl2/retrieval.h).
+ *
+ * The matrix CSV (written by `specl2 matrix`, by clients/classify.sh, read
+ * by `specl2 mds` and `specl2 evaluate`) is labelled and square:
+ *
+ *   name,label,<name 1>,<name 2>,...,<name N>
+ *   <name 1>,<label 1>,0,d12,...,d1N
+ *   ...
+ *
+ * symmetric with a zero diagonal; labels may be empty (then nothing can be
+ * evaluated). Fields holding a comma, a quote or a line break are quoted
+ * as in RFC 4180.
+ */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <getopt.h>
+#include <math.h>
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <jansson.h>
+
+#include "sl2/sl2.h"
+#include "sl2/retrieval.h"
+#include "cli.h"
+
+/* ------------------------------------------------------------ CSV */
+
+static json_t *
+json_row(const double *v, size_t n)
+{
+    json_t *a = json_array();
+    for (size_t i = 0; i < n; i++) {
+        json_array_append_new(a, json_real(v[i]));
+    }
+    return a;
+}
+
+static void
+csv_field(FILE *f, const char *s)
+{
+    if (strpbrk(s, ",\"\r\n") == NULL) {
+        fputs(s, f);
+        return;
+    }
+    fputc('"', f);
+    for (; *s; s++) {
+        if (*s == '"') {
+            fputc('"', f);
+        }
+        fputc(*s, f);
+    }
+    fputc('"', f);
+}
+
+/* One CSV record of at most max fields from *p (advanced past it); the
+ * fields are new strings. Returns the field count, -1 on a quoting error. */
+static int
+csv_record(const char **p, char ***fields, int *cap)
+{
+    const char *s = *p;
+    int n = 0;
+    for (;;) {
+        size_t len = 0, size = 64;
+        char *buf = malloc(size);
+        if (!buf) {
+            return -1;
+        }
+        bool quoted = *s == '"';
+        if (quoted) {
+            s++;
+        }
+        for (;;) {
+            char ch = *s;
+            if (quoted) {
+                if (ch == '\0') {
+                    free(buf);
+                    return -1;
+                }
+                if (ch == '"') {
+                    if (s[1] == '"') {
+                        s += 2;
+                        ch = '"';
+                    } else {
+                        s++;
+                        quoted = false;
+                        continue;
+                    }
+                } else {
+                    s++;
+                }
+            } else {
+                if (ch == ',' || ch == '\n' || ch == '\r' || ch == '\0') {
+                    break;
+                }
+                s++;
+            }
+            if (len + 2 > size) {
+                size *= 2;
+                char *nb = realloc(buf, size);
+                if (!nb) {
+                    free(buf);
+                    return -1;
+                }
+                buf = nb;
+            }
+            buf[len++] = ch;
+        }
+        buf[len] = '\0';
+        if (n == *cap) {
+            int nc = *cap ? 2 * *cap : 16;
+            char **nf = realloc(*fields, (size_t)nc * sizeof(char *));
+            if (!nf) {
+                free(buf);
+                return -1;
+            }
+            *fields = nf;
+            *cap = nc;
+        }
+        (*fields)[n++] = buf;
+        if (*s == ',') {
+            s++;
+            continue;
+        }
+        if (*s == '\r') {
+            s++;
+        }
+        if (*s == '\n') {
+            s++;
+        }
+        break;
+    }
+    *p = s;
+    return n;
+}
+
+static char *
+slurp(const char *path, size_t *size)
+{
+    FILE *f = strcmp(path, "-") == 0 ? stdin : fopen(path, "rb");
+    if (!f) {
+        return NULL;
+    }
+    size_t cap = 1 << 16, len = 0;
+    char *buf = malloc(cap + 1);
+    while (buf) {
+        size_t r = fread(buf + len, 1, cap - len, f);
+        len += r;
+        if (len < cap) {
+            break;
+        }
+        cap *= 2;
+        char *nb = realloc(buf, cap + 1);
+        if (!nb) {
+            free(buf);
+            buf = NULL;
+        }
+        buf = nb;
+    }
+    if (f != stdin) {
+        fclose(f);
+    }
+    if (buf) {
+        buf[len] = '\0';
+        *size = len;
+    }
+    return buf;
+}
+
+/* ------------------------------------------------------------ labelled matrices */
+
+typedef struct lmatrix {
+    size_t count;
+    char **names;
+    char **labels;  /* "" when unknown */
+    double *d;      /* count x count */
+    /* label ids for evaluation */
+    size_t classes;
+    char **class_names; /* borrowed from labels */
+    int32_t *label_id;
+} lmatrix;
+
+static void
+lmatrix_free(lmatrix *m)
+{
+    for (size_t i = 0; i < m->count; i++) {
+        if (m->names) {
+            free(m->names[i]);
+        }
+        if (m->labels) {
+            free(m->labels[i]);
+        }
+    }
+    free(m->names);
+    free(m->labels);
+    free(m->d);
+    free(m->class_names);
+    free(m->label_id);
+    memset(m, 0, sizeof(*m));
+}
+
+/* classes in order of first appearance; false when a label is empty */
+static bool
+lmatrix_classes(lmatrix *m)
+{
+    free(m->class_names);
+    free(m->label_id);
+    m->class_names = calloc(m->count ? m->count : 1, sizeof(char *));
+    m->label_id = calloc(m->count ? m->count : 1, sizeof(int32_t));
+    m->classes = 0;
+    if (!m->class_names || !m->label_id) {
+        return false;
+    }
+    for (size_t i = 0; i < m->count; i++) {
+        if (!m->labels[i][0]) {
+            return false;
+        }
+        size_t c = 0;
+        while (c < m->classes && strcmp(m->class_names[c], m->labels[i]) != 0) {
+            c++;
+        }
+        if (c == m->classes) {
+            m->class_names[m->classes++] = m->labels[i];
+        }
+        m->label_id[i] = (int32_t)c;
+    }
+    return true;
+}
+
+static int
+lmatrix_read(const char *path, lmatrix *m)
+{
+    memset(m, 0, sizeof(*m));
+    size_t size;
+    char *text = slurp(path, &size);
+    if (!text) {
+        fprintf(stderr, "specl2: %s: cannot read: %s\n", path, strerror(errno));
+        return EXIT_BAD_INPUT;
+    }
+    if (strlen(text) != size) {
+        fprintf(stderr, "specl2: %s: contains a NUL byte; a matrix CSV is text\n", path);
+        free(text);
+        return EXIT_BAD_INPUT;
+    }
+    const char *p = text;
+    char **f = NULL;
+    int cap = 0, rc = EXIT_BAD_INPUT;
+    int nf = csv_record(&p, &f, &cap);
+    if (nf < 3 || strcmp(f[0], "name") != 0 || strcmp(f[1], "label") != 0) {
+        fprintf(stderr,
+                "specl2: %s:1: the header must be `name,label,<name 1>,...` (a matrix from `specl2 matrix`)\n",
+                path);
+        goto out;
+    }
+    size_t n = (size_t)nf - 2;
+    m->count = n;
+    m->names = calloc(n, sizeof(char *));
+    m->labels = calloc(n, sizeof(char *));
+    m->d = malloc(n * n * sizeof(double));
+    if (!m->names || !m->labels || !m->d) {
+        fprintf(stderr, "specl2: out of memory for a %zu x %zu matrix\n", n, n);
+        rc = EXIT_INTERNAL;
+        goto out;
+    }
+    for (int i = 0; i < nf; i++) {
+        free(f[i]);
+    }
+    for (size_t i = 0; i < n; i++) {
+        while (*p == '\n' || *p == '\r') {
+            p++;
+        }
+        if (!*p) {
+            fprintf(stderr, "specl2: %s: the header names %zu shapes but only %zu rows follow\n",
+                    path, n, i);
+            nf = 0;
+            goto out;
+        }
+        nf = csv_record(&p, &f, &cap);
+        if (nf != (int)n + 2) {
+            fprintf(stderr, "specl2: %s:%zu: the row has %d fields but the header has %zu\n", path,
+                    i + 2, nf, n + 2);
+            goto out;
+        }
+        m->names[i] = f[0];
+        m->labels[i] = f[1];
+        f[0] = f[1] = NULL;
+        for (size_t j = 0; j < n; j++) {
+            char *end;
+            errno = 0;
+            double v = strtod(f[j + 2], &end);
+            if (errno || end == f[j + 2] || *end) {
+                fprintf(stderr, "specl2: %s:%zu: field %zu ('%s') is not a number\n", path, i + 2,
+                        j + 3, f[j + 2]);
+                goto out;
+            }
+            m->d[i * n + j] = v;
+            free(f[j + 2]);
+            f[j + 2] = NULL;
+        }
+    }
+    while (*p == '\n' || *p == '\r') {
+        p++;
+    }
+    if (*p) {
+        fprintf(stderr, "specl2: %s: more rows than the %zu names in the header\n", path, n);
+        nf = 0;
+        goto out;
+    }
+    sl2_error err;
+    sl2_error_clear(&err);
+    if (sl2_distance_matrix_check(n, m->d, &err) != SL2_OK) {
+        nf = 0;
+        rc = fail(path, &err);
+        goto out;
+    }
+    nf = 0;
+    rc = 0;
+out:
+    for (int i = 0; i < nf; i++) {
+        free(f[i]);
+    }
+    free(f);
+    free(text);
+    if (rc != 0) {
+        lmatrix_free(m);
+    }
+    return rc;
+}
+
+static int
+lmatrix_write(const char *path, const lmatrix *m)
+{
+    FILE *f = strcmp(path, "-") == 0 ? stdout : fopen(path, "w");
+    if (!f) {
+        fprintf(stderr, "specl2: %s: cannot create: %s\n", path, strerror(errno));
+        return EXIT_BAD_INPUT;
+    }
+    fputs("name,label", f);
+    for (size_t j = 0; j < m->count; j++) {
+        fputc(',', f);
+        csv_field(f, m->names[j]);
+    }
+    fputc('\n', f);
+    for (size_t i = 0; i < m->count; i++) {
+        csv_field(f, m->names[i]);
+        fputc(',', f);
+        csv_field(f, m->labels[i]);
+        for (size_t j = 0; j < m->count; j++) {
+            fprintf(f, ",%.17g", m->d[i * m->count + j]);
+        }
+        fputc('\n', f);
+    }
+    int bad = ferror(f);
+    bad |= f == stdout ? fflush(f) : fclose(f);
+    if (bad) {
+        fprintf(stderr, "specl2: %s: write failed\n", path);
+        return EXIT_BAD_INPUT;
+    }
+    return 0;
+}
+
+/* ------------------------------------------------------------ evaluation output */
+
+static json_t *
+eval_json(const lmatrix *m, const sl2_eval *ev, const size_t *conf)
+{
+    json_t *classes = json_array(), *rows = json_array();
+    for (size_t c = 0; c < m->classes; c++) {
+        json_array_append_new(classes, json_string(m->class_names[c]));
+        json_t *row = json_array();
+        for (size_t k = 0; k < m->classes; k++) {
+            json_array_append_new(row, json_integer((json_int_t)conf[c * m->classes + k]));
+        }
+        json_array_append_new(rows, row);
+    }
+    /* NaN (no queries) is not JSON: null */
+#define NUM(x) (isnan(x) ? json_null() : json_real(x))
+    return json_pack("{s:I, s:I, s:I, s:I, s:o, s:o, s:o, s:o, s:o, s:o, s:o}", "count",
+                     (json_int_t)ev->count, "classes_count", (json_int_t)ev->classes, "queries",
+                     (json_int_t)ev->queries, "correct", (json_int_t)ev->correct, "accuracy",
+                     json_real(ev->accuracy), "nearest_neighbor", NUM(ev->nearest_neighbor),
+                     "first_tier", NUM(ev->first_tier), "second_tier", NUM(ev->second_tier),
+                     "mean_ap", NUM(ev->mean_ap), "classes", classes, "confusion", rows);
+#undef NUM
+}
+
+static void
+eval_print(FILE *f, const sl2_eval *ev)
+{
+    fprintf(f, "accuracy: %.4f (%zu of %zu shapes, 1-nearest-neighbour leave-one-out)\n",
+            ev->accuracy, ev->correct, ev->count);
+    fprintf(f, "nearest-neighbor: %.4f\n", ev->nearest_neighbor);
+    fprintf(f, "first-tier: %.4f\n", ev->first_tier);
+    fprintf(f, "second-tier: %.4f\n", ev->second_tier);
+    fprintf(f, "mAP: %.4f\n", ev->mean_ap);
+    fprintf(f, "(%zu queries over %zu classes; a shape alone in its class is no query)\n",
+            ev->queries, ev->classes);
+}
+
+static int
+write_confusion(const char *path, const lmatrix *m, const size_t *conf)
+{
+    FILE *f = strcmp(path, "-") == 0 ? stdout : fopen(path, "w");
+    if (!f) {
+        fprintf(stderr, "specl2: %s: cannot create: %s\n", path, strerror(errno));
+        return EXIT_BAD_INPUT;
+    }
+    fputs("true\\predicted", f);
+    for (size_t c = 0; c < m->classes; c++) {
+        fputc(',', f);
+        csv_field(f, m->class_names[c]);
+    }
+    fputc('\n', f);
+    for (size_t c = 0; c < m->classes; c++) {
+        csv_field(f, m->class_names[c]);
+        for (size_t k = 0; k < m->classes; k++) {
+            fprintf(f, ",%zu", conf[c * m->classes + k]);
+        }
+        fputc('\n', f);
+    }
+    int bad = ferror(f);
+    bad |= f == stdout ? fflush(f) : fclose(f);
+    if (bad) {
+        fprintf(stderr, "specl2: %s: write failed\n", path);
+        return EXIT_BAD_INPUT;
+    }
+    return 0;
+}
+
+/* Evaluate m (labels must all be set); prints or returns JSON. */
+static int
+evaluate_matrix(lmatrix *m, bool json, const char *confusion_path, json_t **json_out)
+{
+    if (m->count < 2 || !lmatrix_classes(m)) {
+        fprintf(stderr,
+                "specl2: evaluation needs at least 2 shapes, each with a label (use --labels CSV or --labels-from)\n");
+        return EXIT_BAD_INPUT;
+    }
+    size_t *conf = calloc(m->classes * m->classes, sizeof(size_t));
+    if (!conf) {
+        return EXIT_INTERNAL;
+    }
+    sl2_eval ev;
+    sl2_error err;
+    sl2_error_clear(&err);
+    if (sl2_evaluate(m->count, m->d, m->label_id, m->classes, &ev, NULL, conf, &err) != SL2_OK) {
+        free(conf);
+        return fail(NULL, &err);
+    }
+    int rc = 0;
+    if (confusion_path) {
+        rc = write_confusion(confusion_path, m, conf);
+    }
+    if (json_out) {
+        *json_out = eval_json(m, &ev, conf);
+    } else if (json) {
+        rc |= json_print(eval_json(m, &ev, conf));
+    } else {
+        eval_print(stdout, &ev);
+    }
+    free(conf);
+    return rc;
+}
+
+/* ------------------------------------------------------------ labels */
+
+static char *
+base_name(const char *path)
+{
+    const char *b = strrchr(path, '/');
+    b = b ? b + 1 : path;
+    char *s = strdup(b);
+    if (!s) {
+        return NULL;
+    }
+    size_t len = strlen(s);
+    if (len > 3 && strcmp(s + len - 3, ".gz") == 0) {
+        s[len -= 3] = '\0';
+    }
+    char *dot = strrchr(s, '.');
+    if (dot && dot != s) {
+        *dot = '\0';
+    }
+    return s;
+}
+
+/* the name without trailing digits, '_' and '-' ("cat10" -> "cat") */
+static char *
+prefix_label(const char *name)
+{
+    char *s = strdup(name);
+    if (!s) {
+        return NULL;
+    }
+    size_t len = strlen(s);
+    while (len > 1 && (strchr("0123456789_-", s[len - 1]) != NULL)) {
+        s[--len] = '\0';
+    }
+    return s;
+}
+
+static char *
+dir_label(const char *path)
+{
+    char *s = strdup(path);
+    if (!s) {
+        return NULL;
+    }
+    char *slash = strrchr(s, '/');
+    if (!slash) {
+        free(s);
+        return strdup(".");
+    }
+    *slash = '\0';
+    char *b = strrchr(s, '/');
+    char *r = strdup(b ? b + 1 : s);
+    free(s);
+    return r;
+}
+
+/* --labels CSV: rows file,label; a row matches a FILE argument by the path
+ * as given, by its base name with extension or without. */
+static int
+labels_from_csv(const char *csv, char **paths, size_t n, char **names, char **labels)
+{
+    size_t size;
+    char *text = slurp(csv, &size);
+    if (!text) {
+        fprintf(stderr, "specl2: %s: cannot read: %s\n", csv, strerror(errno));
+        return EXIT_BAD_INPUT;
+    }
+    const char *p = text;
+    char **f = NULL;
+    int cap = 0, line = 0, rc = 0;
+    while (*p) {
+        line++;
+        int nf = csv_record(&p, &f, &cap);
+        if (nf < 0) {
+            fprintf(stderr, "specl2: %s:%d: unbalanced quotes\n", csv, line);
+            rc = EXIT_BAD_INPUT;
+            break;
+        }
+        if (nf == 1 && f[0][0] == '\0') {
+            free(f[0]);
+            continue;
+        }
+        if (nf != 2) {
+            fprintf(stderr, "specl2: %s:%d: expected `file,label` but found %d fields\n", csv,
+                    line, nf);
+            for (int i = 0; i < nf; i++) {
+                free(f[i]);
+            }
+            rc = EXIT_BAD_INPUT;
+            break;
+        }
+        if (!(line == 1 && strcmp(f[0], "file") == 0 && strcmp(f[1], "label") == 0)) {
+            const char *fb = strrchr(f[0], '/');
+            fb = fb ? fb + 1 : f[0];
+            for (size_t i = 0; i < n; i++) {
+                const char *pb = strrchr(paths[i], '/');
+                pb = pb ? pb + 1 : paths[i];
+                if (strcmp(paths[i], f[0]) == 0 || strcmp(pb, fb) == 0 ||
+                    strcmp(names[i], f[0]) == 0) {
+                    free(labels[i]);
+                    labels[i] = strdup(f[1]);
+                }
+            }
+        }
+        free(f[0]);
+        free(f[1]);
+    }
+    free(f);
+    free(text);
+    return rc;
+}
+
+/* ------------------------------------------------------------ matrix */
+
+typedef enum method {
+    METHOD_L2 = 0,
+    METHOD_SHAPEDNA,
+    METHOD_SHAPEDNA_INV,
+} method;
+
+typedef struct mshape {
+    const char *path;
+    sl2_mesh *mesh;
+    sl2_eigen *eigen;
+    sl2_embed *embed;
+    sl2_error err;
+    sl2_status st;
+} mshape;
+
+typedef struct matrix_job {
+    mshape *shapes;
+    size_t count;
+    int n, n0;
+    method how;
+    bool exhaustive;
+    sl2_mesh_opts mo;
+    /* work items: shapes (loading) then pairs */
+    size_t npairs;
+    size_t *pi, *pj; /* pair list */
+    double *d;
+    atomic_size_t next_load, loaded;
+    atomic_size_t next_pair, done_pairs;
+    atomic_bool stop;
+    pthread_mutex_t lock;
+    sl2_error err;      /* first error */
+    const char *err_file;
+    sl2_status st;
+} matrix_job;
+
+static void
+job_fail(matrix_job *j, const char *file, const sl2_error *err)
+{
+    pthread_mutex_lock(&j->lock);
+    if (j->st == SL2_OK) {
+        j->st = err->code != SL2_OK ? err->code : SL2_EINTERNAL;
+        j->err = *err;
+        j->err_file = file;
+    }
+    pthread_mutex_unlock(&j->lock);
+    atomic_store(&j->stop, true);
+}
+
+static void
+load_one(matrix_job *j, mshape *s)
+{
+    sl2_error err;
+    sl2_error_clear(&err);
+    int need = j->n;
+    sl2_status st;
+    if (file_is_spectrum(s->path)) {
+        st = sl2_spectrum_read(s->path, &s->mesh, &s->eigen, &err);
+        if (st == SL2_OK && (int)sl2_eigen_count(s->eigen) - 1 < need) {
+            st = SL2_EINVAL;
+            err.code = st;
+            snprintf(err.message, sizeof(err.message),
+                     "holds %zu eigenpairs beyond lambda_0 but -n %d needs %d; recompute it with `specl2 eigen MESH -k %d -o FILE`",
+                     sl2_eigen_count(s->eigen) - 1, need, need, need);
+        }
+    } else {
+        st = sl2_mesh_read(s->path, &j->mo, &s->mesh, &err);
+        sl2_operator *op = NULL;
+        if (st == SL2_OK) {
+            st = sl2_operator_build(s->mesh, NULL, &op, &err);
+        }
+        if (st == SL2_OK) {
+            sl2_eigen_opts eo;
+            sl2_eigen_opts_init(&eo);
+            eo.k = need;
+            st = sl2_eigen_solve(op, &eo, &s->eigen, &err);
+        }
+        sl2_operator_destroy(op);
+    }
+    if (st == SL2_OK && j->how == METHOD_L2) {
+        st = sl2_embed_build(s->mesh, s->eigen, j->n, &s->embed, &err);
+    }
+    if (st != SL2_OK) {
+        job_fail(j, s->path, &err);
+    }
+}
+
+static double
+pair_value(matrix_job *j, size_t a, size_t b, sl2_error *err, sl2_status *st)
+{
+    *st = SL2_OK;
+    if (j->how != METHOD_L2) {
+        const double *la = sl2_eigen_values(j->shapes[a].eigen) + 1;
+        const double *lb = sl2_eigen_values(j->shapes[b].eigen) + 1;
+        return sl2_shapedna_distance(la, lb, j->n, j->how == METHOD_SHAPEDNA
+                                                       ? SL2_SHAPEDNA_PLAIN
+                                                       : SL2_SHAPEDNA_INVERSE);
+    }
+    sl2_distance_opts o;
+    sl2_distance_opts_init(&o);
+    o.n = j->n;
+    o.n0 = j->n0;
+    o.method = j->exhaustive ? SL2_SEARCH_EXHAUSTIVE : SL2_SEARCH_FBS;
+    o.threads = 1; /* parallel over pairs instead */
+    sl2_distance_result r;
+    *st = sl2_distance(j->shapes[a].embed, j->shapes[b].embed, &o, &r, err);
+    return r.distance;
+}
+
+static void *
+matrix_worker(void *arg)
+{
+    matrix_job *j = arg;
+    for (;;) {
+        if (atomic_load(&j->stop)) {
+            return NULL;
+        }
+        size_t s = atomic_fetch_add(&j->next_load, 1);
+        if (s >= j->count) {
+            break;
+        }
+        load_one(j, &j->shapes[s]);
+        atomic_fetch_add(&j->loaded, 1);
+    }
+    /* wait for every shape (another worker may still be loading one) */
+    while (atomic_load(&j->loaded) < j->count) {
+        if (atomic_load(&j->stop)) {
+            return NULL;
+        }
+        struct timespec ts = {0, 2000000};
+        nanosleep(&ts, NULL);
+    }
+    for (;;) {
+        if (atomic_load(&j->stop)) {
+            return NULL;
+        }
+        size_t p = atomic_fetch_add(&j->next_pair, 1);
+        if (p >= j->npairs) {
+            return NULL;
+        }
+        sl2_error err;
+        sl2_error_clear(&err);
+        sl2_status st;
+        double v = pair_value(j, j->pi[p], j->pj[p], &err, &st);
+        if (st != SL2_OK) {
+            job_fail(j, NULL, &err);
+            return NULL;
+        }
+        j->d[j->pi[p] * j->count + j->pj[p]] = v;
+        j->d[j->pj[p] * j->count + j->pi[p]] = v;
+        atomic_fetch_add(&j->done_pairs, 1);
+    }
+}
+
+static void
+fmt_time(char *buf, size_t len, double s)
+{
+    if (!isfinite(s) || s < 0) {
+        snprintf(buf, len, "?");
+    } else if (s < 60) {
+        snprintf(buf, len, "%.0f s", s);
+    } else if (s < 3600) {
+        snprintf(buf, len, "%d:%02d min", (int)(s / 60), (int)s % 60);
+    } else {
+        snprintf(buf, len, "%d:%02d h", (int)(s / 3600), ((int)s % 3600) / 60);
+    }
+}
+
+static const char matrix_usage[] =
+    "matrix FILES... [-n 20] [--n0 4 | --exhaustive] [--method l2|shapedna|shapedna-inv] [--labels CSV | --labels-from prefix|dir] [-o MATRIX.csv] [--json] [--jobs J]";
+
+int
+cmd_matrix(int argc, char **argv)
+{
+    static const struct option opts[] = {
+        {"n0", required_argument, NULL, 'b'},
+        {"exhaustive", no_argument, NULL, 'x'},
+        {"method", required_argument, NULL, 'm'},
+        {"labels", required_argument, NULL, 'l'},
+        {"labels-from", required_argument, NULL, 'f'},
+        {"output", required_argument, NULL, 'o'},
+        {"json", no_argument, NULL, 'j'},
+        {"jobs", required_argument, NULL, 'J'},
+        {"threads", required_argument, NULL, 'J'},
+        {"largest-component", no_argument, NULL, 'L'},
+        {"confusion", required_argument, NULL, 'c'},
+        {NULL, 0, NULL, 0},
+    };
+    matrix_job j;
+    memset(&j, 0, sizeof(j));
+    j.n = 20;
+    j.n0 = 4;
+    sl2_mesh_opts_init(&j.mo);
+    bool n0_set = false, json = false;
+    const char *labels_csv = NULL, *labels_from = NULL, *out = NULL, *confusion = NULL;
+    int jobs = 0, c;
+    while ((c = getopt_long(argc, argv, "n:o:", opts, NULL)) != -1) {
+        switch (c) {
+        case 'n':
+            if (!parse_int(optarg, 1, SL2_MAX_DIM, &j.n)) {
+                return usage_error("-n needs an integer between 1 and 64, not '%s'", optarg);
+            }
+            break;
+        case 'b':
+            if (!parse_int(optarg, 1, 16, &j.n0)) {
+                return usage_error("--n0 needs an integer between 1 and 16, not '%s'", optarg);
+            }
+            n0_set = true;
+            break;
+        case 'x': j.exhaustive = true; break;
+        case 'm':
+            if (strcmp(optarg, "l2") == 0) {
+                j.how = METHOD_L2;
+            } else if (strcmp(optarg, "shapedna") == 0) {
+                j.how = METHOD_SHAPEDNA;
+            } else if (strcmp(optarg, "shapedna-inv") == 0) {
+                j.how = METHOD_SHAPEDNA_INV;
+            } else {
+                return usage_error("--method is l2, shapedna or shapedna-inv, not '%s'", optarg);
+            }
+            break;
+        case 'l': labels_csv = optarg; break;
+        case 'f':
+            if (strcmp(optarg, "prefix") != 0 && strcmp(optarg, "dir") != 0) {
+                return usage_error("--labels-from is prefix or dir, not '%s'", optarg);
+            }
+            labels_from = optarg;
+            break;
+        case 'o': out = optarg; break;
+        case 'j': json = true; break;
+        case 'J':
+            if (!parse_int(optarg, 0, 1024, &jobs)) {
+                return usage_error("--jobs needs an integer between 0 and 1024, not '%s'", optarg);
+            }
+            break;
+        case 'L': j.mo.largest_component = true; break;
+        case 'c': confusion = optarg; break;
+        default: return usage_error("unknown option; usage: specl2 %s", matrix_usage);
+        }
+    }
+    if (optind + 2 > argc) {
+        return usage_error("matrix needs at least two FILES (meshes or spectrum files); usage: specl2 %s",
+                           matrix_usage);
+    }
+    if (n0_set && j.exhaustive) {
+        return usage_error("%s: --n0 and --exhaustive exclude each other", "matrix");
+    }
+    if (j.exhaustive && j.n > 30) {
+        return usage_error("%s: --exhaustive tries 2^n sign vectors; use n <= 30", "matrix");
+    }
+    if (j.n0 > j.n) {
+        j.n0 = j.n;
+    }
+    if (labels_csv && labels_from) {
+        return usage_error("%s: --labels and --labels-from exclude each other", "matrix");
+    }
+    if (jobs == 0) {
+        long cpus = sysconf(_SC_NPROCESSORS_ONLN);
+        jobs = cpus > 0 ? (int)cpus : 1;
+    }
+    size_t n = (size_t)(argc - optind);
+    char **paths = argv + optind;
+    lmatrix m;
+    memset(&m, 0, sizeof(m));
+    m.count = n;
+    m.names = calloc(n, sizeof(char *));
+    m.labels = calloc(n, sizeof(char *));
+    m.d = calloc(n * n, sizeof(double));
+    j.shapes = calloc(n, sizeof(mshape));
+    j.npairs = n * (n - 1) / 2;
+    j.pi = malloc(j.npairs * sizeof(size_t));
+    j.pj = malloc(j.npairs * sizeof(size_t));
+    int rc = 0;
+    if (!m.names || !m.labels || !m.d || !j.shapes || !j.pi || !j.pj) {
+        fprintf(stderr, "specl2: out of memory for %zu shapes\n", n);
+        rc = EXIT_INTERNAL;
+        goto done;
+    }
+    /* names: base names, or the paths when two base names collide */
+    for (size_t i = 0; i < n; i++) {
+        m.names[i] = base_name(paths[i]);
+        j.shapes[i].path = paths[i];
+    }
+    bool unique = true;
+    for (size_t i = 0; i < n && unique; i++) {
+        for (size_t k = i + 1; k < n; k++) {
+            if (strcmp(m.names[i], m.names[k]) == 0) {
+                unique = false;
+                break;
+            }
+        }
+    }
+    for (size_t i = 0; i < n; i++) {
+        if (!unique) {
+            free(m.names[i]);
+            m.names[i] = strdup(paths[i]);
+        }
+        m.labels[i] = labels_from && strcmp(labels_from, "prefix") == 0
+                          ? prefix_label(m.names[i] ? m.names[i] : "")
+                      : labels_from ? dir_label(paths[i])
+                                    : strdup("");
+    }
+    if (labels_csv && (rc = labels_from_csv(labels_csv, paths, n, m.names, m.labels)) != 0) {
+        goto done;
+    }
+    size_t p = 0;
+    for (size_t a = 0; a < n; a++) {
+        for (size_t b = a + 1; b < n; b++) {
+            j.pi[p] = a;
+            j.pj[p] = b;
+            p++;
+        }
+    }
+    j.d = m.d;
+    j.count = n;
+    pthread_mutex_init(&j.lock, NULL);
+    int nthreads = jobs;
+    pthread_t *th = calloc((size_t)nthreads, sizeof(pthread_t));
+    if (!th) {
+        rc = EXIT_INTERNAL;
+        goto done;
+    }
+    double t0 = now_s(), t_loaded = 0;
+    int started = 0;
+    for (int t = 0; t < nthreads; t++) {
+        if (pthread_create(&th[t], NULL, matrix_worker, &j) == 0) {
+            started++;
+        }
+    }
+    if (started == 0) {
+        j.stop = true;
+        fprintf(stderr, "specl2: cannot start a worker thread\n");
+        rc = EXIT_INTERNAL;
+    }
+    bool tty = isatty(2) != 0;
+    /* progress: the main thread only watches */
+    while (started > 0 && !atomic_load(&j.stop) && atomic_load(&j.done_pairs) < j.npairs) {
+        struct timespec ts = {0, 200000000};
+        nanosleep(&ts, NULL);
+        size_t ld = atomic_load(&j.loaded), dp = atomic_load(&j.done_pairs);
+        if (ld == n && t_loaded == 0) {
+            t_loaded = now_s();
+        }
+        if (tty) {
+            char left[32] = "?";
+            if (dp > 0 && t_loaded > 0) {
+                fmt_time(left, sizeof(left),
+                         (now_s() - t_loaded) / (double)dp * (double)(j.npairs - dp));
+            }
+            if (ld < n) {
+                fprintf(stderr, "\r\033[Kspecl2: matrix: loaded %zu/%zu shapes", ld, n);
+            } else {
+                fprintf(stderr, "\r\033[Kspecl2: matrix: %zu/%zu pairs (%.0f%%), %s left", dp,
+                        j.npairs, 100.0 * (double)dp / (double)(j.npairs ? j.npairs : 1), left);
+            }
+            fflush(stderr);
+        }
+    }
+    for (int t = 0; t < started; t++) {
+        pthread_join(th[t], NULL);
+    }
+    free(th);
+    if (t_loaded == 0) {
+        t_loaded = now_s();
+    }
+    double total_s = now_s() - t0;
+    if (tty) {
+        fprintf(stderr, "\r\033[K");
+    }
+    if (j.st != SL2_OK) {
+        rc = fail(j.err_file, &j.err);
+        goto done;
+    }
+    if (rc != 0) {
+        goto done;
+    }
+    const char *mname = j.how == METHOD_L2 ? (j.exhaustive ? "exhaustive" : "fbs")
+                        : j.how == METHOD_SHAPEDNA ? "shapedna"
+                                                   : "shapedna-inv";
+    bool all_labelled = true;
+    for (size_t i = 0; i < n; i++) {
+        all_labelled &= m.labels[i][0] != '\0';
+    }
+    if (json) {
+        json_t *names = json_array(), *labels = json_array(), *rows = json_array();
+        for (size_t i = 0; i < n; i++) {
+            json_array_append_new(names, json_string(m.names[i]));
+            json_array_append_new(labels, json_string(m.labels[i]));
+            json_array_append_new(rows, json_row(m.d + i * n, n));
+        }
+        json_t *o = json_pack("{s:s, s:i, s:i, s:I, s:o, s:o, s:o, s:{s:f, s:f, s:f}}", "method",
+                              mname, "n", j.n, "n0", j.exhaustive ? j.n : j.n0, "count",
+                              (json_int_t)n, "names", names, "labels", labels, "matrix", rows,
+                              "timings", "total_s", total_s, "load_s", t_loaded - t0, "pairs_s",
+                              total_s - (t_loaded - t0));
+        if (all_labelled && n >= 2) {
+            json_t *ev = NULL;
+            if ((rc = evaluate_matrix(&m, true, confusion, &ev)) != 0) {
+                json_decref(o);
+                goto done;
+            }
+            json_object_set_new(o, "evaluation", ev);
+        }
+        if (out && (rc = lmatrix_write(out, &m)) != 0) {
+            json_decref(o);
+            goto done;
+        }
+        rc = json_print(o);
+        goto done;
+    }
+    if ((rc = lmatrix_write(out ? out : "-", &m)) != 0) {
+        goto done;
+    }
+    if (out) {
+        printf("# %zu shapes, %zu pairs, %s, n = %d%s: %.2f s (loading %.2f s, %d threads); wrote %s\n",
+               n, j.npairs, mname, j.n,
+               j.how == METHOD_L2 && !j.exhaustive ? (j.n0 == 4 ? ", n0 = 4" : ", n0 set") : "",
+               total_s, t_loaded - t0, started, out);
+        if (all_labelled) {
+            rc = evaluate_matrix(&m, false, confusion, NULL);
+        }
+    } else {
+        fprintf(stderr, "specl2: %zu pairs in %.2f s\n", j.npairs, total_s);
+    }
+done:
+    if (j.shapes) {
+        for (size_t i = 0; i < n; i++) {
+            sl2_embed_destroy(j.shapes[i].embed);
+            sl2_eigen_destroy(j.shapes[i].eigen);
+            sl2_mesh_destroy(j.shapes[i].mesh);
+        }
+    }
+    free(j.shapes);
+    free(j.pi);
+    free(j.pj);
+    lmatrix_free(&m);
+    return rc;
+}
+
+/* ------------------------------------------------------------ mds */
+
+/* A labelled scatter plot: a colour per class, a legend, the names as
+ * tooltips (<title>), readable in any browser. */
+static int
+write_svg(const char *path, const lmatrix *m, const double *xy, int dims, const char *title)
+{
+    static const char *const palette[] = {"#1f77b4", "#ff7f0e", "#2ca02c", "#d62728",
+                                          "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+                                          "#bcbd22", "#17becf", "#393b79", "#637939",
+                                          "#8c6d31", "#843c39", "#7b4173", "#3182bd"};
+    const int np = (int)(sizeof(palette) / sizeof(palette[0]));
+    FILE *f = fopen(path, "w");
+    if (!f) {
+        fprintf(stderr, "specl2: %s: cannot create: %s\n", path, strerror(errno));
+        return EXIT_BAD_INPUT;
+    }
+    double x0 = INFINITY, x1 = -INFINITY, y0 = INFINITY, y1 = -INFINITY;
+    for (size_t i = 0; i < m->count; i++) {
+        double x = xy[i * (size_t)dims], y = dims > 1 ? xy[i * (size_t)dims + 1] : 0;
+        x0 = fmin(x0, x);
+        x1 = fmax(x1, x);
+        y0 = fmin(y0, y);
+        y1 = fmax(y1, y);
+    }
+    double span = fmax(x1 - x0, y1 - y0);
+    if (!(span > 0)) {
+        span = 1;
+    }
+    const double W = 640, H = 640, pad = 40, legend_w = 180;
+    double sc = (W - 2 * pad) / span;
+    double cx = 0.5 * (x0 + x1), cy = 0.5 * (y0 + y1);
+    fprintf(f, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
+    fprintf(f,
+            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%.0f\" height=\"%.0f\" viewBox=\"0 0 %.0f %.0f\" font-family=\"sans-serif\" font-size=\"12\">\n",
+            W + legend_w, H + 30, W + legend_w, H + 30);
+    fprintf(f, "<rect width=\"100%%\" height=\"100%%\" fill=\"white\"/>\n");
+    fprintf(f, "<text x=\"%.0f\" y=\"20\" font-size=\"14\">", pad);
+    for (const char *s = title; *s; s++) {
+        if (*s == '<') {
+            fputs("&lt;", f);
+        } else if (*s == '&') {
+            fputs("&amp;", f);
+        } else {
+            fputc(*s, f);
+        }
+    }
+    fprintf(f, "</text>\n");
+    fprintf(f, "<rect x=\"%.0f\" y=\"30\" width=\"%.0f\" height=\"%.0f\" fill=\"none\" stroke=\"#ccc\"/>\n",
+            pad / 2, W - pad, H - pad);
+    for (size_t i = 0; i < m->count; i++) {
+        double x = xy[i * (size_t)dims], y = dims > 1 ? xy[i * (size_t)dims + 1] : 0;
+        double px = W / 2 + (x - cx) * sc, py = 30 + (H - pad) / 2 - (y - cy) * sc;
+        int cl = m->classes ? m->label_id[i] : 0;
+        fprintf(f, "<circle cx=\"%.2f\" cy=\"%.2f\" r=\"5\" fill=\"%s\" fill-opacity=\"0.85\" stroke=\"black\" stroke-width=\"0.5\"><title>",
+                px, py, palette[cl % np]);
+        for (const char *s = m->names[i]; *s; s++) {
+            if (*s == '<') {
+                fputs("&lt;", f);
+            } else if (*s == '&') {
+                fputs("&amp;", f);
+            } else {
+                fputc(*s, f);
+            }
+        }
+        fprintf(f, "</title></circle>\n");
+    }
+    for (size_t c = 0; c < m->classes; c++) {
+        double ly = 50 + 20 * (double)c;
+        fprintf(f, "<circle cx=\"%.0f\" cy=\"%.0f\" r=\"5\" fill=\"%s\" stroke=\"black\" stroke-width=\"0.5\"/>\n",
+                W + 10, ly, palette[c % (size_t)np]);
+        fprintf(f, "<text x=\"%.0f\" y=\"%.0f\">", W + 22, ly + 4);
+        for (const char *s = m->class_names[c]; *s; s++) {
+            if (*s == '<') {
+                fputs("&lt;", f);
+            } else if (*s == '&') {
+                fputs("&amp;", f);
+            } else {
+                fputc(*s, f);
+            }
+        }
+        fprintf(f, "</text>\n");
+    }
+    fprintf(f, "</svg>\n");
+    int bad = ferror(f);
+    bad |= fclose(f);
+    if (bad) {
+        fprintf(stderr, "specl2: %s: write failed\n", path);
+        return EXIT_BAD_INPUT;
+    }
+    return 0;
+}
+
+int
+cmd_mds(int argc, char **argv)
+{
+    static const struct option opts[] = {
+        {"dims", required_argument, NULL, 'd'},
+        {"output", required_argument, NULL, 'o'},
+        {"svg", required_argument, NULL, 's'},
+        {"title", required_argument, NULL, 't'},
+        {"json", no_argument, NULL, 'j'},
+        {NULL, 0, NULL, 0},
+    };
+    int dims = 2, c;
+    const char *out = NULL, *svg = NULL, *title = NULL;
+    bool json = false;
+    while ((c = getopt_long(argc, argv, "o:", opts, NULL)) != -1) {
+        switch (c) {
+        case 'd':
+            if (!parse_int(optarg, 1, 100, &dims)) {
+                return usage_error("--dims needs an integer between 1 and 100, not '%s'", optarg);
+            }
+            break;
+        case 'o': out = optarg; break;
+        case 's': svg = optarg; break;
+        case 't': title = optarg; break;
+        case 'j': json = true; break;
+        default:
+            return usage_error("%s: unknown option; usage: specl2 mds MATRIX.csv [--dims 2] [-o mds.csv] [--svg mds.svg] [--json]",
+                               "mds");
+        }
+    }
+    if (optind + 1 != argc) {
+        return usage_error("%s needs exactly one MATRIX.csv argument (from `specl2 matrix -o`)",
+                           "mds");
+    }
+    const char *path = argv[optind];
+    lmatrix m;
+    int rc = lmatrix_read(path, &m);
+    if (rc != 0) {
+        return rc;
+    }
+    if ((size_t)dims > m.count) {
+        fprintf(stderr, "specl2: %s: %zu shapes cannot be placed in %d dimensions; use --dims <= %zu\n",
+                path, m.count, dims, m.count);
+        lmatrix_free(&m);
+        return EXIT_BAD_INPUT;
+    }
+    if (!lmatrix_classes(&m)) {
+        m.classes = 0;
+    }
+    double *xy = malloc(m.count * (size_t)dims * sizeof(double));
+    double *ev = malloc((size_t)dims * sizeof(double));
+    sl2_error err;
+    sl2_error_clear(&err);
+    if (!xy || !ev) {
+        rc = EXIT_INTERNAL;
+        goto done;
+    }
+    if (sl2_mds(m.count, m.d, dims, xy, ev, &err) != SL2_OK) {
+        rc = fail(path, &err);
+        goto done;
+    }
+    if (svg) {
+        char t[512];
+        snprintf(t, sizeof(t), "classical MDS of %s (%zu shapes)", path, m.count);
+        if ((rc = write_svg(svg, &m, xy, dims, title ? title : t)) != 0) {
+            goto done;
+        }
+    }
+    if (json) {
+        json_t *pts = json_array(), *eva = json_array();
+        for (int a = 0; a < dims; a++) {
+            json_array_append_new(eva, json_real(ev[a]));
+        }
+        for (size_t i = 0; i < m.count; i++) {
+            json_array_append_new(pts, json_pack("{s:s, s:s, s:o}", "name", m.names[i], "label",
+                                                 m.labels[i], "coords",
+                                                 json_row(xy + i * (size_t)dims, (size_t)dims)));
+        }
+        rc = json_print(json_pack("{s:i, s:o, s:o}", "dims", dims, "eigenvalues", eva, "points", pts));
+        if (!out) {
+            goto done;
+        }
+    }
+    FILE *f = !out || strcmp(out, "-") == 0 ? stdout : fopen(out, "w");
+    if (!f) {
+        fprintf(stderr, "specl2: %s: cannot create: %s\n", out, strerror(errno));
+        rc = EXIT_BAD_INPUT;
+        goto done;
+    }
+    fputs("name,label", f);
+    for (int a = 0; a < dims; a++) {
+        fprintf(f, ",%c%d", 'x', a + 1);
+    }
+    fputc('\n', f);
+    for (size_t i = 0; i < m.count; i++) {
+        csv_field(f, m.names[i]);
+        fputc(',', f);
+        csv_field(f, m.labels[i]);
+        for (int a = 0; a < dims; a++) {
+            fprintf(f, ",%.17g", xy[i * (size_t)dims + a]);
+        }
+        fputc('\n', f);
+    }
+    int bad = ferror(f);
+    bad |= f == stdout ? fflush(f) : fclose(f);
+    if (bad) {
+        fprintf(stderr, "specl2: %s: write failed\n", out ? out : "stdout");
+        rc = EXIT_BAD_INPUT;
+    }
+done:
+    free(xy);
+    free(ev);
+    lmatrix_free(&m);
+    return rc;
+}
+
+/* ------------------------------------------------------------ evaluate */
+
+int
+cmd_evaluate(int argc, char **argv)
+{
+    static const struct option opts[] = {
+        {"json", no_argument, NULL, 'j'},
+        {"confusion", required_argument, NULL, 'c'},
+        {NULL, 0, NULL, 0},
+    };
+    bool json = false;
+    const char *confusion = NULL;
+    int c;
+    while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
+        switch (c) {
+        case 'j': json = true; break;
+        case 'c': confusion = optarg; break;
+        default:
+            return usage_error("%s: unknown option; usage: specl2 evaluate MATRIX.csv [--json] [--confusion OUT.csv]",
+                               "evaluate");
+        }
+    }
+    if (optind + 1 != argc) {
+        return usage_error("%s needs exactly one MATRIX.csv argument", "evaluate");
+    }
+    lmatrix m;
+    int rc = lmatrix_read(argv[optind], &m);
+    if (rc != 0) {
+        return rc;
+    }
+    rc = evaluate_matrix(&m, json, confusion, NULL);
+    lmatrix_free(&m);
+    return rc;
+}
