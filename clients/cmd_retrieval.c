@@ -995,10 +995,12 @@ cmd_matrix(int argc, char **argv)
         goto done;
     }
     if (out) {
+        char band[32] = "";
+        if (j.how == METHOD_L2 && !j.exhaustive) {
+            snprintf(band, sizeof(band), ", n0 = %d", j.n0);
+        }
         printf("# %zu shapes, %zu pairs, %s, n = %d%s: %.2f s (loading %.2f s, %d threads); wrote %s\n",
-               n, j.npairs, mname, j.n,
-               j.how == METHOD_L2 && !j.exhaustive ? (j.n0 == 4 ? ", n0 = 4" : ", n0 set") : "",
-               total_s, t_loaded - t0, started, out);
+               n, j.npairs, mname, j.n, band, total_s, t_loaded - t0, started, out);
         if (all_labelled) {
             rc = evaluate_matrix(&m, false, confusion, NULL);
         }
