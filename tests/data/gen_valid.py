@@ -82,3 +82,16 @@ s = ['OFF', '# a unit cube of quads', '8 6 12'] + ['%d %d %d' % c for c in C] + 
 w('cube_quads.off', ('\n'.join(s) + '\n').encode())
 s = ['v %d %d %d' % c for c in C] + ['f ' + ' '.join(str(k + 1) for k in q) for q in Q]
 w('cube_quads.obj', ('\n'.join(s) + '\n').encode())
+
+# GIfTI, plain Base64Binary, float64 big-endian coordinates in column-major order
+def da2(intent, dtype, dims, raw, order, endian):
+    return ('<DataArray Intent="%s" DataType="%s" ArrayIndexingOrder="%s" Dimensionality="2" '
+            'Dim0="%d" Dim1="3" Encoding="Base64Binary" Endian="%s" ExternalFileName="" '
+            'ExternalFileOffset=""><Data>%s</Data></DataArray>\n'
+            % (intent, dtype, order, dims, endian, base64.b64encode(raw).decode()))
+cols = [v[c] for c in range(3) for v in V]
+x = '<?xml version="1.0" encoding="UTF-8"?>\n<GIFTI Version="1.0" NumberOfDataArrays="2">\n'
+x += da2('NIFTI_INTENT_POINTSET', 'NIFTI_TYPE_FLOAT64', nv, struct.pack('>%dd' % len(cols), *cols), 'ColumnMajorOrder', 'BigEndian')
+x += da2('NIFTI_INTENT_TRIANGLE', 'NIFTI_TYPE_INT32', nf, b''.join(struct.pack('<3i', *f) for f in F), 'RowMajorOrder', 'LittleEndian')
+x += '</GIFTI>\n'
+w('icosphere_80_b64_be_f64_col.gii', x.encode())
