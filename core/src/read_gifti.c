@@ -34,32 +34,114 @@ static pthread_mutex_t gifti_lock = PTHREAD_MUTEX_INITIALIZER;
 /* base64+zlib can expand a file by about 1000:1 (deflate's limit is 1032:1). */
 #define MAX_EXPANSION 1100
 
-/* Well-formedness first, with expat (which libgiftiio uses too): a clear
- * message with the line, and libgiftiio never sees broken XML (it would
- * print its own complaint to stderr). */
+/* Structure first, with expat (which libgiftiio uses too): well-formed XML,
+ * a GIFTI root, DataArray elements directly under it, each with at most one
+ * Data element, as many as NumberOfDataArrays says. Broken files get a clear
+ * message with the line, and libgiftiio never sees them (on some it prints
+ * to stderr or leaks memory). */
+typedef struct xml_check {
+    XML_Parser p;
+    int depth;
+    bool in_da;      /* inside a DataArray (depth 2) */
+    int data_in_da;  /* Data elements in the current DataArray */
+    long n_da, declared;
+    const char *problem; /* first structural problem, static text */
+    size_t line;
+} xml_check;
+
+static void XMLCALL
+xml_start(void *ud, const XML_Char *el, const XML_Char **attr)
+{
+    xml_check *c = ud;
+    c->depth++;
+    if (c->problem) {
+        return;
+    }
+    bool bad = false;
+    if (c->depth == 1) {
+        if (strcmp(el, "GIFTI") != 0) {
+            c->problem = "the root element is not GIFTI";
+        }
+        for (int i = 0; attr[i] && attr[i + 1]; i += 2) {
+            if (strcmp(attr[i], "NumberOfDataArrays") == 0) {
+                char *end;
+                c->declared = strtol(attr[i + 1], &end, 10);
+                bad = *end != '\0' || c->declared < 0;
+            }
+        }
+        if (bad) {
+            c->problem = "NumberOfDataArrays is not a count";
+        }
+    } else if (strcmp(el, "DataArray") == 0) {
+        if (c->depth != 2) {
+            c->problem = "a DataArray is nested inside another element";
+        }
+        c->in_da = true;
+        c->data_in_da = 0;
+        c->n_da++;
+    } else if (strcmp(el, "Data") == 0) {
+        if (!c->in_da || c->depth != 3) {
+            c->problem = "a Data element is outside a DataArray";
+        } else if (++c->data_in_da > 1) {
+            c->problem = "a DataArray has more than one Data element";
+        }
+    }
+    if (c->problem) {
+        c->line = (size_t)XML_GetCurrentLineNumber(c->p);
+    }
+}
+
+static void XMLCALL
+xml_end(void *ud, const XML_Char *el)
+{
+    xml_check *c = ud;
+    if (c->depth == 2 && strcmp(el, "DataArray") == 0) {
+        c->in_da = false;
+    }
+    c->depth--;
+}
+
 static sl2_status
 check_xml(const char *data, size_t size, const char *name, sl2_error *err)
 {
-    XML_Parser p = XML_ParserCreate(NULL);
-    if (!p) {
+    char where[SL2_ERROR_WHERE_LEN];
+    xml_check c;
+    memset(&c, 0, sizeof c);
+    c.declared = -1;
+    c.p = XML_ParserCreate(NULL);
+    if (!c.p) {
         return SL2_ENOMEM_ERR(err, "the XML parser");
     }
+    XML_SetUserData(c.p, &c);
+    XML_SetElementHandler(c.p, xml_start, xml_end);
     sl2_status st = SL2_OK;
     size_t off = 0;
     do {
         size_t chunk = size - off > (1u << 30) ? (1u << 30) : size - off;
-        if (XML_Parse(p, data + off, (int)chunk, off + chunk == size) == XML_STATUS_ERROR) {
-            char where[SL2_ERROR_WHERE_LEN];
-            size_t line = (size_t)XML_GetCurrentLineNumber(p);
+        if (XML_Parse(c.p, data + off, (int)chunk, off + chunk == size) == XML_STATUS_ERROR) {
+            size_t line = (size_t)XML_GetCurrentLineNumber(c.p);
             sl2i_where_line(where, sizeof where, name, line);
             st = SL2_ERR(err, SL2_EFORMAT, where, "%s:%zu: the GIfTI XML is not well-formed (%s)",
-                         name, line, XML_ErrorString(XML_GetErrorCode(p)));
+                         name, line, XML_ErrorString(XML_GetErrorCode(c.p)));
             break;
         }
         off += chunk;
-    } while (off < size);
-    XML_ParserFree(p);
-    return st;
+    } while (off < size && !c.problem);
+    XML_ParserFree(c.p);
+    if (st != SL2_OK) {
+        return st;
+    }
+    if (c.problem) {
+        sl2i_where_line(where, sizeof where, name, c.line);
+        return SL2_ERR(err, SL2_EFORMAT, where, "%s:%zu: not a valid GIfTI file: %s", name,
+                       c.line, c.problem);
+    }
+    if (c.declared >= 0 && c.declared != c.n_da) {
+        return SL2_ERR(err, SL2_EFORMAT, name,
+                       "%s: not a valid GIfTI file: NumberOfDataArrays is %ld but it holds %ld "
+                       "DataArray elements", name, c.declared, c.n_da);
+    }
+    return SL2_OK;
 }
 
 static sl2_status

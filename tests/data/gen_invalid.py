@@ -111,6 +111,10 @@ case('gifti_external', good.replace('Encoding="ASCII"', 'Encoding="ExternalFileB
 case('gifti_no_pointset', gii(('NIFTI_INTENT_SHAPE', 'NIFTI_TYPE_FLOAT32', 4, 1, '1 2 3 4')))
 case('gifti_lying_dims', gii(('NIFTI_INTENT_POINTSET', 'NIFTI_TYPE_FLOAT32', 2000000000, 3, '0 0 0'), T))
 case('gifti_no_triangles', gii(P))
+# (found by fuzzing: libgiftiio leaks memory on a second Data element)
+case('gifti_two_data', good.replace('</Data>\n</DataArray>\n<DataArray Intent="NIFTI_INTENT_TRIANGLE"', '</Data>\n<Data>', 1).replace(' DataType="NIFTI_TYPE_INT32"', '', 1).split('ArrayIndexingOrder="RowMajorOrder" Dimensionality="2" Dim0="4" Dim1="3" Encoding="ASCII" Endian="LittleEndian" ExternalFileName="" ExternalFileOffset="">\n<Data>0 2')[0] + '0 2 1 0 1 3 1 2 3 0 3 2</Data>\n</DataArray>\n</GIFTI>\n')
+case('gifti_count_mismatch', good.replace('NumberOfDataArrays="2"', 'NumberOfDataArrays="3"'))
+case('gifti_wrong_root', good.replace('<GIFTI Version', '<!DOCTYPE GIFTI>\n<SURFACE Version').replace('</GIFTI>', '</SURFACE>'))
 case('gifti_bad_shape', gii(('NIFTI_INTENT_POINTSET', 'NIFTI_TYPE_FLOAT32', 6, 2, '0 0 0 1 0 0 0 1 0 0 0 1'), T))
 # ---- limits (limit_exceeded) on honest files
 case('ply_face_limit', ply_bin(4, 4, tet_v, tet_f), 'max_faces 2\n')
