@@ -30,13 +30,14 @@
  *    as soon as the hierarchy proves it exceeds the budget.
  * Statistics (pruned) may vary with the thread count; results do not.
  */
-#define _POSIX_C_SOURCE 200809L
+#define _GNU_SOURCE /* qsort_r */
 #include <math.h>
 #include <pthread.h>
 #include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
+#include <stdio.h>
 
 #include "sl2/match.h"
 #include "bvh_int.h"
@@ -167,74 +168,91 @@ pool_finish(pool *p)
     pthread_cond_destroy(&p->done);
 }
 
-/* ------------------------------------------------------------ directions */
+/* ----------------------------------------------------------------- levels */
 
-/* One direction: the vertices of `q` queried against the hierarchy of the
- * other surface. */
-typedef struct dirwork {
-    const sl2_embed *q;    /* query embedding */
-    const sl2_embed *t;    /* target embedding (the tree's) */
-    sl2i_bvh *tree;        /* over t, current m */
-    size_t nq;
-    /* output of the current evaluation */
+/* Per-vertex results of one evaluation in one direction. */
+typedef struct vbuf {
     double *d;
     int32_t *tri;
-    double *st;            /* 2 per vertex */
-    /* reference: best complete sign vector at the current m */
-    double *rd;
-    int32_t *rtri;
-    double *rst;
-    /* previous band's winner (m' < m) */
-    double *pd;
-    int32_t *ptri;
-    double *pst;
-    double *lb;            /* lower bounds for the current sign vector */
-    double value;          /* sum A_i d_i of the last complete evaluation */
-} dirwork;
+    double *st; /* 2 per vertex */
+} vbuf;
+
+/* The search runs over levels m_1 < m_2 < ... < m_K = n (multiples of n0):
+ * at level k a sign vector fixes the signs of coordinates [0, m_k) and is
+ * evaluated in m_k dimensions. Direction 0 queries the vertices of a
+ * against tree[0] (over b), direction 1 those of b against tree[1]. */
+typedef struct level {
+    int m, start;
+    sl2i_bvh *tree[2];
+    vbuf cur[2];        /* the last evaluation */
+    vbuf ref[2];        /* the best complete sibling so far */
+    bool have_ref;
+    uint64_t ref_gamma;
+    double ref_val[2];
+    double cur_val[2];
+} level;
+
+typedef struct search {
+    const sl2_embed *emb[2]; /* a, b */
+    size_t nq[2];
+    int n, nlev;
+    level *lev;
+    pool pool;
+    double *lb[2];           /* per-vertex lower bounds, current candidate */
+    int32_t *order[2];       /* processing order, current candidate */
+    double *key[2];
+    double tol;              /* absolute distance tolerance */
+    double scale;
+    uint64_t sign_vectors, pruned, visits, queries;
+    double build_s;
+    sl2_progress_fn progress;
+    void *progress_user;
+    /* global best complete sign vector in n dimensions */
+    bool have_best;
+    uint64_t best_gamma;
+    double best, best_ab, best_ba;
+    double covered, total; /* progress */
+} search;
 
 static void
-dir_free(dirwork *w)
+vbuf_free(vbuf *v)
 {
-    sl2i_bvh_destroy(w->tree);
-    sl2i_free(w->d);
-    sl2i_free(w->tri);
-    sl2i_free(w->st);
-    sl2i_free(w->rd);
-    sl2i_free(w->rtri);
-    sl2i_free(w->rst);
-    sl2i_free(w->pd);
-    sl2i_free(w->ptri);
-    sl2i_free(w->pst);
-    sl2i_free(w->lb);
-    memset(w, 0, sizeof(*w));
+    sl2i_free(v->d);
+    sl2i_free(v->tri);
+    sl2i_free(v->st);
+    v->d = NULL;
+    v->tri = NULL;
+    v->st = NULL;
 }
 
 static bool
-dir_alloc(dirwork *w, const sl2_embed *q, const sl2_embed *t, bool search)
+vbuf_alloc(vbuf *v, size_t n)
 {
-    memset(w, 0, sizeof(*w));
-    w->q = q;
-    w->t = t;
-    w->nq = q->nv;
-    size_t n = w->nq;
-    w->d = sl2i_malloc_array(n, sizeof(double));
-    w->tri = sl2i_malloc_array(n, sizeof(int32_t));
-    w->st = sl2i_malloc_array(n, 2 * sizeof(double));
-    bool ok = w->d && w->tri && w->st;
-    if (search) {
-        w->rd = sl2i_malloc_array(n, sizeof(double));
-        w->rtri = sl2i_malloc_array(n, sizeof(int32_t));
-        w->rst = sl2i_malloc_array(n, 2 * sizeof(double));
-        w->pd = sl2i_malloc_array(n, sizeof(double));
-        w->ptri = sl2i_malloc_array(n, sizeof(int32_t));
-        w->pst = sl2i_malloc_array(n, 2 * sizeof(double));
-        w->lb = sl2i_malloc_array(n, sizeof(double));
-        ok = ok && w->rd && w->rtri && w->rst && w->pd && w->ptri && w->pst && w->lb;
+    v->d = sl2i_malloc_array(n, sizeof(double));
+    v->tri = sl2i_malloc_array(n, sizeof(int32_t));
+    v->st = sl2i_malloc_array(n, 2 * sizeof(double));
+    return v->d && v->tri && v->st;
+}
+
+static void
+search_free(search *s)
+{
+    if (s->lev) {
+        for (int k = 0; k < s->nlev; k++) {
+            level *lv = &s->lev[k];
+            for (int d = 0; d < 2; d++) {
+                sl2i_bvh_destroy(lv->tree[d]);
+                vbuf_free(&lv->cur[d]);
+                vbuf_free(&lv->ref[d]);
+            }
+        }
+        sl2i_free(s->lev);
     }
-    if (!ok) {
-        dir_free(w);
+    for (int d = 0; d < 2; d++) {
+        sl2i_free(s->lb[d]);
+        sl2i_free(s->order[d]);
+        sl2i_free(s->key[d]);
     }
-    return ok;
 }
 
 /* Flip and truncate a query point. */
@@ -246,45 +264,93 @@ flip_query(const double *w, int m, uint64_t gamma, double *q)
     }
 }
 
+/* The point of `t`'s face `f` at (s, t) in its first m coordinates. */
+static inline void
+surface_point(const sl2_embed *t, int32_t f, double ss, double tt, int m, double *y)
+{
+    const int32_t *v = t->faces + 3 * (size_t)f;
+    const double *p0 = t->points + (size_t)v[0] * (size_t)t->dim;
+    const double *p1 = t->points + (size_t)v[1] * (size_t)t->dim;
+    const double *p2 = t->points + (size_t)v[2] * (size_t)t->dim;
+    for (int k = 0; k < m; k++) {
+        y[k] = p0[k] + ss * (p1[k] - p0[k]) + tt * (p2[k] - p0[k]);
+    }
+}
+
+static sl2_status
+level_trees(search *s, level *lv, sl2_error *err)
+{
+    if (lv->tree[0]) {
+        return SL2_OK;
+    }
+    double t0 = sl2i_now();
+    for (int d = 0; d < 2; d++) {
+        const sl2_embed *t = s->emb[1 - d];
+        sl2_status st = sl2i_bvh_build(t->points, t->nv, t->dim, lv->m, t->faces, t->nf, s->scale,
+                                       &lv->tree[d], err);
+        if (st != SL2_OK) {
+            return st;
+        }
+    }
+    s->build_s += sl2i_now() - t0;
+    return SL2_OK;
+}
+
+static void
+level_drop_trees(level *lv)
+{
+    for (int d = 0; d < 2; d++) {
+        sl2i_bvh_destroy(lv->tree[d]);
+        lv->tree[d] = NULL;
+    }
+}
+
 /* ------------------------------------------------------------- evaluation */
 
 typedef struct evaljob {
-    dirwork *dir[2];
-    int m;
+    search *s;
+    level *lv;
     uint64_t gamma;
     double thr;              /* abandon once a running value exceeds it */
     const int32_t *hint[2];  /* per-vertex hint faces or NULL */
-    bool have_lb;            /* dir->lb holds lower bounds */
-    double tol;              /* absolute distance tolerance */
+    bool have_lb, use_order;
     size_t nch[2], nitems;
     atomic_size_t next;
     atomic_int abandoned;
     pthread_mutex_t mu;
     double V[2];             /* running lower bounds of the directed means */
     atomic_uint_fast64_t visits;
+    atomic_uint_fast64_t queries;
 } evaljob;
 
 static void
-eval_item(evaljob *j, int dirn, size_t chunk)
+eval_item(evaljob *j, int dn, size_t chunk)
 {
-    dirwork *w = j->dir[dirn];
-    const int m = j->m;
-    const int dim = w->q->dim;
-    const double *wts = w->q->weights;
-    size_t lo = chunk * CHUNK, hi = lo + CHUNK < w->nq ? lo + CHUNK : w->nq;
+    search *s = j->s;
+    level *lv = j->lv;
+    const sl2_embed *qe = s->emb[dn];
+    const int m = lv->m;
+    const int dim = qe->dim;
+    const double *wts = qe->weights;
+    const double *lb = s->lb[dn];
+    const int32_t *order = s->order[dn];
+    vbuf *out = &lv->cur[dn];
+    size_t nq = s->nq[dn];
+    size_t lo = chunk * CHUNK, hi = lo + CHUNK < nq ? lo + CHUNK : nq;
     double vsnap = 0.0;
     bool bounded = j->thr < INFINITY;
     if (bounded) {
         pthread_mutex_lock(&j->mu);
-        vsnap = j->V[dirn];
+        vsnap = j->V[dn];
         pthread_mutex_unlock(&j->mu);
     }
     double acc = 0.0;
-    uint64_t vis = 0;
+    uint64_t vis = 0, nqd = 0;
     double q[SL2_MAX_DIM];
-    for (size_t i = lo; i < hi; i++) {
-        flip_query(w->q->points + i * (size_t)dim, m, j->gamma, q);
-        double lbi = j->have_lb ? w->lb[i] : 0.0;
+    for (size_t pos = lo; pos < hi; pos++) {
+        size_t i = j->use_order ? (size_t)order[pos] : pos;
+        flip_query(qe->points + i * (size_t)dim, m, j->gamma, q);
+        double lbi = j->have_lb ? lb[i] : 0.0;
         double bound2 = INFINITY;
         if (bounded && wts[i] > 0.0) {
             /* d_i > lb_i + (thr - V)/A_i would push this direction past thr */
@@ -295,24 +361,26 @@ eval_item(evaljob *j, int dirn, size_t chunk)
             bound2 = budget * budget;
         }
         sl2i_hit h;
-        int32_t hint = j->hint[dirn] ? j->hint[dirn][i] : -1;
-        sl2i_bvh_nearest(w->tree, q, hint, bound2, &h, &vis);
+        int32_t hint = j->hint[dn] ? j->hint[dn][i] : -1;
+        sl2i_bvh_nearest(lv->tree[dn], q, hint, bound2, &h, &vis);
+        nqd++;
         if (h.face < 0) {
             atomic_store(&j->abandoned, 1);
             break;
         }
         double d = sqrt(h.d2);
-        w->d[i] = d;
-        w->tri[i] = h.face;
-        w->st[2 * i] = h.s;
-        w->st[2 * i + 1] = h.t;
+        out->d[i] = d;
+        out->tri[i] = h.face;
+        out->st[2 * i] = h.s;
+        out->st[2 * i + 1] = h.t;
         acc += wts[i] * (d - lbi);
     }
     atomic_fetch_add(&j->visits, vis);
+    atomic_fetch_add(&j->queries, nqd);
     if (bounded) {
         pthread_mutex_lock(&j->mu);
-        j->V[dirn] += acc;
-        if (j->V[dirn] > j->thr) {
+        j->V[dn] += acc;
+        if (j->V[dn] > j->thr) {
             atomic_store(&j->abandoned, 1);
         }
         pthread_mutex_unlock(&j->mu);
@@ -333,78 +401,81 @@ eval_worker(void *arg)
         }
         /* interleave the two directions so either can trigger abandonment */
         size_t both = j->nch[0] < j->nch[1] ? j->nch[0] : j->nch[1];
-        int dirn;
+        int dn;
         size_t c;
         if (k < 2 * both) {
-            dirn = (int)(k & 1);
+            dn = (int)(k & 1);
             c = k >> 1;
         } else {
-            dirn = j->nch[0] > j->nch[1] ? 0 : 1;
+            dn = j->nch[0] > j->nch[1] ? 0 : 1;
             c = k - both;
         }
-        eval_item(j, dirn, c);
+        eval_item(j, dn, c);
     }
 }
 
-typedef struct search {
-    const sl2_embed *a, *b;
-    int n;
-    pool pool;
-    dirwork dir[2];   /* 0: a -> tree(b) (ab), 1: b -> tree(a) (ba) */
-    int m;            /* dimension of the current trees */
-    double tol;       /* absolute distance tolerance (coordinate scale) */
-    uint64_t sign_vectors, pruned, visits;
-    double build_s;
-    sl2_progress_fn progress;
-    void *progress_user;
-    /* best complete sign vector at the current m */
-    bool have_ref;
-    uint64_t ref_gamma;
-    double best, best_ab, best_ba;
-} search;
-
-static sl2_status
-set_dim(search *s, int m, sl2_error *err)
-{
-    if (s->m == m && s->dir[0].tree) {
-        return SL2_OK;
-    }
-    double t0 = sl2i_now();
-    for (int k = 0; k < 2; k++) {
-        sl2i_bvh_destroy(s->dir[k].tree);
-        s->dir[k].tree = NULL;
-    }
-    for (int k = 0; k < 2; k++) {
-        const sl2_embed *t = s->dir[k].t;
-        sl2_status st = sl2i_bvh_build(t->points, t->nv, t->dim, m, t->faces, t->nf, s->tol * 1e11,
-                                       &s->dir[k].tree, err);
-        if (st != SL2_OK) {
-            return st;
-        }
-    }
-    s->m = m;
-    s->build_s += sl2i_now() - t0;
-    return SL2_OK;
-}
-
-/* Margin added to the best value before anything is abandoned. */
-static inline double
-abandon_thr(const search *s)
-{
-    if (!s->have_ref) {
-        return INFINITY;
-    }
-    return s->best + 1e-9 * s->best + s->tol;
-}
-
-/* Per-vertex lower bounds for gamma (reference and floor); returns false
- * when a directed bound already exceeds thr (gamma pruned). */
+/* Evaluate gamma at level lv into lv->cur. Returns true when complete
+ * (values in lv->cur_val, summed in vertex order), false when abandoned. */
 static bool
-lower_bounds(search *s, uint64_t gamma, const double *const floor[2], double thr, double lbsum[2])
+evaluate(search *s, level *lv, uint64_t gamma, double thr, bool have_lb, const double lbsum[2],
+         const int32_t *const hint[2], bool use_order)
 {
-    const int m = s->m;
+    evaljob j;
+    memset(&j, 0, sizeof(j));
+    j.s = s;
+    j.lv = lv;
+    j.gamma = gamma;
+    j.thr = thr;
+    j.hint[0] = hint[0];
+    j.hint[1] = hint[1];
+    j.have_lb = have_lb;
+    j.use_order = use_order;
+    j.nch[0] = (s->nq[0] + CHUNK - 1) / CHUNK;
+    j.nch[1] = (s->nq[1] + CHUNK - 1) / CHUNK;
+    j.nitems = j.nch[0] + j.nch[1];
+    atomic_init(&j.next, 0);
+    atomic_init(&j.abandoned, 0);
+    atomic_init(&j.visits, 0);
+    atomic_init(&j.queries, 0);
+    j.V[0] = have_lb ? lbsum[0] : 0.0;
+    j.V[1] = have_lb ? lbsum[1] : 0.0;
+    pthread_mutex_init(&j.mu, NULL);
+    pool_run(&s->pool, eval_worker, &j);
+    pthread_mutex_destroy(&j.mu);
+    s->visits += atomic_load(&j.visits);
+    s->queries += atomic_load(&j.queries);
+    if (atomic_load(&j.abandoned)) {
+        return false;
+    }
+    for (int d = 0; d < 2; d++) {
+        const double *wts = s->emb[d]->weights;
+        const double *dd = lv->cur[d].d;
+        double v = 0.0;
+        for (size_t i = 0; i < s->nq[d]; i++) {
+            v += wts[i] * dd[i];
+        }
+        lv->cur_val[d] = v;
+    }
+    return true;
+}
+
+/* Margin added to a best value before anything is abandoned: far above
+ * the rounding of the sums, far below any meaningful difference. */
+static inline double
+margin_thr(const search *s, double best)
+{
+    return best + 1e-9 * best + s->tol;
+}
+
+/* Per-vertex lower bounds for gamma at level lv from the parent's
+ * distances (floor) and the best sibling (Lipschitz); false when a
+ * directed bound already exceeds thr. */
+static bool
+lower_bounds(search *s, level *lv, uint64_t gamma, const vbuf *parent, double thr, double lbsum[2])
+{
+    const int m = lv->m;
     uint64_t mask = m >= 64 ? ~(uint64_t)0 : (((uint64_t)1 << m) - 1);
-    uint64_t D = (gamma ^ s->ref_gamma) & mask;
+    uint64_t D = (gamma ^ lv->ref_gamma) & mask;
     int dims[SL2_MAX_DIM], nd = 0;
     for (int k = 0; k < m; k++) {
         if ((D >> k) & 1u) {
@@ -412,29 +483,31 @@ lower_bounds(search *s, uint64_t gamma, const double *const floor[2], double thr
         }
     }
     for (int dn = 0; dn < 2; dn++) {
-        dirwork *w = &s->dir[dn];
-        const int dim = w->q->dim;
-        const double *wts = w->q->weights;
-        const double *fl = floor[dn];
+        const sl2_embed *qe = s->emb[dn];
+        const int dim = qe->dim;
+        const double *wts = qe->weights;
+        const double *fl = parent ? parent[dn].d : NULL;
+        const double *rd = lv->ref[dn].d;
+        double *lb = s->lb[dn];
         double sum = 0.0;
-        for (size_t i = 0; i < w->nq; i++) {
-            double lb = 0.0;
-            if (s->have_ref) {
-                const double *p = w->q->points + i * (size_t)dim;
+        for (size_t i = 0; i < s->nq[dn]; i++) {
+            double b = 0.0;
+            if (lv->have_ref) {
+                const double *p = qe->points + i * (size_t)dim;
                 double r2 = 0.0;
                 for (int k = 0; k < nd; k++) {
                     r2 += p[dims[k]] * p[dims[k]];
                 }
-                lb = w->rd[i] - 2.0 * sqrt(r2) * (1.0 + 1e-12) - s->tol;
+                b = rd[i] - 2.0 * sqrt(r2) * (1.0 + 1e-12) - s->tol;
             }
-            if (fl && fl[i] - s->tol > lb) {
-                lb = fl[i] - s->tol;
+            if (fl && fl[i] - s->tol > b) {
+                b = fl[i] - s->tol;
             }
-            if (lb < 0.0) {
-                lb = 0.0;
+            if (b < 0.0) {
+                b = 0.0;
             }
-            w->lb[i] = lb;
-            sum += wts[i] * lb;
+            lb[i] = b;
+            sum += wts[i] * b;
             if (sum > thr) {
                 return false;
             }
@@ -444,127 +517,115 @@ lower_bounds(search *s, uint64_t gamma, const double *const floor[2], double thr
     return true;
 }
 
-/* Evaluate gamma at the current m. Returns true when complete (values in
- * dir[k].value and dir[k].d etc.), false when abandoned. */
-static bool
-evaluate(search *s, uint64_t gamma, double thr, bool use_lb, const double lbsum[2],
-         const int32_t *const hint[2])
+static int
+key_desc(const void *x, const void *y, void *keys_)
 {
-    evaljob j;
-    memset(&j, 0, sizeof(j));
-    j.dir[0] = &s->dir[0];
-    j.dir[1] = &s->dir[1];
-    j.m = s->m;
-    j.gamma = gamma;
-    j.thr = thr;
-    j.hint[0] = hint[0];
-    j.hint[1] = hint[1];
-    j.have_lb = use_lb;
-    j.tol = s->tol;
-    j.nch[0] = (s->dir[0].nq + CHUNK - 1) / CHUNK;
-    j.nch[1] = (s->dir[1].nq + CHUNK - 1) / CHUNK;
-    j.nitems = j.nch[0] + j.nch[1];
-    atomic_init(&j.next, 0);
-    atomic_init(&j.abandoned, 0);
-    atomic_init(&j.visits, 0);
-    j.V[0] = use_lb ? lbsum[0] : 0.0;
-    j.V[1] = use_lb ? lbsum[1] : 0.0;
-    pthread_mutex_init(&j.mu, NULL);
-    pool_run(&s->pool, eval_worker, &j);
-    pthread_mutex_destroy(&j.mu);
-    s->visits += atomic_load(&j.visits);
-    if (atomic_load(&j.abandoned)) {
-        return false;
+    const double *keys = keys_;
+    int32_t a = *(const int32_t *)x, b = *(const int32_t *)y;
+    if (keys[a] > keys[b]) {
+        return -1;
     }
-    for (int k = 0; k < 2; k++) {
-        dirwork *w = &s->dir[k];
-        const double *wts = w->q->weights;
-        double v = 0.0;
-        for (size_t i = 0; i < w->nq; i++) {
-            v += wts[i] * w->d[i];
-        }
-        w->value = v;
+    if (keys[a] < keys[b]) {
+        return 1;
     }
-    return true;
+    return a < b ? -1 : (a > b);
 }
 
-/* Make the last evaluation the reference (swap buffers). */
+/* Process first the query vertices whose term can rise most above its
+ * lower bound (A_i (ub_i - lb_i), ub_i the distance to a known nearby
+ * surface point: the best sibling's or the parent's nearest point), so
+ * that a losing sign vector is abandoned early. Only the order of work
+ * changes; sums are still formed in vertex order. */
 static void
-take_ref(search *s, uint64_t gamma)
+order_vertices(search *s, level *lv, uint64_t gamma, const vbuf *src)
 {
-    for (int k = 0; k < 2; k++) {
-        dirwork *w = &s->dir[k];
-        double *td = w->rd;
-        w->rd = w->d;
-        w->d = td;
-        int32_t *tt = w->rtri;
-        w->rtri = w->tri;
-        w->tri = tt;
-        double *ts = w->rst;
-        w->rst = w->st;
-        w->st = ts;
-    }
-    s->have_ref = true;
-    s->ref_gamma = gamma;
-    s->best_ab = s->dir[0].value;
-    s->best_ba = s->dir[1].value;
-    s->best = s->best_ab > s->best_ba ? s->best_ab : s->best_ba;
-}
-
-/* Try one sign vector against the reference; updates the best. */
-static void
-consider(search *s, uint64_t gamma, const double *const floor[2], const int32_t *const phint[2])
-{
-    s->sign_vectors++;
-    double thr = abandon_thr(s);
-    double lbsum[2] = {0.0, 0.0};
-    bool use_lb = s->have_ref || floor[0];
-    if (use_lb && !lower_bounds(s, gamma, floor, thr, lbsum)) {
-        s->pruned++;
-        return;
-    }
-    const int32_t *hint[2] = {s->have_ref ? s->dir[0].rtri : phint[0],
-                              s->have_ref ? s->dir[1].rtri : phint[1]};
-    if (!evaluate(s, gamma, thr, use_lb, lbsum, hint)) {
-        s->pruned++;
-        return;
-    }
-    double v = s->dir[0].value > s->dir[1].value ? s->dir[0].value : s->dir[1].value;
-    if (!s->have_ref || v < s->best || (v == s->best && gamma < s->ref_gamma)) {
-        take_ref(s, gamma);
-    }
-}
-
-/* Upper bound of gamma's value from the previous band's nearest points. */
-static double
-upper_bound(search *s, uint64_t gamma)
-{
-    const int m = s->m;
-    double ub = 0.0;
+    const int m = lv->m;
+    double q[SL2_MAX_DIM], y[SL2_MAX_DIM];
     for (int dn = 0; dn < 2; dn++) {
-        dirwork *w = &s->dir[dn];
-        const int dq = w->q->dim, dt = w->t->dim;
-        double sum = 0.0;
-        for (size_t i = 0; i < w->nq; i++) {
-            const int32_t *f = w->t->faces + 3 * (size_t)w->ptri[i];
-            const double *p0 = w->t->points + (size_t)f[0] * (size_t)dt;
-            const double *p1 = w->t->points + (size_t)f[1] * (size_t)dt;
-            const double *p2 = w->t->points + (size_t)f[2] * (size_t)dt;
-            double ss = w->pst[2 * i], tt = w->pst[2 * i + 1];
-            const double *p = w->q->points + i * (size_t)dq;
+        const sl2_embed *qe = s->emb[dn], *te = s->emb[1 - dn];
+        for (size_t i = 0; i < s->nq[dn]; i++) {
+            flip_query(qe->points + i * (size_t)qe->dim, m, gamma, q);
+            surface_point(te, src[dn].tri[i], src[dn].st[2 * i], src[dn].st[2 * i + 1], m, y);
             double r2 = 0.0;
             for (int k = 0; k < m; k++) {
-                double qk = ((gamma >> k) & 1u) ? -p[k] : p[k];
-                double y = p0[k] + ss * (p1[k] - p0[k]) + tt * (p2[k] - p0[k]);
-                r2 += (qk - y) * (qk - y);
+                r2 += (q[k] - y[k]) * (q[k] - y[k]);
             }
-            sum += w->q->weights[i] * sqrt(r2);
+            s->key[dn][i] = qe->weights[i] * (sqrt(r2) - s->lb[dn][i]);
+            s->order[dn][i] = (int32_t)i;
+        }
+        qsort_r(s->order[dn], s->nq[dn], sizeof(int32_t), key_desc, s->key[dn]);
+    }
+}
+
+/* Upper bound of gamma's value from the parent's nearest points. */
+static double
+upper_bound(search *s, int m, uint64_t gamma, const vbuf *parent)
+{
+    double ub = 0.0, q[SL2_MAX_DIM], y[SL2_MAX_DIM];
+    for (int dn = 0; dn < 2; dn++) {
+        const sl2_embed *qe = s->emb[dn], *te = s->emb[1 - dn];
+        double sum = 0.0;
+        for (size_t i = 0; i < s->nq[dn]; i++) {
+            flip_query(qe->points + i * (size_t)qe->dim, m, gamma, q);
+            surface_point(te, parent[dn].tri[i], parent[dn].st[2 * i], parent[dn].st[2 * i + 1], m, y);
+            double r2 = 0.0;
+            for (int k = 0; k < m; k++) {
+                r2 += (q[k] - y[k]) * (q[k] - y[k]);
+            }
+            sum += qe->weights[i] * sqrt(r2);
         }
         if (sum > ub) {
             ub = sum;
         }
     }
     return ub;
+}
+
+static void
+swap_vbuf(vbuf *x, vbuf *y)
+{
+    vbuf t = *x;
+    *x = *y;
+    *y = t;
+}
+
+enum { ABANDONED = 0, COMPLETE_REF = 1, COMPLETE = 2 };
+
+/* Evaluate one sign vector at level lv (children of `parent`, NULL at the
+ * first level) unless bounds prove it exceeds thr. A complete evaluation
+ * that beats the best sibling becomes the level's reference. */
+static int
+consider(search *s, level *lv, uint64_t gamma, const vbuf *parent, double thr)
+{
+    s->sign_vectors++;
+    double lbsum[2] = {0.0, 0.0};
+    bool have_lb = lv->have_ref || parent;
+    if (have_lb && !lower_bounds(s, lv, gamma, parent, thr, lbsum)) {
+        s->pruned++;
+        return ABANDONED;
+    }
+    const vbuf *src = lv->have_ref ? lv->ref : parent;
+    const int32_t *hint[2] = {src ? src[0].tri : NULL, src ? src[1].tri : NULL};
+    bool use_order = have_lb && src && thr < INFINITY;
+    if (use_order) {
+        order_vertices(s, lv, gamma, src);
+    }
+    if (!evaluate(s, lv, gamma, thr, have_lb, lbsum, hint, use_order)) {
+        s->pruned++;
+        return ABANDONED;
+    }
+    double v = fmax(lv->cur_val[0], lv->cur_val[1]);
+    double r = fmax(lv->ref_val[0], lv->ref_val[1]);
+    if (!lv->have_ref || v < r || (v == r && gamma < lv->ref_gamma)) {
+        swap_vbuf(&lv->cur[0], &lv->ref[0]);
+        swap_vbuf(&lv->cur[1], &lv->ref[1]);
+        lv->ref_val[0] = lv->cur_val[0];
+        lv->ref_val[1] = lv->cur_val[1];
+        lv->have_ref = true;
+        lv->ref_gamma = gamma;
+        return COMPLETE_REF;
+    }
+    return COMPLETE;
 }
 
 typedef struct cand {
@@ -585,74 +646,111 @@ cand_cmp(const void *x, const void *y)
     return a->gamma < b->gamma ? -1 : (a->gamma > b->gamma ? 1 : 0);
 }
 
-static sl2_status
-report(search *s, double done, double total, sl2_error *err)
+/* The children of pgamma at level lv, most promising first. */
+static size_t
+children(search *s, level *lv, uint64_t pgamma, const vbuf *parent, cand *cs)
 {
-    if (s->progress && s->progress(s->progress_user, total > 0 ? done / total : 1.0)) {
+    size_t nc = (size_t)1 << (lv->m - lv->start);
+    for (size_t c = 0; c < nc; c++) {
+        cs[c].gamma = pgamma | ((uint64_t)c << lv->start);
+        cs[c].key = parent ? upper_bound(s, lv->m, cs[c].gamma, parent) : (double)c;
+    }
+    qsort(cs, nc, sizeof(cand), cand_cmp);
+    return nc;
+}
+
+static sl2_status
+report(search *s, sl2_error *err)
+{
+    if (s->progress && s->progress(s->progress_user, s->total > 0 ? s->covered / s->total : 1.0)) {
         return SL2_ERR(err, SL2_ECANCELED, NULL, "the sign search was canceled by the caller");
     }
     return SL2_OK;
 }
 
-/* Frequency band-wise search; leaves the trees at m = n and the winner as
- * the reference. */
+/* Frequency band-wise search (greedy over the levels). Sets the global
+ * best. keep_trees: leave every level's trees for a later exhaustive pass. */
 static sl2_status
-run_fbs(search *s, int n0, double work_total, double *work_done, sl2_error *err)
+run_fbs(search *s, bool keep_trees, sl2_error *err)
 {
-    const int n = s->n;
-    uint64_t prefix = 0;
-    bool have_prev = false;
-    cand *cs = sl2i_malloc_array((size_t)1 << (n0 < 20 ? n0 : 20), sizeof(cand));
+    cand *cs = sl2i_malloc_array((size_t)1 << (s->lev[0].m - s->lev[0].start), sizeof(cand));
     if (!cs) {
         return SL2_ENOMEM_ERR(err, "the sign candidates");
     }
     sl2_status st = SL2_OK;
-    for (int start = 0; start < n; start += n0) {
-        int wdt = n - start < n0 ? n - start : n0;
-        int m = start + wdt;
-        if ((st = set_dim(s, m, err)) != SL2_OK) {
+    const vbuf *parent = NULL;
+    uint64_t pgamma = 0;
+    for (int k = 0; k < s->nlev && st == SL2_OK; k++) {
+        level *lv = &s->lev[k];
+        if ((st = level_trees(s, lv, err)) != SL2_OK) {
             break;
         }
-        s->have_ref = false;
-        size_t nc = (size_t)1 << wdt;
+        lv->have_ref = false;
+        size_t nc = children(s, lv, pgamma, parent, cs);
         for (size_t c = 0; c < nc; c++) {
-            cs[c].gamma = prefix | ((uint64_t)c << start);
-            cs[c].key = have_prev ? upper_bound(s, cs[c].gamma) : (double)c;
-        }
-        qsort(cs, nc, sizeof(cand), cand_cmp);
-        const double *floor[2] = {have_prev ? s->dir[0].pd : NULL, have_prev ? s->dir[1].pd : NULL};
-        const int32_t *phint[2] = {have_prev ? s->dir[0].ptri : NULL, have_prev ? s->dir[1].ptri : NULL};
-        for (size_t c = 0; c < nc; c++) {
-            consider(s, cs[c].gamma, floor, phint);
-            *work_done += 1.0;
-            if ((st = report(s, *work_done, work_total, err)) != SL2_OK) {
+            double thr = lv->have_ref ? margin_thr(s, fmax(lv->ref_val[0], lv->ref_val[1])) : INFINITY;
+            consider(s, lv, cs[c].gamma, parent, thr);
+            s->covered += 1.0;
+            if ((st = report(s, err)) != SL2_OK) {
                 break;
             }
         }
-        if (st != SL2_OK) {
-            break;
+        if (!keep_trees && k > 0) {
+            level_drop_trees(&s->lev[k - 1]);
         }
-        prefix = s->ref_gamma;
-        for (int k = 0; k < 2; k++) {
-            dirwork *w = &s->dir[k];
-            memcpy(w->pd, w->rd, w->nq * sizeof(double));
-            memcpy(w->ptri, w->rtri, w->nq * sizeof(int32_t));
-            memcpy(w->pst, w->rst, w->nq * 2 * sizeof(double));
-        }
-        have_prev = true;
+        parent = lv->ref;
+        pgamma = lv->ref_gamma;
+    }
+    if (st == SL2_OK) {
+        level *last = &s->lev[s->nlev - 1];
+        s->have_best = true;
+        s->best_gamma = last->ref_gamma;
+        s->best_ab = last->ref_val[0];
+        s->best_ba = last->ref_val[1];
+        s->best = fmax(s->best_ab, s->best_ba);
     }
     sl2i_free(cs);
     return st;
 }
 
-static uint64_t
-bit_reverse(uint64_t x, int n)
+/* Exhaustive search as depth-first branch-and-bound over the levels: a
+ * prefix whose value in m_k dimensions exceeds the best complete value is
+ * a lower bound for all its completions, so its subtree is skipped. */
+static sl2_status
+expand(search *s, int k, uint64_t pgamma, const vbuf *parent, cand *cbuf, sl2_error *err)
 {
-    uint64_t r = 0;
-    for (int k = 0; k < n; k++) {
-        r = (r << 1) | ((x >> k) & 1u);
+    level *lv = &s->lev[k];
+    cand *cs = cbuf + ((size_t)k << (s->lev[0].m - s->lev[0].start));
+    size_t nc = children(s, lv, pgamma, parent, cs);
+    lv->have_ref = false;
+    sl2_status st = SL2_OK;
+    double leaves = ldexp(1.0, s->n - lv->m);
+    for (size_t c = 0; c < nc && st == SL2_OK; c++) {
+        uint64_t g = cs[c].gamma;
+        int r = consider(s, lv, g, parent, margin_thr(s, s->best));
+        if (r == ABANDONED) {
+            s->covered += leaves;
+        } else if (k == s->nlev - 1) {
+            s->covered += 1.0;
+            const double *vals = r == COMPLETE_REF ? lv->ref_val : lv->cur_val;
+            double v = fmax(vals[0], vals[1]);
+            if (v < s->best || (v == s->best && g < s->best_gamma)) {
+                s->best = v;
+                s->best_gamma = g;
+                s->best_ab = vals[0];
+                s->best_ba = vals[1];
+            }
+        } else {
+            const vbuf *child = r == COMPLETE_REF ? lv->ref : lv->cur;
+            st = expand(s, k + 1, g, child, cbuf, err);
+            /* the recursion does not touch this level, but a sibling
+             * evaluated next overwrites lv->cur: nothing else refers to it */
+        }
+        if (st == SL2_OK) {
+            st = report(s, err);
+        }
     }
-    return r;
+    return st;
 }
 
 static sl2_status
@@ -670,23 +768,40 @@ check_pair(const sl2_embed *a, const sl2_embed *b, int n, sl2_error *err)
 }
 
 static sl2_status
-search_init(search *s, const sl2_embed *a, const sl2_embed *b, int n, int threads, bool full,
+search_init(search *s, const sl2_embed *a, const sl2_embed *b, int n, int n0, int threads,
             sl2_error *err)
 {
     memset(s, 0, sizeof(*s));
-    s->a = a;
-    s->b = b;
+    s->emb[0] = a;
+    s->emb[1] = b;
+    s->nq[0] = a->nv;
+    s->nq[1] = b->nv;
     s->n = n;
-    double scale = a->scale > b->scale ? a->scale : b->scale;
-    s->tol = 1e-11 * scale;
-    if (!dir_alloc(&s->dir[0], a, b, full) || !dir_alloc(&s->dir[1], b, a, full)) {
-        dir_free(&s->dir[0]);
-        dir_free(&s->dir[1]);
+    s->scale = a->scale > b->scale ? a->scale : b->scale;
+    s->tol = 1e-11 * s->scale;
+    s->nlev = (n + n0 - 1) / n0;
+    s->lev = sl2i_calloc((size_t)s->nlev, sizeof(level));
+    bool ok = s->lev != NULL;
+    for (int k = 0; ok && k < s->nlev; k++) {
+        level *lv = &s->lev[k];
+        lv->start = k * n0;
+        lv->m = lv->start + n0 < n ? lv->start + n0 : n;
+        for (int d = 0; d < 2 && ok; d++) {
+            ok = vbuf_alloc(&lv->cur[d], s->nq[d]) && vbuf_alloc(&lv->ref[d], s->nq[d]);
+        }
+    }
+    for (int d = 0; d < 2 && ok; d++) {
+        s->lb[d] = sl2i_malloc_array(s->nq[d], sizeof(double));
+        s->order[d] = sl2i_malloc_array(s->nq[d], sizeof(int32_t));
+        s->key[d] = sl2i_malloc_array(s->nq[d], sizeof(double));
+        ok = s->lb[d] && s->order[d] && s->key[d];
+    }
+    if (!ok) {
+        search_free(s);
         return SL2_ENOMEM_ERR(err, "per-vertex distances");
     }
     int t = resolve_threads(threads);
-    size_t work = a->nv + b->nv;
-    size_t useful = work / CHUNK + 1;
+    size_t useful = (a->nv + b->nv) / CHUNK + 1;
     if ((size_t)t > useful) {
         t = (int)useful;
     }
@@ -698,8 +813,7 @@ static void
 search_finish(search *s)
 {
     pool_finish(&s->pool);
-    dir_free(&s->dir[0]);
-    dir_free(&s->dir[1]);
+    search_free(s);
 }
 
 sl2_status
@@ -724,9 +838,9 @@ sl2_distance(const sl2_embed *a, const sl2_embed *b, const sl2_distance_opts *op
         return SL2_ERR(err, SL2_EINVAL, NULL, "band width n0 = %d is out of range; use 1 <= n0 <= n = %d",
                        opts->n0, n);
     }
-    if (opts->n0 > 20) {
+    if (opts->n0 > 16) {
         return SL2_ERR(err, SL2_EINVAL, NULL,
-                       "band width n0 = %d means 2^%d sign vectors per band; use n0 <= 20", opts->n0, opts->n0);
+                       "band width n0 = %d means 2^%d sign vectors per band; use n0 <= 16", opts->n0, opts->n0);
     }
     if (opts->method != SL2_SEARCH_FBS && opts->method != SL2_SEARCH_EXHAUSTIVE) {
         return SL2_ERR(err, SL2_EINVAL, NULL, "unknown search method %d", (int)opts->method);
@@ -736,52 +850,47 @@ sl2_distance(const sl2_embed *a, const sl2_embed *b, const sl2_distance_opts *op
                        "exhaustive search over 2^%d sign vectors is not feasible; use n <= %d or FBS", n,
                        MAX_EXHAUSTIVE);
     }
+    bool exhaustive = opts->method == SL2_SEARCH_EXHAUSTIVE;
     double t0 = sl2i_now();
     search s;
-    if ((st = search_init(&s, a, b, n, opts->threads, true, err)) != SL2_OK) {
+    /* Exhaustive search uses levels of at most 4 new signs: finer levels
+     * prune earlier; the result does not depend on the levels. */
+    int n0 = exhaustive && opts->n0 > 4 ? 4 : opts->n0;
+    if ((st = search_init(&s, a, b, n, n0, opts->threads, err)) != SL2_OK) {
         return st;
     }
     s.progress = opts->progress;
     s.progress_user = opts->progress_user;
+    for (int k = 0; k < s.nlev; k++) {
+        s.total += ldexp(1.0, s.lev[k].m - s.lev[k].start);
+    }
+    if (exhaustive) {
+        s.total += ldexp(1.0, n);
+    }
     /* FBS first: for exhaustive search it provides the initial best. */
-    int n0 = opts->n0;
-    if (opts->method == SL2_SEARCH_EXHAUSTIVE && n0 > 4) {
-        n0 = 4;
-    }
-    double fbs_work = 0.0;
-    for (int start = 0; start < n; start += n0) {
-        fbs_work += ldexp(1.0, n - start < n0 ? n - start : n0);
-    }
-    double total = fbs_work + (opts->method == SL2_SEARCH_EXHAUSTIVE ? ldexp(1.0, n) : 0.0);
-    double done = 0.0;
-    st = run_fbs(&s, n0, total, &done, err);
-    if (st == SL2_OK && opts->method == SL2_SEARCH_EXHAUSTIVE) {
-        const double *floor[2] = {NULL, NULL};
-        const int32_t *phint[2] = {NULL, NULL};
-        uint64_t base = s.ref_gamma;
-        uint64_t count = (uint64_t)1 << n;
-        for (uint64_t r = 1; r < count; r++) {
-            /* Visit flips of the high (small) coordinates first: those are the
-             * candidates that may beat the FBS winner. */
-            uint64_t g = base ^ bit_reverse(r, n);
-            consider(&s, g, floor, phint);
-            done += 1.0;
-            if ((r & 255) == 0 && (st = report(&s, done, total, err)) != SL2_OK) {
-                break;
-            }
+    st = run_fbs(&s, exhaustive, err);
+    if (st == SL2_OK && exhaustive) {
+        cand *cbuf = sl2i_malloc_array((size_t)s.nlev << n0, sizeof(cand));
+        if (!cbuf) {
+            st = SL2_ENOMEM_ERR(err, "the sign candidates");
+        } else {
+            st = expand(&s, 0, 0, NULL, cbuf, err);
+            sl2i_free(cbuf);
         }
     }
     if (st == SL2_OK) {
         res->distance = s.best;
         res->ab = s.best_ab;
         res->ba = s.best_ba;
-        res->signs = s.ref_gamma;
+        res->signs = s.best_gamma;
         res->n = n;
         res->n0 = opts->n0;
         res->method = opts->method;
         res->sign_vectors = s.sign_vectors;
         res->pruned = s.pruned;
         res->build_s = s.build_s;
+        res->queries = s.queries;
+        res->triangle_tests = s.visits;
         res->search_s = sl2i_now() - t0 - s.build_s;
     }
     search_finish(&s);
@@ -797,18 +906,19 @@ sl2_distance_signed(const sl2_embed *a, const sl2_embed *b, int n, uint64_t sign
         return st;
     }
     search s;
-    if ((st = search_init(&s, a, b, n, threads, false, err)) != SL2_OK) {
+    if ((st = search_init(&s, a, b, n, n, threads, err)) != SL2_OK) {
         return st;
     }
-    if ((st = set_dim(&s, n, err)) == SL2_OK) {
+    level *lv = &s.lev[0];
+    if ((st = level_trees(&s, lv, err)) == SL2_OK) {
         const int32_t *hint[2] = {NULL, NULL};
         double lbsum[2] = {0.0, 0.0};
-        evaluate(&s, signs, INFINITY, false, lbsum, hint);
+        evaluate(&s, lv, signs, INFINITY, false, lbsum, hint, false);
         if (ab) {
-            *ab = s.dir[0].value;
+            *ab = lv->cur_val[0];
         }
         if (ba) {
-            *ba = s.dir[1].value;
+            *ba = lv->cur_val[1];
         }
     }
     search_finish(&s);

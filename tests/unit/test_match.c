@@ -537,7 +537,7 @@ test_reference(void)
     tap_near(fmax(ex.ab, ex.ba), ex.distance, 0, "distance = max(ab, ba)");
     tap_near(ex.ab, ref_directed(A.emb, B.emb, n, ex.signs), 1e-12, "ab equals eq. 3.4 reference");
     tap_near(ex.ba, ref_directed(B.emb, A.emb, n, ex.signs), 1e-12, "ba equals eq. 3.6 reference");
-    tap_ok(ex.pruned <= ex.sign_vectors && ex.sign_vectors >= 32, "counts: %llu considered, %llu pruned",
+    tap_ok(ex.pruned < ex.sign_vectors && ex.sign_vectors > 0, "counts: %llu considered, %llu pruned",
            (unsigned long long)ex.sign_vectors, (unsigned long long)ex.pruned);
     int bad = 0;
     for (uint64_t g = 0; g < 32; g++) {

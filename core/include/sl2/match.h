@@ -64,6 +64,8 @@ typedef struct sl2_distance_result {
     uint64_t pruned;        /* of which abandoned early by branch-and-bound */
     double search_s;        /* wall time of the sign search */
     double build_s;         /* wall time building the hierarchies */
+    uint64_t queries;       /* point-to-surface queries answered (both directions) */
+    uint64_t triangle_tests;/* point-triangle distances computed in those queries */
 } sl2_distance_result;
 
 /* d_n between two embeddings (which may have more dimensions than n).
