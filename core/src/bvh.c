@@ -350,25 +350,30 @@ sl2i_bvh_destroy(sl2i_bvh *b)
 
 /* ------------------------------------------------------------------ query */
 
-/* Squared distance from q to a box; stops early once above limit. */
+/* Squared distance from q to a box; stops early (checked every 4
+ * coordinates, branch-free inside) once above limit. */
 static inline double
 box_d2(const double *box, const double *q, int m, double limit)
 {
     const double *lo = box, *hi = box + m;
     double d = 0.0;
-    for (int k = 0; k < m; k++) {
-        double x = q[k];
-        double e = lo[k] - x;
-        if (e <= 0.0) {
-            e = x - hi[k];
-            if (e <= 0.0) {
-                continue;
-            }
+    int k = 0;
+    for (; k + 4 <= m; k += 4) {
+        for (int u = k; u < k + 4; u++) {
+            double a = lo[u] - q[u], b = q[u] - hi[u];
+            double e = a > b ? a : b;
+            e = e > 0.0 ? e : 0.0;
+            d += e * e;
         }
-        d += e * e;
         if (d > limit) {
             return d;
         }
+    }
+    for (; k < m; k++) {
+        double a = lo[k] - q[k], b = q[k] - hi[k];
+        double e = a > b ? a : b;
+        e = e > 0.0 ? e : 0.0;
+        d += e * e;
     }
     return d;
 }
