@@ -13,7 +13,9 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/random.h>
 #include <sys/stat.h>
+#include <time.h>
 #include <unistd.h>
 #include <zlib.h>
 
@@ -279,19 +281,6 @@ sl2i_get_double(const unsigned char *b, sl2i_type t, bool big)
 
 /* ------------------------------------------------------------ welding */
 
-void
-sl2i_weld_init(sl2i_weld *w)
-{
-    memset(w, 0, sizeof(*w));
-}
-
-void
-sl2i_weld_finish(sl2i_weld *w)
-{
-    sl2i_free(w->slot);
-    memset(w, 0, sizeof(*w));
-}
-
 static uint64_t
 mix64(uint64_t h)
 {
@@ -301,6 +290,39 @@ mix64(uint64_t h)
     h *= UINT64_C(0xc4ceb9fe1a85ec53);
     h ^= h >> 33;
     return h;
+}
+
+/* A per-process random seed: the mixer is invertible, so with a fixed seed
+ * an uploaded STL could be built to put every corner in one probe chain
+ * (quadratic welding). The seed changes no output: vertices are numbered in
+ * order of first appearance whatever the table layout. */
+static uint64_t weld_seed;
+static pthread_once_t weld_seed_once = PTHREAD_ONCE_INIT;
+
+static void
+init_weld_seed(void)
+{
+    uint64_t s = 0;
+    if (getrandom(&s, sizeof s, GRND_NONBLOCK) != (ssize_t)sizeof s) {
+        struct timespec ts;
+        clock_gettime(CLOCK_REALTIME, &ts);
+        s = (uint64_t)ts.tv_nsec ^ ((uint64_t)ts.tv_sec << 32) ^ (uint64_t)(uintptr_t)&s;
+    }
+    weld_seed = mix64(s | 1);
+}
+
+void
+sl2i_weld_init(sl2i_weld *w)
+{
+    memset(w, 0, sizeof(*w));
+    pthread_once(&weld_seed_once, init_weld_seed);
+}
+
+void
+sl2i_weld_finish(sl2i_weld *w)
+{
+    sl2i_free(w->slot);
+    memset(w, 0, sizeof(*w));
 }
 
 /* Positions are compared bit for bit, with -0 taken as +0. */
@@ -318,7 +340,8 @@ pos_bits(double v)
 static uint64_t
 pos_hash(const double *p)
 {
-    return mix64(pos_bits(p[0]) ^ mix64(pos_bits(p[1]) ^ mix64(pos_bits(p[2]))));
+    return mix64(weld_seed ^ pos_bits(p[0]) ^
+                 mix64((weld_seed + pos_bits(p[1])) ^ mix64(pos_bits(p[2]) - weld_seed)));
 }
 
 static bool
