@@ -62,5 +62,6 @@ int cmd_sulci(int argc, char **argv);
 int cmd_matrix(int argc, char **argv);   /* cmd_retrieval.c */
 int cmd_mds(int argc, char **argv);
 int cmd_evaluate(int argc, char **argv);
+int cmd_refine_map(int argc, char **argv);
 
 #endif

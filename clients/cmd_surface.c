@@ -1186,3 +1186,157 @@ done:
     shape_finish(&sg);
     return rc;
 }
+
+/* ------------------------------------------------------------ refine-map */
+
+int
+cmd_refine_map(int argc, char **argv)
+{
+    static const struct option opts[] = {
+        {"output", required_argument, NULL, 'o'},
+        {"k0", required_argument, NULL, 'a'},
+        {"k1", required_argument, NULL, 'b'},
+        {"step", required_argument, NULL, 's'},
+        {NULL, 0, NULL, 0},
+    };
+    const char *out = NULL;
+    int k0 = 20, k1 = 80, step = 5;
+    int c;
+    while ((c = getopt_long(argc, argv, "o:", opts, NULL)) != -1) {
+        switch (c) {
+        case 'o': out = optarg; break;
+        case 'a':
+            if (!parse_int(optarg, 1, 1000, &k0)) {
+                return usage_error("refine-map: --k0 '%s' must be 1..1000", optarg);
+            }
+            break;
+        case 'b':
+            if (!parse_int(optarg, 1, 1000, &k1)) {
+                return usage_error("refine-map: --k1 '%s' must be 1..1000", optarg);
+            }
+            break;
+        case 's':
+            if (!parse_int(optarg, 1, 1000, &step)) {
+                return usage_error("refine-map: --step '%s' must be 1..1000", optarg);
+            }
+            break;
+        default: return usage_error("%s: unknown option", "refine-map");
+        }
+    }
+    if (optind + 3 != argc || !out) {
+        return usage_error("%s needs MAP.csv A B -o OUT.csv", "refine-map");
+    }
+    if (k0 > k1) {
+        return usage_error("refine-map: --k0 must not exceed --k1%s", "");
+    }
+    const char *mpath = argv[optind], *apath = argv[optind + 1], *bpath = argv[optind + 2];
+    map_csv mc;
+    if (!read_map_csv(mpath, &mc)) {
+        return EXIT_BAD_INPUT;
+    }
+    sl2_error err;
+    sl2_error_clear(&err);
+    shape sa, sb;
+    memset(&sb, 0, sizeof(sb));
+    int rc = 0;
+    int32_t *T = NULL, *corner_face = NULL;
+    int8_t *corner = NULL;
+    double *wa = NULL;
+    double t0 = now_s();
+    if (shape_load(&sa, apath, NULL, k1 - 1, false, &err) != SL2_OK) {
+        rc = fail(apath, &err);
+        goto done;
+    }
+    if (shape_load(&sb, bpath, NULL, k1 - 1, false, &err) != SL2_OK) {
+        rc = fail(bpath, &err);
+        goto done;
+    }
+    size_t na = sl2_mesh_vertex_count(sa.mesh), nb = sl2_mesh_vertex_count(sb.mesh);
+    T = malloc(na * sizeof(int32_t));
+    wa = malloc(na * sizeof(double));
+    corner_face = malloc(nb * sizeof(int32_t));
+    corner = malloc(nb);
+    if (!T || !wa || !corner_face || !corner) {
+        fprintf(stderr, "specl2: out of memory\n");
+        rc = EXIT_INTERNAL;
+        goto done;
+    }
+    for (size_t a = 0; a < na; a++) {
+        T[a] = -1;
+    }
+    for (size_t r = 0; r < mc.rows; r++) {
+        int32_t ca, cb;
+        if (mc.nearest[r] < 0) {
+            continue;
+        }
+        if (!to_compact(sa.mesh, mc.vertex[r], &ca, "map source vertex") ||
+            !to_compact(sb.mesh, mc.nearest[r], &cb, "map target vertex")) {
+            rc = EXIT_BAD_INPUT;
+            goto done;
+        }
+        T[ca] = cb;
+    }
+    for (size_t a = 0; a < na; a++) {
+        if (T[a] < 0) {
+            fprintf(stderr, "specl2: %s has no row for vertex %zu of %s; refine needs a complete map\n",
+                    mpath, sl2_mesh_input_index(sa.mesh, a), apath);
+            rc = EXIT_BAD_INPUT;
+            goto done;
+        }
+    }
+    sl2_vertex_areas(sa.mesh, wa, &err);
+    double tot = 0;
+    for (size_t a = 0; a < na; a++) {
+        tot += wa[a];
+    }
+    for (size_t a = 0; a < na; a++) {
+        wa[a] /= tot;
+    }
+    double t1 = now_s();
+    if (sl2_map_refine_zoomout(sa.eigen, wa, sb.eigen, T, k0, k1, step, T, &err) != SL2_OK) {
+        rc = fail(mpath, &err);
+        goto done;
+    }
+    double refine_s = now_s() - t1;
+    /* each target vertex as a corner of some face, weight 1 there */
+    const int32_t *F = sl2_mesh_faces(sb.mesh);
+    for (size_t t = sl2_mesh_face_count(sb.mesh); t-- > 0;) {
+        for (int k = 0; k < 3; k++) {
+            corner_face[F[3 * t + k]] = (int32_t)t;
+            corner[F[3 * t + k]] = (int8_t)k;
+        }
+    }
+    FILE *f = open_out(out);
+    if (!f) {
+        rc = EXIT_BAD_INPUT;
+        goto done;
+    }
+    fprintf(f, "vertex,triangle,w0,w1,w2,nearest_vertex\n");
+    size_t nin = sl2_mesh_input_vertex_count(sa.mesh);
+    for (size_t i = 0; i < nin; i++) {
+        int64_t ca = sl2_mesh_compact_index(sa.mesh, i);
+        if (ca < 0) {
+            fprintf(f, "%zu,,,,,\n", i);
+            continue;
+        }
+        int32_t b = T[ca];
+        int k = corner[b];
+        fprintf(f, "%zu,%zu,%d,%d,%d,%zu\n", i,
+                sl2_mesh_triangle_input_index(sb.mesh, (size_t)corner_face[b]), k == 0, k == 1,
+                k == 2, sl2_mesh_input_index(sb.mesh, (size_t)b));
+    }
+    rc = close_out(f, out);
+    if (rc == 0) {
+        fprintf(stderr, "specl2: wrote %s (ZoomOut k %d..%d step %d: %.2f s, total %.2f s)\n", out,
+                k0, k1, step, refine_s, now_s() - t0);
+    }
+done:
+    free(T);
+    free(wa);
+    free(corner_face);
+    free(corner);
+    shape_finish(&sa);
+    shape_finish(&sb);
+    map_csv_free(&mc);
+    return rc;
+}

@@ -48,6 +48,8 @@ static const char usage_text[] =
     "      classical MDS coordinates of a matrix; --svg draws a labelled scatter plot\n"
     "  evaluate MATRIX.csv [--json] [--confusion OUT.csv]\n"
     "      1-NN leave-one-out accuracy, nearest neighbour, first/second tier, mAP\n"
+    "  refine-map MAP.csv A B -o OUT.csv [--k0 20] [--k1 80] [--step 5]\n"
+    "      ZoomOut spectral refinement of a vertex map A -> B (needs k1 eigenpairs)\n"
     "  help\n"
     "\n"
     "exit status: 0 ok, 2 bad input, 1 internal error\n";
@@ -69,6 +71,7 @@ static const struct {
     {"matrix", cmd_matrix},
     {"mds", cmd_mds},
     {"evaluate", cmd_evaluate},
+    {"refine-map", cmd_refine_map},
 };
 
 /* ------------------------------------------------------------ main */

@@ -31,6 +31,7 @@ core_sources += files(
   'src/evaluate.c',
   'src/segment.c',
   'src/sulci.c',
+  'src/refine.c',
 )
 
 # classification and retrieval (issue 5): sl2/retrieval.h

@@ -30,7 +30,7 @@
 void
 sl2_segment_opts_init(sl2_segment_opts *o)
 {
-    o->mu = 2.0;
+    o->mu = 100.0;
     o->max_iter = 3000;
     o->outer_iter = 8;
     o->tol = 1e-4;

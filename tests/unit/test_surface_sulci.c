@@ -179,6 +179,69 @@ truth_labels(const sl2_mesh *m, const double *sp, const sl2_sulci_opts *so, int3
     return found;
 }
 
+/* ZoomOut from a map that is off by one edge everywhere recovers the
+ * vertex permutation of a moved copy */
+static void
+test_refine(void)
+{
+    int32_t *pa, *pb;
+    double *sa, *sb;
+    sl2_mesh *a = make_shape(3, false, &pa, &sa), *b = make_shape(3, true, &pb, &sb);
+    size_t n = sl2_mesh_vertex_count(a);
+    sl2_operator *oa = NULL, *ob = NULL;
+    sl2_eigen *ea = NULL, *eb = NULL;
+    sl2_error err;
+    sl2_error_clear(&err);
+    sl2_eigen_opts eo;
+    sl2_eigen_opts_init(&eo);
+    eo.k = 40;
+    tap_ok(sl2_operator_build(a, NULL, &oa, &err) == SL2_OK && sl2_eigen_solve(oa, &eo, &ea, &err) == SL2_OK &&
+           sl2_operator_build(b, NULL, &ob, &err) == SL2_OK && sl2_eigen_solve(ob, &eo, &eb, &err) == SL2_OK,
+           "refine: eigen-systems (k = 40)");
+    int32_t *init = malloc(n * sizeof(int32_t)), *out = malloc(n * sizeof(int32_t));
+    const int32_t *F = sl2_mesh_faces(a);
+    for (size_t t = 0; t < sl2_mesh_face_count(a); t++) {
+        init[F[3 * t]] = pb[F[3 * t + 1]]; /* the image of a neighbour */
+    }
+    double *w = malloc(n * sizeof(double));
+    sl2_vertex_areas(a, w, &err);
+    double tot = 0;
+    for (size_t i = 0; i < n; i++) {
+        tot += w[i];
+    }
+    for (size_t i = 0; i < n; i++) {
+        w[i] /= tot;
+    }
+    size_t right0 = 0, right = 0;
+    for (size_t i = 0; i < n; i++) {
+        right0 += init[i] == pb[i];
+    }
+    tap_ok(sl2_map_refine_zoomout(ea, w, eb, init, 6, 36, 2, out, &err) == SL2_OK, "ZoomOut runs: %s",
+           err.message);
+    for (size_t i = 0; i < n; i++) {
+        right += out[i] == pb[i];
+    }
+    tap_ok(right0 == 0 && right > 0.95 * n,
+           "ZoomOut: exact vertex for %zu of %zu (from %zu): the permutation is recovered", right, n,
+           right0);
+    sl2_error_clear(&err);
+    tap_ok(sl2_map_refine_zoomout(ea, w, eb, init, 6, 80, 2, out, &err) == SL2_EINVAL,
+           "k1 beyond the eigenpairs: EINVAL (%s)", err.message);
+    free(init);
+    free(out);
+    free(w);
+    free(pa);
+    free(pb);
+    free(sa);
+    free(sb);
+    sl2_operator_destroy(oa);
+    sl2_operator_destroy(ob);
+    sl2_eigen_destroy(ea);
+    sl2_eigen_destroy(eb);
+    sl2_mesh_destroy(a);
+    sl2_mesh_destroy(b);
+}
+
 int
 main(void)
 {
@@ -259,5 +322,6 @@ main(void)
     sl2_mesh_destroy(tm);
     sl2_mesh_destroy(cp);
     sl2_mesh_destroy(co);
+    test_refine();
     return tap_done();
 }

@@ -24,6 +24,7 @@
 #include "sl2/error.h"
 #include "sl2/mesh.h"
 #include "sl2/embed.h"
+#include "sl2/eigen.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -98,7 +99,7 @@ sl2_status sl2_mean_curvature(const sl2_mesh *m, double *H, sl2_error *err);
  * and the two steps alternate. Region u = 1 is the one with the larger mean
  * (c1 > c2): for I = mean curvature in FreeSurfer's sign, the sulci. */
 typedef struct sl2_segment_opts {
-    double mu;          /* data weight; default 2 */
+    double mu;          /* data weight; default 100 (cortical sulci at unit area, see README) */
     int max_iter;       /* primal-dual iterations per c-update; default 3000 */
     int outer_iter;     /* c1/c2 updates; default 8 */
     double tol;         /* stop when max |u_k - u_{k-1}| < tol; default 1e-4 */
@@ -224,6 +225,19 @@ sl2_status sl2_map_evaluate(const sl2_geodesic *g, double area, size_t n_src,
  * skipped) into res->curve, mean, median, max (and their _sym with e_sym,
  * which may be NULL). */
 void sl2_map_eval_summarise(size_t n, const double *e, const double *e_sym, sl2_map_eval *res);
+
+/* ============================================================== refinement
+ * ZoomOut (Melzi et al. 2019) spectral refinement of a vertex map A -> B:
+ * with C = Phi_A' W_A Phi_B[T,:] on the first k eigenfunctions (constant
+ * included), T(a) = argmin_b |Phi_B(b) - Phi_A(a) C|, for k = k0, k0+step, ...,
+ * k1. ea/eb: eigen-systems of the unit-area surfaces (count >= k1), wa:
+ * unit-area vertex weights of A (sum 1), init/out: a compact B vertex per
+ * compact A vertex (may be the same array). Cost O(nA nB k) per step
+ * (brute-force nearest neighbours with BLAS-3). Errors: SL2_EINVAL,
+ * SL2_ENOMEM. */
+sl2_status sl2_map_refine_zoomout(const sl2_eigen *ea, const double *wa, const sl2_eigen *eb,
+                                  const int32_t *init, int k0, int k1, int step, int32_t *out,
+                                  sl2_error *err);
 
 /* ================================================================== export
  * Binary little-endian PLY: vertices (float x, y, z, uchar red, green, blue),
