@@ -201,7 +201,9 @@ test_refine(void)
     int32_t *init = malloc(n * sizeof(int32_t)), *out = malloc(n * sizeof(int32_t));
     const int32_t *F = sl2_mesh_faces(a);
     for (size_t t = 0; t < sl2_mesh_face_count(a); t++) {
-        init[F[3 * t]] = pb[F[3 * t + 1]]; /* the image of a neighbour */
+        for (int k = 0; k < 3; k++) {
+            init[F[3 * t + k]] = pb[F[3 * t + (k + 1) % 3]]; /* the image of a neighbour */
+        }
     }
     double *w = malloc(n * sizeof(double));
     sl2_vertex_areas(a, w, &err);
