@@ -2,13 +2,15 @@
  * about 10k, 40k and 160k vertices (or on a mesh file), and optionally dump
  * A and B for bench/eigen/scipy_eigsh.py.
  *
- *   bench_eigen [--level L] [--mesh file.off] [--k K] [--runs R] [--dump DIR]
+ *   bench_eigen [--level L] [--mesh file.off] [--k K] [--ncv NCV] [--runs R] [--dump DIR]
  *
  * --level L: icosphere_20480faces.off (10,242 vertices) from the shared
  * data, refined L times by midpoint subdivision projected onto its sphere
  * (L = 0, 1, 2: 10,242, 40,962, 163,842 vertices). Prints one line:
- *   n=... k=... count=... median_s=... min_s=... factor_s arpack_s verify_s
+ *   n=... k=... count=... median_s=... min_s=... cpu_s=... factor_s arpack_s verify_s
  *   solves=... peak_rss_mib=... max_residual=...
+ * With --mesh, --level L subdivides the file's mesh L times (midpoints on
+ * its flat triangles; closed surfaces only).
  * The peak RSS is the process's (getrusage), so run one size per process. */
 #include <math.h>
 #include <stdint.h>
@@ -16,6 +18,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/resource.h>
+#include <time.h>
 
 #include "sl2/sl2.h"
 
@@ -97,7 +100,7 @@ subdivide(const soup *s, double r)
                     len += p[k] * p[k];
                 }
                 len = sqrt(len);
-                for (int k = 0; k < 3; k++) {
+                for (int k = 0; k < 3 && r > 0.0; k++) {
                     p[k] *= r / len;
                 }
                 val[h] = (int64_t)o.nv++;
@@ -111,6 +114,14 @@ subdivide(const soup *s, double r)
     free(key);
     free(val);
     return o;
+}
+
+static double
+cpu_now(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 
 static int
@@ -149,7 +160,7 @@ dump(const sl2_operator *op, const char *dir)
 int
 main(int argc, char **argv)
 {
-    int level = 0, k = 30, runs = 3;
+    int level = 0, k = 30, runs = 3, ncv = 0;
     const char *mesh = NULL, *dir = NULL;
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--level") && i + 1 < argc) {
@@ -158,12 +169,14 @@ main(int argc, char **argv)
             mesh = argv[++i];
         } else if (!strcmp(argv[i], "--k") && i + 1 < argc) {
             k = atoi(argv[++i]);
+        } else if (!strcmp(argv[i], "--ncv") && i + 1 < argc) {
+            ncv = atoi(argv[++i]);
         } else if (!strcmp(argv[i], "--runs") && i + 1 < argc) {
             runs = atoi(argv[++i]);
         } else if (!strcmp(argv[i], "--dump") && i + 1 < argc) {
             dir = argv[++i];
         } else {
-            die("usage: bench_eigen [--level L] [--mesh file.off] [--k K] [--runs R] [--dump DIR]");
+            die("usage: bench_eigen [--level L] [--mesh file.off] [--k K] [--ncv NCV] [--runs R] [--dump DIR]");
         }
     }
     char path[4096];
@@ -173,8 +186,10 @@ main(int argc, char **argv)
         mesh = path;
     }
     soup s = read_off(mesh);
-    if (mesh == path) {
-        double r = sqrt(s.xyz[0] * s.xyz[0] + s.xyz[1] * s.xyz[1] + s.xyz[2] * s.xyz[2]);
+    {
+        /* the sphere's new vertices go onto the sphere; a mesh file's stay on
+         * its flat triangles (r = 0) */
+        double r = mesh == path ? sqrt(s.xyz[0] * s.xyz[0] + s.xyz[1] * s.xyz[1] + s.xyz[2] * s.xyz[2]) : 0.0;
         for (int l = 0; l < level; l++) {
             soup t = subdivide(&s, r);
             free(s.xyz);
@@ -201,7 +216,9 @@ main(int argc, char **argv)
     sl2_eigen_opts o;
     sl2_eigen_opts_init(&o);
     o.k = k;
+    o.ncv = ncv;
     double *t = malloc((size_t)runs * sizeof(double));
+    double *cpu = malloc((size_t)runs * sizeof(double));
     sl2_eigen_timings last = {0};
     size_t count = 0;
     int solves = 0;
@@ -209,9 +226,11 @@ main(int argc, char **argv)
     for (int r = 0; r < runs; r++) {
         sl2_eigen *e = NULL;
         sl2_error_clear(&err);
+        double c0 = cpu_now();
         if (sl2_eigen_solve(op, &o, &e, &err) != SL2_OK) {
             die(err.message);
         }
+        cpu[r] = cpu_now() - c0;
         sl2_eigen_timings_get(e, &last);
         t[r] = last.total_s;
         count = sl2_eigen_count(e);
@@ -225,13 +244,15 @@ main(int argc, char **argv)
         tmin = fmin(tmin, t[r]);
     }
     qsort(t, (size_t)runs, sizeof(double), cmp);
+    qsort(cpu, (size_t)runs, sizeof(double), cmp);
     struct rusage ru;
     getrusage(RUSAGE_SELF, &ru);
-    printf("n=%zu k=%d count=%zu median_s=%.3f min_s=%.3f factor_s=%.3f arpack_s=%.3f verify_s=%.3f "
+    printf("n=%zu k=%d count=%zu median_s=%.3f min_s=%.3f cpu_s=%.3f factor_s=%.3f arpack_s=%.3f verify_s=%.3f "
            "solves=%d peak_rss_mib=%.1f max_residual=%.3g lambda_k=%.10g\n",
-           sl2_operator_size(op), k, count, t[runs / 2], tmin, last.factor_s, last.arpack_s,
+           sl2_operator_size(op), k, count, t[runs / 2], tmin, cpu[runs / 2], last.factor_s, last.arpack_s,
            last.verify_s, solves, ru.ru_maxrss / 1024.0, maxres, lam_k);
     free(t);
+    free(cpu);
     sl2_operator_destroy(op);
     return 0;
 }

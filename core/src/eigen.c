@@ -61,7 +61,7 @@
 static pthread_mutex_t arpack_lock = PTHREAD_MUTEX_INITIALIZER;
 
 /* Attempts at a complete window before giving up with SL2_ENOCONV. */
-#define MAX_ATTEMPTS 6
+#define MAX_ATTEMPTS 8
 
 void
 sl2_eigen_opts_init(sl2_eigen_opts *opts)
@@ -92,6 +92,8 @@ typedef struct solver {
     int solves;
     double t_factor, t_arpack, t_verify;
     double t_solve;
+    double t_bapply; /* trace only */
+    int n_bapply;
     double last_fraction; /* progress reported so far */
     struct mfront *mf;  /* multifrontal inertia workspace */
     bool force_simplicial; /* tests: use CHOLMOD's simplicial LDL' for inertia */
@@ -757,7 +759,12 @@ run_arpack(solver *S, int nev, int ncv, uint64_t seed, double sigma, sl2_error *
                 break;
             }
         } else if (ido == 2) {
+            double tb = TRACE ? sl2i_now() : 0.0;
             sl2_operator_apply(S->op, SL2_MASS, workd + ipntr[0] - 1, workd + ipntr[1] - 1);
+            if (TRACE) {
+                S->t_bapply += sl2i_now() - tb;
+                S->n_bapply++;
+            }
         } else {
             break;
         }
@@ -799,7 +806,7 @@ run_arpack(solver *S, int nev, int ncv, uint64_t seed, double sigma, sl2_error *
     pthread_mutex_unlock(&arpack_lock);
     S->t_arpack += sl2i_now() - t0;
     if (TRACE) {
-        fprintf(stderr, "arpack: deflated %zu nev %d ncv %d info %d iters %d nconv %d solves %d (total solve time %.3f) %.3f s\n", f, nev, ncv, (int)info, (int)iparam[2], (int)iparam[4], S->solves - solves0, S->t_solve, sl2i_now() - t0);
+        fprintf(stderr, "arpack: deflated %zu nev %d ncv %d info %d iters %d nconv %d solves %d (total solve time %.3f, %d B products %.3f s) %.3f s\n", f, nev, ncv, (int)info, (int)iparam[2], (int)iparam[4], S->solves - solves0, S->t_solve, S->n_bapply, S->t_bapply, sl2i_now() - t0);
     }
     if (s != SL2_OK) {
         goto done;
@@ -1113,7 +1120,8 @@ sl2_eigen_solve(const sl2_operator *op, const sl2_eigen_opts *opts, sl2_eigen **
                 accepted = true; /* dense: every eigenpair is known */
                 break;
             }
-            /* The cluster runs to the end of the window: look further. */
+            /* The cluster runs to the end of the window: the next pairs in
+             * the complement of those found continue it, or end it. */
             need = (int)(c - m) + 2;
             continue;
         }
@@ -1148,7 +1156,7 @@ sl2_eigen_solve(const sl2_operator *op, const sl2_eigen_opts *opts, sl2_eigen **
         /* ARPACK missed inertia - c eigenvalues below tau (members of a
          * cluster, typically): they are the smallest in the complement of
          * what was found, so a deflated run finds them. */
-        need = (int)(inertia - (int64_t)c) + 1;
+        need = (int)(inertia - (int64_t)c);
         if (report(&S, 0.9)) {
             s = SL2_ERR(err, SL2_ECANCELED, NULL, "the eigen-solve was canceled by the progress callback");
             goto fail;

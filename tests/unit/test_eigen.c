@@ -11,6 +11,7 @@
 #include <lapacke.h>
 
 #include "sl2/sl2.h"
+#include "sl2/alloc_test.h"
 #include "../../core/src/eigen_int.h"
 #include "meshgen.h"
 #include "tap.h"
@@ -625,6 +626,50 @@ test_errors(void)
     tmesh_free(&t);
 }
 
+/* Fail each allocation of operator build + solve in turn: ENOMEM every
+ * time (ASan builds check that nothing leaks), then success with the same
+ * numbers. CHOLMOD's own allocations are outside the wrapper. */
+static void
+test_alloc_failures(void)
+{
+    tmesh t = tmesh_read_off(tap_data("analytic/icosphere_320faces.off"));
+    sl2_mesh *m = tmesh_build(&t);
+    sl2_operator *op0 = build_op(&t, false);
+    sl2_eigen *ref = solve_k(op0, 5, "alloc reference");
+    bool all_enomem = true;
+    int64_t fails = 0;
+    sl2_status s = SL2_ENOMEM;
+    sl2_eigen *e = NULL;
+    for (int64_t k = 0; k < 2000 && s != SL2_OK; k++) {
+        sl2_error err;
+        sl2_error_clear(&err);
+        sl2_operator *op = NULL;
+        sl2_eigen_opts o;
+        sl2_eigen_opts_init(&o);
+        o.k = 5;
+        sl2_test_fail_alloc_after(k);
+        s = sl2_operator_build(m, NULL, &op, &err);
+        if (s == SL2_OK) {
+            s = sl2_eigen_solve(op, &o, &e, &err);
+        }
+        sl2_test_fail_alloc_after(-1);
+        if (s != SL2_OK) {
+            all_enomem = all_enomem && s == SL2_ENOMEM && e == NULL && err.code == SL2_ENOMEM;
+            fails++;
+        }
+        sl2_operator_destroy(op);
+    }
+    tap_ok(s == SL2_OK && fails > 10 && all_enomem, "each of %lld failed allocations gives ENOMEM, then success", (long long)fails);
+    tap_ok(s == SL2_OK && sl2_eigen_count(e) == sl2_eigen_count(ref) &&
+               memcmp(sl2_eigen_values(e), sl2_eigen_values(ref), sl2_eigen_count(ref) * sizeof(double)) == 0,
+           "after the failures the result is bit-identical");
+    sl2_eigen_destroy(e);
+    sl2_eigen_destroy(ref);
+    sl2_operator_destroy(op0);
+    sl2_mesh_destroy(m);
+    tmesh_free(&t);
+}
+
 int
 main(void)
 {
@@ -636,5 +681,6 @@ main(void)
     test_completeness();
     test_inertia();
     test_errors();
+    test_alloc_failures();
     return tap_done();
 }
