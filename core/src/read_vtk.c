@@ -11,6 +11,11 @@
  *               CONNECTIVITY type + nconn values
  *   POINT_DATA / CELL_DATA ...     attributes: reading stops here
  *
+ * DATASET UNSTRUCTURED_GRID (as meshio writes surfaces) is read too: CELLS
+ * (either layout) then CELL_TYPES; triangles (5), quads (9), pixels (8),
+ * polygons (7) and triangle strips (6) become faces, vertices and lines
+ * (1-4) are skipped, volume and higher-order cells are an error.
+ *
  * BINARY data is big endian and starts right after its keyword line.
  * VERTICES and LINES are skipped; each triangle of a strip is one face.
  * FIELD and METADATA blocks are skipped.
@@ -29,6 +34,11 @@ typedef struct vtk {
     sl2_error *err;
     char where[SL2_ERROR_WHERE_LEN];
     char desc[64];
+    /* UNSTRUCTURED_GRID: cells are held until CELL_TYPES says what they are. */
+    int64_t *ug_start; /* ug_ncells + 1 offsets into ug_conn */
+    int64_t *ug_conn;
+    size_t ug_ncells, ug_cap_cells, ug_nconn, ug_cap_conn;
+    bool ug_have_cells;
 } vtk;
 
 static const char *
@@ -178,7 +188,7 @@ read_points(vtk *v)
     return st;
 }
 
-typedef enum { CELLS_SKIP, CELLS_POLYGONS, CELLS_STRIPS } cell_kind;
+typedef enum { CELLS_SKIP, CELLS_POLYGONS, CELLS_STRIPS, CELLS_COLLECT } cell_kind;
 
 static sl2_status
 grow(int64_t **a, size_t *cap, size_t n, sl2_error *err)
@@ -197,8 +207,39 @@ grow(int64_t **a, size_t *cap, size_t n, sl2_error *err)
 }
 
 static sl2_status
+collect_cell(vtk *v, const int64_t *pts, size_t n)
+{
+    sl2_status st;
+    if (v->ug_ncells + 2 > v->ug_cap_cells) {
+        size_t cap = v->ug_cap_cells ? 2 * v->ug_cap_cells : 1024;
+        if ((st = grow(&v->ug_start, &v->ug_cap_cells, cap, v->err)) != SL2_OK) {
+            return st;
+        }
+    }
+    if (v->ug_nconn + n > v->ug_cap_conn) {
+        size_t cap = v->ug_cap_conn ? 2 * v->ug_cap_conn : 4096;
+        if (cap < v->ug_nconn + n) {
+            cap = v->ug_nconn + n;
+        }
+        if ((st = grow(&v->ug_conn, &v->ug_cap_conn, cap, v->err)) != SL2_OK) {
+            return st;
+        }
+    }
+    if (v->ug_ncells == 0) {
+        v->ug_start[0] = 0;
+    }
+    memcpy(v->ug_conn + v->ug_nconn, pts, n * sizeof(*pts));
+    v->ug_nconn += n;
+    v->ug_start[++v->ug_ncells] = (int64_t)v->ug_nconn;
+    return SL2_OK;
+}
+
+static sl2_status
 emit_cell(vtk *v, cell_kind kind, const int64_t *pts, size_t n, const char *where)
 {
+    if (kind == CELLS_COLLECT) {
+        return collect_cell(v, pts, n);
+    }
     if (kind == CELLS_POLYGONS) {
         return sl2i_soup_add_polygon(v->s, pts, n, v->name, where, v->err);
     }
@@ -364,6 +405,70 @@ done:
     return st;
 }
 
+/* CELL_TYPES n, then n integers; emits the collected cells. */
+static sl2_status
+read_cell_types(vtk *v)
+{
+    int64_t n;
+    sl2_status st = SL2_OK;
+    char cwhere[SL2_ERROR_WHERE_LEN];
+    if (!v->ug_have_cells) {
+        return VTK_ERR(v, SL2_EFORMAT, "%s", "CELL_TYPES before CELLS");
+    }
+    if (!count_token(v, &n) || (uint64_t)n != v->ug_ncells) {
+        return VTK_ERR(v, SL2_EFORMAT, "expected CELL_TYPES %zu (one type per cell)",
+                       v->ug_ncells);
+    }
+    begin_data(v);
+    if (!fits(v, (uint64_t)n, SL2I_I32)) {
+        return VTK_ERR(v, SL2_EFORMAT,
+                       "CELL_TYPES claims %lld values but the file holds only %zu more bytes",
+                       (long long)n, sl2i_text_left(&v->t));
+    }
+    for (size_t c = 0; c < v->ug_ncells && st == SL2_OK; c++) {
+        int64_t type;
+        snprintf(cwhere, sizeof cwhere, "%s", here(v));
+        if ((st = value(v, SL2I_I32, true, NULL, &type, "CELL_TYPES")) != SL2_OK) {
+            break;
+        }
+        const int64_t *pts = v->ug_conn + v->ug_start[c];
+        size_t k = (size_t)(v->ug_start[c + 1] - v->ug_start[c]);
+        switch (type) {
+        case 1: case 2: case 3: case 4: /* vertex, poly-vertex, line, poly-line */
+            break;
+        case 5: case 9: /* triangle, quad */
+            if (k != (type == 5 ? 3u : 4u)) {
+                st = VTK_ERR(v, SL2_EFORMAT, "cell %zu is a %s with %zu points", c,
+                             type == 5 ? "triangle" : "quad", k);
+                break;
+            }
+            st = emit_cell(v, CELLS_POLYGONS, pts, k, cwhere);
+            break;
+        case 7: /* polygon */
+            st = emit_cell(v, CELLS_POLYGONS, pts, k, cwhere);
+            break;
+        case 8: { /* pixel: corners in raster order */
+            if (k != 4) {
+                st = VTK_ERR(v, SL2_EFORMAT, "cell %zu is a pixel with %zu points", c, k);
+                break;
+            }
+            int64_t q[4] = {pts[0], pts[1], pts[3], pts[2]};
+            st = emit_cell(v, CELLS_POLYGONS, q, 4, cwhere);
+            break;
+        }
+        case 6: /* triangle strip */
+            st = emit_cell(v, CELLS_STRIPS, pts, k, cwhere);
+            break;
+        default:
+            st = VTK_ERR(v, SL2_EFORMAT,
+                         "cell %zu has VTK cell type %lld, a volume or higher-order cell; "
+                         "specl2 reads surfaces (triangles, quads, polygons, strips): extract "
+                         "the boundary surface first", c, (long long)type);
+        }
+    }
+    return st;
+}
+
 /* FIELD name n, then n arrays "name ncomp ntuples type" + values. */
 static sl2_status
 skip_field(vtk *v)
@@ -445,13 +550,14 @@ sl2i_read_vtk(const char *data, size_t size, const char *name, sl2i_soup *s, sl2
                        sl2i_tok_desc(v.desc, sizeof v.desc, tok, len, v.t.p >= v.t.end));
     }
     sl2i_text_token(&v.t, &tok, &len);
-    if (!kw_is(tok, len, "POLYDATA")) {
-        return VTK_ERR(&v, SL2_EFORMAT, "only DATASET POLYDATA is supported, found %s; save the "
-                       "surface as polydata (e.g. with vtkGeometryFilter)",
-                       sl2i_tok_desc(v.desc, sizeof v.desc, tok, len, false));
+    bool ugrid = kw_is(tok, len, "UNSTRUCTURED_GRID");
+    if (!ugrid && !kw_is(tok, len, "POLYDATA")) {
+        return VTK_ERR(&v, SL2_EFORMAT, "only DATASET POLYDATA and UNSTRUCTURED_GRID are "
+                       "supported, found %s; save the surface as polydata (e.g. with "
+                       "vtkGeometryFilter)", sl2i_tok_desc(v.desc, sizeof v.desc, tok, len, false));
     }
     v.binary = binary;
-    bool have_points = false;
+    bool have_points = false, ugrid_done = false;
     for (;;) {
         keyword(&v, &tok, &len);
         if (len == 0) {
@@ -460,13 +566,23 @@ sl2i_read_vtk(const char *data, size_t size, const char *name, sl2i_soup *s, sl2
         if (kw_is(tok, len, "POINTS")) {
             st = read_points(&v);
             have_points = true;
-        } else if (kw_is(tok, len, "POLYGONS")) {
+        } else if (ugrid && kw_is(tok, len, "CELLS")) {
+            if (v.ug_have_cells) {
+                st = VTK_ERR(&v, SL2_EFORMAT, "%s", "a second CELLS section");
+            } else {
+                st = read_cells(&v, "CELLS", CELLS_COLLECT);
+                v.ug_have_cells = true;
+            }
+        } else if (ugrid && kw_is(tok, len, "CELL_TYPES")) {
+            st = read_cell_types(&v);
+            ugrid_done = true;
+        } else if (!ugrid && kw_is(tok, len, "POLYGONS")) {
             st = read_cells(&v, "POLYGONS", CELLS_POLYGONS);
-        } else if (kw_is(tok, len, "TRIANGLE_STRIPS")) {
+        } else if (!ugrid && kw_is(tok, len, "TRIANGLE_STRIPS")) {
             st = read_cells(&v, "TRIANGLE_STRIPS", CELLS_STRIPS);
-        } else if (kw_is(tok, len, "VERTICES")) {
+        } else if (!ugrid && kw_is(tok, len, "VERTICES")) {
             st = read_cells(&v, "VERTICES", CELLS_SKIP);
-        } else if (kw_is(tok, len, "LINES")) {
+        } else if (!ugrid && kw_is(tok, len, "LINES")) {
             st = read_cells(&v, "LINES", CELLS_SKIP);
         } else if (kw_is(tok, len, "METADATA")) {
             /* Ends at the first empty line. */
@@ -483,17 +599,24 @@ sl2i_read_vtk(const char *data, size_t size, const char *name, sl2i_soup *s, sl2
         } else {
             bool b = v.binary;
             v.binary = false;
-            st = VTK_ERR(&v, SL2_EFORMAT, "unexpected %s; expected POINTS, POLYGONS, "
-                         "TRIANGLE_STRIPS, VERTICES, LINES, POINT_DATA or CELL_DATA",
-                         sl2i_tok_desc(v.desc, sizeof v.desc, tok, len, false));
+            st = VTK_ERR(&v, SL2_EFORMAT, "unexpected %s; expected %s", 
+                         sl2i_tok_desc(v.desc, sizeof v.desc, tok, len, false),
+                         ugrid ? "POINTS, CELLS, CELL_TYPES, POINT_DATA or CELL_DATA"
+                               : "POINTS, POLYGONS, TRIANGLE_STRIPS, VERTICES, LINES, "
+                                 "POINT_DATA or CELL_DATA");
             v.binary = b;
         }
         if (st != SL2_OK) {
-            return st;
+            goto out;
         }
     }
     if (!have_points) {
-        return VTK_ERR(&v, SL2_EFORMAT, "%s", "the file has no POINTS section");
+        st = VTK_ERR(&v, SL2_EFORMAT, "%s", "the file has no POINTS section");
+    } else if (ugrid && v.ug_have_cells && !ugrid_done) {
+        st = VTK_ERR(&v, SL2_EFORMAT, "%s", "CELLS without CELL_TYPES");
     }
-    return SL2_OK;
+out:
+    sl2i_free(v.ug_start);
+    sl2i_free(v.ug_conn);
+    return st;
 }

@@ -85,7 +85,12 @@ case('fs_negative_counts', fs(-4, 4, [], []))
 # ---- VTK
 VTK_H = '# vtk DataFile Version 3.0\nt\nASCII\nDATASET POLYDATA\n'
 VTK_P = 'POINTS 4 float\n0 0 0 1 0 0 0 1 0 0 0 1\n'
-case('vtk_not_polydata', '# vtk DataFile Version 3.0\nt\nASCII\nDATASET UNSTRUCTURED_GRID\nPOINTS 4 float\n')
+case('vtk_not_polydata', '# vtk DataFile Version 3.0\nt\nASCII\nDATASET STRUCTURED_POINTS\nDIMENSIONS 2 2 2\n')
+UG_H = '# vtk DataFile Version 4.2\nt\nASCII\nDATASET UNSTRUCTURED_GRID\n' + VTK_P
+case('vtk_ug_tetra', UG_H + 'CELLS 2 9\n3 0 2 1\n4 0 1 2 3\nCELL_TYPES 2\n5\n10\n')
+case('vtk_ug_no_types', UG_H + 'CELLS 4 16\n' + TET_F + 'POINT_DATA 4\n')
+case('vtk_ug_type_count', UG_H + 'CELLS 4 16\n' + TET_F + 'CELL_TYPES 3\n5 5 5\n')
+case('vtk_ug_bad_triangle', UG_H + 'CELLS 4 17\n' + TET_F.replace('3 0 3 2', '4 0 3 2 1') + 'CELL_TYPES 4\n5 5 5 5\n')
 case('vtk_lying_points', VTK_H + 'POINTS 2000000000 float\n0 0 0\n')
 case('vtk_bad_cell_size', VTK_H + VTK_P + 'POLYGONS 4 17\n3 0 2 1\n3 0 1 3\n3 1 2 3\n3 0 3 2\n')
 case('vtk_cell_overflow', VTK_H + VTK_P + 'POLYGONS 1 4\n7 0 1 2\n')

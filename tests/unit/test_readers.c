@@ -466,6 +466,87 @@ write_vtk(const char *name, bool binary, bool f32, int layout)
     fclose(f);
 }
 
+/* UNSTRUCTURED_GRID as meshio writes it: the quad as a quad (9) or a pixel
+ * (8, raster corner order), the sides as triangles (5), plus a vertex (1)
+ * and a line (3) cell that are skipped. */
+static void
+write_vtk_ugrid(const char *name, bool binary, bool v51, bool pixel)
+{
+    FILE *f = open_w(name);
+    fprintf(f, "# vtk DataFile Version %s\npyramid\n%s\nDATASET UNSTRUCTURED_GRID\nPOINTS 5 double\n",
+            v51 ? "5.1" : "4.2", binary ? "BINARY" : "ASCII");
+    for (int v = 0; v < 5; v++) {
+        for (int c = 0; c < 3; c++) {
+            if (binary) {
+                put_real(f, V[v][c], false, true);
+            } else {
+                fprintf(f, "%.17g ", V[v][c]);
+            }
+        }
+    }
+    fprintf(f, "\n");
+    /* cells: vertex 4; quad; line 0-4; 4 triangles */
+    int64_t conn[32];
+    int64_t start[8];
+    int types[7];
+    size_t nc = 0, nconn = 0;
+    start[0] = 0;
+    conn[nconn++] = 4;
+    types[nc] = 1;
+    start[++nc] = (int64_t)nconn;
+    if (pixel) {
+        int px[4] = {QUAD[0], QUAD[1], QUAD[3], QUAD[2]};
+        for (int k = 0; k < 4; k++) {
+            conn[nconn++] = px[k];
+        }
+    } else {
+        for (int k = 0; k < 4; k++) {
+            conn[nconn++] = QUAD[k];
+        }
+    }
+    types[nc] = pixel ? 8 : 9;
+    start[++nc] = (int64_t)nconn;
+    conn[nconn++] = 0;
+    conn[nconn++] = 4;
+    types[nc] = 3;
+    start[++nc] = (int64_t)nconn;
+    for (int t = 0; t < 4; t++) {
+        for (int k = 0; k < 3; k++) {
+            conn[nconn++] = SIDES[t][k];
+        }
+        types[nc] = 5;
+        start[++nc] = (int64_t)nconn;
+    }
+    if (v51) {
+        fprintf(f, "CELLS %zu %zu\nOFFSETS vtktypeint64\n", nc + 1, nconn);
+        for (size_t i = 0; i <= nc; i++) {
+            binary ? put_int(f, start[i], 8, true) : (void)fprintf(f, "%lld ", (long long)start[i]);
+        }
+        fprintf(f, "\nCONNECTIVITY vtktypeint64\n");
+        for (size_t i = 0; i < nconn; i++) {
+            binary ? put_int(f, conn[i], 8, true) : (void)fprintf(f, "%lld ", (long long)conn[i]);
+        }
+    } else {
+        fprintf(f, "CELLS %zu %zu\n", nc, nconn + nc);
+        for (size_t c = 0; c < nc; c++) {
+            int64_t k = start[c + 1] - start[c];
+            binary ? put_int(f, k, 4, true) : (void)fprintf(f, "%lld", (long long)k);
+            for (int64_t j = start[c]; j < start[c + 1]; j++) {
+                binary ? put_int(f, conn[j], 4, true) : (void)fprintf(f, " %lld", (long long)conn[j]);
+            }
+            if (!binary) {
+                fprintf(f, "\n");
+            }
+        }
+    }
+    fprintf(f, "\nCELL_TYPES %zu\n", nc);
+    for (size_t c = 0; c < nc; c++) {
+        binary ? put_int(f, types[c], 4, true) : (void)fprintf(f, "%d\n", types[c]);
+    }
+    fprintf(f, "\nCELL_DATA %zu\nSCALARS c int 1\nLOOKUP_TABLE default\n", nc);
+    fclose(f);
+}
+
 /* A triangle strip covering the same surface: 0 1 4 ... is not one strip, so
  * write the sides as the strip 0 1 4 2? No: strips are checked on their own
  * little mesh (a quad as the strip a b c d = triangles abc, cbd). */
@@ -868,6 +949,14 @@ main(void)
     check_pyramid("vtk 5.1 binary double", tmp("binary51.vtk"), "vtk", false, true, true);
     check_pyramid("vtk FIELD/VERTICES/LINES skipped", tmp("field.vtk"), "vtk", false, true, true);
     check_pyramid("vtk binary FIELD/VERTICES/LINES", tmp("field_bin.vtk"), "vtk", false, true, true);
+    write_vtk_ugrid("ugrid.vtk", false, false, false);
+    write_vtk_ugrid("ugrid_bin.vtk", true, false, true);
+    write_vtk_ugrid("ugrid51.vtk", false, true, true);
+    write_vtk_ugrid("ugrid51_bin.vtk", true, true, false);
+    check_pyramid("vtk unstructured grid ascii", tmp("ugrid.vtk"), "vtk", false, true, true);
+    check_pyramid("vtk unstructured grid binary, pixel", tmp("ugrid_bin.vtk"), "vtk", false, true, true);
+    check_pyramid("vtk 5.1 unstructured grid ascii, pixel", tmp("ugrid51.vtk"), "vtk", false, true, true);
+    check_pyramid("vtk 5.1 unstructured grid binary", tmp("ugrid51_bin.vtk"), "vtk", false, true, true);
     check_vtk_strip(false);
     check_vtk_strip(true);
 
@@ -946,6 +1035,7 @@ main(void)
                                        "le_float_uchar.ply", "be_double_uchar.ply", "ascii.stl",
                                        "binary.stl", "lh.test", "ascii.vtk", "binary.vtk",
                                        "ascii51.vtk", "binary51.vtk", "field_bin.vtk",
+                                       "ugrid.vtk", "ugrid51_bin.vtk",
                                        "comments.off.gz", "row.gii"};
     for (size_t i = 0; i < sizeof tort / sizeof tort[0]; i++) {
         torture(tort[i]);
