@@ -250,6 +250,19 @@ to_compact(const sl2_mesh *m, int64_t in, int32_t *out, const char *what)
     return true;
 }
 
+/* a mesh file or the mesh of a spectrum file (new; caller destroys) */
+static sl2_status
+read_surface(const char *path, const sl2_mesh_opts *mo, sl2_mesh **m, sl2_error *err)
+{
+    if (file_is_spectrum(path)) {
+        sl2_eigen *e = NULL;
+        sl2_status st = sl2_spectrum_read(path, m, &e, err);
+        sl2_eigen_destroy(e);
+        return st;
+    }
+    return sl2_mesh_read(path, mo, m, err);
+}
+
 /* ------------------------------------------------------------ geodesic */
 
 int
@@ -284,7 +297,7 @@ cmd_geodesic(int argc, char **argv)
     sl2_error err;
     sl2_error_clear(&err);
     sl2_mesh *m = NULL;
-    if (sl2_mesh_read(path, &mo, &m, &err) != SL2_OK) {
+    if (read_surface(path, &mo, &m, &err) != SL2_OK) {
         return fail(path, &err);
     }
     size_t ns = 0;
@@ -576,7 +589,7 @@ cmd_evaluate_map(int argc, char **argv)
     sl2_error err;
     sl2_error_clear(&err);
     sl2_mesh *m = NULL;
-    if (sl2_mesh_read(tpath, &mo, &m, &err) != SL2_OK) {
+    if (read_surface(tpath, &mo, &m, &err) != SL2_OK) {
         map_csv_free(&mc);
         return fail(tpath, &err);
     }
@@ -954,7 +967,7 @@ cmd_segment(int argc, char **argv)
     sl2_error err;
     sl2_error_clear(&err);
     sl2_mesh *m = NULL;
-    if (sl2_mesh_read(path, &mo, &m, &err) != SL2_OK) {
+    if (read_surface(path, &mo, &m, &err) != SL2_OK) {
         return fail(path, &err);
     }
     size_t n = sl2_mesh_vertex_count(m);

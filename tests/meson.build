@@ -41,3 +41,5 @@ endif
 # CLI contract tests (exit codes, messages, JSON fields, spectrum files, maps)
 test('cli', find_program('cli/test_cli.sh'), args: [specl2_cli], protocol: 'tap',
      suite: ['cli'], env: tests_env, timeout: 300)
+test('surface_cli', find_program('cli/test_surface_cli.sh'), args: [specl2_cli], protocol: 'tap',
+     suite: ['cli', 'surface'], env: tests_env, timeout: 300)

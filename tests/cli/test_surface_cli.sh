@@ -1,0 +1,116 @@
+#!/usr/bin/env bash
+# CLI tests (TAP) of geodesic, evaluate-map, export, segment, sulci,
+# refine-map: outputs have a value per input vertex, the PLY reads back,
+# known answers (identity map error 0, distance 0 at the source, a map and
+# its ZoomOut refinement recover a vertex permutation), bad input exits 2.
+# usage: test_surface_cli.sh SPECL2_BINARY
+set -u
+SPECL2=$1
+DATA=${SL2_DATA_DIR:?}
+T=$(mktemp -d)
+trap 'rm -rf "$T"' EXIT
+n=0
+failed=0
+ok() { n=$((n+1)); if [ "$1" = 0 ]; then echo "ok $n - $2"; else echo "not ok $n - $2"; failed=$((failed+1)); fi; }
+yes_if() { if "$@" >/dev/null 2>&1; then echo 0; else echo 1; fi; }
+
+ICO=$DATA/analytic/icosphere_1280faces.off   # 642 vertices
+BOB=$DATA/classic/bob_small.off              # 250 vertices
+
+# --- geodesic
+"$SPECL2" geodesic "$ICO" --source 5 -o "$T/d.txt"; rc=$?
+ok $rc "geodesic exits 0"
+ok $(yes_if [ "$(wc -l <"$T/d.txt")" = 642 ]) "one distance per vertex"
+ok $(yes_if [ "$(sed -n 6p "$T/d.txt")" = 0 ]) "distance 0 at the source (line 6: $(sed -n 6p "$T/d.txt"))"
+"$SPECL2" geodesic "$ICO" --source 642 >/dev/null 2>"$T/err"; rc=$?
+good=1; [ $rc = 2 ] && grep -q "out of range" "$T/err" && good=0
+ok $good "source out of range exits 2: $(cat "$T/err")"
+
+# --- a map with known truth: bob onto a re-ordered copy of itself
+/usr/bin/python3 - "$BOB" "$T/bob_perm.off" "$T/perm.txt" <<'PY'
+import sys, random
+L = open(sys.argv[1]).read().split()
+nv, nf = int(L[1]), int(L[2])
+V = [L[4 + 3 * i:7 + 3 * i] for i in range(nv)]
+F = [L[4 + 3 * nv + 4 * t + 1:4 + 3 * nv + 4 * t + 4] for t in range(nf)]
+random.seed(3)
+perm = list(range(nv)); random.shuffle(perm)   # new index of old vertex i
+W = [None] * nv
+for i in range(nv):
+    W[perm[i]] = V[i]
+with open(sys.argv[2], "w") as f:
+    f.write("OFF\n%d %d 0\n" % (nv, nf))
+    for v in W: f.write(" ".join(v) + "\n")
+    for t in F: f.write("3 %s\n" % " ".join(str(perm[int(x)]) for x in t))
+open(sys.argv[3], "w").write("".join("%d\n" % p for p in perm))
+PY
+"$SPECL2" map "$BOB" "$T/bob_perm.off" -n 12 -o "$T/m.csv" 2>/dev/null; rc=$?
+ok $rc "map bob -> re-ordered bob"
+out=$("$SPECL2" evaluate-map "$T/m.csv" "$T/bob_perm.off" --truth "$T/perm.txt" --json); rc=$?
+ok $rc "evaluate-map --json exits 0"
+ok $(yes_if jq -e '.pairs == 250 and .mean < 1e-6 and .curve[0] == 1 and (.curve|length) == 26' <<<"$out") \
+   "a map that recovers the permutation has error 0: $(jq -c '{pairs,mean}' <<<"$out")"
+# wrong truth (row i names the image of vertex i+1): a non-zero error
+/usr/bin/python3 -c "
+perm=[int(x) for x in open('$T/perm.txt')]; n=len(perm)
+open('$T/wrong.txt','w').write(''.join('%d\\n'%perm[(i+1)%n] for i in range(n)))"
+out=$("$SPECL2" evaluate-map "$T/m.csv" "$T/bob_perm.off" --truth "$T/wrong.txt" --json)
+ok $(yes_if jq -e '.mean > 0.01 and .curve[0] < 0.05' <<<"$out") "wrong truth: error > 0 ($(jq .mean <<<"$out"))"
+# counting a symmetric image: the symmetry file maps the wrong truth back
+/usr/bin/python3 - "$T/perm.txt" "$T/sym.txt" <<'PY'
+import sys
+perm = [int(x) for x in open(sys.argv[1])]
+n = len(perm); inv = [0] * n
+for i, p in enumerate(perm): inv[p] = i
+# target vertex perm[(i+1)%n] -> perm[i]
+S = [0] * n
+for i in range(n): S[perm[(i + 1) % n]] = perm[i]
+open(sys.argv[2], "w").write("".join("%d\n" % s for s in S))
+PY
+out=$("$SPECL2" evaluate-map "$T/m.csv" "$T/bob_perm.off" --truth "$T/wrong.txt" --symmetry "$T/sym.txt" --json)
+ok $(yes_if jq -e '.mean > 0.01 and .mean_sym < 1e-6 and .curve_sym[0] == 1' <<<"$out") \
+   "symmetric-aware error counts the mirror image: $(jq -c '{mean,mean_sym}' <<<"$out")"
+"$SPECL2" evaluate-map "$T/m.csv" "$T/bob_perm.off" --truth "$T/nonexistent" >/dev/null 2>"$T/err"; rc=$?
+ok $(yes_if [ $rc = 2 ]) "missing truth file exits 2"
+printf 'a,b\n' > "$T/bad.csv"
+"$SPECL2" evaluate-map "$T/bad.csv" "$T/bob_perm.off" --truth identity >/dev/null 2>"$T/err"; rc=$?
+good=1; [ $rc = 2 ] && grep -q "not a map" "$T/err" && good=0
+ok $good "not a map CSV exits 2: $(cat "$T/err")"
+
+# --- refine-map keeps a correct map correct
+"$SPECL2" refine-map "$T/m.csv" "$BOB" "$T/bob_perm.off" --k0 8 --k1 20 --step 4 -o "$T/z.csv" 2>/dev/null; rc=$?
+ok $rc "refine-map exits 0"
+out=$("$SPECL2" evaluate-map "$T/z.csv" "$T/bob_perm.off" --truth "$T/perm.txt" --json)
+ok $(yes_if jq -e '.mean < 1e-6' <<<"$out") "ZoomOut of the exact map is exact ($(jq .mean <<<"$out"))"
+
+# --- export
+for spec in curvature positions eigenfunction:3 "scalar:$T/d.txt"; do
+  "$SPECL2" export "$ICO" --color "$spec" -o "$T/o.ply"; rc=$?
+  out=$("$SPECL2" info "$T/o.ply" --json)
+  good=1; [ $rc = 0 ] && jq -e '.vertices == 642 and .faces == 1280' <<<"$out" >/dev/null && good=0
+  ok $good "export --color $spec: PLY reads back with 642 vertices and 1280 faces"
+  ok $(yes_if grep -aq "property uchar red" "$T/o.ply") "  and has red/green/blue"
+done
+"$SPECL2" export "$T/bob_perm.off" --color "map:$T/m.csv" --source "$BOB" -o "$T/o.ply"; rc=$?
+ok $rc "export --color map:MAP.csv --source SRC"
+"$SPECL2" export "$ICO" --color "labels:$T/nonexistent" -o "$T/o.ply" 2>/dev/null; rc=$?
+ok $(yes_if [ $rc = 2 ]) "missing labels file exits 2"
+"$SPECL2" export "$ICO" --color bogus -o "$T/o.ply" 2>/dev/null; rc=$?
+ok $(yes_if [ $rc = 2 ]) "unknown colour spec exits 2"
+
+# --- segment + sulci (bob onto its re-ordered copy: identical labels)
+"$SPECL2" segment "$BOB" --mu 20 -o "$T/mask.txt" --regions "$T/reg.txt" 2>/dev/null; rc=$?
+ok $rc "segment exits 0"
+good=1; [ "$(wc -l <"$T/mask.txt")" = 250 ] && [ "$(sort -u "$T/mask.txt" | tr '\n' ' ')" = "0 1 " ] && good=0
+ok $good "mask: 250 lines of 0/1"
+/usr/bin/python3 -c "
+perm=[int(x) for x in open('$T/perm.txt')]; lab=[int(x) for x in open('$T/reg.txt')]
+t=[0]*len(perm)
+for i,p in enumerate(perm): t[p]=lab[i]
+open('$T/reg_perm.txt','w').write(''.join('%d\n'%x for x in t))"
+out=$("$SPECL2" sulci --template "$BOB" --labels "$T/reg.txt" "$T/bob_perm.off" -n 12 --mu 20 \
+      -o "$T/sul.txt" --truth "$T/reg_perm.txt" --json 2>/dev/null); rc=$?
+ok $rc "sulci exits 0"
+ok $(yes_if jq -e '.mean_dice == 1' <<<"$out") "sulci on a re-ordered copy: Dice 1 ($(jq -c '{mean_dice,regions}' <<<"$out"))"
+echo "1..$n"
+[ $failed = 0 ]
