@@ -488,7 +488,12 @@ looks_gifti(const char *data, size_t size)
         return false;
     }
     size_t scan = left < 4096 ? left : 4096;
-    return memmem(t.p, scan, "<GIFTI", 6) != NULL || memmem(t.p, scan, "GIFTI", 5) != NULL;
+    for (size_t i = 0; i + 5 <= scan; i++) {
+        if (memcmp(t.p + i, "GIFTI", 5) == 0) {
+            return true;
+        }
+    }
+    return false;
 }
 
 static bool
