@@ -562,15 +562,18 @@ labels_from_csv(const char *csv, char **paths, size_t n, char **names, char **la
         if (!(line == 1 && strcmp(f[0], "file") == 0 && strcmp(f[1], "label") == 0)) {
             const char *fb = strrchr(f[0], '/');
             fb = fb ? fb + 1 : f[0];
+            char *fstem = base_name(f[0]);
             for (size_t i = 0; i < n; i++) {
-                const char *pb = strrchr(paths[i], '/');
-                pb = pb ? pb + 1 : paths[i];
-                if (strcmp(paths[i], f[0]) == 0 || strcmp(pb, fb) == 0 ||
-                    strcmp(names[i], f[0]) == 0) {
+                const char *path = paths ? paths[i] : names[i];
+                const char *pb = strrchr(path, '/');
+                pb = pb ? pb + 1 : path;
+                if (strcmp(path, f[0]) == 0 || strcmp(pb, fb) == 0 ||
+                    strcmp(names[i], f[0]) == 0 || (fstem && strcmp(names[i], fstem) == 0)) {
                     free(labels[i]);
                     labels[i] = strdup(f[1]);
                 }
             }
+            free(fstem);
         }
         free(f[0]);
         free(f[1]);
@@ -1003,6 +1006,13 @@ cmd_matrix(int argc, char **argv)
                n, j.npairs, mname, j.n, band, total_s, t_loaded - t0, started, out);
         if (all_labelled) {
             rc = evaluate_matrix(&m, false, confusion, NULL);
+        } else if (labels_csv || labels_from) {
+            for (size_t i = 0; i < n; i++) {
+                if (!m.labels[i][0]) {
+                    fprintf(stderr, "specl2: no evaluation: %s has no label in %s\n", paths[i],
+                            labels_csv ? labels_csv : "its name");
+                }
+            }
         }
     } else {
         fprintf(stderr, "specl2: %zu pairs in %.2f s\n", j.npairs, total_s);
@@ -1124,10 +1134,11 @@ cmd_mds(int argc, char **argv)
         {"svg", required_argument, NULL, 's'},
         {"title", required_argument, NULL, 't'},
         {"json", no_argument, NULL, 'j'},
+        {"labels", required_argument, NULL, 'l'},
         {NULL, 0, NULL, 0},
     };
     int dims = 2, c;
-    const char *out = NULL, *svg = NULL, *title = NULL;
+    const char *out = NULL, *svg = NULL, *title = NULL, *labels = NULL;
     bool json = false;
     while ((c = getopt_long(argc, argv, "o:", opts, NULL)) != -1) {
         switch (c) {
@@ -1139,6 +1150,7 @@ cmd_mds(int argc, char **argv)
         case 'o': out = optarg; break;
         case 's': svg = optarg; break;
         case 't': title = optarg; break;
+        case 'l': labels = optarg; break;
         case 'j': json = true; break;
         default:
             return usage_error("%s: unknown option; usage: specl2 mds MATRIX.csv [--dims 2] [-o mds.csv] [--svg mds.svg] [--json]",
@@ -1153,6 +1165,10 @@ cmd_mds(int argc, char **argv)
     lmatrix m;
     int rc = lmatrix_read(path, &m);
     if (rc != 0) {
+        return rc;
+    }
+    if (labels && (rc = labels_from_csv(labels, NULL, m.count, m.names, m.labels)) != 0) {
+        lmatrix_free(&m);
         return rc;
     }
     if ((size_t)dims > m.count) {
@@ -1239,17 +1255,19 @@ cmd_evaluate(int argc, char **argv)
     static const struct option opts[] = {
         {"json", no_argument, NULL, 'j'},
         {"confusion", required_argument, NULL, 'c'},
+        {"labels", required_argument, NULL, 'l'},
         {NULL, 0, NULL, 0},
     };
     bool json = false;
-    const char *confusion = NULL;
+    const char *confusion = NULL, *labels = NULL;
     int c;
     while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
         switch (c) {
         case 'j': json = true; break;
         case 'c': confusion = optarg; break;
+        case 'l': labels = optarg; break;
         default:
-            return usage_error("%s: unknown option; usage: specl2 evaluate MATRIX.csv [--json] [--confusion OUT.csv]",
+            return usage_error("%s: unknown option; usage: specl2 evaluate MATRIX.csv [--json] [--confusion OUT.csv] [--labels CSV]",
                                "evaluate");
         }
     }
@@ -1259,6 +1277,10 @@ cmd_evaluate(int argc, char **argv)
     lmatrix m;
     int rc = lmatrix_read(argv[optind], &m);
     if (rc != 0) {
+        return rc;
+    }
+    if (labels && (rc = labels_from_csv(labels, NULL, m.count, m.names, m.labels)) != 0) {
+        lmatrix_free(&m);
         return rc;
     }
     rc = evaluate_matrix(&m, json, confusion, NULL);
