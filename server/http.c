@@ -54,6 +54,8 @@ const route g_routes[] = {
     {"POST", "/v1/jobs", route_jobs_post, SCOPE_WRITE},
     {"GET", "/v1/jobs/*", route_job_get, SCOPE_READ},
     {"DELETE", "/v1/jobs/*", route_job_delete, SCOPE_WRITE},
+    {"GET", "/v1/jobs/*/mds", route_job_mds, SCOPE_READ},               /* routes_retrieval.c */
+    {"GET", "/v1/jobs/*/evaluation", route_job_evaluation, SCOPE_READ}, /* routes_retrieval.c */
 };
 const int g_route_count = (int)(sizeof g_routes / sizeof g_routes[0]);
 

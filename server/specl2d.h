@@ -307,6 +307,8 @@ void route_map(req *r);
 void route_jobs_post(req *r);
 void route_job_get(req *r);
 void route_job_delete(req *r);
+void route_job_mds(req *r);        /* routes_retrieval.c */
+void route_job_evaluation(req *r); /* routes_retrieval.c */
 
 /* background work (work.c): claim one queued eigen-system or job */
 bool work_background(void);

@@ -43,3 +43,10 @@ test('cli', find_program('cli/test_cli.sh'), args: [specl2_cli], protocol: 'tap'
      suite: ['cli'], env: tests_env, timeout: 300)
 test('surface_cli', find_program('cli/test_surface_cli.sh'), args: [specl2_cli], protocol: 'tap',
      suite: ['cli', 'surface'], env: tests_env, timeout: 300)
+
+# clients/classify.sh against a live specl2d (issue 5); needs the daemon built.
+if get_option('server') and is_variable('specl2d')
+  test('classify', find_program('integration/test_classify.sh'),
+       args: [specl2d, specl2_cli, meson.project_source_root() / 'clients' / 'classify.sh'],
+       protocol: 'tap', suite: ['integration'], env: tests_env, timeout: 600, is_parallel: false)
+endif
