@@ -778,34 +778,57 @@ sl2_mesh_read(const char *path, const sl2_mesh_opts *opts, sl2_mesh **out, sl2_e
         return st;
     }
     struct stat sb;
-    if (fstat(fd, &sb) != 0 || !S_ISREG(sb.st_mode)) {
-        int e = errno;
-        bool notreg = e == 0 || S_ISDIR(sb.st_mode);
+    if (fstat(fd, &sb) != 0 || S_ISDIR(sb.st_mode)) {
+        int e = S_ISDIR(sb.st_mode) ? EISDIR : errno;
         close(fd);
-        sl2_status st = SL2_ERR(err, SL2_EIO, path, "cannot read %s: %s", path,
-                                notreg ? "not a regular file" : strerror(e));
+        sl2_status st = SL2_ERR(err, SL2_EIO, path, "cannot read %s: %s", path, strerror(e));
         if (err) {
-            err->detail = notreg ? 0 : e;
+            err->detail = e;
         }
         return st;
     }
     size_t limit = byte_limit(opts);
-    if ((uint64_t)sb.st_size > (uint64_t)limit) {
+    bool regular = S_ISREG(sb.st_mode);
+    if (regular && (uint64_t)sb.st_size > (uint64_t)limit) {
         close(fd);
         return SL2_ERR(err, SL2_ELIMIT, path,
                        "%s is %lld bytes, more than a mesh within the vertex and face limits "
                        "needs (%zu bytes); raise the limits if it is real",
                        path, (long long)sb.st_size, limit);
     }
-    size_t size = (size_t)sb.st_size;
-    char *buf = sl2i_malloc(size + 1);
+    /* Regular files: one read of the known size. Pipes and devices
+     * (/dev/stdin, <(zcat ...)): grow until end of file, up to the limit. */
+    size_t cap = regular ? (size_t)sb.st_size : 65536;
+    char *buf = sl2i_malloc(cap + 1);
     if (!buf) {
         close(fd);
         return SL2_ENOMEM_ERR(err, "the file contents");
     }
     size_t got = 0;
-    while (got < size) {
-        ssize_t r = read(fd, buf + got, size - got);
+    for (;;) {
+        if (got == cap) {
+            if (regular) {
+                break;
+            }
+            if (cap >= limit) {
+                close(fd);
+                sl2i_free(buf);
+                return SL2_ERR(err, SL2_ELIMIT, path,
+                               "%s holds more than %zu bytes, more than a mesh within the vertex "
+                               "and face limits needs; raise the limits if it is real",
+                               path, limit);
+            }
+            size_t ncap = cap > limit / 2 ? limit : 2 * cap;
+            char *nb = sl2i_realloc(buf, ncap + 1);
+            if (!nb) {
+                close(fd);
+                sl2i_free(buf);
+                return SL2_ENOMEM_ERR(err, "the file contents");
+            }
+            buf = nb;
+            cap = ncap;
+        }
+        ssize_t r = read(fd, buf + got, cap - got);
         if (r < 0 && errno == EINTR) {
             continue;
         }
@@ -820,7 +843,7 @@ sl2_mesh_read(const char *path, const sl2_mesh_opts *opts, sl2_mesh **out, sl2_e
             return st;
         }
         if (r == 0) {
-            break; /* the file shrank while we read it; take what is there */
+            break; /* end of file (a regular file may also have shrunk meanwhile) */
         }
         got += (size_t)r;
     }

@@ -110,13 +110,15 @@ sl2i_read_off(const char *data, size_t size, const char *name, sl2i_soup *s, sl2
     size_t left = sl2i_text_left(&t);
     sl2i_where_line(where, sizeof where, name, t.line);
     /* A header that lies about its counts is a broken file (bad_format), not
-     * a big one: check the bytes first. cnt <= INT64_MAX, so no overflow in uint64. */
-    if ((uint64_t)nv * MIN_VERTEX_BYTES > (uint64_t)left + 1) {
+     * a big one: check the bytes first (count <= left first, so the products
+     * cannot overflow). */
+    if ((uint64_t)nv > left || (uint64_t)nv * MIN_VERTEX_BYTES > (uint64_t)left + 1) {
         return SL2_ERR(err, SL2_EFORMAT, where,
                        "%s: header claims %zu vertices but the file holds only %zu bytes after "
                        "the header", name, nv, left);
     }
-    if ((uint64_t)nv * MIN_VERTEX_BYTES + (uint64_t)nf * MIN_FACE_BYTES > (uint64_t)left + 1) {
+    if ((uint64_t)nf > left ||
+        (uint64_t)nv * MIN_VERTEX_BYTES + (uint64_t)nf * MIN_FACE_BYTES > (uint64_t)left + 1) {
         return SL2_ERR(err, SL2_EFORMAT, where,
                        "%s: header claims %zu vertices and %zu faces but the file holds only "
                        "%zu bytes after the header", name, nv, nf, left);

@@ -12,6 +12,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 #include <zlib.h>
 
@@ -893,11 +894,52 @@ check_gzip_bomb(void)
     sl2_mesh_destroy(m);
 }
 
+/* Pipes (/dev/stdin, <(zcat ...)) have no size: read until end of file. */
+static char fifo_path[512];
+
+static void *
+fifo_writer(void *arg)
+{
+    size_t n;
+    char *d = tap_slurp((const char *)arg, &n);
+    FILE *f = fopen(fifo_path, "wb");
+    if (f) {
+        fwrite(d, 1, n, f);
+        fclose(f);
+    }
+    free(d);
+    return NULL;
+}
+
+static void
+check_fifo(void)
+{
+    snprintf(fifo_path, sizeof fifo_path, "%s", tmp("fifo"));
+    static char src[512];
+    snprintf(src, sizeof src, "%s", tmp("be_float_ushort.ply"));
+    if (!tap_ok(mkfifo(fifo_path, 0600) == 0, "mkfifo")) {
+        return;
+    }
+    pthread_t th;
+    pthread_create(&th, NULL, fifo_writer, src);
+    sl2_mesh *m = NULL;
+    sl2_error err;
+    sl2_error_clear(&err);
+    sl2_status st = sl2_mesh_read(fifo_path, &opts, &m, &err);
+    pthread_join(th, NULL);
+    tap_ok(st == SL2_OK && sl2_mesh_vertex_count(m) == 5 && sl2_mesh_face_count(m) == 6,
+           "a binary PLY through a FIFO reads (%s)", st ? err.message : "ok");
+    sl2_mesh_destroy(m);
+}
+
 /* ---------------------------------------------------------------- main */
 
 int
 main(void)
 {
+    /* Fail on missing fixtures before making the temporary folder. */
+    tap_data("originals/gifti");
+    tap_testdata("valid");
     snprintf(tmpdir, sizeof tmpdir, "%s/sl2readersXXXXXX", getenv("TMPDIR") ? getenv("TMPDIR") : "/tmp");
     if (!mkdtemp(tmpdir)) {
         tap_ok(false, "mkdtemp");
@@ -1043,6 +1085,7 @@ main(void)
 
     check_threads();
     check_gzip_bomb();
+    check_fifo();
 
     static const char *const ch[] = {"comments.off", "slashes.obj", "be_double_uchar.ply",
                                      "ascii.ply", "ascii.stl", "binary.stl", "lh.test",
