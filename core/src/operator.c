@@ -85,20 +85,18 @@ sl2_operator_apply(const sl2_operator *op, sl2_matrix_which which, const double 
     const double *v;
     sl2_operator_matrix(op, which, &p, &ri, &v);
     size_t n = op->n;
-    memset(y, 0, n * sizeof(double));
+    /* Every column ends with its diagonal entry (build_pattern guarantees
+     * it), so the off-diagonal loop needs no test. */
     for (size_t j = 0; j < n; j++) {
         double xj = x[j];
-        double yj = 0.0;
-        for (int64_t q = p[j]; q < p[j + 1]; q++) {
+        int64_t d = p[j + 1] - 1;
+        double yj = v[d] * xj;
+        for (int64_t q = p[j]; q < d; q++) {
             size_t i = (size_t)ri[q];
-            if (i == j) {
-                yj += v[q] * xj;
-            } else {
-                y[i] += v[q] * xj;
-                yj += v[q] * x[i];
-            }
+            y[i] += v[q] * xj;
+            yj += v[q] * x[i];
         }
-        y[j] += yj;
+        y[j] = yj; /* rows below j have not been written yet */
     }
 }
 

@@ -4,6 +4,7 @@
  * meshes; invariance under rigid motion, scaling and vertex re-ordering;
  * B-orthonormality, determinism, completeness of clusters, error paths. */
 #include <math.h>
+#include <pthread.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
@@ -670,6 +671,63 @@ test_alloc_failures(void)
     tmesh_free(&t);
 }
 
+/* Concurrent solves (ARPACK serialised inside) give the serial bits. */
+typedef struct job {
+    const sl2_operator *op;
+    sl2_eigen *e;
+    sl2_status s;
+} job;
+
+static void *
+run_job(void *arg)
+{
+    job *j = arg;
+    sl2_eigen_opts o;
+    sl2_eigen_opts_init(&o);
+    o.k = 12;
+    j->s = sl2_eigen_solve(j->op, &o, &j->e, NULL);
+    return NULL;
+}
+
+static void
+test_threads(void)
+{
+    const char *files[] = {"analytic/icosphere_1280faces.off", "analytic/lapy_torus.off",
+                           "classic/hemisphere.off", "conte69_5k/lh.midthickness.off"};
+    enum { NJ = 4 };
+    tmesh t[NJ];
+    sl2_operator *op[NJ];
+    sl2_eigen *serial[NJ];
+    for (int i = 0; i < NJ; i++) {
+        t[i] = tmesh_read_off(tap_data(files[i]));
+        op[i] = build_op(&t[i], false);
+        serial[i] = solve_k(op[i], 12, files[i]);
+    }
+    job jobs[2 * NJ];
+    pthread_t th[2 * NJ];
+    for (int i = 0; i < 2 * NJ; i++) {
+        jobs[i].op = op[i % NJ];
+        jobs[i].e = NULL;
+        pthread_create(&th[i], NULL, run_job, &jobs[i]);
+    }
+    bool same = true;
+    for (int i = 0; i < 2 * NJ; i++) {
+        pthread_join(th[i], NULL);
+        const sl2_eigen *a = serial[i % NJ], *b = jobs[i].e;
+        size_t n = sl2_eigen_size(a), c = sl2_eigen_count(a);
+        same = same && jobs[i].s == SL2_OK && sl2_eigen_count(b) == c &&
+               memcmp(sl2_eigen_values(a), sl2_eigen_values(b), c * sizeof(double)) == 0 &&
+               memcmp(sl2_eigen_vectors(a), sl2_eigen_vectors(b), n * c * sizeof(double)) == 0;
+        sl2_eigen_destroy(jobs[i].e);
+    }
+    tap_ok(same, "%d concurrent solves give the serial results bit for bit", 2 * NJ);
+    for (int i = 0; i < NJ; i++) {
+        sl2_eigen_destroy(serial[i]);
+        sl2_operator_destroy(op[i]);
+        tmesh_free(&t[i]);
+    }
+}
+
 int
 main(void)
 {
@@ -682,5 +740,6 @@ main(void)
     test_inertia();
     test_errors();
     test_alloc_failures();
+    test_threads();
     return tap_done();
 }

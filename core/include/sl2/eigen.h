@@ -68,9 +68,18 @@ typedef struct sl2_eigen_timings {
 } sl2_eigen_timings;
 
 /* Compute the eigen-system of op. opts may be NULL (defaults). On success
- * *out is new (caller destroys). Errors: SL2_EINVAL (k < 1, k+1 >= n),
- * SL2_ENUMERIC (factorisation failed), SL2_ENOCONV (message says what to
- * try: a larger ncv, more restarts or a smaller k), SL2_ECANCELED, SL2_ENOMEM. */
+ * *out is new (caller destroys). When ARPACK misses members of a cluster
+ * (the inertia count exceeds what was found) the missing pairs are found by
+ * further ARPACK runs deflated against the pairs already found; problems
+ * too small for ARPACK (ncv >= n) are solved densely (LAPACK dsygvd).
+ * sigma should lie below the spectrum (the default); a sigma inside it
+ * works (CHOLMOD LDL' instead of LL') only while the k+1 smallest
+ * eigenvalues are also the ones nearest to sigma.
+ * Errors: SL2_EINVAL (k < 1, k+1 >= n, options out of range), SL2_ELIMIT
+ * (n beyond ARPACK's 32-bit indices), SL2_ENUMERIC (factorisation failed,
+ * sigma is an eigenvalue, inconsistent inertia), SL2_ENOCONV (message says
+ * what to try: a larger ncv, more restarts or a smaller k), SL2_ECANCELED,
+ * SL2_ENOMEM (CHOLMOD's own allocations included). */
 sl2_status sl2_eigen_solve(const sl2_operator *op, const sl2_eigen_opts *opts, sl2_eigen **out,
                            sl2_error *err);
 
