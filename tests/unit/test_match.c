@@ -759,6 +759,138 @@ test_triangle_inequality(void)
     }
 }
 
+
+/* ------------------------------------------------- real eigen-systems */
+
+static sl2_eigen *
+solve(const sl2_mesh *m, int k)
+{
+    sl2_error err;
+    sl2_operator *op = NULL;
+    sl2_eigen *e = NULL;
+    if (sl2_operator_build(m, NULL, &op, &err) != SL2_OK) {
+        tap_diag("operator: %s", err.message);
+        return NULL;
+    }
+    sl2_eigen_opts o;
+    sl2_eigen_opts_init(&o);
+    o.k = k;
+    if (sl2_eigen_solve(op, &o, &e, &err) != SL2_OK) {
+        tap_diag("eigen: %s", err.message);
+    }
+    sl2_operator_destroy(op);
+    return e;
+}
+
+/* A rotated, scaled, translated, vertex-re-ordered copy of a real mesh,
+ * each with its own eigen-system from the solver: distance ~0, and the
+ * map recovers the permutation. */
+static void
+test_real_copy(void)
+{
+    sl2_error err;
+    sl2_mesh *m = NULL;
+    if (!tap_ok(sl2_mesh_read(tap_data("classic/bob_small.off"), NULL, &m, &err) == SL2_OK, "read bob_small")) {
+        return;
+    }
+    size_t nv = sl2_mesh_vertex_count(m), nf = sl2_mesh_face_count(m);
+    const double *x = sl2_mesh_positions(m);
+    const int32_t *f = sl2_mesh_faces(m);
+    size_t *perm = malloc(nv * sizeof(size_t)), *pinv = malloc(nv * sizeof(size_t));
+    for (size_t i = 0; i < nv; i++) {
+        perm[i] = i;
+    }
+    synth_seed(99);
+    for (size_t i = nv - 1; i > 0; i--) {
+        size_t j = (size_t)(synth_unif() * (double)(i + 1));
+        size_t t = perm[i];
+        perm[i] = perm[j];
+        perm[j] = t;
+    }
+    for (size_t j = 0; j < nv; j++) {
+        pinv[perm[j]] = j;
+    }
+    /* rotation about (1,2,3)/|.| by 1.1 rad, scale 3.7, translation */
+    double ax[3] = {1 / sqrt(14.0), 2 / sqrt(14.0), 3 / sqrt(14.0)}, th = 1.1, c = cos(th), sn = sin(th);
+    double R[3][3];
+    for (int i = 0; i < 3; i++) {
+        for (int j = 0; j < 3; j++) {
+            R[i][j] = (i == j ? c : 0) + (1 - c) * ax[i] * ax[j];
+        }
+    }
+    R[0][1] -= sn * ax[2]; R[0][2] += sn * ax[1];
+    R[1][0] += sn * ax[2]; R[1][2] -= sn * ax[0];
+    R[2][0] -= sn * ax[1]; R[2][1] += sn * ax[0];
+    double *y = malloc(3 * nv * sizeof(double));
+    int64_t *g = malloc(3 * nf * sizeof(int64_t));
+    for (size_t j = 0; j < nv; j++) {
+        const double *p = x + 3 * perm[j];
+        for (int i = 0; i < 3; i++) {
+            y[3 * j + (size_t)i] = 3.7 * (R[i][0] * p[0] + R[i][1] * p[1] + R[i][2] * p[2]) + (double)(i + 1) * 10.0;
+        }
+    }
+    for (size_t t = 0; t < nf; t++) {
+        const int32_t *tr = f + 3 * (nf - 1 - t);
+        g[3 * t] = (int64_t)pinv[tr[2]];
+        g[3 * t + 1] = (int64_t)pinv[tr[0]];
+        g[3 * t + 2] = (int64_t)pinv[tr[1]];
+    }
+    sl2_mesh *m2 = NULL;
+    tap_ok(sl2_mesh_from_arrays(nv, y, nf, g, NULL, &m2, &err) == SL2_OK, "transformed copy builds");
+    sl2_eigen *e1 = solve(m, 16), *e2 = solve(m2, 16);
+    sl2_embed *a = NULL, *b = NULL;
+    if (!tap_ok(e1 && e2 && sl2_embed_build(m, e1, 15, &a, &err) == SL2_OK &&
+                    sl2_embed_build(m2, e2, 15, &b, &err) == SL2_OK,
+                "real eigen-systems and embeddings (n = 15)")) {
+        goto out;
+    }
+    sl2_distance_result r = dist(a, b, 15, 4, SL2_SEARCH_FBS, 2);
+    tap_ok(r.distance < 1e-8, "bob copy: FBS d_15 = %.3g (signs %llx)", r.distance, (unsigned long long)r.signs);
+    sl2_distance_result e = dist(a, b, 10, 4, SL2_SEARCH_EXHAUSTIVE, 2);
+    tap_ok(e.distance < 1e-8 && e.signs == (r.signs & 0x3ff), "bob copy: exhaustive d_10 = %.3g, same signs", e.distance);
+    int32_t *nvx = malloc(nv * sizeof(int32_t));
+    tap_ok(sl2_map(a, b, 15, r.signs, 2, NULL, NULL, nvx, NULL, &err) == SL2_OK, "map runs");
+    int bad = 0;
+    for (size_t i = 0; i < nv; i++) {
+        bad += (size_t)nvx[i] != pinv[i];
+    }
+    tap_ok(bad == 0, "bob copy: map recovers the permutation (%d of %zu wrong)", bad, nv);
+    free(nvx);
+
+    /* a different real shape: search results against the reference */
+    sl2_mesh *mk = NULL;
+    sl2_eigen *ek = NULL;
+    sl2_embed *k = NULL;
+    if (tap_ok(sl2_mesh_read(tap_data("classic/decimated-knight.off"), NULL, &mk, &err) == SL2_OK, "read knight") &&
+        (ek = solve(mk, 12)) != NULL && sl2_embed_build(mk, ek, 10, &k, &err) == SL2_OK) {
+        uint64_t rs = 0;
+        double rd = ref_distance(a, k, 6, &rs, NULL);
+        sl2_distance_result ex = dist(a, k, 6, 2, SL2_SEARCH_EXHAUSTIVE, 3);
+        tap_near(ex.distance, rd, 1e-12 * rd, "bob vs knight: exhaustive d_6 equals the reference (%.10g)", rd);
+        tap_ok(ex.signs == rs, "bob vs knight: same signs");
+        sl2_distance_result f1 = dist(a, k, 10, 3, SL2_SEARCH_FBS, 1), f2 = dist(a, k, 10, 3, SL2_SEARCH_FBS, 2);
+        sl2_distance_result x10 = dist(a, k, 10, 3, SL2_SEARCH_EXHAUSTIVE, 2);
+        tap_ok(f1.distance >= x10.distance, "bob vs knight: FBS d_10 %.8g >= exhaustive %.8g", f1.distance, x10.distance);
+        tap_ok(f1.distance == f2.distance && f1.signs == f2.signs && f1.ab == f2.ab, "bob vs knight: FBS thread-independent");
+        tap_near(x10.distance, fmax(ref_directed(a, k, 10, x10.signs), ref_directed(k, a, 10, x10.signs)), 1e-12,
+                 "bob vs knight: exhaustive d_10 value matches the reference at its signs");
+    }
+    sl2_embed_destroy(k);
+    sl2_eigen_destroy(ek);
+    sl2_mesh_destroy(mk);
+out:
+    sl2_embed_destroy(a);
+    sl2_embed_destroy(b);
+    sl2_eigen_destroy(e1);
+    sl2_eigen_destroy(e2);
+    sl2_mesh_destroy(m);
+    sl2_mesh_destroy(m2);
+    free(y);
+    free(g);
+    free(perm);
+    free(pinv);
+}
+
 static int
 cancel_cb(void *user, double f)
 {
@@ -832,5 +964,6 @@ main(void)
     test_threads();
     test_triangle_inequality();
     test_errors();
+    test_real_copy();
     return tap_done();
 }
