@@ -15,6 +15,7 @@
  * triangles, and every triangle when m == 1) only the edges are used,
  * which then cover the whole triangle.
  */
+#include <float.h>
 #include <math.h>
 #include <string.h>
 
@@ -41,153 +42,204 @@ clamp01(double x)
     return x > 0.0 ? (x < 1.0 ? x : 1.0) : 0.0;
 }
 
-/* Core routine on a prepared slot: p0, e0, e1, then a b c det e12. */
+/* Core routine on a prepared slot: p0, e0, e1, then a b c det e12.
+ *
+ * Candidates (the interior stationary point, one clamped point per edge)
+ * are compared with the expanded quadratic form, which is cheap, and only
+ * those within its rounding bound `err` of the smallest are evaluated from
+ * the explicit residual; the returned value is the smallest explicit one.
+ * When even the smallest quadratic form exceeds thr2 by more than err the
+ * triangle is certainly farther than thr2 and INFINITY is returned
+ * without any residual. The value returned otherwise does not depend on
+ * thr2, so a query that rejects triangles returns exactly what a scan
+ * that evaluates all of them returns. */
 static inline double
-pt_slot(const double *q, const double *g, int m, double *os, double *ot)
+pt_slot(const double *q, const double *g, int n, const double *gm, int m, double thr2, double *os,
+        double *ot)
 {
-    const double *p0 = g, *e0 = g + m, *e1 = g + 2 * m;
-    const double a = g[3 * m], b = g[3 * m + 1], c = g[3 * m + 2], det = g[3 * m + 3];
-    const double e12 = g[3 * m + 4];
-    double d0 = 0.0, d1 = 0.0;
+    const double *p0 = g, *e0 = g + n, *e1 = g + 2 * n;
+    const double a = gm[0], b = gm[1], c = gm[2], det = gm[3];
+    const double e12 = gm[4];
+    double d0 = 0.0, d1 = 0.0, rr = 0.0;
     for (int k = 0; k < m; k++) {
         double r = q[k] - p0[k];
         d0 += e0[k] * r;
         d1 += e1[k] * r;
+        rr += r * r;
     }
-    double best = INFINITY, bs = 0.0, bt = 0.0;
+    /* |f_computed - f| <= err for every candidate: the terms of f are
+     * bounded by (|r| + |e0| + |e1|)^2 <= 3 (rr + a + c), and the dot
+     * products carry at most m roundings each. */
+    const double err = 6.0 * (double)(m + 8) * DBL_EPSILON * (rr + a + c) + DBL_MIN;
+    double cs[4], ct[4], cf[4];
+    int nc = 0;
     if (det > 0.0) {
         double s = (c * d0 - b * d1) / det;
         double t = (a * d1 - b * d0) / det;
         if (s >= 0.0 && t >= 0.0 && s + t <= 1.0) {
-            double f = resid2(q, p0, e0, e1, m, s, t);
+            double f = rr - 2.0 * s * d0 - 2.0 * t * d1 + s * s * a + 2.0 * s * t * b + t * t * c;
             if (det > 1e-10 * a * c) {
+                /* the global minimum of the quadratic lies in the triangle */
+                if (f - err > thr2) {
+                    return INFINITY;
+                }
                 *os = s;
                 *ot = t;
-                return f;
+                return resid2(q, p0, e0, e1, m, s, t);
             }
-            best = f;
-            bs = s;
-            bt = t;
+            cs[nc] = s;
+            ct[nc] = t;
+            cf[nc++] = f;
         }
     }
     /* edge p0 p1 (t = 0) */
     double s = a > 0.0 ? clamp01(d0 / a) : 0.0;
-    double f = resid2(q, p0, e0, e1, m, s, 0.0);
-    if (f < best) {
-        best = f;
-        bs = s;
-        bt = 0.0;
-    }
+    cs[nc] = s;
+    ct[nc] = 0.0;
+    cf[nc++] = rr - 2.0 * s * d0 + s * s * a;
     /* edge p0 p2 (s = 0) */
     double t = c > 0.0 ? clamp01(d1 / c) : 0.0;
-    f = resid2(q, p0, e0, e1, m, 0.0, t);
-    if (f < best) {
-        best = f;
-        bs = 0.0;
-        bt = t;
-    }
+    cs[nc] = 0.0;
+    ct[nc] = t;
+    cf[nc++] = rr - 2.0 * t * d1 + t * t * c;
     /* edge p1 p2: p1 + u (p2 - p1), (q - p1).(p2 - p1) = d1 - d0 - b + a */
     double u = e12 > 0.0 ? clamp01((d1 - d0 - b + a) / e12) : 0.0;
-    f = resid2(q, p0, e0, e1, m, 1.0 - u, u);
-    if (f < best) {
-        best = f;
-        bs = 1.0 - u;
-        bt = u;
+    s = 1.0 - u;
+    cs[nc] = s;
+    ct[nc] = u;
+    cf[nc++] = rr - 2.0 * s * d0 - 2.0 * u * d1 + s * s * a + 2.0 * s * u * b + u * u * c;
+    double fmin = cf[0];
+    for (int i = 1; i < nc; i++) {
+        fmin = cf[i] < fmin ? cf[i] : fmin;
+    }
+    if (fmin - err > thr2) {
+        return INFINITY;
+    }
+    double best = INFINITY, bs = 0.0, bt = 0.0;
+    for (int i = 0; i < nc; i++) {
+        if (cf[i] <= fmin + 2.0 * err) {
+            double f = resid2(q, p0, e0, e1, m, cs[i], ct[i]);
+            if (f < best) {
+                best = f;
+                bs = cs[i];
+                bt = ct[i];
+            }
+        }
     }
     *os = bs;
     *ot = bt;
     return best;
 }
 
-/* Fill a slot from three vertex rows. */
+/* Fill a slot's geometry (n coordinates) from three vertex rows. */
 static void
-slot_fill(double *g, const double *p0, const double *p1, const double *p2, int m)
+geo_fill(double *g, const double *p0, const double *p1, const double *p2, int n)
 {
-    double *e0 = g + m, *e1 = g + 2 * m;
-    double a = 0.0, b = 0.0, c = 0.0, e12 = 0.0;
-    for (int k = 0; k < m; k++) {
+    double *e0 = g + n, *e1 = g + 2 * n;
+    for (int k = 0; k < n; k++) {
         g[k] = p0[k];
         e0[k] = p1[k] - p0[k];
         e1[k] = p2[k] - p0[k];
-        double d = p2[k] - p1[k];
+    }
+}
+
+/* Gram entries of a slot in its first m coordinates: a b c det e12. */
+static void
+gram_fill(double *gm, const double *g, int n, int m)
+{
+    const double *e0 = g + n, *e1 = g + 2 * n;
+    double a = 0.0, b = 0.0, c = 0.0, e12 = 0.0;
+    for (int k = 0; k < m; k++) {
+        double d = e1[k] - e0[k];
         a += e0[k] * e0[k];
         b += e0[k] * e1[k];
         c += e1[k] * e1[k];
         e12 += d * d;
     }
-    /* Lagrange: a c - b^2 = sum_{i<j} (e0_i e1_j - e0_j e1_i)^2 */
-    double det = 0.0;
-    for (int i = 0; i < m; i++) {
-        for (int j = i + 1; j < m; j++) {
-            double x = e0[i] * e1[j] - e0[j] * e1[i];
-            det += x * x;
+    double det = a * c - b * b;
+    if (!(det > 1e-4 * a * c)) {
+        /* thin or degenerate: Lagrange's identity, a c - b^2 =
+         * sum_{i<j} (e0_i e1_j - e0_j e1_i)^2, exact in sign */
+        det = 0.0;
+        for (int i = 0; i < m; i++) {
+            for (int j = i + 1; j < m; j++) {
+                double x = e0[i] * e1[j] - e0[j] * e1[i];
+                det += x * x;
+            }
         }
     }
-    g[3 * m] = a;
-    g[3 * m + 1] = b;
-    g[3 * m + 2] = c;
-    g[3 * m + 3] = det;
-    g[3 * m + 4] = e12;
+    gm[0] = a;
+    gm[1] = b;
+    gm[2] = c;
+    gm[3] = det;
+    gm[4] = e12;
 }
 
 double
 sl2i_point_triangle(const double *q, const double *p0, const double *p1, const double *p2, int m,
                     double *s, double *t)
 {
-    double g[3 * 64 + 5];
+    double g[3 * 64], gm[5];
     if (m < 1 || m > 64) {
         *s = *t = 0.0;
         return NAN;
     }
-    slot_fill(g, p0, p1, p2, m);
-    return pt_slot(q, g, m, s, t);
+    geo_fill(g, p0, p1, p2, m);
+    gram_fill(gm, g, m, m);
+    return pt_slot(q, g, m, gm, m, INFINITY, s, t);
 }
 
 /* ------------------------------------------------------------------ build */
 
 typedef struct build_ctx {
-    int m;
-    const double *cent; /* nf x m centroids */
-    const double *fbox; /* nf x 2m face boxes */
+    int n;
+    const double *cent; /* nf x n centroids */
     int32_t *idx;       /* permutation of faces */
+    double *kv;         /* scratch: split keys aligned with idx */
     sl2i_bvh *b;
     size_t next;        /* next free node */
 } build_ctx;
 
-/* Partial sort idx[lo..hi) so that position k holds the k-th smallest key
- * (ties by face index, so the build is deterministic). */
+/* Partial sort of (key, idx)[lo..hi) so that position k holds the k-th
+ * smallest (ties by face index, so the build is deterministic). */
 static inline bool
-key_less(const build_ctx *bc, int axis, int32_t x, int32_t y)
+kless(double ka, int32_t a, double kb, int32_t b)
 {
-    double kx = bc->cent[(size_t)x * (size_t)bc->m + (size_t)axis];
-    double ky = bc->cent[(size_t)y * (size_t)bc->m + (size_t)axis];
-    return kx < ky || (kx == ky && x < y);
+    return ka < kb || (ka == kb && a < b);
 }
 
 static void
-select_kth(build_ctx *bc, int axis, size_t lo, size_t hi, size_t k)
+select_kth(double *kv, int32_t *v, size_t lo, size_t hi, size_t k)
 {
-    int32_t *v = bc->idx;
     while (hi - lo > 1) {
         size_t mid = lo + (hi - lo) / 2;
         /* median of three as pivot */
-        int32_t x = v[lo], y = v[mid], z = v[hi - 1], piv;
-        if (key_less(bc, axis, x, y)) {
-            piv = key_less(bc, axis, y, z) ? y : (key_less(bc, axis, x, z) ? z : x);
+        size_t ix = lo, iy = mid, iz = hi - 1, ip;
+        if (kless(kv[ix], v[ix], kv[iy], v[iy])) {
+            ip = kless(kv[iy], v[iy], kv[iz], v[iz]) ? iy : (kless(kv[ix], v[ix], kv[iz], v[iz]) ? iz : ix);
         } else {
-            piv = key_less(bc, axis, x, z) ? x : (key_less(bc, axis, y, z) ? z : y);
+            ip = kless(kv[ix], v[ix], kv[iz], v[iz]) ? ix : (kless(kv[iy], v[iy], kv[iz], v[iz]) ? iz : iy);
         }
-        /* three-way partition: < piv, == piv, > piv */
+        double pk = kv[ip];
+        int32_t pv = v[ip];
+        /* three-way partition: < pivot, == pivot, > pivot */
         size_t lt = lo, i = lo, gt = hi;
         while (i < gt) {
-            if (key_less(bc, axis, v[i], piv)) {
-                int32_t tmp = v[lt];
+            if (kless(kv[i], v[i], pk, pv)) {
+                double tk = kv[lt];
+                int32_t tv = v[lt];
+                kv[lt] = kv[i];
                 v[lt++] = v[i];
-                v[i++] = tmp;
-            } else if (key_less(bc, axis, piv, v[i])) {
-                int32_t tmp = v[--gt];
+                kv[i] = tk;
+                v[i++] = tv;
+            } else if (kless(pk, pv, kv[i], v[i])) {
+                --gt;
+                double tk = kv[gt];
+                int32_t tv = v[gt];
+                kv[gt] = kv[i];
                 v[gt] = v[i];
-                v[i] = tmp;
+                kv[i] = tk;
+                v[i] = tv;
             } else {
                 i++;
             }
@@ -202,55 +254,42 @@ select_kth(build_ctx *bc, int axis, size_t lo, size_t hi, size_t k)
     }
 }
 
+/* Topology only; boxes are filled bottom-up afterwards. */
 static void
 build_node(build_ctx *bc, size_t node, size_t lo, size_t hi)
 {
-    const int m = bc->m;
+    const int n = bc->n;
     sl2i_bvh *b = bc->b;
-    double *box = b->box + node * 2 * (size_t)m;
-    for (int k = 0; k < m; k++) {
-        box[k] = INFINITY;
-        box[m + k] = -INFINITY;
-    }
-    double clo[64], chi[64];
-    for (int k = 0; k < m; k++) {
-        clo[k] = INFINITY;
-        chi[k] = -INFINITY;
-    }
-    for (size_t i = lo; i < hi; i++) {
-        size_t f = (size_t)bc->idx[i];
-        const double *fb = bc->fbox + f * 2 * (size_t)m;
-        const double *c = bc->cent + f * (size_t)m;
-        for (int k = 0; k < m; k++) {
-            if (fb[k] < box[k]) {
-                box[k] = fb[k];
-            }
-            if (fb[m + k] > box[m + k]) {
-                box[m + k] = fb[m + k];
-            }
-            if (c[k] < clo[k]) {
-                clo[k] = c[k];
-            }
-            if (c[k] > chi[k]) {
-                chi[k] = c[k];
-            }
-        }
-    }
     if (hi - lo <= SL2I_BVH_LEAF) {
         b->node[2 * node] = (int32_t)lo;
         b->node[2 * node + 1] = (int32_t)(hi - lo);
         return;
     }
+    double clo[64], chi[64];
+    for (int k = 0; k < n; k++) {
+        clo[k] = INFINITY;
+        chi[k] = -INFINITY;
+    }
+    for (size_t i = lo; i < hi; i++) {
+        const double *c = bc->cent + (size_t)bc->idx[i] * (size_t)n;
+        for (int k = 0; k < n; k++) {
+            clo[k] = c[k] < clo[k] ? c[k] : clo[k];
+            chi[k] = c[k] > chi[k] ? c[k] : chi[k];
+        }
+    }
     int axis = 0;
     double ext = -1.0;
-    for (int k = 0; k < m; k++) {
+    for (int k = 0; k < n; k++) {
         if (chi[k] - clo[k] > ext) {
             ext = chi[k] - clo[k];
             axis = k;
         }
     }
     size_t mid = lo + (hi - lo) / 2;
-    select_kth(bc, axis, lo, hi, mid);
+    for (size_t i = lo; i < hi; i++) {
+        bc->kv[i] = bc->cent[(size_t)bc->idx[i] * (size_t)n + (size_t)axis];
+    }
+    select_kth(bc->kv, bc->idx, lo, hi, mid);
     size_t child = bc->next;
     bc->next += 2;
     b->node[2 * node] = (int32_t)child;
@@ -259,60 +298,97 @@ build_node(build_ctx *bc, size_t node, size_t lo, size_t hi)
     build_node(bc, child + 1, mid, hi);
 }
 
+/* Node boxes from the leaves up (children always have larger indices). */
+static void
+fill_boxes(sl2i_bvh *b)
+{
+    const int n = b->dim;
+    for (size_t nd = b->nnodes; nd-- > 0;) {
+        double *box = b->box + nd * 2 * (size_t)n;
+        int32_t first = b->node[2 * nd], count = b->node[2 * nd + 1];
+        for (int k = 0; k < n; k++) {
+            box[k] = INFINITY;
+            box[n + k] = -INFINITY;
+        }
+        if (count > 0) {
+            for (int32_t i = first; i < first + count; i++) {
+                const double *g = b->geo + (size_t)i * b->gstride;
+                const double *e0 = g + n, *e1 = g + 2 * n;
+                for (int k = 0; k < n; k++) {
+                    /* exact vertex coordinates, not p0 + e (rounded) */
+                    const double *v1 = b->pts + (size_t)b->vid[3 * (size_t)i + 1] * (size_t)b->stride;
+                    const double *v2 = b->pts + (size_t)b->vid[3 * (size_t)i + 2] * (size_t)b->stride;
+                    double x = g[k], y = v1[k], z = v2[k];
+                    double lo = fmin(x, fmin(y, z)), hi = fmax(x, fmax(y, z));
+                    /* the points p0 + s e0 + t e1 the distance routine evaluates */
+                    lo = fmin(lo, fmin(x + e0[k], x + e1[k]));
+                    hi = fmax(hi, fmax(x + e0[k], x + e1[k]));
+                    box[k] = lo < box[k] ? lo : box[k];
+                    box[n + k] = hi > box[n + k] ? hi : box[n + k];
+                }
+            }
+        } else {
+            for (int c = 0; c < 2; c++) {
+                const double *cb = b->box + (size_t)(first + c) * 2 * (size_t)n;
+                for (int k = 0; k < n; k++) {
+                    box[k] = cb[k] < box[k] ? cb[k] : box[k];
+                    box[n + k] = cb[n + k] > box[n + k] ? cb[n + k] : box[n + k];
+                }
+            }
+        }
+    }
+}
+
 sl2_status
-sl2i_bvh_build(const double *pts, size_t nv, int stride, int m, const int32_t *faces, size_t nf,
+sl2i_bvh_build(const double *pts, size_t nv, int stride, int n, const int32_t *faces, size_t nf,
                double scale, sl2i_bvh **out, sl2_error *err)
 {
     *out = NULL;
-    if (m < 1 || m > 64 || stride < m || nf == 0 || nf > (size_t)INT32_MAX / 2) {
-        return SL2_ERR(err, SL2_EINVAL, NULL, "cannot build a hierarchy of %zu triangles in %d dimensions", nf, m);
+    if (n < 1 || n > 64 || stride < n || nf == 0 || nf > (size_t)INT32_MAX / 2) {
+        return SL2_ERR(err, SL2_EINVAL, NULL, "cannot build a hierarchy of %zu triangles in %d dimensions", nf, n);
     }
     (void)nv;
     sl2i_bvh *b = sl2i_calloc(1, sizeof(*b));
-    double *cent = NULL, *fbox = NULL;
+    double *cent = NULL;
     int32_t *idx = NULL;
     if (!b) {
         return SL2_ENOMEM_ERR(err, "a triangle hierarchy");
     }
-    b->dim = m;
+    b->dim = n;
     b->nt = nf;
-    b->gstride = 3 * (size_t)m + 5;
+    b->gstride = 3 * (size_t)n;
     b->pts = pts;
     b->stride = stride;
     b->tol = 1e-11 * (scale > 0.0 ? scale : 1.0);
     b->nnodes = 2 * nf; /* a binary tree with nf leaves at most has 2 nf - 1 nodes */
     b->geo = sl2i_malloc_array(nf, b->gstride * sizeof(double));
+    b->gram = sl2i_malloc_array(nf, 5 * sizeof(double));
     b->face = sl2i_malloc_array(nf, sizeof(int32_t));
     b->slot = sl2i_malloc_array(nf, sizeof(int32_t));
     b->vid = sl2i_malloc_array(nf, 3 * sizeof(int32_t));
-    b->box = sl2i_malloc_array(b->nnodes, 2 * (size_t)m * sizeof(double));
+    b->box = sl2i_malloc_array(b->nnodes, 2 * (size_t)n * sizeof(double));
     b->node = sl2i_malloc_array(b->nnodes, 2 * sizeof(int32_t));
-    cent = sl2i_malloc_array(nf, (size_t)m * sizeof(double));
-    fbox = sl2i_malloc_array(nf, 2 * (size_t)m * sizeof(double));
+    cent = sl2i_malloc_array(nf, (size_t)n * sizeof(double));
     idx = sl2i_malloc_array(nf, sizeof(int32_t));
-    if (!b->geo || !b->face || !b->slot || !b->vid || !b->box || !b->node || !cent || !fbox || !idx) {
+    double *kv = sl2i_malloc_array(nf, sizeof(double));
+    if (!b->geo || !b->gram || !b->face || !b->slot || !b->vid || !b->box || !b->node || !cent || !idx || !kv) {
         sl2i_free(cent);
-        sl2i_free(fbox);
         sl2i_free(idx);
+        sl2i_free(kv);
         sl2i_bvh_destroy(b);
         return SL2_ENOMEM_ERR(err, "a triangle hierarchy");
     }
     for (size_t f = 0; f < nf; f++) {
-        double *c = cent + f * (size_t)m;
-        double *fb = fbox + f * 2 * (size_t)m;
-        const double *p[3];
-        for (int j = 0; j < 3; j++) {
-            p[j] = pts + (size_t)faces[3 * f + (size_t)j] * (size_t)stride;
-        }
-        for (int k = 0; k < m; k++) {
-            double x = p[0][k], y = p[1][k], z = p[2][k];
-            c[k] = (x + y + z) / 3.0;
-            fb[k] = fmin(x, fmin(y, z));
-            fb[m + k] = fmax(x, fmax(y, z));
+        double *c = cent + f * (size_t)n;
+        const double *p0 = pts + (size_t)faces[3 * f] * (size_t)stride;
+        const double *p1 = pts + (size_t)faces[3 * f + 1] * (size_t)stride;
+        const double *p2 = pts + (size_t)faces[3 * f + 2] * (size_t)stride;
+        for (int k = 0; k < n; k++) {
+            c[k] = (p0[k] + p1[k] + p2[k]) / 3.0;
         }
         idx[f] = (int32_t)f;
     }
-    build_ctx bc = {m, cent, fbox, idx, b, 1};
+    build_ctx bc = {n, cent, idx, kv, b, 1};
     build_node(&bc, 0, 0, nf);
     b->nnodes = bc.next;
     for (size_t i = 0; i < nf; i++) {
@@ -322,14 +398,34 @@ sl2i_bvh_build(const double *pts, size_t nv, int stride, int m, const int32_t *f
         for (int j = 0; j < 3; j++) {
             b->vid[3 * i + (size_t)j] = faces[3 * f + (size_t)j];
         }
-        slot_fill(b->geo + i * b->gstride, pts + (size_t)faces[3 * f] * (size_t)stride,
-                  pts + (size_t)faces[3 * f + 1] * (size_t)stride,
-                  pts + (size_t)faces[3 * f + 2] * (size_t)stride, m);
+        double *g = b->geo + i * b->gstride;
+        geo_fill(g, pts + (size_t)faces[3 * f] * (size_t)stride, pts + (size_t)faces[3 * f + 1] * (size_t)stride,
+                 pts + (size_t)faces[3 * f + 2] * (size_t)stride, n);
+        gram_fill(b->gram + 5 * i, g, n, n);
     }
+    fill_boxes(b);
     sl2i_free(cent);
-    sl2i_free(fbox);
     sl2i_free(idx);
+    sl2i_free(kv);
     *out = b;
+    return SL2_OK;
+}
+
+sl2_status
+sl2i_bvh_gram(const sl2i_bvh *b, int m, double **out, sl2_error *err)
+{
+    *out = NULL;
+    if (m < 1 || m > b->dim) {
+        return SL2_ERR(err, SL2_EINTERNAL, NULL, "hierarchy of %d dimensions queried in %d", b->dim, m);
+    }
+    double *gm = sl2i_malloc_array(b->nt, 5 * sizeof(double));
+    if (!gm) {
+        return SL2_ENOMEM_ERR(err, "triangle Gram entries");
+    }
+    for (size_t i = 0; i < b->nt; i++) {
+        gram_fill(gm + 5 * i, b->geo + i * b->gstride, b->dim, m);
+    }
+    *out = gm;
     return SL2_OK;
 }
 
@@ -340,6 +436,7 @@ sl2i_bvh_destroy(sl2i_bvh *b)
         return;
     }
     sl2i_free(b->geo);
+    sl2i_free(b->gram);
     sl2i_free(b->face);
     sl2i_free(b->slot);
     sl2i_free(b->vid);
@@ -350,12 +447,12 @@ sl2i_bvh_destroy(sl2i_bvh *b)
 
 /* ------------------------------------------------------------------ query */
 
-/* Squared distance from q to a box; stops early (checked every 4
- * coordinates, branch-free inside) once above limit. */
+/* Squared distance from q to a box (first m of n coordinates); stops
+ * early (checked every 4 coordinates, branch-free inside) once above limit. */
 static inline double
-box_d2(const double *box, const double *q, int m, double limit)
+box_d2(const double *box, int n, const double *q, int m, double limit)
 {
-    const double *lo = box, *hi = box + m;
+    const double *lo = box, *hi = box + n;
     double d = 0.0;
     int k = 0;
     for (; k + 4 <= m; k += 4) {
@@ -394,18 +491,19 @@ prune_thr(double best2, double tol)
 #define STACK_MAX 128
 
 void
-sl2i_bvh_nearest(const sl2i_bvh *b, const double *q, int32_t hint, double bound2, sl2i_hit *hit,
-                 uint64_t *visits)
+sl2i_bvh_nearest_m(const sl2i_bvh *b, const double *gram, int m, const double *q, int32_t hint,
+                   double bound2, sl2i_hit *hit, uint64_t *visits)
 {
-    const int m = b->dim;
-    const size_t gs = b->gstride;
+    const int n = b->dim;
+    const size_t gs = b->gstride, bs2 = 2 * (size_t)n;
     double best2 = bound2;
     int32_t bestf = -1;
     double bs = 0.0, bt = 0.0;
     uint64_t nvis = 0;
     if (hint >= 0 && (size_t)hint < b->nt) {
         double s, t;
-        double f = pt_slot(q, b->geo + (size_t)b->slot[hint] * gs, m, &s, &t);
+        size_t sl = (size_t)b->slot[hint];
+        double f = pt_slot(q, b->geo + sl * gs, n, gram + 5 * sl, m, best2, &s, &t);
         nvis++;
         if (f <= best2) {
             best2 = f;
@@ -418,7 +516,7 @@ sl2i_bvh_nearest(const sl2i_bvh *b, const double *q, int32_t hint, double bound2
     int32_t stack[STACK_MAX];
     double sd[STACK_MAX]; /* box distance when pushed; re-tested on pop as thr shrinks */
     int sp = 0;
-    double d0 = box_d2(b->box, q, m, thr);
+    double d0 = box_d2(b->box, n, q, m, thr);
     if (d0 <= thr) {
         stack[sp] = 0;
         sd[sp++] = d0;
@@ -437,7 +535,7 @@ sl2i_bvh_nearest(const sl2i_bvh *b, const double *q, int32_t hint, double bound2
                     continue;
                 }
                 double s, t;
-                double d = pt_slot(q, b->geo + (size_t)i * gs, m, &s, &t);
+                double d = pt_slot(q, b->geo + (size_t)i * gs, n, gram + 5 * (size_t)i, m, best2, &s, &t);
                 nvis++;
                 if (d < best2 || (d == best2 && (bestf < 0 || f < bestf))) {
                     best2 = d;
@@ -451,8 +549,8 @@ sl2i_bvh_nearest(const sl2i_bvh *b, const double *q, int32_t hint, double bound2
         }
         /* Children first, first+1: push the farther one first. The depth
          * of a median-split tree is below 32, so the stack cannot overflow. */
-        double dl = box_d2(b->box + (size_t)first * 2 * (size_t)m, q, m, thr);
-        double dr = box_d2(b->box + (size_t)(first + 1) * 2 * (size_t)m, q, m, thr);
+        double dl = box_d2(b->box + (size_t)first * bs2, n, q, m, thr);
+        double dr = box_d2(b->box + (size_t)(first + 1) * bs2, n, q, m, thr);
         int32_t near = first, far = first + 1;
         double dn = dl, df = dr;
         if (dr < dl) {
@@ -479,10 +577,18 @@ sl2i_bvh_nearest(const sl2i_bvh *b, const double *q, int32_t hint, double bound2
     }
 }
 
+void
+sl2i_bvh_nearest(const sl2i_bvh *b, const double *q, int32_t hint, double bound2, sl2i_hit *hit,
+                 uint64_t *visits)
+{
+    sl2i_bvh_nearest_m(b, b->gram, b->dim, q, hint, bound2, hit, visits);
+}
+
 int32_t
 sl2i_bvh_nearest_vertex(const sl2i_bvh *b, const double *q, double *d2out)
 {
-    const int m = b->dim;
+    const int n = b->dim, m = b->dim;
+    const size_t bs2 = 2 * (size_t)n;
     double best2 = INFINITY;
     int32_t bestv = -1;
     double thr = INFINITY;
@@ -491,7 +597,7 @@ sl2i_bvh_nearest_vertex(const sl2i_bvh *b, const double *q, double *d2out)
     stack[sp++] = 0;
     while (sp > 0) {
         int32_t nd = stack[--sp];
-        if (box_d2(b->box + (size_t)nd * 2 * (size_t)m, q, m, thr) > thr) {
+        if (box_d2(b->box + (size_t)nd * bs2, n, q, m, thr) > thr) {
             continue;
         }
         int32_t first = b->node[2 * nd], count = b->node[2 * nd + 1];
@@ -514,8 +620,8 @@ sl2i_bvh_nearest_vertex(const sl2i_bvh *b, const double *q, double *d2out)
             }
             continue;
         }
-        double dl = box_d2(b->box + (size_t)first * 2 * (size_t)m, q, m, thr);
-        double dr = box_d2(b->box + (size_t)(first + 1) * 2 * (size_t)m, q, m, thr);
+        double dl = box_d2(b->box + (size_t)first * bs2, n, q, m, thr);
+        double dr = box_d2(b->box + (size_t)(first + 1) * bs2, n, q, m, thr);
         if (dl <= dr) {
             if (dr <= thr) {
                 stack[sp++] = first + 1;

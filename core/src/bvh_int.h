@@ -3,9 +3,10 @@
  *
  * The tree is an axis-aligned box hierarchy built top-down by median
  * splits of the triangle centroids along the widest centroid extent
- * (leaves of at most SL2I_BVH_LEAF triangles). Each leaf slot stores the
- * triangle as p0, e0 = p1 - p0, e1 = p2 - p0 plus its Gram entries so a
- * query costs one pass over the coordinates.
+ * (leaves of at most SL2I_BVH_LEAF triangles), boxes filled bottom-up.
+ * Each leaf slot stores the triangle as p0, e0 = p1 - p0, e1 = p2 - p0;
+ * Gram entries per query dimension m are kept apart, so one tree in n
+ * dimensions answers queries in any m <= n leading coordinates.
  *
  * Exactness. A query returns exactly what a brute-force scan over all
  * triangles with the same point-triangle routine returns: the minimum
@@ -28,15 +29,16 @@
 #define SL2I_BVH_LEAF 4
 
 typedef struct sl2i_bvh {
-    int dim;           /* m */
+    int dim;           /* n: coordinates stored; queries may use the first m <= n */
     size_t nt;         /* triangles */
-    size_t gstride;    /* doubles per slot: 3*m + 5 */
-    double *geo;       /* nt slots: p0[m] e0[m] e1[m] a b c det e12 */
+    size_t gstride;    /* doubles per slot: 3*n */
+    double *geo;       /* nt slots: p0[n] e0[n] e1[n] */
+    double *gram;      /* 5 per slot for m = n: a b c det e12 */
     int32_t *face;     /* slot -> face index */
     int32_t *slot;     /* face index -> slot */
     int32_t *vid;      /* 3 per slot: vertex ids of the face */
     size_t nnodes;
-    double *box;       /* 2*m per node: lo[m] hi[m] */
+    double *box;       /* 2*n per node: lo[n] hi[n] */
     int32_t *node;     /* 2 per node: (first, count); count > 0: leaf slots
                           [first, first+count); count == 0: children first, first+1 */
     double tol;        /* absolute distance tolerance for pruning */
@@ -66,7 +68,18 @@ void sl2i_bvh_destroy(sl2i_bvh *b);
 void sl2i_bvh_nearest(const sl2i_bvh *b, const double *q, int32_t hint, double bound2,
                       sl2i_hit *hit, uint64_t *visits);
 
-/* Nearest vertex (of any face) to q; ties: lowest vertex id. */
+/* Gram entries (5 per slot) for queries in the first m coordinates; new
+ * array, sl2i_free() it. A box hierarchy in n dimensions is one in its
+ * first m coordinates as well (projection keeps containment), so a single
+ * tree serves every m <= n. */
+sl2_status sl2i_bvh_gram(const sl2i_bvh *b, int m, double **out, sl2_error *err);
+
+/* As sl2i_bvh_nearest, in the first m coordinates (q has m entries), with
+ * gram from sl2i_bvh_gram(b, m) (or b->gram when m == b->dim). */
+void sl2i_bvh_nearest_m(const sl2i_bvh *b, const double *gram, int m, const double *q, int32_t hint,
+                        double bound2, sl2i_hit *hit, uint64_t *visits);
+
+/* Nearest vertex (of any face) to q (all n coordinates); ties: lowest vertex id. */
 int32_t sl2i_bvh_nearest_vertex(const sl2i_bvh *b, const double *q, double *d2);
 
 /* Exact squared distance from q to the triangle p0 p1 p2 in R^m; the

@@ -180,10 +180,11 @@ typedef struct vbuf {
 /* The search runs over levels m_1 < m_2 < ... < m_K = n (multiples of n0):
  * at level k a sign vector fixes the signs of coordinates [0, m_k) and is
  * evaluated in m_k dimensions. Direction 0 queries the vertices of a
- * against tree[0] (over b), direction 1 those of b against tree[1]. */
+ * against tree[0] (over b), direction 1 those of b against tree[1]; the
+ * trees hold n coordinates and each level keeps the Gram entries for its m. */
 typedef struct level {
     int m, start;
-    sl2i_bvh *tree[2];
+    double *gram[2];    /* Gram entries of the trees' triangles in m dimensions */
     vbuf cur[2];        /* the last evaluation */
     vbuf ref[2];        /* the best complete sibling so far */
     bool have_ref;
@@ -197,6 +198,7 @@ typedef struct search {
     size_t nq[2];
     int n, nlev;
     level *lev;
+    sl2i_bvh *tree[2];       /* tree[0] over b (queried by a), tree[1] over a; n dims */
     pool pool;
     double *lb[2];           /* per-vertex lower bounds, current candidate */
     int32_t *order[2];       /* processing order, current candidate */
@@ -241,7 +243,7 @@ search_free(search *s)
         for (int k = 0; k < s->nlev; k++) {
             level *lv = &s->lev[k];
             for (int d = 0; d < 2; d++) {
-                sl2i_bvh_destroy(lv->tree[d]);
+                sl2i_free(lv->gram[d]);
                 vbuf_free(&lv->cur[d]);
                 vbuf_free(&lv->ref[d]);
             }
@@ -249,6 +251,7 @@ search_free(search *s)
         sl2i_free(s->lev);
     }
     for (int d = 0; d < 2; d++) {
+        sl2i_bvh_destroy(s->tree[d]);
         sl2i_free(s->lb[d]);
         sl2i_free(s->order[d]);
         sl2i_free(s->key[d]);
@@ -280,15 +283,19 @@ surface_point(const sl2_embed *t, int32_t f, double ss, double tt, int m, double
 static sl2_status
 level_trees(search *s, level *lv, sl2_error *err)
 {
-    if (lv->tree[0]) {
+    if (lv->gram[0]) {
         return SL2_OK;
     }
     double t0 = sl2i_now();
     for (int d = 0; d < 2; d++) {
         const sl2_embed *t = s->emb[1 - d];
-        sl2_status st = sl2i_bvh_build(t->points, t->nv, t->dim, lv->m, t->faces, t->nf, s->scale,
-                                       &lv->tree[d], err);
-        if (st != SL2_OK) {
+        sl2_status st;
+        if (!s->tree[d] &&
+            (st = sl2i_bvh_build(t->points, t->nv, t->dim, s->n, t->faces, t->nf, s->scale, &s->tree[d], err)) !=
+                SL2_OK) {
+            return st;
+        }
+        if ((st = sl2i_bvh_gram(s->tree[d], lv->m, &lv->gram[d], err)) != SL2_OK) {
             return st;
         }
     }
@@ -300,8 +307,8 @@ static void
 level_drop_trees(level *lv)
 {
     for (int d = 0; d < 2; d++) {
-        sl2i_bvh_destroy(lv->tree[d]);
-        lv->tree[d] = NULL;
+        sl2i_free(lv->gram[d]);
+        lv->gram[d] = NULL;
     }
 }
 
@@ -362,7 +369,7 @@ eval_item(evaljob *j, int dn, size_t chunk)
         }
         sl2i_hit h;
         int32_t hint = j->hint[dn] ? j->hint[dn][i] : -1;
-        sl2i_bvh_nearest(lv->tree[dn], q, hint, bound2, &h, &vis);
+        sl2i_bvh_nearest_m(s->tree[dn], lv->gram[dn], m, q, hint, bound2, &h, &vis);
         nqd++;
         if (h.face < 0) {
             atomic_store(&j->abandoned, 1);
