@@ -216,7 +216,7 @@ collect_cell(vtk *v, const int64_t *pts, size_t n)
             return st;
         }
     }
-    if (v->ug_nconn + n > v->ug_cap_conn) {
+    if (v->ug_nconn + n > v->ug_cap_conn || !v->ug_conn) {
         size_t cap = v->ug_cap_conn ? 2 * v->ug_cap_conn : 4096;
         if (cap < v->ug_nconn + n) {
             cap = v->ug_nconn + n;
@@ -228,7 +228,9 @@ collect_cell(vtk *v, const int64_t *pts, size_t n)
     if (v->ug_ncells == 0) {
         v->ug_start[0] = 0;
     }
-    memcpy(v->ug_conn + v->ug_nconn, pts, n * sizeof(*pts));
+    if (n > 0) {
+        memcpy(v->ug_conn + v->ug_nconn, pts, n * sizeof(*pts));
+    }
     v->ug_nconn += n;
     v->ug_start[++v->ug_ncells] = (int64_t)v->ug_nconn;
     return SL2_OK;

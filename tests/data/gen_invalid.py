@@ -87,6 +87,8 @@ VTK_H = '# vtk DataFile Version 3.0\nt\nASCII\nDATASET POLYDATA\n'
 VTK_P = 'POINTS 4 float\n0 0 0 1 0 0 0 1 0 0 0 1\n'
 case('vtk_not_polydata', '# vtk DataFile Version 3.0\nt\nASCII\nDATASET STRUCTURED_POINTS\nDIMENSIONS 2 2 2\n')
 UG_H = '# vtk DataFile Version 4.2\nt\nASCII\nDATASET UNSTRUCTURED_GRID\n' + VTK_P
+# (found by fuzzing: an empty cell once passed NULL to memcpy)
+case('vtk_ug_empty_cell', UG_H + 'CELLS 1 1\n0\nCELL_TYPES 1\n1\n')
 case('vtk_ug_tetra', UG_H + 'CELLS 2 9\n3 0 2 1\n4 0 1 2 3\nCELL_TYPES 2\n5\n10\n')
 case('vtk_ug_no_types', UG_H + 'CELLS 4 16\n' + TET_F + 'POINT_DATA 4\n')
 case('vtk_ug_type_count', UG_H + 'CELLS 4 16\n' + TET_F + 'CELL_TYPES 3\n5 5 5\n')
