@@ -12,9 +12,11 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "sl2/sl2.h"
 #include "sl2/retrieval.h"
 #include "sl2/alloc_test.h"
 #include "tap.h"
+#include "meshgen.h"
 
 /* deterministic pseudo-random numbers in [0,1) */
 static uint64_t rng_state = 0x9e3779b97f4a7c15ull;
@@ -506,6 +508,171 @@ test_knn_edges(void)
     tap_ok(lw[0] == 2 && lw[1] == 0, "pivot bounds: max(0.5, |1-3|, |4-4|) = 2; NaN skipped");
 }
 
+/* ------------------------------------------------------------ k-nearest on shapes */
+
+/* Real surfaces: ellipsoids with random distinct axes (icosphere, 162
+ * vertices), eigen-systems by the solver, d_n by sl2_distance. Two ranked
+ * quantities, each with bounds that are valid for it (sl2/retrieval.h):
+ *   exhaustive d_6: lower bounds d_2 (exhaustive) and the triangle
+ *                   inequality against 3 pivots with stored exhaustive d_6;
+ *   FBS d_6 (n0 2): the same bounds, valid because d_2 <= d_6 <= FBS_6.
+ * Truth: the ranking of every candidate by the same distance function. */
+#define NSH 14
+#define DN 6
+
+typedef struct shape_ctx {
+    sl2_embed *em[NSH];
+    size_t q;
+    sl2_search method;
+    int n0;
+} shape_ctx;
+
+static double
+shape_dist(sl2_embed *a, sl2_embed *b, int n, int n0, sl2_search method)
+{
+    sl2_distance_opts o;
+    sl2_distance_opts_init(&o);
+    o.n = n;
+    o.n0 = n0;
+    o.method = method;
+    o.threads = 1;
+    sl2_distance_result r;
+    sl2_error err;
+    sl2_error_clear(&err);
+    if (sl2_distance(a, b, &o, &r, &err) != SL2_OK) {
+        tap_diag("sl2_distance: %s", err.message);
+        return NAN;
+    }
+    return r.distance;
+}
+
+static sl2_status
+exact_shape(void *user, size_t x, double *v, sl2_error *err)
+{
+    (void)err;
+    shape_ctx *c = user;
+    size_t cand = x < c->q ? x : x + 1; /* the query is not a candidate */
+    *v = shape_dist(c->em[c->q], c->em[cand], DN, c->n0, c->method);
+    return SL2_OK;
+}
+
+static void
+test_knn_shapes(void)
+{
+    shape_ctx c;
+    memset(&c, 0, sizeof(c));
+    tmesh base = tmesh_icosphere(2);
+    int built = 0;
+    for (int s = 0; s < NSH; s++) {
+        double ax = 1.0, ay = 1.2 + 1.5 * rnd(), az = ay + 0.2 + 2.0 * rnd();
+        double *xyz = malloc(3 * base.nv * sizeof(double));
+        for (size_t i = 0; i < base.nv; i++) {
+            xyz[3 * i] = ax * base.xyz[3 * i];
+            xyz[3 * i + 1] = ay * base.xyz[3 * i + 1];
+            xyz[3 * i + 2] = az * base.xyz[3 * i + 2];
+        }
+        sl2_error err;
+        sl2_error_clear(&err);
+        sl2_mesh *m = NULL;
+        sl2_operator *op = NULL;
+        sl2_eigen *e = NULL;
+        sl2_eigen_opts eo;
+        sl2_eigen_opts_init(&eo);
+        eo.k = DN + 2;
+        if (sl2_mesh_from_arrays(base.nv, xyz, base.nf, base.tri, NULL, &m, &err) == SL2_OK &&
+            sl2_operator_build(m, NULL, &op, &err) == SL2_OK &&
+            sl2_eigen_solve(op, &eo, &e, &err) == SL2_OK &&
+            sl2_embed_build(m, e, DN, &c.em[s], &err) == SL2_OK) {
+            built++;
+        } else {
+            tap_diag("shape %d: %s", s, err.message);
+        }
+        sl2_operator_destroy(op);
+        sl2_eigen_destroy(e);
+        sl2_mesh_destroy(m);
+        free(xyz);
+    }
+    tmesh_free(&base);
+    if (!tap_ok(built == NSH, "%d ellipsoid embeddings built", built)) {
+        return;
+    }
+    /* all pairs: exhaustive d_6, d_2 and FBS d_6 */
+    static double ex[NSH][NSH], lo[NSH][NSH], fbs[NSH][NSH];
+    int order_ok = 1;
+    for (int a = 0; a < NSH; a++) {
+        for (int b = 0; b < NSH; b++) {
+            if (a == b) {
+                ex[a][b] = lo[a][b] = fbs[a][b] = 0;
+                continue;
+            }
+            ex[a][b] = shape_dist(c.em[a], c.em[b], DN, DN, SL2_SEARCH_EXHAUSTIVE);
+            lo[a][b] = shape_dist(c.em[a], c.em[b], 2, 2, SL2_SEARCH_EXHAUSTIVE);
+            fbs[a][b] = shape_dist(c.em[a], c.em[b], DN, 2, SL2_SEARCH_FBS);
+            if (!(lo[a][b] <= ex[a][b] * (1 + 1e-12) && ex[a][b] <= fbs[a][b] * (1 + 1e-12))) {
+                order_ok = 0;
+            }
+        }
+    }
+    tap_ok(order_ok, "d_2 <= d_6 (exhaustive) <= FBS d_6 on all %d ordered pairs", NSH * (NSH - 1));
+    const int piv[3] = {0, 5, 9};
+    int same_ex = 1, same_fbs = 1;
+    size_t comp_ex = 0, comp_fbs = 0, total = 0;
+    for (size_t q = 0; q < NSH; q++) {
+        /* candidates: every shape but q, indexed 0..NSH-2 */
+        double lower[NSH - 1], dq[3], dx[(NSH - 1) * 3];
+        for (int p = 0; p < 3; p++) {
+            dq[p] = ex[q][piv[p]];
+        }
+        for (size_t x = 0; x < NSH - 1; x++) {
+            size_t cand = x < q ? x : x + 1;
+            lower[x] = lo[q][cand];
+            for (int p = 0; p < 3; p++) {
+                dx[x * 3 + p] = ex[cand][piv[p]];
+            }
+        }
+        sl2_knn_pivot_bounds(NSH - 1, 3, dq, dx, lower);
+        for (int mode = 0; mode < 2; mode++) {
+            const size_t k = 3;
+            c.q = q;
+            c.method = mode == 0 ? SL2_SEARCH_EXHAUSTIVE : SL2_SEARCH_FBS;
+            c.n0 = mode == 0 ? DN : 2;
+            size_t idx[3];
+            double val[3];
+            sl2_knn_result res;
+            sl2_error err;
+            sl2_error_clear(&err);
+            sl2_status st = sl2_knn_pruned(NSH - 1, lower, k, exact_shape, &c, idx, val, &res, &err);
+            /* truth: sort every candidate by the ranked quantity */
+            double tr[NSH - 1][2];
+            for (size_t x = 0; x < NSH - 1; x++) {
+                size_t cand = x < q ? x : x + 1;
+                tr[x][0] = mode == 0 ? ex[q][cand] : fbs[q][cand];
+                tr[x][1] = (double)x;
+            }
+            qsort(tr, NSH - 1, sizeof(tr[0]), cmp_pair);
+            int same = st == SL2_OK && res.found == k;
+            for (size_t j = 0; same && j < k; j++) {
+                same = idx[j] == (size_t)tr[j][1] && fabs(val[j] - tr[j][0]) <= 1e-12 * tr[j][0];
+            }
+            if (mode == 0) {
+                same_ex &= same;
+                comp_ex += res.computed;
+            } else {
+                same_fbs &= same;
+                comp_fbs += res.computed;
+            }
+        }
+        total += NSH - 1;
+    }
+    tap_ok(same_ex, "pruned top 3 of exhaustive d_6 = the full ranking, every query");
+    tap_ok(same_fbs, "pruned top 3 of FBS d_6 = the full ranking, every query");
+    tap_diag("full distances computed: exhaustive %zu of %zu, FBS %zu of %zu", comp_ex, total,
+             comp_fbs, total);
+    for (int s = 0; s < NSH; s++) {
+        sl2_embed_destroy(c.em[s]);
+    }
+}
+
 int
 main(void)
 {
@@ -517,5 +684,6 @@ main(void)
     test_shapedna();
     test_knn_random();
     test_knn_edges();
+    test_knn_shapes();
     return tap_done();
 }
