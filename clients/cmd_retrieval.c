@@ -21,6 +21,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -738,6 +739,17 @@ matrix_worker(void *arg)
     }
 }
 
+static double
+cpu_s(void)
+{
+    struct rusage ru;
+    if (getrusage(RUSAGE_SELF, &ru) != 0) {
+        return NAN;
+    }
+    return (double)ru.ru_utime.tv_sec + 1e-6 * (double)ru.ru_utime.tv_usec +
+           (double)ru.ru_stime.tv_sec + 1e-6 * (double)ru.ru_stime.tv_usec;
+}
+
 static void
 fmt_time(char *buf, size_t len, double s)
 {
@@ -949,7 +961,7 @@ cmd_matrix(int argc, char **argv)
     if (t_loaded == 0) {
         t_loaded = now_s();
     }
-    double total_s = now_s() - t0;
+    double total_s = now_s() - t0, total_cpu = cpu_s();
     if (tty) {
         fprintf(stderr, "\r\033[K");
     }
@@ -974,11 +986,11 @@ cmd_matrix(int argc, char **argv)
             json_array_append_new(labels, json_string(m.labels[i]));
             json_array_append_new(rows, json_row(m.d + i * n, n));
         }
-        json_t *o = json_pack("{s:s, s:i, s:i, s:I, s:o, s:o, s:o, s:{s:f, s:f, s:f}}", "method",
-                              mname, "n", j.n, "n0", j.exhaustive ? j.n : j.n0, "count",
+        json_t *o = json_pack("{s:s, s:i, s:i, s:I, s:o, s:o, s:o, s:{s:f, s:f, s:f, s:f, s:i}}",
+                              "method", mname, "n", j.n, "n0", j.exhaustive ? j.n : j.n0, "count",
                               (json_int_t)n, "names", names, "labels", labels, "matrix", rows,
                               "timings", "total_s", total_s, "load_s", t_loaded - t0, "pairs_s",
-                              total_s - (t_loaded - t0));
+                              total_s - (t_loaded - t0), "cpu_s", total_cpu, "threads", started);
         if (all_labelled && n >= 2) {
             json_t *ev = NULL;
             if ((rc = evaluate_matrix(&m, true, confusion, &ev)) != 0) {
@@ -1002,8 +1014,8 @@ cmd_matrix(int argc, char **argv)
         if (j.how == METHOD_L2 && !j.exhaustive) {
             snprintf(band, sizeof(band), ", n0 = %d", j.n0);
         }
-        printf("# %zu shapes, %zu pairs, %s, n = %d%s: %.2f s (loading %.2f s, %d threads); wrote %s\n",
-               n, j.npairs, mname, j.n, band, total_s, t_loaded - t0, started, out);
+        printf("# %zu shapes, %zu pairs, %s, n = %d%s: %.2f s (loading %.2f s, %d threads, %.1f cpu s); wrote %s\n",
+               n, j.npairs, mname, j.n, band, total_s, t_loaded - t0, started, total_cpu, out);
         if (all_labelled) {
             rc = evaluate_matrix(&m, false, confusion, NULL);
         } else if (labels_csv || labels_from) {

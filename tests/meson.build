@@ -50,3 +50,5 @@ if get_option('server') and is_variable('specl2d')
        args: [specl2d, specl2_cli, meson.project_source_root() / 'clients' / 'classify.sh'],
        protocol: 'tap', suite: ['integration'], env: tests_env, timeout: 600, is_parallel: false)
 endif
+test('retrieval_cli', find_program('cli/test_retrieval_cli.sh'), args: [specl2_cli], protocol: 'tap',
+     suite: ['cli', 'retrieval'], env: tests_env, timeout: 300)
