@@ -26,6 +26,10 @@ spec() { # mesh -> spectrum file with K1 eigenpairs
 # pair NAME SRC TGT TRUTH SYM(or -) SAMPLES K1
 pair() {
     name=$1; src=$2; tgt=$3; truth=$4; sym=$5; samples=$6; k1=$7
+    # already measured (a re-run continues where it stopped)
+    if [ -f "$O/results.jsonl" ] && grep -q "\"pair\":\"$name\",\"method\":\"zoomout\"" "$O/results.jsonl"; then
+        return 0
+    fi
     sa=$(spec "$src"); sb=$(spec "$tgt")
     m="$O/$name.map.csv"; z="$O/$name.zoomout.csv"
     t0=$(date +%s.%N)
