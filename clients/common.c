@@ -36,13 +36,16 @@ status_exit(sl2_status s)
 int
 fail(const char *file, const sl2_error *err)
 {
-    const char *w = err->where;
-    if (file && *w && strncmp(w, file, strlen(file)) == 0) {
-        fprintf(stderr, "specl2: %s: %s\n", w, err->message);
+    const char *w = err->where, *msg = err->message;
+    if (file && strncmp(msg, file, strlen(file)) == 0) {
+        /* the message already starts with the place ("bunny.off:12: ...") */
+        fprintf(stderr, "specl2: %s\n", msg);
+    } else if (file && *w && strncmp(w, file, strlen(file)) == 0) {
+        fprintf(stderr, "specl2: %s: %s\n", w, msg);
     } else if (file) {
-        fprintf(stderr, "specl2: %s: %s\n", file, err->message);
+        fprintf(stderr, "specl2: %s: %s\n", file, msg);
     } else {
-        fprintf(stderr, "specl2: %s\n", err->message);
+        fprintf(stderr, "specl2: %s\n", msg);
     }
     if (err->code == SL2_EINTERNAL || err->code == SL2_ENOMEM) {
         fprintf(stderr, "specl2: (%s, raised at %s:%d)\n", sl2_status_name(err->code),

@@ -31,6 +31,9 @@ printf 'OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n' > "$T/bad.off"
 ok $([ $rc = 2 ] && echo 0 || echo 1) "out-of-range index exits 2 (got $rc)"
 ok $([ "$(wc -l <"$T/err")" = 1 ] && grep -q '^specl2: ' "$T/err" && echo 0 || echo 1) "one stderr line starting 'specl2: '"
 ok $(grep -qF "face 0 uses vertex 7 but the mesh has 3 vertices" "$T/err" && echo 0 || echo 1) "message names face and vertex: $(cat "$T/err")"
+printf 'OFF\n2000000000 1 0\n0 0 0\n' > "$T/liar.off"
+"$SPECL2" info "$T/liar.off" >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && [ "$(cat "$T/err")" = "specl2: $T/liar.off: header claims 2000000000 vertices but the file holds only 6 bytes after the header" ] && echo 0 || echo 1) "lying header: exit 2, the place named once: $(cat "$T/err")"
 "$SPECL2" info /nonexistent.off >/dev/null 2>"$T/err"; rc=$?
 ok $([ $rc = 2 ] && echo 0 || echo 1) "missing file exits 2"
 "$SPECL2" frobnicate >/dev/null 2>"$T/err"; rc=$?
