@@ -4,7 +4,7 @@
 Reads A.csc and B.csc (upper triangles, written by `bench_eigen --dump DIR`),
 runs scipy.sparse.linalg.eigsh(A, k=K, M=B, sigma=-0.01) (shift-invert with
 SuperLU, scipy's default) R times and prints one line:
-  n=... k=... median_s=... min_s=... peak_rss_mib=... lambda_last=...
+  n=... k=... median_s=... min_s=... cpu_s=... peak_rss_mib=... lambda_last=...
 Peak RSS is this process's (Python + scipy included)."""
 import resource
 import sys
@@ -32,14 +32,18 @@ def main():
     A = load(d + "/A.csc")
     B = load(d + "/B.csc")
     times = []
+    cpus = []
     lam = None
     for _ in range(runs):
         t0 = time.perf_counter()
+        c0 = time.process_time()
         lam = sla.eigsh(A, k=k, M=B, sigma=-0.01, return_eigenvectors=True)[0]
         times.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    print("n=%d k=%d median_s=%.3f min_s=%.3f peak_rss_mib=%.1f lambda_last=%.10g"
-          % (A.shape[0], k, float(np.median(times)), min(times), rss, float(np.sort(lam)[-1])))
+    print("n=%d k=%d median_s=%.3f min_s=%.3f cpu_s=%.3f peak_rss_mib=%.1f lambda_last=%.10g"
+          % (A.shape[0], k, float(np.median(times)), min(times), float(np.median(cpus)), rss,
+             float(np.sort(lam)[-1])))
 
 
 if __name__ == "__main__":

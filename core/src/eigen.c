@@ -9,17 +9,21 @@
  *     not positive definite because the caller chose sigma inside the
  *     spectrum, simplicial LDL' with the same ordering).
  *  2. ARPACK dsaupd/dseupd, mode 3 (shift-invert, bmat = 'G', which = "LM"):
- *     OP = C^-1 B in the B-inner product. nev = m + 1 pairs: the extra one
- *     gives the gap after lambda_{m-1}.
+ *     OP = C^-1 B in the B-inner product, nev = m pairs.
  *  3. Window: c = m; while lambda_c is within cluster_rtol of lambda_{c-1},
- *     c++ (never cut a cluster). If the cluster runs to the end of what was
- *     computed, ask ARPACK for more.
- *  4. Completeness (opts.complete): tau = (lambda_{c-1} + lambda_c) / 2; the
- *     number of negative pivots of an LDL' factor of A - tau B (CHOLMOD
- *     simplicial, same fill-reducing permutation) is, by Sylvester's law of
- *     inertia, the number of eigenvalues below tau. If it exceeds c, ARPACK
- *     missed members of a cluster: solve again with a wider window, more
- *     Lanczos vectors and another start vector.
+ *     c++ (never cut a cluster).
+ *  4. Completeness (opts.complete): the number of negative pivots of an LDL'
+ *     factor of A - tau B is, by Sylvester's law of inertia, the number of
+ *     eigenvalues below tau. With tau = lambda_{c-1} (1 + cluster_rtol) a
+ *     count of c proves that nothing below lambda_{c-1} was missed and that
+ *     the cluster ends there. A larger count means ARPACK skipped members
+ *     of a cluster (it finds exactly degenerate eigenvalues only through
+ *     rounding) or that the cluster goes on: the missing pairs are the
+ *     smallest of the B-orthogonal complement of those found, so ARPACK
+ *     runs again on OP deflated against them (P C^-1 B, P = I - Phi Phi' B)
+ *     for exactly that many pairs, and the check repeats. The LDL' is
+ *     multifrontal on the supernodal structure of the LL' factor (CHOLMOD's
+ *     simplicial LDL' when there is none).
  *  5. The c accepted vectors are B-orthonormalised by Cholesky QR (two
  *     passes; mixes vectors only by O(ARPACK error)), sign-normalised
  *     (largest |entry| positive, lowest index on ties), and residuals
@@ -114,11 +118,14 @@ splitmix64(uint64_t *state)
     return z ^ (z >> 31);
 }
 
+/* Relative gap, with an absolute floor for the zero eigenvalues of several
+ * components (rounding leaves them at ~1e-14; on a unit-area surface every
+ * nonzero eigenvalue is far above 1e-9). */
 static bool
 same_cluster(double a, double b, double rtol)
 {
     double s = fmax(fabs(a), fabs(b));
-    return fabs(b - a) <= rtol * s;
+    return fabs(b - a) <= rtol * s || fabs(b - a) <= 1e-9;
 }
 
 static int
@@ -1073,14 +1080,14 @@ sl2_eigen_solve(const sl2_operator *op, const sl2_eigen_opts *opts, sl2_eigen **
     }
 
     size_t m = (size_t)opts->k + 1;
-    int need = (int)m + (opts->complete ? 1 : 0); /* pairs to ask for next */
+    int need = (int)m; /* pairs to ask for next */
     int64_t inertia = -1;
     double tau = 0.0;
     size_t c = m;
     bool accepted = false;
     for (int attempt = 0; attempt < MAX_ATTEMPTS && !accepted; attempt++) {
         /* First run: the caller's ncv. Later runs are deflated against the
-         * pairs found so far and only look for a few more. */
+         * pairs found so far and look only for the missing ones. */
         int ncv = (attempt == 0 && opts->ncv > 0) ? opts->ncv : auto_ncv(need);
         if (ncv <= need + 1) {
             ncv = need + 2;
@@ -1104,33 +1111,28 @@ sl2_eigen_solve(const sl2_operator *op, const sl2_eigen_opts *opts, sl2_eigen **
             goto fail;
         }
         double tv = sl2i_now();
-        /* Never cut a cluster. */
+        /* Never cut a cluster (of what was found so far). */
         c = m;
         while (c < S.got && same_cluster(S.lam[c - 1], S.lam[c], opts->cluster_rtol)) {
             c++;
         }
-        if (!opts->complete) {
-            accepted = true;
+        if (!opts->complete || c == n) {
+            accepted = true; /* unchecked, or (dense) every eigenpair is known */
             S.t_verify += sl2i_now() - tv;
             break;
         }
-        if (c == S.got) {
-            S.t_verify += sl2i_now() - tv;
-            if (S.got == n) {
-                accepted = true; /* dense: every eigenpair is known */
-                break;
-            }
-            /* The cluster runs to the end of the window: the next pairs in
-             * the complement of those found continue it, or end it. */
-            need = (int)(c - m) + 2;
-            continue;
-        }
-        tau = 0.5 * (S.lam[c - 1] + S.lam[c]);
+        /* Certificate: no eigenvalue is missing below lambda_{c-1}, and none
+         * lies within cluster_rtol above it (so the cluster ends at c): the
+         * count below tau = lambda_{c-1} (1 + cluster_rtol) must be c. The
+         * absolute/relative floor keeps tau clear of lambda_{c-1} itself. */
+        double lc = S.lam[c - 1];
+        double delta = fmax(opts->cluster_rtol * fabs(lc), fmax(1e-9, 1e-9 * fabs(lc)));
+        tau = lc + delta;
         bool zero = false;
         s = inertia_below(&S, tau, &inertia, &zero, err);
         if (s == SL2_OK && zero) {
-            /* tau hit an eigenvalue numerically; move it within the gap. */
-            tau = 0.25 * S.lam[c - 1] + 0.75 * S.lam[c];
+            /* tau hit an eigenvalue numerically; move it. */
+            tau = lc + 2.0 * delta;
             s = inertia_below(&S, tau, &inertia, &zero, err);
         }
         S.t_verify += sl2i_now() - tv;
@@ -1138,7 +1140,7 @@ sl2_eigen_solve(const sl2_operator *op, const sl2_eigen_opts *opts, sl2_eigen **
             goto fail;
         }
         if (TRACE) {
-            fprintf(stderr, "window: got %zu c %zu inertia %lld zero %d lam[c-1] %.17g lam[c] %.17g\n", S.got, c, (long long)inertia, zero, S.lam[c - 1], S.lam[c]);
+            fprintf(stderr, "window: got %zu c %zu inertia %lld zero %d lam[c-1] %.17g tau %.17g\n", S.got, c, (long long)inertia, zero, lc, tau);
         }
         if (!zero && inertia == (int64_t)c) {
             accepted = true;
@@ -1153,9 +1155,10 @@ sl2_eigen_solve(const sl2_operator *op, const sl2_eigen_opts *opts, sl2_eigen **
                         (long long)inertia, tau, c);
             goto fail;
         }
-        /* ARPACK missed inertia - c eigenvalues below tau (members of a
-         * cluster, typically): they are the smallest in the complement of
-         * what was found, so a deflated run finds them. */
+        /* inertia - c eigenvalues below tau are missing: members of a cluster
+         * ARPACK returned only in part, or the rest of a cluster that goes on
+         * past lambda_{c-1}. They are the smallest eigenvalues in the
+         * complement of what was found, so a deflated run finds them. */
         need = (int)(inertia - (int64_t)c);
         if (report(&S, 0.9)) {
             s = SL2_ERR(err, SL2_ECANCELED, NULL, "the eigen-solve was canceled by the progress callback");

@@ -13,8 +13,10 @@
  *    than cut, so count() may exceed k+1 (never less);
  *  - eigenvectors are B-orthonormal (Phi' B Phi = I to ~1e-12);
  *  - determinism: a fixed start vector, so the same operator gives the same
- *    bits on every run; each eigenvector's sign is normalised so that its
- *    entry of largest magnitude is positive (ties: the lowest index);
+ *    bits on every run (with the same number of OpenBLAS threads: blocked
+ *    BLAS sums in a thread-count dependent order); each eigenvector's sign
+ *    is normalised so that its entry of largest magnitude is positive
+ *    (ties: the lowest index);
  *  - residuals ||A x - lambda B x|| / ||B x|| are reported per pair.
  *
  * Thread safety: ARPACK keeps Fortran SAVE state and is NOT reentrant.
