@@ -8,7 +8,8 @@
  *     a Content-Length over max_body_bytes is answered 413 at once;
  *  2. upload calls: append the raw body (no post processor: a mesh sent by
  *     `curl --data-binary` arrives as application/x-www-form-urlencoded and
- *     is still just bytes); past the limit the body is dropped and 413 queued;
+ *     is still just bytes); past the limit (a chunked body has no
+ *     Content-Length) the rest is read and dropped, and the answer is 413;
  *  3. final call (*upload_data_size == 0): authorise, run the handler, queue
  *     the reply.
  * A handler that needs numerics calls http_defer(): the connection is
@@ -70,6 +71,7 @@ struct req {
     char args[MAX_ARGS][160];
     char *body;
     size_t len, cap;
+    size_t dropped; /* bytes read and dropped past max_body_bytes */
     bool too_big;
     char request_id[24];
     double t0, deadline;
@@ -562,15 +564,23 @@ on_request(void *cls, struct MHD_Connection *conn, const char *url, const char *
         size_t n = *upload_data_size;
         *upload_data_size = 0;
         if (r->too_big) {
+            /* Read and drop the rest, then answer 413 (answering in the
+             * middle of an upload makes clients see a reset instead of the
+             * answer); past 4x the limit, answer now and close. */
+            r->dropped += n;
+            if (r->dropped > 4 * g_cfg.max_body_bytes) {
+                dispatch(r);
+                return queue_reply(r);
+            }
             return MHD_YES;
         }
         if (r->len + n > g_cfg.max_body_bytes) {
             r->too_big = true;
+            r->dropped = r->len + n;
             free(r->body);
             r->body = NULL;
             r->len = r->cap = 0;
-            dispatch(r);
-            return queue_reply(r);
+            return MHD_YES;
         }
         if (r->len + n + 1 > r->cap) {
             size_t cap = r->cap ? r->cap : 4096;
@@ -654,12 +664,12 @@ http_start(char *msg, size_t msglen)
     unsigned flags = MHD_USE_AUTO_INTERNAL_THREAD | MHD_ALLOW_SUSPEND_RESUME | MHD_USE_ERROR_LOG;
     g_daemon = MHD_start_daemon(
         flags, (uint16_t)g_cfg.listen_port, NULL, NULL, on_request, NULL,
+        MHD_OPTION_EXTERNAL_LOGGER, mhd_log, NULL,
         MHD_OPTION_SOCK_ADDR, (struct sockaddr *)&sa,
         MHD_OPTION_THREAD_POOL_SIZE, (unsigned)g_cfg.http_threads,
         MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)g_cfg.connection_timeout_s,
         MHD_OPTION_CONNECTION_MEMORY_LIMIT, (size_t)(128 * 1024),
         MHD_OPTION_NOTIFY_COMPLETED, on_completed, NULL,
-        MHD_OPTION_EXTERNAL_LOGGER, mhd_log, NULL,
         MHD_OPTION_END);
     if (!g_daemon) {
         snprintf(msg, msglen, "cannot listen on %s:%d (in use? permission?)", g_cfg.listen_addr,

@@ -30,7 +30,7 @@ specl2d_base_dep = declare_dependency(link_with: specl2d_base, include_directori
 
 # The daemon links core's readers, eigen solver, embedding and matching;
 # it is built once all of them are in core (flip this then).
-specl2d_ready = false
+specl2d_ready = true
 if specl2d_ready
   specl2d = executable('specl2d',
     'main.c', 'pool.c', 'http.c', 'pipeline.c', 'cache.c', 'metrics.c', 'work.c',

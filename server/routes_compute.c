@@ -685,7 +685,7 @@ route_nearest(req *r)
         pipeline_mesh_opts(&mo);
         sl2_error err;
         sl2_error_clear(&err);
-        if (sl2_mesh_read_buffer(body, len, "<query>", &mo, &p->mesh, &err) != SL2_OK) {
+        if (sl2_mesh_read_buffer(body, len, "body", &mo, &p->mesh, &err) != SL2_OK) {
             apierr_from_sl2(&e, &err);
             http_reply_err(r, &e);
             return;

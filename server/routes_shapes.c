@@ -161,7 +161,7 @@ route_shapes_post(req *r)
     sl2_mesh *m = NULL;
     sl2_error err;
     sl2_error_clear(&err);
-    if (sl2_mesh_read_buffer(body, len, "<upload>", &mo, &m, &err) != SL2_OK) {
+    if (sl2_mesh_read_buffer(body, len, "body", &mo, &m, &err) != SL2_OK) {
         apierr e;
         apierr_from_sl2(&e, &err);
         http_reply_err(r, &e);

@@ -1,0 +1,91 @@
+#!/usr/bin/env bash
+# health, metrics, and the generic errors every endpoint shares: 404, 405,
+# 413, 415, 400 (malformed JSON, duplicate keys, unknown fields and query
+# parameters), each in the one error envelope with the request id.
+. "$(dirname "$0")/lib.sh"
+write_conf "max_body_bytes=200000"
+start_daemon
+
+is "$(head -1 "$T/stdout")" "listening on 127.0.0.1:$PORT" "first stdout line names the chosen port"
+check "port is not 0" test "$PORT" -gt 0
+
+req GET /v1/health
+is "$STATUS" 200 "health 200"
+is "$(jbody .status)" ok "health status ok"
+is "$(jbody .schema_version)" 2 "schema version 2"
+is "$(jbody .k_max)" 20 "k_max from the config"
+is "$(header Content-Type)" application/json "health is JSON"
+check "X-Request-Id present" test -n "$(header X-Request-Id)"
+
+req GET /v1/nope
+expect_error 404 not_found "unknown path"
+req GET /v1/shapes/
+expect_error 404 not_found "trailing slash"
+req PUT /v1/shapes
+expect_error 405 method_not_allowed "PUT /v1/shapes"
+is "$(header Allow)" "POST, GET" "Allow lists the methods"
+req POST /v1/health
+expect_error 405 method_not_allowed "POST /v1/health"
+is "$(header Allow)" "GET" "Allow: GET"
+req PATCH /v1/jobs/0123456789abcdef0123456789abcdef
+expect_error 405 method_not_allowed "PATCH a job"
+
+head -c 300000 /dev/zero >"$T/big"
+req POST /v1/shapes --data-binary "@$T/big"
+expect_error 413 payload_too_large "body over max_body_bytes (Content-Length)"
+req POST /v1/shapes -H "Transfer-Encoding: chunked" --data-binary "@$T/big"
+expect_error 413 payload_too_large "chunked body over max_body_bytes"
+req GET /v1/health
+is "$STATUS" 200 "daemon fine after 413s"
+
+req POST /v1/distance -d '{"a": '
+expect_error 400 bad_json "truncated JSON"
+check "JSON error names line and column" grep -q "line 1 column" <<<"$(jbody .error.where)"
+req POST /v1/distance -d '{"a":"x","a":"y"}'
+expect_error 400 bad_json "duplicate keys"
+req POST /v1/distance -d '{"a":"x","b":"y","nn":3}'
+expect_error 400 unknown_field "unknown field"
+is "$(jbody .error.where)" nn "where names the field"
+req POST /v1/distance -d '[1,2]'
+expect_error 400 bad_json "JSON array instead of object"
+req POST /v1/distance -d '{"b":"00"}'
+expect_error 400 missing_field "missing a"
+req GET "/v1/shapes?colour=red"
+expect_error 400 unknown_parameter "unknown query parameter"
+is "$(jbody .error.where)" colour "where names the parameter"
+req GET "/v1/shapes?limit=0"
+expect_error 400 bad_parameter "limit 0"
+req GET "/v1/shapes?limit=abc"
+expect_error 400 bad_parameter "limit not a number"
+req GET "/v1/shapes?status=done"
+expect_error 400 bad_parameter "unknown status filter"
+
+req POST /v1/distance -H "Content-Type: application/xml" -d '<a/>'
+expect_error 415 unsupported_media_type "XML body"
+req POST /v1/shapes -F "file=@$(data analytic/icosphere_80faces.off)"
+expect_error 415 unsupported_media_type "multipart upload"
+
+req POST /v1/shapes --data-binary ""
+expect_error 400 empty_body "empty upload"
+req GET /v1/shapes/notanid
+expect_error 404 not_found "malformed shape id"
+req GET /v1/shapes/0000000000000000000000000000000000000000000000000000000000000000
+expect_error 404 not_found "unknown shape id"
+req GET /v1/jobs/zz
+expect_error 404 not_found "malformed job id"
+
+req GET /metrics
+is "$STATUS" 200 "metrics 200"
+check "metrics content type is Prometheus text" grep -q "^text/plain; version=0.0.4" <<<"$(header Content-Type)"
+check "requests counted by route and status" grep -q '^specl2d_requests_total{route="/v1/health",method="GET",status="200"} 2$' "$T/body"
+check "405s counted" grep -q 'status="405"} ' "$T/body"
+check "latency histogram" grep -q '^specl2d_request_duration_seconds_bucket{route="/v1/health",method="GET",le="+Inf"} 2$' "$T/body"
+check "queue depth" grep -q '^specl2d_queue_depth 0$' "$T/body"
+check "shapes stored" grep -q '^specl2d_shapes{status="ready"} 0$' "$T/body"
+check "distance cache counter" grep -q '^specl2d_distance_cache_hits_total 0$' "$T/body"
+# every sample line is NAME{labels} VALUE or NAME VALUE
+check "exposition format" awk '!/^#/ && !(NF == 2 && $2 ~ /^[0-9.e+-]+$/ && $1 ~ /^[a-z_]+/) {exit 1}' "$T/body"
+
+check "clean stop on SIGTERM" stop_daemon
+check "port file removed" test ! -e "$T/port"
+done_testing

@@ -1,0 +1,160 @@
+#!/usr/bin/env bash
+# POST/GET/DELETE /v1/shapes, eigen and spectrum: upload in several formats
+# (same surface -> same id, 200), the background eigen-system, listing with
+# filters and pagination, every invalid input of tests/data/invalid with the
+# reader's exact message, the vertex limit, deletes.
+. "$(dirname "$0")/lib.sh"
+write_conf "max_vertices=2000"
+start_daemon
+
+ICO=$(data analytic/icosphere_320faces.off)
+upload "$ICO" "name=ico&label=sphere"
+is "$STATUS" 202 "upload OFF: 202"
+A=$(jbody .id)
+is "$(jbody .status)" queued "upload: status queued"
+is "${#A}" 64 "id is 64 hex digits"
+is "$(header Location)" "/v1/shapes/$A" "Location header"
+# the id is SHA-256 of the canonical mesh; an independent computation from the file
+WANT=$(python3 - "$ICO" <<'PY'
+import hashlib, struct, sys
+t = open(sys.argv[1]).read().split()
+nv, nf = int(t[1]), int(t[2])
+xyz = [float(x) for x in t[4:4 + 3 * nv]]
+faces = []
+i = 4 + 3 * nv
+for _ in range(nf):
+    k = int(t[i]); faces += [int(x) for x in t[i + 1:i + 1 + k]]; i += k + 1
+h = hashlib.sha256(struct.pack('<QQ', nv, nf) + struct.pack('<%dd' % len(xyz), *xyz) + struct.pack('<%di' % len(faces), *faces))
+print(h.hexdigest())
+PY
+)
+is "$A" "$WANT" "id = SHA-256(counts, positions, faces) computed independently"
+
+upload "$ICO" "name=again"
+is "$STATUS" 200 "same mesh again: 200"
+is "$(jbody .id)" "$A" "same id"
+is "$(jbody .name)" ico "existing record kept (name)"
+
+upload "$(testdata valid/icosphere_80.obj)" "name=obj&label=small"
+is "$STATUS" 202 "upload OBJ: 202"
+B=$(jbody .id)
+upload "$(testdata valid/icosphere_80_ascii.ply)" "name=ply"
+is "$STATUS" 200 "same surface as PLY: 200"
+is "$(jbody .id)" "$B" "PLY and OBJ of the same surface share an id"
+is "$(jbody .format)" obj "record from the first upload"
+upload "$(testdata valid/icosphere_80_ascii.vtk)"
+is "$(jbody .id)" "$B" "VTK of the same surface: same id"
+# curl --data-binary sends application/x-www-form-urlencoded; a JSON type is fine too
+upload "$(data classic/bob_small.off)" "name=bob&label=toy" -H "Content-Type: application/json"
+is "$STATUS" 202 "upload whatever the Content-Type"
+C=$(jbody .id)
+
+check "ico becomes ready" wait_status "$A" ready 60
+check "obj becomes ready" wait_status "$B" ready 60
+check "bob becomes ready" wait_status "$C" ready 60
+
+req GET "/v1/shapes/$A"
+is "$STATUS" 200 "get shape"
+is "$(jbody .status)" ready "status ready"
+is "$(jbody .vertices)" 162 "vertices"
+is "$(jbody .faces)" 320 "faces"
+is "$(jbody .input_vertices)" 162 "input vertices"
+is "$(jbody .k)" 20 "k = k_max"
+is "$(jbody '.eigenvalues | length')" "$(jbody .count)" "eigenvalues listed"
+check "at least k+1 eigenvalues" test "$(jbody .count)" -ge 21
+# unit sphere (area scaled to 1): lambda = l(l+1) * 4 pi / area ... on the
+# unit-area sphere lambda_l = 4 pi l(l+1); l = 1 has multiplicity 3
+check "lambda_0 = 0" jq -e '(.eigenvalues[0] | fabs) < 1e-8' "$T/body"
+check "lambda_1..3 equal (l = 1 triplet)" jq -e '((.eigenvalues[3] - .eigenvalues[1]) / .eigenvalues[1] | fabs) < 1e-8' "$T/body"
+check "lambda_1 near 8 pi (unit-area sphere, 5% mesh error)" jq -e '((.eigenvalues[1] / (8 * 3.141592653589793)) - 1 | fabs) < 0.05' "$T/body"
+R2=$(awk 'NR == 3 {print $1 * $1 + $2 * $2 + $3 * $3; exit}' "$ICO")
+check "area near 4 pi r^2 (r from the first vertex)" jq -e --argjson r2 "$R2" '((.area / (4 * 3.141592653589793 * $r2)) - 1 | fabs) < 0.05' "$T/body"
+
+req GET "/v1/shapes/$A/eigen?k=3"
+is "$STATUS" 200 "eigen k=3"
+is "$(jbody '.eigenvalues | length')" 4 "k+1 eigenvalues"
+req GET "/v1/shapes/$A/eigen?k=2&vectors=1"
+is "$(jbody '.eigenvectors | length')" 3 "3 eigenvectors"
+is "$(jbody '.eigenvectors[1] | length')" 162 "one value per vertex"
+check "vector 0 is constant (1 / sqrt(area) of the unit-area surface = 1)" jq -e '[.eigenvectors[0][] | . - 1 | fabs] | max < 1e-6' "$T/body"
+check "vertex_index maps rows to input vertices" jq -e '.vertex_index | length == 162' "$T/body"
+req GET "/v1/shapes/$A/eigen?k=2" -H "Accept: application/octet-stream"
+is "$STATUS" 200 "eigen as octet-stream"
+is "$(header Content-Type)" application/octet-stream "octet-stream type"
+is "$(stat -c %s "$T/body")" $((8 * 3 * (162 + 1))) "3 eigenvalues + 3 x 162 doubles"
+is "$(header X-Vertices)" 162 "X-Vertices"
+req GET "/v1/shapes/$A/eigen?k=99"
+expect_error 400 bad_parameter "k beyond the eigenpairs held"
+req GET "/v1/shapes/$A/spectrum"
+is "$STATUS" 200 "spectrum file"
+is "$(head -c 7 "$T/body")" SL2SPEC "spectrum magic"
+
+req GET "/v1/shapes?label=sphere"
+is "$(jbody '.shapes | length')" 1 "filter by label"
+is "$(jbody '.shapes[0].id')" "$A" "the sphere"
+req GET "/v1/shapes?status=ready&limit=2"
+is "$(jbody '.shapes | length')" 2 "limit 2"
+CUR=$(jbody .next_cursor)
+check "a next cursor" test "$CUR" != null
+req GET "/v1/shapes?status=ready&limit=2&cursor=$CUR"
+is "$(jbody '.shapes | length')" 1 "the last page"
+is "$(jbody .next_cursor)" null "no cursor after the last page"
+req GET "/v1/shapes?offset=1&limit=1"
+is "$(jbody '.shapes[0].id')" "$B" "offset 1"
+req GET "/v1/shapes?status=failed"
+is "$(jbody '.shapes | length')" 0 "no failed shapes"
+
+# every invalid input (without special reader options): the reader's status
+# and message, with the upload named "body"
+n=0
+bad=0
+for dir in "$SL2_TEST_DATA"/invalid/*/; do
+    [ -f "$dir/opts" ] && continue
+    want_code=$(sed -n 1p "$dir/error")
+    want_where=$(sed -n 2p "$dir/error" | sed 's/\binput\b/body/g')
+    want_msg=$(sed -n 3p "$dir/error" | sed 's/\binput\b/body/g')
+    case "$want_code" in
+    bad_format) want_status=400 ;;
+    mesh_invalid) want_status=422 ;;
+    limit_exceeded) want_status=413 ;;
+    *) want_status=500 ;;
+    esac
+    if [ ! -s "$dir/input" ]; then want_status=400; want_code=empty_body; fi
+    upload "$dir/input"
+    n=$((n + 1))
+    got=$(jq -r '[.error.code, .error.where, .error.message] | join("\u0001")' <"$T/body")
+    want="$want_code"$'\x01'"$want_where"$'\x01'"$want_msg"
+    if [ "$STATUS" != "$want_status" ] || { [ "$want_code" = empty_body ] && [ "${got%%$'\x01'*}" != empty_body ]; } ||
+        { [ "$want_code" != empty_body ] && [ "$got" != "$want" ]; }; then
+        bad=$((bad + 1))
+        diag "$(basename "$dir"): got $STATUS $BODY"
+        diag "  want $want_status $want_code '$want_where' '$want_msg'"
+    fi
+done
+check "at least 30 invalid cases tried ($n)" test "$n" -ge 30
+is "$bad" 0 "every invalid input answered with the reader's status, where and message"
+
+upload "$(testdata invalid/mesh_two_components/input)"
+expect_error 422 mesh_invalid "two components"
+upload "$(data classic/decimated-knight.off)"
+is "$STATUS" 202 "502 vertices under max_vertices = 2000"
+upload "$(data classic/spot.off)"
+expect_error 413 limit_exceeded "2930 vertices over max_vertices = 2000"
+req POST "/v1/shapes?name=%01bad" --data-binary "@$ICO"
+expect_error 400 bad_parameter "control character in name"
+req POST "/v1/shapes?colour=1" --data-binary "@$ICO"
+expect_error 400 unknown_parameter "unknown upload parameter"
+
+req DELETE "/v1/shapes/$C"
+is "$STATUS" 200 "delete"
+is "$(jbody .deleted)" true "deleted: true"
+req GET "/v1/shapes/$C"
+expect_error 404 not_found "deleted shape is gone"
+req DELETE "/v1/shapes/$C"
+expect_error 404 not_found "delete twice"
+req GET "/v1/shapes/$C/eigen"
+expect_error 404 not_found "eigen of a deleted shape"
+upload "$(data classic/bob_small.off)"
+is "$STATUS" 202 "upload again after delete: 202"
+is "$(jbody .id)" "$C" "same id again"
+done_testing
