@@ -36,6 +36,22 @@ if get_option('server')
        executable('test_server_base', 'server/test_server_base.c',
                   dependencies: [specl2d_base_dep, test_util_dep]),
        protocol: 'tap', suite: ['unit', 'server'], env: server_env, timeout: 60)
+  if is_variable('specl2d')
+    it_env = server_env
+    it_env.set('SPECL2D', specl2d.full_path())
+    # The CLI, when it is built, for the bit-identical comparisons.
+    foreach cli_var : ['specl2_cli', 'specl2_exe', 'specl2']
+      if is_variable(cli_var)
+        it_env.set('SPECL2', get_variable(cli_var).full_path())
+      endif
+    endforeach
+    bash = find_program('bash')
+    foreach t : ['errors', 'shapes', 'compute', 'jobs', 'auth', 'durability', 'concurrency']
+      test('server_' + t, bash, args: [files('integration/test_' + t + '.sh')],
+           depends: specl2d, protocol: 'tap', suite: ['integration', 'server'],
+           env: it_env, timeout: 900)
+    endforeach
+  endif
 endif
 
 # CLI contract tests (exit codes, messages, JSON fields, spectrum files, maps)

@@ -1,0 +1,538 @@
+openapi: 3.0.3
+info:
+  title: specl2d
+  version: 0.1.0
+  description: |
+    The specl2 shape database: upload triangle meshes once, then ask
+    spectral l2-distances (Lai, Shi et al.), nearest shapes, direct surface
+    maps and whole distance matrices.
+
+    Every error, on every endpoint, is the envelope `Error`:
+    400 malformed JSON or parameters (n > k_max, n0 > n, unknown fields or
+    query parameters), 401/403 authentication, 404, 405 (with `Allow`),
+    409 (a shape not ready or failed, a finished job), 413 (body, mesh or
+    job over the limits), 415 (a form or non-JSON body), 422 (a well-formed
+    but unusable mesh: the reader's message), 503 (queue full, out of
+    memory, stopping; with `Retry-After`), 504 (deadline passed), 500 only
+    for bugs (details in the server log under the request id).
+
+    Authentication: once a token exists (`specl2d token create --db FILE
+    --scope read|write|admin`), uploads, deletes and jobs need
+    `Authorization: Bearer TOKEN` with scope write or admin; reads stay open
+    unless `auth_reads = yes` (then read, write or admin). /v1/health is
+    always open.
+  license:
+    name: MIT
+servers:
+  - url: http://127.0.0.1:8080
+tags:
+  - name: shapes
+  - name: compute
+  - name: jobs
+  - name: operations
+components:
+  securitySchemes:
+    bearer:
+      type: http
+      scheme: bearer
+      description: "sl2_<16 hex id>_<64 hex secret>, printed by `specl2d token create`"
+  parameters:
+    ShapeId:
+      name: id
+      in: path
+      required: true
+      description: hex SHA-256 of the canonical mesh (64 lowercase hex digits)
+      schema: {type: string, pattern: '^[0-9a-f]{64}$'}
+    JobId:
+      name: id
+      in: path
+      required: true
+      schema: {type: string, pattern: '^[0-9a-f]{32}$'}
+  headers:
+    RequestId:
+      description: the request id, also in every error body
+      schema: {type: string}
+    RetryAfter:
+      description: seconds to wait before retrying (503, 409 not ready)
+      schema: {type: integer}
+  responses:
+    Error:
+      description: the error envelope (any 4xx/5xx)
+      headers:
+        X-Request-Id: {$ref: '#/components/headers/RequestId'}
+        Retry-After: {$ref: '#/components/headers/RetryAfter'}
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+  schemas:
+    Error:
+      type: object
+      required: [error]
+      additionalProperties: false
+      properties:
+        error:
+          type: object
+          required: [code, message, where, request_id]
+          additionalProperties: false
+          properties:
+            code:
+              type: string
+              description: |
+                stable snake_case identifier: bad_request, bad_json,
+                unknown_field, unknown_parameter, missing_field,
+                bad_parameter, empty_body, bad_format, unauthorized,
+                forbidden, not_found, method_not_allowed, shape_not_ready,
+                shape_failed, job_finished, payload_too_large,
+                limit_exceeded, job_too_large, unsupported_media_type,
+                mesh_invalid, numerical_failure, no_convergence,
+                overloaded, out_of_memory, unavailable, shutting_down,
+                deadline_exceeded, internal_error
+            message: {type: string, description: one sentence for a person}
+            where: {type: string, description: 'the place: "body:12", "face 7", a field or parameter; "" if none'}
+            request_id: {type: string}
+    ShapeStatus:
+      type: string
+      enum: [queued, computing, ready, failed]
+    Shape:
+      type: object
+      required: [id, name, label, format, input_vertices, vertices, faces, area, status, created, updated]
+      properties:
+        id: {type: string}
+        name: {type: string}
+        label: {type: string}
+        format: {type: string, description: 'format the upload was read as: off, obj, ply, stl, gifti, freesurfer, vtk'}
+        input_vertices: {type: integer, description: vertices in the uploaded file}
+        vertices: {type: integer, description: vertices used by faces}
+        faces: {type: integer, description: triangles after fan triangulation}
+        area: {type: number, description: file units squared}
+        status: {$ref: '#/components/schemas/ShapeStatus'}
+        error:
+          type: object
+          description: when failed
+          properties:
+            code: {type: string}
+            message: {type: string}
+        k: {type: integer, description: eigenpairs computed beyond lambda_0 (when ready)}
+        count: {type: integer, description: 'eigenpairs held, at least k + 1 (when ready)'}
+        eigenvalues: {type: array, items: {type: number}, description: ascending, of the unit-area surface (when ready)}
+        max_residual: {type: number}
+        solve_s: {type: number}
+        created: {type: number, description: unix seconds}
+        updated: {type: number}
+    Upload:
+      type: object
+      required: [id, status]
+      properties:
+        id: {type: string}
+        status: {type: string, enum: [queued]}
+        name: {type: string}
+        label: {type: string}
+        warnings: {type: array, items: {type: string}, description: the reader's warnings (boundaries, orientation, ...)}
+    DistanceRequest:
+      type: object
+      required: [a, b]
+      additionalProperties: false
+      properties:
+        a: {type: string, description: shape id}
+        b: {type: string, description: shape id; the signs apply to its eigenfunctions}
+        n: {type: integer, minimum: 1, maximum: 64, default: 20, description: 'embedding dimension, <= k_max and max_n'}
+        n0: {type: integer, minimum: 1, default: 4, description: 'FBS band width, <= n (exhaustive: n)'}
+        method: {type: string, enum: [fbs, exhaustive], default: fbs}
+    Distance:
+      type: object
+      required: [a, b, n, n0, method, distance, signs, ab, ba, cached, timings]
+      properties:
+        a: {type: string}
+        b: {type: string}
+        n: {type: integer}
+        n0: {type: integer}
+        method: {type: string}
+        distance: {type: number, description: 'd_n = max(ab, ba) at the best signs; the same bits as `specl2 distance`'}
+        signs: {type: array, items: {type: integer, enum: [1, -1]}, description: 'for eigenfunctions 1..n of b'}
+        ab: {type: number}
+        ba: {type: number}
+        cached: {type: boolean}
+        sign_vectors: {type: integer}
+        timings:
+          type: object
+          properties:
+            load_s: {type: number}
+            build_s: {type: number}
+            search_s: {type: number}
+            total_s: {type: number}
+    NearestRequest:
+      type: object
+      required: [shape]
+      additionalProperties: false
+      properties:
+        shape: {type: string}
+        k: {type: integer, minimum: 1, default: 5}
+        n: {type: integer, default: 20}
+        n0: {type: integer, default: 4}
+        method: {type: string, enum: [fbs, exhaustive], default: fbs}
+        label: {type: string, description: only shapes with this label}
+    Nearest:
+      type: object
+      required: [query, results]
+      properties:
+        query: {type: string, description: id of the query shape (of the canonical mesh for a mesh body)}
+        stored: {type: boolean, description: whether the query is a stored shape}
+        n: {type: integer}
+        n0: {type: integer}
+        method: {type: string}
+        candidates: {type: integer}
+        computed: {type: integer, description: distances not found in the cache}
+        results:
+          type: array
+          description: ascending distance (ties by id); the query itself is left out
+          items:
+            type: object
+            required: [id, name, label, distance]
+            properties:
+              id: {type: string}
+              name: {type: string}
+              label: {type: string}
+              distance: {type: number}
+        timings:
+          type: object
+          properties:
+            eigen_s: {type: number}
+            total_s: {type: number}
+    MapRequest:
+      type: object
+      required: [source, target]
+      additionalProperties: false
+      properties:
+        source: {type: string}
+        target: {type: string}
+        n: {type: integer, default: 30}
+        n0: {type: integer, default: 4}
+        method: {type: string, enum: [fbs, exhaustive], default: fbs}
+    Map:
+      type: object
+      description: |
+        For every vertex of the source that a face uses (vertices indexed as
+        in the uploaded file; unused vertices are left out here and get an
+        empty CSV row), the nearest point of the target's embedded surface
+        with the minimising signs: its triangle (index in the target's
+        triangle list after fan triangulation), barycentric weights w0, w1,
+        w2 for the triangle's vertices in order, and the nearest target
+        vertex (file numbering). Columns as parallel arrays.
+      properties:
+        source: {type: string}
+        target: {type: string}
+        n: {type: integer}
+        n0: {type: integer}
+        method: {type: string}
+        distance: {type: number}
+        signs: {type: array, items: {type: integer}}
+        map:
+          type: object
+          properties:
+            vertex: {type: array, items: {type: integer}}
+            triangle: {type: array, items: {type: integer}}
+            w0: {type: array, items: {type: number}}
+            w1: {type: array, items: {type: number}}
+            w2: {type: array, items: {type: number}}
+            nearest_vertex: {type: array, items: {type: integer}}
+    JobRequest:
+      type: object
+      required: [type]
+      additionalProperties: false
+      description: exactly one of shapes and label
+      properties:
+        type: {type: string, enum: [matrix]}
+        shapes: {type: array, items: {type: string}, minItems: 2}
+        label: {type: string}
+        n: {type: integer, default: 20}
+        n0: {type: integer, default: 4}
+        method: {type: string, enum: [fbs, exhaustive], default: fbs}
+    Job:
+      type: object
+      required: [id, type, status, progress, params, created]
+      properties:
+        id: {type: string}
+        type: {type: string}
+        status: {type: string, enum: [queued, running, done, failed, canceled]}
+        progress:
+          type: object
+          properties:
+            done: {type: integer, description: pairs computed}
+            total: {type: integer, description: 'pairs, m(m-1)/2'}
+            elapsed_s: {type: number}
+            remaining_s: {type: number, nullable: true, description: estimate; null before the first pair}
+        params: {type: object}
+        error:
+          type: object
+          properties:
+            code: {type: string}
+            message: {type: string}
+        ids: {type: array, items: {type: string}, description: when done}
+        matrix:
+          type: array
+          description: when done; symmetric, zero diagonal, matrix[i][j] = d_n(ids[i], ids[j]) for i < j
+          items: {type: array, items: {type: number}}
+        created: {type: number}
+        finished: {type: number}
+paths:
+  /v1/health:
+    get:
+      tags: [operations]
+      summary: liveness, schema version, shape counts, queue depth
+      responses:
+        '200':
+          description: ok
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  status: {type: string, enum: [ok]}
+                  version: {type: string}
+                  schema_version: {type: integer}
+                  shapes: {type: object}
+                  queue_depth: {type: integer}
+                  workers: {type: integer}
+                  workers_busy: {type: integer}
+                  k_max: {type: integer}
+                  max_n: {type: integer}
+        '503': {$ref: '#/components/responses/Error'}
+  /metrics:
+    get:
+      tags: [operations]
+      summary: Prometheus text exposition
+      description: requests by route, method and status; latency histograms; queue depth; cache hits; shapes stored by status; eigen-system counters
+      responses:
+        '200':
+          description: ok
+          content:
+            text/plain:
+              schema: {type: string}
+        default: {$ref: '#/components/responses/Error'}
+  /v1/shapes:
+    post:
+      tags: [shapes]
+      summary: upload a mesh (any format; sniffed from the bytes)
+      security: [{bearer: []}, {}]
+      parameters:
+        - {name: name, in: query, schema: {type: string, maxLength: 256}}
+        - {name: label, in: query, schema: {type: string, maxLength: 256}}
+      requestBody:
+        required: true
+        description: the mesh file itself, whatever the Content-Type (curl --data-binary sends application/x-www-form-urlencoded)
+        content:
+          application/octet-stream:
+            schema: {type: string, format: binary}
+      responses:
+        '202':
+          description: stored; the eigen-system is computed in the background
+          headers:
+            Location: {schema: {type: string}}
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Upload'}
+        '200':
+          description: the same surface is stored already; its record
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Shape'}
+        default: {$ref: '#/components/responses/Error'}
+    get:
+      tags: [shapes]
+      summary: list shapes
+      parameters:
+        - {name: label, in: query, schema: {type: string}}
+        - {name: status, in: query, schema: {$ref: '#/components/schemas/ShapeStatus'}}
+        - {name: limit, in: query, schema: {type: integer, minimum: 1, maximum: 1000, default: 100}}
+        - {name: offset, in: query, schema: {type: integer, minimum: 0, default: 0}}
+        - {name: cursor, in: query, description: next_cursor of the previous page, schema: {type: string}}
+      responses:
+        '200':
+          description: ok
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  shapes: {type: array, items: {$ref: '#/components/schemas/Shape'}}
+                  count: {type: integer}
+                  next_cursor: {type: string, nullable: true}
+        default: {$ref: '#/components/responses/Error'}
+  /v1/shapes/{id}:
+    parameters: [{$ref: '#/components/parameters/ShapeId'}]
+    get:
+      tags: [shapes]
+      summary: one shape (eigenvalues when ready)
+      responses:
+        '200':
+          description: ok
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Shape'}
+        default: {$ref: '#/components/responses/Error'}
+    delete:
+      tags: [shapes]
+      summary: delete a shape with its eigen-system and cached distances
+      security: [{bearer: []}, {}]
+      responses:
+        '200':
+          description: deleted
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  id: {type: string}
+                  deleted: {type: boolean}
+        default: {$ref: '#/components/responses/Error'}
+  /v1/shapes/{id}/eigen:
+    parameters: [{$ref: '#/components/parameters/ShapeId'}]
+    get:
+      tags: [shapes]
+      summary: the eigen-system
+      description: |
+        JSON: eigenvalues lambda_0..lambda_k; with vectors=1 also the
+        eigenvectors (one array per pair, rows in compact vertex order) and
+        vertex_index (the file's index of each row). With
+        `Accept: application/octet-stream`: raw little-endian doubles, the
+        k+1 eigenvalues then the eigenvectors column-major (n x (k+1)), with
+        headers X-Vertices and X-Eigenpairs.
+      parameters:
+        - {name: k, in: query, schema: {type: integer, minimum: 1}, description: 'default: all held'}
+        - {name: vectors, in: query, schema: {type: integer, enum: [0, 1], default: 0}}
+      responses:
+        '200':
+          description: ok
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  id: {type: string}
+                  k: {type: integer}
+                  vertices: {type: integer}
+                  eigenvalues: {type: array, items: {type: number}}
+                  vertex_index: {type: array, items: {type: integer}}
+                  eigenvectors: {type: array, items: {type: array, items: {type: number}}}
+            application/octet-stream:
+              schema: {type: string, format: binary}
+        default: {$ref: '#/components/responses/Error'}
+  /v1/shapes/{id}/spectrum:
+    parameters: [{$ref: '#/components/parameters/ShapeId'}]
+    get:
+      tags: [shapes]
+      summary: the spectrum file (sl2/store.h), readable by `specl2 distance` and `specl2 map`
+      responses:
+        '200':
+          description: ok
+          content:
+            application/octet-stream:
+              schema: {type: string, format: binary}
+        default: {$ref: '#/components/responses/Error'}
+  /v1/distance:
+    post:
+      tags: [compute]
+      summary: spectral l2-distance d_n between two stored shapes (cached)
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: '#/components/schemas/DistanceRequest'}
+      responses:
+        '200':
+          description: ok
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Distance'}
+        default: {$ref: '#/components/responses/Error'}
+  /v1/nearest:
+    post:
+      tags: [compute]
+      summary: the k nearest stored shapes to a stored shape or to a mesh body
+      description: |
+        A JSON body names a stored shape. Any other body is a mesh file (the
+        parameters then come from the query string); if it is a stored
+        surface its stored eigen-system is used, else one is computed for
+        the request and not stored.
+      parameters:
+        - {name: k, in: query, schema: {type: integer}}
+        - {name: n, in: query, schema: {type: integer}}
+        - {name: n0, in: query, schema: {type: integer}}
+        - {name: method, in: query, schema: {type: string}}
+        - {name: label, in: query, schema: {type: string}}
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: '#/components/schemas/NearestRequest'}
+          application/octet-stream:
+            schema: {type: string, format: binary}
+      responses:
+        '200':
+          description: ok
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Nearest'}
+        default: {$ref: '#/components/responses/Error'}
+  /v1/map:
+    post:
+      tags: [compute]
+      summary: direct surface map from source to target
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: '#/components/schemas/MapRequest'}
+      responses:
+        '200':
+          description: ok (JSON, or CSV with Accept text/csv)
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Map'}
+            text/csv:
+              schema:
+                type: string
+                description: 'header vertex,triangle,w0,w1,w2,nearest_vertex; a row per vertex of the source file (byte-identical to `specl2 map -o`); a vertex no face uses has an empty row "i,,,,,"'
+        default: {$ref: '#/components/responses/Error'}
+  /v1/jobs:
+    post:
+      tags: [jobs]
+      summary: start a distance-matrix job
+      security: [{bearer: []}, {}]
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: '#/components/schemas/JobRequest'}
+      responses:
+        '202':
+          description: queued
+          headers:
+            Location: {schema: {type: string}}
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Job'}
+        default: {$ref: '#/components/responses/Error'}
+  /v1/jobs/{id}:
+    parameters: [{$ref: '#/components/parameters/JobId'}]
+    get:
+      tags: [jobs]
+      summary: status, progress, and when done the ids and the matrix
+      responses:
+        '200':
+          description: ok
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Job'}
+        default: {$ref: '#/components/responses/Error'}
+    delete:
+      tags: [jobs]
+      summary: cancel a queued or running job (409 when it has finished)
+      security: [{bearer: []}, {}]
+      responses:
+        '200':
+          description: canceled
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Job'}
+        default: {$ref: '#/components/responses/Error'}

@@ -1,0 +1,166 @@
+#!/usr/bin/env bash
+# POST /v1/distance, /v1/nearest, /v1/map: numbers against independent
+# truth (d(a, a) = 0, the identity map, nearest = the sorted individual
+# distances, the exhaustive search never worse than FBS), the cache, the
+# parameter errors, and -- when the CLI is built -- bit-identical numbers
+# to `specl2 distance` / `specl2 map` on the same spectra.
+. "$(dirname "$0")/lib.sh"
+write_conf
+start_daemon
+
+up() { upload "$1" "$2"; echo "$(jbody .id)"; }
+A=$(up "$(data analytic/icosphere_320faces.off)" "name=ico&label=sphere")
+B=$(up "$(data classic/bob_small.off)" "name=bob&label=toy")
+C=$(up "$(data classic/sphere_small.off)" "name=sphs&label=sphere")
+D=$(up "$(data classic/decimated-knight.off)" "name=knight&label=toy")
+for id in $A $B $C $D; do
+    check "shape ${id:0:8} ready" wait_status "$id" ready 120
+done
+
+dist() { # dist A B N [extra json]
+    req POST /v1/distance -H "Content-Type: application/json" -d "{\"a\":\"$1\",\"b\":\"$2\",\"n\":$3${4:+,$4}}"
+}
+
+dist "$A" "$B" 8
+is "$STATUS" 200 "distance 200"
+is "$(jbody .cached)" false "first time computed"
+DAB=$(jbody .distance)
+check "distance is positive" jq -e '.distance > 0' "$T/body"
+check "distance = max(ab, ba)" jq -e '.distance == ([.ab, .ba] | max)' "$T/body"
+is "$(jbody '.signs | length')" 8 "8 signs"
+check "signs are +1/-1" jq -e '[.signs[] | select(. != 1 and . != -1)] | length == 0' "$T/body"
+is "$(jbody .n0)" 4 "n0 default 4"
+is "$(jbody .method)" fbs "method default fbs"
+check "timings" jq -e '.timings | has("search_s") and has("total_s")' "$T/body"
+cp "$T/body" "$T/first.json"
+dist "$A" "$B" 8
+is "$(jbody .cached)" true "second time cached"
+check "cached answer identical" jq -e --slurpfile f "$T/first.json" '.distance == $f[0].distance and .ab == $f[0].ab and .ba == $f[0].ba and .signs == $f[0].signs' "$T/body"
+dist "$A" "$B" 8 '"n0":4,"method":"fbs"'
+is "$(jbody .cached)" true "explicit defaults hit the same cache entry"
+
+dist "$A" "$A" 8
+check "d(a, a) = 0" jq -e '.distance == 0 and .ab == 0 and .ba == 0' "$T/body"
+check "d(a, a) signs all +1" jq -e '[.signs[] | select(. != 1)] | length == 0' "$T/body"
+dist "$B" "$A" 8
+check "d(b, a) = d(a, b) to 1e-9 relative" jq -e --argjson d "$DAB" '((.distance - $d) / $d | fabs) < 1e-9' "$T/body"
+dist "$A" "$B" 6 '"method":"fbs","n0":2'
+FBS=$(jbody .distance)
+dist "$A" "$B" 6 '"method":"exhaustive"'
+is "$STATUS" 200 "exhaustive 200"
+check "exhaustive counts its sign vectors" jq -e '.sign_vectors >= 1' "$T/body"
+is "$(jbody .n0)" 6 "exhaustive reports n0 = n"
+check "exhaustive <= fbs" jq -e --argjson f "$FBS" '.distance <= $f' "$T/body"
+
+dist "$A" "$B" 21
+expect_error 400 bad_parameter "n > k_max"
+is "$(jbody .error.where)" n "where = n"
+dist "$A" "$B" 4 '"n0":5'
+expect_error 400 bad_parameter "n0 > n"
+dist "$A" "$B" 4 '"method":"magic"'
+expect_error 400 bad_parameter "unknown method"
+dist "$A" "$B" '"8"'
+expect_error 400 bad_parameter "n as a string"
+dist "$A" "$B" 0
+expect_error 400 bad_parameter "n = 0"
+dist "$A" "ffffffffffffffffffffffffffffffffffffffffffffffffffffffffffffffff" 4
+expect_error 404 not_found "unknown b"
+is "$(jbody .error.where)" b "where = b"
+dist "$A" "nothex" 4
+expect_error 404 not_found "malformed b"
+
+# a shape still computing: 409 with Retry-After
+BIG=$(data analytic/icosphere_20480faces.off)
+upload "$BIG" "name=big"
+E=$(jbody .id)
+dist "$A" "$E" 4
+expect_error 409 shape_not_ready "distance to a shape still computing"
+check "409 has Retry-After" test -n "$(header Retry-After)"
+req DELETE "/v1/shapes/$E"
+is "$STATUS" 200 "delete the shape while it computes"
+
+# nearest = the individual distances, sorted, without the query itself
+req POST /v1/nearest -d "{\"shape\":\"$A\",\"k\":5,\"n\":8}"
+is "$STATUS" 200 "nearest 200"
+is "$(jbody '.results | length')" 3 "3 other ready shapes"
+check "query left out" jq -e --arg a "$A" '[.results[].id] | index($a) == null' "$T/body"
+check "ascending" jq -e '[.results[].distance] as $d | $d == ($d | sort)' "$T/body"
+cp "$T/body" "$T/nearest.json"
+all_ok=0
+for id in $B $C $D; do
+    dist "$A" "$id" 8
+    want=$(jbody .distance)
+    got=$(jq -r --arg id "$id" '.results[] | select(.id == $id) | .distance' "$T/nearest.json")
+    [ "$want" = "$got" ] || { all_ok=1; diag "nearest $id: $got, distance: $want"; }
+done
+ok $all_ok "nearest distances identical to /v1/distance"
+req POST /v1/nearest -d "{\"shape\":\"$A\",\"k\":1,\"n\":8}"
+is "$(jbody '.results | length')" 1 "k = 1"
+is "$(jbody '.results[0].id')" "$(jq -r '.results[0].id' "$T/nearest.json")" "k = 1 is the first of k = 5"
+req POST /v1/nearest -d "{\"shape\":\"$A\",\"n\":8,\"label\":\"sphere\"}"
+is "$(jbody '[.results[].id] | join(",")')" "$C" "label filter: only the other sphere"
+check "result carries name and label" jq -e '.results[0].name == "sphs" and .results[0].label == "sphere"' "$T/body"
+# a mesh as the body: the stored icosphere again -> the same answer
+req POST "/v1/nearest?k=5&n=8" --data-binary "@$(data analytic/icosphere_320faces.off)"
+is "$STATUS" 200 "nearest by mesh body"
+is "$(jbody .query)" "$A" "the body is recognised as the stored shape"
+check "same results as by id" jq -e --slurpfile f "$T/nearest.json" '.results == $f[0].results' "$T/body"
+# a mesh that is not stored: solved on the fly, compared with all 4 ready shapes
+req POST "/v1/nearest?k=5&n=8" --data-binary "@$(data analytic/icosphere_80faces.off)"
+is "$STATUS" 200 "nearest by a new mesh"
+is "$(jbody .stored)" false "not stored"
+is "$(jbody '.results | length')" 4 "compared with every ready shape"
+check "the spheres come first" jq -e --arg a "$A" --arg c "$C" '[.results[0].id, .results[1].id] | sort == ([$a, $c] | sort)' "$T/body"
+req GET "/v1/shapes/$(jbody .query)"
+expect_error 404 not_found "a nearest query does not store its mesh"
+req POST /v1/nearest -d "{\"shape\":\"$A\",\"k\":0}"
+expect_error 400 bad_parameter "k = 0"
+req POST "/v1/nearest?k=2" -d "{\"shape\":\"$A\"}"
+expect_error 400 bad_parameter "query parameters with a JSON body"
+req POST "/v1/nearest?k=2" --data-binary "@$(testdata invalid/mesh_two_components/input)"
+expect_error 422 mesh_invalid "nearest with an unusable mesh"
+
+# maps
+req POST /v1/map -d "{\"source\":\"$A\",\"target\":\"$A\",\"n\":8}"
+is "$STATUS" 200 "map 200"
+check "identity map: every vertex maps to itself" jq -e '.map.vertex == .map.nearest_vertex' "$T/body"
+check "barycentric weights sum to 1" jq -e '[range(0; .map.w0 | length) as $i | (.map.w0[$i] + .map.w1[$i] + .map.w2[$i] - 1) | fabs] | max < 1e-9' "$T/body"
+req POST /v1/map -d "{\"source\":\"$B\",\"target\":\"$A\",\"n\":8}"
+is "$(jbody '.map.vertex | length')" 250 "a row per source vertex"
+check "targets are triangles of the target" jq -e '[.map.triangle[] | select(. < 0 or . >= 320)] | length == 0' "$T/body"
+cp "$T/body" "$T/map.json"
+req POST /v1/map -H "Accept: text/csv" -d "{\"source\":\"$B\",\"target\":\"$A\",\"n\":8}"
+is "$STATUS" 200 "map as CSV"
+is "$(header Content-Type)" text/csv "CSV type"
+is "$(head -1 "$T/body")" "vertex,triangle,w0,w1,w2,nearest_vertex" "CSV header"
+is "$(($(wc -l <"$T/body") - 1))" 250 "250 CSV rows"
+python3 - "$T/map.json" "$T/body" <<'PY'
+import csv, json, sys
+j = json.load(open(sys.argv[1]))['map']
+rows = list(csv.DictReader(open(sys.argv[2])))
+ok = len(rows) == len(j['vertex']) and all(
+    int(r['vertex']) == j['vertex'][i] and int(r['triangle']) == j['triangle'][i]
+    and float(r['w0']) == j['w0'][i] and float(r['w1']) == j['w1'][i] and float(r['w2']) == j['w2'][i]
+    and int(r['nearest_vertex']) == j['nearest_vertex'][i] for i, r in enumerate(rows))
+sys.exit(0 if ok else 1)
+PY
+ok $? "CSV and JSON maps agree to the last bit"
+req POST /v1/map -d "{\"source\":\"$B\",\"target\":\"$A\"}"
+expect_error 400 bad_parameter "map default n = 30 > k_max = 20"
+req POST /v1/map -d "{\"source\":\"$B\"}"
+expect_error 400 missing_field "map without target"
+
+# identical to the CLI on the same eigen-systems
+if [ -n "${SPECL2:-}" ]; then
+    curl -s -o "$T/a.sl2" "$URL/v1/shapes/$A/spectrum"
+    curl -s -o "$T/b.sl2" "$URL/v1/shapes/$B/spectrum"
+    "$SPECL2" distance "$T/a.sl2" "$T/b.sl2" -n 8 --json >"$T/cli.json" 2>/dev/null
+    ok $? "specl2 distance on the daemon's spectra"
+    check "distance, ab, ba, signs bit-identical to the CLI" jq -e --slurpfile c "$T/cli.json" '.distance == $c[0].distance and .ab == $c[0].ab and .ba == $c[0].ba and .signs == $c[0].signs' "$T/first.json"
+    "$SPECL2" map "$T/b.sl2" "$T/a.sl2" -n 8 -o "$T/cli_map.csv" 2>/dev/null
+    ok $? "specl2 map on the daemon's spectra"
+    cmp -s "$T/cli_map.csv" "$T/body" || true
+    req POST /v1/map -H "Accept: text/csv" -d "{\"source\":\"$B\",\"target\":\"$A\",\"n\":8}"
+    check "CSV map byte-identical to specl2 map -o" cmp -s "$T/cli_map.csv" "$T/body"
+fi
+done_testing

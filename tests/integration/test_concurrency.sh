@@ -1,0 +1,85 @@
+#!/usr/bin/env bash
+# Concurrent clients: parallel uploads and distance queries all answered
+# 2xx with consistent results; a full work queue answers 503 with
+# Retry-After; a request past its deadline answers 504; the daemon stays up.
+. "$(dirname "$0")/lib.sh"
+write_conf "workers=2" "queue_size=2" "request_timeout_s=20"
+start_daemon
+
+pids=()
+slow=()
+for i in $(seq 1 8); do jitter "$(data analytic/icosphere_320faces.off)" "$T/m$i.off" "$((100 + i))"; done
+for i in $(seq 1 8); do
+    curl -s -o "$T/up$i.json" -w '%{http_code}\n' -X POST --data-binary "@$T/m$i.off" "$URL/v1/shapes?label=c" >"$T/code$i" &
+    pids+=($!)
+done
+wait "${pids[@]}"
+bad=0
+for i in $(seq 1 8); do [ "$(cat "$T/code$i")" = 202 ] || bad=1; done
+ok $bad "8 parallel uploads: all 202"
+ids=()
+for i in $(seq 1 8); do ids+=("$(jq -r .id "$T/up$i.json")"); done
+is "$(printf '%s\n' "${ids[@]}" | sort -u | wc -l)" 8 "8 distinct ids"
+for id in "${ids[@]}"; do wait_status "$id" ready 120 || bad=1; done
+ok $bad "all ready"
+
+# 16 clients x distance queries (a mix of repeats), all 200 and consistent;
+# queue_size 2 may answer 503: then the client retries after Retry-After
+client() {
+    local c=$1 j a b out code tries
+    for j in 1 2 3; do
+        a=${ids[$(((c + j) % 8))]}
+        b=${ids[$(((c * 3 + j + 1) % 8))]}
+        for tries in $(seq 1 40); do
+            out=$(curl -s -m 60 -D "$T/h$c" -X POST -d "{\"a\":\"$a\",\"b\":\"$b\",\"n\":6}" -w ' %{http_code}' "$URL/v1/distance")
+            code=${out##* }
+            [ "$code" = 503 ] || break
+            echo 503 >>"$T/retries"
+            sleep "$(grep -i '^Retry-After:' "$T/h$c" | tr -dc 0-9 | head -c 3)" 2>/dev/null || sleep 1
+        done
+        echo "$code $a $b $(echo "${out% *}" | jq -r .distance)" >>"$T/results$c"
+    done
+}
+pids=()
+for c in $(seq 1 16); do client "$c" & pids+=($!); done
+wait "${pids[@]}"
+cat "$T"/results* >"$T/all"
+is "$(grep -vc '^200 ' "$T/all")" 0 "48 concurrent distance queries: all 200 in the end"
+is "$(wc -l <"$T/all")" 48 "48 answers"
+# the same pair always has the same distance
+is "$(awk '{print $2, $3, $4}' "$T/all" | sort -u | awk '{print $1, $2}' | uniq -d | wc -l)" 0 "each pair has one distance"
+diag "503 answers retried: $(cat "$T/retries" 2>/dev/null | wc -l)"
+
+# a full queue: many slow requests at once (exhaustive n = 16)
+for c in $(seq 1 8); do
+    curl -s -o "$T/slow$c.json" -D "$T/slowh$c" -w '%{http_code}\n' -X POST \
+        -d "{\"a\":\"${ids[0]}\",\"b\":\"${ids[$c % 7 + 1]}\",\"n\":16,\"method\":\"exhaustive\"}" \
+        "$URL/v1/distance" >"$T/slowcode$c" &
+    slow+=($!)
+done
+sleep 0.5
+req GET /v1/health
+is "$STATUS" 200 "health answers while the pool is busy"
+wait "${slow[@]}"
+n503=0
+for c in $(seq 1 8); do
+    if [ "$(cat "$T/slowcode$c")" = 503 ]; then
+        n503=$((n503 + 1))
+        cp "$T/slow$c.json" "$T/body"
+        cp "$T/slowh$c" "$T/hdrs"
+    fi
+done
+check "a full queue answers 503 ($n503 of 8)" test "$n503" -ge 1
+STATUS=503
+expect_error 503 overloaded "queue full"
+check "503 has Retry-After" test -n "$(header Retry-After)"
+
+stop_daemon
+write_conf "workers=1" "request_timeout_s=0.3"
+start_daemon
+req POST /v1/distance -d "{\"a\":\"${ids[0]}\",\"b\":\"${ids[1]}\",\"n\":20,\"method\":\"exhaustive\"}"
+expect_error 504 deadline_exceeded "a search past the deadline"
+req GET /v1/health
+is "$STATUS" 200 "daemon fine after 504"
+check "clean stop" stop_daemon
+done_testing

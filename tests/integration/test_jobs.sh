@@ -1,0 +1,95 @@
+#!/usr/bin/env bash
+# POST/GET/DELETE /v1/jobs: a matrix job by ids and by label, its progress,
+# the symmetric matrix equal to /v1/distance, cancel, errors, and a job that
+# survives kill -9 and resumes after a restart.
+. "$(dirname "$0")/lib.sh"
+write_conf "max_job_shapes=4"
+start_daemon
+
+ids=()
+for f in analytic/icosphere_320faces.off classic/bob_small.off classic/sphere_small.off; do
+    upload "$(data $f)" "label=set1"
+    ids+=("$(jbody .id)")
+done
+for id in "${ids[@]}"; do check "ready ${id:0:8}" wait_status "$id" ready 120; done
+LIST=$(printf '"%s",' "${ids[@]}")
+LIST="[${LIST%,}]"
+
+req POST /v1/jobs -d "{\"type\":\"matrix\",\"shapes\":$LIST,\"n\":6}"
+is "$STATUS" 202 "job accepted"
+J=$(jbody .id)
+is "${#J}" 32 "job id: 32 hex digits"
+is "$(header Location)" "/v1/jobs/$J" "Location"
+is "$(jbody .progress.total)" 3 "3 pairs"
+check "job finishes" wait_job "$J" done 120
+req GET "/v1/jobs/$J"
+is "$(jbody .progress.done)" 3 "all pairs done"
+is "$(jbody .progress.remaining_s)" 0 "nothing remaining"
+check "elapsed recorded" jq -e '.progress.elapsed_s >= 0' "$T/body"
+is "$(jbody '.ids | length')" 3 "ids in the result"
+check "3 x 3 matrix" jq -e '.matrix | length == 3 and all(.[]; length == 3)' "$T/body"
+check "zero diagonal" jq -e '[range(0;3) as $i | .matrix[$i][$i]] == [0,0,0]' "$T/body"
+check "symmetric" jq -e '[range(0;3) as $i | range(0;3) as $j | .matrix[$i][$j] == .matrix[$j][$i]] | all' "$T/body"
+cp "$T/body" "$T/job.json"
+bad=0
+for i in 0 1 2; do for j in 0 1 2; do
+    [ "$i" -lt "$j" ] || continue
+    req POST /v1/distance -d "{\"a\":\"${ids[$i]}\",\"b\":\"${ids[$j]}\",\"n\":6}"
+    [ "$(jbody .cached)" = true ] || bad=1
+    [ "$(jbody .distance)" = "$(jq -r ".matrix[$i][$j]" "$T/job.json")" ] || bad=1
+done; done
+ok $bad "matrix entries are the (cached) /v1/distance values"
+
+req POST /v1/jobs -d '{"type":"matrix","label":"set1","n":6}'
+is "$STATUS" 202 "job by label"
+J2=$(jbody .id)
+check "label job finishes" wait_job "$J2" done 60
+req GET "/v1/jobs/$J2"
+check "same matrix by label" jq -e --slurpfile f "$T/job.json" '.matrix == $f[0].matrix and .ids == $f[0].ids' "$T/body"
+
+req DELETE "/v1/jobs/$J"
+expect_error 409 job_finished "cancel a finished job"
+req DELETE /v1/jobs/0123456789abcdef0123456789abcdef
+expect_error 404 not_found "cancel an unknown job"
+req GET /v1/jobs/0123456789abcdef0123456789abcdef
+expect_error 404 not_found "unknown job"
+req POST /v1/jobs -d "{\"type\":\"tree\",\"shapes\":$LIST}"
+expect_error 400 bad_parameter "unknown job type"
+req POST /v1/jobs -d "{\"type\":\"matrix\",\"shapes\":$LIST,\"label\":\"set1\"}"
+expect_error 400 bad_parameter "both shapes and label"
+req POST /v1/jobs -d "{\"type\":\"matrix\",\"shapes\":[\"${ids[0]}\",\"${ids[0]}\"]}"
+expect_error 400 bad_parameter "repeated shape"
+req POST /v1/jobs -d '{"type":"matrix","label":"nothing"}'
+expect_error 400 bad_parameter "label with no shapes"
+req POST /v1/jobs -d "{\"type\":\"matrix\",\"shapes\":[\"${ids[0]}\",\"ffffffffffffffffffffffffffffffffffffffffffffffffffffffffffffffff\"]}"
+expect_error 404 not_found "unknown shape in a job"
+is "$(jbody .error.where)" "shapes[1]" "where names the list entry"
+req POST /v1/jobs -d "{\"type\":\"matrix\",\"shapes\":$LIST,\"n\":30}"
+expect_error 400 bad_parameter "n > k_max"
+five=$(printf '"%064x",' 1 2 3 4 5)
+req POST /v1/jobs -d "{\"type\":\"matrix\",\"shapes\":[${five%,}]}"
+expect_error 413 job_too_large "more than max_job_shapes"
+
+# cancel: DELETE right after POST finds the job queued or running
+req POST /v1/jobs -d "{\"type\":\"matrix\",\"shapes\":$LIST,\"n\":12,\"method\":\"exhaustive\"}"
+J3=$(jbody .id)
+req DELETE "/v1/jobs/$J3"
+is "$STATUS" 200 "cancel a queued or running job"
+is "$(jbody .status)" canceled "status canceled"
+sleep 0.5
+req GET "/v1/jobs/$J3"
+is "$(jbody .status)" canceled "stays canceled"
+
+# a job accepted (202) survives kill -9 at once and resumes after a restart
+req POST /v1/jobs -d "{\"type\":\"matrix\",\"shapes\":$LIST,\"n\":9,\"method\":\"exhaustive\"}"
+J4=$(jbody .id)
+kill9_daemon
+start_daemon
+req GET "/v1/jobs/$J4"
+is "$STATUS" 200 "job still there after kill -9"
+check "job resumes and finishes" wait_job "$J4" done 180
+req GET "/v1/jobs/$J4"
+check "resumed job has a full matrix" jq -e '(.matrix | length) == 3 and .progress.done == 3' "$T/body"
+req GET "/v1/jobs/$J3"
+is "$(jbody .status)" canceled "canceled job stays canceled after restart"
+done_testing
