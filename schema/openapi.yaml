@@ -536,3 +536,59 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/Job'}
         default: {$ref: '#/components/responses/Error'}
+  /v1/jobs/{id}/mds:
+    parameters: [{$ref: '#/components/parameters/JobId'}]
+    get:
+      tags: [jobs]
+      summary: classical MDS coordinates of a finished matrix job (server/routes_retrieval.c)
+      parameters:
+        - {name: dims, in: query, schema: {type: integer, default: 2}}
+      responses:
+        '200':
+          description: ok
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  job: {type: string}
+                  dims: {type: integer}
+                  count: {type: integer}
+                  eigenvalues: {type: array, items: {type: number}}
+                  points:
+                    type: array
+                    items:
+                      type: object
+                      properties:
+                        id: {type: string}
+                        name: {type: string}
+                        label: {type: string}
+                        coords: {type: array, items: {type: number}}
+        default: {$ref: '#/components/responses/Error'}
+  /v1/jobs/{id}/evaluation:
+    parameters: [{$ref: '#/components/parameters/JobId'}]
+    get:
+      tags: [jobs]
+      summary: retrieval evaluation of a finished matrix job with the shapes' labels (server/routes_retrieval.c)
+      description: 1-NN leave-one-out accuracy, confusion matrix, nearest neighbour, first and second tier, mean average precision (Shilane et al.); 409 job_not_done or unlabelled
+      responses:
+        '200':
+          description: ok
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  job: {type: string}
+                  count: {type: integer}
+                  queries: {type: integer}
+                  correct: {type: integer}
+                  accuracy: {type: number}
+                  nearest_neighbor: {type: number, nullable: true}
+                  first_tier: {type: number, nullable: true}
+                  second_tier: {type: number, nullable: true}
+                  mean_ap: {type: number, nullable: true}
+                  classes: {type: array, items: {type: string}}
+                  confusion: {type: array, items: {type: array, items: {type: integer}}}
+                  shapes: {type: array, items: {type: object}}
+        default: {$ref: '#/components/responses/Error'}

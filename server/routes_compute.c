@@ -36,9 +36,10 @@ method_parse(const char *s, sl2_search *m)
     return -1;
 }
 
-/* Exhaustive search tries 2^n sign vectors: past 2^30 it cannot finish in
- * any deadline worth having (the CLI has the same limit). */
-#define MAX_EXHAUSTIVE_N 30
+/* A band of n0 signs is searched exhaustively (2^n0 sign vectors); core
+ * takes bands of at most 16 (sl2/match.h), and exhaustive search is one
+ * band of n. */
+#define MAX_BAND 16
 
 static const char *const SQL_DIST_GET =
     "SELECT distance, ab, ba, signs, sign_vectors, search_s FROM distances "
@@ -243,14 +244,14 @@ parse_nm(json_t *o, long def_n, params *p, apierr *e)
                    (long long)json_integer_value(jn0), n);
         return -1;
     }
-    if (codec_int(o, "n0", n < 4 ? n : 4, 1, n, &n0, e) != 0) {
+    if (codec_int(o, "n0", n < 4 ? n : 4, 1, n < MAX_BAND ? n : MAX_BAND, &n0, e) != 0) {
         return -1;
     }
     if (p->q.method == SL2_SEARCH_EXHAUSTIVE) {
-        if (n > MAX_EXHAUSTIVE_N) {
+        if (n > MAX_BAND) {
             apierr_set(e, 400, "bad_parameter", "n",
                        "exhaustive search tries 2^n sign vectors; use n <= %d or method \"fbs\"",
-                       MAX_EXHAUSTIVE_N);
+                       MAX_BAND);
             return -1;
         }
         n0 = n; /* the band is everything; one cache key per (a, b, n) */

@@ -132,12 +132,12 @@ route_jobs_post(req *r)
                    (long long)json_integer_value(jn0), n);
         goto bad;
     }
-    if (codec_int(o, "n0", n < 4 ? n : 4, 1, n, &n0, &e) != 0) {
+    if (codec_int(o, "n0", n < 4 ? n : 4, 1, n < 16 ? n : 16, &n0, &e) != 0) {
         goto bad;
     }
     if (method == SL2_SEARCH_EXHAUSTIVE) {
-        if (n > 30) {
-            apierr_set(&e, 400, "bad_parameter", "n", "exhaustive search needs n <= 30");
+        if (n > 16) {
+            apierr_set(&e, 400, "bad_parameter", "n", "exhaustive search needs n <= 16 (2^n sign vectors)");
             goto bad;
         }
         n0 = n;

@@ -36,6 +36,9 @@ if get_option('server')
        executable('test_server_base', 'server/test_server_base.c',
                   dependencies: [specl2d_base_dep, test_util_dep]),
        protocol: 'tap', suite: ['unit', 'server'], env: server_env, timeout: 60)
+  test('server_openapi', find_program('python3'),
+       args: [files('server/test_openapi.py'), meson.project_source_root()],
+       protocol: 'tap', suite: ['unit', 'server'], timeout: 60)
   if is_variable('specl2d')
     it_env = server_env
     it_env.set('SPECL2D', specl2d.full_path())

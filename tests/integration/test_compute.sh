@@ -59,6 +59,10 @@ dist "$A" "$B" 4 '"n0":5'
 expect_error 400 bad_parameter "n0 > n"
 dist "$A" "$B" 4 '"method":"magic"'
 expect_error 400 bad_parameter "unknown method"
+dist "$A" "$B" 17 '"method":"exhaustive"'
+expect_error 400 bad_parameter "exhaustive n > 16"
+dist "$A" "$B" 20 '"n0":17'
+expect_error 400 bad_parameter "n0 > 16"
 dist "$A" "$B" '"8"'
 expect_error 400 bad_parameter "n as a string"
 dist "$A" "$B" 0

@@ -77,7 +77,7 @@ check "503 has Retry-After" test -n "$(header Retry-After)"
 stop_daemon
 write_conf "workers=1" "request_timeout_s=0.3"
 start_daemon
-req POST /v1/distance -d "{\"a\":\"${ids[0]}\",\"b\":\"${ids[1]}\",\"n\":20,\"method\":\"exhaustive\"}"
+req POST /v1/distance -d "{\"a\":\"${ids[0]}\",\"b\":\"${ids[1]}\",\"n\":16,\"method\":\"exhaustive\"}"
 expect_error 504 deadline_exceeded "a search past the deadline"
 req GET /v1/health
 is "$STATUS" 200 "daemon fine after 504"
