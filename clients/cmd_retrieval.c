@@ -931,6 +931,7 @@ cmd_matrix(int argc, char **argv)
         rc = EXIT_INTERNAL;
     }
     bool tty = isatty(2) != 0;
+    size_t last_step = 0;
     /* progress: the main thread only watches */
     while (started > 0 && !atomic_load(&j.stop) && atomic_load(&j.done_pairs) < j.npairs) {
         struct timespec ts = {0, 200000000};
@@ -938,6 +939,14 @@ cmd_matrix(int argc, char **argv)
         size_t ld = atomic_load(&j.loaded), dp = atomic_load(&j.done_pairs);
         if (ld == n && t_loaded == 0) {
             t_loaded = now_s();
+        }
+        if (!tty && ld == n && dp > 0 && j.npairs >= 10 && dp * 10 / j.npairs != last_step) {
+            /* not a terminal (a log file): one line per 10% */
+            last_step = dp * 10 / j.npairs;
+            char left[32];
+            fmt_time(left, sizeof(left), (now_s() - t_loaded) / (double)dp * (double)(j.npairs - dp));
+            fprintf(stderr, "specl2: matrix: %zu/%zu pairs, %.0f s elapsed, %s left\n", dp, j.npairs,
+                    now_s() - t0, left);
         }
         if (tty) {
             char left[32] = "?";
