@@ -828,8 +828,8 @@ run_arpack(solver *S, int nev, int ncv, uint64_t seed, double sigma, sl2_error *
     size_t tot = f + (size_t)nconv;
     idx = sl2i_malloc_array((size_t)nconv, sizeof(size_t));
     nlam = sl2i_malloc_array(tot, sizeof(double));
-    nvec = sl2i_malloc_array(n * tot, sizeof(double));
-    if (!idx || !nlam || !nvec) {
+    nvec = f > 0 ? sl2i_malloc_array(n * tot, sizeof(double)) : NULL;
+    if (!idx || !nlam || (f > 0 && !nvec)) {
         s = SL2_ENOMEM_ERR(err, "the eigenvectors");
         goto done;
     }
@@ -840,6 +840,45 @@ run_arpack(solver *S, int nev, int ncv, uint64_t seed, double sigma, sl2_error *
             t--;
         }
         idx[t] = (size_t)i;
+    }
+    if (f == 0) {
+        /* First run: sort V's first nconv columns in place (cycles of the
+         * permutation, one spare column) instead of copying them. */
+        bool *done_col = sl2i_calloc((size_t)nconv, sizeof(bool));
+        if (!done_col) {
+            s = SL2_ENOMEM_ERR(err, "the eigenvectors");
+            goto done;
+        }
+        for (size_t start = 0; start < (size_t)nconv; start++) {
+            if (done_col[start] || idx[start] == start) {
+                done_col[start] = true;
+                continue;
+            }
+            memcpy(S->tmp, v + start * n, n * sizeof(double));
+            size_t j = start;
+            for (;;) {
+                done_col[j] = true;
+                size_t k = idx[j];
+                if (k == start) {
+                    memcpy(v + j * n, S->tmp, n * sizeof(double));
+                    break;
+                }
+                memcpy(v + j * n, v + k * n, n * sizeof(double));
+                j = k;
+            }
+        }
+        sl2i_free(done_col);
+        for (int t = 0; t < nconv; t++) {
+            nlam[t] = d[idx[t]];
+        }
+        double *shrunk = sl2i_realloc(v, n * (size_t)nconv * sizeof(double));
+        window_free(S);
+        S->vec = shrunk ? shrunk : v;
+        v = NULL;
+        S->lam = nlam;
+        S->got = tot;
+        nlam = NULL;
+        goto done;
     }
     size_t a = 0, b = 0;
     for (size_t t = 0; t < tot; t++) {
@@ -1183,7 +1222,14 @@ sl2_eigen_solve(const sl2_operator *op, const sl2_eigen_opts *opts, sl2_eigen **
         goto fail;
     }
     memcpy(e->lambda, S.lam, c * sizeof(double));
-    memcpy(e->phi, S.vec, n * c * sizeof(double));
+    /* Hand the window's vectors over instead of copying n x c doubles. */
+    sl2i_free(e->phi);
+    e->phi = S.vec;
+    if (S.got > c) {
+        double *shrunk = sl2i_realloc(S.vec, n * c * sizeof(double));
+        e->phi = shrunk ? shrunk : S.vec;
+    }
+    S.vec = NULL;
     window_free(&S);
     s = finish_vectors(&S, e, err);
     if (s != SL2_OK) {

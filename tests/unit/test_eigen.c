@@ -637,17 +637,32 @@ test_alloc_failures(void)
     sl2_mesh *m = tmesh_build(&t);
     sl2_operator *op0 = build_op(&t, false);
     sl2_eigen *ref = solve_k(op0, 5, "alloc reference");
-    bool all_enomem = true;
+    /* allocations of one successful build + solve */
+    int64_t a0 = sl2_test_alloc_count();
+    {
+        sl2_operator *op = NULL;
+        sl2_eigen *x = NULL;
+        sl2_eigen_opts o;
+        sl2_eigen_opts_init(&o);
+        o.k = 5;
+        sl2_operator_build(m, NULL, &op, NULL);
+        sl2_eigen_solve(op, &o, &x, NULL);
+        sl2_eigen_destroy(x);
+        sl2_operator_destroy(op);
+    }
+    int64_t total = sl2_test_alloc_count() - a0;
+    bool all_ok = true;
     int64_t fails = 0;
-    sl2_status s = SL2_ENOMEM;
+    sl2_status s = SL2_OK;
     sl2_eigen *e = NULL;
-    for (int64_t k = 0; k < 2000 && s != SL2_OK; k++) {
+    for (int64_t k = 0; k < total; k++) {
         sl2_error err;
         sl2_error_clear(&err);
         sl2_operator *op = NULL;
         sl2_eigen_opts o;
         sl2_eigen_opts_init(&o);
         o.k = 5;
+        e = NULL;
         sl2_test_fail_alloc_after(k);
         s = sl2_operator_build(m, NULL, &op, &err);
         if (s == SL2_OK) {
@@ -655,12 +670,20 @@ test_alloc_failures(void)
         }
         sl2_test_fail_alloc_after(-1);
         if (s != SL2_OK) {
-            all_enomem = all_enomem && s == SL2_ENOMEM && e == NULL && err.code == SL2_ENOMEM;
+            all_ok = all_ok && s == SL2_ENOMEM && e == NULL && err.code == SL2_ENOMEM;
             fails++;
+        } else {
+            /* a failed shrinking realloc is harmless: same numbers */
+            all_ok = all_ok && sl2_eigen_count(e) == sl2_eigen_count(ref) &&
+                     memcmp(sl2_eigen_values(e), sl2_eigen_values(ref), sl2_eigen_count(ref) * sizeof(double)) == 0;
+            sl2_eigen_destroy(e);
+            e = NULL;
         }
         sl2_operator_destroy(op);
     }
-    tap_ok(s == SL2_OK && fails > 10 && all_enomem, "each of %lld failed allocations gives ENOMEM, then success", (long long)fails);
+    tap_ok(all_ok && fails > 10, "failing each of %lld allocations in turn: %lld ENOMEM, the rest the same result", (long long)total, (long long)fails);
+    e = solve_k(op0, 5, "alloc after the failures");
+    s = SL2_OK;
     tap_ok(s == SL2_OK && sl2_eigen_count(e) == sl2_eigen_count(ref) &&
                memcmp(sl2_eigen_values(e), sl2_eigen_values(ref), sl2_eigen_count(ref) * sizeof(double)) == 0,
            "after the failures the result is bit-identical");
