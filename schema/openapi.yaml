@@ -453,7 +453,11 @@ paths:
         A JSON body names a stored shape. Any other body is a mesh file (the
         parameters then come from the query string); if it is a stored
         surface its stored eigen-system is used, else one is computed for
-        the request and not stored.
+        the request and not stored. Every candidate's distance is computed
+        (cache first), so the top k is exact. A scan that outlives the
+        request deadline answers 504, but the distances it computed for a
+        stored query are cached: a retry continues where it stopped (for
+        whole collections, a matrix job is the better tool).
       parameters:
         - {name: k, in: query, schema: {type: integer}}
         - {name: n, in: query, schema: {type: integer}}
