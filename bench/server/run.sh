@@ -93,6 +93,24 @@ echo "daemon RSS: ${r0} kB before, ${r1} kB after the first two runs, ${r2} kB a
 curl -s "$S/metrics" | grep -E '^specl2d_requests_total\{[^}]*status="5' | sed 's/^/5xx: /' || true
 echo "5xx answers in /metrics: $(curl -s "$S/metrics" | awk '/^specl2d_requests_total\{.*status="5/ {s += $2} END {print s + 0}')"
 
+# ---- 4b. nearest over the ingest set (64 x 250 vertices, n = 8): cold, warm, exact
+q=${ids[0]}
+for run in cold warm; do
+    a=$(date +%s.%N)
+    curl -s -m 3600 -d "{\"shape\":\"$q\",\"k\":5,\"n\":8,\"label\":\"bench\"}" "$S/v1/nearest" >"$D/bn_$run.json"
+    b=$(date +%s.%N)
+    echo "nearest over the ingest set ($run): $(jq '.candidates' "$D/bn_$run.json") candidates, $(jq '.computed' "$D/bn_$run.json") computed, $(echo "$b - $a" | bc -l | xargs printf '%.3f') s"
+done
+for id in $(curl -s "$S/v1/shapes?label=bench&limit=1000" | jq -r '.shapes[].id'); do
+    [ "$id" = "$q" ] && continue
+    curl -s -d "{\"a\":\"$q\",\"b\":\"$id\",\"n\":8}" "$S/v1/distance" | jq -r '"\(.distance) \(.b)"'
+done | sort -g -k1,1 -k2,2 | head -5 | awk '{print $2}' >"$D/bbrute"
+if diff -q <(jq -r '.results[].id' "$D/bn_cold.json") "$D/bbrute" >/dev/null; then
+    echo "nearest top-5 = sorting every /v1/distance: yes"
+else
+    echo "nearest top-5 = sorting every /v1/distance: NO"
+fi
+
 # ---- 5. nearest
 if [ -n "$NEAR" ]; then
     files=("$NEAR"/*.off)
