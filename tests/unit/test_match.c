@@ -14,6 +14,7 @@
 #include <string.h>
 
 #include "sl2/sl2.h"
+#include "sl2/alloc_test.h"
 #include "tap.h"
 #include "synth.h"
 #include "../../core/src/bvh_int.h"
@@ -949,6 +950,39 @@ test_errors(void)
     tap_ok(sl2_distance(big, big, &o, &r, &err) == SL2_OK && r.distance == 0, "FBS n = 40 on a tiny self pair is 0");
     sl2_embed_destroy(big);
     free(pts);
+
+    /* every allocation failure is reported as ENOMEM, never a crash */
+    synth_shape B;
+    synth_shape_make(&B, synth_torus(9, 7, 0.2), 7, 6, NULL, NULL);
+    int bad = 0, nomem = 0, okc = 0;
+    for (int64_t k = 0; k < 400; k++) {
+        sl2_distance_opts_init(&o);
+        o.n = 6;
+        o.n0 = 2;
+        o.threads = 2;
+        o.method = (k & 1) ? SL2_SEARCH_EXHAUSTIVE : SL2_SEARCH_FBS;
+        sl2_error_clear(&err);
+        sl2_test_fail_alloc_after(k / 2);
+        sl2_status st = sl2_distance(A.emb, B.emb, &o, &r, &err);
+        sl2_test_fail_alloc_after(-1);
+        if (st == SL2_ENOMEM) {
+            nomem++;
+        } else if (st == SL2_OK) {
+            okc++;
+        } else {
+            bad++;
+        }
+    }
+    int32_t tri[6 * 8];
+    for (int64_t k = 0; k < 20; k++) {
+        sl2_error_clear(&err);
+        sl2_test_fail_alloc_after(k);
+        sl2_status st = sl2_map(A.emb, B.emb, 6, 0, 2, tri, NULL, NULL, NULL, &err);
+        sl2_test_fail_alloc_after(-1);
+        bad += st != SL2_OK && st != SL2_ENOMEM;
+    }
+    tap_ok(bad == 0 && nomem > 0 && okc > 0, "allocation failures give ENOMEM (%d ENOMEM, %d OK, %d other)", nomem, okc, bad);
+    synth_shape_free(&B);
     synth_shape_free(&A);
 }
 
