@@ -17,8 +17,10 @@
  *    (FBS: sum over bands of 2^width = 80; exhaustive: 2^15). The sampled
  *    distances are compared with sl2_map's, which must agree exactly.
  * Prints one line per measurement and a summary table with the ratios
- * (scan time / search time, both wall clock; the scan is one thread, the
- * search uses T threads, so the per-core ratio is ratio / T).
+ * (scan time / search time; the scan runs on one thread, so its wall and
+ * CPU times agree; the search uses T threads: "wall" compares elapsed
+ * times, "cpu" compares CPU time summed over threads, the fair figure on a
+ * machine shared with other jobs).
  *
  * This is a benchmark, not a test: nothing here asserts a time. */
 #include <math.h>
@@ -30,6 +32,12 @@
 
 #include "sl2/sl2.h"
 #include "../../core/src/bvh_int.h"
+
+static double
+cpu(void)
+{
+    return (double)clock() / CLOCKS_PER_SEC;
+}
 
 static double
 now(void)
@@ -121,7 +129,7 @@ scan(const sl2_embed *q, const sl2_embed *t, int n, uint64_t signs, size_t count
     if (count > nq) {
         count = nq;
     }
-    double t0 = now();
+    double t0 = cpu(); /* one thread: CPU time, robust to other load */
     double md = 0.0;
     for (size_t c = 0; c < count; c++) {
         size_t i = c * nq / count;
@@ -145,7 +153,7 @@ scan(const sl2_embed *q, const sl2_embed *t, int n, uint64_t signs, size_t count
         }
     }
     *maxdiff = md;
-    return (now() - t0) * (double)nq / (double)count;
+    return (cpu() - t0) * (double)nq / (double)count;
 }
 
 int
@@ -211,22 +219,25 @@ main(int argc, char **argv)
         o.threads = threads;
         sl2_distance_result r;
         sl2_error err;
-        double t[100];
+        double t[100], tc[100];
         for (int k = 0; k < runs; k++) {
+            double c0 = cpu();
             double t0 = now();
             if (sl2_distance(A.emb, B.emb, &o, &r, &err) != SL2_OK) {
                 die("distance", &err);
             }
             t[k] = now() - t0;
-            printf("  FBS d_%d run %d: %.4f s (build %.4f, search %.4f) d=%.10g signs=%llx vectors=%llu pruned=%llu "
+            tc[k] = cpu() - c0;
+            printf("  FBS d_%d run %d: %.4f s wall, %.4f s cpu (build %.4f, search %.4f) d=%.10g signs=%llx vectors=%llu pruned=%llu "
                    "queries=%llu tri_tests/query=%.1f\n",
-                   n, k, t[k], r.build_s, r.search_s, r.distance, (unsigned long long)r.signs,
+                   n, k, t[k], tc[k], r.build_s, r.search_s, r.distance, (unsigned long long)r.signs,
                    (unsigned long long)r.sign_vectors, (unsigned long long)r.pruned, (unsigned long long)r.queries,
                    r.queries ? (double)r.triangle_tests / (double)r.queries : 0.0);
             fflush(stdout);
         }
         qsort(t, (size_t)runs, sizeof(double), cmp_double);
-        double fbs_med = t[runs / 2];
+        qsort(tc, (size_t)runs, sizeof(double), cmp_double);
+        double fbs_med = t[runs / 2], fbs_cpu = tc[runs / 2];
 
         /* plain scan at the FBS signs, checked against sl2_map */
         double *da = malloc(na * sizeof(double)), *db = malloc(nb * sizeof(double));
@@ -240,32 +251,34 @@ main(int argc, char **argv)
                "max |scan - map| = %.3g\n",
                sample, sample, scan_one, fmax(md1, md2));
         double fbs_plain = scan_one * fbs_vectors;
-        snprintf(summary[ns++], sizeof(summary[0]), "%-4s %7zu %7zu  FBS d_%d %8.3f s  scan %9.1f s  ratio %8.0f",
-                 PAIRS[p].name, na, nb, n, fbs_med, fbs_plain, fbs_plain / fbs_med);
+        snprintf(summary[ns++], sizeof(summary[0]),
+                 "%-4s %7zu %7zu  FBS d_%d %8.3f s wall %8.3f s cpu  scan %9.1f s  ratio wall %6.0f cpu %6.0f",
+                 PAIRS[p].name, na, nb, n, fbs_med, fbs_cpu, fbs_plain, fbs_plain / fbs_med, fbs_plain / fbs_cpu);
         if (exmax > 0 && na <= exmax && nb <= exmax) {
             sl2_distance_opts e = o;
             e.n = nex;
             e.method = SL2_SEARCH_EXHAUSTIVE;
+            double c0 = cpu();
             double t0 = now();
             sl2_distance_result x;
             if (sl2_distance(A.emb, B.emb, &e, &x, &err) != SL2_OK) {
                 die("exhaustive", &err);
             }
-            double ex_s = now() - t0;
+            double ex_s = now() - t0, ex_cpu = cpu() - c0;
             /* FBS at the same n for comparison */
             sl2_distance_opts f = o;
             f.n = nex;
             sl2_distance_result fr;
             sl2_distance(A.emb, B.emb, &f, &fr, &err);
-            printf("  exhaustive d_%d: %.3f s d=%.10g signs=%llx vectors=%llu pruned=%llu queries=%llu; FBS d_%d=%.10g "
+            printf("  exhaustive d_%d: %.3f s wall %.3f s cpu d=%.10g signs=%llx vectors=%llu pruned=%llu queries=%llu; FBS d_%d=%.10g "
                    "(rel. excess %.3g)\n",
-                   nex, ex_s, x.distance, (unsigned long long)x.signs, (unsigned long long)x.sign_vectors,
+                   nex, ex_s, ex_cpu, x.distance, (unsigned long long)x.signs, (unsigned long long)x.sign_vectors,
                    (unsigned long long)x.pruned, (unsigned long long)x.queries, nex, fr.distance,
                    (fr.distance - x.distance) / x.distance);
             double ex_plain = scan_one * ldexp(1.0, nex) * (double)nex / (double)n;
             snprintf(summary[ns++], sizeof(summary[0]),
-                     "%-4s %7zu %7zu  exh d_%d %8.3f s  scan %9.0f s  ratio %8.0f", PAIRS[p].name, na, nb, nex, ex_s,
-                     ex_plain, ex_plain / ex_s);
+                     "%-4s %7zu %7zu  exh d_%d %8.3f s wall %8.3f s cpu  scan %9.0f s  ratio wall %6.0f cpu %6.0f",
+                     PAIRS[p].name, na, nb, nex, ex_s, ex_cpu, ex_plain, ex_plain / ex_s, ex_plain / ex_cpu);
         }
         fflush(stdout);
         free(da);

@@ -15,6 +15,19 @@
  * threads) never changes a result, and results do not depend on the thread
  * count.
  *
+ * Search. Both methods work on levels m_k = min(k n0, n) (exhaustive:
+ * min(n0, 4) per level): FBS fixes the signs of level k greedily given the
+ * winner of level k-1; exhaustive search is a depth-first branch-and-bound
+ * over the same levels, started from the FBS winner, in which a sign
+ * prefix whose pre-distance in m_k dimensions already exceeds the best
+ * complete value is dropped with all its completions (projection onto
+ * fewer coordinates only shrinks distances). A candidate is evaluated with
+ * hierarchies built once per surface, its queries warm-started from a
+ * related candidate's nearest triangles, and abandoned as soon as certified
+ * lower bounds (computed terms plus per-vertex bounds of the rest) exceed
+ * the best value by a margin of 1e-9 relative; ties go to the lowest sign
+ * vector. Exhaustive search needs n <= 32; n0 <= 16.
+ *
  * Signs: bit i of `signs` (i = 0 .. n-1) set means eigenfunction i+1 of the
  * second surface is negated. The first surface is never flipped (flipping
  * both is the same isometry).
@@ -60,8 +73,11 @@ typedef struct sl2_distance_result {
     uint64_t signs;    /* minimising sign vector (see above) */
     int n, n0;
     sl2_search method;
-    uint64_t sign_vectors;  /* sign vectors considered */
-    uint64_t pruned;        /* of which abandoned early by branch-and-bound */
+    uint64_t sign_vectors;  /* sign vectors (FBS) or sign prefixes and vectors (exhaustive
+                               branch-and-bound, incl. its initial FBS pass) considered */
+    uint64_t pruned;        /* of which abandoned early by a certified bound; this and
+                               the two counters below may vary with the thread count
+                               (where a losing candidate is abandoned), results do not */
     double search_s;        /* wall time of the sign search */
     double build_s;         /* wall time building the hierarchies */
     uint64_t queries;       /* point-to-surface queries answered (both directions) */
