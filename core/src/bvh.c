@@ -24,13 +24,15 @@
 
 /* --------------------------------------------------------- point-triangle */
 
+/* Slot geometry is interleaved per coordinate, g[3k] = p0_k, g[3k+1] =
+ * e0_k, g[3k+2] = e1_k, so the first m coordinates are contiguous. */
 static inline double
-resid2(const double *q, const double *p0, const double *e0, const double *e1, int m, double s,
-       double t)
+resid2(const double *q, const double *g, int m, double s, double t)
 {
     double f = 0.0;
     for (int k = 0; k < m; k++) {
-        double r = q[k] - p0[k] - s * e0[k] - t * e1[k];
+        const double *x = g + 3 * k;
+        double r = q[k] - x[0] - s * x[1] - t * x[2];
         f += r * r;
     }
     return f;
@@ -57,14 +59,15 @@ static inline double
 pt_slot(const double *q, const double *g, int n, const double *gm, int m, double thr2, double *os,
         double *ot)
 {
-    const double *p0 = g, *e0 = g + n, *e1 = g + 2 * n;
+    (void)n;
     const double a = gm[0], b = gm[1], c = gm[2], det = gm[3];
-    const double e12 = gm[4];
+    const double ia = gm[5], ic = gm[6], ie12 = gm[7], idet = gm[8];
     double d0 = 0.0, d1 = 0.0, rr = 0.0;
     for (int k = 0; k < m; k++) {
-        double r = q[k] - p0[k];
-        d0 += e0[k] * r;
-        d1 += e1[k] * r;
+        const double *x = g + 3 * k;
+        double r = q[k] - x[0];
+        d0 += x[1] * r;
+        d1 += x[2] * r;
         rr += r * r;
     }
     /* |f_computed - f| <= err for every candidate: the terms of f are
@@ -74,8 +77,8 @@ pt_slot(const double *q, const double *g, int n, const double *gm, int m, double
     double cs[4], ct[4], cf[4];
     int nc = 0;
     if (det > 0.0) {
-        double s = (c * d0 - b * d1) / det;
-        double t = (a * d1 - b * d0) / det;
+        double s = (c * d0 - b * d1) * idet;
+        double t = (a * d1 - b * d0) * idet;
         if (s >= 0.0 && t >= 0.0 && s + t <= 1.0) {
             double f = rr - 2.0 * s * d0 - 2.0 * t * d1 + s * s * a + 2.0 * s * t * b + t * t * c;
             if (det > 1e-10 * a * c) {
@@ -85,7 +88,7 @@ pt_slot(const double *q, const double *g, int n, const double *gm, int m, double
                 }
                 *os = s;
                 *ot = t;
-                return resid2(q, p0, e0, e1, m, s, t);
+                return resid2(q, g, m, s, t);
             }
             cs[nc] = s;
             ct[nc] = t;
@@ -93,17 +96,17 @@ pt_slot(const double *q, const double *g, int n, const double *gm, int m, double
         }
     }
     /* edge p0 p1 (t = 0) */
-    double s = a > 0.0 ? clamp01(d0 / a) : 0.0;
+    double s = clamp01(d0 * ia); /* ia = 0 for a point edge */
     cs[nc] = s;
     ct[nc] = 0.0;
     cf[nc++] = rr - 2.0 * s * d0 + s * s * a;
     /* edge p0 p2 (s = 0) */
-    double t = c > 0.0 ? clamp01(d1 / c) : 0.0;
+    double t = clamp01(d1 * ic);
     cs[nc] = 0.0;
     ct[nc] = t;
     cf[nc++] = rr - 2.0 * t * d1 + t * t * c;
     /* edge p1 p2: p1 + u (p2 - p1), (q - p1).(p2 - p1) = d1 - d0 - b + a */
-    double u = e12 > 0.0 ? clamp01((d1 - d0 - b + a) / e12) : 0.0;
+    double u = clamp01((d1 - d0 - b + a) * ie12);
     s = 1.0 - u;
     cs[nc] = s;
     ct[nc] = u;
@@ -118,7 +121,7 @@ pt_slot(const double *q, const double *g, int n, const double *gm, int m, double
     double best = INFINITY, bs = 0.0, bt = 0.0;
     for (int i = 0; i < nc; i++) {
         if (cf[i] <= fmin + 2.0 * err) {
-            double f = resid2(q, p0, e0, e1, m, cs[i], ct[i]);
+            double f = resid2(q, g, m, cs[i], ct[i]);
             if (f < best) {
                 best = f;
                 bs = cs[i];
@@ -135,21 +138,24 @@ pt_slot(const double *q, const double *g, int n, const double *gm, int m, double
 static void
 geo_fill(double *g, const double *p0, const double *p1, const double *p2, int n)
 {
-    double *e0 = g + n, *e1 = g + 2 * n;
     for (int k = 0; k < n; k++) {
-        g[k] = p0[k];
-        e0[k] = p1[k] - p0[k];
-        e1[k] = p2[k] - p0[k];
+        g[3 * k] = p0[k];
+        g[3 * k + 1] = p1[k] - p0[k];
+        g[3 * k + 2] = p2[k] - p0[k];
     }
 }
 
-/* Gram entries of a slot in its first m coordinates: a b c det e12. */
+/* Gram entries of a slot in its first m coordinates: a b c det e12 and
+ * the reciprocals of a, c, e12, det (0 where the value is 0). */
 static void
 gram_fill(double *gm, const double *g, int n, int m)
 {
-    const double *e0 = g + n, *e1 = g + 2 * n;
+    (void)n;
+    double e0[64], e1[64];
     double a = 0.0, b = 0.0, c = 0.0, e12 = 0.0;
     for (int k = 0; k < m; k++) {
+        e0[k] = g[3 * k + 1];
+        e1[k] = g[3 * k + 2];
         double d = e1[k] - e0[k];
         a += e0[k] * e0[k];
         b += e0[k] * e1[k];
@@ -173,13 +179,22 @@ gram_fill(double *gm, const double *g, int n, int m)
     gm[2] = c;
     gm[3] = det;
     gm[4] = e12;
+    /* reciprocals: multiplications instead of five divisions per test */
+    gm[5] = a > 0.0 ? 1.0 / a : 0.0;
+    gm[6] = c > 0.0 ? 1.0 / c : 0.0;
+    gm[7] = e12 > 0.0 ? 1.0 / e12 : 0.0;
+    gm[8] = det > 0.0 ? 1.0 / det : 0.0;
+    if (!(gm[8] < INFINITY)) { /* det subnormal: treat the triangle as degenerate */
+        gm[3] = 0.0;
+        gm[8] = 0.0;
+    }
 }
 
 double
 sl2i_point_triangle(const double *q, const double *p0, const double *p1, const double *p2, int m,
                     double *s, double *t)
 {
-    double g[3 * 64], gm[5];
+    double g[3 * 64], gm[SL2I_GRAM];
     if (m < 1 || m > 64) {
         *s = *t = 0.0;
         return NAN;
@@ -306,33 +321,40 @@ fill_boxes(sl2i_bvh *b)
     for (size_t nd = b->nnodes; nd-- > 0;) {
         double *box = b->box + nd * 2 * (size_t)n;
         int32_t first = b->node[2 * nd], count = b->node[2 * nd + 1];
+        /* interleaved: box[2k] = lo_k, box[2k+1] = hi_k */
         for (int k = 0; k < n; k++) {
-            box[k] = INFINITY;
-            box[n + k] = -INFINITY;
+            box[2 * k] = INFINITY;
+            box[2 * k + 1] = -INFINITY;
         }
         if (count > 0) {
             for (int32_t i = first; i < first + count; i++) {
                 const double *g = b->geo + (size_t)i * b->gstride;
-                const double *e0 = g + n, *e1 = g + 2 * n;
+                const double *v1 = b->pts + (size_t)b->vid[3 * (size_t)i + 1] * (size_t)b->stride;
+                const double *v2 = b->pts + (size_t)b->vid[3 * (size_t)i + 2] * (size_t)b->stride;
                 for (int k = 0; k < n; k++) {
-                    /* exact vertex coordinates, not p0 + e (rounded) */
-                    const double *v1 = b->pts + (size_t)b->vid[3 * (size_t)i + 1] * (size_t)b->stride;
-                    const double *v2 = b->pts + (size_t)b->vid[3 * (size_t)i + 2] * (size_t)b->stride;
-                    double x = g[k], y = v1[k], z = v2[k];
-                    double lo = fmin(x, fmin(y, z)), hi = fmax(x, fmax(y, z));
-                    /* the points p0 + s e0 + t e1 the distance routine evaluates */
-                    lo = fmin(lo, fmin(x + e0[k], x + e1[k]));
-                    hi = fmax(hi, fmax(x + e0[k], x + e1[k]));
-                    box[k] = lo < box[k] ? lo : box[k];
-                    box[n + k] = hi > box[n + k] ? hi : box[n + k];
+                    /* exact vertex coordinates and the rounded p0 + e the
+                     * distance routine evaluates */
+                    double x = g[3 * k], y = v1[k], z = v2[k];
+                    double y2 = x + g[3 * k + 1], z2 = x + g[3 * k + 2];
+                    double lo = x, hi = x;
+                    lo = y < lo ? y : lo;
+                    lo = z < lo ? z : lo;
+                    lo = y2 < lo ? y2 : lo;
+                    lo = z2 < lo ? z2 : lo;
+                    hi = y > hi ? y : hi;
+                    hi = z > hi ? z : hi;
+                    hi = y2 > hi ? y2 : hi;
+                    hi = z2 > hi ? z2 : hi;
+                    box[2 * k] = lo < box[2 * k] ? lo : box[2 * k];
+                    box[2 * k + 1] = hi > box[2 * k + 1] ? hi : box[2 * k + 1];
                 }
             }
         } else {
             for (int c = 0; c < 2; c++) {
                 const double *cb = b->box + (size_t)(first + c) * 2 * (size_t)n;
                 for (int k = 0; k < n; k++) {
-                    box[k] = cb[k] < box[k] ? cb[k] : box[k];
-                    box[n + k] = cb[n + k] > box[n + k] ? cb[n + k] : box[n + k];
+                    box[2 * k] = cb[2 * k] < box[2 * k] ? cb[2 * k] : box[2 * k];
+                    box[2 * k + 1] = cb[2 * k + 1] > box[2 * k + 1] ? cb[2 * k + 1] : box[2 * k + 1];
                 }
             }
         }
@@ -362,7 +384,7 @@ sl2i_bvh_build(const double *pts, size_t nv, int stride, int n, const int32_t *f
     b->tol = 1e-11 * (scale > 0.0 ? scale : 1.0);
     b->nnodes = 2 * nf; /* a binary tree with nf leaves at most has 2 nf - 1 nodes */
     b->geo = sl2i_malloc_array(nf, b->gstride * sizeof(double));
-    b->gram = sl2i_malloc_array(nf, 5 * sizeof(double));
+    b->gram = sl2i_malloc_array(nf, SL2I_GRAM * sizeof(double));
     b->face = sl2i_malloc_array(nf, sizeof(int32_t));
     b->slot = sl2i_malloc_array(nf, sizeof(int32_t));
     b->vid = sl2i_malloc_array(nf, 3 * sizeof(int32_t));
@@ -401,7 +423,7 @@ sl2i_bvh_build(const double *pts, size_t nv, int stride, int n, const int32_t *f
         double *g = b->geo + i * b->gstride;
         geo_fill(g, pts + (size_t)faces[3 * f] * (size_t)stride, pts + (size_t)faces[3 * f + 1] * (size_t)stride,
                  pts + (size_t)faces[3 * f + 2] * (size_t)stride, n);
-        gram_fill(b->gram + 5 * i, g, n, n);
+        gram_fill(b->gram + SL2I_GRAM * i, g, n, n);
     }
     fill_boxes(b);
     sl2i_free(cent);
@@ -418,12 +440,12 @@ sl2i_bvh_gram(const sl2i_bvh *b, int m, double **out, sl2_error *err)
     if (m < 1 || m > b->dim) {
         return SL2_ERR(err, SL2_EINTERNAL, NULL, "hierarchy of %d dimensions queried in %d", b->dim, m);
     }
-    double *gm = sl2i_malloc_array(b->nt, 5 * sizeof(double));
+    double *gm = sl2i_malloc_array(b->nt, SL2I_GRAM * sizeof(double));
     if (!gm) {
         return SL2_ENOMEM_ERR(err, "triangle Gram entries");
     }
     for (size_t i = 0; i < b->nt; i++) {
-        gram_fill(gm + 5 * i, b->geo + i * b->gstride, b->dim, m);
+        gram_fill(gm + SL2I_GRAM * i, b->geo + i * b->gstride, b->dim, m);
     }
     *out = gm;
     return SL2_OK;
@@ -452,12 +474,12 @@ sl2i_bvh_destroy(sl2i_bvh *b)
 static inline double
 box_d2(const double *box, int n, const double *q, int m, double limit)
 {
-    const double *lo = box, *hi = box + n;
+    (void)n;
     double d = 0.0;
     int k = 0;
     for (; k + 4 <= m; k += 4) {
         for (int u = k; u < k + 4; u++) {
-            double a = lo[u] - q[u], b = q[u] - hi[u];
+            double a = box[2 * u] - q[u], b = q[u] - box[2 * u + 1];
             double e = a > b ? a : b;
             e = e > 0.0 ? e : 0.0;
             d += e * e;
@@ -467,7 +489,7 @@ box_d2(const double *box, int n, const double *q, int m, double limit)
         }
     }
     for (; k < m; k++) {
-        double a = lo[k] - q[k], b = q[k] - hi[k];
+        double a = box[2 * k] - q[k], b = q[k] - box[2 * k + 1];
         double e = a > b ? a : b;
         e = e > 0.0 ? e : 0.0;
         d += e * e;
@@ -503,7 +525,7 @@ sl2i_bvh_nearest_m(const sl2i_bvh *b, const double *gram, int m, const double *q
     if (hint >= 0 && (size_t)hint < b->nt) {
         double s, t;
         size_t sl = (size_t)b->slot[hint];
-        double f = pt_slot(q, b->geo + sl * gs, n, gram + 5 * sl, m, best2, &s, &t);
+        double f = pt_slot(q, b->geo + sl * gs, n, gram + SL2I_GRAM * sl, m, best2, &s, &t);
         nvis++;
         if (f <= best2) {
             best2 = f;
@@ -535,7 +557,7 @@ sl2i_bvh_nearest_m(const sl2i_bvh *b, const double *gram, int m, const double *q
                     continue;
                 }
                 double s, t;
-                double d = pt_slot(q, b->geo + (size_t)i * gs, n, gram + 5 * (size_t)i, m, best2, &s, &t);
+                double d = pt_slot(q, b->geo + (size_t)i * gs, n, gram + SL2I_GRAM * (size_t)i, m, best2, &s, &t);
                 nvis++;
                 if (d < best2 || (d == best2 && (bestf < 0 || f < bestf))) {
                     best2 = d;

@@ -27,18 +27,19 @@
 #include "sl2/error.h"
 
 #define SL2I_BVH_LEAF 4
+#define SL2I_GRAM 9 /* doubles per slot and dimension: a b c det e12 1/a 1/c 1/e12 1/det */
 
 typedef struct sl2i_bvh {
     int dim;           /* n: coordinates stored; queries may use the first m <= n */
     size_t nt;         /* triangles */
     size_t gstride;    /* doubles per slot: 3*n */
-    double *geo;       /* nt slots: p0[n] e0[n] e1[n] */
-    double *gram;      /* 5 per slot for m = n: a b c det e12 */
+    double *geo;       /* nt slots, per coordinate k: p0_k e0_k e1_k (interleaved) */
+    double *gram;      /* SL2I_GRAM per slot for m = n */
     int32_t *face;     /* slot -> face index */
     int32_t *slot;     /* face index -> slot */
     int32_t *vid;      /* 3 per slot: vertex ids of the face */
     size_t nnodes;
-    double *box;       /* 2*n per node: lo[n] hi[n] */
+    double *box;       /* 2*n per node, per coordinate k: lo_k hi_k (interleaved) */
     int32_t *node;     /* 2 per node: (first, count); count > 0: leaf slots
                           [first, first+count); count == 0: children first, first+1 */
     double tol;        /* absolute distance tolerance for pruning */
@@ -68,7 +69,7 @@ void sl2i_bvh_destroy(sl2i_bvh *b);
 void sl2i_bvh_nearest(const sl2i_bvh *b, const double *q, int32_t hint, double bound2,
                       sl2i_hit *hit, uint64_t *visits);
 
-/* Gram entries (5 per slot) for queries in the first m coordinates; new
+/* Gram entries (SL2I_GRAM per slot) for queries in the first m coordinates; new
  * array, sl2i_free() it. A box hierarchy in n dimensions is one in its
  * first m coordinates as well (projection keeps containment), so a single
  * tree serves every m <= n. */
