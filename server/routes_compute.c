@@ -515,7 +515,14 @@ nearest_work(req *r, bool canceled)
         dist_req q = p->q;
         q.a = qid;
         q.b = hits[i].id;
-        if (stored) {
+        dist_req rq = q; /* the reverse pair, e.g. stored by a matrix job */
+        rq.a = q.b;
+        rq.b = q.a;
+        if (stored && cache_lookup(d, &rq, &o)) {
+            /* d_n is symmetric (the sign search is the same with the
+             * roles swapped); the stored reverse value differs from a fresh
+             * (a, b) search at most by rounding */
+        } else if (stored) {
             if (compute_distance(d, &q, http_progress, r, &o, &e) != 0) {
                 rc = -1;
             }

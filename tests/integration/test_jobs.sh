@@ -40,6 +40,12 @@ for i in 0 1 2; do for j in 0 1 2; do
 done; done
 ok $bad "matrix entries are the (cached) /v1/distance values"
 
+# nearest from the last shape finds every pair in the cache (the job stored
+# them as (earlier, later): the reverse pairs count)
+req POST /v1/nearest -d "{\"shape\":\"${ids[2]}\",\"k\":2,\"n\":6}"
+is "$(jbody .computed)" 0 "nearest after the job computes nothing"
+check "nearest after the job: the matrix row, sorted" jq -e --slurpfile f "$T/job.json" '[.results[].distance] == ([$f[0].matrix[2][0], $f[0].matrix[2][1]] | sort)' "$T/body"
+
 req POST /v1/jobs -d '{"type":"matrix","label":"set1","n":6}'
 is "$STATUS" 202 "job by label"
 J2=$(jbody .id)
