@@ -75,9 +75,12 @@ expect_error 503 overloaded "queue full"
 check "503 has Retry-After" test -n "$(header Retry-After)"
 
 stop_daemon
-write_conf "workers=1" "request_timeout_s=0.3"
+# A pair whose exhaustive d_16 was never computed (the slow phase above only
+# pairs ids[0] with others, and may have cached them), and a deadline far
+# below any search time, so the answer cannot be a cached 200 or a fast win.
+write_conf "workers=1" "request_timeout_s=0.001"
 start_daemon
-req POST /v1/distance -d "{\"a\":\"${ids[0]}\",\"b\":\"${ids[1]}\",\"n\":16,\"method\":\"exhaustive\"}"
+req POST /v1/distance -d "{\"a\":\"${ids[2]}\",\"b\":\"${ids[3]}\",\"n\":16,\"method\":\"exhaustive\"}"
 expect_error 504 deadline_exceeded "a search past the deadline"
 req GET /v1/health
 is "$STATUS" 200 "daemon fine after 504"
