@@ -46,7 +46,7 @@ pair() {
                --arg tz "$(echo "$t2 - $t1" | bc)" \
                '{pair:$p, method:$m, pairs, mean, mean_sym, within025:.curve[25],
                  within025_sym:(.curve_sym[25] // null), map_s:($tm|tonumber),
-                 refine_s:($tz|tonumber)}' | tee -a "$O/results.jsonl"
+                 refine_s:($tz|tonumber), curve, curve_sym}' | tee -a "$O/results.jsonl"
     done
 }
 

@@ -665,6 +665,12 @@ cmd_evaluate_map(int argc, char **argv)
             rc = EXIT_BAD_INPUT;
             goto out1;
         }
+        if (!isfinite(mc.w[3 * r]) || !isfinite(mc.w[3 * r + 1]) || !isfinite(mc.w[3 * r + 2])) {
+            fprintf(stderr, "specl2: %s: row for vertex %lld has non-finite barycentric weights\n",
+                    map_path, (long long)s);
+            rc = EXIT_BAD_INPUT;
+            goto out1;
+        }
         mtri[r] = (int32_t)tinv[mc.tri[r]];
         memcpy(bary + 3 * r, mc.w + 3 * r, 3 * sizeof(double));
         int64_t sv = -1;
