@@ -23,7 +23,7 @@ targets=(
   subcortical/enigma_lh_thalamus.off
   subcortical/enigma_lh_putamen.off
   subcortical/enigma_lh_pallidum.off
-  subcortical/enigma_lh_caudate.off
+  # enigma_lh_caudate.off is left out: its face 17 repeats a vertex position (zero area)
   tosca_r5k/cat0.off
   tosca_r5k/dog0.off
   tosca_r5k/horse0.off
