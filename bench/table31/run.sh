@@ -5,7 +5,7 @@
 # Markdown table with distances, times and the FBS error
 # (exhaustive - FBS) / exhaustive (<= 0: FBS is an upper bound).
 #
-# usage: bench/table31/run.sh [BUILD_DIR]   (default: build)
+# usage: [TARGETS="subcortical/x.off ..."] bench/table31/run.sh [BUILD_DIR]   (default: build)
 set -euo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 build=${1:-$here/build}
@@ -35,6 +35,7 @@ spec() { # mesh -> spectrum file (largest component kept: enigma caudate has two
   [ -f "$out" ] || "$specl2" eigen "$1" -k $K -o "$out" --largest-component >/dev/null
   echo "$out"
 }
+if [ -n "${TARGETS:-}" ]; then read -r -a targets <<<"$TARGETS"; fi
 r=$(spec "$ref")
 echo "| target | vertices | exhaustive d_15 | time (s) | FBS n0=3 | time (s) | error | FBS n0=4 | time (s) | error |"
 echo "|---|---|---|---|---|---|---|---|---|---|"
