@@ -323,19 +323,44 @@ pair_distance(const shape *sa, const shape *sb, const pair_args *a, sl2_embed **
     return st;
 }
 
-static int
-load_pair(char **argv, const pair_args *a, shape *sa, shape *sb)
+/* Everything distance and map share: both shapes, their embeddings and d_n. */
+typedef struct pair_run {
+    shape sa, sb;
+    sl2_embed *ea, *eb;
+    sl2_distance_result res;
+    double embed_s;
+} pair_run;
+
+static void
+pair_run_finish(pair_run *r)
 {
+    sl2_embed_destroy(r->ea);
+    sl2_embed_destroy(r->eb);
+    shape_finish(&r->sa);
+    shape_finish(&r->sb);
+}
+
+/* Load A and B (argv[0], argv[1]) and compute d_n; returns 0 or an exit
+ * status (the message is printed, r is finished). */
+static int
+pair_run_start(char **argv, const pair_args *a, pair_run *r)
+{
+    memset(r, 0, sizeof(*r));
     sl2_error err;
     sl2_error_clear(&err);
-    if (shape_load(sa, argv[0], &a->mo, a->n, false, &err) != SL2_OK) {
-        return fail(argv[0], &err);
+    int rc = 0;
+    if (shape_load(&r->sa, argv[0], &a->mo, a->n, false, &err) != SL2_OK) {
+        rc = fail(argv[0], &err);
+    } else if (shape_load(&r->sb, argv[1], &a->mo, a->n, false, &err) != SL2_OK) {
+        rc = fail(argv[1], &err);
+    } else if (pair_distance(&r->sa, &r->sb, a, &r->ea, &r->eb, &r->res, &r->embed_s, &err) !=
+               SL2_OK) {
+        rc = fail(NULL, &err);
     }
-    if (shape_load(sb, argv[1], &a->mo, a->n, false, &err) != SL2_OK) {
-        shape_finish(sa);
-        return fail(argv[1], &err);
+    if (rc != 0) {
+        pair_run_finish(r);
     }
-    return 0;
+    return rc;
 }
 
 int
@@ -349,20 +374,12 @@ cmd_distance(int argc, char **argv)
     if (a.out || a.both) {
         return usage_error("%s: -o and --both belong to `specl2 map`", "distance");
     }
-    shape sa, sb;
-    if ((rc = load_pair(argv + optind, &a, &sa, &sb)) != 0) {
+    pair_run r;
+    if ((rc = pair_run_start(argv + optind, &a, &r)) != 0) {
         return rc;
     }
-    sl2_error err;
-    sl2_error_clear(&err);
-    sl2_embed *ea = NULL, *eb = NULL;
-    sl2_distance_result res;
-    double embed_s = 0;
-    sl2_status st = pair_distance(&sa, &sb, &a, &ea, &eb, &res, &embed_s, &err);
-    if (st != SL2_OK) {
-        rc = fail(NULL, &err);
-        goto done;
-    }
+    const sl2_distance_result res = r.res;
+    const shape sa = r.sa, sb = r.sb;
     if (a.json) {
         json_t *signs = json_array();
         for (int i = 0; i < a.n; i++) {
@@ -373,7 +390,7 @@ cmd_distance(int argc, char **argv)
             "distance", res.distance, "signs", signs, "ab", res.ab, "ba", res.ba, "n", a.n,
             "n0", a.exhaustive ? a.n : a.n0, "method", a.exhaustive ? "exhaustive" : "fbs",
             "sign_vectors", (json_int_t)res.sign_vectors, "pruned", (json_int_t)res.pruned,
-            "timings", "search_s", res.search_s, "build_s", res.build_s, "embed_s", embed_s,
+            "timings", "search_s", res.search_s, "build_s", res.build_s, "embed_s", r.embed_s,
             "load_s", sa.load_s + sb.load_s, "eigen_s", sa.eigen_s + sb.eigen_s);
         rc = json_print(j);
     } else {
@@ -389,11 +406,7 @@ cmd_distance(int argc, char **argv)
                res.build_s);
         rc = 0;
     }
-done:
-    sl2_embed_destroy(ea);
-    sl2_embed_destroy(eb);
-    shape_finish(&sa);
-    shape_finish(&sb);
+    pair_run_finish(&r);
     return rc;
 }
 
@@ -468,21 +481,13 @@ cmd_map(int argc, char **argv)
     if (!a.out) {
         return usage_error("%s needs -o MAP.csv", "map");
     }
-    shape sa, sb;
-    if ((rc = load_pair(argv + optind, &a, &sa, &sb)) != 0) {
+    pair_run r;
+    if ((rc = pair_run_start(argv + optind, &a, &r)) != 0) {
         return rc;
     }
-    sl2_error err;
-    sl2_error_clear(&err);
-    sl2_embed *ea = NULL, *eb = NULL;
-    sl2_distance_result res;
-    double embed_s = 0;
-    sl2_status st = pair_distance(&sa, &sb, &a, &ea, &eb, &res, &embed_s, &err);
-    if (st != SL2_OK) {
-        rc = fail(NULL, &err);
-        goto done;
-    }
-    rc = write_map(a.out, &sa, &sb, ea, eb, a.n, res.signs, a.threads);
+    const sl2_distance_result res = r.res;
+    const shape sa = r.sa, sb = r.sb;
+    rc = write_map(a.out, &sa, &sb, r.ea, r.eb, a.n, res.signs, a.threads);
     if (rc == 0 && a.both) {
         char *ba = malloc(strlen(a.out) + 8);
         if (!ba) {
@@ -495,7 +500,7 @@ cmd_map(int argc, char **argv)
         } else {
             sprintf(ba, "%s.ba.csv", a.out);
         }
-        rc = write_map(ba, &sb, &sa, eb, ea, a.n, res.signs, a.threads);
+        rc = write_map(ba, &sb, &sa, r.eb, r.ea, a.n, res.signs, a.threads);
         if (rc == 0) {
             fprintf(stderr, "specl2: wrote %s and %s (d_%d = %.6g)\n", a.out, ba, a.n, res.distance);
         }
@@ -504,10 +509,7 @@ cmd_map(int argc, char **argv)
         fprintf(stderr, "specl2: wrote %s (d_%d = %.6g)\n", a.out, a.n, res.distance);
     }
 done:
-    sl2_embed_destroy(ea);
-    sl2_embed_destroy(eb);
-    shape_finish(&sa);
-    shape_finish(&sb);
+    pair_run_finish(&r);
     return rc;
 }
 
