@@ -433,22 +433,149 @@ sl2i_bvh_build(const double *pts, size_t nv, int stride, int n, const int32_t *f
     return SL2_OK;
 }
 
-sl2_status
-sl2i_bvh_gram(const sl2i_bvh *b, int m, double **out, sl2_error *err)
+/* ------------------------------------------------------------------ slabs
+ *
+ * A node of at most SLAB_MAX triangles is a small patch of the embedded
+ * surface, nearly flat at its own scale, but tilted against every axis:
+ * its box is loose (slack about its diameter), which is what makes a
+ * query far from the surface visit many nodes. Its slab is tight: with an
+ * orthonormal pair u1, u2 spanning the plane of its middle triangle and a
+ * centre c, every vertex p = c + s u1 + t u2 + r with r orthogonal to both,
+ * s in [s_lo, s_hi], t in [t_lo, t_hi], |r| <= h; the set of such points
+ * is convex, so it holds the triangles too, and for a query
+ * q = c + al u1 + be u2 + r_q,
+ *   |q - p|^2 = (al - s)^2 + (be - t)^2 + |r_q - r|^2
+ *            >= dist(al, [s_lo, s_hi])^2 + dist(be, [t_lo, t_hi])^2 + max(0, |r_q| - h)^2.
+ * Its slack is the patch's thickness h, not its diameter. The extents are
+ * measured with the computed u1, u2 and padded, and |r_q|^2 = |q - c|^2 -
+ * al^2 - be^2 is reduced by its rounding bound, so the bound stays below
+ * the true distance; the remaining error (from u1, u2 being orthonormal
+ * only to rounding) is far below the pruning tolerance. */
+
+#define SLAB_MAX 32 /* triangles in the largest node that gets a slab */
+
+static void
+slab_fill(const sl2i_bvh *b, int m, size_t lo, size_t hi, double *sl)
 {
-    *out = NULL;
+    double *c = sl, *u1 = sl + m, *u2 = sl + 2 * m, *ext = sl + 3 * m;
+    ext[4] = -1.0;
+    const double *g = b->geo + ((lo + hi) / 2) * b->gstride;
+    double n1 = 0.0;
+    for (int k = 0; k < m; k++) {
+        c[k] = g[3 * k] + (g[3 * k + 1] + g[3 * k + 2]) / 3.0;
+        u1[k] = g[3 * k + 1];
+        n1 += u1[k] * u1[k];
+    }
+    if (!(n1 > 0.0)) {
+        return;
+    }
+    n1 = 1.0 / sqrt(n1);
+    double d = 0.0;
+    for (int k = 0; k < m; k++) {
+        u1[k] *= n1;
+        d += u1[k] * g[3 * k + 2];
+    }
+    double n2 = 0.0;
+    for (int k = 0; k < m; k++) {
+        u2[k] = g[3 * k + 2] - d * u1[k];
+        n2 += u2[k] * u2[k];
+    }
+    /* a thin middle triangle gives a poor plane: keep the box */
+    double e1 = 0.0;
+    for (int k = 0; k < m; k++) {
+        e1 += g[3 * k + 2] * g[3 * k + 2];
+    }
+    if (!(n2 > 1e-6 * e1)) {
+        return;
+    }
+    n2 = 1.0 / sqrt(n2);
+    for (int k = 0; k < m; k++) {
+        u2[k] *= n2;
+    }
+    double slo = INFINITY, shi = -INFINITY, tlo = INFINITY, thi = -INFINITY, h2 = 0.0, rmax = 0.0;
+    for (size_t i = lo; i < hi; i++) {
+        for (int j = 0; j < 3; j++) {
+            const double *p = b->pts + (size_t)b->vid[3 * i + (size_t)j] * (size_t)b->stride;
+            double ss = 0.0, tt = 0.0, rr = 0.0;
+            for (int k = 0; k < m; k++) {
+                double r = p[k] - c[k];
+                ss += r * u1[k];
+                tt += r * u2[k];
+                rr += r * r;
+            }
+            double res = 0.0;
+            for (int k = 0; k < m; k++) {
+                double r = p[k] - c[k] - ss * u1[k] - tt * u2[k];
+                res += r * r;
+            }
+            slo = ss < slo ? ss : slo;
+            shi = ss > shi ? ss : shi;
+            tlo = tt < tlo ? tt : tlo;
+            thi = tt > thi ? tt : thi;
+            h2 = res > h2 ? res : h2;
+            rmax = rr > rmax ? rr : rmax;
+        }
+    }
+    double cn = 0.0;
+    for (int k = 0; k < m; k++) {
+        cn = fabs(c[k]) > cn ? fabs(c[k]) : cn;
+    }
+    /* rounding of the projections and of the vertex rows p0 + e the
+     * distance routine evaluates: a few ulps of the coordinates */
+    double pad = 64.0 * (double)(m + 4) * DBL_EPSILON * (sqrt(rmax) + cn) + DBL_MIN;
+    ext[0] = slo - pad;
+    ext[1] = shi + pad;
+    ext[2] = tlo - pad;
+    ext[3] = thi + pad;
+    ext[4] = sqrt(h2) + pad;
+}
+
+sl2_status
+sl2i_bvh_view_init(const sl2i_bvh *b, int m, sl2i_bvh_view *v, sl2_error *err)
+{
+    memset(v, 0, sizeof(*v));
     if (m < 1 || m > b->dim) {
         return SL2_ERR(err, SL2_EINTERNAL, NULL, "hierarchy of %d dimensions queried in %d", b->dim, m);
     }
-    double *gm = sl2i_malloc_array(b->nt, SL2I_GRAM * sizeof(double));
-    if (!gm) {
-        return SL2_ENOMEM_ERR(err, "triangle Gram entries");
+    v->m = m;
+    v->gram = sl2i_malloc_array(b->nt, SL2I_GRAM * sizeof(double));
+    v->slab = sl2i_malloc_array(b->nnodes, SL2I_SLAB(m) * sizeof(double));
+    int32_t *rng = sl2i_malloc_array(b->nnodes, 2 * sizeof(int32_t));
+    if (!v->gram || !v->slab || !rng) {
+        sl2i_free(rng);
+        sl2i_bvh_view_free(v);
+        return SL2_ENOMEM_ERR(err, "triangle Gram entries and slabs");
     }
     for (size_t i = 0; i < b->nt; i++) {
-        gram_fill(gm + SL2I_GRAM * i, b->geo + i * b->gstride, b->dim, m);
+        gram_fill(v->gram + SL2I_GRAM * i, b->geo + i * b->gstride, b->dim, m);
     }
-    *out = gm;
+    /* slot range of every node, children before parents */
+    for (size_t nd = b->nnodes; nd-- > 0;) {
+        int32_t first = b->node[2 * nd], count = b->node[2 * nd + 1];
+        if (count > 0) {
+            rng[2 * nd] = first;
+            rng[2 * nd + 1] = first + count;
+        } else {
+            rng[2 * nd] = rng[2 * (size_t)first];
+            rng[2 * nd + 1] = rng[2 * (size_t)first + 3];
+        }
+        double *sl = v->slab + nd * SL2I_SLAB(m);
+        sl[SL2I_SLAB(m) - 1] = -1.0;
+        if (m >= 3 && rng[2 * nd + 1] - rng[2 * nd] <= SLAB_MAX) {
+            slab_fill(b, m, (size_t)rng[2 * nd], (size_t)rng[2 * nd + 1], sl);
+        }
+    }
+    sl2i_free(rng);
     return SL2_OK;
+}
+
+void
+sl2i_bvh_view_free(sl2i_bvh_view *v)
+{
+    sl2i_free(v->gram);
+    sl2i_free(v->slab);
+    v->gram = NULL;
+    v->slab = NULL;
 }
 
 void
@@ -497,6 +624,35 @@ box_d2(const double *box, int n, const double *q, int m, double limit)
     return d;
 }
 
+/* Lower bound of the squared distance from q to node nd's triangles: the
+ * slab's when the node has one, else the box's (early exit above limit). */
+static inline double
+node_d2(const sl2i_bvh *b, const sl2i_bvh_view *v, int32_t nd, const double *q, double limit)
+{
+    const int m = v->m;
+    if (v->slab) {
+        const double *sl = v->slab + (size_t)nd * SL2I_SLAB(m);
+        const double *ext = sl + 3 * m;
+        if (ext[4] >= 0.0) {
+            const double *c = sl, *u1 = sl + m, *u2 = sl + 2 * m;
+            double dc2 = 0.0, al = 0.0, be = 0.0;
+            for (int k = 0; k < m; k++) {
+                double r = q[k] - c[k];
+                dc2 += r * r;
+                al += r * u1[k];
+                be += r * u2[k];
+            }
+            double ds = al < ext[0] ? ext[0] - al : (al > ext[1] ? al - ext[1] : 0.0);
+            double dt = be < ext[2] ? ext[2] - be : (be > ext[3] ? be - ext[3] : 0.0);
+            double rp2 = dc2 - al * al - be * be - 8.0 * (double)(m + 4) * DBL_EPSILON * dc2;
+            double dn = rp2 > 0.0 ? sqrt(rp2) - ext[4] : 0.0;
+            dn = dn > 0.0 ? dn : 0.0;
+            return ds * ds + dt * dt + dn * dn;
+        }
+    }
+    return box_d2(b->box + (size_t)nd * 2 * (size_t)b->dim, b->dim, q, m, limit);
+}
+
 /* Pruning threshold for a best squared distance: boxes farther than
  * sqrt(best2) + tol cannot hold a triangle whose computed distance is at
  * or below best (rounding in either computation is far below tol). */
@@ -513,17 +669,18 @@ prune_thr(double best2, double tol)
 #define STACK_MAX 128
 
 void
-sl2i_bvh_nearest_m(const sl2i_bvh *b, const double *gram, int m, const double *q, int32_t hint,
+sl2i_bvh_nearest_m(const sl2i_bvh *b, const sl2i_bvh_view *v, const double *q, int32_t hint,
                    double bound2, sl2i_hit *hit, uint64_t *visits)
 {
-    const int n = b->dim;
-    const size_t gs = b->gstride, bs2 = 2 * (size_t)n;
+    const int n = b->dim, m = v->m;
+    const double *gram = v->gram;
+    const size_t gs = b->gstride;
     double best2 = bound2;
     int32_t bestf = -1;
     double bs = 0.0, bt = 0.0;
     uint64_t nvis = 0;
     if (hint >= 0 && (size_t)hint < b->nt) {
-        double s, t;
+        double s = 0.0, t = 0.0;
         size_t sl = (size_t)b->slot[hint];
         double f = pt_slot(q, b->geo + sl * gs, n, gram + SL2I_GRAM * sl, m, best2, &s, &t);
         nvis++;
@@ -538,7 +695,7 @@ sl2i_bvh_nearest_m(const sl2i_bvh *b, const double *gram, int m, const double *q
     int32_t stack[STACK_MAX];
     double sd[STACK_MAX]; /* box distance when pushed; re-tested on pop as thr shrinks */
     int sp = 0;
-    double d0 = box_d2(b->box, n, q, m, thr);
+    double d0 = node_d2(b, v, 0, q, thr);
     if (d0 <= thr) {
         stack[sp] = 0;
         sd[sp++] = d0;
@@ -556,7 +713,7 @@ sl2i_bvh_nearest_m(const sl2i_bvh *b, const double *gram, int m, const double *q
                 if (f == hint) {
                     continue;
                 }
-                double s, t;
+                double s = 0.0, t = 0.0;
                 double d = pt_slot(q, b->geo + (size_t)i * gs, n, gram + SL2I_GRAM * (size_t)i, m, best2, &s, &t);
                 nvis++;
                 if (d < best2 || (d == best2 && (bestf < 0 || f < bestf))) {
@@ -571,8 +728,8 @@ sl2i_bvh_nearest_m(const sl2i_bvh *b, const double *gram, int m, const double *q
         }
         /* Children first, first+1: push the farther one first. The depth
          * of a median-split tree is below 32, so the stack cannot overflow. */
-        double dl = box_d2(b->box + (size_t)first * bs2, n, q, m, thr);
-        double dr = box_d2(b->box + (size_t)(first + 1) * bs2, n, q, m, thr);
+        double dl = node_d2(b, v, first, q, thr);
+        double dr = node_d2(b, v, first + 1, q, thr);
         int32_t near = first, far = first + 1;
         double dn = dl, df = dr;
         if (dr < dl) {
@@ -599,11 +756,111 @@ sl2i_bvh_nearest_m(const sl2i_bvh *b, const double *gram, int m, const double *q
     }
 }
 
+/* Binary min-heap of (box distance, node) for the best-first descent. */
+typedef struct heap_ent {
+    double d;
+    int32_t nd;
+} heap_ent;
+
+static inline void
+heap_push(heap_ent *h, int *n, double d, int32_t nd)
+{
+    int i = (*n)++;
+    while (i > 0) {
+        int p = (i - 1) / 2;
+        if (h[p].d <= d) {
+            break;
+        }
+        h[i] = h[p];
+        i = p;
+    }
+    h[i].d = d;
+    h[i].nd = nd;
+}
+
+static inline void
+heap_pop(heap_ent *h, int *n)
+{
+    heap_ent last = h[--(*n)];
+    int i = 0, sz = *n;
+    for (;;) {
+        int c = 2 * i + 1;
+        if (c >= sz) {
+            break;
+        }
+        if (c + 1 < sz && h[c + 1].d < h[c].d) {
+            c++;
+        }
+        if (h[c].d >= last.d) {
+            break;
+        }
+        h[i] = h[c];
+        i = c;
+    }
+    if (sz > 0) {
+        h[i] = last;
+    }
+}
+
+#define LOWER_MAX_EXPAND 256
+
+double
+sl2i_bvh_lower_m(const sl2i_bvh *b, const sl2i_bvh_view *v, const double *q, int32_t hint,
+                 int max_expand, uint64_t *visits)
+{
+    const int n = b->dim, m = v->m;
+    const double *gram = v->gram;
+    const size_t gs = b->gstride;
+    double best2 = INFINITY;
+    uint64_t nvis = 0;
+    if (max_expand > LOWER_MAX_EXPAND) {
+        max_expand = LOWER_MAX_EXPAND;
+    }
+    if (hint >= 0 && (size_t)hint < b->nt) {
+        double s = 0.0, t = 0.0;
+        size_t sl = (size_t)b->slot[hint];
+        best2 = pt_slot(q, b->geo + sl * gs, n, gram + SL2I_GRAM * sl, m, INFINITY, &s, &t);
+        nvis++;
+    }
+    /* each expansion pops one entry and pushes at most two */
+    heap_ent h[2 * LOWER_MAX_EXPAND + 2];
+    int hn = 0;
+    heap_push(h, &hn, node_d2(b, v, 0, q, INFINITY), 0);
+    for (int e = 0; hn > 0 && e < max_expand; e++) {
+        if (h[0].d >= best2) {
+            break; /* the frontier cannot hold anything nearer than best2 */
+        }
+        int32_t nd = h[0].nd;
+        heap_pop(h, &hn);
+        int32_t first = b->node[2 * nd], count = b->node[2 * nd + 1];
+        if (count > 0) {
+            for (int32_t i = first; i < first + count; i++) {
+                double s = 0.0, t = 0.0;
+                double d = pt_slot(q, b->geo + (size_t)i * gs, n, gram + SL2I_GRAM * (size_t)i, m, best2, &s, &t);
+                nvis++;
+                best2 = d < best2 ? d : best2;
+            }
+            continue;
+        }
+        for (int c = 0; c < 2; c++) {
+            double d = node_d2(b, v, first + c, q, best2);
+            if (d < best2) {
+                heap_push(h, &hn, d, first + c);
+            }
+        }
+    }
+    if (visits) {
+        *visits += nvis;
+    }
+    return hn > 0 && h[0].d < best2 ? h[0].d : best2;
+}
+
 void
 sl2i_bvh_nearest(const sl2i_bvh *b, const double *q, int32_t hint, double bound2, sl2i_hit *hit,
                  uint64_t *visits)
 {
-    sl2i_bvh_nearest_m(b, b->gram, b->dim, q, hint, bound2, hit, visits);
+    sl2i_bvh_view v = {b->dim, b->gram, NULL};
+    sl2i_bvh_nearest_m(b, &v, q, hint, bound2, hit, visits);
 }
 
 int32_t

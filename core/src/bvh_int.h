@@ -3,7 +3,9 @@
  *
  * The tree is an axis-aligned box hierarchy built top-down by median
  * splits of the triangle centroids along the widest centroid extent
- * (leaves of at most SL2I_BVH_LEAF triangles), boxes filled bottom-up.
+ * (leaves of at most SL2I_BVH_LEAF triangles), boxes filled bottom-up;
+ * a view (sl2i_bvh_view) adds, per query dimension m, flat slabs for the
+ * small nodes, which bound far queries much more tightly than boxes.
  * Each leaf slot stores the triangle as p0, e0 = p1 - p0, e1 = p2 - p0;
  * Gram entries per query dimension m are kept apart, so one tree in n
  * dimensions answers queries in any m <= n leading coordinates.
@@ -69,16 +71,39 @@ void sl2i_bvh_destroy(sl2i_bvh *b);
 void sl2i_bvh_nearest(const sl2i_bvh *b, const double *q, int32_t hint, double bound2,
                       sl2i_hit *hit, uint64_t *visits);
 
-/* Gram entries (SL2I_GRAM per slot) for queries in the first m coordinates; new
- * array, sl2i_free() it. A box hierarchy in n dimensions is one in its
- * first m coordinates as well (projection keeps containment), so a single
- * tree serves every m <= n. */
-sl2_status sl2i_bvh_gram(const sl2i_bvh *b, int m, double **out, sl2_error *err);
+/* What a query in the first m coordinates needs besides the tree: the
+ * triangles' Gram entries (SL2I_GRAM per slot) in m dimensions, and flat
+ * bounding slabs of the small nodes in m dimensions (see bvh.c: a node's
+ * triangles lie within distance h of a rectangle in a 2-plane, a far
+ * tighter bound than the box for the thin, nearly flat patches a small
+ * node holds). A box hierarchy in n dimensions is one in its first m
+ * coordinates as well (projection keeps containment), so a single tree
+ * serves every m <= n. */
+typedef struct sl2i_bvh_view {
+    int m;
+    double *gram;   /* SL2I_GRAM per slot */
+    double *slab;   /* SL2I_SLAB(m) per node; h < 0: no slab (use the box) */
+} sl2i_bvh_view;
 
-/* As sl2i_bvh_nearest, in the first m coordinates (q has m entries), with
- * gram from sl2i_bvh_gram(b, m) (or b->gram when m == b->dim). */
-void sl2i_bvh_nearest_m(const sl2i_bvh *b, const double *gram, int m, const double *q, int32_t hint,
+#define SL2I_SLAB(m) (3 * (size_t)(m) + 5) /* c, u1, u2 (m each), s_lo s_hi t_lo t_hi h */
+
+sl2_status sl2i_bvh_view_init(const sl2i_bvh *b, int m, sl2i_bvh_view *v, sl2_error *err);
+void sl2i_bvh_view_free(sl2i_bvh_view *v);
+
+/* As sl2i_bvh_nearest, in the first v->m coordinates (q has m entries). */
+void sl2i_bvh_nearest_m(const sl2i_bvh *b, const sl2i_bvh_view *v, const double *q, int32_t hint,
                         double bound2, sl2i_hit *hit, uint64_t *visits);
+
+/* A lower bound of the squared distance from q to the triangles (first m
+ * coordinates) from a best-first descent that expands at most max_expand
+ * nodes: the smallest of the best triangle found and the node bounds of
+ * the unexpanded frontier. Every triangle's computed squared distance is
+ * at least the result, up to the rounding the tolerance b->tol covers
+ * (callers subtract b->tol from its square root). Far cheaper than the
+ * exact query when q is far from the surface, which is what a losing sign
+ * vector looks like. `visits` as above. */
+double sl2i_bvh_lower_m(const sl2i_bvh *b, const sl2i_bvh_view *v, const double *q, int32_t hint,
+                        int max_expand, uint64_t *visits);
 
 /* Nearest vertex (of any face) to q (all n coordinates); ties: lowest vertex id. */
 int32_t sl2i_bvh_nearest_vertex(const sl2i_bvh *b, const double *q, double *d2);

@@ -24,13 +24,19 @@
  *  - ref_i - 2 |w_i restricted to the coordinates where gamma and the
  *    reference (best complete) sign vector differ|: the distance function
  *    is 1-Lipschitz and the two flipped query points are that far apart;
+ *  - screening: before a sign vector that has a best sibling to beat is
+ *    evaluated exactly, each vertex's bound is raised by a best-first
+ *    descent of at most SCREEN_EXPAND nodes (sl2i_bvh_lower_m: the nearest
+ *    node bound of the frontier), vertices with the most to gain first;
+ *    a losing sign vector's flipped points lie far from the surface,
+ *    where such a bound is close to the distance, so most losers are
+ *    abandoned here at a fraction of the cost of exact queries;
  *  - while a sign vector is evaluated, the running value (computed terms
  *    plus lower bounds of the rest) is a lower bound, and each query is
  *    given the remaining budget as a distance bound, so a far query stops
  *    as soon as the hierarchy proves it exceeds the budget.
  * Statistics (pruned) may vary with the thread count; results do not.
  */
-#define _GNU_SOURCE /* qsort_r */
 #include <math.h>
 #include <pthread.h>
 #include <stdatomic.h>
@@ -46,6 +52,7 @@
 
 #define CHUNK 64           /* query vertices per work item */
 #define MAX_EXHAUSTIVE 32  /* 2^32 sign vectors is the practical end of exhaustive search */
+#define SCREEN_EXPAND 16   /* node expansions per vertex in the screening pass (0: none) */
 
 void
 sl2_distance_opts_init(sl2_distance_opts *opts)
@@ -184,7 +191,7 @@ typedef struct vbuf {
  * trees hold n coordinates and each level keeps the Gram entries for its m. */
 typedef struct level {
     int m, start;
-    double *gram[2];    /* Gram entries of the trees' triangles in m dimensions */
+    sl2i_bvh_view view[2]; /* the trees' Gram entries and slabs in m dimensions */
     vbuf cur[2];        /* the last evaluation */
     vbuf ref[2];        /* the best complete sibling so far */
     bool have_ref;
@@ -243,7 +250,7 @@ search_free(search *s)
         for (int k = 0; k < s->nlev; k++) {
             level *lv = &s->lev[k];
             for (int d = 0; d < 2; d++) {
-                sl2i_free(lv->gram[d]);
+                sl2i_bvh_view_free(&lv->view[d]);
                 vbuf_free(&lv->cur[d]);
                 vbuf_free(&lv->ref[d]);
             }
@@ -283,7 +290,7 @@ surface_point(const sl2_embed *t, int32_t f, double ss, double tt, int m, double
 static sl2_status
 level_trees(search *s, level *lv, sl2_error *err)
 {
-    if (lv->gram[0]) {
+    if (lv->view[0].gram) {
         return SL2_OK;
     }
     double t0 = sl2i_now();
@@ -295,7 +302,7 @@ level_trees(search *s, level *lv, sl2_error *err)
                 SL2_OK) {
             return st;
         }
-        if ((st = sl2i_bvh_gram(s->tree[d], lv->m, &lv->gram[d], err)) != SL2_OK) {
+        if ((st = sl2i_bvh_view_init(s->tree[d], lv->m, &lv->view[d], err)) != SL2_OK) {
             return st;
         }
     }
@@ -307,8 +314,7 @@ static void
 level_drop_trees(level *lv)
 {
     for (int d = 0; d < 2; d++) {
-        sl2i_free(lv->gram[d]);
-        lv->gram[d] = NULL;
+        sl2i_bvh_view_free(&lv->view[d]);
     }
 }
 
@@ -321,6 +327,7 @@ typedef struct evaljob {
     double thr;              /* abandon once a running value exceeds it */
     const int32_t *hint[2];  /* per-vertex hint faces or NULL */
     bool have_lb, use_order;
+    int lower_expand;        /* > 0: only raise the lower bounds (screening pass) */
     size_t nch[2], nitems;
     atomic_size_t next;
     atomic_int abandoned;
@@ -329,6 +336,47 @@ typedef struct evaljob {
     atomic_uint_fast64_t visits;
     atomic_uint_fast64_t queries;
 } evaljob;
+
+/* Screening pass over one chunk: raise each vertex's lower bound with a
+ * bounded best-first descent (sl2i_bvh_lower_m) and add the gain to the
+ * running value; abandon once it exceeds thr. Nothing exact is stored. */
+static void
+lower_item(evaljob *j, int dn, size_t chunk)
+{
+    search *s = j->s;
+    level *lv = j->lv;
+    const sl2_embed *qe = s->emb[dn];
+    const int m = lv->m;
+    const double *wts = qe->weights;
+    double *lb = s->lb[dn];
+    const int32_t *order = s->order[dn];
+    size_t nq = s->nq[dn];
+    size_t lo = chunk * CHUNK, hi = lo + CHUNK < nq ? lo + CHUNK : nq;
+    double acc = 0.0;
+    uint64_t vis = 0;
+    double q[SL2_MAX_DIM];
+    for (size_t pos = lo; pos < hi; pos++) {
+        size_t i = (size_t)order[pos];
+        if (!(wts[i] > 0.0)) {
+            continue;
+        }
+        flip_query(qe->points + i * (size_t)qe->dim, m, j->gamma, q);
+        int32_t hint = j->hint[dn] ? j->hint[dn][i] : -1;
+        double l2 = sl2i_bvh_lower_m(s->tree[dn], &lv->view[dn], q, hint, j->lower_expand, &vis);
+        double l = sqrt(l2) - s->tol;
+        if (l > lb[i]) {
+            acc += wts[i] * (l - lb[i]);
+            lb[i] = l;
+        }
+    }
+    atomic_fetch_add(&j->visits, vis);
+    pthread_mutex_lock(&j->mu);
+    j->V[dn] += acc;
+    if (j->V[dn] > j->thr) {
+        atomic_store(&j->abandoned, 1);
+    }
+    pthread_mutex_unlock(&j->mu);
+}
 
 static void
 eval_item(evaljob *j, int dn, size_t chunk)
@@ -369,7 +417,7 @@ eval_item(evaljob *j, int dn, size_t chunk)
         }
         sl2i_hit h;
         int32_t hint = j->hint[dn] ? j->hint[dn][i] : -1;
-        sl2i_bvh_nearest_m(s->tree[dn], lv->gram[dn], m, q, hint, bound2, &h, &vis);
+        sl2i_bvh_nearest_m(s->tree[dn], &lv->view[dn], q, hint, bound2, &h, &vis);
         nqd++;
         if (h.face < 0) {
             atomic_store(&j->abandoned, 1);
@@ -417,15 +465,21 @@ eval_worker(void *arg)
             dn = j->nch[0] > j->nch[1] ? 0 : 1;
             c = k - both;
         }
-        eval_item(j, dn, c);
+        if (j->lower_expand > 0) {
+            lower_item(j, dn, c);
+        } else {
+            eval_item(j, dn, c);
+        }
     }
 }
 
-/* Evaluate gamma at level lv into lv->cur. Returns true when complete
- * (values in lv->cur_val, summed in vertex order), false when abandoned. */
+/* One pass over both directions' query vertices: screening (raise the
+ * lower bounds, lower_expand > 0) or exact evaluation into lv->cur. V0:
+ * the lower bounds' sums the running values start from. False when the
+ * pass was abandoned. */
 static bool
-evaluate(search *s, level *lv, uint64_t gamma, double thr, bool have_lb, const double lbsum[2],
-         const int32_t *const hint[2], bool use_order)
+run_pass(search *s, level *lv, uint64_t gamma, double thr, const int32_t *const hint[2], int lower_expand,
+         bool have_lb, bool use_order, const double V0[2])
 {
     evaljob j;
     memset(&j, 0, sizeof(j));
@@ -435,6 +489,7 @@ evaluate(search *s, level *lv, uint64_t gamma, double thr, bool have_lb, const d
     j.thr = thr;
     j.hint[0] = hint[0];
     j.hint[1] = hint[1];
+    j.lower_expand = lower_expand;
     j.have_lb = have_lb;
     j.use_order = use_order;
     j.nch[0] = (s->nq[0] + CHUNK - 1) / CHUNK;
@@ -444,24 +499,49 @@ evaluate(search *s, level *lv, uint64_t gamma, double thr, bool have_lb, const d
     atomic_init(&j.abandoned, 0);
     atomic_init(&j.visits, 0);
     atomic_init(&j.queries, 0);
-    j.V[0] = have_lb ? lbsum[0] : 0.0;
-    j.V[1] = have_lb ? lbsum[1] : 0.0;
+    j.V[0] = V0[0];
+    j.V[1] = V0[1];
     pthread_mutex_init(&j.mu, NULL);
     pool_run(&s->pool, eval_worker, &j);
     pthread_mutex_destroy(&j.mu);
     s->visits += atomic_load(&j.visits);
     s->queries += atomic_load(&j.queries);
-    if (atomic_load(&j.abandoned)) {
+    return !atomic_load(&j.abandoned);
+}
+
+/* sum_i w_i x_i in vertex order (so that it never depends on threads) */
+static double
+weighted_sum(const double *w, const double *x, size_t n)
+{
+    double v = 0.0;
+    for (size_t i = 0; i < n; i++) {
+        v += w[i] * x[i];
+    }
+    return v;
+}
+
+/* Evaluate gamma at level lv into lv->cur. Returns true when complete
+ * (values in lv->cur_val, summed in vertex order), false when abandoned. */
+static bool
+evaluate(search *s, level *lv, uint64_t gamma, double thr, bool have_lb, double lbsum[2],
+         const int32_t *const hint[2], bool use_order)
+{
+    if (have_lb && use_order && thr < INFINITY && SCREEN_EXPAND > 0) {
+        /* screening: cheap lower bounds in the same order first; most
+         * losing sign vectors end here */
+        if (!run_pass(s, lv, gamma, thr, hint, SCREEN_EXPAND, true, true, lbsum)) {
+            return false;
+        }
+        for (int d = 0; d < 2; d++) {
+            lbsum[d] = weighted_sum(s->emb[d]->weights, s->lb[d], s->nq[d]);
+        }
+    }
+    const double zero[2] = {0.0, 0.0};
+    if (!run_pass(s, lv, gamma, thr, hint, 0, have_lb, use_order, have_lb ? lbsum : zero)) {
         return false;
     }
     for (int d = 0; d < 2; d++) {
-        const double *wts = s->emb[d]->weights;
-        const double *dd = lv->cur[d].d;
-        double v = 0.0;
-        for (size_t i = 0; i < s->nq[d]; i++) {
-            v += wts[i] * dd[i];
-        }
-        lv->cur_val[d] = v;
+        lv->cur_val[d] = weighted_sum(s->emb[d]->weights, lv->cur[d].d, s->nq[d]);
     }
     return true;
 }
@@ -524,25 +604,15 @@ lower_bounds(search *s, level *lv, uint64_t gamma, const vbuf *parent, double th
     return true;
 }
 
-static int
-key_desc(const void *x, const void *y, void *keys_)
-{
-    const double *keys = keys_;
-    int32_t a = *(const int32_t *)x, b = *(const int32_t *)y;
-    if (keys[a] > keys[b]) {
-        return -1;
-    }
-    if (keys[a] < keys[b]) {
-        return 1;
-    }
-    return a < b ? -1 : (a > b);
-}
-
 /* Process first the query vertices whose term can rise most above its
  * lower bound (A_i (ub_i - lb_i), ub_i the distance to a known nearby
  * surface point: the best sibling's or the parent's nearest point), so
  * that a losing sign vector is abandoned early. Only the order of work
- * changes; sums are still formed in vertex order. */
+ * changes; sums are still formed in vertex order. The order is a bucket
+ * sort by half-octaves of the key (O(N), stable, deterministic): only the
+ * first few hundred vertices matter, and only roughly. */
+#define ORDER_BUCKETS 64
+
 static void
 order_vertices(search *s, level *lv, uint64_t gamma, const vbuf *src)
 {
@@ -550,6 +620,8 @@ order_vertices(search *s, level *lv, uint64_t gamma, const vbuf *src)
     double q[SL2_MAX_DIM], y[SL2_MAX_DIM];
     for (int dn = 0; dn < 2; dn++) {
         const sl2_embed *qe = s->emb[dn], *te = s->emb[1 - dn];
+        double *key = s->key[dn];
+        double kmax = 0.0;
         for (size_t i = 0; i < s->nq[dn]; i++) {
             flip_query(qe->points + i * (size_t)qe->dim, m, gamma, q);
             surface_point(te, src[dn].tri[i], src[dn].st[2 * i], src[dn].st[2 * i + 1], m, y);
@@ -557,10 +629,26 @@ order_vertices(search *s, level *lv, uint64_t gamma, const vbuf *src)
             for (int k = 0; k < m; k++) {
                 r2 += (q[k] - y[k]) * (q[k] - y[k]);
             }
-            s->key[dn][i] = qe->weights[i] * (sqrt(r2) - s->lb[dn][i]);
-            s->order[dn][i] = (int32_t)i;
+            key[i] = qe->weights[i] * (sqrt(r2) - s->lb[dn][i]);
+            kmax = key[i] > kmax ? key[i] : kmax;
         }
-        qsort_r(s->order[dn], s->nq[dn], sizeof(int32_t), key_desc, s->key[dn]);
+        size_t cnt[ORDER_BUCKETS + 1] = {0};
+        /* bucket b = floor(-2 log2(key / kmax)), clamped; 0 holds the largest */
+        for (size_t i = 0; i < s->nq[dn]; i++) {
+            int b = ORDER_BUCKETS - 1;
+            if (key[i] > 0.0 && kmax > 0.0) {
+                double l = -2.0 * log2(key[i] / kmax);
+                b = l < (double)(ORDER_BUCKETS - 1) ? (int)l : ORDER_BUCKETS - 1;
+            }
+            key[i] = (double)b; /* the key itself is not needed any more */
+            cnt[b + 1]++;
+        }
+        for (int b = 0; b < ORDER_BUCKETS; b++) {
+            cnt[b + 1] += cnt[b];
+        }
+        for (size_t i = 0; i < s->nq[dn]; i++) {
+            s->order[dn][cnt[(int)key[i]]++] = (int32_t)i;
+        }
     }
 }
 

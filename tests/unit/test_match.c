@@ -348,6 +348,69 @@ check_bvh(const char *what, const double *pts, size_t nv, int stride, int m, con
     sl2i_bvh_destroy(b);
 }
 
+/* Queries through a view (Gram entries and slabs in the first m of the
+ * tree's nb coordinates, the way the sign search uses them): the exact
+ * query equals brute force in m dimensions, bit for bit, whatever the hint
+ * and bound; the screening bound never exceeds the true distance. */
+static void
+check_view(const char *what, const double *pts, size_t nv, int stride, int nb, int m, const int32_t *faces,
+           size_t nf, const double *queries, size_t nq, int qstride)
+{
+    double scale = 0;
+    for (size_t i = 0; i < nv * (size_t)stride; i++) {
+        scale = fmax(scale, fabs(pts[i]));
+    }
+    sl2i_bvh *b = NULL;
+    sl2i_bvh_view v;
+    sl2_error err;
+    if (!tap_ok(sl2i_bvh_build(pts, nv, stride, nb, faces, nf, scale, &b, &err) == SL2_OK, "%s: build", what)) {
+        return;
+    }
+    if (!tap_ok(sl2i_bvh_view_init(b, m, &v, &err) == SL2_OK, "%s: view", what)) {
+        sl2i_bvh_destroy(b);
+        return;
+    }
+    size_t slabs = 0;
+    for (size_t nd = 0; nd < b->nnodes; nd++) {
+        slabs += v.slab[nd * SL2I_SLAB(m) + SL2I_SLAB(m) - 1] >= 0.0;
+    }
+    int bad = 0, bad_hint = 0, bad_bound = 0, bad_lower = 0;
+    double lsum = 0.0, dsum = 0.0; /* the 16-expansion bound and the truth, summed */
+    uint64_t visits = 0;
+    for (size_t i = 0; i < nq; i++) {
+        const double *q = queries + i * (size_t)qstride;
+        double bd;
+        int32_t bf;
+        brute_nearest(pts, stride, m, faces, nf, q, &bd, &bf);
+        sl2i_hit h, h2, h3;
+        sl2i_bvh_nearest_m(b, &v, q, -1, INFINITY, &h, &visits);
+        bad += h.d2 != bd || h.face != bf;
+        sl2i_bvh_nearest_m(b, &v, q, (int32_t)(i * 13 % nf), INFINITY, &h2, NULL);
+        bad_hint += h2.d2 != bd || h2.face != bf;
+        sl2i_bvh_nearest_m(b, &v, q, -1, bd * 0.999 - 1e-300, &h3, NULL);
+        bad_bound += bd > 0 && h3.face != -1;
+        const int expand[] = {1, 4, 16, 1000};
+        for (int e = 0; e < 4; e++) {
+            double l2 = sl2i_bvh_lower_m(b, &v, q, e % 2 ? bf : -1, expand[e], NULL);
+            double l = sqrt(l2) - b->tol;
+            bad_lower += l > sqrt(bd);
+            if (expand[e] == 16) {
+                lsum += fmax(l, 0.0);
+                dsum += sqrt(bd);
+            }
+        }
+    }
+    tap_ok(bad == 0, "%s: view query equals brute force in %d of %d dimensions on %zu queries (%d bad; "
+           "%zu slabs of %zu nodes; %.1f triangle tests per query vs %zu)", what, m, nb, nq, bad, slabs, b->nnodes,
+           (double)visits / (double)nq, nf);
+    tap_ok(bad_hint == 0, "%s: view query independent of the hint", what);
+    tap_ok(bad_bound == 0, "%s: view query honours the bound", what);
+    tap_ok(bad_lower == 0, "%s: screening bound below the true distance for 1..1000 expansions "
+           "(16 expansions: %.0f%% of the summed distances)", what, dsum > 0 ? 100.0 * lsum / dsum : 100.0);
+    sl2i_bvh_view_free(&v);
+    sl2i_bvh_destroy(b);
+}
+
 static void
 test_bvh(void)
 {
@@ -369,6 +432,7 @@ test_bvh(void)
         char what[64];
         snprintf(what, sizeof(what), "random soup m=%d", m);
         check_bvh(what, pts, nv, m, m, faces, nf, qs, nq, m);
+        check_view(what, pts, nv, m, m, m, faces, nf, qs, nq, m);
         free(pts);
         free(faces);
         free(qs);
@@ -394,9 +458,13 @@ test_bvh(void)
         snprintf(what, sizeof(what), "embedded torus m=%d, other surface", m);
         check_bvh(what, sl2_embed_points(A.emb), A.nv, 20, m, sl2_embed_faces(A.emb), sl2_embed_face_count(A.emb), qs,
                   nq, 20);
+        check_view(what, sl2_embed_points(A.emb), A.nv, 20, 20, m, sl2_embed_faces(A.emb),
+                   sl2_embed_face_count(A.emb), qs, nq, 20);
         snprintf(what, sizeof(what), "embedded torus m=%d, own vertices", m);
         check_bvh(what, sl2_embed_points(A.emb), A.nv, 20, m, sl2_embed_faces(A.emb), sl2_embed_face_count(A.emb),
                   sl2_embed_points(A.emb), 120, 20);
+        check_view(what, sl2_embed_points(A.emb), A.nv, 20, 20, m, sl2_embed_faces(A.emb),
+                   sl2_embed_face_count(A.emb), sl2_embed_points(A.emb), 120, 20);
         free(qs);
     }
     synth_shape_free(&A);
