@@ -6,6 +6,7 @@
 #define SL2_CLI_H
 
 #include <stdbool.h>
+#include <stdio.h>
 #include <jansson.h>
 
 #include "sl2/sl2.h"
@@ -63,5 +64,14 @@ int cmd_matrix(int argc, char **argv);   /* cmd_retrieval.c */
 int cmd_mds(int argc, char **argv);
 int cmd_evaluate(int argc, char **argv);
 int cmd_refine_map(int argc, char **argv);
+int cmd_remote(int argc, char **argv);   /* cmd_remote.c: the specl2d client (libcurl) */
+
+/* cmd_retrieval.c helpers shared with cmd_remote.c */
+void csv_field(FILE *f, const char *s);            /* one RFC 4180 field */
+char *base_name(const char *path);                 /* new: "dir/cat0.off" -> "cat0" */
+/* --labels CSV (rows file,label) onto labels[0..n) by path or name */
+int labels_from_csv(const char *csv, char **paths, size_t n, char **names, char **labels);
+int matrix_csv_output(const char *path, size_t n, char **names, char **labels, double *d,
+                      bool evaluate);
 
 #endif

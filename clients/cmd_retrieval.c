@@ -43,7 +43,7 @@ json_row(const double *v, size_t n)
     return a;
 }
 
-static void
+void
 csv_field(FILE *f, const char *s)
 {
     if (strpbrk(s, ",\"\r\n") == NULL) {
@@ -469,9 +469,31 @@ evaluate_matrix(lmatrix *m, bool json, const char *confusion_path, json_t **json
     return rc;
 }
 
+/* The labelled matrix CSV of `specl2 matrix -o`, for `specl2 remote job`
+ * (cli.h): the arrays are borrowed; path "-" is stdout, NULL writes nothing.
+ * With evaluate and every label set, the retrieval evaluation follows on
+ * stdout as after `specl2 matrix -o`. */
+int
+matrix_csv_output(const char *path, size_t n, char **names, char **labels, double *d,
+                  bool evaluate)
+{
+    lmatrix m = {.count = n, .names = names, .labels = labels, .d = d};
+    int rc = path ? lmatrix_write(path, &m) : 0;
+    bool all_labelled = n >= 2;
+    for (size_t i = 0; i < n; i++) {
+        all_labelled &= labels[i][0] != '\0';
+    }
+    if (rc == 0 && evaluate && all_labelled) {
+        rc = evaluate_matrix(&m, false, NULL, NULL);
+    }
+    free(m.class_names);
+    free(m.label_id);
+    return rc;
+}
+
 /* ------------------------------------------------------------ labels */
 
-static char *
+char *
 base_name(const char *path)
 {
     const char *b = strrchr(path, '/');
@@ -527,7 +549,7 @@ dir_label(const char *path)
 
 /* --labels CSV: rows file,label; a row matches a FILE argument by the path
  * as given, by its base name with extension or without. */
-static int
+int
 labels_from_csv(const char *csv, char **paths, size_t n, char **names, char **labels)
 {
     size_t size;

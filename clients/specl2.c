@@ -50,6 +50,16 @@ static const char usage_text[] =
     "      1-NN leave-one-out accuracy, nearest neighbour, first/second tier, mAP\n"
     "  refine-map MAP.csv A B -o OUT.csv [--k0 20] [--k1 80] [--step 5]\n"
     "      ZoomOut spectral refinement of a vertex map A -> B (needs k1 eigenpairs)\n"
+    "  remote upload FILE... [--label L | --labels CSV] [--name N] [--wait] [--json]\n"
+    "  remote distance A B [-n 20] [--n0 4 | --exhaustive] [--json]\n"
+    "  remote nearest (ID | --mesh FILE) [-k 5] [-n 20] [--n0 4 | --exhaustive] [--label L]\n"
+    "  remote job (--shapes ID,ID,... | --label L) [-n 20] [--n0 4 | --exhaustive]\n"
+    "             [-o MATRIX.csv] [--mds mds.csv [--dims 2]] [--json] [--poll S] [--no-wait]\n"
+    "  remote job --status ID [-o MATRIX.csv] [--mds mds.csv] | remote job --cancel ID\n"
+    "      client of the specl2d daemon (ids: 64 hex digits from upload); every remote\n"
+    "      command takes --server URL (default $SPECL2_SERVER, else http://127.0.0.1:8080)\n"
+    "      and --token T (default $SPECL2_TOKEN); exit 2 when the server refuses (4xx),\n"
+    "      1 when it fails (5xx) or cannot be reached\n"
     "  help\n"
     "\n"
     "exit status: 0 ok, 2 bad input, 1 internal error\n";
@@ -72,6 +82,7 @@ static const struct {
     {"mds", cmd_mds},
     {"evaluate", cmd_evaluate},
     {"refine-map", cmd_refine_map},
+    {"remote", cmd_remote},
 };
 
 /* ------------------------------------------------------------ main */
