@@ -54,6 +54,10 @@ if get_option('server')
            depends: specl2d, protocol: 'tap', suite: ['integration', 'server'],
            env: it_env, timeout: 900)
     endforeach
+    # `specl2 remote` (clients/cmd_remote.c) against the live daemon
+    test('remote', bash, args: [files('integration/test_remote.sh')],
+         depends: [specl2d, specl2_cli], protocol: 'tap', suite: ['integration', 'cli'],
+         env: it_env, timeout: 600)
   endif
 endif
 
