@@ -388,3 +388,156 @@ sl2_knn_pivot_bounds(size_t count, size_t npivots, const double *dq, const doubl
         lower[x] = lb;
     }
 }
+
+/* ------------------------------------------------------------ staged k-nearest */
+
+/* binary min-heap of (bound, index) */
+static void
+heap_push(ranked *h, size_t *n, ranked e)
+{
+    size_t c = (*n)++;
+    while (c > 0) {
+        size_t p = (c - 1) / 2;
+        if (!before(e.d, e.i, h[p].d, h[p].i)) {
+            break;
+        }
+        h[c] = h[p];
+        c = p;
+    }
+    h[c] = e;
+}
+
+static ranked
+heap_pop(ranked *h, size_t *n)
+{
+    ranked top = h[0], last = h[--(*n)];
+    size_t c = 0;
+    for (;;) {
+        size_t l = 2 * c + 1, m = c;
+        ranked best = last;
+        if (l < *n && before(h[l].d, h[l].i, best.d, best.i)) {
+            m = l;
+            best = h[l];
+        }
+        if (l + 1 < *n && before(h[l + 1].d, h[l + 1].i, best.d, best.i)) {
+            m = l + 1;
+        }
+        if (m == c) {
+            break;
+        }
+        h[c] = h[m];
+        c = m;
+    }
+    if (*n > 0) {
+        h[c] = last;
+    }
+    return top;
+}
+
+/* insert (v, x) into the ascending top list index/value of found <= k */
+static void
+top_insert(size_t k, size_t *found, size_t *index, double *value, double v, size_t x)
+{
+    if (*found == k && !before(v, x, value[k - 1], index[k - 1])) {
+        return;
+    }
+    size_t p = *found < k ? (*found)++ : k - 1;
+    while (p > 0 && before(v, x, value[p - 1], index[p - 1])) {
+        value[p] = value[p - 1];
+        index[p] = index[p - 1];
+        p--;
+    }
+    value[p] = v;
+    index[p] = x;
+}
+
+sl2_status
+sl2_knn_staged(size_t count, int levels, const double *lower, const int *start, size_t k,
+               sl2_knn_level_fn fn, void *user, size_t *index, double *value, size_t *calls,
+               sl2_knn_result *res, sl2_error *err)
+{
+    if (res) {
+        memset(res, 0, sizeof(*res));
+    }
+    if (k < 1 || levels < 0 || !fn || !index || !value) {
+        return SL2_ERR(err, SL2_EINVAL, NULL,
+                       "staged k-nearest search needs k >= 1 (got %zu), levels >= 0 (got %d), a level function and output arrays",
+                       k, levels);
+    }
+    if (calls) {
+        memset(calls, 0, ((size_t)levels + 1) * sizeof(size_t));
+    }
+    if (count == 0) {
+        return SL2_OK;
+    }
+    ranked *heap = sl2i_malloc_array(count, sizeof(ranked));
+    int *level = sl2i_malloc_array(count, sizeof(int));
+    if (!heap || !level) {
+        sl2i_free(heap);
+        sl2i_free(level);
+        return SL2_ENOMEM_ERR(err, "the staged k-nearest candidate heap");
+    }
+    size_t found = 0, nh = 0, computed = 0;
+    sl2_status st = SL2_OK;
+    for (size_t x = 0; x < count && st == SL2_OK; x++) {
+        double lb = lower ? lower[x] : 0.0;
+        lb = (isnan(lb) || lb < 0) ? 0.0 : lb;
+        level[x] = start ? start[x] : 0;
+        if (level[x] < 0 || level[x] > levels + 1) {
+            st = SL2_ERR(err, SL2_EINVAL, NULL,
+                         "candidate %zu starts at level %d but levels run from 0 to %d (%d: value known)",
+                         x, level[x], levels, levels + 1);
+        } else if (level[x] == levels + 1) {
+            top_insert(k, &found, index, value, lb, x);
+        } else {
+            heap_push(heap, &nh, (ranked){lb, x});
+        }
+    }
+    while (st == SL2_OK && nh > 0) {
+        ranked c = heap_pop(heap, &nh);
+        /* every candidate left has a bound >= c.d; once that exceeds the
+         * k-th best beyond rounding, none can enter the top k */
+        if (found == k && c.d > value[k - 1] + BOUND_RTOL * fmax(1.0, fabs(value[k - 1]))) {
+            break;
+        }
+        int lv = level[c.i];
+        double v = NAN;
+        st = fn(user, c.i, lv, &v, err);
+        if (calls) {
+            calls[lv]++;
+        }
+        if (lv == levels) {
+            computed++;
+        }
+        if (st != SL2_OK) {
+            break;
+        }
+        if (lv < levels) {
+            level[c.i] = lv + 1;
+            if (v > c.d) { /* NaN: no information */
+                c.d = v;
+            }
+            heap_push(heap, &nh, c);
+            continue;
+        }
+        if (isnan(v)) {
+            st = SL2_ERR(err, SL2_ENUMERIC, NULL, "the distance to candidate %zu is not a number",
+                         c.i);
+            break;
+        }
+        if (v < c.d - BOUND_RTOL * fmax(1.0, fabs(c.d))) {
+            st = SL2_ERR(err, SL2_EINVAL, NULL,
+                         "candidate %zu has distance %.17g below its lower bound %.17g, so the bounds are not valid for this distance (see sl2/retrieval.h)",
+                         c.i, v, c.d);
+            break;
+        }
+        top_insert(k, &found, index, value, v, c.i);
+    }
+    sl2i_free(heap);
+    sl2i_free(level);
+    if (res) {
+        res->found = st == SL2_OK ? found : 0;
+        res->computed = computed;
+    }
+    return st;
+}

@@ -673,6 +673,178 @@ test_knn_shapes(void)
     }
 }
 
+/* Staged search: levels 0 and 1 are the distances in the first 2 and 4
+ * coordinates (projection bounds), level 2 the full distance in R^8; some
+ * candidates start with their exact value known (as cached distances). */
+typedef struct staged_ctx {
+    const double *pts;
+    const double *q;
+    int dim;
+} staged_ctx;
+
+static sl2_status
+staged_fn(void *user, size_t x, int level, double *v, sl2_error *err)
+{
+    (void)err;
+    staged_ctx *c = user;
+    static const int dims[3] = {2, 4, 8};
+    *v = edist(c->q, c->pts + x * (size_t)c->dim, dims[level]);
+    return SL2_OK;
+}
+
+static void
+test_knn_staged(void)
+{
+    const int dim = 8;
+    const size_t n = 1000, nq = 30;
+    double *pts = malloc(n * dim * sizeof(double));
+    for (size_t i = 0; i < n; i++) {
+        double centre = (double)(i % 23);
+        for (int c = 0; c < dim; c++) {
+            pts[i * dim + c] = centre * (c < 2 ? 1.0 : 0.2) + rnd();
+        }
+    }
+    double *lower = malloc(n * sizeof(double));
+    int *start = malloc(n * sizeof(int));
+    double (*truth)[2] = malloc(n * sizeof(*truth));
+    int all_equal = 1, same_as_pruned = 1, counts_ok = 1;
+    size_t exact_calls = 0, bound_calls[2] = {0, 0};
+    for (size_t t = 0; t < nq; t++) {
+        double q[8];
+        for (int c = 0; c < dim; c++) {
+            q[c] = rnd() * 23.0 * (c < 2 ? 1.0 : 0.2);
+        }
+        for (size_t i = 0; i < n; i++) {
+            truth[i][0] = edist(q, pts + i * dim, dim);
+            truth[i][1] = (double)i;
+            /* every 7th query: a few exact values known up front */
+            bool known = t % 7 == 3 && i % 50 == 0;
+            lower[i] = known ? truth[i][0] : 0.0;
+            start[i] = known ? 3 : 0;
+        }
+        qsort(truth, n, sizeof(*truth), cmp_pair);
+        size_t k = 1 + t % 9;
+        staged_ctx c = {pts, q, dim};
+        size_t idx[9], calls[3];
+        double val[9];
+        sl2_knn_result res;
+        sl2_error err;
+        sl2_error_clear(&err);
+        sl2_status st = sl2_knn_staged(n, 2, lower, start, k, staged_fn, &c, idx, val, calls,
+                                       &res, &err);
+        if (st != SL2_OK || res.found != k || res.computed != calls[2]) {
+            counts_ok = 0;
+        }
+        for (size_t j = 0; j < k; j++) {
+            if (idx[j] != (size_t)truth[j][1] || val[j] != truth[j][0]) {
+                all_equal = 0;
+            }
+        }
+        exact_calls += calls[2];
+        bound_calls[0] += calls[0];
+        bound_calls[1] += calls[1];
+        /* the same bounds precomputed, through sl2_knn_pruned */
+        for (size_t i = 0; i < n; i++) {
+            lower[i] = edist(q, pts + i * dim, 4);
+        }
+        knn_ctx kc = {pts, q, dim, 0};
+        size_t idx2[9];
+        double val2[9];
+        sl2_knn_result res2;
+        if (sl2_knn_pruned(n, lower, k, exact_euclid, &kc, idx2, val2, &res2, &err) != SL2_OK) {
+            same_as_pruned = 0;
+        }
+        for (size_t j = 0; j < k; j++) {
+            if (idx2[j] != idx[j] || val2[j] != val[j]) {
+                same_as_pruned = 0;
+            }
+        }
+    }
+    tap_ok(counts_ok, "staged search succeeded with found = k and computed = level-2 calls");
+    tap_ok(all_equal, "staged k-nearest equals the exhaustive top k for %zu queries (k = 1..9)", nq);
+    tap_ok(same_as_pruned, "staged k-nearest equals sl2_knn_pruned with the same bounds");
+    tap_diag("staged: %.1f%% exact, %.1f%% 4-D bounds, %.1f%% 2-D bounds",
+             100.0 * (double)exact_calls / (double)(n * nq),
+             100.0 * (double)bound_calls[1] / (double)(n * nq),
+             100.0 * (double)bound_calls[0] / (double)(n * nq));
+    tap_ok(exact_calls < n * nq / 5 && bound_calls[1] < bound_calls[0],
+           "each stage rules candidates out (exact < 20%%, 4-D bounds < 2-D bounds)");
+
+    size_t idx[6];
+    double val[6];
+    sl2_knn_result res;
+    sl2_error err;
+    sl2_error_clear(&err);
+    tap_ok(sl2_knn_staged(6, 1, NULL, NULL, 2, NULL, NULL, idx, val, NULL, &res, &err) ==
+               SL2_EINVAL,
+           "no level function: SL2_EINVAL");
+    free(pts);
+    free(lower);
+    free(start);
+    free(truth);
+}
+
+static sl2_status
+staged_table(void *user, size_t x, int level, double *v, sl2_error *err)
+{
+    (void)err;
+    const double *vals = user;
+    *v = level == 0 ? 0.5 * vals[x] : vals[x];
+    return SL2_OK;
+}
+
+static sl2_status
+staged_bad(void *user, size_t x, int level, double *v, sl2_error *err)
+{
+    (void)err;
+    const double *vals = user;
+    *v = level == 0 ? 2.0 * vals[x] + 1.0 : vals[x];
+    return SL2_OK;
+}
+
+static void
+test_knn_staged_edges(void)
+{
+    const double vals[6] = {3, 1, 2, 1, 1, 5};
+    size_t idx[6], calls[2];
+    double val[6];
+    sl2_knn_result res;
+    sl2_error err;
+    sl2_error_clear(&err);
+    /* candidate 3 is known (start 2 = levels + 1) with its exact value */
+    double lb[6] = {0, 0, 0, 1, 0, 0};
+    int st[6] = {0, 0, 0, 2, 0, 0};
+    tap_ok(sl2_knn_staged(6, 1, lb, st, 3, staged_table, (void *)vals, idx, val, calls, &res,
+                          &err) == SL2_OK &&
+               res.found == 3 && idx[0] == 1 && idx[1] == 3 && idx[2] == 4 && val[2] == 1,
+           "ties at the k-th value: lower index first, a known value used as is");
+    tap_ok(calls[1] == res.computed && res.computed < 6, "known value and bounds spared %zu calls",
+           6 - res.computed);
+    tap_ok(sl2_knn_staged(6, 1, NULL, NULL, 9, staged_table, (void *)vals, idx, val, calls, &res,
+                          &err) == SL2_OK &&
+               res.found == 6 && res.computed == 6 && idx[5] == 5,
+           "k > count: all candidates, sorted");
+    sl2_error_clear(&err);
+    tap_ok(sl2_knn_staged(6, 1, NULL, NULL, 2, staged_bad, (void *)vals, idx, val, NULL, &res,
+                          &err) == SL2_EINVAL &&
+               strstr(err.message, "below its lower bound") != NULL,
+           "a bound above the value is reported (SL2_EINVAL), not returned");
+    sl2_error_clear(&err);
+    int badst[6] = {0, 0, 7, 0, 0, 0};
+    tap_ok(sl2_knn_staged(6, 1, NULL, badst, 2, staged_table, (void *)vals, idx, val, NULL, &res,
+                          &err) == SL2_EINVAL,
+           "a start level out of range: SL2_EINVAL");
+    sl2_error_clear(&err);
+    tap_ok(sl2_knn_staged(6, 0, NULL, NULL, 1, staged_table, (void *)vals, idx, val, NULL, &res,
+                          &err) == SL2_OK &&
+               res.computed == 6 && idx[0] == 1,
+           "levels = 0: every value computed");
+    sl2_error_clear(&err);
+    tap_ok(sl2_knn_staged(6, 1, NULL, NULL, 0, staged_table, (void *)vals, idx, val, NULL, &res,
+                          &err) == SL2_EINVAL,
+           "k = 0: SL2_EINVAL");
+}
+
 int
 main(void)
 {
@@ -685,5 +857,7 @@ main(void)
     test_knn_random();
     test_knn_edges();
     test_knn_shapes();
+    test_knn_staged();
+    test_knn_staged_edges();
     return tap_done();
 }

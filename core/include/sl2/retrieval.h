@@ -45,11 +45,15 @@
  *         and so d_m^ex <= FBS_n too: valid for both rankings;
  *       - an FBS value FBS_m is an UPPER bound of d_m^ex and need not be
  *         below d_n^ex: never use it to prune a ranking of d_n^ex;
- *       - the triangle inequality |d(q,p) - d(x,p)| <= d(q,x) holds for the
- *         metric d_n^ex with pivot distances d(., p) that are themselves
- *         exhaustive d_n^ex; it bounds d_n^ex and hence also FBS_n. Pivot
- *         distances that are FBS values do NOT give a valid bound;
- *         sl2_knn_pivot_bounds() only does the arithmetic.
+ *       - the triangle inequality |d(q,p) - d(x,p)| <= d(q,x) needs a
+ *         metric. The proof of Theorem 2.5 (Lemma 2.6) does not carry over
+ *         to the computed d_n: a mean of nearest-point distances is not
+ *         subadditive. Counterexample with weighted point sets on a line
+ *         (the limit of thin surfaces): M = {0}, N = {0, 1}, P = {1, 2},
+ *         equal weights: d(M, N) = d(N, P) = 0.5 but d(M, P) = 1.5. So
+ *         pivot bounds are NOT proven valid for d_n^ex or FBS_n: use them
+ *         only where an approximate answer is acceptable (the daemon does
+ *         not use them); sl2_knn_pivot_bounds() only does the arithmetic.
  *     A computed value below its lower bound (beyond rounding, 1e-9
  *     relative) proves the bound invalid: the search then fails with
  *     SL2_EINVAL instead of returning a possibly wrong answer.
@@ -147,6 +151,30 @@ typedef struct sl2_knn_result {
 sl2_status sl2_knn_pruned(size_t count, const double *lower, size_t k, sl2_knn_exact_fn exact,
                           void *user, size_t *index, double *value, sl2_knn_result *res,
                           sl2_error *err);
+
+/* Staged k-nearest search: like sl2_knn_pruned(), but the lower bounds are
+ * computed on demand, cheapest first, so a candidate that an early bound
+ * rules out never pays for a later one. fn(user, x, level, value, err) with
+ * level 0 .. levels-1 returns a lower bound of f(q, x) (the bound of a
+ * later level need not be larger: the largest seen is kept), and with
+ * level == levels returns f(q, x) itself. The search repeatedly takes the
+ * candidate with the smallest current bound (ties: lower index) and
+ * computes its next level; it stops when that bound exceeds the k-th best
+ * exact value beyond rounding (1e-9 relative), so no remaining candidate
+ * can enter the top k. The answer is exactly the top k of f (ties: lower
+ * index), the same as sl2_knn_pruned() with every bound precomputed.
+ * lower: count initial bounds (NULL: none); start: count next levels
+ * (NULL: all 0), where start[x] = levels + 1 says that lower[x] IS f(q, x)
+ * (e.g. a cached value: it costs nothing). calls (levels + 1 entries, may
+ * be NULL) receives the calls per level; res->computed the calls of level
+ * `levels`. Errors as sl2_knn_pruned(), plus SL2_EINVAL for levels < 0 or
+ * a start level out of range. */
+typedef sl2_status (*sl2_knn_level_fn)(void *user, size_t x, int level, double *value,
+                                       sl2_error *err);
+
+sl2_status sl2_knn_staged(size_t count, int levels, const double *lower, const int *start,
+                          size_t k, sl2_knn_level_fn fn, void *user, size_t *index, double *value,
+                          size_t *calls, sl2_knn_result *res, sl2_error *err);
 
 /* Triangle-inequality bounds against npivots pivots: for every candidate x,
  * lower[x] = max(lower[x], max_p |dq[p] - dx[x * npivots + p]|), where
