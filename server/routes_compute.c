@@ -14,6 +14,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "sl2/retrieval.h"
 #include "specl2d.h"
 
 const char *
@@ -199,6 +200,7 @@ typedef struct params {
     bool has_label;
     dist_req q;
     long k;
+    bool prune; /* nearest: use lower bounds (default true) */
     /* nearest by mesh */
     sl2_mesh *mesh;
     char mesh_id[65];
@@ -411,30 +413,182 @@ route_distance(req *r)
     http_defer(r, distance_work);
 }
 
-/* ---- POST /v1/nearest ---- */
+/* ---- POST /v1/nearest ----
+ *
+ * Exact k-nearest with lower bounds (sl2_knn_staged). The ranked quantity
+ * f(q, x) is the one /v1/distance returns for the request's (n, n0,
+ * method): the exhaustive d_n, or the FBS value FBS_n >= d_n. Bounds that
+ * are valid for both: the exhaustive d_m for m < n (projection onto fewer
+ * coordinates shrinks every nearest-point distance, so d_m <= d_n <=
+ * FBS_n), computed at dimensions m = 2, 4, 8, 16 up to nearest_bound_max_n
+ * (cheapest first, only for candidates not yet ruled out), and any cached
+ * exhaustive d_m with m < n (m <= n for FBS). A cached value of f itself is
+ * used as is. Pivot (triangle-inequality) bounds are not used: the mean
+ * nearest-point distance is not proven to satisfy the triangle inequality
+ * (sl2/retrieval.h has a counterexample), and an unproven bound could drop
+ * a true neighbour. Everything computed for a stored query is cached, in
+ * batches, also when the request fails, so a retry after 504 resumes. */
 
-typedef struct hit {
-    double d;
+typedef struct cand {
     char id[65];
     char *name, *label;
-} hit;
+    bool gone; /* deleted or changed while the query ran */
+} cand;
+
+typedef struct pending_dist {
+    size_t x;
+    dist_req q;
+    sl2_distance_result res;
+} pending_dist;
+
+#define NN_MAX_LEVELS 4
+#define NN_FLUSH 64
+
+typedef struct nn_ctx {
+    req *r;
+    db *d;
+    bundle *qb;
+    const char *qid;
+    bool stored;
+    cand *c;
+    size_t nc;
+    dist_req q;                  /* the ranked quantity */
+    int levels;                  /* bound levels before f */
+    int dims[NN_MAX_LEVELS];     /* exhaustive d_m of each level */
+    pending_dist pend[NN_FLUSH]; /* computed, not yet cached */
+    int npend;
+    double bounds_s, exact_s;
+    apierr e;
+} nn_ctx;
 
 static int
-hit_cmp(const void *x, const void *y)
+cand_cmp(const void *x, const void *y)
 {
-    const hit *a = x, *b = y;
-    if (a->d < b->d) {
-        return -1;
+    return strcmp(((const cand *)x)->id, ((const cand *)y)->id);
+}
+
+static void
+nn_flush(nn_ctx *c)
+{
+    if (c->npend == 0) {
+        return;
     }
-    if (a->d > b->d) {
-        return 1;
+    bool txn = db_begin(c->d) == SQLITE_OK;
+    for (int i = 0; i < c->npend; i++) {
+        cache_store(c->d, c->qid, c->c[c->pend[i].x].id, &c->pend[i].q, &c->pend[i].res);
     }
-    return strcmp(a->id, b->id); /* ties: by id, so the order is stable */
+    if (txn && db_commit(c->d) != SQLITE_OK) {
+        db_rollback(c->d);
+    }
+    c->npend = 0;
+}
+
+static sl2_status
+nn_level(void *user, size_t x, int level, double *value, sl2_error *err)
+{
+    nn_ctx *c = user;
+    dist_req q = c->q;
+    if (level < c->levels) {
+        q.n = q.n0 = c->dims[level];
+        q.method = SL2_SEARCH_EXHAUSTIVE;
+    }
+    q.a = c->qid;
+    q.b = c->c[x].id;
+    double t0 = now_s();
+    bundle *ob = NULL;
+    dist_out o;
+    int rc = cache_get(c->d, c->c[x].id, &ob, &c->e);
+    if (rc == 0) {
+        rc = compute_distance_bundles(c->d, c->qb, ob, NULL, NULL, &q, http_progress, c->r, &o,
+                                      &c->e);
+        bundle_unref(ob);
+    }
+    (level < c->levels ? &c->bounds_s : &c->exact_s)[0] += now_s() - t0;
+    if (rc != 0) {
+        if (c->e.status == 404 || c->e.status == 409) {
+            c->c[x].gone = true; /* deleted meanwhile: ranks last, left out */
+            *value = INFINITY;
+            return SL2_OK;
+        }
+        err->code = SL2_ECANCELED; /* c->e holds the answer */
+        return SL2_ECANCELED;
+    }
+    *value = o.res.distance;
+    if (c->stored) {
+        if (c->npend == NN_FLUSH) {
+            nn_flush(c);
+        }
+        c->pend[c->npend].x = x;
+        c->pend[c->npend].q = q;
+        c->pend[c->npend].res = o.res;
+        c->npend++;
+    }
+    return SL2_OK;
 }
 
 static const char *const SQL_CANDIDATES =
     "SELECT id, name, label FROM shapes WHERE status = 'ready' AND id != ?1 "
     "AND (?2 IS NULL OR label = ?2) ORDER BY rowid";
+
+/* Every cached distance of the query that is f itself or an exhaustive
+ * bound; forward rows (a = query) first, so they win over reverse ones. */
+static const char *const SQL_NN_CACHED =
+    "SELECT b, n, n0, method, distance FROM distances WHERE a = ?1 AND version = ?2 "
+    "AND (method = 'exhaustive' OR (n = ?3 AND n0 = ?4 AND method = ?5)) "
+    "UNION ALL "
+    "SELECT a, n, n0, method, distance FROM distances WHERE b = ?1 AND version = ?2 "
+    "AND (method = 'exhaustive' OR (n = ?3 AND n0 = ?4 AND method = ?5))";
+
+static void
+nn_cached(nn_ctx *c, double *lower, int *start)
+{
+    sqlite3_stmt *st = db_stmt(c->d, SQL_NN_CACHED);
+    if (!st) {
+        return; /* no cache: everything is computed */
+    }
+    sqlite3_bind_text(st, 1, c->qid, -1, SQLITE_STATIC);
+    sqlite3_bind_int(st, 2, DISTANCE_VERSION);
+    sqlite3_bind_int(st, 3, c->q.n);
+    sqlite3_bind_int(st, 4, c->q.n0);
+    sqlite3_bind_text(st, 5, method_name(c->q.method), -1, SQLITE_STATIC);
+    int known = c->levels + 1;
+    while (sqlite3_step(st) == SQLITE_ROW) {
+        cand key;
+        snprintf(key.id, sizeof key.id, "%s", (const char *)sqlite3_column_text(st, 0));
+        cand *hit = bsearch(&key, c->c, c->nc, sizeof *c->c, cand_cmp);
+        if (!hit) {
+            continue;
+        }
+        size_t x = (size_t)(hit - c->c);
+        int n = sqlite3_column_int(st, 1), n0 = sqlite3_column_int(st, 2);
+        const char *m = (const char *)sqlite3_column_text(st, 3);
+        double v = sqlite3_column_double(st, 4);
+        if (start[x] == known || !m || !isfinite(v)) {
+            continue; /* f already known (forward rows come first) */
+        }
+        if (n == c->q.n && n0 == c->q.n0 && strcmp(m, method_name(c->q.method)) == 0) {
+            lower[x] = v; /* f itself: d_n is symmetric up to rounding */
+            start[x] = known;
+            metrics_distance_cache(true);
+            continue;
+        }
+        /* an exhaustive d_m: a bound of d_n^ex for m < n, of FBS_n for m <= n */
+        bool valid = c->q.method == SL2_SEARCH_FBS ? n <= c->q.n : n < c->q.n;
+        if (valid && c->levels > 0) {
+            if (v > lower[x]) {
+                lower[x] = v;
+            }
+            int lv = 0;
+            while (lv < c->levels && c->dims[lv] <= n) {
+                lv++; /* a bound at least as good as these levels is known */
+            }
+            if (lv > start[x]) {
+                start[x] = lv;
+            }
+        }
+    }
+    sqlite3_reset(st);
+}
 
 static void
 nearest_work(req *r, bool canceled)
@@ -490,107 +644,130 @@ nearest_work(req *r, bool canceled)
     if (p->has_label) {
         sqlite3_bind_text(st, 2, p->label, -1, SQLITE_STATIC);
     }
-    size_t cap = 64, nh = 0;
-    hit *hits = malloc(cap * sizeof *hits);
-    while (hits && sqlite3_step(st) == SQLITE_ROW) {
-        if (nh == cap) {
-            hit *h2 = realloc(hits, 2 * cap * sizeof *hits);
-            if (!h2) {
+    nn_ctx *c = calloc(1, sizeof *c);
+    size_t cap = 64, nc = 0;
+    cand *cs = malloc(cap * sizeof *cs);
+    bool oom = !c || !cs;
+    while (!oom && sqlite3_step(st) == SQLITE_ROW) {
+        if (nc == cap) {
+            cand *c2 = realloc(cs, 2 * cap * sizeof *cs);
+            if (!c2) {
+                oom = true;
                 break;
             }
-            hits = h2;
+            cs = c2;
             cap *= 2;
         }
-        snprintf(hits[nh].id, 65, "%s", (const char *)sqlite3_column_text(st, 0));
-        hits[nh].name = strdup((const char *)sqlite3_column_text(st, 1));
-        hits[nh].label = strdup((const char *)sqlite3_column_text(st, 2));
-        hits[nh].d = INFINITY;
-        nh++;
+        snprintf(cs[nc].id, 65, "%s", (const char *)sqlite3_column_text(st, 0));
+        cs[nc].name = strdup((const char *)sqlite3_column_text(st, 1));
+        cs[nc].label = strdup((const char *)sqlite3_column_text(st, 2));
+        cs[nc].gone = false;
+        nc++;
     }
     sqlite3_reset(st);
+    size_t k = (size_t)p->k;
+    double *lower = oom ? NULL : calloc(nc ? nc : 1, sizeof *lower);
+    int *start = oom ? NULL : calloc(nc ? nc : 1, sizeof *start);
+    size_t *idx = oom ? NULL : malloc(k * sizeof *idx);
+    double *val = oom ? NULL : malloc(k * sizeof *val);
+    size_t calls[NN_MAX_LEVELS + 1] = {0};
+    sl2_knn_result kres = {0};
     int rc = 0;
-    size_t computed = 0;
-    for (size_t i = 0; hits && i < nh && rc == 0; i++) {
-        dist_out o;
-        dist_req q = p->q;
-        q.a = qid;
-        q.b = hits[i].id;
-        dist_req rq = q; /* the reverse pair, e.g. stored by a matrix job */
-        rq.a = q.b;
-        rq.b = q.a;
-        if (stored && cache_lookup(d, &rq, &o)) {
-            /* d_n is symmetric (the sign search is the same with the
-             * roles swapped); the stored reverse value differs from a fresh
-             * (a, b) search at most by rounding */
-        } else if (stored) {
-            if (compute_distance(d, &q, http_progress, r, &o, &e) != 0) {
-                rc = -1;
-            }
-        } else {
-            bundle *ob = NULL;
-            if (cache_get(d, hits[i].id, &ob, &e) != 0) {
-                rc = -1;
-            } else {
-                rc = compute_distance_bundles(d, qb, ob, NULL, NULL, &q, http_progress, r, &o, &e);
-                bundle_unref(ob);
-            }
+    if (oom || !lower || !start || !idx || !val) {
+        apierr_set(&e, 503, "out_of_memory", "", "out of memory; retry later");
+        rc = -1;
+    } else {
+        /* candidates by id, so ties in distance go to the smaller id */
+        qsort(cs, nc, sizeof *cs, cand_cmp);
+        c->r = r;
+        c->d = d;
+        c->qb = qb;
+        c->qid = qid;
+        c->stored = stored;
+        c->c = cs;
+        c->nc = nc;
+        c->q = p->q;
+        c->levels = 0;
+        for (int m = 2; p->prune && m <= g_cfg.nearest_bound_max_n && m < p->q.n &&
+                        c->levels < NN_MAX_LEVELS;
+             m *= 2) {
+            c->dims[c->levels++] = m;
         }
-        if (rc == 0) {
-            hits[i].d = o.res.distance;
-            computed += o.cached ? 0 : 1;
-        } else if (e.status == 404 || e.status == 409) {
-            rc = 0; /* deleted or changed meanwhile: leave it out */
-            hits[i].d = NAN;
+        if (stored) {
+            nn_cached(c, lower, start);
+        }
+        sl2_error err;
+        sl2_error_clear(&err);
+        sl2_status s = sl2_knn_staged(nc, c->levels, lower, start, k, nn_level, c, idx, val,
+                                      calls, &kres, &err);
+        if (s != SL2_OK) {
+            if (s == SL2_ECANCELED) {
+                e = c->e;
+            } else if (s == SL2_ENOMEM) {
+                apierr_set(&e, 503, "out_of_memory", "", "out of memory; retry later");
+            } else {
+                log_msg(LOG_ERROR, "nearest %s: %s", qid, err.message);
+                apierr_set(&e, 500, "internal_error", "", "internal error in the nearest search");
+            }
+            rc = -1;
+        }
+        if (stored) {
+            nn_flush(c);
         }
     }
     bundle_unref(qb);
-    if (!hits || rc != 0) {
-        for (size_t i = 0; hits && i < nh; i++) {
-            free(hits[i].name);
-            free(hits[i].label);
+    json_t *res = rc == 0 ? json_array() : NULL;
+    size_t gone = 0;
+    for (size_t i = 0; i < nc; i++) {
+        gone += cs[i].gone;
+    }
+    for (size_t j = 0; res && j < kres.found; j++) {
+        const cand *h = &cs[idx[j]];
+        if (h->gone) {
+            continue;
         }
-        free(hits);
-        if (!hits) {
-            http_error(r, 503, "out_of_memory", "", "out of memory; retry later");
-        } else {
-            http_reply_err(r, &e);
-        }
+        json_array_append_new(res, json_pack("{s:s,s:s,s:s,s:f}", "id", h->id, "name",
+                                             h->name ? h->name : "", "label",
+                                             h->label ? h->label : "", "distance", val[j]));
+    }
+    size_t bounds = 0;
+    json_t *bn = json_array();
+    for (int l = 0; c && l < c->levels; l++) {
+        bounds += calls[l];
+        json_array_append_new(bn, json_integer(c->dims[l]));
+    }
+    for (size_t i = 0; i < nc; i++) {
+        free(cs[i].name);
+        free(cs[i].label);
+    }
+    double bounds_s = c ? c->bounds_s : 0, exact_s = c ? c->exact_s : 0;
+    free(cs);
+    free(c);
+    free(lower);
+    free(start);
+    free(idx);
+    free(val);
+    if (rc != 0) {
+        json_decref(bn);
+        http_reply_err(r, &e);
         return;
     }
-    size_t kept = 0;
-    for (size_t i = 0; i < nh; i++) {
-        if (isnan(hits[i].d)) {
-            free(hits[i].name);
-            free(hits[i].label);
-        } else {
-            hits[kept++] = hits[i];
-        }
-    }
-    qsort(hits, kept, sizeof *hits, hit_cmp);
-    json_t *res = json_array();
-    for (size_t i = 0; i < kept; i++) {
-        if ((long)i < p->k) {
-            json_array_append_new(res, json_pack("{s:s,s:s,s:s,s:f}", "id", hits[i].id, "name",
-                                                 hits[i].name ? hits[i].name : "", "label",
-                                                 hits[i].label ? hits[i].label : "", "distance",
-                                                 hits[i].d));
-        }
-        free(hits[i].name);
-        free(hits[i].label);
-    }
-    free(hits);
-    json_t *j = json_pack("{s:s,s:b,s:i,s:i,s:s,s:I,s:I,s:o,s:{s:f,s:f}}", "query", qid, "stored",
-                          stored, "n", p->q.n, "n0", p->q.n0, "method", method_name(p->q.method),
-                          "candidates", (json_int_t)kept, "computed", (json_int_t)computed,
-                          "results", res, "timings", "eigen_s", eigen_s, "total_s", now_s() - t0);
+    json_t *j = json_pack("{s:s,s:b,s:i,s:i,s:s,s:I,s:I,s:I,s:o,s:b,s:o,"
+                          "s:{s:f,s:f,s:f,s:f}}",
+                          "query", qid, "stored", stored, "n", p->q.n, "n0", p->q.n0, "method",
+                          method_name(p->q.method), "candidates", (json_int_t)(nc - gone),
+                          "computed", (json_int_t)kres.computed, "bounds_computed",
+                          (json_int_t)bounds, "bound_n", bn, "pruned", p->prune, "results", res,
+                          "timings", "eigen_s", eigen_s, "bounds_s", bounds_s, "distances_s",
+                          exact_s, "total_s", now_s() - t0);
     http_reply_json(r, 200, j);
 }
 
 void
 route_nearest(req *r)
 {
-    static const char *const fields[] = {"shape", "k", "n", "n0", "method", "label", NULL};
-    static const char *const qp[] = {"k", "n", "n0", "method", "label", NULL};
+    static const char *const fields[] = {"shape", "k", "n", "n0", "method", "label", "prune", NULL};
+    static const char *const qp[] = {"k", "n", "n0", "method", "label", "prune", NULL};
     if (http_check_query(r, qp) != 0) {
         return;
     }
@@ -618,7 +795,7 @@ route_nearest(req *r)
     json_t *o = NULL;
     if (is_json) {
         if (http_query(r, "k") || http_query(r, "n") || http_query(r, "n0") ||
-            http_query(r, "method") || http_query(r, "label")) {
+            http_query(r, "method") || http_query(r, "label") || http_query(r, "prune")) {
             http_error(r, 400, "bad_parameter", "query",
                        "with a JSON body give k, n, n0, method and label in the body, not the query");
             return;
@@ -654,6 +831,15 @@ route_nearest(req *r)
         if (v) {
             json_object_set_new(o, "method", json_string(v));
         }
+        v = http_query(r, "prune");
+        if (v) {
+            if (strcmp(v, "true") != 0 && strcmp(v, "false") != 0) {
+                json_decref(o);
+                http_error(r, 400, "bad_parameter", "prune", "prune must be true or false");
+                return;
+            }
+            json_object_set_new(o, "prune", json_boolean(strcmp(v, "true") == 0));
+        }
         v = http_query(r, "label");
         if (v) {
             json_t *s = json_string(v);
@@ -673,6 +859,13 @@ route_nearest(req *r)
         http_reply_err(r, &e);
         return;
     }
+    json_t *jp = json_object_get(o, "prune");
+    if (jp && !json_is_boolean(jp)) {
+        json_decref(o);
+        http_error(r, 400, "bad_parameter", "prune", "prune must be true or false");
+        return;
+    }
+    p->prune = !jp || json_is_true(jp);
     if (label) {
         if (strlen(label) > 256) {
             json_decref(o);

@@ -59,6 +59,7 @@ typedef struct config {
     bool auth_reads;          /* reads need a token once one exists */
     size_t cache_bytes;       /* in-memory shape cache budget */
     int distance_threads;     /* threads of one sl2_distance call */
+    int nearest_bound_max_n;  /* nearest: exhaustive d_m bounds, m = 2, 4, .. up to this (0: none) */
     int retry_after_s;        /* Retry-After of a 503 */
     int busy_timeout_ms;      /* SQLite busy timeout */
     int log_level;            /* LOG_ERROR .. LOG_DEBUG */

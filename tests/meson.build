@@ -49,7 +49,8 @@ if get_option('server')
       endif
     endforeach
     bash = find_program('bash')
-    foreach t : ['errors', 'shapes', 'compute', 'jobs', 'auth', 'durability', 'concurrency']
+    foreach t : ['errors', 'shapes', 'compute', 'jobs', 'auth', 'durability', 'concurrency',
+               'nearest']
       test('server_' + t, bash, args: [files('integration/test_' + t + '.sh')],
            depends: specl2d, protocol: 'tap', suite: ['integration', 'server'],
            env: it_env, timeout: 900)

@@ -1,0 +1,152 @@
+#!/usr/bin/env bash
+# POST /v1/nearest with pruning (issue 5 item 4): on random small collections
+# the pruned top k equals the full ranking of the individual /v1/distance
+# values (ascending, ties by id, the query left out), for FBS and exhaustive
+# rankings, with and without a label filter; the answer reports how many
+# full distances and bounds it computed; "prune": false computes every
+# distance and gives the same answer; the bounds (exhaustive d_2, d_4) are
+# below the ranked values.
+. "$(dirname "$0")/lib.sh"
+write_conf
+start_daemon
+
+# Random ellipsoids (icosphere with 162 vertices, axes in [1, 3], a smooth
+# bump), a few near-copies of each, labelled by family.
+python3 - "$(data analytic/icosphere_320faces.off)" "$T" <<'PY'
+import math, random, sys
+src, out = sys.argv[1], sys.argv[2]
+toks = open(src).read().split()
+nv, nf = int(toks[1]), int(toks[2])
+xyz = [tuple(float(t) for t in toks[4 + 3 * i:7 + 3 * i]) for i in range(nv)]
+faces = [toks[4 + 3 * nv + 4 * f:8 + 3 * nv + 4 * f] for f in range(nf)]
+rng = random.Random(20261213)
+for fam in range(5):
+    ax = [1.0, 1.0 + 2.0 * rng.random(), 1.0 + 2.0 * rng.random()]
+    bump = (rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1))
+    for copy in range(3):
+        s = 0.0 if copy == 0 else 0.04 * copy
+        with open('%s/f%d_%d.off' % (out, fam, copy), 'w') as f:
+            f.write('OFF\n%d %d 0\n' % (nv, nf))
+            for (x, y, z) in xyz:
+                g = 1.0 + 0.3 * math.exp(-4 * ((x - bump[0])**2 + (y - bump[1])**2 + (z - bump[2])**2))
+                g += s * math.sin(3 * x + copy) * math.cos(2 * y)
+                f.write('%.12f %.12f %.12f\n' % (ax[0] * g * x, ax[1] * g * y, ax[2] * g * z))
+            for fc in faces:
+                f.write(' '.join(fc) + '\n')
+PY
+IDS=()
+for f in "$T"/f*_*.off; do
+    b=$(basename "$f" .off)
+    upload "$f" "name=$b&label=${b%%_*}"
+    IDS+=("$(jbody .id)")
+done
+ready=0
+for id in "${IDS[@]}"; do wait_status "$id" ready 120 && ready=$((ready + 1)); done
+is "$ready" "${#IDS[@]}" "all ${#IDS[@]} shapes ready"
+
+# truth QUERY N EXTRA [LABEL]: every other shape's /v1/distance value, sorted
+# (distance, then id) as "id distance" lines
+truth() {
+    local q="$1" n="$2" extra="$3" label="${4:-}" id
+    for id in "${IDS[@]}"; do
+        [ "$id" = "$q" ] && continue
+        if [ -n "$label" ]; then
+            [ "$(curl -s "$URL/v1/shapes/$id" | jq -r .label)" = "$label" ] || continue
+        fi
+        req POST /v1/distance -d "{\"a\":\"$q\",\"b\":\"$id\",\"n\":$n$extra}"
+        echo "$id $(jbody .distance)"
+    done | sort -k2,2g -k1,1 >"$T/truth"
+}
+
+# check_query DESC QUERY K N EXTRA [LABEL]: pruned nearest first (nothing of
+# this ranking cached yet), then the full ranking
+TOTAL_CAND=0
+TOTAL_COMP=0
+check_query() {
+    local desc="$1" q="$2" k="$3" n="$4" extra="$5" label="${6:-}"
+    local lf=""
+    [ -n "$label" ] && lf=",\"label\":\"$label\""
+    req POST /v1/nearest -d "{\"shape\":\"$q\",\"k\":$k,\"n\":$n$extra$lf}"
+    is "$STATUS" 200 "$desc: 200"
+    cp "$T/body" "$T/nn.json"
+    truth "$q" "$n" "$extra" "$label"
+    local want got
+    want=$(head -n "$k" "$T/truth" | awk '{print $1}' | tr '\n' ' ')
+    got=$(jq -r '.results[].id' "$T/nn.json" | tr '\n' ' ')
+    is "$got" "$want" "$desc: top $k ids = the full ranking"
+    want=$(head -n "$k" "$T/truth" | awk '{print $2}' | tr '\n' ' ')
+    got=$(jq -r '.results[].distance' "$T/nn.json" | tr '\n' ' ')
+    is "$got" "$want" "$desc: distances identical to /v1/distance"
+    local cand comp bnd
+    cand=$(jq -r .candidates "$T/nn.json")
+    comp=$(jq -r .computed "$T/nn.json")
+    bnd=$(jq -r .bounds_computed "$T/nn.json")
+    is "$cand" "$(wc -l <"$T/truth" | tr -d ' ')" "$desc: candidates = every other shape"
+    check "$desc: k <= computed <= candidates, bounds reported" \
+        test "$comp" -ge "$k" -a "$comp" -le "$cand" -a "$bnd" -ge 0
+    diag "$desc: computed $comp of $cand, bounds $bnd"
+    TOTAL_CAND=$((TOTAL_CAND + cand))
+    TOTAL_COMP=$((TOTAL_COMP + comp))
+}
+
+check_query "fbs n=8 q0" "${IDS[0]}" 3 8 ""
+check_query "fbs n=8 q7" "${IDS[7]}" 2 8 ""
+check_query "fbs n=10 n0=2 q11" "${IDS[11]}" 4 10 ',"n0":2'
+check_query "exhaustive n=6 q4" "${IDS[4]}" 3 6 ',"method":"exhaustive"'
+check_query "exhaustive n=5 q13" "${IDS[13]}" 1 5 ',"method":"exhaustive"'
+check_query "fbs n=8 label f2, q0" "${IDS[0]}" 2 9 "" f2
+check "pruning computed fewer full distances than candidates ($TOTAL_COMP of $TOTAL_CAND)" \
+    test "$TOTAL_COMP" -lt "$TOTAL_CAND"
+check "the response reports the bound dimensions" jq -e '.bound_n == [2, 4] and .pruned == true' "$T/nn.json"
+
+# the bounds the searches cached are below the ranked values (d_4 <= d_8 <= FBS_8)
+q="${IDS[0]}"
+bad=0
+for id in "${IDS[@]:1}"; do
+    req POST /v1/distance -d "{\"a\":\"$q\",\"b\":\"$id\",\"n\":4,\"method\":\"exhaustive\"}"
+    d4=$(jbody .distance)
+    req POST /v1/distance -d "{\"a\":\"$q\",\"b\":\"$id\",\"n\":8}"
+    d8=$(jbody .distance)
+    jq -en --argjson a "$d4" --argjson b "$d8" '$a <= $b * (1 + 1e-12)' >/dev/null || bad=1
+done
+ok $bad "exhaustive d_4 <= FBS d_8 for every candidate of q0"
+
+# prune false: every distance computed, the same answer
+req POST /v1/nearest -d "{\"shape\":\"${IDS[2]}\",\"k\":3,\"n\":7,\"prune\":false}"
+is "$STATUS" 200 "prune false: 200"
+cp "$T/body" "$T/full.json"
+check "prune false: computed = candidates, no bounds" \
+    jq -e '.computed == .candidates and .bounds_computed == 0 and .pruned == false' "$T/full.json"
+req POST /v1/nearest -d "{\"shape\":\"${IDS[2]}\",\"k\":3,\"n\":7}"
+check "pruned answer (now all cached) = the unpruned one" \
+    jq -e --slurpfile f "$T/full.json" '.results == $f[0].results and .computed == 0' "$T/body"
+req POST "/v1/nearest?k=3&n=7&prune=false" --data-binary "@$T/f2_0.off"
+is "$STATUS" 200 "mesh body with prune=false: 200"
+req POST "/v1/nearest?k=3&n=7&prune=maybe" --data-binary "@$T/f2_0.off"
+expect_error 400 bad_parameter "prune=maybe"
+req POST /v1/nearest -d "{\"shape\":\"${IDS[2]}\",\"prune\":1}"
+expect_error 400 bad_parameter "prune as a number"
+
+# a mesh body that is not stored: pruned, same top k as the full ranking of
+# its distances (computed through the unpruned request)
+python3 - "$T/f1_1.off" "$T/new.off" <<'PY'
+import sys
+t = open(sys.argv[1]).read().split('\n')
+nv = int(t[1].split()[0])
+rows = t[:2]
+for i, l in enumerate(t[2:], 2):
+    if i < 2 + nv:
+        x, y, z = (float(c) for c in l.split())
+        rows.append('%.12f %.12f %.12f' % (x, 1.05 * y, z))
+    else:
+        rows.append(l)
+open(sys.argv[2], 'w').write('\n'.join(rows))
+PY
+req POST "/v1/nearest?k=3&n=8" --data-binary "@$T/new.off"
+is "$STATUS" 200 "new mesh body pruned: 200"
+cp "$T/body" "$T/newp.json"
+req POST "/v1/nearest?k=3&n=8&prune=false" --data-binary "@$T/new.off"
+check "new mesh body: pruned top 3 = full ranking" \
+    jq -e --slurpfile f "$T/newp.json" '.results == $f[0].results and .stored == false' "$T/body"
+diag "new mesh body: pruned computed $(jq -r .computed "$T/newp.json") of $(jq -r .candidates "$T/newp.json")"
+done_testing
