@@ -171,6 +171,10 @@ components:
         n0: {type: integer, default: 4}
         method: {type: string, enum: [fbs, exhaustive], default: fbs}
         label: {type: string, description: only shapes with this label}
+        prune:
+          type: boolean
+          default: true
+          description: prune with lower bounds (false computes every distance not cached; same answer)
     Nearest:
       type: object
       required: [query, results]
@@ -180,8 +184,14 @@ components:
         n: {type: integer}
         n0: {type: integer}
         method: {type: string}
-        candidates: {type: integer}
-        computed: {type: integer, description: distances not found in the cache}
+        candidates: {type: integer, description: shapes ranked (ready, label filter applied, query left out)}
+        computed: {type: integer, description: full distances (the ranked quantity) computed by this request; the others came from the cache or were ruled out by a bound}
+        bounds_computed: {type: integer, description: lower bounds (exhaustive d_m) computed by this request}
+        bound_n:
+          type: array
+          items: {type: integer}
+          description: the dimensions m of the exhaustive d_m bounds used (m < n, at most nearest_bound_max_n)
+        pruned: {type: boolean, description: whether lower bounds were used (the request's prune)}
         results:
           type: array
           description: ascending distance (ties by id); the query itself is left out
@@ -197,6 +207,8 @@ components:
           type: object
           properties:
             eigen_s: {type: number}
+            bounds_s: {type: number, description: wall time computing bounds}
+            distances_s: {type: number, description: wall time computing full distances}
             total_s: {type: number}
     MapRequest:
       type: object
@@ -453,17 +465,34 @@ paths:
         A JSON body names a stored shape. Any other body is a mesh file (the
         parameters then come from the query string); if it is a stored
         surface its stored eigen-system is used, else one is computed for
-        the request and not stored. Every candidate's distance is computed
-        (cache first), so the top k is exact. A scan that outlives the
-        request deadline answers 504, but the distances it computed for a
-        stored query are cached: a retry continues where it stopped (for
-        whole collections, a matrix job is the better tool).
+        the request and not stored.
+
+        Exactness: the results are exactly the k smallest values of the
+        ranked quantity among the candidates (ties by id), the same list as
+        sorting every candidate's /v1/distance value for the request's n,
+        n0 and method. With method "exhaustive" that quantity is the
+        exhaustive spectral l2-distance d_n; with "fbs" (the default) it is
+        the FBS value, an upper bound of d_n that depends on n0, so the
+        answer is the exact top k of the FBS values, not necessarily the
+        top k of d_n. Candidates are ruled out only by bounds proven below
+        the ranked value: the exhaustive d_m for m < n (m = 2, 4, .. up to
+        nearest_bound_max_n; d_m <= d_n <= FBS_n, since projecting onto fewer
+        coordinates shrinks every nearest-point distance) and cached values.
+        No triangle-inequality (pivot) bounds are used: the computed mean
+        distance is not proven to satisfy it. `computed` counts the full
+        distances this request computed, `bounds_computed` the bounds.
+
+        A scan that outlives the request deadline answers 504, but the
+        distances and bounds it computed for a stored query are cached: a
+        retry continues where it stopped (for whole collections, a matrix
+        job is the better tool).
       parameters:
         - {name: k, in: query, schema: {type: integer}}
         - {name: n, in: query, schema: {type: integer}}
         - {name: n0, in: query, schema: {type: integer}}
         - {name: method, in: query, schema: {type: string}}
         - {name: label, in: query, schema: {type: string}}
+        - {name: prune, in: query, schema: {type: boolean, default: true}}
       requestBody:
         required: true
         content:
