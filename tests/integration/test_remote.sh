@@ -203,6 +203,17 @@ check "--json: the job record with ids, matrix, names and labels" \
     jq -e --arg a "$BOB" '.status == "done" and .ids[0] == $a and (.matrix | length) == 2 and
         .names == ["bob_small", "decimated-knight"] and .labels == ["toy", "toy"]' "$T/out"
 
+# on a terminal (script(1) gives it one, 100 columns): a bar rewritten in place
+script -qc "stty cols 100; '$SPECL2' remote job --shapes '$ALL' -n 7 --poll 0.1 --server '$S' -o '$T/mt.csv'" \
+    /dev/null >"$T/tty.txt" 2>&1
+check "terminal: '\\r ESC[K specl2: job <8 digits> STATE [#---] d/t pairs (p%), ... left'" \
+    grep -aqE $'\r\033\\[Kspecl2: job [0-9a-f]{8} (queued|running) \\[[#-]{5,40}\\] [0-9]+/6 pairs \\([0-9]+%\\), .* elapsed, .* left' "$T/tty.txt"
+check "terminal: every rewritten line fits in 99 columns" \
+    awk '{ n = split($0, part, "\r"); for (i = 1; i <= n; i++) if (sub(/^\033\[K/, "", part[i]) && length(part[i]) > 99) exit 1 }' "$T/tty.txt"
+check "terminal: the bar is cleared, then the plain 'done: 6/6' line" \
+    grep -aq $'\r\033\\[Kspecl2: remote: job [0-9a-f]* done: 6/6 pairs (100%)' "$T/tty.txt"
+check "terminal: the matrix was written" test -s "$T/mt.csv"
+
 # --status (and its -o), --cancel
 run job --status "$JOB" --server "$S"
 is "$RC" 0 "job --status: exit 0"
