@@ -69,6 +69,8 @@ int cmd_remote(int argc, char **argv);   /* cmd_remote.c: the specl2d client (li
 /* cmd_retrieval.c helpers shared with cmd_remote.c */
 void csv_field(FILE *f, const char *s);            /* one RFC 4180 field */
 char *base_name(const char *path);                 /* new: "dir/cat0.off" -> "cat0" */
+char *prefix_label(const char *name);              /* new: "cat10" -> "cat" */
+char *dir_label(const char *path);                 /* new: "data/cat/cat0.off" -> "cat" */
 /* --labels CSV (rows file,label) onto labels[0..n) by path or name */
 int labels_from_csv(const char *csv, char **paths, size_t n, char **names, char **labels);
 int matrix_csv_output(const char *path, size_t n, char **names, char **labels, double *d,

@@ -2,10 +2,11 @@
  * specl2d daemon (its HTTP/JSON API: schema/openapi.yaml), over libcurl, so
  * that everything clients/classify.sh does with curl + jq needs only specl2.
  *
- *   remote upload FILE... [--label L | --labels CSV] [--name N] [--wait] [--json]
+ *   remote upload FILE... [--label L | --labels CSV | --labels-from dir|prefix] [--name N]
+ *                 [--wait] [--json]
  *   remote distance A B [-n N] [--n0 N0 | --exhaustive] [--json]
  *   remote nearest (ID | --mesh FILE) [-k 5] [-n N] [--n0 N0 | --exhaustive] [--label L] [--json]
- *   remote job (--shapes ID,ID,... | --label L) [-n N] [--n0 N0 | --exhaustive]
+ *   remote job (--shapes ID,ID,...|@FILE | --label L) [-n N] [--n0 N0 | --exhaustive]
  *              [-o MATRIX.csv] [--mds mds.csv [--dims 2]] [--json] [--poll S] [--no-wait]
  *   remote job --status ID [-o MATRIX.csv] [--mds mds.csv] [--json] | --cancel ID
  *
@@ -338,6 +339,7 @@ enum {
     OPT_EXHAUSTIVE,
     OPT_LABEL,
     OPT_LABELS,
+    OPT_LABELS_FROM,
     OPT_NAME,
     OPT_WAIT,
     OPT_MESH,
@@ -355,7 +357,7 @@ typedef struct ropts {
     bool json;
     int n, n0, k; /* 0: not given (the server's default) */
     bool exhaustive;
-    const char *label, *labels_csv, *name, *mesh, *shapes, *out, *mds, *status, *cancel;
+    const char *label, *labels_csv, *labels_from, *name, *mesh, *shapes, *out, *mds, *status, *cancel;
     int dims;
     bool wait, no_wait;
     double poll;
@@ -375,6 +377,7 @@ parse_opts(int argc, char **argv, const int *allowed, const char *usage, ropts *
         {"exhaustive", no_argument, NULL, OPT_EXHAUSTIVE},
         {"label", required_argument, NULL, OPT_LABEL},
         {"labels", required_argument, NULL, OPT_LABELS},
+        {"labels-from", required_argument, NULL, OPT_LABELS_FROM},
         {"name", required_argument, NULL, OPT_NAME},
         {"wait", no_argument, NULL, OPT_WAIT},
         {"mesh", required_argument, NULL, OPT_MESH},
@@ -448,6 +451,13 @@ parse_opts(int argc, char **argv, const int *allowed, const char *usage, ropts *
         case OPT_EXHAUSTIVE: o->exhaustive = true; break;
         case OPT_LABEL: o->label = optarg; break;
         case OPT_LABELS: o->labels_csv = optarg; break;
+        case OPT_LABELS_FROM:
+            if (strcmp(optarg, "prefix") != 0 && strcmp(optarg, "dir") != 0) {
+                return usage_error("remote %s: --labels-from is prefix or dir, not '%s'", sub,
+                                   optarg);
+            }
+            o->labels_from = optarg;
+            break;
         case OPT_NAME: o->name = optarg; break;
         case OPT_WAIT: o->wait = true; break;
         case OPT_NO_WAIT: o->no_wait = true; break;
@@ -508,7 +518,7 @@ strings_free(char **v, size_t n)
 /* ------------------------------------------------------------ upload */
 
 static const char upload_usage[] =
-    "upload FILE... [--label L | --labels CSV] [--name N] [--wait] [--json]";
+    "upload FILE... [--label L | --labels CSV | --labels-from dir|prefix] [--name N] [--wait] [--json]";
 
 /* poll GET /v1/shapes/{id} until every shape is ready or failed; recs[i]
  * gets the final record */
@@ -570,8 +580,8 @@ remote_upload(client *c, int argc, char **argv, const ropts *o)
         return usage_error("remote upload needs at least one mesh FILE; usage: specl2 remote %s",
                            upload_usage);
     }
-    if (o->label && o->labels_csv) {
-        return usage_error("remote upload: --label and --labels exclude each other");
+    if ((o->label != NULL) + (o->labels_csv != NULL) + (o->labels_from != NULL) > 1) {
+        return usage_error("remote upload: --label, --labels and --labels-from exclude each other");
     }
     if (o->name && n > 1) {
         return usage_error("remote upload: --name names one shape, but %zu files are given (names "
@@ -588,7 +598,9 @@ remote_upload(client *c, int argc, char **argv, const ropts *o)
     }
     for (size_t i = 0; i < n; i++) {
         names[i] = o->name ? strdup(o->name) : base_name(paths[i]);
-        labels[i] = strdup(o->label ? o->label : "");
+        labels[i] = !o->labels_from ? strdup(o->label ? o->label : "")
+                    : strcmp(o->labels_from, "dir") == 0 ? dir_label(paths[i])
+                                                         : prefix_label(names[i]);
         if (!names[i] || !labels[i]) {
             rc = EXIT_INTERNAL;
             goto done;
@@ -894,7 +906,7 @@ remote_nearest(client *c, int argc, char **argv, const ropts *o)
 /* ------------------------------------------------------------ job */
 
 static const char job_usage[] =
-    "job (--shapes ID,ID,... | --label L) [-n 20] [--n0 4 | --exhaustive] [-o MATRIX.csv] "
+    "job (--shapes ID,ID,...|@FILE | --label L) [-n 20] [--n0 4 | --exhaustive] [-o MATRIX.csv] "
     "[--mds mds.csv [--dims 2]] [--json] [--poll S] [--no-wait] | job --status ID | job --cancel ID";
 
 /* names and labels of the job's shapes (GET /v1/shapes/{id}); an empty
@@ -1163,6 +1175,66 @@ job_finished(client *c, json_t *j, const ropts *o)
     return EXIT_INTERNAL;
 }
 
+/* --shapes ID,ID,... or @FILE: the first word of every line of FILE (the
+ * output of `remote upload`; "-": stdin; lines starting with # are skipped) */
+static int
+shapes_arg(const char *arg, json_t **out)
+{
+    json_t *ids = json_array();
+    if (arg[0] == '@') {
+        const char *path = arg + 1;
+        FILE *f = strcmp(path, "-") == 0 ? stdin : fopen(path, "r");
+        size_t cap = 0;
+        ssize_t len;
+        char *line = NULL;
+        if (!f) {
+            fprintf(stderr, "specl2: %s: cannot read: %s\n", path, strerror(errno));
+            json_decref(ids);
+            return EXIT_BAD_INPUT;
+        }
+        int lineno = 0;
+        while ((len = getline(&line, &cap, f)) >= 0) {
+            lineno++;
+            size_t b = strspn(line, " \t"), e = b + strcspn(line + b, " \t\r\n");
+            if (e == b || line[b] == '#') {
+                continue;
+            }
+            line[e] = '\0';
+            if (!is_hex_id(line + b, 64)) {
+                fprintf(stderr, "specl2: %s:%d: '%.80s' is not a shape id (64 hex digits, the first "
+                        "word of a `specl2 remote upload` line)\n", path, lineno, line + b);
+                free(line);
+                if (f != stdin) {
+                    fclose(f);
+                }
+                json_decref(ids);
+                return EXIT_BAD_INPUT;
+            }
+            json_array_append_new(ids, json_string(line + b));
+        }
+        free(line);
+        if (f != stdin) {
+            fclose(f);
+        }
+    } else {
+        for (const char *s = arg; *s;) {
+            const char *e = strchr(s, ',');
+            size_t len = e ? (size_t)(e - s) : strlen(s);
+            json_t *v = json_stringn(s, len);
+            if (!v || len == 0) {
+                json_decref(v);
+                json_decref(ids);
+                return usage_error("remote job: --shapes takes shape ids separated by commas, "
+                                   "without empty entries, or @FILE");
+            }
+            json_array_append_new(ids, v);
+            s += len + (e != NULL);
+        }
+    }
+    *out = ids;
+    return 0;
+}
+
 static int
 remote_job(client *c, int argc, char **argv, const ropts *o)
 {
@@ -1236,21 +1308,10 @@ remote_job(client *c, int argc, char **argv, const ropts *o)
         }
         json_object_set_new(req, "label", l);
     } else {
-        json_t *ids = json_array();
-        const char *s = o->shapes;
-        while (*s) {
-            const char *e = strchr(s, ',');
-            size_t len = e ? (size_t)(e - s) : strlen(s);
-            json_t *v = json_stringn(s, len);
-            if (!v || len == 0) {
-                json_decref(v);
-                json_decref(ids);
-                json_decref(req);
-                return usage_error("remote job: --shapes takes shape ids separated by commas, "
-                                   "without empty entries");
-            }
-            json_array_append_new(ids, v);
-            s += len + (e != NULL);
+        json_t *ids = NULL;
+        if ((rc = shapes_arg(o->shapes, &ids)) != 0) {
+            json_decref(req);
+            return rc;
         }
         json_object_set_new(req, "shapes", ids);
     }
@@ -1282,10 +1343,11 @@ remote_job(client *c, int argc, char **argv, const ropts *o)
 
 static const char remote_usage[] =
     "usage: specl2 remote SUBCOMMAND [--server URL] [--token T] ...\n"
-    "  upload FILE... [--label L | --labels CSV] [--name N] [--wait] [--json]\n"
+    "  upload FILE... [--label L | --labels CSV | --labels-from dir|prefix] [--name N] [--wait]\n"
+    "      [--json]\n"
     "  distance A B [-n 20] [--n0 4 | --exhaustive] [--json]\n"
     "  nearest (ID | --mesh FILE) [-k 5] [-n 20] [--n0 4 | --exhaustive] [--label L] [--json]\n"
-    "  job (--shapes ID,ID,... | --label L) [-n 20] [--n0 4 | --exhaustive] [-o MATRIX.csv]\n"
+    "  job (--shapes ID,ID,...|@FILE | --label L) [-n 20] [--n0 4 | --exhaustive] [-o MATRIX.csv]\n"
     "      [--mds mds.csv [--dims 2]] [--json] [--poll S] [--no-wait]\n"
     "  job --status ID [-o MATRIX.csv] [--mds mds.csv] [--json] | job --cancel ID\n"
     "--server defaults to $SPECL2_SERVER, else " DEFAULT_SERVER "; --token to $SPECL2_TOKEN\n";
@@ -1298,7 +1360,7 @@ cmd_remote(int argc, char **argv)
         fputs(remote_usage, argc < 2 ? stderr : stdout);
         return argc < 2 ? EXIT_BAD_INPUT : 0;
     }
-    static const int up_opts[] = {OPT_LABEL, OPT_LABELS, OPT_NAME, OPT_WAIT, OPT_JSON, OPT_POLL, 0};
+    static const int up_opts[] = {OPT_LABEL, OPT_LABELS, OPT_LABELS_FROM, OPT_NAME, OPT_WAIT, OPT_JSON, OPT_POLL, 0};
     static const int dist_opts[] = {'n', OPT_N0, OPT_EXHAUSTIVE, OPT_JSON, 0};
     static const int near_opts[] = {'n', 'k', OPT_N0, OPT_EXHAUSTIVE, OPT_LABEL, OPT_MESH, OPT_JSON, 0};
     static const int job_opts[] = {'n', OPT_N0, OPT_EXHAUSTIVE, OPT_LABEL, OPT_SHAPES, 'o', OPT_MDS,

@@ -514,7 +514,7 @@ base_name(const char *path)
 }
 
 /* the name without trailing digits, '_' and '-' ("cat10" -> "cat") */
-static char *
+char *
 prefix_label(const char *name)
 {
     char *s = strdup(name);
@@ -528,7 +528,7 @@ prefix_label(const char *name)
     return s;
 }
 
-static char *
+char *
 dir_label(const char *path)
 {
     char *s = strdup(path);

@@ -63,6 +63,24 @@ run upload "$FBOB" "$FKNIGHT" --labels "$T/part.csv" --server "$S"
 is "$RC" 2 "--labels CSV without a row for a file: exit 2"
 check "names the file without a label" grep -q "decimated-knight.off has no row" "$T/err"
 
+# --labels-from dir: DATA/<label>/<files> in one command, as clients/classify.sh
+mkdir -p "$T/d/blob" "$T/d/round"
+jitter "$FBOB" "$T/d/blob/b1.off" 1
+jitter "$FSPH" "$T/d/round/r1.off" 2
+run upload "$T"/d/*/* --labels-from dir --wait --server "$S"
+is "$RC" 0 "upload DATA/*/* --labels-from dir --wait: exit 0"
+cp "$T/out" "$T/shapes.txt"
+B1=$(awk 'NR == 1 { print $1 }' "$T/shapes.txt")
+R1=$(awk 'NR == 2 { print $1 }' "$T/shapes.txt")
+req GET "/v1/shapes/$B1"
+check "labels from the folders: b1 is blob" jq -e '.label == "blob" and .name == "b1"' "$T/body"
+req GET "/v1/shapes/$R1"
+check "labels from the folders: r1 is round" jq -e '.label == "round" and .name == "r1"' "$T/body"
+run upload "$FBOB" --labels-from folder --server "$S"
+is "$RC" 2 "--labels-from neither dir nor prefix: exit 2"
+run upload "$FBOB" --label x --labels-from dir --server "$S"
+is "$RC" 2 "--label with --labels-from: exit 2"
+
 # a file the server refuses: the server's message (as curl gets it), exit 2
 BAD=$(testdata invalid/binary_garbage/input)
 upload "$BAD"
@@ -136,10 +154,10 @@ cp "$T/out" "$T/near.json"
 check "3 results, the query left out" jq -e --arg q "$BOB" '(.results | length) == 3 and
     ([.results[].id] | index($q)) == null and .query == $q' "$T/near.json"
 # truth: each of the other shapes' distance, sorted
-for id in "$KNIGHT" "$HEMI" "$SPH"; do
+for id in "$KNIGHT" "$HEMI" "$SPH" "$B1" "$R1"; do
     R distance "$BOB" "$id" -n 8 --json --server "$S" 2>/dev/null | jq -r --arg id "$id" '"\(.distance) \($id)"'
-done | sort -g >"$T/truth.txt"
-check "results = the sorted individual distances (remote distance)" \
+done | sort -g | head -3 >"$T/truth.txt"
+check "results = the 3 smallest of the individual distances (remote distance)" \
     bash -c "diff <(jq -r '.results[] | \"\(.distance) \(.id)\"' '$T/near.json') '$T/truth.txt'"
 run nearest "$BOB" -k 3 -n 8 --server "$S"
 is "$RC" 0 "nearest text: exit 0"
@@ -147,7 +165,7 @@ check "text: header, then rank, distance, id, name, label (tab-separated)" \
     awk -F'\t' -v id="$(awk 'NR == 1 { print $2 }' "$T/truth.txt")" \
     'NR == 1 && !/^# nearest to / { exit 1 } NR == 3 && !($1 == 1 && $3 == id && NF == 5) { exit 1 } END { exit NR != 5 }' "$T/out"
 run nearest "$BOB" -n 8 --label toy --json --server "$S"
-check "--label toy: only the knight" jq -e --arg k "$KNIGHT" '[.results[].id] == [$k]' "$T/out"
+check "--label toy: only the knight (bob's jittered copy is blob)" jq -e --arg k "$KNIGHT" '[.results[].id] == [$k]' "$T/out"
 run nearest --mesh "$T/bob_copy.off" -k 3 -n 8 --json --server "$S"
 is "$RC" 0 "nearest --mesh FILE: exit 0"
 check "--mesh of a stored surface: the same answer as by id" \
@@ -213,6 +231,21 @@ check "terminal: every rewritten line fits in 99 columns" \
 check "terminal: the bar is cleared, then the plain 'done: 6/6' line" \
     grep -aq $'\r\033\\[Kspecl2: remote: job [0-9a-f]* done: 6/6 pairs (100%)' "$T/tty.txt"
 check "terminal: the matrix was written" test -s "$T/mt.csv"
+
+# --shapes @FILE (the output of remote upload) and @- (stdin)
+run job --shapes "@$T/shapes.txt" -n 8 --poll 0.2 --server "$S"
+is "$RC" 0 "job --shapes @FILE: exit 0"
+check "the matrix of the uploaded files, in their order" \
+    awk -F, 'NR == 1 && $0 != "name,label,b1,r1" { exit 1 } NR == 2 && !($1 == "b1" && $2 == "blob" && $3 == 0 && $4 > 0) { exit 1 }
+             NR == 3 && !($1 == "r1" && $2 == "round" && $4 == 0) { exit 1 } END { exit NR != 3 }' "$T/out"
+cp "$T/out" "$T/br.csv"
+"$SPECL2" remote job --shapes @- -n 8 --poll 0.2 --server "$S" <"$T/shapes.txt" >"$T/out" 2>"$T/err"
+is "$?" 0 "job --shapes @-: exit 0"
+check "@- gives the same matrix" cmp "$T/out" "$T/br.csv"
+printf '%s\nnot-an-id x\n' "$B1" >"$T/badids.txt"
+run job --shapes "@$T/badids.txt" --server "$S"
+is "$RC" 2 "@FILE with a line that is no id: exit 2"
+check "names the file and line" grep -q "^specl2: $T/badids.txt:2: 'not-an-id' is not a shape id" "$T/err"
 
 # --status (and its -o), --cancel
 run job --status "$JOB" --server "$S"
