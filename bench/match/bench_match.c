@@ -4,7 +4,7 @@
  *   bench_match [--pairs LIST] [--runs R] [--threads T] [--exhaustive-max N]
  *               [--scan-sample S] [--n N] [--n0 N0] [--nex NEX]
  *
- * For every pair (default: all of 5k, 10k, 20k, 32k, 50k below; LIST is a
+ * For every pair (default: all of 5k, 10k, 20k, 32k, 50k, 5k-far below; LIST is a
  * comma-separated subset of those names) both eigen-systems are solved
  * (sl2_operator_build + sl2_eigen_solve, k = 30), then
  *  - d_20 by FBS (n0 = 4): median wall time of R runs (default 3);
@@ -64,7 +64,27 @@ static const pair_def PAIRS[] = {
     {"20k", "tosca/horse0.off", "tosca/horse5.off"},
     {"32k", "conte69_32k/lh.midthickness.off", "conte69_32k/rh.midthickness.off"},
     {"50k", "tosca/david0.off", "tosca/david1.off"},
+    {"5k-far", "tosca_r5k/cat0.off", "tosca_r5k/horse0.off"}, /* different classes: every query is far */
 };
+
+/* Is name one of the comma-separated entries of list? */
+static int
+in_list(const char *list, const char *name)
+{
+    size_t n = strlen(name);
+    for (const char *p = list; *p;) {
+        const char *e = strchr(p, ',');
+        size_t len = e ? (size_t)(e - p) : strlen(p);
+        if (len == n && strncmp(p, name, n) == 0) {
+            return 1;
+        }
+        if (!e) {
+            break;
+        }
+        p = e + 1;
+    }
+    return 0;
+}
 
 typedef struct shape {
     sl2_mesh *mesh;
@@ -202,7 +222,7 @@ main(int argc, char **argv)
     char summary[16][256];
     int ns = 0;
     for (size_t p = 0; p < sizeof(PAIRS) / sizeof(PAIRS[0]); p++) {
-        if (list && !strstr(list, PAIRS[p].name)) {
+        if (list && !in_list(list, PAIRS[p].name)) {
             continue;
         }
         shape A, B;
