@@ -5,7 +5,8 @@
  *   remote upload FILE... [--label L | --labels CSV | --labels-from dir|prefix] [--name N]
  *                 [--wait] [--json]
  *   remote distance A B [-n N] [--n0 N0 | --exhaustive] [--json]
- *   remote nearest (ID | --mesh FILE) [-k 5] [-n N] [--n0 N0 | --exhaustive] [--label L] [--json]
+ *   remote nearest (ID | --mesh FILE) [-k 5] [-n N] [--n0 N0 | --exhaustive] [--label L]
+ *                  [--no-prune] [--json]
  *   remote job (--shapes ID,ID,...|@FILE | --label L) [-n N] [--n0 N0 | --exhaustive]
  *              [-o MATRIX.csv] [--mds mds.csv [--dims 2]] [--json] [--poll S] [--no-wait]
  *   remote job --status ID [-o MATRIX.csv] [--mds mds.csv] [--json] | --cancel ID
@@ -184,8 +185,7 @@ http(client *c, const char *method, const char *path, const char *ctype, const c
     if (rc != CURLE_OK) {
         const char *why = c->errbuf[0] ? c->errbuf : curl_easy_strerror(rc);
         if (rc == CURLE_COULDNT_CONNECT || rc == CURLE_COULDNT_RESOLVE_HOST ||
-            rc == CURLE_COULDNT_RESOLVE_PROXY ||
-            (rc == CURLE_OPERATION_TIMEDOUT && r->len == 0)) {
+            rc == CURLE_COULDNT_RESOLVE_PROXY || (rc == CURLE_OPERATION_TIMEDOUT && r->len == 0)) {
             fprintf(stderr,
                     "specl2: remote: cannot reach the specl2d server at %s: %s; start it with "
                     "build/server/specl2d or pass --server\n",
@@ -259,8 +259,8 @@ call(client *c, const char *method, const char *path, json_t *jbody, const char 
     json_error_t je;
     *out = json_loadb(r.body, r.len, 0, &je);
     if (!*out) {
-        fprintf(stderr, "specl2: remote: the answer to %s %s is not JSON (%s at byte %d)\n",
-                method, path, je.text, je.position);
+        fprintf(stderr, "specl2: remote: the answer to %s %s is not JSON (%s at byte %d)\n", method,
+                path, je.text, je.position);
         rc = EXIT_INTERNAL;
     }
     reply_free(&r);
@@ -320,10 +320,11 @@ check_shape_arg(const char *cmd, const char *s)
 {
     struct stat sb;
     if (!is_hex_id(s, 64) && stat(s, &sb) == 0) {
-        return usage_error("remote %s: '%s' is a file, but the server knows shapes by id; upload it "
-                           "with `specl2 remote upload %s` (which prints its id), or compare files "
-                           "offline with `specl2 distance`",
-                           cmd, s, s);
+        return usage_error(
+            "remote %s: '%s' is a file, but the server knows shapes by id; upload it "
+            "with `specl2 remote upload %s` (which prints its id), or compare files "
+            "offline with `specl2 distance`",
+            cmd, s, s);
     }
     return 0;
 }
@@ -350,6 +351,7 @@ enum {
     OPT_STATUS,
     OPT_CANCEL,
     OPT_NO_WAIT,
+    OPT_NO_PRUNE,
 };
 
 typedef struct ropts {
@@ -357,9 +359,10 @@ typedef struct ropts {
     bool json;
     int n, n0, k; /* 0: not given (the server's default) */
     bool exhaustive;
-    const char *label, *labels_csv, *labels_from, *name, *mesh, *shapes, *out, *mds, *status, *cancel;
+    const char *label, *labels_csv, *labels_from, *name, *mesh, *shapes, *out, *mds, *status,
+        *cancel;
     int dims;
-    bool wait, no_wait;
+    bool wait, no_wait, no_prune;
     double poll;
 } ropts;
 
@@ -389,6 +392,7 @@ parse_opts(int argc, char **argv, const int *allowed, const char *usage, ropts *
         {"status", required_argument, NULL, OPT_STATUS},
         {"cancel", required_argument, NULL, OPT_CANCEL},
         {"no-wait", no_argument, NULL, OPT_NO_WAIT},
+        {"no-prune", no_argument, NULL, OPT_NO_PRUNE},
         {NULL, 0, NULL, 0},
     };
     memset(o, 0, sizeof(*o));
@@ -400,7 +404,8 @@ parse_opts(int argc, char **argv, const int *allowed, const char *usage, ropts *
     while ((c = getopt_long(argc, argv, ":n:k:o:", longopts, NULL)) != -1) {
         if (c == '?' || c == ':') {
             char shortopt[3] = {'-', (char)optopt, '\0'};
-            const char *what = c == '?' && optopt > 0 && optopt < 0x100 ? shortopt : argv[optind - 1];
+            const char *what =
+                c == '?' && optopt > 0 && optopt < 0x100 ? shortopt : argv[optind - 1];
             return usage_error("remote %s: %s '%s'; usage: specl2 remote %s", sub,
                                c == ':' ? "missing value for" : "unknown option", what, usage);
         }
@@ -409,13 +414,20 @@ parse_opts(int argc, char **argv, const int *allowed, const char *usage, ropts *
             ok = *a == c;
         }
         if (!ok) {
-            return usage_error("remote %s: option '%s' does not apply here; usage: specl2 remote %s",
-                               sub, argv[optind - 1], usage);
+            return usage_error(
+                "remote %s: option '%s' does not apply here; usage: specl2 remote %s", sub,
+                argv[optind - 1], usage);
         }
         switch (c) {
-        case OPT_SERVER: o->server = optarg; break;
-        case OPT_TOKEN: o->token = optarg; break;
-        case OPT_JSON: o->json = true; break;
+        case OPT_SERVER:
+            o->server = optarg;
+            break;
+        case OPT_TOKEN:
+            o->token = optarg;
+            break;
+        case OPT_JSON:
+            o->json = true;
+            break;
         case 'n':
             if (!parse_int(optarg, 1, 64, &o->n)) {
                 return usage_error("remote %s: -n needs an integer between 1 and 64, not '%s'", sub,
@@ -443,14 +455,20 @@ parse_opts(int argc, char **argv, const int *allowed, const char *usage, ropts *
             char *end;
             o->poll = strtod(optarg, &end);
             if (end == optarg || *end || !(o->poll >= 0.05 && o->poll <= 3600)) {
-                return usage_error("remote %s: --poll needs seconds between 0.05 and 3600, not '%s'",
-                                   sub, optarg);
+                return usage_error(
+                    "remote %s: --poll needs seconds between 0.05 and 3600, not '%s'", sub, optarg);
             }
             break;
         }
-        case OPT_EXHAUSTIVE: o->exhaustive = true; break;
-        case OPT_LABEL: o->label = optarg; break;
-        case OPT_LABELS: o->labels_csv = optarg; break;
+        case OPT_EXHAUSTIVE:
+            o->exhaustive = true;
+            break;
+        case OPT_LABEL:
+            o->label = optarg;
+            break;
+        case OPT_LABELS:
+            o->labels_csv = optarg;
+            break;
         case OPT_LABELS_FROM:
             if (strcmp(optarg, "prefix") != 0 && strcmp(optarg, "dir") != 0) {
                 return usage_error("remote %s: --labels-from is prefix or dir, not '%s'", sub,
@@ -458,16 +476,38 @@ parse_opts(int argc, char **argv, const int *allowed, const char *usage, ropts *
             }
             o->labels_from = optarg;
             break;
-        case OPT_NAME: o->name = optarg; break;
-        case OPT_WAIT: o->wait = true; break;
-        case OPT_NO_WAIT: o->no_wait = true; break;
-        case OPT_MESH: o->mesh = optarg; break;
-        case OPT_SHAPES: o->shapes = optarg; break;
-        case 'o': o->out = optarg; break;
-        case OPT_MDS: o->mds = optarg; break;
-        case OPT_STATUS: o->status = optarg; break;
-        case OPT_CANCEL: o->cancel = optarg; break;
-        default: break;
+        case OPT_NAME:
+            o->name = optarg;
+            break;
+        case OPT_WAIT:
+            o->wait = true;
+            break;
+        case OPT_NO_WAIT:
+            o->no_wait = true;
+            break;
+        case OPT_NO_PRUNE:
+            o->no_prune = true;
+            break;
+        case OPT_MESH:
+            o->mesh = optarg;
+            break;
+        case OPT_SHAPES:
+            o->shapes = optarg;
+            break;
+        case 'o':
+            o->out = optarg;
+            break;
+        case OPT_MDS:
+            o->mds = optarg;
+            break;
+        case OPT_STATUS:
+            o->status = optarg;
+            break;
+        case OPT_CANCEL:
+            o->cancel = optarg;
+            break;
+        default:
+            break;
         }
     }
     if (o->exhaustive && o->n0) {
@@ -517,8 +557,8 @@ strings_free(char **v, size_t n)
 
 /* ------------------------------------------------------------ upload */
 
-static const char upload_usage[] =
-    "upload FILE... [--label L | --labels CSV | --labels-from dir|prefix] [--name N] [--wait] [--json]";
+static const char upload_usage[] = "upload FILE... [--label L | --labels CSV | --labels-from "
+                                   "dir|prefix] [--name N] [--wait] [--json]";
 
 /* poll GET /v1/shapes/{id} until every shape is ready or failed; recs[i]
  * gets the final record */
@@ -598,7 +638,7 @@ remote_upload(client *c, int argc, char **argv, const ropts *o)
     }
     for (size_t i = 0; i < n; i++) {
         names[i] = o->name ? strdup(o->name) : base_name(paths[i]);
-        labels[i] = !o->labels_from ? strdup(o->label ? o->label : "")
+        labels[i] = !o->labels_from                      ? strdup(o->label ? o->label : "")
                     : strcmp(o->labels_from, "dir") == 0 ? dir_label(paths[i])
                                                          : prefix_label(names[i]);
         if (!names[i] || !labels[i]) {
@@ -772,7 +812,8 @@ remote_distance(client *c, int argc, char **argv, const ropts *o)
     bool exh = strcmp(jstr(j, "method"), "exhaustive") == 0;
     char band[32] = "";
     if (!exh) {
-        snprintf(band, sizeof(band), ", n0 = %d", (int)json_integer_value(json_object_get(j, "n0")));
+        snprintf(band, sizeof(band), ", n0 = %d",
+                 (int)json_integer_value(json_object_get(j, "n0")));
     }
     printf("\nsearch: %s%s, %s, %.3f s on the server\n", exh ? "exhaustive" : "band-wise (FBS)",
            band, json_is_true(json_object_get(j, "cached")) ? "cached" : "computed",
@@ -784,15 +825,17 @@ remote_distance(client *c, int argc, char **argv, const ropts *o)
 /* ------------------------------------------------------------ nearest */
 
 static const char nearest_usage[] =
-    "nearest (ID | --mesh FILE) [-k 5] [-n 20] [--n0 4 | --exhaustive] [--label L] [--json]";
+    "nearest (ID | --mesh FILE) [-k 5] [-n 20] [--n0 4 | --exhaustive] [--label L] [--no-prune] "
+    "[--json]";
 
 static int
 remote_nearest(client *c, int argc, char **argv, const ropts *o)
 {
     int nargs = argc - optind;
     if ((o->mesh != NULL) == (nargs == 1) || nargs > 1) {
-        return usage_error("remote nearest needs one shape ID or --mesh FILE; usage: specl2 remote %s",
-                           nearest_usage);
+        return usage_error(
+            "remote nearest needs one shape ID or --mesh FILE; usage: specl2 remote %s",
+            nearest_usage);
     }
     int rc;
     json_t *j = NULL;
@@ -808,6 +851,9 @@ remote_nearest(client *c, int argc, char **argv, const ropts *o)
         search_params(req, o);
         if (o->k) {
             json_object_set_new(req, "k", json_integer(o->k));
+        }
+        if (o->no_prune) {
+            json_object_set_new(req, "prune", json_false());
         }
         if (o->label) {
             json_t *l = json_string(o->label);
@@ -849,6 +895,9 @@ remote_nearest(client *c, int argc, char **argv, const ropts *o)
         if (o->label) {
             query_add(c, q, sizeof(q), "label", o->label);
         }
+        if (o->no_prune) {
+            query_add(c, q, sizeof(q), "prune", "false");
+        }
         snprintf(path, sizeof(path), "/v1/nearest%s", q);
         reply r;
         rc = http(c, "POST", path, "application/octet-stream", NULL, 0, f, (curl_off_t)sb.st_size,
@@ -878,7 +927,8 @@ remote_nearest(client *c, int argc, char **argv, const ropts *o)
     bool exh = strcmp(jstr(j, "method"), "exhaustive") == 0;
     char band[32] = "";
     if (!exh) {
-        snprintf(band, sizeof(band), ", n0 = %d", (int)json_integer_value(json_object_get(j, "n0")));
+        snprintf(band, sizeof(band), ", n0 = %d",
+                 (int)json_integer_value(json_object_get(j, "n0")));
     }
     char query[1200];
     if (o->mesh) {
@@ -887,12 +937,17 @@ remote_nearest(client *c, int argc, char **argv, const ropts *o)
     } else {
         snprintf(query, sizeof(query), "%s", jstr(j, "query"));
     }
-    printf("# nearest to %s: n = %d, %s%s; %d candidates, %d distances computed, %.3f s on the "
-           "server\n",
+    char bounds[64] = "";
+    json_t *nb = json_object_get(j, "bounds_computed");
+    if (json_is_integer(nb)) {
+        snprintf(bounds, sizeof(bounds), ", %lld lower bounds", (long long)json_integer_value(nb));
+    }
+    printf("# nearest to %s: n = %d, %s%s; %d candidates, %d distances computed%s, %.3f s on "
+           "the server\n",
            query, (int)json_integer_value(json_object_get(j, "n")),
            exh ? "exhaustive" : "band-wise (FBS)", band,
            (int)json_integer_value(json_object_get(j, "candidates")),
-           (int)json_integer_value(json_object_get(j, "computed")), jnum(t, "total_s"));
+           (int)json_integer_value(json_object_get(j, "computed")), bounds, jnum(t, "total_s"));
     printf("# rank\tdistance\tid\tname\tlabel\n");
     for (size_t i = 0; i < json_array_size(res); i++) {
         json_t *h = json_array_get(res, i);
@@ -907,7 +962,8 @@ remote_nearest(client *c, int argc, char **argv, const ropts *o)
 
 static const char job_usage[] =
     "job (--shapes ID,ID,...|@FILE | --label L) [-n 20] [--n0 4 | --exhaustive] [-o MATRIX.csv] "
-    "[--mds mds.csv [--dims 2]] [--json] [--poll S] [--no-wait] | job --status ID | job --cancel ID";
+    "[--mds mds.csv [--dims 2]] [--json] [--poll S] [--no-wait] | job --status ID | job --cancel "
+    "ID";
 
 /* names and labels of the job's shapes (GET /v1/shapes/{id}); an empty
  * name becomes the id's first 12 digits */
@@ -994,7 +1050,8 @@ job_outputs(client *c, json_t *j, const ropts *o)
             json_t *p = json_array_get(pts, i), *xy = json_object_get(p, "coords");
             /* the names of the matrix: the points come in the job's order */
             const char *pid = jstr(p, "id");
-            size_t row = i < m && strcmp(pid, json_string_value(json_array_get(ids, i))) == 0 ? i : m;
+            size_t row =
+                i < m && strcmp(pid, json_string_value(json_array_get(ids, i))) == 0 ? i : m;
             csv_field(f, row < m ? names[row] : jstr(p, "name"));
             fputc(',', f);
             csv_field(f, row < m ? labels[row] : jstr(p, "label"));
@@ -1077,8 +1134,8 @@ job_line(const json_t *j, char *buf, size_t cap, int bar)
     }
     int len = snprintf(buf, cap, "specl2: job %.8s %s ", jstr(j, "id"), jstr(j, "status"));
     /* the bar keeps its width while the numbers grow */
-    int widest = snprintf(NULL, 0, "%ld/%ld pairs (100%%), 00:00 min elapsed, 00:00 min left",
-                          total, total);
+    int widest =
+        snprintf(NULL, 0, "%ld/%ld pairs (100%%), 00:00 min elapsed, 00:00 min left", total, total);
     int w = bar - 1 - len - widest - 3;
     w = w > 40 ? 40 : w;
     if (w >= 5 && (size_t)len + (size_t)w + 3 < cap) {
@@ -1132,8 +1189,8 @@ job_wait(client *c, json_t **j, double poll)
         } else {
             json_t *p = json_object_get(*j, "progress");
             json_int_t total = json_integer_value(json_object_get(p, "total"));
-            int step = total > 0 ? (int)(10 * json_integer_value(json_object_get(p, "done")) / total)
-                                 : 0;
+            int step =
+                total > 0 ? (int)(10 * json_integer_value(json_object_get(p, "done")) / total) : 0;
             if (step != last_step) {
                 fprintf(stderr, "%s\n", line);
                 last_step = step;
@@ -1201,8 +1258,10 @@ shapes_arg(const char *arg, json_t **out)
             }
             line[e] = '\0';
             if (!is_hex_id(line + b, 64)) {
-                fprintf(stderr, "specl2: %s:%d: '%.80s' is not a shape id (64 hex digits, the first "
-                        "word of a `specl2 remote upload` line)\n", path, lineno, line + b);
+                fprintf(stderr,
+                        "specl2: %s:%d: '%.80s' is not a shape id (64 hex digits, the first "
+                        "word of a `specl2 remote upload` line)\n",
+                        path, lineno, line + b);
                 free(line);
                 if (f != stdin) {
                     fclose(f);
@@ -1346,7 +1405,8 @@ static const char remote_usage[] =
     "  upload FILE... [--label L | --labels CSV | --labels-from dir|prefix] [--name N] [--wait]\n"
     "      [--json]\n"
     "  distance A B [-n 20] [--n0 4 | --exhaustive] [--json]\n"
-    "  nearest (ID | --mesh FILE) [-k 5] [-n 20] [--n0 4 | --exhaustive] [--label L] [--json]\n"
+    "  nearest (ID | --mesh FILE) [-k 5] [-n 20] [--n0 4 | --exhaustive] [--label L] [--no-prune]\n"
+    "      [--json]\n"
     "  job (--shapes ID,ID,...|@FILE | --label L) [-n 20] [--n0 4 | --exhaustive] [-o MATRIX.csv]\n"
     "      [--mds mds.csv [--dims 2]] [--json] [--poll S] [--no-wait]\n"
     "  job --status ID [-o MATRIX.csv] [--mds mds.csv] [--json] | job --cancel ID\n"
@@ -1360,12 +1420,14 @@ cmd_remote(int argc, char **argv)
         fputs(remote_usage, argc < 2 ? stderr : stdout);
         return argc < 2 ? EXIT_BAD_INPUT : 0;
     }
-    static const int up_opts[] = {OPT_LABEL, OPT_LABELS, OPT_LABELS_FROM, OPT_NAME, OPT_WAIT, OPT_JSON, OPT_POLL, 0};
+    static const int up_opts[] = {OPT_LABEL, OPT_LABELS, OPT_LABELS_FROM, OPT_NAME,
+                                  OPT_WAIT,  OPT_JSON,   OPT_POLL,        0};
     static const int dist_opts[] = {'n', OPT_N0, OPT_EXHAUSTIVE, OPT_JSON, 0};
-    static const int near_opts[] = {'n', 'k', OPT_N0, OPT_EXHAUSTIVE, OPT_LABEL, OPT_MESH, OPT_JSON, 0};
-    static const int job_opts[] = {'n', OPT_N0, OPT_EXHAUSTIVE, OPT_LABEL, OPT_SHAPES, 'o', OPT_MDS,
-                                   OPT_DIMS, OPT_JSON, OPT_POLL, OPT_STATUS, OPT_CANCEL,
-                                   OPT_NO_WAIT, 0};
+    static const int near_opts[] = {
+        'n', 'k', OPT_N0, OPT_EXHAUSTIVE, OPT_LABEL, OPT_MESH, OPT_NO_PRUNE, OPT_JSON, 0};
+    static const int job_opts[] = {'n',        OPT_N0,     OPT_EXHAUSTIVE, OPT_LABEL, OPT_SHAPES,
+                                   'o',        OPT_MDS,    OPT_DIMS,       OPT_JSON,  OPT_POLL,
+                                   OPT_STATUS, OPT_CANCEL, OPT_NO_WAIT,    0};
     static const struct {
         const char *name;
         const int *opts;

@@ -54,6 +54,7 @@ static const char usage_text[] =
     "                [--wait] [--json]\n"
     "  remote distance A B [-n 20] [--n0 4 | --exhaustive] [--json]\n"
     "  remote nearest (ID | --mesh FILE) [-k 5] [-n 20] [--n0 4 | --exhaustive] [--label L]\n"
+    "                 [--no-prune] [--json]\n"
     "  remote job (--shapes ID,ID,...|@FILE | --label L) [-n 20] [--n0 4 | --exhaustive]\n"
     "             [-o MATRIX.csv] [--mds mds.csv [--dims 2]] [--json] [--poll S] [--no-wait]\n"
     "  remote job --status ID [-o MATRIX.csv] [--mds mds.csv] | remote job --cancel ID\n"

@@ -164,6 +164,10 @@ is "$RC" 0 "nearest text: exit 0"
 check "text: header, then rank, distance, id, name, label (tab-separated)" \
     awk -F'\t' -v id="$(awk 'NR == 1 { print $2 }' "$T/truth.txt")" \
     'NR == 1 && !/^# nearest to / { exit 1 } NR == 3 && !($1 == 1 && $3 == id && NF == 5) { exit 1 } END { exit NR != 5 }' "$T/out"
+run nearest "$BOB" -k 3 -n 8 --no-prune --json --server "$S"
+check "--no-prune: pruned false, the same results" \
+    jq -e --slurpfile a "$T/near.json" '.pruned == false and
+        [.results[] | [.id, .distance]] == [$a[0].results[] | [.id, .distance]]' "$T/out"
 run nearest "$BOB" -n 8 --label toy --json --server "$S"
 check "--label toy: only the knight (bob's jittered copy is blob)" jq -e --arg k "$KNIGHT" '[.results[].id] == [$k]' "$T/out"
 run nearest --mesh "$T/bob_copy.off" -k 3 -n 8 --json --server "$S"
