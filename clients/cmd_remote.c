@@ -429,28 +429,19 @@ parse_opts(int argc, char **argv, const int *allowed, const char *usage, ropts *
             o->json = true;
             break;
         case 'n':
-            if (!parse_int(optarg, 1, 64, &o->n)) {
-                return usage_error("remote %s: -n needs an integer between 1 and 64, not '%s'", sub,
-                                   optarg);
-            }
-            break;
         case OPT_N0:
-            if (!parse_int(optarg, 1, 64, &o->n0)) {
-                return usage_error("remote %s: --n0 needs an integer between 1 and 64, not '%s'",
-                                   sub, optarg);
-            }
-            break;
         case 'k':
-            if (!parse_int(optarg, 1, 1000000, &o->k)) {
-                return usage_error("remote %s: -k needs a positive integer, not '%s'", sub, optarg);
+        case OPT_DIMS: {
+            /* the integer options: where they go, their range */
+            int *dst = c == 'n' ? &o->n : c == OPT_N0 ? &o->n0 : c == 'k' ? &o->k : &o->dims;
+            int hi = c == 'k' ? 1000000 : c == OPT_DIMS ? 100 : 64;
+            const char *name = c == 'n' ? "-n" : c == OPT_N0 ? "--n0" : c == 'k' ? "-k" : "--dims";
+            if (!parse_int(optarg, 1, hi, dst)) {
+                return usage_error("remote %s: %s needs an integer between 1 and %d, not '%s'", sub,
+                                   name, hi, optarg);
             }
             break;
-        case OPT_DIMS:
-            if (!parse_int(optarg, 1, 100, &o->dims)) {
-                return usage_error("remote %s: --dims needs an integer between 1 and 100, not '%s'",
-                                   sub, optarg);
-            }
-            break;
+        }
         case OPT_POLL: {
             char *end;
             o->poll = strtod(optarg, &end);

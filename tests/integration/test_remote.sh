@@ -251,6 +251,14 @@ run job --shapes "@$T/badids.txt" --server "$S"
 is "$RC" 2 "@FILE with a line that is no id: exit 2"
 check "names the file and line" grep -q "^specl2: $T/badids.txt:2: 'not-an-id' is not a shape id" "$T/err"
 
+# upload --wait on a terminal: a mesh of 10k vertices cannot be solved before the first poll
+jitter "$(data analytic/icosphere_20480faces.off)" "$T/bigj.off" 3
+script -qc "stty cols 100; '$SPECL2' remote upload '$T/bigj.off' --wait --poll 0.1 --server '$S'" \
+    /dev/null >"$T/tty_up.txt" 2>&1
+check "upload --wait on a terminal: 'eigen-systems 0/1 ready' rewritten in place, then 'ID ready FILE'" \
+    bash -c "grep -aq \$'\\r\\033\\[Kspecl2: remote: eigen-systems 0/1 ready, ' '$T/tty_up.txt' &&
+             grep -aqE '^[0-9a-f]{64} ready $T/bigj.off' <(tr '\\r' '\\n' <'$T/tty_up.txt' | sed 's/^\\x1b\\[K//')"
+
 # --status (and its -o), --cancel
 run job --status "$JOB" --server "$S"
 is "$RC" 0 "job --status: exit 0"
