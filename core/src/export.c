@@ -29,51 +29,81 @@ put_i32(unsigned char *b, int32_t v)
 }
 
 sl2_status
-sl2_ply_write_colored(const char *path, const sl2_mesh *m, const uint8_t *rgb, sl2_error *err)
+sl2_ply_pack_colored(const sl2_mesh *m, const uint8_t *rgb, void **data, size_t *size,
+                     sl2_error *err)
 {
+    *data = NULL;
+    *size = 0;
     size_t nv = sl2_mesh_vertex_count(m), nf = sl2_mesh_face_count(m);
     const double *x = sl2_mesh_positions(m);
     const int32_t *tri = sl2_mesh_faces(m);
-    FILE *fp = fopen(path, "wb");
-    if (!fp) {
-        int e = errno;
-        sl2_status s = SL2_ERR(err, SL2_EIO, path, "cannot create %s: %s; check the directory",
-                               path, strerror(e));
-        if (err) {
-            err->detail = e;
-        }
-        return s;
+    char header[512];
+    int hl = snprintf(header, sizeof(header),
+                      "ply\nformat binary_little_endian 1.0\ncomment written by specl2\n"
+                      "element vertex %zu\nproperty float x\nproperty float y\nproperty float z\n"
+                      "property uchar red\nproperty uchar green\nproperty uchar blue\n"
+                      "element face %zu\nproperty list uchar int vertex_indices\nend_header\n",
+                      nv, nf);
+    size_t vbytes, fbytes;
+    unsigned char *b = NULL;
+    if (!sl2i_mul_overflow(nv, 15, &vbytes) && !sl2i_mul_overflow(nf, 13, &fbytes) &&
+        vbytes <= SIZE_MAX - fbytes - (size_t)hl) {
+        b = sl2i_malloc((size_t)hl + vbytes + fbytes);
     }
-    fprintf(fp,
-            "ply\nformat binary_little_endian 1.0\ncomment written by specl2\n"
-            "element vertex %zu\nproperty float x\nproperty float y\nproperty float z\n"
-            "property uchar red\nproperty uchar green\nproperty uchar blue\n"
-            "element face %zu\nproperty list uchar int vertex_indices\nend_header\n",
-            nv, nf);
-    unsigned char rec[15];
-    for (size_t i = 0; i < nv; i++) {
+    size_t total = b ? (size_t)hl + vbytes + fbytes : 0;
+    if (!b) {
+        return SL2_ENOMEM_ERR(err, "the PLY file");
+    }
+    memcpy(b, header, (size_t)hl);
+    unsigned char *rec = b + hl;
+    for (size_t i = 0; i < nv; i++, rec += 15) {
         for (int d = 0; d < 3; d++) {
             put_f32(rec + 4 * d, (float)x[3 * i + d]);
         }
         memcpy(rec + 12, rgb + 3 * i, 3);
-        fwrite(rec, 1, 15, fp);
     }
-    rec[0] = 3;
-    for (size_t t = 0; t < nf; t++) {
+    for (size_t t = 0; t < nf; t++, rec += 13) {
+        rec[0] = 3;
         for (int k = 0; k < 3; k++) {
             put_i32(rec + 1 + 4 * k, tri[3 * t + k]);
         }
-        fwrite(rec, 1, 13, fp);
     }
-    int bad = ferror(fp);
-    if (fclose(fp) != 0 || bad) {
+    *data = b;
+    *size = total;
+    return SL2_OK;
+}
+
+sl2_status
+sl2_ply_write_colored(const char *path, const sl2_mesh *m, const uint8_t *rgb, sl2_error *err)
+{
+    void *data;
+    size_t size;
+    sl2_status st = sl2_ply_pack_colored(m, rgb, &data, &size, err);
+    if (st != SL2_OK) {
+        return st;
+    }
+    FILE *fp = fopen(path, "wb");
+    if (!fp) {
         int e = errno;
-        sl2_status s = SL2_ERR(err, SL2_EIO, path, "writing %s failed: %s; check the free space",
-                               path, strerror(e));
+        sl2i_free(data);
+        st = SL2_ERR(err, SL2_EIO, path, "cannot create %s: %s; check the directory", path,
+                     strerror(e));
         if (err) {
             err->detail = e;
         }
-        return s;
+        return st;
+    }
+    size_t put = fwrite(data, 1, size, fp);
+    sl2i_free(data);
+    int bad = ferror(fp) || put != size;
+    if (fclose(fp) != 0 || bad) {
+        int e = errno;
+        st = SL2_ERR(err, SL2_EIO, path, "writing %s failed: %s; check the free space", path,
+                     strerror(e));
+        if (err) {
+            err->detail = e;
+        }
+        return st;
     }
     return SL2_OK;
 }

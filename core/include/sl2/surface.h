@@ -244,6 +244,10 @@ sl2_status sl2_map_refine_zoomout(const sl2_eigen *ea, const double *wa, const s
  * faces (uchar count, int indices); compact vertices. rgb: 3 per vertex. */
 sl2_status sl2_ply_write_colored(const char *path, const sl2_mesh *m, const uint8_t *rgb,
                                  sl2_error *err);
+/* The same bytes in a new buffer (*data, caller frees with free()), e.g. to
+ * send them over HTTP. Errors: SL2_ENOMEM. */
+sl2_status sl2_ply_pack_colored(const sl2_mesh *m, const uint8_t *rgb, void **data, size_t *size,
+                                sl2_error *err);
 
 /* Colour a scalar field with a diverging blue-white-red map symmetric about
  * 0 when the values have both signs (scaled by the 98th percentile of |v|),
