@@ -29,6 +29,7 @@ tags:
   - name: shapes
   - name: compute
   - name: jobs
+  - name: surface
   - name: operations
 components:
   securitySchemes:
@@ -114,7 +115,7 @@ components:
             message: {type: string}
         k: {type: integer, description: eigenpairs computed beyond lambda_0 (when ready)}
         count: {type: integer, description: 'eigenpairs held, at least k + 1 (when ready)'}
-        eigenvalues: {type: array, items: {type: number}, description: ascending, of the unit-area surface (when ready)}
+        eigenvalues: {type: array, items: {type: number}, description: 'ascending, of the unit-area surface (when ready)'}
         max_residual: {type: number}
         solve_s: {type: number}
         created: {type: number, description: unix seconds}
@@ -127,7 +128,7 @@ components:
         status: {type: string, enum: [queued]}
         name: {type: string}
         label: {type: string}
-        warnings: {type: array, items: {type: string}, description: the reader's warnings (boundaries, orientation, ...)}
+        warnings: {type: array, items: {type: string}, description: "the reader's warnings (boundaries, orientation, ...)"}
     DistanceRequest:
       type: object
       required: [a, b]
@@ -247,6 +248,76 @@ components:
             w1: {type: array, items: {type: number}}
             w2: {type: array, items: {type: number}}
             nearest_vertex: {type: array, items: {type: integer}}
+    SulciRequest:
+      type: object
+      required: [template, labels, target]
+      additionalProperties: false
+      description: |
+        The options of `specl2 sulci` (same defaults). Sulcal regions of the
+        target: Chan-Vese segmentation (paper eq. 5.1) of its mean
+        curvature, connected components of at least min_region of the area;
+        each region takes the template label that covers most of its area in
+        the optimal embedding of d_n (at least min_overlap, else 0).
+      properties:
+        template: {type: string, description: shape id of the labelled template}
+        labels:
+          type: array
+          description: |
+            one non-negative integer per vertex of the template, in the
+            uploaded file's vertex order (0 = no label); the length must be
+            the template's input_vertices (400 naming both counts otherwise)
+          items: {type: integer, minimum: 0, maximum: 2147483647}
+        target: {type: string, description: shape id to label}
+        n: {type: integer, minimum: 1, default: 20, description: 'embedding dimension, <= k_max, max_n and both shapes'' eigenpairs'}
+        n0: {type: integer, minimum: 1, maximum: 16, default: 4, description: 'FBS band width, <= n'}
+        mu: {type: number, exclusiveMinimum: true, minimum: 0, default: 100, description: 'Chan-Vese data weight (unit-area surface, standardised image)'}
+        min_region: {type: number, minimum: 0, maximum: 1, default: 0.001, description: 'smallest target region kept, as a fraction of the area'}
+        min_overlap: {type: number, minimum: 0, maximum: 1, default: 0.1, description: smallest covered fraction of a region for its label}
+        per_vertex: {type: boolean, default: false, description: each sulcal vertex takes its own mapped label instead of the region vote}
+    Sulci:
+      type: object
+      required: [template, target, n, n0, distance, signs, regions, labelled, labels, timings]
+      properties:
+        template: {type: string}
+        target: {type: string}
+        n: {type: integer}
+        n0: {type: integer}
+        distance: {type: number, description: 'd_n(template, target) of the optimal embedding used'}
+        signs: {type: array, items: {type: integer}, description: '+1/-1 for eigenfunctions 1..n of the target'}
+        regions: {type: integer, description: sulcal regions found on the target}
+        labelled: {type: integer, description: regions that received a template label}
+        labels: {type: array, items: {type: integer}, description: 'one per target vertex in file order, 0 = none (a vertex no face uses: 0)'}
+        timings:
+          type: object
+          properties:
+            embed_s: {type: number}
+            segment_s: {type: number}
+            search_s: {type: number}
+            map_s: {type: number}
+            total_s: {type: number}
+    ExportRequest:
+      type: object
+      required: [color]
+      additionalProperties: false
+      description: |
+        color positions, curvature or eigenfunction:K as in GET; labels
+        (with labels: one non-negative integer per vertex in file order,
+        distinct colours, 0 grey), scalar (with values: one number or null
+        per vertex, blue-white-red when signed, else viridis; null grey) or
+        map (with source, n, n0, method: the direct map source -> this
+        shape of POST /v1/map; every vertex of this shape takes the mean
+        colour of the source vertices that land on it, the source coloured
+        by its own bounding-box position; unreached vertices take their
+        nearest reached neighbour's colour). A field that the colour does
+        not use is a 400.
+      properties:
+        color: {type: string, description: 'positions | curvature | eigenfunction:K | labels | scalar | map'}
+        labels: {type: array, items: {type: integer, minimum: 0}}
+        values: {type: array, items: {type: number, nullable: true}}
+        source: {type: string, description: shape id (map)}
+        n: {type: integer, default: 30, description: map embedding dimension}
+        n0: {type: integer, default: 4}
+        method: {type: string, enum: [fbs, exhaustive], default: fbs}
     JobRequest:
       type: object
       required: [type]
@@ -624,4 +695,62 @@ paths:
                   classes: {type: array, items: {type: string}}
                   confusion: {type: array, items: {type: array, items: {type: integer}}}
                   shapes: {type: array, items: {type: object}}
+        default: {$ref: '#/components/responses/Error'}
+  /v1/sulci:
+    post:
+      tags: [surface]
+      summary: template sulci transferred to a target in the optimal embedding (`specl2 sulci`)
+      description: |
+        The labels are the same integers as `specl2 sulci --template T
+        --labels T_LABELS.txt TARGET -o LABELS.txt` on the spectrum files of
+        both shapes; with `Accept: text/plain` the answer is that file (one
+        integer per target vertex and line). 409 names the shape (template
+        or target) that is still computing or failed. The segmentation runs
+        in the worker pool and cannot be interrupted: a request may overrun
+        its deadline by the target's segmentation time.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: '#/components/schemas/SulciRequest'}
+      responses:
+        '200':
+          description: ok (JSON, or text with Accept text/plain)
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Sulci'}
+            text/plain:
+              schema: {type: string, description: 'one integer per target vertex in file order, "%ld\n"'}
+        default: {$ref: '#/components/responses/Error'}
+  /v1/shapes/{id}/export:
+    parameters: [{$ref: '#/components/parameters/ShapeId'}]
+    get:
+      tags: [surface]
+      summary: the shape as a coloured PLY (`specl2 export`)
+      parameters:
+        - name: color
+          in: query
+          schema: {type: string, default: positions}
+          description: 'positions (bounding-box position as RGB), curvature (mean curvature, FreeSurfer sign), or eigenfunction:K (K = 0..k, the stored eigenfunctions); labels, scalar and map need POST'
+      responses:
+        '200':
+          description: ok; Content-Disposition names ID16.ply
+          content:
+            application/octet-stream:
+              schema: {type: string, format: binary, description: 'binary little-endian PLY (float x y z, uchar red green blue; list uchar int vertex_indices) of the vertices faces use, in compact order; byte-identical to `specl2 export` on the same mesh or spectrum file'}
+        default: {$ref: '#/components/responses/Error'}
+    post:
+      tags: [surface]
+      summary: the shape as a coloured PLY, colours from the body (labels, scalars, a map)
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: '#/components/schemas/ExportRequest'}
+      responses:
+        '200':
+          description: ok
+          content:
+            application/octet-stream:
+              schema: {type: string, format: binary, description: 'binary little-endian PLY (float x y z, uchar red green blue; list uchar int vertex_indices) of the vertices faces use, in compact order; byte-identical to `specl2 export` on the same mesh or spectrum file'}
         default: {$ref: '#/components/responses/Error'}

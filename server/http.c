@@ -57,6 +57,9 @@ const route g_routes[] = {
     {"DELETE", "/v1/jobs/*", route_job_delete, SCOPE_WRITE},
     {"GET", "/v1/jobs/*/mds", route_job_mds, SCOPE_READ},               /* routes_retrieval.c */
     {"GET", "/v1/jobs/*/evaluation", route_job_evaluation, SCOPE_READ}, /* routes_retrieval.c */
+    {"POST", "/v1/sulci", route_sulci, SCOPE_READ},                       /* routes_surface.c */
+    {"GET", "/v1/shapes/*/export", route_shape_export, SCOPE_READ},       /* routes_surface.c */
+    {"POST", "/v1/shapes/*/export", route_shape_export, SCOPE_READ},      /* routes_surface.c */
 };
 const int g_route_count = (int)(sizeof g_routes / sizeof g_routes[0]);
 

@@ -35,7 +35,7 @@ if specl2d_ready
   specl2d = executable('specl2d',
     'main.c', 'pool.c', 'http.c', 'pipeline.c', 'cache.c', 'metrics.c', 'work.c',
     'routes_misc.c', 'routes_shapes.c', 'routes_compute.c', 'routes_jobs.c',
-    'routes_retrieval.c',
+    'routes_retrieval.c', 'routes_surface.c',
     dependencies: specl2d_base_dep,
     install: true,
   )

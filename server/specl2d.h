@@ -310,6 +310,8 @@ void route_job_get(req *r);
 void route_job_delete(req *r);
 void route_job_mds(req *r);        /* routes_retrieval.c */
 void route_job_evaluation(req *r); /* routes_retrieval.c */
+void route_sulci(req *r);          /* routes_surface.c */
+void route_shape_export(req *r);   /* routes_surface.c: GET and POST */
 
 /* background work (work.c): claim one queued eigen-system or job */
 bool work_background(void);

@@ -50,7 +50,7 @@ if get_option('server')
     endforeach
     bash = find_program('bash')
     foreach t : ['errors', 'shapes', 'compute', 'jobs', 'auth', 'durability', 'concurrency',
-               'nearest']
+               'nearest', 'surface_api']
       test('server_' + t, bash, args: [files('integration/test_' + t + '.sh')],
            depends: specl2d, protocol: 'tap', suite: ['integration', 'server'],
            env: it_env, timeout: 900)
