@@ -167,29 +167,29 @@ req GET /v1/sulci
 expect_error 405 method_not_allowed "GET /v1/sulci"
 is "$(header Allow)" POST "  Allow: POST"
 
-# shapes still computing or queued: 409 naming them (and the field). Three
-# large uploads back to back: with workers = 2 one eigen-system is computed
-# at a time, so the last waits in the queue while these requests run.
+# shapes still computing or queued: 409 naming them (and the field). Each
+# request follows the upload of a fresh 10,242-vertex surface at once (its
+# eigen-system takes far longer than one request; with workers = 2 the
+# uploads also queue behind each other).
 BIG=$(data analytic/icosphere_20480faces.off)
-jitter "$BIG" "$T/big2.off" 11
-jitter "$BIG" "$T/big3.off" 12
-upload "$BIG" "name=big"
+for i in 1 2 3; do jitter "$BIG" "$T/big$i.off" "1$i"; done
+upload "$T/big1.off" "name=big1"
 E1=$(jbody .id)
-upload "$T/big2.off" "name=big2"
-E2=$(jbody .id)
-upload "$T/big3.off" "name=big3"
-E=$(jbody .id)
-sulci "$A" "$E" '"n":8'
+sulci "$A" "$E1" '"n":8'
 expect_error 409 shape_not_ready "sulci on a target still computing"
 is "$(jbody .error.where)" target "  where = target"
-check "  the message says the target is still computing" jq -e --arg e "$E" '.error.message | startswith("target: ") and contains($e) and test("still (queued|computing)")' "$T/body"
+check "  the message says the target is still computing" jq -e --arg e "$E1" '.error.message | startswith("target: ") and contains($e) and test("still (queued|computing)")' "$T/body"
 check "  Retry-After" test -n "$(header Retry-After)"
-req GET "/v1/shapes/$E/export?color=positions"
+upload "$T/big2.off" "name=big2"
+E2=$(jbody .id)
+req GET "/v1/shapes/$E2/export?color=positions"
 expect_error 409 shape_not_ready "export of a shape still computing"
-req POST "/v1/shapes/$P/export" -d "{\"color\":\"map\",\"source\":\"$E\",\"n\":8}"
+upload "$T/big3.off" "name=big3"
+E3=$(jbody .id)
+req POST "/v1/shapes/$P/export" -d "{\"color\":\"map\",\"source\":\"$E3\",\"n\":8}"
 expect_error 409 shape_not_ready "export map from a source still computing"
 is "$(jbody .error.where)" source "  where = source"
-for id in $E $E2 $E1; do
+for id in $E3 $E2 $E1; do
     req DELETE "/v1/shapes/$id"
     is "$STATUS" 200 "delete a shape still computing"
 done
