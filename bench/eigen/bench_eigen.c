@@ -2,7 +2,7 @@
  * about 10k, 40k and 160k vertices (or on a mesh file), and optionally dump
  * A and B for bench/eigen/scipy_eigsh.py.
  *
- *   bench_eigen [--level L] [--mesh file.off] [--k K] [--ncv NCV] [--runs R] [--dump DIR]
+ *   bench_eigen [--level L] [--mesh file.off] [--k K] [--ncv NCV] [--tol TOL] [--sigma S] [--runs R] [--dump DIR]
  *
  * --level L: icosphere_20480faces.off (10,242 vertices) from the shared
  * data, refined L times by midpoint subdivision projected onto its sphere
@@ -161,6 +161,8 @@ int
 main(int argc, char **argv)
 {
     int level = 0, k = 30, runs = 3, ncv = 0;
+    double tol = 0.0, sigma = 0.0;
+    int have_sigma = 0;
     const char *mesh = NULL, *dir = NULL;
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--level") && i + 1 < argc) {
@@ -171,12 +173,17 @@ main(int argc, char **argv)
             k = atoi(argv[++i]);
         } else if (!strcmp(argv[i], "--ncv") && i + 1 < argc) {
             ncv = atoi(argv[++i]);
+        } else if (!strcmp(argv[i], "--tol") && i + 1 < argc) {
+            tol = atof(argv[++i]);
+        } else if (!strcmp(argv[i], "--sigma") && i + 1 < argc) {
+            sigma = atof(argv[++i]);
+            have_sigma = 1;
         } else if (!strcmp(argv[i], "--runs") && i + 1 < argc) {
             runs = atoi(argv[++i]);
         } else if (!strcmp(argv[i], "--dump") && i + 1 < argc) {
             dir = argv[++i];
         } else {
-            die("usage: bench_eigen [--level L] [--mesh file.off] [--k K] [--ncv NCV] [--runs R] [--dump DIR]");
+            die("usage: bench_eigen [--level L] [--mesh file.off] [--k K] [--ncv NCV] [--tol TOL] [--sigma S] [--runs R] [--dump DIR]");
         }
     }
     char path[4096];
@@ -217,6 +224,12 @@ main(int argc, char **argv)
     sl2_eigen_opts_init(&o);
     o.k = k;
     o.ncv = ncv;
+    if (tol > 0.0) {
+        o.tol = tol;
+    }
+    if (have_sigma) {
+        o.sigma = sigma;
+    }
     double *t = malloc((size_t)runs * sizeof(double));
     double *cpu = malloc((size_t)runs * sizeof(double));
     sl2_eigen_timings last = {0};

@@ -9,7 +9,8 @@
  *     not positive definite because the caller chose sigma inside the
  *     spectrum, simplicial LDL' with the same ordering).
  *  2. ARPACK dsaupd/dseupd, mode 3 (shift-invert, bmat = 'G', which = "LM"):
- *     OP = C^-1 B in the B-inner product, nev = m pairs.
+ *     OP = C^-1 B in the B-inner product, nev = m + max(2, m/5) pairs (the
+ *     margin beyond the window is dropped unless it continues a cluster).
  *  3. Window: c = m; while lambda_c is within cluster_rtol of lambda_{c-1},
  *     c++ (never cut a cluster).
  *  4. Completeness (opts.complete): the number of negative pivots of an LDL'
@@ -38,14 +39,16 @@
  * Thread safety: ARPACK keeps its state in Fortran SAVE variables between
  * reverse-communication calls, so one dsaupd/dseupd sequence must run
  * alone: the whole reverse-communication loop (including the CHOLMOD solves
- * it drives) holds arpack_lock. Factorisations, the inertia check and the
- * post-processing run outside the lock. CHOLMOD allocates with its own
+ * it drives) holds arpack_lock. The CHOLMOD analysis holds metis_lock
+ * (METIS's random state is process-wide). Numeric factorisations, the
+ * inertia check and the post-processing run outside both locks. CHOLMOD allocates with its own
  * malloc (not sl2i_malloc): the wrapper's failure injection does not reach it.
  */
 #include <limits.h>
 #include <math.h>
 #include <pthread.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include <arpack.h>
@@ -61,8 +64,25 @@
 #define SL2_EIGEN_TRACE 0
 #endif
 #define TRACE SL2_EIGEN_TRACE
+#if SL2_EIGEN_TRACE
+/* Trace builds time the phases in thread CPU time (the machine is shared). */
+#include <time.h>
+static double
+trace_cpu(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+#define sl2i_now trace_cpu
+#endif
 
 static pthread_mutex_t arpack_lock = PTHREAD_MUTEX_INITIALIZER;
+/* METIS (GKlib) draws from one process-wide random state that each
+ * METIS_NodeND call reseeds: two concurrent orderings interleave their draws
+ * and give different permutations, so different bits. The CHOLMOD analysis
+ * holds this lock. */
+static pthread_mutex_t metis_lock = PTHREAD_MUTEX_INITIALIZER;
 
 /* Attempts at a complete window before giving up with SL2_ENOCONV. */
 #define MAX_ATTEMPTS 8
@@ -72,7 +92,7 @@ sl2_eigen_opts_init(sl2_eigen_opts *opts)
 {
     opts->k = 30;
     opts->sigma = -0.01;
-    opts->tol = 1e-12;
+    opts->tol = 1e-9;
     opts->max_restarts = 1000;
     opts->ncv = 0;
     opts->complete = true;
@@ -251,7 +271,37 @@ factor_shift(solver *S, double sigma, sl2_error *err)
     fill_c(S, sigma);
     cc->supernodal = CHOLMOD_SUPERNODAL;
     cc->final_ll = 1;
+    /* METIS directly: on surface meshes nested dissection always wins
+     * (163,842-vertex sphere: lnz 8.4M against AMD's 12.3M, so each solve
+     * reads 31% less), and CHOLMOD's default (AMD first, METIS only when
+     * AMD's fill is high) spends ~0.35 s on the AMD ordering it throws away.
+     * Without METIS in the CHOLMOD build, CHOLMOD's default choice. */
+    cc->nmethods = 1;
+    cc->method[0].ordering = CHOLMOD_METIS;
+    if (TRACE && getenv("SL2_ORD")) {
+        cc->method[0].ordering = atoi(getenv("SL2_ORD"));
+    }
+    if (TRACE && getenv("SL2_RELAX")) {
+        double z[3];
+        sscanf(getenv("SL2_RELAX"), "%lf,%lf,%lf", &z[0], &z[1], &z[2]);
+        for (int i = 0; i < 3; i++) {
+            cc->zrelax[i] = z[i];
+        }
+    }
+    pthread_mutex_lock(&metis_lock);
     S->L = cholmod_l_analyze(S->C, cc);
+    if (!S->L && cc->status == CHOLMOD_NOT_INSTALLED) {
+        cc->nmethods = 0;
+        S->L = cholmod_l_analyze(S->C, cc);
+    }
+    pthread_mutex_unlock(&metis_lock);
+    double t_an = sl2i_now() - t0;
+    if (TRACE) {
+        for (int i = 0; i < CHOLMOD_MAXMETHODS && i < (cc->nmethods ? cc->nmethods : 3); i++) {
+            fprintf(stderr, "analyze method %d: ordering %d lnz %.0f fl %.3g\n", i, cc->method[i].ordering, cc->method[i].lnz, cc->method[i].fl);
+        }
+        fprintf(stderr, "analyze: selected %d, %.3f s\n", cc->selected, t_an);
+    }
     if (!S->L) {
         S->t_factor += sl2i_now() - t0;
         if (cc->status == CHOLMOD_OUT_OF_MEMORY) {
@@ -283,7 +333,7 @@ factor_shift(solver *S, double sigma, sl2_error *err)
     }
     S->t_factor += sl2i_now() - t0;
     if (TRACE) {
-        fprintf(stderr, "factor: ordering %d lnz %.0f fl %.3g super %d  %.3f s\n", S->L->ordering, cc->lnz, cc->fl, S->L->is_super, sl2i_now() - t0);
+        fprintf(stderr, "factor: ordering %d lnz %.0f fl %.3g super %d nsuper %zu xsize %zu maxesize %zu  %.3f s (numeric %.3f s)\n", S->L->ordering, cc->lnz, cc->fl, S->L->is_super, (size_t)S->L->nsuper, (size_t)S->L->xsize, (size_t)S->L->maxesize, sl2i_now() - t0, sl2i_now() - t0 - t_an);
     }
     if (!ok || cc->status < CHOLMOD_OK) {
         if (err) {
@@ -744,6 +794,7 @@ run_arpack(solver *S, int nev, int ncv, uint64_t seed, double sigma, sl2_error *
     int solves0 = S->solves;
 
     double t0 = sl2i_now();
+    double tsolve0 = S->t_solve, tb0 = S->t_bapply;
     pthread_mutex_lock(&arpack_lock);
     for (;;) {
         dsaupd_c(&ido, "G", an, "LM", nev, o->tol, resid, ncv, v, an, iparam, ipntr, workd,
@@ -813,7 +864,8 @@ run_arpack(solver *S, int nev, int ncv, uint64_t seed, double sigma, sl2_error *
     pthread_mutex_unlock(&arpack_lock);
     S->t_arpack += sl2i_now() - t0;
     if (TRACE) {
-        fprintf(stderr, "arpack: deflated %zu nev %d ncv %d info %d iters %d nconv %d solves %d (total solve time %.3f, %d B products %.3f s) %.3f s\n", f, nev, ncv, (int)info, (int)iparam[2], (int)iparam[4], S->solves - solves0, S->t_solve, S->n_bapply, S->t_bapply, sl2i_now() - t0);
+        double tt = sl2i_now() - t0;
+        fprintf(stderr, "arpack: deflated %zu nev %d ncv %d tol %g info %d iters %d nconv %d solves %d (solve %.3f s, %.2f ms each; B products %.3f s; rest %.3f s) %.3f s\n", f, nev, ncv, o->tol, (int)info, (int)iparam[2], (int)iparam[4], S->solves - solves0, S->t_solve - tsolve0, 1e3 * (S->t_solve - tsolve0) / (S->solves - solves0), S->t_bapply - tb0, tt - (S->t_solve - tsolve0) - (S->t_bapply - tb0), tt);
     }
     if (s != SL2_OK) {
         goto done;
@@ -968,26 +1020,30 @@ done:
 /* --------------------------------------------------------- post-process */
 
 /* B-orthonormalise the c columns of phi by Cholesky QR (G = Phi' B Phi = R'R,
- * Phi <- Phi R^-1), residuals, sign normalisation. */
+ * Phi <- Phi R^-1, twice), residuals, sign normalisation. G is one dgemm
+ * on B Phi (n x c scratch) rather than c dgemv sweeps over Phi: Phi is read
+ * once per pass instead of c/2 times. */
 static sl2_status
 finish_vectors(solver *S, sl2_eigen *e, sl2_error *err)
 {
-    size_t n = e->n, c = e->count;
+    size_t n = e->n, c = e->count, nc;
+    if (sl2i_mul_overflow(n, c, &nc)) {
+        return SL2_ERR(err, SL2_ELIMIT, NULL, "%zu vertices x %zu eigenvectors is not representable", n, c);
+    }
     double *G = sl2i_malloc_array(c * c, sizeof(double));
-    double *bx = sl2i_malloc_array(n, sizeof(double));
+    double *BP = sl2i_malloc_array(nc, sizeof(double));
     double *ax = sl2i_malloc_array(n, sizeof(double));
     sl2_status s = SL2_OK;
-    if (!G || !bx || !ax) {
+    if (!G || !BP || !ax) {
         s = SL2_ENOMEM_ERR(err, "the orthonormalisation workspace");
         goto done;
     }
     for (int pass = 0; pass < 2; pass++) {
         for (size_t j = 0; j < c; j++) {
-            sl2_operator_apply(S->op, SL2_MASS, e->phi + j * n, bx);
-            /* G(0:j, j) = Phi(:, 0:j)' B phi_j (upper triangle only). */
-            cblas_dgemv(CblasColMajor, CblasTrans, (int)n, (int)(j + 1), 1.0, e->phi, (int)n, bx,
-                        1, 0.0, G + j * c, 1);
+            sl2_operator_apply(S->op, SL2_MASS, e->phi + j * n, BP + j * n);
         }
+        cblas_dgemm(CblasColMajor, CblasTrans, CblasNoTrans, (int)c, (int)c, (int)n, 1.0, e->phi,
+                    (int)n, BP, (int)n, 0.0, G, (int)c);
         lapack_int info = LAPACKE_dpotrf(LAPACK_COL_MAJOR, 'U', (lapack_int)c, G, (lapack_int)c);
         if (info != 0) {
             s = SL2_ERR(err, SL2_ENUMERIC, NULL,
@@ -997,6 +1053,7 @@ finish_vectors(solver *S, sl2_eigen *e, sl2_error *err)
         cblas_dtrsm(CblasColMajor, CblasRight, CblasUpper, CblasNoTrans, CblasNonUnit, (int)n,
                     (int)c, 1.0, G, (int)c, e->phi, (int)n);
     }
+    double *bx = BP;
     for (size_t j = 0; j < c; j++) {
         double *x = e->phi + j * n;
         size_t imax = 0;
@@ -1024,7 +1081,7 @@ finish_vectors(solver *S, sl2_eigen *e, sl2_error *err)
     }
 done:
     sl2i_free(G);
-    sl2i_free(bx);
+    sl2i_free(BP);
     sl2i_free(ax);
     return s;
 }
@@ -1119,7 +1176,22 @@ sl2_eigen_solve(const sl2_operator *op, const sl2_eigen_opts *opts, sl2_eigen **
     }
 
     size_t m = (size_t)opts->k + 1;
-    int need = (int)m; /* pairs to ask for next */
+    /* The first run asks for m + extra pairs: ARPACK then converges the
+     * window's last cluster against a gap instead of splitting it, and a
+     * cluster that straddles the end of the window is found in the same
+     * run rather than by a second, deflated one (163,842-vertex sphere,
+     * k = 30: 152 solves in one run against 128 + 43 in two). */
+    int extra = (int)m / 5 > 2 ? (int)m / 5 : 2;
+    if (TRACE && getenv("SL2_NEV_EXTRA")) {
+        extra = atoi(getenv("SL2_NEV_EXTRA"));
+    }
+    if (opts->ncv > 0 && extra > opts->ncv - (int)m - 2) {
+        extra = opts->ncv - (int)m - 2 > 0 ? opts->ncv - (int)m - 2 : 0; /* the caller's ncv holds */
+    }
+    if ((size_t)auto_ncv((int)m + extra) + 2 >= n) {
+        extra = 0; /* small problems: the margin would tip them into the dense path */
+    }
+    int need = (int)m + extra; /* pairs to ask for next */
     int64_t inertia = -1;
     double tau = 0.0;
     size_t c = m;
@@ -1152,7 +1224,7 @@ sl2_eigen_solve(const sl2_operator *op, const sl2_eigen_opts *opts, sl2_eigen **
         double tv = sl2i_now();
         /* Never cut a cluster (of what was found so far). */
         c = m;
-        while (c < S.got && same_cluster(S.lam[c - 1], S.lam[c], opts->cluster_rtol)) {
+        while (opts->complete && c < S.got && same_cluster(S.lam[c - 1], S.lam[c], opts->cluster_rtol)) {
             c++;
         }
         if (!opts->complete || c == n) {
@@ -1231,9 +1303,13 @@ sl2_eigen_solve(const sl2_operator *op, const sl2_eigen_opts *opts, sl2_eigen **
     }
     S.vec = NULL;
     window_free(&S);
+    double tfin = sl2i_now();
     s = finish_vectors(&S, e, err);
     if (s != SL2_OK) {
         goto fail;
+    }
+    if (TRACE) {
+        fprintf(stderr, "finish_vectors: %zu vectors %.3f s\n", c, sl2i_now() - tfin);
     }
     S.t_verify += sl2i_now() - tv;
     e->iterations = S.iterations;

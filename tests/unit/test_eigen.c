@@ -555,7 +555,7 @@ test_errors(void)
     sl2_operator *op = build_op(&t, false);
     sl2_eigen_opts o;
     sl2_eigen_opts_init(&o);
-    tap_ok(o.k == 30 && o.sigma == -0.01 && o.tol == 1e-12 && o.max_restarts == 1000 && o.ncv == 0 &&
+    tap_ok(o.k == 30 && o.sigma == -0.01 && o.tol == 1e-9 && o.max_restarts == 1000 && o.ncv == 0 &&
                o.complete && o.cluster_rtol == 1e-6 && !o.progress,
            "sl2_eigen_opts_init defaults");
     sl2_eigen *e = (sl2_eigen *)1;

@@ -23,7 +23,9 @@
  * sl2_eigen_solve() serialises all ARPACK calls behind one process-wide
  * mutex, held for a whole reverse-communication loop (including the
  * CHOLMOD solves it drives, and progress callbacks made from it); the
- * factorisations and the inertia check run outside it. Several threads
+ * fill-reducing ordering (METIS, whose random state is process-wide) runs
+ * behind a second mutex; the numeric factorisations and the inertia check
+ * run outside both. Several threads
  * may call sl2_eigen_solve() at once, the ARPACK iterations then run one
  * at a time. The progress callback must not call sl2_eigen_solve().
  * Results are immutable and readable from any thread.
@@ -51,9 +53,11 @@ typedef int (*sl2_progress_fn)(void *user, double fraction);
 typedef struct sl2_eigen_opts {
     int k;               /* eigenpairs beyond lambda_0; default 30; >= 1 */
     double sigma;        /* shift; default -0.01 (below lambda_0 = 0, so A - sigma B is SPD) */
-    double tol;          /* ARPACK relative tolerance; default 1e-12 */
+    double tol;          /* ARPACK relative tolerance; default 1e-9: each eigenvalue is then
+                          * within tol (lambda - sigma) of the pencil's, whatever the gaps */
     int max_restarts;    /* ARPACK maxiter; default 1000 */
-    int ncv;             /* Lanczos vectors; 0 = automatic (max(2(k+1)+1, k+1+20)) */
+    int ncv;             /* Lanczos vectors; 0 = automatic (max(2 nev+1, nev+20) with
+                          * nev = k+1 + max(2, (k+1)/5), the pairs ARPACK is asked for) */
     bool complete;       /* verify completeness by inertia and never cut a cluster; default true */
     double cluster_rtol; /* eigenvalues within this relative gap form a cluster; default 1e-6 */
     sl2_progress_fn progress; /* may be NULL */
