@@ -1,9 +1,12 @@
 #!/bin/sh
 # bench/eigen/run.sh [BUILD_DIR]: k = 30 eigen-systems of spheres of 10,242,
-# 40,962 and 163,842 vertices with libspecl2 and with scipy eigsh (SuperLU),
-# median of 3 runs each, peak RSS, and the ratios.
+# 40,962 and 163,842 vertices with libspecl2 and with scipy eigsh shift-invert,
+# once with SuperLU (scipy's default) and once with CHOLMOD (Debian's
+# libcholmod through ctypes, as scikit-sparse would), median of RUNS runs
+# each, peak RSS, and the ratios (scipy time / specl2 time, in wall and CPU
+# seconds).
 # Environment: RUNS (default 3), LEVELS (default "0 1 2"), K (default 30),
-# PYTHON (default /usr/bin/python3).
+# PYTHON (default /usr/bin/python3), BACKENDS (default "superlu cholmod").
 set -eu
 here=$(cd "$(dirname "$0")" && pwd)
 build=${1:-$here/../../build}
@@ -15,15 +18,17 @@ export SL2_DATA_DIR=${SL2_DATA_DIR:-$here/../../../shared/data}
 meson compile -C "$build" bench_eigen >/dev/null
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
-printf '%-8s %10s %10s %8s %10s %10s %8s\n' n sl2_s scipy_s speedup sl2_MiB scipy_MiB mem_ratio
+get() { echo "$1" | tr ' ' '\n' | sed -n "s/^$2=//p"; }
+printf '%-8s %-8s %9s %9s %7s %9s %9s %7s %8s %8s\n' n vs sl2_s other_s ratio sl2_cpu other_cpu ratio sl2_MiB other_MiB
 for level in ${LEVELS:-0 1 2}; do
     c=$("$build/bench/bench_eigen" --level "$level" --k "$k" --runs "$runs" --dump "$tmp")
-    p=$("$python" "$here/scipy_eigsh.py" "$tmp" $((k + 1)) "$runs")
     echo "# sl2:   $c" >&2
-    echo "# scipy: $p" >&2
-    get() { echo "$1" | tr ' ' '\n' | sed -n "s/^$2=//p"; }
-    n=$(get "$c" n); ts=$(get "$c" median_s); ms=$(get "$c" peak_rss_mib)
-    tp=$(get "$p" median_s); mp=$(get "$p" peak_rss_mib)
-    printf '%-8s %10s %10s %8.2f %10s %10s %8.2f\n' "$n" "$ts" "$tp" \
-        "$(echo "$tp / $ts" | bc -l)" "$ms" "$mp" "$(echo "$mp / $ms" | bc -l)"
+    n=$(get "$c" n); ts=$(get "$c" median_s); cs=$(get "$c" cpu_s); ms=$(get "$c" peak_rss_mib)
+    for b in ${BACKENDS:-superlu cholmod}; do
+        p=$("$python" "$here/scipy_eigsh.py" "$tmp" $((k + 1)) "$runs" "$b")
+        echo "# scipy+$b: $p" >&2
+        tp=$(get "$p" median_s); cp=$(get "$p" cpu_s); mp=$(get "$p" peak_rss_mib)
+        printf '%-8s %-8s %9s %9s %7.2f %9s %9s %7.2f %8s %8s\n' "$n" "$b" "$ts" "$tp" \
+            "$(echo "$tp / $ts" | bc -l)" "$cs" "$cp" "$(echo "$cp / $cs" | bc -l)" "$ms" "$mp"
+    done
 done
