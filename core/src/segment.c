@@ -35,6 +35,8 @@ sl2_segment_opts_init(sl2_segment_opts *o)
     o->outer_iter = 8;
     o->tol = 1e-4;
     o->threshold = 0.5;
+    o->progress = NULL;
+    o->progress_user = NULL;
 }
 
 static int
@@ -162,6 +164,13 @@ sl2_segment_chan_vese(const sl2_mesh *m, const double *image, const sl2_segment_
         memcpy(ubar, u, n * sizeof(double));
         for (int it = 0; it < o.max_iter; it++) {
             iters++;
+            if (o.progress && iters % 64 == 0 &&
+                o.progress(o.progress_user,
+                           (outer + (double)it / o.max_iter) / o.outer_iter) != 0) {
+                st = SL2_ERR(err, SL2_ECANCELED, NULL,
+                             "the segmentation was canceled after %d iterations", iters);
+                goto done;
+            }
             /* dual step */
             for (size_t t = 0; t < nf; t++) {
                 const int32_t *v = f.tri + 3 * t;

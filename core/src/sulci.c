@@ -28,6 +28,8 @@ sl2_sulci_opts_init(sl2_sulci_opts *o)
     o->min_region = 1e-3;
     o->min_overlap = 0.1;
     o->per_vertex = false;
+    o->progress = NULL;
+    o->progress_user = NULL;
 }
 
 sl2_status
@@ -178,6 +180,10 @@ sl2_sulci_identify(const sl2_mesh *tmpl, const sl2_embed *tmpl_embed, const int3
         goto done;
     }
     /* 1. sulcal regions of the target */
+    if (!o.segment.progress) {
+        o.segment.progress = o.progress;
+        o.segment.progress_user = o.progress_user;
+    }
     double t0 = sl2i_now();
     if ((st = sl2_mean_curvature(target, H, err)) != SL2_OK ||
         (st = sl2_segment_chan_vese(target, H, &o.segment, NULL, mask, NULL, err)) != SL2_OK ||
@@ -193,6 +199,8 @@ sl2_sulci_identify(const sl2_mesh *tmpl, const sl2_embed *tmpl_embed, const int3
     dop.n = o.n;
     dop.n0 = o.n0 < o.n ? o.n0 : o.n;
     dop.threads = o.threads;
+    dop.progress = o.progress;
+    dop.progress_user = o.progress_user;
     sl2_distance_result dr;
     if ((st = sl2_distance(tmpl_embed, target_embed, &dop, &dr, err)) != SL2_OK) {
         goto done;

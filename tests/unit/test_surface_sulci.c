@@ -244,6 +244,21 @@ test_refine(void)
     sl2_mesh_destroy(b);
 }
 
+/* a progress hook that counts its calls and cancels at call cancel_at (0: never) */
+typedef struct prog {
+    int calls, cancel_at;
+    bool out_of_range;
+} prog;
+
+static int
+prog_cb(void *user, double fraction)
+{
+    prog *p = user;
+    p->calls++;
+    p->out_of_range |= !(fraction >= 0 && fraction <= 1);
+    return p->cancel_at > 0 && p->calls >= p->cancel_at;
+}
+
 int
 main(void)
 {
@@ -301,6 +316,28 @@ main(void)
     sl2_dice(nt, out, want, NULL, 4, dice);
     tap_ok(dice[0] == 1 && dice[1] == 1 && dice[2] == 1 && dice[3] == 1,
            "per-vertex mode on the moved copy: identical labels");
+    /* the progress hook: consulted (fractions in [0, 1]) without changing the labels, and
+     * a nonzero answer cancels (the segmentation calls it every 64 iterations) */
+    so.per_vertex = false;
+    prog pg = {0, 0, false};
+    so.progress = prog_cb;
+    so.progress_user = &pg;
+    sl2_error_clear(&err);
+    tap_ok(sl2_sulci_identify(tm, et, tl, cp, ec, &so, out, &r, &err) == SL2_OK,
+           "with a progress hook: %s", err.message);
+    sl2_dice(nt, out, want, NULL, 4, dice);
+    tap_ok(pg.calls > 0 && !pg.out_of_range && dice[0] == 1 && dice[1] == 1 && dice[2] == 1 &&
+               dice[3] == 1,
+           "progress hook called %d times, fractions in [0, 1], labels unchanged", pg.calls);
+    prog cancel = {0, 2, false};
+    so.progress_user = &cancel;
+    sl2_error_clear(&err);
+    sl2_status cst = sl2_sulci_identify(tm, et, tl, cp, ec, &so, out, &r, &err);
+    tap_ok(cst == SL2_ECANCELED && cancel.calls == 2,
+           "a progress hook that answers nonzero cancels: ECANCELED after %d calls (%s)",
+           cancel.calls, err.message);
+    so.progress = NULL;
+    so.progress_user = NULL;
     /* bad input: a negative template label */
     tl[0] = -3;
     so.per_vertex = false;

@@ -104,6 +104,9 @@ typedef struct sl2_segment_opts {
     int outer_iter;     /* c1/c2 updates; default 8 */
     double tol;         /* stop when max |u_k - u_{k-1}| < tol; default 1e-4 */
     double threshold;   /* mask = u >= threshold; default 0.5 */
+    sl2_progress_fn progress; /* may be NULL; called every 64 iterations, nonzero cancels
+                               * (SL2_ECANCELED); default NULL */
+    void *progress_user;
 } sl2_segment_opts;
 
 void sl2_segment_opts_init(sl2_segment_opts *opts);
@@ -117,7 +120,7 @@ typedef struct sl2_segment_result {
 
 /* u: n entries in [0,1] (may be NULL), mask: n entries 0/1 (may be NULL);
  * res may be NULL. Errors: SL2_EINVAL (bad options, non-finite image),
- * SL2_ENOMEM. */
+ * SL2_ENOMEM, SL2_ECANCELED (opts->progress). */
 sl2_status sl2_segment_chan_vese(const sl2_mesh *m, const double *image,
                                  const sl2_segment_opts *opts, double *u, uint8_t *mask,
                                  sl2_segment_result *res, sl2_error *err);
@@ -155,6 +158,10 @@ typedef struct sl2_sulci_opts {
     double min_overlap;     /* see sl2_sulci_assign; default 0.1 */
     bool per_vertex;        /* label each sulcal vertex by its own mapped label instead of
                              * the region vote; default false */
+    sl2_progress_fn progress; /* may be NULL; passed to the segmentation (unless
+                               * segment.progress is set) and to the sign search; nonzero
+                               * cancels (SL2_ECANCELED); default NULL */
+    void *progress_user;
 } sl2_sulci_opts;
 
 void sl2_sulci_opts_init(sl2_sulci_opts *opts);
