@@ -185,7 +185,7 @@ components:
         n: {type: integer}
         n0: {type: integer}
         method: {type: string}
-        candidates: {type: integer, description: shapes ranked (ready, label filter applied, query left out)}
+        candidates: {type: integer, description: 'shapes ranked (ready, label filter applied, query left out)'}
         computed: {type: integer, description: full distances (the ranked quantity) computed by this request; the others came from the cache or were ruled out by a bound}
         bounds_computed: {type: integer, description: lower bounds (exhaustive d_m) computed by this request}
         bound_n:
@@ -705,9 +705,9 @@ paths:
         --labels T_LABELS.txt TARGET -o LABELS.txt` on the spectrum files of
         both shapes; with `Accept: text/plain` the answer is that file (one
         integer per target vertex and line). 409 names the shape (template
-        or target) that is still computing or failed. The segmentation runs
-        in the worker pool and cannot be interrupted: a request may overrun
-        its deadline by the target's segmentation time.
+        or target) that is still computing or failed. The work runs in the
+        worker pool; the segmentation and the sign search stop with 504 when
+        the request deadline (request_timeout_s) passes.
       requestBody:
         required: true
         content:

@@ -20,10 +20,8 @@
  * shape status through cache_get, array lengths against the shapes' vertex
  * counts, option ranges) and holds references to the shapes' bundles; the
  * curvature, segmentation, sign search, map, colouring and PLY encoding run
- * in the worker pool (http_defer). The sign searches check the request
- * deadline through http_progress; the segmentation itself cannot be
- * interrupted (sl2_sulci_identify has no progress hook), so a sulci request
- * can overrun its deadline by the segmentation time of the target.
+ * in the worker pool (http_defer). The segmentation and the sign searches
+ * check the request deadline through http_progress (504 when it passes).
  */
 #include <math.h>
 #include <stdint.h>
@@ -430,6 +428,8 @@ route_sulci(req *r)
     s->so.n = s->q.n;
     s->so.n0 = s->q.n0;
     s->so.threads = g_cfg.distance_threads;
+    s->so.progress = http_progress;
+    s->so.progress_user = r;
     s->labels = parse_labels(o, "labels", bundle_mesh(s->a), "the template", &e);
     json_decref(o);
     if (!s->labels) {

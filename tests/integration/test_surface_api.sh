@@ -349,4 +349,18 @@ expect_error 405 method_not_allowed "DELETE export"
 req GET /metrics
 check "metrics count POST /v1/sulci" grep -qF 'route="/v1/sulci",method="POST",status="200"' "$T/body"
 check "metrics count GET export" grep -qF 'route="/v1/shapes/*/export",method="GET",status="200"' "$T/body"
+
+# the request deadline stops a long sulci request (the segmentation of a
+# 5,000-vertex target takes seconds; the deadline is 0.3 s): 504, and the
+# daemon answers the next request
+stop_daemon
+write_conf request_timeout_s=0.3
+start_daemon
+C5=$(up "$(data conte69_5k/rh.midthickness.off)" "name=conte5k")
+check "conte69_5k rh ready" wait_status "$C5" ready 120
+sulci "$A" "$C5" '"n":8'
+expect_error 504 deadline_exceeded "sulci past the request deadline"
+check "  stopped while running (not while queued)" jq -e '.error.message | test("took longer than its deadline")' "$T/body"
+req GET "/v1/shapes/$C5"
+is "$STATUS" 200 "the daemon answers after the canceled request"
 done_testing
