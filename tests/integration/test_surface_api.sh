@@ -291,6 +291,43 @@ sys.exit(0 if bad == 0 else 1)
 PY
 ok $? "  the permuted copy carries the template's colours at the permuted vertices"
 
+# input numbering: a surface whose file has a vertex no face uses (inserted
+# at index 0; a surface of its own: the id hashes the vertices faces use):
+# 251 labels in and out, that vertex labelled 0, 250 in the PLY
+jitter "$BOB" "$T/bobk.off" 6
+python3 - "$T/bobk.off" "$T/bobu.off" <<'PY'
+import sys
+L = open(sys.argv[1]).read().split()
+nv, nf = int(L[1]), int(L[2])
+with open(sys.argv[2], 'w') as f:
+    f.write('OFF\n%d %d 0\n9 9 9\n' % (nv + 1, nf))
+    for i in range(nv):
+        f.write(' '.join(L[4 + 3 * i:7 + 3 * i]) + '\n')
+    for t in range(nf):
+        v = L[4 + 3 * nv + 4 * t + 1:4 + 3 * nv + 4 * t + 4]
+        f.write('3 ' + ' '.join(str(int(x) + 1) for x in v) + '\n')
+PY
+U=$(up "$T/bobu.off" "name=bobu")
+is "$(curl -s "$URL/v1/shapes/$U" | jq -c '[.input_vertices, .vertices]')" "[251,250]" "  stored with 251 input vertices, 250 used"
+check "shape with an unused vertex ready" wait_status "$U" ready 120
+curl -s -o "$T/$U.sl2" "$URL/v1/shapes/$U/spectrum"
+sulci "$A" "$U" '"n":12,"mu":20' -H "Accept: text/plain"
+is "$STATUS" 200 "sulci onto a target with an unused vertex"
+is "$(wc -l <"$T/body")" 251 "  a line per vertex of the file"
+is "$(head -1 "$T/body")" 0 "  the unused vertex has label 0"
+"$SPECL2" sulci --template "$T/$A.sl2" --labels "$T/reg.txt" "$T/$U.sl2" -n 12 --mu 20 -o "$T/cli.txt" 2>/dev/null
+check "  byte-identical to specl2 sulci" cmp -s "$T/cli.txt" "$T/body"
+cp "$T/body" "$T/ulabels.txt"
+ULAB=$(jq -R -s -c 'split("\n") | map(select(length > 0) | tonumber)' "$T/ulabels.txt")
+export_post "$U" "{\"color\":\"labels\",\"labels\":$ULAB}"
+is "$STATUS" 200 "export labels of a shape with an unused vertex"
+cli_export "$T/bobu.off" "labels:$T/ulabels.txt"
+check "  byte-identical to specl2 export on its file" cmp -s "$T/cli.ply" "$T/body"
+check "  250 vertices in the PLY" grep -aq "element vertex 250" "$T/body"
+sulci "$U" "$A" '"n":12,"mu":20'
+expect_error 400 bad_parameter "bob's 250 labels for the 251-vertex template"
+check "  the message names 251" jq -e '.error.message | test("250 entries") and test("251 vertices")' "$T/body"
+
 # ---- export: errors
 export_get "$A" bogus
 expect_error 400 bad_parameter "unknown color"
