@@ -420,6 +420,16 @@ run_deferred(task *t, bool canceled)
     MHD_resume_connection(r->conn); /* r belongs to MHD again from here */
 }
 
+int
+http_try_defer(req *r, void (*fn)(req *, bool))
+{
+    r->deferred = fn;
+    r->t.fn = run_deferred;
+    r->t.arg = r;
+    r->t.deadline = r->deadline;
+    return pool_submit(&r->t, suspend_cb, r);
+}
+
 void
 http_defer(req *r, void (*fn)(req *, bool))
 {

@@ -2,7 +2,7 @@
  *
  * The HTTP thread parses and validates the request and answers from the
  * SQLite distance cache when it can (a cached distance never touches the
- * pool). Anything that needs numerics is deferred to the worker pool with
+ * pool). A mesh body (nearest by mesh) is read by the worker. Anything that needs numerics is deferred to the worker pool with
  * the request's deadline; the sign search checks it through its progress
  * callback and gives up with 504.
  *
@@ -201,7 +201,8 @@ typedef struct params {
     dist_req q;
     long k;
     bool prune; /* nearest: use lower bounds (default true) */
-    /* nearest by mesh */
+    /* nearest by mesh: the body is one (read by the worker) */
+    bool mesh_body;
     sl2_mesh *mesh;
     char mesh_id[65];
     bool csv;
@@ -602,6 +603,26 @@ nearest_work(req *r, bool canceled)
     }
     double t0 = now_s();
     apierr e;
+    if (p->mesh_body) {
+        size_t len;
+        const char *body = http_body(r, &len);
+        sl2_mesh_opts mo;
+        pipeline_mesh_opts(&mo);
+        sl2_error err;
+        sl2_error_clear(&err);
+        if (sl2_mesh_read_buffer(body, len, "body", &mo, &p->mesh, &err) != SL2_OK) {
+            apierr_from_sl2(&e, &err);
+            http_reply_err(r, &e);
+            return;
+        }
+        if ((long)sl2_mesh_vertex_count(p->mesh) - 2 < p->q.n) {
+            http_error(r, 400, "bad_parameter", "n",
+                       "the query mesh has %zu vertices, too few for n = %d eigenfunctions",
+                       sl2_mesh_vertex_count(p->mesh), p->q.n);
+            return;
+        }
+        pipeline_mesh_id(p->mesh, p->mesh_id);
+    }
     bundle *qb = NULL;
     const char *qid = p->a;
     bool stored = true;
@@ -881,24 +902,9 @@ route_nearest(req *r)
         http_error(r, 503, "unavailable", "database", "the database cannot be opened; retry later");
         return;
     }
-    if (!is_json) {
-        sl2_mesh_opts mo;
-        pipeline_mesh_opts(&mo);
-        sl2_error err;
-        sl2_error_clear(&err);
-        if (sl2_mesh_read_buffer(body, len, "body", &mo, &p->mesh, &err) != SL2_OK) {
-            apierr_from_sl2(&e, &err);
-            http_reply_err(r, &e);
-            return;
-        }
-        if ((long)sl2_mesh_vertex_count(p->mesh) - 2 < p->q.n) {
-            http_error(r, 400, "bad_parameter", "n",
-                       "the query mesh has %zu vertices, too few for n = %d eigenfunctions",
-                       sl2_mesh_vertex_count(p->mesh), p->q.n);
-            return;
-        }
-        pipeline_mesh_id(p->mesh, p->mesh_id);
-    } else if (check_ready(d, p->a, "shape", &e) != 0) {
+    /* a mesh body is read by the worker (nearest_work): it is real work */
+    p->mesh_body = !is_json;
+    if (is_json && check_ready(d, p->a, "shape", &e) != 0) {
         http_reply_err(r, &e);
         return;
     }

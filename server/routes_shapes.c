@@ -4,10 +4,13 @@
  * Upload (POST /v1/shapes?name=&label=): the body is a mesh file in any
  * format the readers know, sniffed from its content whatever the
  * Content-Type (curl --data-binary sends application/x-www-form-urlencoded;
- * that is fine). The HTTP thread reads and validates the mesh, so a bad mesh
- * is answered at once (400/413/422 with the reader's message); a good one is
- * committed (synchronous=FULL) before the 202 goes out, and its eigen-system
- * is computed by the pool in the background. The same surface uploaded
+ * that is fine). The HTTP thread checks the parameters; the mesh is read and
+ * validated by a worker of the pool when the body is large (an interactive
+ * task with the request's deadline; by the HTTP thread itself when the
+ * queue is full) and by the HTTP thread when it is small, so a bad mesh is
+ * answered before anything is stored (400/413/422 with the reader's
+ * message); a good one is committed (synchronous=FULL) before the 202 goes
+ * out, and its eigen-system is computed by the pool in the background. The same surface uploaded
  * again (same canonical mesh, so the same id) answers 200 with the
  * existing record; its name and label are not changed.
  */
@@ -133,6 +136,12 @@ reject_form(req *r)
     return false;
 }
 
+static void shapes_post_work(req *r, bool canceled);
+
+/* Bodies from this size on are read by a worker (about 40k vertices of
+ * ASCII OFF; parsing and validating them takes tens of milliseconds). */
+#define UPLOAD_DEFER_BYTES ((size_t)2 << 20)
+
 void
 route_shapes_post(req *r)
 {
@@ -150,12 +159,31 @@ route_shapes_post(req *r)
         return;
     }
     size_t len;
-    const char *body = http_body(r, &len);
+    http_body(r, &len);
     if (len == 0) {
         http_error(r, 400, "empty_body", "body",
                    "the body is empty; send a mesh file (curl --data-binary @mesh.off)");
         return;
     }
+    /* Reading and validating a large mesh (up to max_vertices) is real
+     * work: it goes to the pool. A small one takes milliseconds and is read
+     * here, so uploads do not queue behind long searches; so is a large one
+     * when the queue is full (an upload is never answered 503 for that). */
+    if (len < UPLOAD_DEFER_BYTES || http_try_defer(r, shapes_post_work) != 0) {
+        shapes_post_work(r, false);
+    }
+}
+
+static void
+shapes_post_work(req *r, bool canceled)
+{
+    (void)canceled;
+    const char *name = http_query(r, "name");
+    const char *label = http_query(r, "label");
+    name = name ? name : "";
+    label = label ? label : "";
+    size_t len;
+    const char *body = http_body(r, &len);
     sl2_mesh_opts mo;
     pipeline_mesh_opts(&mo);
     sl2_mesh *m = NULL;

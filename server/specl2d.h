@@ -288,6 +288,9 @@ void http_add_header(req *r, const char *name, const char *value);
 /* Run fn(r) in the worker pool; the connection is suspended meanwhile and
  * resumed when fn has replied. Replies 503 itself when the queue is full. */
 void http_defer(req *r, void (*fn)(req *r, bool canceled));
+/* The same, but when the queue is full (or the pool stopping) it returns -1
+ * without replying, so the caller can do the work itself; 0 when queued. */
+int http_try_defer(req *r, void (*fn)(req *r, bool canceled));
 /* progress callback for core calls made on behalf of r: cancels when the
  * request deadline passes or the server stops. user = req*. */
 int http_progress(void *user, double fraction);

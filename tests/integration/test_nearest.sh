@@ -149,4 +149,32 @@ req POST "/v1/nearest?k=3&n=8&prune=false" --data-binary "@$T/new.off"
 check "new mesh body: pruned top 3 = full ranking" \
     jq -e --slurpfile f "$T/newp.json" '.results == $f[0].results and .stored == false' "$T/body"
 diag "new mesh body: pruned computed $(jq -r .computed "$T/newp.json") of $(jq -r .candidates "$T/newp.json")"
+
+# Large bodies (>= 2 MiB) are read by a worker, small ones by the HTTP
+# thread: the same mesh padded with comments gives the same answers.
+pad() { # pad IN OUT: IN with 2.5 MB of comment lines appended
+    { cat "$1"; python3 -c "print(('# ' + 'x' * 98 + chr(10)) * 25000, end='')"; } >"$2"
+}
+BAD=$(testdata invalid/mesh_two_components/input)
+upload "$BAD"
+cp "$T/body" "$T/small_err.json"
+pad "$BAD" "$T/bad_big.off"
+upload "$T/bad_big.off"
+expect_error 422 mesh_invalid "a large unusable mesh (read by a worker)"
+check "same message as the small body" \
+    jq -e --slurpfile s "$T/small_err.json" '.error.message == $s[0].error.message and .error.where == $s[0].error.where' "$T/body"
+pad "$T/f3_2.off" "$T/good_big.off"
+upload "$T/good_big.off" "name=padded"
+is "$STATUS" 200 "a large body of a stored surface: 200 with the existing record"
+is "$(jbody .id)" "${IDS[11]}" "same id as the small upload"
+printf 'OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n' >"$T/badref.off"
+upload "$T/badref.off"
+cp "$T/body" "$T/small_err.json"
+st_small=$STATUS
+pad "$T/badref.off" "$T/badref_big.off"
+upload "$T/badref_big.off"
+is "$STATUS" "$st_small" "a face with a bad vertex, large body: the small body's status ($st_small)"
+check "same message" jq -e --slurpfile s "$T/small_err.json" '.error.message == $s[0].error.message' "$T/body"
+req POST "/v1/nearest?k=2&n=8" --data-binary "@$T/bad_big.off"
+expect_error 422 mesh_invalid "nearest with a large unusable mesh body"
 done_testing
