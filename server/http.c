@@ -433,11 +433,7 @@ http_try_defer(req *r, void (*fn)(req *, bool))
 void
 http_defer(req *r, void (*fn)(req *, bool))
 {
-    r->deferred = fn;
-    r->t.fn = run_deferred;
-    r->t.arg = r;
-    r->t.deadline = r->deadline;
-    if (pool_submit(&r->t, suspend_cb, r) != 0) {
+    if (http_try_defer(r, fn) != 0) {
         apierr e;
         if (pool_stopping()) {
             apierr_set(&e, 503, "shutting_down", "", "the server is stopping; retry shortly");
