@@ -195,7 +195,7 @@ for id in $E3 $E2 $E1; do
 done
 
 # ---- export: success
-export_get() { req GET "/v1/shapes/$1/export${2:+?color=$2}"; }
+export_get() { req GET "/v1/shapes/$1/export${2:+?color=$2}" "${@:3}"; }
 export_post() { req POST "/v1/shapes/$1/export" -H "Content-Type: application/json" -d "$2"; }
 
 export_get "$A"
@@ -400,4 +400,19 @@ expect_error 504 deadline_exceeded "sulci past the request deadline"
 check "  stopped while running (not while queued)" jq -e '.error.message | test("took longer than its deadline")' "$T/body"
 req GET "/v1/shapes/$C5"
 is "$STATUS" 200 "the daemon answers after the canceled request"
+
+# auth: both are reads (scope read once a token exists and auth_reads = yes)
+stop_daemon
+RT=$("$SPECL2D" token create --db "$T/db" --scope read)
+write_conf auth_reads=yes
+start_daemon
+export_get "$A" positions
+expect_error 401 unauthorized "export without a token when reads need one"
+sulci "$A" "$P" '"n":12,"mu":20'
+expect_error 401 unauthorized "sulci without a token when reads need one"
+export_get "$A" positions -H "Authorization: Bearer $RT"
+is "$STATUS" 200 "export with a read token"
+check "  the same bytes" cmp -s "$T/pos.ply" "$T/body"
+sulci "$A" "$P" '"n":12,"mu":20' -H "Authorization: Bearer $RT"
+is "$STATUS" 200 "sulci with a read token"
 done_testing
