@@ -28,7 +28,7 @@
 
 #include "sl2/error.h"
 
-#define SL2I_BVH_LEAF 4
+#define SL2I_BVH_LEAF 8
 #define SL2I_GRAM 9 /* doubles per slot and dimension: a b c det e12 1/a 1/c 1/e12 1/det */
 
 typedef struct sl2i_bvh {
