@@ -25,8 +25,9 @@
  *     for exactly that many pairs, and the check repeats. The LDL' is
  *     multifrontal on the supernodal structure of the LL' factor (CHOLMOD's
  *     simplicial LDL' when there is none).
- *  5. The c accepted vectors are B-orthonormalised by Cholesky QR (two
- *     passes; mixes vectors only by O(ARPACK error)), sign-normalised
+ *  5. The c accepted vectors are B-orthonormalised by Cholesky QR (one
+ *     pass, two when they were not orthonormal to 1e-8 already; mixes
+ *     vectors only by O(ARPACK error)), sign-normalised
  *     (largest |entry| positive, lowest index on ties), and residuals
  *     ||A x - lambda B x|| / ||B x|| are computed.
  * Tiny problems, where ARPACK would need ncv >= n, use dense LAPACK dsygvd.
@@ -1020,7 +1021,8 @@ done:
 /* --------------------------------------------------------- post-process */
 
 /* B-orthonormalise the c columns of phi by Cholesky QR (G = Phi' B Phi = R'R,
- * Phi <- Phi R^-1, twice), residuals, sign normalisation. G is one dgemm
+ * Phi <- Phi R^-1; a second pass when the input was not orthonormal to 1e-8),
+ * residuals, sign normalisation. G is one dgemm
  * on B Phi (n x c scratch) rather than c dgemv sweeps over Phi: Phi is read
  * once per pass instead of c/2 times. */
 static sl2_status
@@ -1044,6 +1046,15 @@ finish_vectors(solver *S, sl2_eigen *e, sl2_error *err)
         }
         cblas_dgemm(CblasColMajor, CblasTrans, CblasNoTrans, (int)c, (int)c, (int)n, 1.0, e->phi,
                     (int)n, BP, (int)n, 0.0, G, (int)c);
+        /* CholQR leaves Phi' B Phi - I at ~eps cond(Phi)^2: when the input
+         * is already orthonormal to 1e-8 (ARPACK's vectors are, to ~1e-13)
+         * one pass reaches rounding level and the second is skipped. */
+        double dev = 0.0;
+        for (size_t j = 0; j < c; j++) {
+            for (size_t i = 0; i <= j; i++) {
+                dev = fmax(dev, fabs(G[i + j * c] - (i == j ? 1.0 : 0.0)));
+            }
+        }
         lapack_int info = LAPACKE_dpotrf(LAPACK_COL_MAJOR, 'U', (lapack_int)c, G, (lapack_int)c);
         if (info != 0) {
             s = SL2_ERR(err, SL2_ENUMERIC, NULL,
@@ -1052,6 +1063,9 @@ finish_vectors(solver *S, sl2_eigen *e, sl2_error *err)
         }
         cblas_dtrsm(CblasColMajor, CblasRight, CblasUpper, CblasNoTrans, CblasNonUnit, (int)n,
                     (int)c, 1.0, G, (int)c, e->phi, (int)n);
+        if (dev < 1e-8) {
+            break;
+        }
     }
     double *bx = BP;
     for (size_t j = 0; j < c; j++) {
