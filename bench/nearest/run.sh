@@ -99,6 +99,7 @@ for i in range(n):
             k = int(next(it))
             fo.write('%d %s\n' % (k, ' '.join(next(it) for _ in range(k))))
 PY
+[ $? -eq 0 ] || { echo "bench/nearest: could not write the collection" >&2; exit 1; }
 
 # ---- 2. ingest
 c0=$(cpu)
