@@ -85,6 +85,15 @@ static pthread_mutex_t arpack_lock = PTHREAD_MUTEX_INITIALIZER;
  * holds this lock. */
 static pthread_mutex_t metis_lock = PTHREAD_MUTEX_INITIALIZER;
 
+cholmod_factor *
+sl2i_cholmod_analyze(cholmod_sparse *A, cholmod_common *cc)
+{
+    pthread_mutex_lock(&metis_lock);
+    cholmod_factor *L = cholmod_l_analyze(A, cc);
+    pthread_mutex_unlock(&metis_lock);
+    return L;
+}
+
 /* Attempts at a complete window before giving up with SL2_ENOCONV. */
 #define MAX_ATTEMPTS 8
 
@@ -254,7 +263,7 @@ analyze_simplicial(solver *S)
         cc->postorder = 0;
         F = cholmod_l_analyze_p(S->C, S->L->Perm, NULL, 0, cc);
     } else {
-        F = cholmod_l_analyze(S->C, cc);
+        F = sl2i_cholmod_analyze(S->C, cc);
     }
     cc->supernodal = save_super;
     cc->nmethods = save_nm;
@@ -289,13 +298,11 @@ factor_shift(solver *S, double sigma, sl2_error *err)
             cc->zrelax[i] = z[i];
         }
     }
-    pthread_mutex_lock(&metis_lock);
-    S->L = cholmod_l_analyze(S->C, cc);
+    S->L = sl2i_cholmod_analyze(S->C, cc);
     if (!S->L && cc->status == CHOLMOD_NOT_INSTALLED) {
         cc->nmethods = 0;
-        S->L = cholmod_l_analyze(S->C, cc);
+        S->L = sl2i_cholmod_analyze(S->C, cc);
     }
-    pthread_mutex_unlock(&metis_lock);
     double t_an = sl2i_now() - t0;
     if (TRACE) {
         for (int i = 0; i < CHOLMOD_MAXMETHODS && i < (cc->nmethods ? cc->nmethods : 3); i++) {

@@ -27,4 +27,14 @@ sl2_status sl2i_eigen_alloc(size_t n, size_t count, sl2_eigen **out, sl2_error *
 sl2_status sl2i_eigen_inertia(const sl2_operator *op, double tau, bool multifrontal,
                               int64_t *count, sl2_error *err);
 
+/* cholmod_l_analyze under the process-wide METIS lock (eigen.c): METIS
+ * draws from one random state shared by the whole process, so two
+ * concurrent orderings give different permutations and different bits.
+ * Every analysis in core that may order with METIS goes through here. */
+struct cholmod_sparse_struct;
+struct cholmod_common_struct;
+struct cholmod_factor_struct;
+struct cholmod_factor_struct *sl2i_cholmod_analyze(struct cholmod_sparse_struct *A,
+                                                   struct cholmod_common_struct *cc);
+
 #endif

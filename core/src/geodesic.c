@@ -22,6 +22,7 @@
 #include <cholmod.h>
 
 #include "sl2/surface.h"
+#include "eigen_int.h"
 #include "surf_int.h"
 
 struct sl2_geodesic {
@@ -90,7 +91,7 @@ factor(cholmod_sparse *S, cholmod_common *cc)
     if (!S) {
         return NULL;
     }
-    cholmod_factor *L = cholmod_l_analyze(S, cc);
+    cholmod_factor *L = sl2i_cholmod_analyze(S, cc); /* deterministic under concurrency */
     if (L && (!cholmod_l_factorize(S, L, cc) || cc->status != CHOLMOD_OK)) {
         cholmod_l_free_factor(&L, cc);
     }
