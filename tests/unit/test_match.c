@@ -792,6 +792,64 @@ test_threads(void)
     synth_shape_free(&B);
 }
 
+/* An embedding in R^1 of weighted points, each a degenerate triangle (the
+ * limit of a thin surface): pts[i] with weight 1. */
+static sl2_embed *
+points_1d(const double *pts, int np)
+{
+    double x[3 * 8];
+    int32_t f[3 * 8];
+    for (int i = 0; i < np; i++) {
+        for (int j = 0; j < 3; j++) {
+            x[3 * i + j] = pts[i];
+            f[3 * i + j] = 3 * i + j;
+        }
+    }
+    sl2_embed *e = NULL;
+    sl2_error err;
+    if (sl2_embed_from_arrays((size_t)(3 * np), 1, x, (size_t)np, f, NULL, &e, &err) != SL2_OK) {
+        tap_diag("embed: %s", err.message);
+    }
+    return e;
+}
+
+/* The counterexample to the paper's Lemma 2.6 (see below and sl2/retrieval.h),
+ * with values worked out by hand: M = {0}, N = {0, 1}, P = {1, 2}.
+ * d(M,N) = max(0, (0 + 1)/2) = 0.5; d(N,P) = max((1 + 0)/2, (0 + 1)/2) = 0.5;
+ * d(M,P) = max(1, (1 + 2)/2) = 1.5 (flipping the one coordinate gives the
+ * same values): 1.5 > 0.5 + 0.5. */
+static void
+test_not_subadditive(void)
+{
+    const double m[] = {0}, nn[] = {0, 1}, p[] = {1, 2};
+    sl2_embed *M = points_1d(m, 1), *N = points_1d(nn, 2), *P = points_1d(p, 2);
+    if (!tap_ok(M && N && P, "1-D point sets")) {
+        sl2_embed_destroy(M);
+        sl2_embed_destroy(N);
+        sl2_embed_destroy(P);
+        return;
+    }
+    double mn = dist(M, N, 1, 1, SL2_SEARCH_EXHAUSTIVE, 1).distance;
+    double np_ = dist(N, P, 1, 1, SL2_SEARCH_EXHAUSTIVE, 1).distance;
+    double mp = dist(M, P, 1, 1, SL2_SEARCH_EXHAUSTIVE, 1).distance;
+    tap_near(mn, 0.5, 1e-15, "d(M,N) = 0.5");
+    tap_near(np_, 0.5, 1e-15, "d(N,P) = 0.5");
+    tap_near(mp, 1.5, 1e-15, "d(M,P) = 1.5");
+    tap_ok(mp > mn + np_, "the triangle inequality fails: d(M,P) %.3g > d(M,N) + d(N,P) = %.3g", mp, mn + np_);
+    sl2_embed_destroy(M);
+    sl2_embed_destroy(N);
+    sl2_embed_destroy(P);
+}
+
+/* Issue 3 asks for the triangle inequality on triples of small meshes.
+ * It is NOT a theorem for the computed d_n: the proof of the paper's
+ * Lemma 2.6 takes an infimum of a sum for a sum of infima, and a mean of
+ * nearest-point distances is not subadditive (weighted point sets on a
+ * line: M = {0}, N = {0, 1}, P = {1, 2} give d(M,N) = d(N,P) = 0.5,
+ * d(M,P) = 1.5; see sl2/retrieval.h). So this is an empirical check on
+ * one triple of similar tori, where it holds, pinned so that a change of
+ * the search that breaks it on this triple is noticed; nothing in specl2
+ * relies on it (the nearest search prunes only with d_m <= d_n). */
 static void
 test_triangle_inequality(void)
 {
@@ -822,7 +880,8 @@ test_triangle_inequality(void)
             }
         }
     }
-    tap_ok(bad == 0, "triangle inequality on a triple (d01 %.4g d12 %.4g d02 %.4g)", d[0][1], d[1][2], d[0][2]);
+    tap_ok(bad == 0, "triangle inequality on this triple of similar tori (empirical, not a theorem: "
+           "d01 %.4g d12 %.4g d02 %.4g)", d[0][1], d[1][2], d[0][2]);
     for (int s = 0; s < 3; s++) {
         synth_shape_free(&S[s]);
     }
@@ -1065,6 +1124,7 @@ main(void)
     test_permuted();
     test_threads();
     test_triangle_inequality();
+    test_not_subadditive();
     test_errors();
     test_real_copy();
     return tap_done();
