@@ -272,6 +272,20 @@ http_content_type(const req *r, char *out, size_t outlen)
     out[i] = '\0';
 }
 
+bool
+http_json_body_ok(req *r)
+{
+    char ct[128];
+    http_content_type(r, ct, sizeof ct);
+    if (ct[0] && strcmp(ct, "application/json") != 0 &&
+        strcmp(ct, "application/x-www-form-urlencoded") != 0 && strcmp(ct, "text/plain") != 0) {
+        http_error(r, 415, "unsupported_media_type", "Content-Type",
+                   "this endpoint takes a JSON body (application/json), not %.64s", ct);
+        return false;
+    }
+    return true;
+}
+
 void
 http_set_state(req *r, void *state, void (*free_fn)(void *))
 {

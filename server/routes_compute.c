@@ -287,20 +287,6 @@ parse_id(json_t *o, const char *key, char out[65], bool required, apierr *e)
     return 0;
 }
 
-static bool
-json_body_ok(req *r)
-{
-    char ct[128];
-    http_content_type(r, ct, sizeof ct);
-    if (ct[0] && strcmp(ct, "application/json") != 0 &&
-        strcmp(ct, "application/x-www-form-urlencoded") != 0 && strcmp(ct, "text/plain") != 0) {
-        http_error(r, 415, "unsupported_media_type", "Content-Type",
-                   "this endpoint takes a JSON body (application/json), not %.64s", ct);
-        return false;
-    }
-    return true;
-}
-
 /* 404/409 for a shape that cannot be used, checked by the HTTP thread. */
 static int
 check_ready(db *d, const char *id, const char *field, apierr *e)
@@ -373,7 +359,7 @@ route_distance(req *r)
 {
     static const char *const fields[] = {"a", "b", "n", "n0", "method", NULL};
     static const char *const qp[] = {NULL};
-    if (http_check_query(r, qp) != 0 || !json_body_ok(r)) {
+    if (http_check_query(r, qp) != 0 || !http_json_body_ok(r)) {
         return;
     }
     size_t len;
@@ -1025,7 +1011,7 @@ route_map(req *r)
 {
     static const char *const fields[] = {"source", "target", "n", "n0", "method", NULL};
     static const char *const qp[] = {NULL};
-    if (http_check_query(r, qp) != 0 || !json_body_ok(r)) {
+    if (http_check_query(r, qp) != 0 || !http_json_body_ok(r)) {
         return;
     }
     size_t len;

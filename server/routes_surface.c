@@ -68,21 +68,6 @@ reply_oom(req *r)
     http_error(r, 503, "out_of_memory", "", "out of memory; retry later");
 }
 
-/* A JSON body (or an untyped one: curl -d sends a form type). */
-static bool
-json_content(req *r)
-{
-    char ct[128];
-    http_content_type(r, ct, sizeof ct);
-    if (ct[0] && strcmp(ct, "application/json") != 0 &&
-        strcmp(ct, "application/x-www-form-urlencoded") != 0 && strcmp(ct, "text/plain") != 0) {
-        http_error(r, 415, "unsupported_media_type", "Content-Type",
-                   "this endpoint takes a JSON body (application/json), not %.64s", ct);
-        return false;
-    }
-    return true;
-}
-
 /* The bundle of a ready shape; errors name `field` (404 unknown, 409 still
  * computing or failed: the message says which shape and its state). */
 static int
@@ -389,7 +374,7 @@ route_sulci(req *r)
     static const char *const fields[] = {"template", "labels", "target", "n", "n0", "mu",
                                          "min_region", "min_overlap", "per_vertex", NULL};
     static const char *const qp[] = {NULL};
-    if (http_check_query(r, qp) != 0 || !json_content(r)) {
+    if (http_check_query(r, qp) != 0 || !http_json_body_ok(r)) {
         return;
     }
     surf *s = calloc(1, sizeof *s);
@@ -632,7 +617,7 @@ route_shape_export(req *r)
     static const char *const qp_post[] = {NULL};
     bool post = strcmp(http_method(r), "POST") == 0;
     const char *id = http_path_arg(r, 0);
-    if (http_check_query(r, post ? qp_post : qp_get) != 0 || (post && !json_content(r))) {
+    if (http_check_query(r, post ? qp_post : qp_get) != 0 || (post && !http_json_body_ok(r))) {
         return;
     }
     surf *s = calloc(1, sizeof *s);

@@ -272,6 +272,9 @@ int http_check_query(req *r, const char *const *allowed);
 bool http_accepts(const req *r, const char *type);
 /* Content-Type of the body, without parameters, lowercase ("" if none). */
 void http_content_type(const req *r, char *out, size_t outlen);
+/* True for a JSON body or an untyped one (curl -d sends a form type);
+ * otherwise answers 415 and returns false. */
+bool http_json_body_ok(req *r);
 
 /* per-request state of a handler (freed with free_fn when the request ends) */
 void http_set_state(req *r, void *state, void (*free_fn)(void *));
