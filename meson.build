@@ -43,9 +43,20 @@ gifti_lib = cc.find_library('giftiio', required: true)
 gifti_inc = include_directories('/usr/include/gifti', '/usr/include/nifti')
 gifti_dep = declare_dependency(dependencies: gifti_lib, include_directories: gifti_inc)
 
+# The shared mesh collection: the data_dir option, else ../shared/data beside
+# the source tree, else (a clone of a local checkout, as CI makes in a
+# temporary folder) ../shared/data beside the checkout it was cloned from.
 data_dir = get_option('data_dir')
 if data_dir == ''
   data_dir = meson.project_source_root() / '..' / 'shared' / 'data'
+  if not import('fs').is_dir(data_dir)
+    origin = run_command('git', '-C', meson.project_source_root(), 'remote', 'get-url', 'origin',
+                         check: false)
+    beside_origin = origin.stdout().strip() / '..' / 'shared' / 'data'
+    if origin.returncode() == 0 and origin.stdout().strip().startswith('/') and import('fs').is_dir(beside_origin)
+      data_dir = beside_origin
+    endif
+  endif
 endif
 
 subdir('core')
