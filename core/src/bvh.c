@@ -22,17 +22,91 @@
 #include "bvh_int.h"
 #include "util.h"
 
+/* ------------------------------------------------------- 4-wide kernels
+ *
+ * Storage is blocked by 4 coordinates so that the dot products over m
+ * coordinates run 4 lanes at a time with independent partial sums (the
+ * serial chain of one scalar accumulator, not the arithmetic, bounded the
+ * scalar loops). GCC's generic vectors: two SSE2 halves on baseline
+ * x86-64, one AVX2 register in the clones below; the lanes and their
+ * order of summation are the same in both, so every clone computes the
+ * same bits (C11 mode: no contraction into FMA). */
+/* the kernels must be inlined into each clone to run in its instruction set */
+#if defined(__GNUC__)
+#define SL2_INLINE static inline __attribute__((always_inline))
+#else
+#define SL2_INLINE static inline
+#endif
+#if defined(__GNUC__) && !defined(__clang__)
+/* only static inline functions pass these vectors by value */
+#pragma GCC diagnostic ignored "-Wpsabi"
+#endif
+typedef double v4d __attribute__((vector_size(32)));
+typedef long long v4l __attribute__((vector_size(32)));
+
+SL2_INLINE v4d
+ld4(const double *p)
+{
+    v4d x;
+    memcpy(&x, p, sizeof(x));
+    return x;
+}
+
+SL2_INLINE double
+hsum4(v4d x)
+{
+    return (x[0] + x[1]) + (x[2] + x[3]);
+}
+
+/* x.y over m contiguous coordinates, in the lanes and order of the
+ * kernels below. */
+SL2_INLINE double
+bdot(const double *x, const double *y, int m)
+{
+    v4d v = {0.0, 0.0, 0.0, 0.0};
+    int k = 0;
+    for (; k + 4 <= m; k += 4) {
+        v += ld4(x + k) * ld4(y + k);
+    }
+    double f = hsum4(v);
+    for (; k < m; k++) {
+        f += x[k] * y[k];
+    }
+    return f;
+}
+
+/* Slot geometry of coordinate k: p0 at g[GP(k)], e0 at +4, e1 at +8
+ * (blocks of 12 doubles per 4 coordinates). Box of coordinate k: lo at
+ * box[BX(k)], hi at +4 (blocks of 8). */
+#define GP(k) (12 * (size_t)((k) >> 2) + (size_t)((k) & 3))
+#define BX(k) (8 * (size_t)((k) >> 2) + (size_t)((k) & 3))
+
+/* Hot queries are compiled twice on x86-64 with GCC, for baseline and for
+ * AVX2, and picked at load time (ifunc); same results either way. */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) && \
+    !defined(SL2_NO_CLONES)
+#define SL2_HOT __attribute__((target_clones("avx2", "default")))
+#else
+#define SL2_HOT
+#endif
+
 /* --------------------------------------------------------- point-triangle */
 
-/* Slot geometry is interleaved per coordinate, g[3k] = p0_k, g[3k+1] =
- * e0_k, g[3k+2] = e1_k, so the first m coordinates are contiguous. */
-static inline double
+/* |q - p0 - s e0 - t e1|^2 over the first m coordinates. */
+SL2_INLINE double
 resid2(const double *q, const double *g, int m, double s, double t)
 {
-    double f = 0.0;
-    for (int k = 0; k < m; k++) {
+    v4d vf = {0.0, 0.0, 0.0, 0.0};
+    int k = 0;
+    for (; k + 4 <= m; k += 4) {
         const double *x = g + 3 * k;
-        double r = q[k] - x[0] - s * x[1] - t * x[2];
+        v4d r = ld4(q + k) - ld4(x) - s * ld4(x + 4) - t * ld4(x + 8);
+        vf += r * r;
+    }
+    double f = hsum4(vf);
+    for (; k < m; k++) {
+        const double *x = g + GP(k);
+        double r = q[k] - x[0] - s * x[4] - t * x[8];
         f += r * r;
     }
     return f;
@@ -55,19 +129,28 @@ clamp01(double x)
  * without any residual. The value returned otherwise does not depend on
  * thr2, so a query that rejects triangles returns exactly what a scan
  * that evaluates all of them returns. */
-static inline double
+SL2_INLINE double
 pt_slot(const double *q, const double *g, int n, const double *gm, int m, double thr2, double *os,
         double *ot)
 {
     (void)n;
     const double a = gm[0], b = gm[1], c = gm[2], det = gm[3];
     const double ia = gm[5], ic = gm[6], ie12 = gm[7], idet = gm[8];
-    double d0 = 0.0, d1 = 0.0, rr = 0.0;
-    for (int k = 0; k < m; k++) {
+    v4d v0 = {0.0, 0.0, 0.0, 0.0}, v1 = v0, vr = v0;
+    int k = 0;
+    for (; k + 4 <= m; k += 4) {
         const double *x = g + 3 * k;
+        v4d r = ld4(q + k) - ld4(x);
+        v0 += ld4(x + 4) * r;
+        v1 += ld4(x + 8) * r;
+        vr += r * r;
+    }
+    double d0 = hsum4(v0), d1 = hsum4(v1), rr = hsum4(vr);
+    for (; k < m; k++) {
+        const double *x = g + GP(k);
         double r = q[k] - x[0];
-        d0 += x[1] * r;
-        d1 += x[2] * r;
+        d0 += x[4] * r;
+        d1 += x[8] * r;
         rr += r * r;
     }
     /* |f_computed - f| <= err for every candidate: the terms of f are
@@ -134,14 +217,16 @@ pt_slot(const double *q, const double *g, int n, const double *gm, int m, double
     return best;
 }
 
-/* Fill a slot's geometry (n coordinates) from three vertex rows. */
+/* Fill a slot's geometry (n coordinates, zero-padded to a whole block)
+ * from three vertex rows. */
 static void
 geo_fill(double *g, const double *p0, const double *p1, const double *p2, int n)
 {
+    memset(g, 0, 12 * (size_t)((n + 3) / 4) * sizeof(double));
     for (int k = 0; k < n; k++) {
-        g[3 * k] = p0[k];
-        g[3 * k + 1] = p1[k] - p0[k];
-        g[3 * k + 2] = p2[k] - p0[k];
+        g[GP(k)] = p0[k];
+        g[GP(k) + 4] = p1[k] - p0[k];
+        g[GP(k) + 8] = p2[k] - p0[k];
     }
 }
 
@@ -151,17 +236,15 @@ static void
 gram_fill(double *gm, const double *g, int n, int m)
 {
     (void)n;
-    double e0[64], e1[64];
-    double a = 0.0, b = 0.0, c = 0.0, e12 = 0.0;
+    double e0[64], e1[64], d[64];
     for (int k = 0; k < m; k++) {
-        e0[k] = g[3 * k + 1];
-        e1[k] = g[3 * k + 2];
-        double d = e1[k] - e0[k];
-        a += e0[k] * e0[k];
-        b += e0[k] * e1[k];
-        c += e1[k] * e1[k];
-        e12 += d * d;
+        e0[k] = g[GP(k) + 4];
+        e1[k] = g[GP(k) + 8];
+        d[k] = e1[k] - e0[k];
     }
+    /* summed in the lanes pt_slot uses, so that a query at p1 (or p2)
+     * has (q - p0).e0 == a exactly and lands on the vertex exactly */
+    double a = bdot(e0, e0, m), b = bdot(e0, e1, m), c = bdot(e1, e1, m), e12 = bdot(d, d, m);
     double det = a * c - b * b;
     if (!(det > 1e-4 * a * c)) {
         /* thin or degenerate: Lagrange's identity, a c - b^2 =
@@ -319,12 +402,13 @@ fill_boxes(sl2i_bvh *b)
 {
     const int n = b->dim;
     for (size_t nd = b->nnodes; nd-- > 0;) {
-        double *box = b->box + nd * 2 * (size_t)n;
+        double *box = b->box + nd * b->bstride;
         int32_t first = b->node[2 * nd], count = b->node[2 * nd + 1];
-        /* interleaved: box[2k] = lo_k, box[2k+1] = hi_k */
+        /* blocked: box[BX(k)] = lo_k, box[BX(k) + 4] = hi_k; padding 0 */
+        memset(box, 0, b->bstride * sizeof(double));
         for (int k = 0; k < n; k++) {
-            box[2 * k] = INFINITY;
-            box[2 * k + 1] = -INFINITY;
+            box[BX(k)] = INFINITY;
+            box[BX(k) + 4] = -INFINITY;
         }
         if (count > 0) {
             for (int32_t i = first; i < first + count; i++) {
@@ -334,8 +418,8 @@ fill_boxes(sl2i_bvh *b)
                 for (int k = 0; k < n; k++) {
                     /* exact vertex coordinates and the rounded p0 + e the
                      * distance routine evaluates */
-                    double x = g[3 * k], y = v1[k], z = v2[k];
-                    double y2 = x + g[3 * k + 1], z2 = x + g[3 * k + 2];
+                    double x = g[GP(k)], y = v1[k], z = v2[k];
+                    double y2 = x + g[GP(k) + 4], z2 = x + g[GP(k) + 8];
                     double lo = x, hi = x;
                     lo = y < lo ? y : lo;
                     lo = z < lo ? z : lo;
@@ -345,16 +429,17 @@ fill_boxes(sl2i_bvh *b)
                     hi = z > hi ? z : hi;
                     hi = y2 > hi ? y2 : hi;
                     hi = z2 > hi ? z2 : hi;
-                    box[2 * k] = lo < box[2 * k] ? lo : box[2 * k];
-                    box[2 * k + 1] = hi > box[2 * k + 1] ? hi : box[2 * k + 1];
+                    box[BX(k)] = lo < box[BX(k)] ? lo : box[BX(k)];
+                    box[BX(k) + 4] = hi > box[BX(k) + 4] ? hi : box[BX(k) + 4];
                 }
             }
         } else {
             for (int c = 0; c < 2; c++) {
-                const double *cb = b->box + (size_t)(first + c) * 2 * (size_t)n;
+                const double *cb = b->box + (size_t)(first + c) * b->bstride;
                 for (int k = 0; k < n; k++) {
-                    box[2 * k] = cb[2 * k] < box[2 * k] ? cb[2 * k] : box[2 * k];
-                    box[2 * k + 1] = cb[2 * k + 1] > box[2 * k + 1] ? cb[2 * k + 1] : box[2 * k + 1];
+                    size_t l = BX(k), h = BX(k) + 4;
+                    box[l] = cb[l] < box[l] ? cb[l] : box[l];
+                    box[h] = cb[h] > box[h] ? cb[h] : box[h];
                 }
             }
         }
@@ -378,7 +463,8 @@ sl2i_bvh_build(const double *pts, size_t nv, int stride, int n, const int32_t *f
     }
     b->dim = n;
     b->nt = nf;
-    b->gstride = 3 * (size_t)n;
+    b->gstride = 12 * (size_t)((n + 3) / 4);
+    b->bstride = 8 * (size_t)((n + 3) / 4);
     b->pts = pts;
     b->stride = stride;
     b->tol = 1e-11 * (scale > 0.0 ? scale : 1.0);
@@ -388,7 +474,7 @@ sl2i_bvh_build(const double *pts, size_t nv, int stride, int n, const int32_t *f
     b->face = sl2i_malloc_array(nf, sizeof(int32_t));
     b->slot = sl2i_malloc_array(nf, sizeof(int32_t));
     b->vid = sl2i_malloc_array(nf, 3 * sizeof(int32_t));
-    b->box = sl2i_malloc_array(b->nnodes, 2 * (size_t)n * sizeof(double));
+    b->box = sl2i_malloc_array(b->nnodes, b->bstride * sizeof(double));
     b->node = sl2i_malloc_array(b->nnodes, 2 * sizeof(int32_t));
     cent = sl2i_malloc_array(nf, (size_t)n * sizeof(double));
     idx = sl2i_malloc_array(nf, sizeof(int32_t));
@@ -462,8 +548,8 @@ slab_fill(const sl2i_bvh *b, int m, size_t lo, size_t hi, double *sl)
     const double *g = b->geo + ((lo + hi) / 2) * b->gstride;
     double n1 = 0.0;
     for (int k = 0; k < m; k++) {
-        c[k] = g[3 * k] + (g[3 * k + 1] + g[3 * k + 2]) / 3.0;
-        u1[k] = g[3 * k + 1];
+        c[k] = g[GP(k)] + (g[GP(k) + 4] + g[GP(k) + 8]) / 3.0;
+        u1[k] = g[GP(k) + 4];
         n1 += u1[k] * u1[k];
     }
     if (!(n1 > 0.0)) {
@@ -473,17 +559,17 @@ slab_fill(const sl2i_bvh *b, int m, size_t lo, size_t hi, double *sl)
     double d = 0.0;
     for (int k = 0; k < m; k++) {
         u1[k] *= n1;
-        d += u1[k] * g[3 * k + 2];
+        d += u1[k] * g[GP(k) + 8];
     }
     double n2 = 0.0;
     for (int k = 0; k < m; k++) {
-        u2[k] = g[3 * k + 2] - d * u1[k];
+        u2[k] = g[GP(k) + 8] - d * u1[k];
         n2 += u2[k] * u2[k];
     }
     /* a thin middle triangle gives a poor plane: keep the box */
     double e1 = 0.0;
     for (int k = 0; k < m; k++) {
-        e1 += g[3 * k + 2] * g[3 * k + 2];
+        e1 += g[GP(k) + 8] * g[GP(k) + 8];
     }
     if (!(n2 > 1e-6 * e1)) {
         return;
@@ -598,26 +684,28 @@ sl2i_bvh_destroy(sl2i_bvh *b)
 
 /* Squared distance from q to a box (first m of n coordinates); stops
  * early (checked every 4 coordinates, branch-free inside) once above limit. */
-static inline double
-box_d2(const double *box, int n, const double *q, int m, double limit)
+SL2_INLINE double
+box_d2(const double *box, const double *q, int m, double limit)
 {
-    (void)n;
+    const v4d zero = {0.0, 0.0, 0.0, 0.0};
     double d = 0.0;
     int k = 0;
     for (; k + 4 <= m; k += 4) {
-        for (int u = k; u < k + 4; u++) {
-            double a = box[2 * u] - q[u], b = q[u] - box[2 * u + 1];
-            double e = a > b ? a : b;
-            e = e > 0.0 ? e : 0.0;
-            d += e * e;
-        }
+        const double *bx = box + 2 * k;
+        v4d qq = ld4(q + k);
+        v4d a = ld4(bx) - qq, c = qq - ld4(bx + 4);
+        /* e = max(a, c, 0) per lane, branch-free */
+        v4l ac = a > c;
+        v4d e = (v4d)(((v4l)a & ac) | ((v4l)c & ~ac));
+        e = (v4d)((v4l)e & (e > zero));
+        d += hsum4(e * e);
         if (d > limit) {
             return d;
         }
     }
     for (; k < m; k++) {
-        double a = box[2 * k] - q[k], b = q[k] - box[2 * k + 1];
-        double e = a > b ? a : b;
+        double a = box[BX(k)] - q[k], c = q[k] - box[BX(k) + 4];
+        double e = a > c ? a : c;
         e = e > 0.0 ? e : 0.0;
         d += e * e;
     }
@@ -626,7 +714,7 @@ box_d2(const double *box, int n, const double *q, int m, double limit)
 
 /* Lower bound of the squared distance from q to node nd's triangles: the
  * slab's when the node has one, else the box's (early exit above limit). */
-static inline double
+SL2_INLINE double
 node_d2(const sl2i_bvh *b, const sl2i_bvh_view *v, int32_t nd, const double *q, double limit)
 {
     const int m = v->m;
@@ -635,8 +723,16 @@ node_d2(const sl2i_bvh *b, const sl2i_bvh_view *v, int32_t nd, const double *q, 
         const double *ext = sl + 3 * m;
         if (ext[4] >= 0.0) {
             const double *c = sl, *u1 = sl + m, *u2 = sl + 2 * m;
-            double dc2 = 0.0, al = 0.0, be = 0.0;
-            for (int k = 0; k < m; k++) {
+            v4d vc = {0.0, 0.0, 0.0, 0.0}, va = vc, vb = vc;
+            int k = 0;
+            for (; k + 4 <= m; k += 4) {
+                v4d r = ld4(q + k) - ld4(c + k);
+                vc += r * r;
+                va += r * ld4(u1 + k);
+                vb += r * ld4(u2 + k);
+            }
+            double dc2 = hsum4(vc), al = hsum4(va), be = hsum4(vb);
+            for (; k < m; k++) {
                 double r = q[k] - c[k];
                 dc2 += r * r;
                 al += r * u1[k];
@@ -650,7 +746,7 @@ node_d2(const sl2i_bvh *b, const sl2i_bvh_view *v, int32_t nd, const double *q, 
             return ds * ds + dt * dt + dn * dn;
         }
     }
-    return box_d2(b->box + (size_t)nd * 2 * (size_t)b->dim, b->dim, q, m, limit);
+    return box_d2(b->box + (size_t)nd * b->bstride, q, m, limit);
 }
 
 /* Pruning threshold for a best squared distance: boxes farther than
@@ -668,7 +764,7 @@ prune_thr(double best2, double tol)
 
 #define STACK_MAX 128
 
-void
+SL2_HOT void
 sl2i_bvh_nearest_m(const sl2i_bvh *b, const sl2i_bvh_view *v, const double *q, int32_t hint,
                    double bound2, sl2i_hit *hit, uint64_t *visits)
 {
@@ -804,7 +900,7 @@ heap_pop(heap_ent *h, int *n)
 
 #define LOWER_MAX_EXPAND 256
 
-double
+SL2_HOT double
 sl2i_bvh_lower_m(const sl2i_bvh *b, const sl2i_bvh_view *v, const double *q, int32_t hint,
                  int max_expand, uint64_t *visits)
 {
@@ -863,11 +959,11 @@ sl2i_bvh_nearest(const sl2i_bvh *b, const double *q, int32_t hint, double bound2
     sl2i_bvh_nearest_m(b, &v, q, hint, bound2, hit, visits);
 }
 
-int32_t
+SL2_HOT int32_t
 sl2i_bvh_nearest_vertex(const sl2i_bvh *b, const double *q, double *d2out)
 {
-    const int n = b->dim, m = b->dim;
-    const size_t bs2 = 2 * (size_t)n;
+    const int m = b->dim;
+    const size_t bs2 = b->bstride;
     double best2 = INFINITY;
     int32_t bestv = -1;
     double thr = INFINITY;
@@ -876,7 +972,7 @@ sl2i_bvh_nearest_vertex(const sl2i_bvh *b, const double *q, double *d2out)
     stack[sp++] = 0;
     while (sp > 0) {
         int32_t nd = stack[--sp];
-        if (box_d2(b->box + (size_t)nd * bs2, n, q, m, thr) > thr) {
+        if (box_d2(b->box + (size_t)nd * bs2, q, m, thr) > thr) {
             continue;
         }
         int32_t first = b->node[2 * nd], count = b->node[2 * nd + 1];
@@ -899,8 +995,8 @@ sl2i_bvh_nearest_vertex(const sl2i_bvh *b, const double *q, double *d2out)
             }
             continue;
         }
-        double dl = box_d2(b->box + (size_t)first * bs2, n, q, m, thr);
-        double dr = box_d2(b->box + (size_t)(first + 1) * bs2, n, q, m, thr);
+        double dl = box_d2(b->box + (size_t)first * bs2, q, m, thr);
+        double dr = box_d2(b->box + (size_t)(first + 1) * bs2, q, m, thr);
         if (dl <= dr) {
             if (dr <= thr) {
                 stack[sp++] = first + 1;

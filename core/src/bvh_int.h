@@ -6,9 +6,11 @@
  * (leaves of at most SL2I_BVH_LEAF triangles), boxes filled bottom-up;
  * a view (sl2i_bvh_view) adds, per query dimension m, flat slabs for the
  * small nodes, which bound far queries much more tightly than boxes.
- * Each leaf slot stores the triangle as p0, e0 = p1 - p0, e1 = p2 - p0;
- * Gram entries per query dimension m are kept apart, so one tree in n
- * dimensions answers queries in any m <= n leading coordinates.
+ * Each leaf slot stores the triangle as p0, e0 = p1 - p0, e1 = p2 - p0,
+ * in blocks of 4 coordinates (4 of p0, 4 of e0, 4 of e1, zero-padded) so
+ * the queries run 4 lanes wide; Gram entries per query dimension m are
+ * kept apart, so one tree in n dimensions answers queries in any m <= n
+ * leading coordinates.
  *
  * Exactness. A query returns exactly what a brute-force scan over all
  * triangles with the same point-triangle routine returns: the minimum
@@ -34,14 +36,15 @@
 typedef struct sl2i_bvh {
     int dim;           /* n: coordinates stored; queries may use the first m <= n */
     size_t nt;         /* triangles */
-    size_t gstride;    /* doubles per slot: 3*n */
-    double *geo;       /* nt slots, per coordinate k: p0_k e0_k e1_k (interleaved) */
+    size_t gstride;    /* doubles per slot: 12 per block of 4 coordinates */
+    size_t bstride;    /* doubles per node box: 8 per block of 4 coordinates */
+    double *geo;       /* nt slots, per block: p0 (4), e0 (4), e1 (4) */
     double *gram;      /* SL2I_GRAM per slot for m = n */
     int32_t *face;     /* slot -> face index */
     int32_t *slot;     /* face index -> slot */
     int32_t *vid;      /* 3 per slot: vertex ids of the face */
     size_t nnodes;
-    double *box;       /* 2*n per node, per coordinate k: lo_k hi_k (interleaved) */
+    double *box;       /* bstride per node, per block: lo (4), hi (4) */
     int32_t *node;     /* 2 per node: (first, count); count > 0: leaf slots
                           [first, first+count); count == 0: children first, first+1 */
     double tol;        /* absolute distance tolerance for pruning */

@@ -287,6 +287,37 @@ surface_point(const sl2_embed *t, int32_t f, double ss, double tt, int m, double
     }
 }
 
+/* The two directions' trees and views are independent: one per thread. */
+typedef struct treejob {
+    search *s;
+    level *lv;
+    atomic_int next;
+    sl2_status st[2];
+    sl2_error err[2];
+} treejob;
+
+static void
+tree_worker(void *arg)
+{
+    treejob *j = arg;
+    for (;;) {
+        int d = atomic_fetch_add(&j->next, 1);
+        if (d >= 2) {
+            return;
+        }
+        search *s = j->s;
+        const sl2_embed *t = s->emb[1 - d];
+        sl2_status st = SL2_OK;
+        if (!s->tree[d]) {
+            st = sl2i_bvh_build(t->points, t->nv, t->dim, s->n, t->faces, t->nf, s->scale, &s->tree[d], &j->err[d]);
+        }
+        if (st == SL2_OK) {
+            st = sl2i_bvh_view_init(s->tree[d], j->lv->m, &j->lv->view[d], &j->err[d]);
+        }
+        j->st[d] = st;
+    }
+}
+
 static sl2_status
 level_trees(search *s, level *lv, sl2_error *err)
 {
@@ -294,19 +325,21 @@ level_trees(search *s, level *lv, sl2_error *err)
         return SL2_OK;
     }
     double t0 = sl2i_now();
+    treejob j;
+    memset(&j, 0, sizeof(j));
+    j.s = s;
+    j.lv = lv;
+    atomic_init(&j.next, 0);
+    pool_run(&s->pool, tree_worker, &j);
+    s->build_s += sl2i_now() - t0;
     for (int d = 0; d < 2; d++) {
-        const sl2_embed *t = s->emb[1 - d];
-        sl2_status st;
-        if (!s->tree[d] &&
-            (st = sl2i_bvh_build(t->points, t->nv, t->dim, s->n, t->faces, t->nf, s->scale, &s->tree[d], err)) !=
-                SL2_OK) {
-            return st;
-        }
-        if ((st = sl2i_bvh_view_init(s->tree[d], lv->m, &lv->view[d], err)) != SL2_OK) {
-            return st;
+        if (j.st[d] != SL2_OK) {
+            if (err) {
+                *err = j.err[d];
+            }
+            return j.st[d];
         }
     }
-    s->build_s += sl2i_now() - t0;
     return SL2_OK;
 }
 
