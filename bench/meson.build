@@ -1,5 +1,5 @@
 # benchmarks
 # eigen-solver: bench/eigen/run.sh (C vs scipy eigsh)
-bench_eigen = executable('bench_eigen', 'eigen/bench_eigen.c', dependencies: [sl2core_dep, m_dep])
+bench_eigen = executable('bench_eigen', 'eigen/bench_eigen.c', dependencies: [sl2core_dep, m_dep, openblas_dep])
 # sign search: bench/match/bench_match (FBS d_20, exhaustive d_15 vs a plain scan)
 bench_match = executable('bench_match', 'match/bench_match.c', dependencies: [sl2core_dep, m_dep])

@@ -8,5 +8,5 @@ curl_cli_dep = dependency('libcurl', version: '>= 7.62')
 cli_sources += files('cmd_remote.c')
 
 specl2_cli = executable('specl2', cli_sources,
-  dependencies: [sl2core_dep, jansson_cli_dep, curl_cli_dep, m_dep],
+  dependencies: [sl2core_dep, jansson_cli_dep, curl_cli_dep, m_dep, openblas_dep],
   install: true)

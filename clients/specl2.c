@@ -12,6 +12,9 @@
 #include "sl2/sl2.h"
 #include "cli.h"
 
+/* OpenBLAS's global thread count */
+void openblas_set_num_threads(int num_threads);
+
 static const char usage_text[] =
     "usage: specl2 COMMAND [OPTIONS]\n"
     "\n"
@@ -92,6 +95,11 @@ static const struct {
 int
 main(int argc, char **argv)
 {
+    /* BLAS runs single-threaded, as in specl2d: threaded OpenBLAS splits
+     * the reductions ARPACK calls by the thread count, so eigen-systems
+     * would differ in their last bits between machines and between the
+     * CLI and the daemon; the parallelism lives in specl2's own threads. */
+    openblas_set_num_threads(1);
     if (argc < 2) {
         fputs(usage_text, stderr);
         return EXIT_BAD_INPUT;

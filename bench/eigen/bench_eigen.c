@@ -3,6 +3,10 @@
  * A and B for bench/eigen/scipy_eigsh.py.
  *
  *   bench_eigen [--level L] [--mesh file.off] [--k K] [--ncv NCV] [--tol TOL] [--sigma S] [--runs R] [--dump DIR]
+ *               [--blas-threads T]
+ *
+ * --blas-threads T: OpenBLAS threads (default 1, as specl2 and specl2d run
+ * BLAS: results then do not depend on the machine's core count).
  *
  * --level L: icosphere_20480faces.off (10,242 vertices) from the shared
  * data, refined L times by midpoint subdivision projected onto its sphere
@@ -157,6 +161,9 @@ dump(const sl2_operator *op, const char *dir)
     }
 }
 
+/* OpenBLAS's global thread count */
+void openblas_set_num_threads(int num_threads);
+
 int
 main(int argc, char **argv)
 {
@@ -164,8 +171,11 @@ main(int argc, char **argv)
     double tol = 0.0, sigma = 0.0;
     int have_sigma = 0;
     const char *mesh = NULL, *dir = NULL;
+    int blas_threads = 1; /* as specl2 and specl2d run */
     for (int i = 1; i < argc; i++) {
-        if (!strcmp(argv[i], "--level") && i + 1 < argc) {
+        if (!strcmp(argv[i], "--blas-threads") && i + 1 < argc) {
+            blas_threads = atoi(argv[++i]);
+        } else if (!strcmp(argv[i], "--level") && i + 1 < argc) {
             level = atoi(argv[++i]);
         } else if (!strcmp(argv[i], "--mesh") && i + 1 < argc) {
             mesh = argv[++i];
@@ -183,9 +193,10 @@ main(int argc, char **argv)
         } else if (!strcmp(argv[i], "--dump") && i + 1 < argc) {
             dir = argv[++i];
         } else {
-            die("usage: bench_eigen [--level L] [--mesh file.off] [--k K] [--ncv NCV] [--tol TOL] [--sigma S] [--runs R] [--dump DIR]");
+            die("usage: bench_eigen [--level L] [--mesh file.off] [--k K] [--ncv NCV] [--tol TOL] [--sigma S] [--runs R] [--dump DIR] [--blas-threads T]");
         }
     }
+    openblas_set_num_threads(blas_threads > 0 ? blas_threads : 1);
     char path[4096];
     if (!mesh) {
         const char *data = getenv("SL2_DATA_DIR");

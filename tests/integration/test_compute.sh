@@ -166,5 +166,17 @@ if [ -n "${SPECL2:-}" ]; then
     cmp -s "$T/cli_map.csv" "$T/body" || true
     req POST /v1/map -H "Accept: text/csv" -d "{\"source\":\"$B\",\"target\":\"$A\",\"n\":8}"
     check "CSV map byte-identical to specl2 map -o" cmp -s "$T/cli_map.csv" "$T/body"
+    # the same eigen-system from the mesh file, to the last bit (k_max = 20)
+    "$SPECL2" eigen "$(data classic/bob_small.off)" -k 20 -o "$T/cli_b.sl2" >/dev/null 2>&1
+    ok $? "specl2 eigen on bob_small"
+    check "specl2 eigen -o is byte-identical to the daemon's spectrum file" cmp "$T/cli_b.sl2" "$T/b.sl2"
+    # BLAS threads never change the bits (threaded OpenBLAS splits ARPACK's
+    # reductions: the 32k cortex differed in the last bits before specl2 ran
+    # BLAS single-threaded)
+    M32=$(data conte69_32k/lh.midthickness.off)
+    OPENBLAS_NUM_THREADS=1 "$SPECL2" eigen "$M32" -k 8 -o "$T/t1.sl2" >/dev/null 2>&1
+    OPENBLAS_NUM_THREADS=4 "$SPECL2" eigen "$M32" -k 8 -o "$T/t4.sl2" >/dev/null 2>&1
+    ok $? "specl2 eigen on the 32k cortex"
+    check "32k eigen-system identical with OPENBLAS_NUM_THREADS=1 and 4" cmp "$T/t1.sl2" "$T/t4.sl2"
 fi
 done_testing
