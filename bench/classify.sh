@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # bench/classify.sh: the README's classification figures (issue 5), offline.
 #
-# usage: bench/classify.sh [--build DIR] [--out DIR] [--set tosca|tosca8|tosca5|subcortical]
+# usage: bench/classify.sh [--build DIR] [--out DIR] [--set tosca|tosca24|tosca8|tosca5|subcortical]
 #                          [--methods "l2 shapedna shapedna-inv"] [-n 20] [--n0 4]
 #
 # 1. spectrum files (k = n) of every shape, once (`specl2 eigen -o`), in $SPEC_DIR/SET
@@ -10,6 +10,7 @@
 #    with the evaluation, the confusion matrix and the wall/cpu time;
 # 3. classical MDS and the labelled scatter plot (`specl2 mds --svg`).
 # Sets: tosca = ../shared/data/tosca_r5k (76 shapes, label = name without digits);
+#       tosca24 = the first three poses of each of its 8 classes (by pose number);
 #       tosca8 = cat0 cat1 dog0 dog1 horse0 horse5 wolf0 wolf1 of it; tosca5 = cat0 cat1 dog0 dog1 horse0;
 #       subcortical = bench/results/subcortical_labels.csv (15 ENIGMA/shanapy structures).
 set -eu
@@ -37,8 +38,12 @@ export OPENBLAS_NUM_THREADS=1
 SPEC=${SPEC_DIR:-$BUILD/classify-spec}/$SET
 mkdir -p "$SPEC"
 case $SET in
-    tosca|tosca8|tosca5)
+    tosca|tosca24|tosca8|tosca5)
         if [ "$SET" = tosca ]; then FILES=("$DATA"/tosca_r5k/*.off)
+        elif [ "$SET" = tosca24 ]; then FILES=()
+            for c in cat centaur david dog horse michael victoria wolf; do
+                while read -r f; do FILES+=("$f"); done < <(ls "$DATA"/tosca_r5k/$c[0-9]*.off | sort -V | head -3)
+            done
         elif [ "$SET" = tosca8 ]; then FILES=(); for s in cat0 cat1 dog0 dog1 horse0 horse5 wolf0 wolf1; do FILES+=("$DATA/tosca_r5k/$s.off"); done
         else FILES=(); for s in cat0 cat1 dog0 dog1 horse0; do FILES+=("$DATA/tosca_r5k/$s.off"); done; fi
         LABELS=(--labels-from prefix)
