@@ -62,6 +62,7 @@ sl2_distance_opts_init(sl2_distance_opts *opts)
     opts->n0 = 4;
     opts->method = SL2_SEARCH_FBS;
     opts->threads = 0;
+    opts->cutoff = INFINITY;
 }
 
 /* ------------------------------------------------------------ thread pool */
@@ -221,6 +222,14 @@ typedef struct search {
     uint64_t best_gamma;
     double best, best_ab, best_ba;
     double covered, total; /* progress */
+    /* certified cutoff (INFINITY: none): cut_proof = margin_thr(cutoff) is
+     * what a computed value must exceed to prove the result > cutoff, and
+     * cut_thr = margin_thr(cut_proof) the abandonment threshold, so that an
+     * abandoned candidate's value provably exceeds cut_proof as well */
+    double cutoff, cut_proof, cut_thr;
+    bool cut_any;          /* a candidate was abandoned against cut_thr */
+    bool above;            /* proven: the result exceeds the cutoff */
+    double above_bound;    /* then: a certified lower bound of it, > cutoff */
 } search;
 
 static void
@@ -587,6 +596,28 @@ margin_thr(const search *s, double best)
     return best + 1e-9 * best + s->tol;
 }
 
+/* A certified lower bound of a result from a computed value v >
+ * cut_proof of it or of one of its sign prefixes (or from cut_thr, which
+ * every abandoned candidate's bound exceeded): (v - tol) / (1 + 1e-9)
+ * undoes the margin, so rounding cannot lift it above the result; never
+ * below the smallest double above the cutoff (v > cut_proof proved that). */
+static double
+cut_bound(const search *s, double v)
+{
+    double lo = (v - s->tol) / (1.0 + 1e-9);
+    double above = nextafter(s->cutoff, INFINITY);
+    return lo > above ? lo : above;
+}
+
+/* The abandonment threshold of a candidate against best-so-far threshold
+ * thr: the cutoff's when it is smaller (then *by_cut). */
+static inline double
+cut_min(const search *s, double thr, bool *by_cut)
+{
+    *by_cut = s->cut_thr < thr;
+    return *by_cut ? s->cut_thr : thr;
+}
+
 /* Per-vertex lower bounds for gamma at level lv from the parent's
  * distances (floor) and the best sibling (Lipschitz); false when a
  * directed bound already exceeds thr. */
@@ -796,8 +827,37 @@ report(search *s, sl2_error *err)
     return SL2_OK;
 }
 
+/* After FBS level lv under a cutoff: true (s->above, s->above_bound set)
+ * when the final FBS value is proven to exceed the cutoff. Every value
+ * computed at a level bounds the final value of its completions from
+ * below. A candidate abandoned against cut_thr (cut_any) has a value above
+ * cut_proof by the margin, so a winner <= cut_proof is the winner of the
+ * run without cutoff; a level with no winner, or a winner > cut_proof,
+ * proves the final value > cutoff. At the last level a winner with no
+ * candidate abandoned against the cutoff is the exact result itself. */
+static bool
+fbs_above(search *s, const level *lv, bool cut_any, bool last)
+{
+    if (!(s->cut_thr < INFINITY)) {
+        return false;
+    }
+    if (!lv->have_ref) {
+        s->above = true;
+        s->above_bound = cut_bound(s, s->cut_thr);
+        return true;
+    }
+    double v = fmax(lv->ref_val[0], lv->ref_val[1]);
+    if (!(v > s->cut_proof) || (last && !cut_any)) {
+        return false;
+    }
+    s->above = true;
+    s->above_bound = cut_bound(s, cut_any ? fmin(v, s->cut_thr) : v);
+    return true;
+}
+
 /* Frequency band-wise search (greedy over the levels). Sets the global
- * best. keep_trees: leave every level's trees for a later exhaustive pass. */
+ * best, or s->above when it stopped at the cutoff. keep_trees: leave every
+ * level's trees for a later exhaustive pass. */
 static sl2_status
 run_fbs(search *s, bool keep_trees, sl2_error *err)
 {
@@ -814,10 +874,15 @@ run_fbs(search *s, bool keep_trees, sl2_error *err)
             break;
         }
         lv->have_ref = false;
+        bool cut_any = false;
         size_t nc = children(s, lv, pgamma, parent, cs);
         for (size_t c = 0; c < nc; c++) {
             double thr = lv->have_ref ? margin_thr(s, fmax(lv->ref_val[0], lv->ref_val[1])) : INFINITY;
-            consider(s, lv, cs[c].gamma, parent, thr);
+            bool by_cut;
+            thr = cut_min(s, thr, &by_cut);
+            if (consider(s, lv, cs[c].gamma, parent, thr) == ABANDONED && by_cut) {
+                cut_any = true;
+            }
             s->covered += 1.0;
             if ((st = report(s, err)) != SL2_OK) {
                 break;
@@ -828,8 +893,11 @@ run_fbs(search *s, bool keep_trees, sl2_error *err)
         }
         parent = lv->ref;
         pgamma = lv->ref_gamma;
+        if (st == SL2_OK && fbs_above(s, lv, cut_any, k == s->nlev - 1)) {
+            break;
+        }
     }
-    if (st == SL2_OK) {
+    if (st == SL2_OK && !s->above) {
         level *last = &s->lev[s->nlev - 1];
         s->have_best = true;
         s->best_gamma = last->ref_gamma;
@@ -848,15 +916,21 @@ static sl2_status
 expand(search *s, int k, uint64_t pgamma, const vbuf *parent, cand *cbuf, sl2_error *err)
 {
     level *lv = &s->lev[k];
+    /* an FBS pass stopped at the cutoff has not built the later levels */
+    sl2_status st = level_trees(s, lv, err);
+    if (st != SL2_OK) {
+        return st;
+    }
     cand *cs = cbuf + ((size_t)k << (s->lev[0].m - s->lev[0].start));
     size_t nc = children(s, lv, pgamma, parent, cs);
     lv->have_ref = false;
-    sl2_status st = SL2_OK;
     double leaves = ldexp(1.0, s->n - lv->m);
     for (size_t c = 0; c < nc && st == SL2_OK; c++) {
         uint64_t g = cs[c].gamma;
-        int r = consider(s, lv, g, parent, margin_thr(s, s->best));
+        bool by_cut;
+        int r = consider(s, lv, g, parent, cut_min(s, margin_thr(s, s->best), &by_cut));
         if (r == ABANDONED) {
+            s->cut_any |= by_cut;
             s->covered += leaves;
         } else if (k == s->nlev - 1) {
             s->covered += 1.0;
@@ -907,6 +981,7 @@ search_init(search *s, const sl2_embed *a, const sl2_embed *b, int n, int n0, in
     s->n = n;
     s->scale = a->scale > b->scale ? a->scale : b->scale;
     s->tol = 1e-11 * s->scale;
+    s->cutoff = s->cut_proof = s->cut_thr = INFINITY;
     s->nlev = (n + n0 - 1) / n0;
     s->lev = sl2i_calloc((size_t)s->nlev, sizeof(level));
     bool ok = s->lev != NULL;
@@ -978,7 +1053,18 @@ sl2_distance(const sl2_embed *a, const sl2_embed *b, const sl2_distance_opts *op
                        "exhaustive search over 2^%d sign vectors is not feasible; use n <= %d or FBS", n,
                        MAX_EXHAUSTIVE);
     }
+    if (isnan(opts->cutoff)) {
+        return SL2_ERR(err, SL2_EINVAL, NULL, "the distance cutoff is NaN; use INFINITY for no cutoff");
+    }
     bool exhaustive = opts->method == SL2_SEARCH_EXHAUSTIVE;
+    if (opts->cutoff < 0.0) {
+        /* every value is a mean of distances, >= 0 > cutoff */
+        res->above_cutoff = true;
+        res->n = n;
+        res->n0 = opts->n0;
+        res->method = opts->method;
+        return SL2_OK;
+    }
     double t0 = sl2i_now();
     search s;
     /* Exhaustive search uses levels of at most 4 new signs: finer levels
@@ -989,6 +1075,11 @@ sl2_distance(const sl2_embed *a, const sl2_embed *b, const sl2_distance_opts *op
     }
     s.progress = opts->progress;
     s.progress_user = opts->progress_user;
+    if (opts->cutoff < INFINITY) {
+        s.cutoff = opts->cutoff;
+        s.cut_proof = margin_thr(&s, s.cutoff);
+        s.cut_thr = margin_thr(&s, s.cut_proof);
+    }
     for (int k = 0; k < s.nlev; k++) {
         s.total += ldexp(1.0, s.lev[k].m - s.lev[k].start);
     }
@@ -998,6 +1089,13 @@ sl2_distance(const sl2_embed *a, const sl2_embed *b, const sl2_distance_opts *op
     /* FBS first: for exhaustive search it provides the initial best. */
     st = run_fbs(&s, exhaustive, err);
     if (st == SL2_OK && exhaustive) {
+        if (s.above) {
+            /* the FBS value exceeds the cutoff; d_n may not: no initial best */
+            s.above = false;
+            s.have_best = false;
+            s.best = INFINITY;
+            s.best_gamma = UINT64_MAX;
+        }
         cand *cbuf = sl2i_malloc_array((size_t)s.nlev << n0, sizeof(cand));
         if (!cbuf) {
             st = SL2_ENOMEM_ERR(err, "the sign candidates");
@@ -1005,12 +1103,25 @@ sl2_distance(const sl2_embed *a, const sl2_embed *b, const sl2_distance_opts *op
             st = expand(&s, 0, 0, NULL, cbuf, err);
             sl2i_free(cbuf);
         }
+        /* a prefix abandoned against cut_thr has all its completions above
+         * cut_proof, so a best <= cut_proof is d_n; without such a prefix
+         * the best is d_n anyway; else d_n > cutoff */
+        bool have = s.best < INFINITY;
+        if (st == SL2_OK && s.cut_thr < INFINITY && (!have || (s.best > s.cut_proof && s.cut_any))) {
+            s.above = true;
+            s.above_bound = cut_bound(&s, have ? fmin(s.best, s.cut_thr) : s.cut_thr);
+        }
     }
     if (st == SL2_OK) {
-        res->distance = s.best;
-        res->ab = s.best_ab;
-        res->ba = s.best_ba;
-        res->signs = s.best_gamma;
+        if (s.above) {
+            res->above_cutoff = true;
+            res->distance = s.above_bound;
+        } else {
+            res->distance = s.best;
+            res->ab = s.best_ab;
+            res->ba = s.best_ba;
+            res->signs = s.best_gamma;
+        }
         res->n = n;
         res->n0 = opts->n0;
         res->method = opts->method;

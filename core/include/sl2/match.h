@@ -62,15 +62,29 @@ typedef struct sl2_distance_opts {
     int threads;       /* worker threads; 0 = number of online CPUs; default 0 */
     sl2_progress_fn progress; /* may be NULL; return nonzero to cancel */
     void *progress_user;
+    /* Certified cutoff; default INFINITY (none); NaN is an error. When
+     * finite, the search may stop as soon as it has proven that its result
+     * (the FBS value for FBS, d_n for exhaustive search) exceeds `cutoff`:
+     * a sign prefix whose value in m <= n dimensions exceeds the cutoff by
+     * the abandonment margin bounds all its completions from below, so it
+     * is abandoned like a prefix that exceeds the best value. Then
+     * res->above_cutoff is set and res->distance is a certified lower bound
+     * of the result, > cutoff. Otherwise (result <= cutoff, or not proven
+     * above it) the result is bit-identical to the run without cutoff
+     * (distance, ab, ba, signs); only the statistics differ. */
+    double cutoff;
 } sl2_distance_opts;
 
 void sl2_distance_opts_init(sl2_distance_opts *opts);
 
 typedef struct sl2_distance_result {
-    double distance;   /* d_n = max(ab, ba) at the minimising signs */
+    double distance;   /* d_n = max(ab, ba) at the minimising signs; with
+                          above_cutoff a certified lower bound (> opts.cutoff) */
     double ab;         /* directed mean from the first surface to the second */
     double ba;         /* directed mean from the second to the first */
-    uint64_t signs;    /* minimising sign vector (see above) */
+    uint64_t signs;    /* minimising sign vector (see above); with above_cutoff
+                          signs, ab and ba are 0 and not meaningful */
+    bool above_cutoff; /* the search stopped at opts.cutoff (see there) */
     int n, n0;
     sl2_search method;
     uint64_t sign_vectors;  /* sign vectors (FBS) or sign prefixes and vectors (exhaustive
