@@ -1019,6 +1019,132 @@ out:
     free(pinv);
 }
 
+/* ------------------------------------------------- certified cutoff */
+
+static sl2_distance_result
+dist_cut(const sl2_embed *a, const sl2_embed *b, int n, int n0, sl2_search method, int threads,
+         double cutoff)
+{
+    sl2_distance_opts o;
+    sl2_distance_opts_init(&o);
+    o.n = n;
+    o.n0 = n0;
+    o.method = method;
+    o.threads = threads;
+    o.cutoff = cutoff;
+    sl2_distance_result r;
+    sl2_error err;
+    if (sl2_distance(a, b, &o, &r, &err) != SL2_OK) {
+        tap_diag("sl2_distance (cutoff %.17g) failed: %s", cutoff, err.message);
+        memset(&r, 0, sizeof(r));
+        r.distance = NAN;
+    }
+    return r;
+}
+
+static bool
+same_result(const sl2_distance_result *x, const sl2_distance_result *y)
+{
+    return !x->above_cutoff && !y->above_cutoff && x->distance == y->distance && x->ab == y->ab &&
+           x->ba == y->ba && x->signs == y->signs;
+}
+
+/* On real small meshes, both methods: a cutoff at or above the value
+ * changes nothing (bit for bit); one below it ends above the cutoff with a
+ * bound in (cutoff, value]. Exhaustive search with a cutoff between d_n
+ * and the FBS value (its FBS pass then stops at the cutoff) still finds
+ * d_n exactly. */
+static void
+test_cutoff(void)
+{
+    static const char *const files[] = {"classic/bob_small.off", "classic/decimated-knight.off",
+                                        "classic/sphere_small.off"};
+    enum { NS = 3 };
+    sl2_error err;
+    sl2_mesh *m[NS] = {NULL};
+    sl2_eigen *e[NS] = {NULL};
+    sl2_embed *em[NS] = {NULL};
+    for (int i = 0; i < NS; i++) {
+        if (!tap_ok(sl2_mesh_read(tap_data(files[i]), NULL, &m[i], &err) == SL2_OK && (e[i] = solve(m[i], 12)) &&
+                        sl2_embed_build(m[i], e[i], 10, &em[i], &err) == SL2_OK,
+                    "cutoff: %s embeds (n = 10)", files[i])) {
+            goto out;
+        }
+    }
+    static const double above_f[] = {INFINITY, 1.0 + 1e-6, 1.0};
+    static const double below_f[] = {0.999, 0.9, 0.0};
+    struct { int n, n0; sl2_search method; } cfg[] = {
+        {10, 3, SL2_SEARCH_FBS}, {9, 2, SL2_SEARCH_FBS}, {6, 2, SL2_SEARCH_EXHAUSTIVE}, {6, 3, SL2_SEARCH_EXHAUSTIVE}};
+    int same = 0, nsame = 0, cut = 0, ncut = 0, between = 0, nbetween = 0;
+    for (int i = 0; i < NS; i++) {
+        for (int j = i + 1; j < NS; j++) {
+            for (size_t c = 0; c < sizeof cfg / sizeof cfg[0]; c++) {
+                int threads = 1 + (int)((i + j + (int)c) % 2);
+                sl2_distance_result base = dist(em[i], em[j], cfg[c].n, cfg[c].n0, cfg[c].method, threads);
+                double v = base.distance;
+                for (size_t f = 0; f < sizeof above_f / sizeof above_f[0]; f++) {
+                    sl2_distance_result r = dist_cut(em[i], em[j], cfg[c].n, cfg[c].n0, cfg[c].method, threads,
+                                                     above_f[f] * v);
+                    nsame++;
+                    if (same_result(&r, &base)) {
+                        same++;
+                    } else {
+                        tap_diag("%s vs %s %s n=%d n0=%d cutoff %.17g: got %.17g (above %d) signs %llx, want %.17g signs %llx",
+                                 files[i], files[j], cfg[c].method ? "exhaustive" : "FBS", cfg[c].n, cfg[c].n0,
+                                 above_f[f] * v, r.distance, (int)r.above_cutoff, (unsigned long long)r.signs, v,
+                                 (unsigned long long)base.signs);
+                    }
+                }
+                for (size_t f = 0; f < sizeof below_f / sizeof below_f[0]; f++) {
+                    double co = below_f[f] * v;
+                    sl2_distance_result r = dist_cut(em[i], em[j], cfg[c].n, cfg[c].n0, cfg[c].method, threads, co);
+                    ncut++;
+                    if (r.above_cutoff && r.distance > co && r.distance <= v) {
+                        cut++;
+                    } else {
+                        tap_diag("%s vs %s %s n=%d n0=%d cutoff %.17g < value %.17g: got %.17g (above %d)", files[i],
+                                 files[j], cfg[c].method ? "exhaustive" : "FBS", cfg[c].n, cfg[c].n0, co, v,
+                                 r.distance, (int)r.above_cutoff);
+                    }
+                }
+                if (cfg[c].method == SL2_SEARCH_EXHAUSTIVE) {
+                    sl2_distance_result fb = dist(em[i], em[j], cfg[c].n, cfg[c].n0, SL2_SEARCH_FBS, threads);
+                    if (fb.distance > v * (1 + 1e-6)) {
+                        double co = 0.5 * (v + fb.distance);
+                        sl2_distance_result fc = dist_cut(em[i], em[j], cfg[c].n, cfg[c].n0, SL2_SEARCH_FBS, threads, co);
+                        sl2_distance_result r = dist_cut(em[i], em[j], cfg[c].n, cfg[c].n0, cfg[c].method, threads, co);
+                        nbetween++;
+                        between += fc.above_cutoff && same_result(&r, &base);
+                    }
+                }
+            }
+        }
+    }
+    tap_ok(nsame > 0 && same == nsame, "cutoff >= value: bit-identical results (%d of %d)", same, nsame);
+    tap_ok(ncut > 0 && cut == ncut, "cutoff < value: above_cutoff with a bound in (cutoff, value] (%d of %d)", cut, ncut);
+    tap_ok(nbetween > 0 && between == nbetween,
+           "cutoff between exhaustive d_n and FBS: FBS stops above it, exhaustive d_n unchanged (%d of %d)", between,
+           nbetween);
+
+    /* a cutoff below 0 is proven at once; NaN is an error */
+    sl2_distance_result r = dist_cut(em[0], em[1], 6, 2, SL2_SEARCH_FBS, 1, -1.0);
+    tap_ok(r.above_cutoff && r.distance == 0.0 && r.distance > -1.0, "cutoff -1: above at once, bound 0");
+    sl2_distance_opts o;
+    sl2_distance_opts_init(&o);
+    tap_ok(isinf(o.cutoff) && o.cutoff > 0, "cutoff defaults to INFINITY");
+    o.n = 6;
+    o.cutoff = NAN;
+    sl2_error_clear(&err);
+    tap_ok(sl2_distance(em[0], em[1], &o, &r, &err) == SL2_EINVAL, "cutoff NaN rejected");
+    tap_str(err.message, "the distance cutoff is NaN; use INFINITY for no cutoff", "message");
+out:
+    for (int i = 0; i < NS; i++) {
+        sl2_embed_destroy(em[i]);
+        sl2_eigen_destroy(e[i]);
+        sl2_mesh_destroy(m[i]);
+    }
+}
+
 static int
 cancel_cb(void *user, double f)
 {
@@ -1127,5 +1253,6 @@ main(void)
     test_not_subadditive();
     test_errors();
     test_real_copy();
+    test_cutoff();
     return tap_done();
 }
