@@ -451,15 +451,16 @@ top_insert(size_t k, size_t *found, size_t *index, double *value, double v, size
     index[p] = x;
 }
 
-sl2_status
-sl2_knn_staged(size_t count, int levels, const double *lower, const int *start, size_t k,
-               sl2_knn_level_fn fn, void *user, size_t *index, double *value, size_t *calls,
-               sl2_knn_result *res, sl2_error *err)
+/* The staged search with either kind of level function (exactly one set). */
+static sl2_status
+staged(size_t count, int levels, const double *lower, const int *start, size_t k, sl2_knn_level_fn fn,
+       sl2_knn_cut_fn cfn, void *user, size_t *index, double *value, size_t *calls, sl2_knn_result *res,
+       sl2_error *err)
 {
     if (res) {
         memset(res, 0, sizeof(*res));
     }
-    if (k < 1 || levels < 0 || !fn || !index || !value) {
+    if (k < 1 || levels < 0 || (!fn && !cfn) || !index || !value) {
         return SL2_ERR(err, SL2_EINVAL, NULL,
                        "staged k-nearest search needs k >= 1 (got %zu), levels >= 0 (got %d), a level function and output arrays",
                        k, levels);
@@ -477,7 +478,7 @@ sl2_knn_staged(size_t count, int levels, const double *lower, const int *start, 
         sl2i_free(level);
         return SL2_ENOMEM_ERR(err, "the staged k-nearest candidate heap");
     }
-    size_t found = 0, nh = 0, computed = 0;
+    size_t found = 0, nh = 0, computed = 0, cut = 0, bounds_cut = 0;
     sl2_status st = SL2_OK;
     for (size_t x = 0; x < count && st == SL2_OK; x++) {
         double lb = lower ? lower[x] : 0.0;
@@ -502,7 +503,11 @@ sl2_knn_staged(size_t count, int levels, const double *lower, const int *start, 
         }
         int lv = level[c.i];
         double v = NAN;
-        st = fn(user, c.i, lv, &v, err);
+        bool above = false;
+        /* f(x) > the k-th best value rules x out for good: that value only
+         * decreases (ties need f(x) == it, which `above` excludes) */
+        double cutoff = found == k ? value[k - 1] : INFINITY;
+        st = cfn ? cfn(user, c.i, lv, cutoff, &v, &above, err) : fn(user, c.i, lv, &v, err);
         if (calls) {
             calls[lv]++;
         }
@@ -511,6 +516,20 @@ sl2_knn_staged(size_t count, int levels, const double *lower, const int *start, 
         }
         if (st != SL2_OK) {
             break;
+        }
+        if (above) {
+            if (!(v > cutoff)) {
+                st = SL2_ERR(err, SL2_EINVAL, NULL,
+                             "candidate %zu at level %d was reported above the cutoff %.17g with the bound %.17g, which is not above it; a level function must return a bound > cutoff",
+                             c.i, lv, cutoff, v);
+                break;
+            }
+            if (lv == levels) {
+                cut++;
+            } else {
+                bounds_cut++;
+            }
+            continue; /* dropped, as if f had been computed */
         }
         if (lv < levels) {
             level[c.i] = lv + 1;
@@ -538,6 +557,24 @@ sl2_knn_staged(size_t count, int levels, const double *lower, const int *start, 
     if (res) {
         res->found = st == SL2_OK ? found : 0;
         res->computed = computed;
+        res->cut = cut;
+        res->bounds_cut = bounds_cut;
     }
     return st;
+}
+
+sl2_status
+sl2_knn_staged(size_t count, int levels, const double *lower, const int *start, size_t k,
+               sl2_knn_level_fn fn, void *user, size_t *index, double *value, size_t *calls,
+               sl2_knn_result *res, sl2_error *err)
+{
+    return staged(count, levels, lower, start, k, fn, NULL, user, index, value, calls, res, err);
+}
+
+sl2_status
+sl2_knn_staged_cut(size_t count, int levels, const double *lower, const int *start, size_t k,
+                   sl2_knn_cut_fn fn, void *user, size_t *index, double *value, size_t *calls,
+                   sl2_knn_result *res, sl2_error *err)
+{
+    return staged(count, levels, lower, start, k, NULL, fn, user, index, value, calls, res, err);
 }

@@ -556,6 +556,96 @@ exact_shape(void *user, size_t x, double *v, sl2_error *err)
     return SL2_OK;
 }
 
+/* Staged search with cutoffs on the shapes: level 0 the exhaustive d_2
+ * (a bound of both rankings), level 1 the ranked quantity; every call gets
+ * the k-th best value as sl2_distance's cutoff. */
+typedef struct shape_cut_ctx {
+    shape_ctx *c;
+    size_t calls_above; /* calls whose sl2_distance reported above_cutoff */
+    int bad;            /* an above_cutoff bound outside (cutoff, value] */
+    double (*truth)[NSH];
+} shape_cut_ctx;
+
+static sl2_status
+cut_shape(void *user, size_t x, int level, double cutoff, double *v, bool *above, sl2_error *err)
+{
+    shape_cut_ctx *sc = user;
+    shape_ctx *c = sc->c;
+    size_t cand = x < c->q ? x : x + 1;
+    sl2_distance_opts o;
+    sl2_distance_opts_init(&o);
+    o.n = level == 0 ? 2 : DN;
+    o.n0 = level == 0 ? 2 : c->n0;
+    o.method = level == 0 ? SL2_SEARCH_EXHAUSTIVE : c->method;
+    o.threads = 1;
+    o.cutoff = cutoff;
+    sl2_distance_result r;
+    sl2_status st = sl2_distance(c->em[c->q], c->em[cand], &o, &r, err);
+    if (st != SL2_OK) {
+        return st;
+    }
+    *v = r.distance;
+    *above = r.above_cutoff;
+    if (r.above_cutoff) {
+        sc->calls_above++;
+        if (level == 1 && !(r.distance > cutoff && r.distance <= sc->truth[c->q][cand])) {
+            sc->bad++;
+        }
+    }
+    return SL2_OK;
+}
+
+static void
+knn_shapes_cut(shape_ctx *c, double (*ex)[NSH], double (*fbs)[NSH])
+{
+    int same[2] = {1, 1};
+    size_t cut[2] = {0, 0}, bcut[2] = {0, 0}, comp[2] = {0, 0}, total = 0;
+    int bad = 0;
+    for (size_t q = 0; q < NSH; q++) {
+        for (int mode = 0; mode < 2; mode++) {
+            size_t k = 1 + (q + (size_t)mode) % 4;
+            c->q = q;
+            c->method = mode == 0 ? SL2_SEARCH_EXHAUSTIVE : SL2_SEARCH_FBS;
+            c->n0 = mode == 0 ? DN : 2;
+            shape_cut_ctx sc = {c, 0, 0, mode == 0 ? ex : fbs};
+            size_t idx[4];
+            double val[4];
+            sl2_knn_result res;
+            sl2_error err;
+            sl2_error_clear(&err);
+            sl2_status st = sl2_knn_staged_cut(NSH - 1, 1, NULL, NULL, k, cut_shape, &sc, idx, val, NULL,
+                                               &res, &err);
+            if (st != SL2_OK) {
+                tap_diag("staged cut search, query %zu: %s", q, err.message);
+            }
+            double tr[NSH - 1][2];
+            for (size_t x = 0; x < NSH - 1; x++) {
+                size_t cand = x < q ? x : x + 1;
+                tr[x][0] = mode == 0 ? ex[q][cand] : fbs[q][cand];
+                tr[x][1] = (double)x;
+            }
+            qsort(tr, NSH - 1, sizeof(tr[0]), cmp_pair);
+            int ok = st == SL2_OK && res.found == k && res.cut + res.bounds_cut == sc.calls_above;
+            for (size_t j = 0; ok && j < k; j++) {
+                ok = idx[j] == (size_t)tr[j][1] && val[j] == tr[j][0]; /* bit-identical */
+            }
+            same[mode] &= ok;
+            cut[mode] += res.cut;
+            bcut[mode] += res.bounds_cut;
+            comp[mode] += res.computed;
+            bad += sc.bad;
+        }
+        total += NSH - 1;
+    }
+    tap_ok(same[0], "staged search with cutoffs: top k of exhaustive d_6 = the full ranking, bit for bit (k = 1..4)");
+    tap_ok(same[1], "staged search with cutoffs: top k of FBS d_6 = the full ranking, bit for bit (k = 1..4)");
+    tap_ok(bad == 0, "every cut-off bound lies in (cutoff, value]");
+    tap_ok(cut[0] > 0 && cut[1] > 0, "final-level calls ended at the cutoff: exhaustive %zu of %zu, FBS %zu of %zu",
+           cut[0], comp[0], cut[1], comp[1]);
+    tap_diag("bound calls ended at the cutoff: exhaustive %zu, FBS %zu (of %zu candidates each)", bcut[0], bcut[1],
+             total);
+}
+
 static void
 test_knn_shapes(void)
 {
@@ -668,6 +758,7 @@ test_knn_shapes(void)
     tap_ok(same_fbs, "pruned top 3 of FBS d_6 = the full ranking, every query");
     tap_diag("full distances computed: exhaustive %zu of %zu, FBS %zu of %zu", comp_ex, total,
              comp_fbs, total);
+    knn_shapes_cut(&c, ex, fbs);
     for (int s = 0; s < NSH; s++) {
         sl2_embed_destroy(c.em[s]);
     }
@@ -692,18 +783,27 @@ staged_fn(void *user, size_t x, int level, double *v, sl2_error *err)
     return SL2_OK;
 }
 
+/* n points in dim dimensions around `clusters` centres on a diagonal
+ * (coordinates 2.. scaled by tail), plus uniform noise */
+static double *
+clustered(size_t n, int dim, int clusters, double tail)
+{
+    double *pts = malloc(n * (size_t)dim * sizeof(double));
+    for (size_t i = 0; i < n; i++) {
+        double centre = (double)(i % (size_t)clusters);
+        for (int c = 0; c < dim; c++) {
+            pts[i * (size_t)dim + (size_t)c] = centre * (c < 2 ? 1.0 : tail) + rnd();
+        }
+    }
+    return pts;
+}
+
 static void
 test_knn_staged(void)
 {
     const int dim = 8;
     const size_t n = 1000, nq = 30;
-    double *pts = malloc(n * dim * sizeof(double));
-    for (size_t i = 0; i < n; i++) {
-        double centre = (double)(i % 23);
-        for (int c = 0; c < dim; c++) {
-            pts[i * dim + c] = centre * (c < 2 ? 1.0 : 0.2) + rnd();
-        }
-    }
+    double *pts = clustered(n, dim, 23, 0.2);
     double *lower = malloc(n * sizeof(double));
     int *start = malloc(n * sizeof(int));
     double (*truth)[2] = malloc(n * sizeof(*truth));
@@ -784,6 +884,101 @@ test_knn_staged(void)
     free(truth);
 }
 
+/* The same with a cutoff: the squared distance is summed coordinate by
+ * coordinate; the partial sums of non-negative terms never decrease in
+ * floating point, so once sqrt(partial) > cutoff the full value (the same
+ * sum, completed) is above the cutoff too: a certified stop. */
+static sl2_status
+staged_cut_fn(void *user, size_t x, int level, double cutoff, double *v, bool *above, sl2_error *err)
+{
+    (void)err;
+    staged_ctx *c = user;
+    static const int dims[3] = {2, 4, 8};
+    const double *p = c->pts + x * (size_t)c->dim;
+    double s = 0;
+    for (int d = 0; d < dims[level]; d++) {
+        s += (c->q[d] - p[d]) * (c->q[d] - p[d]);
+        if (sqrt(s) > cutoff) {
+            *above = true;
+            *v = sqrt(s);
+            return SL2_OK;
+        }
+    }
+    *v = sqrt(s);
+    return SL2_OK;
+}
+
+static void
+test_knn_staged_cut(void)
+{
+    const int dim = 8;
+    const size_t n = 800, nq = 24;
+    double *pts = clustered(n, dim, 17, 0.3);
+    double *lower = malloc(n * sizeof(double));
+    int *start = malloc(n * sizeof(int));
+    double (*truth)[2] = malloc(n * sizeof(*truth));
+    int all_equal = 1, counts_ok = 1;
+    size_t cut = 0, bcut = 0, computed = 0, plain_computed = 0;
+    for (size_t t = 0; t < nq; t++) {
+        double q[8];
+        for (int c = 0; c < dim; c++) {
+            q[c] = rnd() * 17.0 * (c < 2 ? 1.0 : 0.3);
+        }
+        for (size_t i = 0; i < n; i++) {
+            truth[i][0] = edist(q, pts + i * dim, dim);
+            truth[i][1] = (double)i;
+            bool known = t % 5 == 2 && i % 40 == 0;
+            lower[i] = known ? truth[i][0] : 0.0;
+            start[i] = known ? 3 : 0;
+        }
+        qsort(truth, n, sizeof(*truth), cmp_pair);
+        size_t k = 1 + (t * 5) % 12;
+        staged_ctx c = {pts, q, dim};
+        size_t idx[12], calls[3];
+        double val[12];
+        sl2_knn_result res, plain;
+        sl2_error err;
+        sl2_error_clear(&err);
+        sl2_status st = sl2_knn_staged_cut(n, 2, lower, start, k, staged_cut_fn, &c, idx, val, calls, &res, &err);
+        if (st != SL2_OK || res.found != k || res.computed != calls[2] || res.cut > res.computed) {
+            counts_ok = 0;
+        }
+        for (size_t j = 0; j < k; j++) {
+            if (idx[j] != (size_t)truth[j][1] || val[j] != truth[j][0]) {
+                all_equal = 0;
+            }
+        }
+        size_t idx2[12];
+        double val2[12];
+        if (sl2_knn_staged(n, 2, lower, start, k, staged_fn, &c, idx2, val2, NULL, &plain, &err) != SL2_OK) {
+            counts_ok = 0;
+        }
+        cut += res.cut;
+        bcut += res.bounds_cut;
+        computed += res.computed;
+        plain_computed += plain.computed;
+    }
+    tap_ok(counts_ok, "staged search with cutoffs succeeded (found = k, computed = level-2 calls >= cut)");
+    tap_ok(all_equal, "staged k-nearest with cutoffs equals the exhaustive top k for %zu random queries (k = 1..12)", nq);
+    tap_ok(cut > 0 && bcut > 0, "calls ended at the cutoff: %zu of %zu final, %zu bound calls", cut, computed, bcut);
+    tap_diag("final-level calls: %zu with cutoffs (%zu of them cut), %zu without", computed, cut, plain_computed);
+    free(pts);
+    free(lower);
+    free(start);
+    free(truth);
+}
+
+static sl2_status
+cut_liar(void *user, size_t x, int level, double cutoff, double *v, bool *above, sl2_error *err)
+{
+    (void)err;
+    (void)cutoff;
+    const double *vals = user;
+    *v = vals[x];
+    *above = level == 1; /* claims "above" at the first exact call, whose cutoff is INFINITY */
+    return SL2_OK;
+}
+
 static sl2_status
 staged_table(void *user, size_t x, int level, double *v, sl2_error *err)
 {
@@ -843,6 +1038,14 @@ test_knn_staged_edges(void)
     tap_ok(sl2_knn_staged(6, 1, NULL, NULL, 0, staged_table, (void *)vals, idx, val, NULL, &res,
                           &err) == SL2_EINVAL,
            "k = 0: SL2_EINVAL");
+    sl2_error_clear(&err);
+    tap_ok(sl2_knn_staged_cut(6, 1, NULL, NULL, 2, cut_liar, (void *)vals, idx, val, NULL, &res, &err) ==
+                   SL2_EINVAL &&
+               strstr(err.message, "not above it") != NULL,
+           "an above-cutoff answer whose bound is not above the cutoff: SL2_EINVAL (%s)", err.message);
+    sl2_error_clear(&err);
+    tap_ok(sl2_knn_staged_cut(6, 1, NULL, NULL, 2, NULL, NULL, idx, val, NULL, &res, &err) == SL2_EINVAL,
+           "staged cut search without a level function: SL2_EINVAL");
 }
 
 int
@@ -858,6 +1061,7 @@ main(void)
     test_knn_edges();
     test_knn_shapes();
     test_knn_staged();
+    test_knn_staged_cut();
     test_knn_staged_edges();
     return tap_done();
 }

@@ -137,8 +137,10 @@ double sl2_shapedna_distance(const double *a, const double *b, int m, sl2_shaped
 typedef sl2_status (*sl2_knn_exact_fn)(void *user, size_t x, double *value, sl2_error *err);
 
 typedef struct sl2_knn_result {
-    size_t found;    /* min(k, count) */
-    size_t computed; /* calls of the exact function */
+    size_t found;      /* min(k, count) */
+    size_t computed;   /* calls of the exact function */
+    size_t cut;        /* of those, calls that ended above the cutoff (sl2_knn_staged_cut) */
+    size_t bounds_cut; /* bound-level calls that ended above the cutoff (sl2_knn_staged_cut) */
 } sl2_knn_result;
 
 /* The k candidates with the smallest f (ties: lower index), ascending, in
@@ -175,6 +177,26 @@ typedef sl2_status (*sl2_knn_level_fn)(void *user, size_t x, int level, double *
 sl2_status sl2_knn_staged(size_t count, int levels, const double *lower, const int *start,
                           size_t k, sl2_knn_level_fn fn, void *user, size_t *index, double *value,
                           size_t *calls, sl2_knn_result *res, sl2_error *err);
+
+/* sl2_knn_staged() with a cutoff: every call also receives the current
+ * k-th best exact value as `cutoff` (INFINITY while fewer than k are
+ * known). The function may then, instead of the level's value, prove that
+ * f(q, x) > cutoff (for example with sl2_distance_opts.cutoff; at a bound
+ * level a bound above the cutoff proves it too): it sets *above and stores
+ * a lower bound of f(q, x) that is > cutoff in *value. Such a candidate is
+ * dropped as if f had been computed: it cannot enter the top k, because
+ * the k-th best value only decreases (and a tie would need f == cutoff).
+ * Otherwise *above stays false and *value is as for sl2_knn_level_fn. The
+ * answer is the same exact top k. res->cut counts the calls of level
+ * `levels` that ended above the cutoff (they are included in
+ * res->computed), res->bounds_cut those of the bound levels. An `above`
+ * whose bound is not above the cutoff is an error (SL2_EINVAL). */
+typedef sl2_status (*sl2_knn_cut_fn)(void *user, size_t x, int level, double cutoff, double *value,
+                                     bool *above, sl2_error *err);
+
+sl2_status sl2_knn_staged_cut(size_t count, int levels, const double *lower, const int *start,
+                              size_t k, sl2_knn_cut_fn fn, void *user, size_t *index,
+                              double *value, size_t *calls, sl2_knn_result *res, sl2_error *err);
 
 /* Triangle-inequality bounds against npivots pivots: for every candidate x,
  * lower[x] = max(lower[x], max_p |dq[p] - dx[x * npivots + p]|), where
