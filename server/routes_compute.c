@@ -110,10 +110,13 @@ cache_store(db *d, const char *a, const char *b, const dist_req *q, const sl2_di
     sqlite3_reset(st);
 }
 
-int
-compute_distance_bundles(db *d, bundle *ba, bundle *bb, const char *ida, const char *idb,
-                         const dist_req *q, sl2_progress_fn progress, void *user, dist_out *out,
-                         apierr *e)
+/* compute_distance_bundles() with sl2_distance's certified cutoff
+ * (INFINITY: none). A result above the cutoff is only a lower bound: it is
+ * never cached. */
+static int
+compute_bundles_cut(db *d, bundle *ba, bundle *bb, const char *ida, const char *idb,
+                    const dist_req *q, double cutoff, sl2_progress_fn progress, void *user,
+                    dist_out *out, apierr *e)
 {
     double t0 = now_s();
     sl2_error err;
@@ -137,6 +140,7 @@ compute_distance_bundles(db *d, bundle *ba, bundle *bb, const char *ida, const c
     o.threads = g_cfg.distance_threads;
     o.progress = progress;
     o.progress_user = user;
+    o.cutoff = cutoff;
     memset(out, 0, sizeof *out);
     if (sl2_distance(ea, eb, &o, &out->res, &err) != SL2_OK) {
         if (err.code == SL2_EINVAL) {
@@ -148,10 +152,18 @@ compute_distance_bundles(db *d, bundle *ba, bundle *bb, const char *ida, const c
     }
     out->cached = false;
     out->total_s = now_s() - t0;
-    if (ida && idb && d) {
+    if (ida && idb && d && !out->res.above_cutoff) {
         cache_store(d, ida, idb, q, &out->res);
     }
     return 0;
+}
+
+int
+compute_distance_bundles(db *d, bundle *ba, bundle *bb, const char *ida, const char *idb,
+                         const dist_req *q, sl2_progress_fn progress, void *user, dist_out *out,
+                         apierr *e)
+{
+    return compute_bundles_cut(d, ba, bb, ida, idb, q, INFINITY, progress, user, out, e);
 }
 
 int
@@ -402,7 +414,7 @@ route_distance(req *r)
 
 /* ---- POST /v1/nearest ----
  *
- * Exact k-nearest with lower bounds (sl2_knn_staged). The ranked quantity
+ * Exact k-nearest with lower bounds (sl2_knn_staged_cut). The ranked quantity
  * f(q, x) is the one /v1/distance returns for the request's (n, n0,
  * method): the exhaustive d_n, or the FBS value FBS_n >= d_n. Bounds that
  * are valid for both: the exhaustive d_m for m < n (projection onto fewer
@@ -413,8 +425,13 @@ route_distance(req *r)
  * used as is. Pivot (triangle-inequality) bounds are not used: the mean
  * nearest-point distance is not proven to satisfy the triangle inequality
  * (sl2/retrieval.h has a counterexample), and an unproven bound could drop
- * a true neighbour. Everything computed for a stored query is cached, in
- * batches, also when the request fails, so a retry after 504 resumes. */
+ * a true neighbour. Every call gets the current k-th best value as
+ * sl2_distance's certified cutoff: a candidate proven above it (by its
+ * bound d_m or by f itself) cannot enter the top k and is dropped without
+ * finishing its search ("cut", "bounds_cut"); such a result is only a lower
+ * bound and is never cached. Everything else computed for a stored query is
+ * cached, in batches, also when the request fails, so a retry after 504
+ * resumes. */
 
 typedef struct cand {
     char id[65];
@@ -437,6 +454,7 @@ typedef struct nn_ctx {
     bundle *qb;
     const char *qid;
     bool stored;
+    bool prune;                  /* bounds and cutoffs; false: every f in full */
     cand *c;
     size_t nc;
     dist_req q;                  /* the ranked quantity */
@@ -471,7 +489,8 @@ nn_flush(nn_ctx *c)
 }
 
 static sl2_status
-nn_level(void *user, size_t x, int level, double *value, sl2_error *err)
+nn_level(void *user, size_t x, int level, double cutoff, double *value, bool *above,
+         sl2_error *err)
 {
     nn_ctx *c = user;
     dist_req q = c->q;
@@ -481,13 +500,16 @@ nn_level(void *user, size_t x, int level, double *value, sl2_error *err)
     }
     q.a = c->qid;
     q.b = c->c[x].id;
+    if (!c->prune) {
+        cutoff = INFINITY; /* "prune": false computes (and caches) every distance */
+    }
     double t0 = now_s();
     bundle *ob = NULL;
     dist_out o;
     int rc = cache_get(c->d, c->c[x].id, &ob, &c->e);
     if (rc == 0) {
-        rc = compute_distance_bundles(c->d, c->qb, ob, NULL, NULL, &q, http_progress, c->r, &o,
-                                      &c->e);
+        rc = compute_bundles_cut(c->d, c->qb, ob, NULL, NULL, &q, cutoff, http_progress, c->r,
+                                 &o, &c->e);
         bundle_unref(ob);
     }
     (level < c->levels ? &c->bounds_s : &c->exact_s)[0] += now_s() - t0;
@@ -501,6 +523,10 @@ nn_level(void *user, size_t x, int level, double *value, sl2_error *err)
         return SL2_ECANCELED;
     }
     *value = o.res.distance;
+    if (o.res.above_cutoff) {
+        *above = true; /* a lower bound above the k-th best: not cached */
+        return SL2_OK;
+    }
     if (c->stored) {
         if (c->npend == NN_FLUSH) {
             nn_flush(c);
@@ -691,6 +717,7 @@ nearest_work(req *r, bool canceled)
         c->qb = qb;
         c->qid = qid;
         c->stored = stored;
+        c->prune = p->prune;
         c->c = cs;
         c->nc = nc;
         c->q = p->q;
@@ -705,8 +732,8 @@ nearest_work(req *r, bool canceled)
         }
         sl2_error err;
         sl2_error_clear(&err);
-        sl2_status s = sl2_knn_staged(nc, c->levels, lower, start, k, nn_level, c, idx, val,
-                                      calls, &kres, &err);
+        sl2_status s = sl2_knn_staged_cut(nc, c->levels, lower, start, k, nn_level, c, idx, val,
+                                          calls, &kres, &err);
         if (s != SL2_OK) {
             if (s == SL2_ECANCELED) {
                 e = c->e;
@@ -759,12 +786,14 @@ nearest_work(req *r, bool canceled)
         http_reply_err(r, &e);
         return;
     }
-    json_t *j = json_pack("{s:s,s:b,s:i,s:i,s:s,s:I,s:I,s:I,s:o,s:b,s:o,"
+    json_t *j = json_pack("{s:s,s:b,s:i,s:i,s:s,s:I,s:I,s:I,s:I,s:I,s:o,s:b,s:o,"
                           "s:{s:f,s:f,s:f,s:f}}",
                           "query", qid, "stored", stored, "n", p->q.n, "n0", p->q.n0, "method",
                           method_name(p->q.method), "candidates", (json_int_t)(nc - gone),
-                          "computed", (json_int_t)kres.computed, "bounds_computed",
-                          (json_int_t)bounds, "bound_n", bn, "pruned", p->prune, "results", res,
+                          "computed", (json_int_t)kres.computed, "cut", (json_int_t)kres.cut,
+                          "bounds_computed", (json_int_t)bounds, "bounds_cut",
+                          (json_int_t)kres.bounds_cut, "bound_n", bn, "pruned", p->prune,
+                          "results", res,
                           "timings", "eigen_s", eigen_s, "bounds_s", bounds_s, "distances_s",
                           exact_s, "total_s", now_s() - t0);
     http_reply_json(r, 200, j);

@@ -3,9 +3,11 @@
 # the pruned top k equals the full ranking of the individual /v1/distance
 # values (ascending, ties by id, the query left out), for FBS and exhaustive
 # rankings, with and without a label filter; the answer reports how many
-# full distances and bounds it computed; "prune": false computes every
-# distance and gives the same answer; the bounds (exhaustive d_2, d_4) are
-# below the ranked values.
+# full distances and bounds it computed, and how many of those calls
+# stopped at the cutoff (the k-th best value, "cut", "bounds_cut"); a
+# cut-off call's lower bound is never cached as a distance; "prune": false
+# computes every distance and gives the same answer; the bounds (exhaustive
+# d_2, d_4) are below the ranked values.
 . "$(dirname "$0")/lib.sh"
 write_conf
 start_daemon
@@ -62,6 +64,7 @@ truth() {
 # this ranking cached yet), then the full ranking
 TOTAL_CAND=0
 TOTAL_COMP=0
+TOTAL_CUT=0
 check_query() {
     local desc="$1" q="$2" k="$3" n="$4" extra="$5" label="${6:-}"
     local lf=""
@@ -77,16 +80,21 @@ check_query() {
     want=$(head -n "$k" "$T/truth" | awk '{print $2}' | tr '\n' ' ')
     got=$(jq -r '.results[].distance' "$T/nn.json" | tr '\n' ' ')
     is "$got" "$want" "$desc: distances identical to /v1/distance"
-    local cand comp bnd
+    local cand comp bnd cut bcut
     cand=$(jq -r .candidates "$T/nn.json")
     comp=$(jq -r .computed "$T/nn.json")
     bnd=$(jq -r .bounds_computed "$T/nn.json")
+    cut=$(jq -r .cut "$T/nn.json")
+    bcut=$(jq -r .bounds_cut "$T/nn.json")
     is "$cand" "$(wc -l <"$T/truth" | tr -d ' ')" "$desc: candidates = every other shape"
     check "$desc: k <= computed <= candidates, bounds reported" \
         test "$comp" -ge "$k" -a "$comp" -le "$cand" -a "$bnd" -ge 0
-    diag "$desc: computed $comp of $cand, bounds $bnd"
+    check "$desc: 0 <= cut <= computed - k, 0 <= bounds_cut <= bounds_computed" \
+        test "$cut" -ge 0 -a "$cut" -le $((comp - k)) -a "$bcut" -ge 0 -a "$bcut" -le "$bnd"
+    diag "$desc: computed $comp of $cand ($cut stopped at the cutoff), bounds $bnd ($bcut at the cutoff)"
     TOTAL_CAND=$((TOTAL_CAND + cand))
     TOTAL_COMP=$((TOTAL_COMP + comp))
+    TOTAL_CUT=$((TOTAL_CUT + cut))
 }
 
 check_query "fbs n=8 q0" "${IDS[0]}" 3 8 ""
@@ -97,6 +105,34 @@ check_query "exhaustive n=5 q13" "${IDS[13]}" 1 5 ',"method":"exhaustive"'
 check_query "fbs n=8 label f2, q0" "${IDS[0]}" 2 9 "" f2
 check "pruning computed fewer full distances than candidates ($TOTAL_COMP of $TOTAL_CAND)" \
     test "$TOTAL_COMP" -lt "$TOTAL_CAND"
+check "some full distance calls stopped at the cutoff ($TOTAL_CUT of $TOTAL_COMP)" test "$TOTAL_CUT" -gt 0
+
+# A mixed query (candidates of every family, a ranking nothing has cached):
+# the answer shows "cut"; afterwards the cache holds only full values: every
+# forward /v1/distance (cached by the nearest search, or computed now) equals
+# the reverse one (not cached by it) to rounding, while a cut-off lower bound
+# would be below the value.
+req POST /v1/nearest -d "{\"shape\":\"${IDS[5]}\",\"k\":2,\"n\":9}"
+is "$STATUS" 200 "mixed query fbs n=9 q5: 200"
+cp "$T/body" "$T/mixed.json"
+check "mixed query: the answer reports cut > 0 next to computed" \
+    jq -e '(.cut | type) == "number" and .cut > 0 and .cut <= .computed and (.bounds_cut | type) == "number"' "$T/mixed.json"
+diag "mixed query: computed $(jq -r .computed "$T/mixed.json"), cut $(jq -r .cut "$T/mixed.json")"
+q="${IDS[5]}"
+bad=0
+ncached=0
+for id in "${IDS[@]}"; do
+    [ "$id" = "$q" ] && continue
+    req POST /v1/distance -d "{\"a\":\"$q\",\"b\":\"$id\",\"n\":9}"
+    fwd=$(jbody .distance)
+    [ "$(jbody .cached)" = true ] && ncached=$((ncached + 1))
+    req POST /v1/distance -d "{\"a\":\"$id\",\"b\":\"$q\",\"n\":9}"
+    rev=$(jbody .distance)
+    jq -en --argjson a "$fwd" --argjson b "$rev" '($a - $b) | fabs <= 1e-9 * $b' >/dev/null || bad=1
+done
+ok $bad "mixed query: every cached forward distance equals the reverse one (no lower bound cached)"
+computed_full=$(jq -r '.computed - .cut' "$T/mixed.json")
+is "$ncached" "$computed_full" "mixed query: exactly the full values it computed are cached ($ncached)"
 check "the response reports the bound dimensions" jq -e '.bound_n == [2, 4] and .pruned == true' "$T/nn.json"
 
 # the bounds the searches cached are below the ranked values (d_4 <= d_8 <= FBS_8)
