@@ -187,7 +187,9 @@ components:
         method: {type: string}
         candidates: {type: integer, description: 'shapes ranked (ready, label filter applied, query left out)'}
         computed: {type: integer, description: full distances (the ranked quantity) computed by this request; the others came from the cache or were ruled out by a bound}
+        cut: {type: integer, description: 'of `computed`, the calls that stopped at the cutoff (the current k-th best value): the search proved the value above it, so the candidate is out of the top k, and only a lower bound was computed (never cached)'}
         bounds_computed: {type: integer, description: lower bounds (exhaustive d_m) computed by this request}
+        bounds_cut: {type: integer, description: 'of `bounds_computed`, the calls that stopped at the cutoff (a bound proven above the k-th best value rules the candidate out)'}
         bound_n:
           type: array
           items: {type: integer}
@@ -552,6 +554,13 @@ paths:
         No triangle-inequality (pivot) bounds are used: the computed mean
         distance is not proven to satisfy it. `computed` counts the full
         distances this request computed, `bounds_computed` the bounds.
+        Each such search gets the current k-th best value as a certified
+        cutoff (with a margin far above rounding): it may stop as soon as it
+        has proven its value above it, which rules the candidate out exactly
+        as the full value would; `cut` and `bounds_cut` count those calls.
+        A value at or below the cutoff is bit-identical to the one without.
+        Such lower bounds are never cached as distances. With prune false
+        no cutoff is used (every distance is computed and cached).
 
         A scan that outlives the request deadline answers 504, but the
         distances and bounds it computed for a stored query are cached: a
