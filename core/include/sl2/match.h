@@ -71,7 +71,11 @@ typedef struct sl2_distance_opts {
      * res->above_cutoff is set and res->distance is a certified lower bound
      * of the result, > cutoff. Otherwise (result <= cutoff, or not proven
      * above it) the result is bit-identical to the run without cutoff
-     * (distance, ab, ba, signs); only the statistics differ. */
+     * (distance, ab, ba, signs); only the statistics differ. A result above
+     * the cutoff by a few margins (1e-9 relative) or less may come back
+     * either way, depending on the thread count; a value, when returned,
+     * never depends on it. The bound is close to the cutoff, not to the
+     * value: the search stops as soon as it passes the cutoff. */
     double cutoff;
 } sl2_distance_opts;
 
