@@ -219,7 +219,7 @@ pt_slot(const double *q, const double *g, int n, const double *gm, int m, double
 
 /* Fill a slot's geometry (n coordinates, zero-padded to a whole block)
  * from three vertex rows. */
-static void
+SL2_INLINE void
 geo_fill(double *g, const double *p0, const double *p1, const double *p2, int n)
 {
     memset(g, 0, 12 * (size_t)((n + 3) / 4) * sizeof(double));
@@ -232,7 +232,7 @@ geo_fill(double *g, const double *p0, const double *p1, const double *p2, int n)
 
 /* Gram entries of a slot in its first m coordinates: a b c det e12 and
  * the reciprocals of a, c, e12, det (0 where the value is 0). */
-static void
+SL2_INLINE void
 gram_fill(double *gm, const double *g, int n, int m)
 {
     (void)n;
@@ -273,7 +273,7 @@ gram_fill(double *gm, const double *g, int n, int m)
     }
 }
 
-double
+SL2_HOT double
 sl2i_point_triangle(const double *q, const double *p0, const double *p1, const double *p2, int m,
                     double *s, double *t)
 {
