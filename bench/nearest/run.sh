@@ -18,7 +18,8 @@
 #        (costs N full distances per query), KEEP=DIR keeps the database
 #        there, BOUND_MAX_N (nearest_bound_max_n, default 4), WORKERS (2)
 #
-# Prints per query: candidates, full distances computed, bounds computed,
+# Prints per query: candidates, full distances computed (and how many of them
+# stopped early, certified above the k-th best: "cut"), bounds computed,
 # the server's wall time and the daemon's CPU time for it; with FULL=1 the
 # same for the unpruned query and whether the top k agree. Everything runs
 # with OPENBLAS_NUM_THREADS=1; quote CPU times (the machine is shared).
@@ -129,7 +130,7 @@ for qi in $(seq 0 $((Q - 1))); do
     curl -s -d "$body}" "$S/v1/nearest" >"$D/q$qi.json"
     c1=$(cpu)
     jq -r --arg name "$name" --arg cpu "$(echo "$c1 - $c0" | bc -l)" \
-        '"query \($name): computed \(.computed) of \(.candidates) full distances (\(100 * .computed / .candidates | floor)%), \(.bounds_computed) bounds d_m, m in \(.bound_n); \(.timings.total_s | . * 100 | round / 100) s wall (bounds \(.timings.bounds_s | . * 10 | round / 10) s, distances \(.timings.distances_s | . * 10 | round / 10) s), \($cpu | tonumber | . * 10 | round / 10) s daemon CPU; top \(.results | length): \([.results[] | "\(.name) \(.distance * 1000 | round / 1000)"] | join(", "))"' \
+        '"query \($name): computed \(.computed) of \(.candidates) full distances (\(100 * .computed / .candidates | floor)%; \(.cut // 0) of them stopped at the cutoff), \(.bounds_computed) bounds d_m (\(.bounds_cut // 0) stopped at the cutoff), m in \(.bound_n); \(.timings.total_s | . * 100 | round / 100) s wall (bounds \(.timings.bounds_s | . * 10 | round / 10) s, distances \(.timings.distances_s | . * 10 | round / 10) s), \($cpu | tonumber | . * 10 | round / 10) s daemon CPU; top \(.results | length): \([.results[] | "\(.name) \(.distance * 1000 | round / 1000)"] | join(", "))"' \
         "$D/q$qi.json"
     if [ "${FULL:-0}" = 1 ]; then
         c0=$(cpu)
