@@ -231,6 +231,7 @@ cmd_eigen(int argc, char **argv)
 typedef struct pair_args {
     int n, n0, threads;
     bool exhaustive, json, both;
+    double cutoff; /* INFINITY: none */
     const char *out;
     sl2_mesh_opts mo;
 } pair_args;
@@ -246,10 +247,12 @@ parse_pair_args(int argc, char **argv, const char *cmd, pair_args *a, int defaul
         {"output", required_argument, NULL, 'o'},
         {"both", no_argument, NULL, 'B'},
         {"largest-component", no_argument, NULL, 'L'},
+        {"cutoff", required_argument, NULL, 'C'},
         {NULL, 0, NULL, 0},
     };
     memset(a, 0, sizeof(*a));
     a->n = default_n;
+    a->cutoff = INFINITY;
     a->n0 = 4;
     sl2_mesh_opts_init(&a->mo);
     bool n0_set = false;
@@ -277,6 +280,16 @@ parse_pair_args(int argc, char **argv, const char *cmd, pair_args *a, int defaul
         case 'o': a->out = optarg; break;
         case 'B': a->both = true; break;
         case 'L': a->mo.largest_component = true; break;
+        case 'C': {
+            char *end = NULL;
+            errno = 0;
+            a->cutoff = strtod(optarg, &end);
+            if (end == optarg || *end != '\0' || errno == ERANGE || isnan(a->cutoff)) {
+                return usage_error("--cutoff needs a number (the distance to decide against), not '%s'",
+                                   optarg);
+            }
+            break;
+        }
         default: return usage_error("%s: unknown option", cmd);
         }
     }
@@ -315,6 +328,7 @@ pair_distance(const shape *sa, const shape *sb, const pair_args *a, sl2_embed **
     d.n0 = a->n0;
     d.method = a->exhaustive ? SL2_SEARCH_EXHAUSTIVE : SL2_SEARCH_FBS;
     d.threads = a->threads;
+    d.cutoff = a->cutoff;
     progress_state ps = {"sign search", -1, isatty(2) != 0};
     d.progress = progress_cb;
     d.progress_user = &ps;
@@ -381,18 +395,33 @@ cmd_distance(int argc, char **argv)
     const sl2_distance_result res = r.res;
     const shape sa = r.sa, sb = r.sb;
     if (a.json) {
-        json_t *signs = json_array();
-        for (int i = 0; i < a.n; i++) {
+        /* above the cutoff only a lower bound is known: no signs, ab, ba */
+        json_t *signs = res.above_cutoff ? json_null() : json_array();
+        for (int i = 0; !res.above_cutoff && i < a.n; i++) {
             json_array_append_new(signs, json_integer((res.signs >> i) & 1 ? -1 : 1));
         }
         json_t *j = json_pack(
-            "{s:f, s:o, s:f, s:f, s:i, s:i, s:s, s:I, s:I, s:{s:f, s:f, s:f, s:f, s:f}}",
-            "distance", res.distance, "signs", signs, "ab", res.ab, "ba", res.ba, "n", a.n,
+            "{s:f, s:o, s:o, s:o, s:i, s:i, s:s, s:I, s:I, s:{s:f, s:f, s:f, s:f, s:f}}",
+            "distance", res.distance, "signs", signs, "ab",
+            res.above_cutoff ? json_null() : json_real(res.ab), "ba",
+            res.above_cutoff ? json_null() : json_real(res.ba), "n", a.n,
             "n0", a.exhaustive ? a.n : a.n0, "method", a.exhaustive ? "exhaustive" : "fbs",
             "sign_vectors", (json_int_t)res.sign_vectors, "pruned", (json_int_t)res.pruned,
             "timings", "search_s", res.search_s, "build_s", res.build_s, "embed_s", r.embed_s,
             "load_s", sa.load_s + sb.load_s, "eigen_s", sa.eigen_s + sb.eigen_s);
+        if (j && a.cutoff < INFINITY) {
+            json_object_set_new(j, "cutoff", json_real(a.cutoff));
+            json_object_set_new(j, "above_cutoff", json_boolean(res.above_cutoff));
+        }
         rc = json_print(j);
+    } else if (res.above_cutoff) {
+        printf("d_%d(%s, %s) > %.17g: certified lower bound %.17g (the search stopped at --cutoff)\n",
+               a.n, sa.path, sb.path, a.cutoff, res.distance);
+        printf("search: %s, %llu sign vectors (%llu pruned early), %.3f s; hierarchies %.3f s\n",
+               a.exhaustive ? "exhaustive" : "band-wise (FBS)",
+               (unsigned long long)res.sign_vectors, (unsigned long long)res.pruned, res.search_s,
+               res.build_s);
+        rc = 0;
     } else {
         printf("d_%d(%s, %s) = %.17g\n", a.n, sa.path, sb.path, res.distance);
         printf("ab = %.17g  ba = %.17g\n", res.ab, res.ba);
@@ -480,6 +509,9 @@ cmd_map(int argc, char **argv)
     }
     if (!a.out) {
         return usage_error("%s needs -o MAP.csv", "map");
+    }
+    if (a.cutoff < INFINITY) {
+        return usage_error("%s: --cutoff belongs to `specl2 distance` (a map needs the optimal signs)", "map");
     }
     pair_run r;
     if ((rc = pair_run_start(argv + optind, &a, &r)) != 0) {

@@ -24,7 +24,7 @@ static const char usage_text[] =
     "  eigen MESH -k K [--json] [-o FILE] [--lumped] [--largest-component]\n"
     "      the K+1 smallest Laplace-Beltrami eigenpairs of the unit-area surface;\n"
     "      -o writes a spectrum file that distance/map read back\n"
-    "  distance A B [-n 20] [--n0 4 | --exhaustive] [--json] [--threads T]\n"
+    "  distance A B [-n 20] [--n0 4 | --exhaustive] [--json] [--threads T] [--cutoff T]\n"
     "      spectral l2-distance d_n; A, B are meshes or spectrum files\n"
     "  map A B [-n 30] -o MAP.csv [--both] [--n0 4 | --exhaustive]\n"
     "      direct surface map A -> B (CSV vertex,triangle,w0,w1,w2,nearest_vertex);\n"

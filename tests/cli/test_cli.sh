@@ -94,6 +94,21 @@ ok $(python3 -c "import sys; a,b=float('$d1'),float('$d3'); sys.exit(0 if abs(a-
 "$SPECL2" distance "$T/ico.sl2" "$T/bob.sl2" -n 12 >/dev/null 2>"$T/err"; rc=$?
 ok $([ $rc = 2 ] && grep -q "holds 8 eigenpairs beyond lambda_0 but 12 are needed" "$T/err" && echo 0 || echo 1) "too few stored eigenpairs is a clear error"
 
+# --cutoff: at or above the value the same answer to the last digit; below it
+# a certified lower bound in (cutoff, value] and no signs
+full=$("$SPECL2" distance "$T/bob.sl2" "$T/sph.sl2" -n 12 --json)
+above=$(jq '.distance * 1.5' <<<"$full"); below=$(jq '.distance * 0.5' <<<"$full")
+hi=$("$SPECL2" distance "$T/bob.sl2" "$T/sph.sl2" -n 12 --json --cutoff "$above")
+check "--cutoff above the value: same distance, signs, ab, ba" jq -e --argjson f "$full" '.distance == $f.distance and .signs == $f.signs and .ab == $f.ab and .ba == $f.ba and .above_cutoff == false' <<<"$hi"
+lo=$("$SPECL2" distance "$T/bob.sl2" "$T/sph.sl2" -n 12 --json --cutoff "$below")
+check "--cutoff below the value: above_cutoff, bound in (cutoff, value], no signs ($(jq -c '[.distance, .cutoff]' <<<"$lo"))" jq -e --argjson f "$full" '.above_cutoff == true and .distance > .cutoff and .distance <= $f.distance and .signs == null and .ab == null' <<<"$lo"
+"$SPECL2" distance "$T/bob.sl2" "$T/sph.sl2" -n 12 --cutoff "$below" >"$T/out"
+ok $(grep -q "^d_12(.*) > .*: certified lower bound" "$T/out" && echo 0 || echo 1) "--cutoff text answer says > cutoff"
+"$SPECL2" distance "$T/bob.sl2" "$T/sph.sl2" --cutoff nan 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && grep -q "cutoff needs a number" "$T/err" && echo 0 || echo 1) "--cutoff nan is a usage error (exit 2)"
+"$SPECL2" map "$T/bob.sl2" "$T/sph.sl2" -n 12 -o "$T/m.csv" --cutoff 1 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && grep -q "cutoff belongs to" "$T/err" && echo 0 || echo 1) "map refuses --cutoff (exit 2)"
+
 # --- map recovers the permutation
 "$SPECL2" map "$BOB" "$T/bob_moved.off" -n 12 -o "$T/map.csv" --both 2>/dev/null; rc=$?
 ok $rc "map exits 0"
