@@ -176,6 +176,39 @@ pool_finish(pool *p)
     pthread_cond_destroy(&p->done);
 }
 
+/* fn(ctx, i) for i in [0, n) on the pool's threads; each i runs on one
+ * thread, in its own order, so results never depend on the thread count. */
+typedef struct pfor {
+    void (*fn)(void *ctx, size_t i);
+    void *ctx;
+    size_t n;
+    atomic_size_t next;
+} pfor;
+
+static void
+pfor_worker(void *arg)
+{
+    pfor *p = arg;
+    for (;;) {
+        size_t i = atomic_fetch_add(&p->next, 1);
+        if (i >= p->n) {
+            return;
+        }
+        p->fn(p->ctx, i);
+    }
+}
+
+static void
+pool_for(pool *pl, size_t n, void (*fn)(void *ctx, size_t i), void *ctx)
+{
+    pfor p;
+    p.fn = fn;
+    p.ctx = ctx;
+    p.n = n;
+    atomic_init(&p.next, 0);
+    pool_run(pl, pfor_worker, &p);
+}
+
 /* ----------------------------------------------------------------- levels */
 
 /* Per-vertex results of one evaluation in one direction. */
@@ -620,51 +653,81 @@ cut_min(const search *s, double thr, bool *by_cut)
 
 /* Per-vertex lower bounds for gamma at level lv from the parent's
  * distances (floor) and the best sibling (Lipschitz); false when a
- * directed bound already exceeds thr. */
+ * directed bound already exceeds thr. The two directions run in
+ * parallel; each stops once its own sum exceeds thr. */
+typedef struct lbjob {
+    search *s;
+    level *lv;
+    const vbuf *parent;
+    double thr;
+    int dims[SL2_MAX_DIM], nd;
+    double sum[2];
+    bool over[2];
+} lbjob;
+
+static void
+lb_dir(void *ctx, size_t dn)
+{
+    lbjob *j = ctx;
+    search *s = j->s;
+    const level *lv = j->lv;
+    const sl2_embed *qe = s->emb[dn];
+    const int dim = qe->dim;
+    const double *wts = qe->weights;
+    const double *fl = j->parent ? j->parent[dn].d : NULL;
+    const double *rd = lv->ref[dn].d;
+    double *lb = s->lb[dn];
+    double sum = 0.0;
+    j->over[dn] = false;
+    for (size_t i = 0; i < s->nq[dn]; i++) {
+        double b = 0.0;
+        if (lv->have_ref) {
+            const double *p = qe->points + i * (size_t)dim;
+            double r2 = 0.0;
+            for (int k = 0; k < j->nd; k++) {
+                r2 += p[j->dims[k]] * p[j->dims[k]];
+            }
+            b = rd[i] - 2.0 * sqrt(r2) * (1.0 + 1e-12) - s->tol;
+        }
+        if (fl && fl[i] - s->tol > b) {
+            b = fl[i] - s->tol;
+        }
+        if (b < 0.0) {
+            b = 0.0;
+        }
+        lb[i] = b;
+        sum += wts[i] * b;
+        if (sum > j->thr) {
+            j->over[dn] = true;
+            return;
+        }
+    }
+    j->sum[dn] = sum;
+}
+
 static bool
 lower_bounds(search *s, level *lv, uint64_t gamma, const vbuf *parent, double thr, double lbsum[2])
 {
     const int m = lv->m;
     uint64_t mask = m >= 64 ? ~(uint64_t)0 : (((uint64_t)1 << m) - 1);
     uint64_t D = (gamma ^ lv->ref_gamma) & mask;
-    int dims[SL2_MAX_DIM], nd = 0;
+    lbjob j;
+    j.s = s;
+    j.lv = lv;
+    j.parent = parent;
+    j.thr = thr;
+    j.nd = 0;
     for (int k = 0; k < m; k++) {
         if ((D >> k) & 1u) {
-            dims[nd++] = k;
+            j.dims[j.nd++] = k;
         }
     }
-    for (int dn = 0; dn < 2; dn++) {
-        const sl2_embed *qe = s->emb[dn];
-        const int dim = qe->dim;
-        const double *wts = qe->weights;
-        const double *fl = parent ? parent[dn].d : NULL;
-        const double *rd = lv->ref[dn].d;
-        double *lb = s->lb[dn];
-        double sum = 0.0;
-        for (size_t i = 0; i < s->nq[dn]; i++) {
-            double b = 0.0;
-            if (lv->have_ref) {
-                const double *p = qe->points + i * (size_t)dim;
-                double r2 = 0.0;
-                for (int k = 0; k < nd; k++) {
-                    r2 += p[dims[k]] * p[dims[k]];
-                }
-                b = rd[i] - 2.0 * sqrt(r2) * (1.0 + 1e-12) - s->tol;
-            }
-            if (fl && fl[i] - s->tol > b) {
-                b = fl[i] - s->tol;
-            }
-            if (b < 0.0) {
-                b = 0.0;
-            }
-            lb[i] = b;
-            sum += wts[i] * b;
-            if (sum > thr) {
-                return false;
-            }
-        }
-        lbsum[dn] = sum;
+    pool_for(&s->pool, 2, lb_dir, &j);
+    if (j.over[0] || j.over[1]) {
+        return false;
     }
+    lbsum[0] = j.sum[0];
+    lbsum[1] = j.sum[1];
     return true;
 }
 
@@ -677,43 +740,59 @@ lower_bounds(search *s, level *lv, uint64_t gamma, const vbuf *parent, double th
  * first few hundred vertices matter, and only roughly. */
 #define ORDER_BUCKETS 64
 
+typedef struct ordjob {
+    search *s;
+    const level *lv;
+    uint64_t gamma;
+    const vbuf *src;
+} ordjob;
+
+static void
+order_dir(void *ctx, size_t dn)
+{
+    ordjob *j = ctx;
+    search *s = j->s;
+    const vbuf *src = j->src;
+    const int m = j->lv->m;
+    double q[SL2_MAX_DIM], y[SL2_MAX_DIM];
+    const sl2_embed *qe = s->emb[dn], *te = s->emb[1 - dn];
+    double *key = s->key[dn];
+    double kmax = 0.0;
+    for (size_t i = 0; i < s->nq[dn]; i++) {
+        flip_query(qe->points + i * (size_t)qe->dim, m, j->gamma, q);
+        surface_point(te, src[dn].tri[i], src[dn].st[2 * i], src[dn].st[2 * i + 1], m, y);
+        double r2 = 0.0;
+        for (int k = 0; k < m; k++) {
+            r2 += (q[k] - y[k]) * (q[k] - y[k]);
+        }
+        key[i] = qe->weights[i] * (sqrt(r2) - s->lb[dn][i]);
+        kmax = key[i] > kmax ? key[i] : kmax;
+    }
+    size_t cnt[ORDER_BUCKETS + 1] = {0};
+    /* bucket b = floor(-2 log2(key / kmax)), clamped; 0 holds the largest */
+    for (size_t i = 0; i < s->nq[dn]; i++) {
+        int b = ORDER_BUCKETS - 1;
+        if (key[i] > 0.0 && kmax > 0.0) {
+            double l = -2.0 * log2(key[i] / kmax);
+            b = l < (double)(ORDER_BUCKETS - 1) ? (int)l : ORDER_BUCKETS - 1;
+        }
+        key[i] = (double)b; /* the key itself is not needed any more */
+        cnt[b + 1]++;
+    }
+    for (int b = 0; b < ORDER_BUCKETS; b++) {
+        cnt[b + 1] += cnt[b];
+    }
+    for (size_t i = 0; i < s->nq[dn]; i++) {
+        s->order[dn][cnt[(int)key[i]]++] = (int32_t)i;
+    }
+}
+
+/* both directions in parallel */
 static void
 order_vertices(search *s, level *lv, uint64_t gamma, const vbuf *src)
 {
-    const int m = lv->m;
-    double q[SL2_MAX_DIM], y[SL2_MAX_DIM];
-    for (int dn = 0; dn < 2; dn++) {
-        const sl2_embed *qe = s->emb[dn], *te = s->emb[1 - dn];
-        double *key = s->key[dn];
-        double kmax = 0.0;
-        for (size_t i = 0; i < s->nq[dn]; i++) {
-            flip_query(qe->points + i * (size_t)qe->dim, m, gamma, q);
-            surface_point(te, src[dn].tri[i], src[dn].st[2 * i], src[dn].st[2 * i + 1], m, y);
-            double r2 = 0.0;
-            for (int k = 0; k < m; k++) {
-                r2 += (q[k] - y[k]) * (q[k] - y[k]);
-            }
-            key[i] = qe->weights[i] * (sqrt(r2) - s->lb[dn][i]);
-            kmax = key[i] > kmax ? key[i] : kmax;
-        }
-        size_t cnt[ORDER_BUCKETS + 1] = {0};
-        /* bucket b = floor(-2 log2(key / kmax)), clamped; 0 holds the largest */
-        for (size_t i = 0; i < s->nq[dn]; i++) {
-            int b = ORDER_BUCKETS - 1;
-            if (key[i] > 0.0 && kmax > 0.0) {
-                double l = -2.0 * log2(key[i] / kmax);
-                b = l < (double)(ORDER_BUCKETS - 1) ? (int)l : ORDER_BUCKETS - 1;
-            }
-            key[i] = (double)b; /* the key itself is not needed any more */
-            cnt[b + 1]++;
-        }
-        for (int b = 0; b < ORDER_BUCKETS; b++) {
-            cnt[b + 1] += cnt[b];
-        }
-        for (size_t i = 0; i < s->nq[dn]; i++) {
-            s->order[dn][cnt[(int)key[i]]++] = (int32_t)i;
-        }
-    }
+    ordjob j = {s, lv, gamma, src};
+    pool_for(&s->pool, 2, order_dir, &j);
 }
 
 /* Upper bound of gamma's value from the parent's nearest points. */
@@ -805,14 +884,33 @@ cand_cmp(const void *x, const void *y)
     return a->gamma < b->gamma ? -1 : (a->gamma > b->gamma ? 1 : 0);
 }
 
-/* The children of pgamma at level lv, most promising first. */
+typedef struct ubjob {
+    search *s;
+    int m;
+    const vbuf *parent;
+    cand *cs;
+} ubjob;
+
+static void
+ub_item(void *ctx, size_t c)
+{
+    ubjob *j = ctx;
+    j->cs[c].key = upper_bound(j->s, j->m, j->cs[c].gamma, j->parent);
+}
+
+/* The children of pgamma at level lv, most promising first (the upper
+ * bounds computed in parallel, one child per thread at a time). */
 static size_t
 children(search *s, level *lv, uint64_t pgamma, const vbuf *parent, cand *cs)
 {
     size_t nc = (size_t)1 << (lv->m - lv->start);
     for (size_t c = 0; c < nc; c++) {
         cs[c].gamma = pgamma | ((uint64_t)c << lv->start);
-        cs[c].key = parent ? upper_bound(s, lv->m, cs[c].gamma, parent) : (double)c;
+        cs[c].key = (double)c;
+    }
+    if (parent) {
+        ubjob j = {s, lv->m, parent, cs};
+        pool_for(&s->pool, nc, ub_item, &j);
     }
     qsort(cs, nc, sizeof(cand), cand_cmp);
     return nc;
