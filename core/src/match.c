@@ -333,31 +333,24 @@ surface_point(const sl2_embed *t, int32_t f, double ss, double tt, int m, double
 typedef struct treejob {
     search *s;
     level *lv;
-    atomic_int next;
     sl2_status st[2];
     sl2_error err[2];
 } treejob;
 
 static void
-tree_worker(void *arg)
+tree_item(void *ctx, size_t d)
 {
-    treejob *j = arg;
-    for (;;) {
-        int d = atomic_fetch_add(&j->next, 1);
-        if (d >= 2) {
-            return;
-        }
-        search *s = j->s;
-        const sl2_embed *t = s->emb[1 - d];
-        sl2_status st = SL2_OK;
-        if (!s->tree[d]) {
-            st = sl2i_bvh_build(t->points, t->nv, t->dim, s->n, t->faces, t->nf, s->scale, &s->tree[d], &j->err[d]);
-        }
-        if (st == SL2_OK) {
-            st = sl2i_bvh_view_init(s->tree[d], j->lv->m, &j->lv->view[d], &j->err[d]);
-        }
-        j->st[d] = st;
+    treejob *j = ctx;
+    search *s = j->s;
+    const sl2_embed *t = s->emb[1 - d];
+    sl2_status st = SL2_OK;
+    if (!s->tree[d]) {
+        st = sl2i_bvh_build(t->points, t->nv, t->dim, s->n, t->faces, t->nf, s->scale, &s->tree[d], &j->err[d]);
     }
+    if (st == SL2_OK) {
+        st = sl2i_bvh_view_init(s->tree[d], j->lv->m, &j->lv->view[d], &j->err[d]);
+    }
+    j->st[d] = st;
 }
 
 static sl2_status
@@ -371,8 +364,7 @@ level_trees(search *s, level *lv, sl2_error *err)
     memset(&j, 0, sizeof(j));
     j.s = s;
     j.lv = lv;
-    atomic_init(&j.next, 0);
-    pool_run(&s->pool, tree_worker, &j);
+    pool_for(&s->pool, 2, tree_item, &j);
     s->build_s += sl2i_now() - t0;
     for (int d = 0; d < 2; d++) {
         if (j.st[d] != SL2_OK) {
