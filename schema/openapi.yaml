@@ -139,6 +139,7 @@ components:
         n: {type: integer, minimum: 1, maximum: 64, default: 20, description: 'embedding dimension, <= k_max and max_n'}
         n0: {type: integer, minimum: 1, default: 4, description: 'FBS band width, <= n (exhaustive: n)'}
         method: {type: string, enum: [fbs, exhaustive], default: fbs}
+        cutoff: {type: number, nullable: true, default: null, description: 'decide against this value: a result <= cutoff is the same answer as without it; one proven above it ends the search early and answers `above_cutoff: true` with `distance` a certified lower bound (> cutoff) and `signs`, `ab`, `ba` null; such a bound is never cached. A cached value is answered as it is.'}
     Distance:
       type: object
       required: [a, b, n, n0, method, distance, signs, ab, ba, cached, timings]
@@ -148,11 +149,13 @@ components:
         n: {type: integer}
         n0: {type: integer}
         method: {type: string}
-        distance: {type: number, description: 'd_n = max(ab, ba) at the best signs; the same bits as `specl2 distance`'}
-        signs: {type: array, items: {type: integer, enum: [1, -1]}, description: 'for eigenfunctions 1..n of b'}
-        ab: {type: number}
-        ba: {type: number}
+        distance: {type: number, description: 'd_n = max(ab, ba) at the best signs; the same bits as `specl2 distance`; with `above_cutoff` a certified lower bound'}
+        signs: {type: array, nullable: true, items: {type: integer, enum: [1, -1]}, description: 'for eigenfunctions 1..n of b; null with `above_cutoff`'}
+        ab: {type: number, nullable: true}
+        ba: {type: number, nullable: true}
         cached: {type: boolean}
+        cutoff: {type: number, description: 'the request''s cutoff (only when one was given)'}
+        above_cutoff: {type: boolean, description: 'only when a cutoff was given: true when the search stopped there (distance is then a lower bound)'}
         sign_vectors: {type: integer}
         timings:
           type: object

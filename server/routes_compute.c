@@ -166,9 +166,12 @@ compute_distance_bundles(db *d, bundle *ba, bundle *bb, const char *ida, const c
     return compute_bundles_cut(d, ba, bb, ida, idb, q, INFINITY, progress, user, out, e);
 }
 
-int
-compute_distance(db *d, const dist_req *q, sl2_progress_fn progress, void *user, dist_out *out,
-                 apierr *e)
+/* compute_distance() with a certified cutoff (INFINITY: none): a cached
+ * value is returned as it is (exact); a search proven above the cutoff
+ * answers a lower bound, which is not cached. */
+static int
+compute_distance_cut(db *d, const dist_req *q, double cutoff, sl2_progress_fn progress, void *user,
+                     dist_out *out, apierr *e)
 {
     double t0 = now_s();
     if (cache_lookup(d, q, out)) {
@@ -186,12 +189,19 @@ compute_distance(db *d, const dist_req *q, sl2_progress_fn progress, void *user,
         return -1;
     }
     double load_s = now_s() - t0;
-    int rc = compute_distance_bundles(d, ba, bb, q->a, q->b, q, progress, user, out, e);
+    int rc = compute_bundles_cut(d, ba, bb, q->a, q->b, q, cutoff, progress, user, out, e);
     bundle_unref(ba);
     bundle_unref(bb);
     out->load_s = load_s;
     out->total_s = now_s() - t0;
     return rc;
+}
+
+int
+compute_distance(db *d, const dist_req *q, sl2_progress_fn progress, void *user, dist_out *out,
+                 apierr *e)
+{
+    return compute_distance_cut(d, q, INFINITY, progress, user, out, e);
 }
 
 static json_t *
@@ -213,6 +223,7 @@ typedef struct params {
     dist_req q;
     long k;
     bool prune; /* nearest: use lower bounds (default true) */
+    double cutoff; /* distance: sl2_distance's certified cutoff (INFINITY: none) */
     /* nearest by mesh: the body is one (read by the worker) */
     bool mesh_body;
     sl2_mesh *mesh;
@@ -338,13 +349,22 @@ check_ready(db *d, const char *id, const char *field, apierr *e)
 static json_t *
 distance_json(const params *p, const dist_out *o)
 {
-    return json_pack("{s:s,s:s,s:i,s:i,s:s,s:f,s:o,s:f,s:f,s:b,s:I,s:{s:f,s:f,s:f,s:f}}", "a",
-                     p->q.a, "b", p->q.b, "n", p->q.n, "n0", p->q.n0, "method",
-                     method_name(p->q.method), "distance", o->res.distance, "signs",
-                     signs_json(o->res.signs, p->q.n), "ab", o->res.ab, "ba", o->res.ba,
-                     "cached", o->cached, "sign_vectors", (json_int_t)o->res.sign_vectors,
-                     "timings", "load_s", o->load_s, "build_s", o->res.build_s, "search_s",
-                     o->res.search_s, "total_s", o->total_s);
+    /* above the cutoff only a lower bound is known: no signs, ab, ba */
+    bool above = o->res.above_cutoff;
+    json_t *j = json_pack("{s:s,s:s,s:i,s:i,s:s,s:f,s:o,s:o,s:o,s:b,s:I,s:{s:f,s:f,s:f,s:f}}", "a",
+                          p->q.a, "b", p->q.b, "n", p->q.n, "n0", p->q.n0, "method",
+                          method_name(p->q.method), "distance", o->res.distance, "signs",
+                          above ? json_null() : signs_json(o->res.signs, p->q.n), "ab",
+                          above ? json_null() : json_real(o->res.ab), "ba",
+                          above ? json_null() : json_real(o->res.ba), "cached", o->cached,
+                          "sign_vectors", (json_int_t)o->res.sign_vectors, "timings", "load_s",
+                          o->load_s, "build_s", o->res.build_s, "search_s", o->res.search_s,
+                          "total_s", o->total_s);
+    if (j && p->cutoff < INFINITY) {
+        json_object_set_new(j, "cutoff", json_real(p->cutoff));
+        json_object_set_new(j, "above_cutoff", json_boolean(above));
+    }
+    return j;
 }
 
 static void
@@ -359,17 +379,35 @@ distance_work(req *r, bool canceled)
     }
     dist_out o;
     apierr e;
-    if (compute_distance(d, &p->q, http_progress, r, &o, &e) != 0) {
+    if (compute_distance_cut(d, &p->q, p->cutoff, http_progress, r, &o, &e) != 0) {
         http_reply_err(r, &e);
         return;
     }
     http_reply_json(r, 200, distance_json(p, &o));
 }
 
+/* "cutoff": optional number (JSON has no NaN or infinity); default none */
+static int
+parse_cutoff(json_t *o, params *p, apierr *e)
+{
+    p->cutoff = INFINITY;
+    json_t *v = json_object_get(o, "cutoff");
+    if (!v || json_is_null(v)) {
+        return 0;
+    }
+    if (!json_is_number(v)) {
+        apierr_set(e, 400, "bad_parameter", "cutoff",
+                   "cutoff must be a number (the distance to decide against) or null");
+        return -1;
+    }
+    p->cutoff = json_number_value(v);
+    return 0;
+}
+
 void
 route_distance(req *r)
 {
-    static const char *const fields[] = {"a", "b", "n", "n0", "method", NULL};
+    static const char *const fields[] = {"a", "b", "n", "n0", "method", "cutoff", NULL};
     static const char *const qp[] = {NULL};
     if (http_check_query(r, qp) != 0 || !http_json_body_ok(r)) {
         return;
@@ -380,7 +418,7 @@ route_distance(req *r)
     json_t *o = codec_parse_object(body, len, fields, &e);
     params *p = calloc(1, sizeof *p);
     if (!o || !p || parse_id(o, "a", p->a, true, &e) != 0 || parse_id(o, "b", p->b, true, &e) != 0 ||
-        parse_nm(o, 20, p, &e) != 0) {
+        parse_nm(o, 20, p, &e) != 0 || parse_cutoff(o, p, &e) != 0) {
         if (o && !p) {
             apierr_set(&e, 503, "out_of_memory", "", "out of memory; retry later");
         }

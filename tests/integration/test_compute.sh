@@ -73,6 +73,30 @@ is "$(jbody .error.where)" b "where = b"
 dist "$A" "nothex" 4
 expect_error 404 not_found "malformed b"
 
+# "cutoff": decide against T. Below the value: a certified lower bound in
+# (T, value], no signs/ab/ba, and nothing cached; at or above it: the value.
+dist "$C" "$D" 8 '"method":"fbs","n0":4,"cutoff":0'
+is "$STATUS" 200 "cutoff 0: 200"
+check "cutoff 0: above_cutoff, a bound > 0, signs/ab/ba null ($(jq -c '[.distance,.above_cutoff]' "$T/body"))" jq -e '.above_cutoff == true and .distance > 0 and .cutoff == 0 and .signs == null and .ab == null and .ba == null and .cached == false' "$T/body"
+dist "$C" "$D" 8
+is "$(jbody .cached)" false "a cut-off bound was not cached"
+cp "$T/body" "$T/cd.json"
+DCD=$(jbody .distance)
+check "no cutoff: no above_cutoff field" jq -e 'has("above_cutoff") | not' "$T/body"
+HALF=$(jq -n "$DCD / 2")
+# a fresh pair (n = 7: nothing cached yet) below and above its value
+dist "$C" "$D" 7 "\"cutoff\":0.000001"
+check "cutoff far below: above_cutoff with a bound in (cutoff, value]" jq -e '.above_cutoff == true and .distance > .cutoff' "$T/body"
+LB=$(jbody .distance)
+dist "$C" "$D" 7
+check "the bound ($LB) is at most the value ($(jbody .distance))" jq -e --argjson lb "$LB" '.distance >= $lb and .cached == false' "$T/body"
+dist "$C" "$D" 8 "\"cutoff\":$DCD"
+check "cutoff = the value: the cached value itself, above_cutoff false" jq -e --slurpfile f "$T/cd.json" '.above_cutoff == false and .distance == $f[0].distance and .signs == $f[0].signs and .cached == true' "$T/body"
+dist "$C" "$D" 8 "\"cutoff\":\"high\""
+expect_error 400 bad_parameter "cutoff as a string"
+dist "$C" "$D" 8 "\"cutoff\":$HALF"
+check "cutoff below a cached value: the exact cached value" jq -e --slurpfile f "$T/cd.json" '.distance == $f[0].distance and .above_cutoff == false and .cached == true' "$T/body"
+
 # a shape still computing: 409 with Retry-After
 BIG=$(data analytic/icosphere_20480faces.off)
 upload "$BIG" "name=big"
