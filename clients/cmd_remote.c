@@ -4,7 +4,7 @@
  *
  *   remote upload FILE... [--label L | --labels CSV | --labels-from dir|prefix] [--name N]
  *                 [--wait] [--json]
- *   remote distance A B [-n N] [--n0 N0 | --exhaustive] [--json]
+ *   remote distance A B [-n N] [--n0 N0 | --exhaustive] [--json] [--cutoff T]
  *   remote nearest (ID | --mesh FILE) [-k 5] [-n N] [--n0 N0 | --exhaustive] [--label L]
  *                  [--no-prune] [--json]
  *   remote job (--shapes ID,ID,...|@FILE | --label L) [-n N] [--n0 N0 | --exhaustive]
@@ -352,6 +352,7 @@ enum {
     OPT_CANCEL,
     OPT_NO_WAIT,
     OPT_NO_PRUNE,
+    OPT_CUTOFF,
 };
 
 typedef struct ropts {
@@ -364,6 +365,8 @@ typedef struct ropts {
     int dims;
     bool wait, no_wait, no_prune;
     double poll;
+    bool has_cutoff;
+    double cutoff;
 } ropts;
 
 /* Parse argv (argv[0] = the subcommand) into o; allowed lists the option
@@ -393,6 +396,7 @@ parse_opts(int argc, char **argv, const int *allowed, const char *usage, ropts *
         {"cancel", required_argument, NULL, OPT_CANCEL},
         {"no-wait", no_argument, NULL, OPT_NO_WAIT},
         {"no-prune", no_argument, NULL, OPT_NO_PRUNE},
+        {"cutoff", required_argument, NULL, OPT_CUTOFF},
         {NULL, 0, NULL, 0},
     };
     memset(o, 0, sizeof(*o));
@@ -454,6 +458,16 @@ parse_opts(int argc, char **argv, const int *allowed, const char *usage, ropts *
         case OPT_EXHAUSTIVE:
             o->exhaustive = true;
             break;
+        case OPT_CUTOFF: {
+            char *end;
+            o->cutoff = strtod(optarg, &end);
+            if (end == optarg || *end || !isfinite(o->cutoff)) {
+                return usage_error("remote %s: --cutoff needs a finite number (the distance to decide against), not '%s'",
+                                   sub, optarg);
+            }
+            o->has_cutoff = true;
+            break;
+        }
         case OPT_LABEL:
             o->label = optarg;
             break;
@@ -763,7 +777,7 @@ done:
 
 /* ------------------------------------------------------------ distance */
 
-static const char distance_usage[] = "distance A B [-n 20] [--n0 4 | --exhaustive] [--json]";
+static const char distance_usage[] = "distance A B [-n 20] [--n0 4 | --exhaustive] [--json] [--cutoff T]";
 
 static int
 remote_distance(client *c, int argc, char **argv, const ropts *o)
@@ -782,6 +796,9 @@ remote_distance(client *c, int argc, char **argv, const ropts *o)
         return usage_error("remote distance: shape ids must be UTF-8 text");
     }
     search_params(req, o);
+    if (o->has_cutoff) {
+        json_object_set_new(req, "cutoff", json_real(o->cutoff));
+    }
     json_t *j;
     rc = call(c, "POST", "/v1/distance", req, NULL, &j);
     json_decref(req);
@@ -793,6 +810,13 @@ remote_distance(client *c, int argc, char **argv, const ropts *o)
     }
     json_t *signs = json_object_get(j, "signs");
     int n = (int)json_integer_value(json_object_get(j, "n"));
+    if (json_is_true(json_object_get(j, "above_cutoff"))) {
+        printf("d_%d(%s, %s) > %.17g: certified lower bound %.17g (the search stopped at --cutoff)\n", n,
+               a, b, o->cutoff, jnum(j, "distance"));
+        printf("search: %.3f s on the server\n", jnum(json_object_get(j, "timings"), "total_s"));
+        json_decref(j);
+        return 0;
+    }
     printf("d_%d(%s, %s) = %.17g\n", n, a, b, jnum(j, "distance"));
     printf("ab = %.17g  ba = %.17g\n", jnum(j, "ab"), jnum(j, "ba"));
     printf("signs of %s (eigenfunctions 1..%d): ", b, n);
@@ -1413,7 +1437,7 @@ cmd_remote(int argc, char **argv)
     }
     static const int up_opts[] = {OPT_LABEL, OPT_LABELS, OPT_LABELS_FROM, OPT_NAME,
                                   OPT_WAIT,  OPT_JSON,   OPT_POLL,        0};
-    static const int dist_opts[] = {'n', OPT_N0, OPT_EXHAUSTIVE, OPT_JSON, 0};
+    static const int dist_opts[] = {'n', OPT_N0, OPT_EXHAUSTIVE, OPT_JSON, OPT_CUTOFF, 0};
     static const int near_opts[] = {
         'n', 'k', OPT_N0, OPT_EXHAUSTIVE, OPT_LABEL, OPT_MESH, OPT_NO_PRUNE, OPT_JSON, 0};
     static const int job_opts[] = {'n',        OPT_N0,     OPT_EXHAUSTIVE, OPT_LABEL, OPT_SHAPES,

@@ -55,7 +55,7 @@ static const char usage_text[] =
     "      ZoomOut spectral refinement of a vertex map A -> B (needs k1 eigenpairs)\n"
     "  remote upload FILE... [--label L | --labels CSV | --labels-from dir|prefix] [--name N]\n"
     "                [--wait] [--json]\n"
-    "  remote distance A B [-n 20] [--n0 4 | --exhaustive] [--json]\n"
+    "  remote distance A B [-n 20] [--n0 4 | --exhaustive] [--json] [--cutoff T]\n"
     "  remote nearest (ID | --mesh FILE) [-k 5] [-n 20] [--n0 4 | --exhaustive] [--label L]\n"
     "                 [--no-prune] [--json]\n"
     "  remote job (--shapes ID,ID,...|@FILE | --label L) [-n 20] [--n0 4 | --exhaustive]\n"

@@ -124,6 +124,14 @@ check "--json: the daemon's record, equal to offline --exhaustive on the spectra
         .a and .b and (.cached | type) == "boolean" and .distance == $o[0].distance and .signs == $o[0].signs' "$T/out"
 run distance "$BOB" "$KNIGHT" -n 8 --n0 2 --server "$S"
 check "--n0 2 goes to the server" grep -q 'band-wise (FBS), n0 = 2' "$T/out"
+# --cutoff: far below the value (n = 5, not cached): a lower bound, said so
+run distance "$BOB" "$KNIGHT" -n 5 --cutoff 0.000001 --server "$S"
+is "$RC" 0 "--cutoff: exit 0"
+check "--cutoff below the value: prints > cutoff and a certified lower bound" grep -q '^d_5(.*) > 9.9999999999999995e-07: certified lower bound' "$T/out"
+run distance "$BOB" "$KNIGHT" -n 5 --cutoff 0.000001 --json --server "$S"
+check "--cutoff --json: the server's above_cutoff record" jq -e '.above_cutoff == true and .signs == null and .distance > .cutoff' "$T/out"
+run distance "$BOB" "$KNIGHT" -n 5 --cutoff nan --server "$S"
+is "$RC" 2 "--cutoff nan: exit 2"
 
 # errors: exactly the server's message, exit 2
 req POST /v1/distance -d "{\"a\":\"$BOB\",\"b\":\"$KNIGHT\",\"n\":30}"
