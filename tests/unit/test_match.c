@@ -571,7 +571,8 @@ ref_distance(const sl2_embed *a, const sl2_embed *b, int n, uint64_t *signs, dou
 }
 
 static sl2_distance_result
-dist(const sl2_embed *a, const sl2_embed *b, int n, int n0, sl2_search method, int threads)
+dist_cut(const sl2_embed *a, const sl2_embed *b, int n, int n0, sl2_search method, int threads,
+         double cutoff)
 {
     sl2_distance_opts o;
     sl2_distance_opts_init(&o);
@@ -579,13 +580,21 @@ dist(const sl2_embed *a, const sl2_embed *b, int n, int n0, sl2_search method, i
     o.n0 = n0;
     o.method = method;
     o.threads = threads;
+    o.cutoff = cutoff;
     sl2_distance_result r;
     sl2_error err;
     if (sl2_distance(a, b, &o, &r, &err) != SL2_OK) {
-        tap_diag("sl2_distance failed: %s", err.message);
+        tap_diag("sl2_distance (cutoff %.17g) failed: %s", cutoff, err.message);
+        memset(&r, 0, sizeof(r));
         r.distance = NAN;
     }
     return r;
+}
+
+static sl2_distance_result
+dist(const sl2_embed *a, const sl2_embed *b, int n, int n0, sl2_search method, int threads)
+{
+    return dist_cut(a, b, n, n0, method, threads, INFINITY);
 }
 
 static void
@@ -1021,26 +1030,6 @@ out:
 
 /* ------------------------------------------------- certified cutoff */
 
-static sl2_distance_result
-dist_cut(const sl2_embed *a, const sl2_embed *b, int n, int n0, sl2_search method, int threads,
-         double cutoff)
-{
-    sl2_distance_opts o;
-    sl2_distance_opts_init(&o);
-    o.n = n;
-    o.n0 = n0;
-    o.method = method;
-    o.threads = threads;
-    o.cutoff = cutoff;
-    sl2_distance_result r;
-    sl2_error err;
-    if (sl2_distance(a, b, &o, &r, &err) != SL2_OK) {
-        tap_diag("sl2_distance (cutoff %.17g) failed: %s", cutoff, err.message);
-        memset(&r, 0, sizeof(r));
-        r.distance = NAN;
-    }
-    return r;
-}
 
 static bool
 same_result(const sl2_distance_result *x, const sl2_distance_result *y)

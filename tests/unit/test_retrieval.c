@@ -798,6 +798,35 @@ clustered(size_t n, int dim, int clusters, double tail)
     return pts;
 }
 
+/* A query in the region of clustered(n, dim, clusters, tail): uniform in
+ * [0, clusters) on coordinates 0, 1 and in [0, clusters * tail) on the
+ * others. */
+static void
+clustered_query(double *q, int dim, int clusters, double tail)
+{
+    for (int c = 0; c < dim; c++) {
+        q[c] = rnd() * (double)clusters * (c < 2 ? 1.0 : tail);
+    }
+}
+
+/* The full ranking of q over pts as (distance, index) pairs, ascending, in
+ * truth; with known > 0 the exact values of every known-th candidate are
+ * given up front (lower = the value, start = 3 = levels + 1 of the
+ * two-level staged searches), else lower = 0, start = 0. */
+static void
+staged_truth(const double *q, const double *pts, size_t n, int dim, size_t known, double (*truth)[2],
+             double *lower, int *start)
+{
+    for (size_t i = 0; i < n; i++) {
+        truth[i][0] = edist(q, pts + i * dim, dim);
+        truth[i][1] = (double)i;
+        bool k = known > 0 && i % known == 0;
+        lower[i] = k ? truth[i][0] : 0.0;
+        start[i] = k ? 3 : 0;
+    }
+    qsort(truth, n, sizeof(*truth), cmp_pair);
+}
+
 static void
 test_knn_staged(void)
 {
@@ -811,18 +840,9 @@ test_knn_staged(void)
     size_t exact_calls = 0, bound_calls[2] = {0, 0};
     for (size_t t = 0; t < nq; t++) {
         double q[8];
-        for (int c = 0; c < dim; c++) {
-            q[c] = rnd() * 23.0 * (c < 2 ? 1.0 : 0.2);
-        }
-        for (size_t i = 0; i < n; i++) {
-            truth[i][0] = edist(q, pts + i * dim, dim);
-            truth[i][1] = (double)i;
-            /* every 7th query: a few exact values known up front */
-            bool known = t % 7 == 3 && i % 50 == 0;
-            lower[i] = known ? truth[i][0] : 0.0;
-            start[i] = known ? 3 : 0;
-        }
-        qsort(truth, n, sizeof(*truth), cmp_pair);
+        clustered_query(q, dim, 23, 0.2);
+        /* every 7th query: a few exact values known up front */
+        staged_truth(q, pts, n, dim, t % 7 == 3 ? 50 : 0, truth, lower, start);
         size_t k = 1 + t % 9;
         staged_ctx c = {pts, q, dim};
         size_t idx[9], calls[3];
@@ -921,17 +941,8 @@ test_knn_staged_cut(void)
     size_t cut = 0, bcut = 0, computed = 0, plain_computed = 0;
     for (size_t t = 0; t < nq; t++) {
         double q[8];
-        for (int c = 0; c < dim; c++) {
-            q[c] = rnd() * 17.0 * (c < 2 ? 1.0 : 0.3);
-        }
-        for (size_t i = 0; i < n; i++) {
-            truth[i][0] = edist(q, pts + i * dim, dim);
-            truth[i][1] = (double)i;
-            bool known = t % 5 == 2 && i % 40 == 0;
-            lower[i] = known ? truth[i][0] : 0.0;
-            start[i] = known ? 3 : 0;
-        }
-        qsort(truth, n, sizeof(*truth), cmp_pair);
+        clustered_query(q, dim, 17, 0.3);
+        staged_truth(q, pts, n, dim, t % 5 == 2 ? 40 : 0, truth, lower, start);
         size_t k = 1 + (t * 5) % 12;
         staged_ctx c = {pts, q, dim};
         size_t idx[12], calls[3];
