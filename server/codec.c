@@ -7,6 +7,7 @@
  * the daemon's distances are bit-identical to the CLI's.
  */
 #include <errno.h>
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -75,6 +76,29 @@ codec_int(json_t *o, const char *key, long def, long lo, long hi, long *out, api
         return -1;
     }
     *out = (long)x;
+    return 0;
+}
+
+int
+codec_real(json_t *o, const char *key, double def, double lo, bool lo_open, double hi, double *out,
+           apierr *e)
+{
+    json_t *v = json_object_get(o, key);
+    if (!v || json_is_null(v)) {
+        *out = def;
+        return 0;
+    }
+    double x = json_is_number(v) ? json_number_value(v) : NAN;
+    if (!json_is_number(v) || !(lo_open ? x > lo : x >= lo) || !(x <= hi)) {
+        if (lo == -INFINITY && hi == INFINITY) {
+            apierr_set(e, 400, "bad_parameter", key, "%s must be a number or null", key);
+        } else {
+            apierr_set(e, 400, "bad_parameter", key, "%s must be a number in %s%g, %g]%s", key,
+                       lo_open ? "(" : "[", lo, hi, json_is_number(v) ? "" : ", not a non-number");
+        }
+        return -1;
+    }
+    *out = x;
     return 0;
 }
 

@@ -386,24 +386,6 @@ distance_work(req *r, bool canceled)
     http_reply_json(r, 200, distance_json(p, &o));
 }
 
-/* "cutoff": optional number (JSON has no NaN or infinity); default none */
-static int
-parse_cutoff(json_t *o, params *p, apierr *e)
-{
-    p->cutoff = INFINITY;
-    json_t *v = json_object_get(o, "cutoff");
-    if (!v || json_is_null(v)) {
-        return 0;
-    }
-    if (!json_is_number(v)) {
-        apierr_set(e, 400, "bad_parameter", "cutoff",
-                   "cutoff must be a number (the distance to decide against) or null");
-        return -1;
-    }
-    p->cutoff = json_number_value(v);
-    return 0;
-}
-
 void
 route_distance(req *r)
 {
@@ -418,7 +400,9 @@ route_distance(req *r)
     json_t *o = codec_parse_object(body, len, fields, &e);
     params *p = calloc(1, sizeof *p);
     if (!o || !p || parse_id(o, "a", p->a, true, &e) != 0 || parse_id(o, "b", p->b, true, &e) != 0 ||
-        parse_nm(o, 20, p, &e) != 0 || parse_cutoff(o, p, &e) != 0) {
+        parse_nm(o, 20, p, &e) != 0 ||
+        /* "cutoff": none when absent (JSON has no NaN or infinity) */
+        codec_real(o, "cutoff", INFINITY, -INFINITY, false, INFINITY, &p->cutoff, &e) != 0) {
         if (o && !p) {
             apierr_set(&e, 503, "out_of_memory", "", "out of memory; retry later");
         }

@@ -203,26 +203,6 @@ parse_values(json_t *o, const sl2_mesh *m, apierr *e)
     return c;
 }
 
-/* A number member in [lo, hi] (lo_open: lo excluded), def when absent. */
-static int
-body_real(json_t *o, const char *key, double def, double lo, bool lo_open, double hi, double *out,
-          apierr *e)
-{
-    json_t *v = json_object_get(o, key);
-    if (!v || json_is_null(v)) {
-        *out = def;
-        return 0;
-    }
-    double x = json_is_number(v) ? json_number_value(v) : NAN;
-    if (!json_is_number(v) || !(lo_open ? x > lo : x >= lo) || !(x <= hi)) {
-        apierr_set(e, 400, "bad_parameter", key, "%s must be a number in %s%g, %g]%s", key,
-                   lo_open ? "(" : "[", lo, hi, json_is_number(v) ? "" : ", not a non-number");
-        return -1;
-    }
-    *out = x;
-    return 0;
-}
-
 /* n (default def_n), n0 and, when with_method, method; n is checked against
  * the server's limits and the eigenpairs both shapes hold. */
 static int
@@ -397,9 +377,9 @@ route_sulci(req *r)
     if (!o || !d || body_shape(d, o, "template", s->aid, &s->a, &e) != 0 ||
         body_shape(d, o, "target", s->bid, &s->b, &e) != 0 ||
         body_dims(o, 20, false, s->a, "template", s->b, "target", &s->q, &e) != 0 ||
-        body_real(o, "mu", s->so.segment.mu, 0, true, 1e12, &s->so.segment.mu, &e) != 0 ||
-        body_real(o, "min_region", s->so.min_region, 0, false, 1, &s->so.min_region, &e) != 0 ||
-        body_real(o, "min_overlap", s->so.min_overlap, 0, false, 1, &s->so.min_overlap, &e) != 0) {
+        codec_real(o, "mu", s->so.segment.mu, 0, true, 1e12, &s->so.segment.mu, &e) != 0 ||
+        codec_real(o, "min_region", s->so.min_region, 0, false, 1, &s->so.min_region, &e) != 0 ||
+        codec_real(o, "min_overlap", s->so.min_overlap, 0, false, 1, &s->so.min_overlap, &e) != 0) {
         json_decref(o);
         http_reply_err(r, &e);
         return;

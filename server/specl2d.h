@@ -180,6 +180,10 @@ int pool_background_limit(void);
 json_t *codec_parse_object(const char *body, size_t len, const char *const *allowed, apierr *e);
 /* Integer member in [lo, hi], or def when absent. 0 ok, -1 with a 400. */
 int codec_int(json_t *o, const char *key, long def, long lo, long hi, long *out, apierr *e);
+/* Number member in [lo, hi] (lo_open: lo excluded), def when absent or
+ * null; 0 ok, -1 with a 400. */
+int codec_real(json_t *o, const char *key, double def, double lo, bool lo_open, double hi,
+               double *out, apierr *e);
 /* String member (borrowed), def when absent; -1 with a 400 if not a string. */
 int codec_str(json_t *o, const char *key, const char *def, const char **out, apierr *e);
 /* Parse a decimal query parameter in [lo, hi]; def when s is NULL. */
