@@ -524,83 +524,177 @@ sl2i_bvh_build(const double *pts, size_t nv, int stride, int n, const int32_t *f
  * A node of at most SLAB_MAX triangles is a small patch of the embedded
  * surface, nearly flat at its own scale, but tilted against every axis:
  * its box is loose (slack about its diameter), which is what makes a
- * query far from the surface visit many nodes. Its slab is tight: with an
- * orthonormal pair u1, u2 spanning the plane of its middle triangle and a
- * centre c, every vertex p = c + s u1 + t u2 + r with r orthogonal to both,
- * s in [s_lo, s_hi], t in [t_lo, t_hi], |r| <= h; the set of such points
- * is convex, so it holds the triangles too, and for a query
- * q = c + al u1 + be u2 + r_q,
- *   |q - p|^2 = (al - s)^2 + (be - t)^2 + |r_q - r|^2
- *            >= dist(al, [s_lo, s_hi])^2 + dist(be, [t_lo, t_hi])^2 + max(0, |r_q| - h)^2.
- * Its slack is the patch's thickness h, not its diameter. The extents are
- * measured with the computed u1, u2 and padded, and |r_q|^2 = |q - c|^2 -
- * al^2 - be^2 is reduced by its rounding bound, so the bound stays below
- * the true distance; the remaining error (from u1, u2 being orthonormal
- * only to rounding) is far below the pruning tolerance. */
+ * query far from the surface visit many nodes. Its slab is tight: with
+ * orthonormal u_1 .. u_K (K = SL2I_SLAB_AXES) and a centre c, every vertex is
+ * p = c + sum_j s_j u_j + r with r orthogonal to all u_j, s_j in
+ * [lo_j, hi_j], |r| <= h; the set of such points is convex, so it holds
+ * the triangles too, and for a query q = c + sum_j al_j u_j + r_q,
+ *   |q - p|^2 = sum_j (al_j - s_j)^2 + |r_q - r|^2
+ *            >= sum_j dist(al_j, [lo_j, hi_j])^2 + max(0, |r_q| - h)^2.
+ * u_1, u_2 span the plane of the middle triangle; each further axis is the
+ * direction of the largest remaining residual. A curved patch leaves the
+ * tangent plane by its second fundamental form, which in R^m points into
+ * up to three normal directions: with them among the axes, h is the
+ * patch's third-order deviation, not its second-order bulge, so the bound
+ * of a query far from the surface (where the loose ones visit the most
+ * nodes) is much closer to the distance. K = 4 measured best (FBS d_20 on
+ * a cross-class TOSCA pair 20% faster than K = 2, exhaustive d_15 25%;
+ * K = 5 costs more per node test than it saves). The extents are measured
+ * with the computed axes and padded, and |r_q|^2 = |q - c|^2 - sum al_j^2
+ * is reduced by its rounding bound, so the bound stays below the true
+ * distance; the remaining error (from the axes being orthonormal only to
+ * rounding; each is orthogonalised twice) is far below the pruning
+ * tolerance. */
 
 #define SLAB_MAX 32 /* triangles in the largest node that gets a slab */
+
+/* v -= (v . u) u over m coordinates */
+SL2_INLINE void
+deflate(double *v, const double *u, int m)
+{
+    double d = 0.0;
+    for (int k = 0; k < m; k++) {
+        d += v[k] * u[k];
+    }
+    for (int k = 0; k < m; k++) {
+        v[k] -= d * u[k];
+    }
+}
+
+SL2_INLINE double
+norm2(const double *v, int m)
+{
+    double d = 0.0;
+    for (int k = 0; k < m; k++) {
+        d += v[k] * v[k];
+    }
+    return d;
+}
 
 static void
 slab_fill(const sl2i_bvh *b, int m, size_t lo, size_t hi, double *sl)
 {
-    double *c = sl, *u1 = sl + m, *u2 = sl + 2 * m, *ext = sl + 3 * m;
-    ext[4] = -1.0;
+    double *c = sl, *ext = sl + (SL2I_SLAB_AXES + 1) * (size_t)m;
+    double *u[SL2I_SLAB_AXES];
+    for (int j = 0; j < SL2I_SLAB_AXES; j++) {
+        u[j] = sl + (size_t)(j + 1) * (size_t)m;
+        memset(u[j], 0, (size_t)m * sizeof(double));
+    }
+    ext[2 * SL2I_SLAB_AXES] = -1.0;
+    /* the node's distinct vertices, sorted (a patch shares most of them) */
+    int32_t vs[3 * SLAB_MAX];
+    size_t nv = 0;
+    for (size_t i = lo; i < hi; i++) {
+        for (int j = 0; j < 3; j++) {
+            int32_t x = b->vid[3 * i + (size_t)j];
+            size_t p = nv;
+            while (p > 0 && vs[p - 1] > x) {
+                p--;
+            }
+            if (p > 0 && vs[p - 1] == x) {
+                continue;
+            }
+            memmove(vs + p + 1, vs + p, (nv - p) * sizeof(int32_t));
+            vs[p] = x;
+            nv++;
+        }
+    }
     const double *g = b->geo + ((lo + hi) / 2) * b->gstride;
-    double n1 = 0.0;
     for (int k = 0; k < m; k++) {
         c[k] = g[GP(k)] + (g[GP(k) + 4] + g[GP(k) + 8]) / 3.0;
-        u1[k] = g[GP(k) + 4];
-        n1 += u1[k] * u1[k];
+        u[0][k] = g[GP(k) + 4];
+        u[1][k] = g[GP(k) + 8];
     }
+    double n1 = norm2(u[0], m), e1 = norm2(u[1], m);
     if (!(n1 > 0.0)) {
         return;
     }
     n1 = 1.0 / sqrt(n1);
-    double d = 0.0;
     for (int k = 0; k < m; k++) {
-        u1[k] *= n1;
-        d += u1[k] * g[GP(k) + 8];
+        u[0][k] *= n1;
     }
-    double n2 = 0.0;
-    for (int k = 0; k < m; k++) {
-        u2[k] = g[GP(k) + 8] - d * u1[k];
-        n2 += u2[k] * u2[k];
-    }
+    deflate(u[1], u[0], m);
+    double n2 = norm2(u[1], m);
     /* a thin middle triangle gives a poor plane: keep the box */
-    double e1 = 0.0;
-    for (int k = 0; k < m; k++) {
-        e1 += g[GP(k) + 8] * g[GP(k) + 8];
-    }
     if (!(n2 > 1e-6 * e1)) {
+        memset(u[1], 0, (size_t)m * sizeof(double));
         return;
     }
     n2 = 1.0 / sqrt(n2);
     for (int k = 0; k < m; k++) {
-        u2[k] *= n2;
+        u[1][k] *= n2;
     }
-    double slo = INFINITY, shi = -INFINITY, tlo = INFINITY, thi = -INFINITY, h2 = 0.0, rmax = 0.0;
-    for (size_t i = lo; i < hi; i++) {
-        for (int j = 0; j < 3; j++) {
-            const double *p = b->pts + (size_t)b->vid[3 * i + (size_t)j] * (size_t)b->stride;
-            double ss = 0.0, tt = 0.0, rr = 0.0;
-            for (int k = 0; k < m; k++) {
-                double r = p[k] - c[k];
-                ss += r * u1[k];
-                tt += r * u2[k];
-                rr += r * r;
-            }
-            double res = 0.0;
-            for (int k = 0; k < m; k++) {
-                double r = p[k] - c[k] - ss * u1[k] - tt * u2[k];
-                res += r * r;
-            }
-            slo = ss < slo ? ss : slo;
-            shi = ss > shi ? ss : shi;
-            tlo = tt < tlo ? tt : tlo;
-            thi = tt > thi ? tt : thi;
-            h2 = res > h2 ? res : h2;
-            rmax = rr > rmax ? rr : rmax;
+    /* further axes: the largest residual of the vertices, orthogonalised */
+    int na = 2;
+    double res[3 * SLAB_MAX * SL2_MAX_DIM];
+    double rmax = 0.0;
+    for (size_t v = 0; v < nv; v++) {
+        const double *p = b->pts + (size_t)vs[v] * (size_t)b->stride;
+        double *x = res + v * (size_t)m;
+        for (int k = 0; k < m; k++) {
+            x[k] = p[k] - c[k];
         }
+        double rr = norm2(x, m);
+        rmax = rr > rmax ? rr : rmax;
+        if (SL2I_SLAB_AXES > 2) {
+            deflate(x, u[0], m);
+            deflate(x, u[1], m);
+        }
+    }
+    for (; na < SL2I_SLAB_AXES && na < m; na++) {
+        double best = 0.0;
+        size_t bv = 0;
+        for (size_t v = 0; v < nv; v++) {
+            double rr = norm2(res + v * (size_t)m, m);
+            if (rr > best) {
+                best = rr;
+                bv = v;
+            }
+        }
+        if (!(best > 1e-12 * rmax)) {
+            break; /* flat to rounding: the remaining axes stay 0 */
+        }
+        memcpy(u[na], res + bv * (size_t)m, (size_t)m * sizeof(double));
+        for (int pass = 0; pass < 2; pass++) {
+            for (int a = 0; a < na; a++) {
+                deflate(u[na], u[a], m);
+            }
+        }
+        double nn = 1.0 / sqrt(norm2(u[na], m));
+        for (int k = 0; k < m; k++) {
+            u[na][k] *= nn;
+        }
+        for (size_t v = 0; v < nv; v++) {
+            deflate(res + v * (size_t)m, u[na], m);
+        }
+    }
+    /* extents and thickness, measured directly from the vertex rows */
+    double elo[SL2I_SLAB_AXES], ehi[SL2I_SLAB_AXES], h2 = 0.0;
+    for (int a = 0; a < SL2I_SLAB_AXES; a++) {
+        elo[a] = a < na ? INFINITY : 0.0;
+        ehi[a] = a < na ? -INFINITY : 0.0;
+    }
+    for (size_t v = 0; v < nv; v++) {
+        const double *p = b->pts + (size_t)vs[v] * (size_t)b->stride;
+        double r[SL2_MAX_DIM], pr[SL2I_SLAB_AXES];
+        for (int k = 0; k < m; k++) {
+            r[k] = p[k] - c[k];
+        }
+        for (int a = 0; a < na; a++) {
+            pr[a] = 0.0;
+            for (int k = 0; k < m; k++) {
+                pr[a] += r[k] * u[a][k];
+            }
+            elo[a] = pr[a] < elo[a] ? pr[a] : elo[a];
+            ehi[a] = pr[a] > ehi[a] ? pr[a] : ehi[a];
+        }
+        for (int a = 0; a < na; a++) {
+            for (int k = 0; k < m; k++) {
+                r[k] -= pr[a] * u[a][k];
+            }
+        }
+        double rr = norm2(r, m);
+        h2 = rr > h2 ? rr : h2;
     }
     double cn = 0.0;
     for (int k = 0; k < m; k++) {
@@ -608,24 +702,41 @@ slab_fill(const sl2i_bvh *b, int m, size_t lo, size_t hi, double *sl)
     }
     /* rounding of the projections and of the vertex rows p0 + e the
      * distance routine evaluates: a few ulps of the coordinates */
-    double pad = 64.0 * (double)(m + 4) * DBL_EPSILON * (sqrt(rmax) + cn) + DBL_MIN;
-    ext[0] = slo - pad;
-    ext[1] = shi + pad;
-    ext[2] = tlo - pad;
-    ext[3] = thi + pad;
-    ext[4] = sqrt(h2) + pad;
+    double pad = 64.0 * (double)(m + 4 + SL2I_SLAB_AXES) * DBL_EPSILON * (sqrt(rmax) + cn) + DBL_MIN;
+    for (int a = 0; a < SL2I_SLAB_AXES; a++) {
+        ext[2 * a] = elo[a] - pad;
+        ext[2 * a + 1] = ehi[a] + pad;
+    }
+    ext[2 * SL2I_SLAB_AXES] = sqrt(h2) + pad;
 }
 
 sl2_status
 sl2i_bvh_view_init(const sl2i_bvh *b, int m, sl2i_bvh_view *v, sl2_error *err)
 {
     memset(v, 0, sizeof(*v));
+    return sl2i_bvh_view_reuse(b, m, v, err);
+}
+
+sl2_status
+sl2i_bvh_view_reuse(const sl2i_bvh *b, int m, sl2i_bvh_view *v, sl2_error *err)
+{
     if (m < 1 || m > b->dim) {
         return SL2_ERR(err, SL2_EINTERNAL, NULL, "hierarchy of %d dimensions queried in %d", b->dim, m);
     }
     v->m = m;
-    v->gram = sl2i_malloc_array(b->nt, SL2I_GRAM * sizeof(double));
-    v->slab = sl2i_malloc_array(b->nnodes, SL2I_SLAB(m) * sizeof(double));
+    /* a reused view keeps its buffers; new ones are sized for m = n, so
+     * that the next (larger) m reuses them instead of touching new pages */
+    if (!v->gram) {
+        v->gram = sl2i_malloc_array(b->nt, SL2I_GRAM * sizeof(double));
+    }
+    if (v->slab && v->slab_cap < SL2I_SLAB(m)) {
+        sl2i_free(v->slab);
+        v->slab = NULL;
+    }
+    if (!v->slab) {
+        v->slab_cap = SL2I_SLAB(b->dim);
+        v->slab = sl2i_malloc_array(b->nnodes, v->slab_cap * sizeof(double));
+    }
     int32_t *rng = sl2i_malloc_array(b->nnodes, 2 * sizeof(int32_t));
     if (!v->gram || !v->slab || !rng) {
         sl2i_free(rng);
@@ -662,6 +773,7 @@ sl2i_bvh_view_free(sl2i_bvh_view *v)
     sl2i_free(v->slab);
     v->gram = NULL;
     v->slab = NULL;
+    v->slab_cap = 0;
 }
 
 void
@@ -720,33 +832,51 @@ node_d2(const sl2i_bvh *b, const sl2i_bvh_view *v, int32_t nd, const double *q, 
     const int m = v->m;
     if (v->slab) {
         const double *sl = v->slab + (size_t)nd * SL2I_SLAB(m);
-        const double *ext = sl + 3 * m;
-        if (ext[4] >= 0.0) {
-            const double *c = sl, *u1 = sl + m, *u2 = sl + 2 * m;
-            v4d vc = {0.0, 0.0, 0.0, 0.0}, va = vc, vb = vc;
+        const double *ext = sl + (SL2I_SLAB_AXES + 1) * (size_t)m;
+        if (ext[2 * SL2I_SLAB_AXES] >= 0.0) {
+            const double *c = sl;
+            v4d vc = {0.0, 0.0, 0.0, 0.0}, va[SL2I_SLAB_AXES];
+            for (int a = 0; a < SL2I_SLAB_AXES; a++) {
+                va[a] = vc;
+            }
             int k = 0;
             for (; k + 4 <= m; k += 4) {
                 v4d r = ld4(q + k) - ld4(c + k);
                 vc += r * r;
-                va += r * ld4(u1 + k);
-                vb += r * ld4(u2 + k);
+                for (int a = 0; a < SL2I_SLAB_AXES; a++) {
+                    va[a] += r * ld4(sl + (a + 1) * m + k);
+                }
             }
-            double dc2 = hsum4(vc), al = hsum4(va), be = hsum4(vb);
+            double dc2 = hsum4(vc), al[SL2I_SLAB_AXES];
+            for (int a = 0; a < SL2I_SLAB_AXES; a++) {
+                al[a] = hsum4(va[a]);
+            }
             for (; k < m; k++) {
                 double r = q[k] - c[k];
                 dc2 += r * r;
-                al += r * u1[k];
-                be += r * u2[k];
+                for (int a = 0; a < SL2I_SLAB_AXES; a++) {
+                    al[a] += r * sl[(a + 1) * m + k];
+                }
             }
-            double ds = al < ext[0] ? ext[0] - al : (al > ext[1] ? al - ext[1] : 0.0);
-            double dt = be < ext[2] ? ext[2] - be : (be > ext[3] ? be - ext[3] : 0.0);
-            double rp2 = dc2 - al * al - be * be - 8.0 * (double)(m + 4) * DBL_EPSILON * dc2;
-            double dn = rp2 > 0.0 ? sqrt(rp2) - ext[4] : 0.0;
+            double d2 = 0.0, rp2 = dc2 - 8.0 * (double)(m + 4 + SL2I_SLAB_AXES) * DBL_EPSILON * dc2;
+            for (int a = 0; a < SL2I_SLAB_AXES; a++) {
+                double x = al[a];
+                double ds = x < ext[2 * a] ? ext[2 * a] - x : (x > ext[2 * a + 1] ? x - ext[2 * a + 1] : 0.0);
+                d2 += ds * ds;
+                rp2 -= x * x;
+            }
+            double dn = rp2 > 0.0 ? sqrt(rp2) - ext[2 * SL2I_SLAB_AXES] : 0.0;
             dn = dn > 0.0 ? dn : 0.0;
-            return ds * ds + dt * dt + dn * dn;
+            return d2 + dn * dn;
         }
     }
     return box_d2(b->box + (size_t)nd * b->bstride, q, m, limit);
+}
+
+double
+sl2i_bvh_node_bound(const sl2i_bvh *b, const sl2i_bvh_view *v, int32_t nd, const double *q)
+{
+    return node_d2(b, v, nd, q, INFINITY);
 }
 
 /* Pruning threshold for a best squared distance: boxes farther than
@@ -955,7 +1085,7 @@ void
 sl2i_bvh_nearest(const sl2i_bvh *b, const double *q, int32_t hint, double bound2, sl2i_hit *hit,
                  uint64_t *visits)
 {
-    sl2i_bvh_view v = {b->dim, b->gram, NULL};
+    sl2i_bvh_view v = {b->dim, b->gram, NULL, 0};
     sl2i_bvh_nearest_m(b, &v, q, hint, bound2, hit, visits);
 }
 

@@ -28,6 +28,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "sl2/embed.h" /* SL2_MAX_DIM */
 #include "sl2/error.h"
 
 #define SL2I_BVH_LEAF 8
@@ -77,7 +78,7 @@ void sl2i_bvh_nearest(const sl2i_bvh *b, const double *q, int32_t hint, double b
 /* What a query in the first m coordinates needs besides the tree: the
  * triangles' Gram entries (SL2I_GRAM per slot) in m dimensions, and flat
  * bounding slabs of the small nodes in m dimensions (see bvh.c: a node's
- * triangles lie within distance h of a rectangle in a 2-plane, a far
+ * triangles lie within distance h of a box in a K-plane, a far
  * tighter bound than the box for the thin, nearly flat patches a small
  * node holds). A box hierarchy in n dimensions is one in its first m
  * coordinates as well (projection keeps containment), so a single tree
@@ -86,11 +87,18 @@ typedef struct sl2i_bvh_view {
     int m;
     double *gram;   /* SL2I_GRAM per slot */
     double *slab;   /* SL2I_SLAB(m) per node; h < 0: no slab (use the box) */
+    size_t slab_cap; /* doubles per node allocated (>= SL2I_SLAB(m)) */
 } sl2i_bvh_view;
 
-#define SL2I_SLAB(m) (3 * (size_t)(m) + 5) /* c, u1, u2 (m each), s_lo s_hi t_lo t_hi h */
+#define SL2I_SLAB_AXES 4 /* axes of a slab (bvh.c) */
+/* doubles per node and query dimension m: c, u_1 .. u_K (m each), lo/hi per axis, h */
+#define SL2I_SLAB(m) ((SL2I_SLAB_AXES + 1) * (size_t)(m) + 2 * SL2I_SLAB_AXES + 1)
 
 sl2_status sl2i_bvh_view_init(const sl2i_bvh *b, int m, sl2i_bvh_view *v, sl2_error *err);
+/* As sl2i_bvh_view_init, for a v that is zeroed or holds an earlier view
+ * of the same tree, whose buffers it reuses (the search's levels, one
+ * after another). On failure v is freed. */
+sl2_status sl2i_bvh_view_reuse(const sl2i_bvh *b, int m, sl2i_bvh_view *v, sl2_error *err);
 void sl2i_bvh_view_free(sl2i_bvh_view *v);
 
 /* As sl2i_bvh_nearest, in the first v->m coordinates (q has m entries). */
@@ -107,6 +115,11 @@ void sl2i_bvh_nearest_m(const sl2i_bvh *b, const sl2i_bvh_view *v, const double 
  * vector looks like. `visits` as above. */
 double sl2i_bvh_lower_m(const sl2i_bvh *b, const sl2i_bvh_view *v, const double *q, int32_t hint,
                         int max_expand, uint64_t *visits);
+
+/* The lower bound of the squared distance from q (m = v->m coordinates)
+ * to node nd's triangles that queries prune with: its slab's or its box's
+ * (exported for tests). */
+double sl2i_bvh_node_bound(const sl2i_bvh *b, const sl2i_bvh_view *v, int32_t nd, const double *q);
 
 /* Nearest vertex (of any face) to q (all n coordinates); ties: lowest vertex id. */
 int32_t sl2i_bvh_nearest_vertex(const sl2i_bvh *b, const double *q, double *d2);

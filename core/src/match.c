@@ -333,6 +333,7 @@ surface_point(const sl2_embed *t, int32_t f, double ss, double tt, int m, double
 typedef struct treejob {
     search *s;
     level *lv;
+    level *prev; /* a finished level whose views' buffers lv takes over, or NULL */
     sl2_status st[2];
     sl2_error err[2];
 } treejob;
@@ -348,13 +349,21 @@ tree_item(void *ctx, size_t d)
         st = sl2i_bvh_build(t->points, t->nv, t->dim, s->n, t->faces, t->nf, s->scale, &s->tree[d], &j->err[d]);
     }
     if (st == SL2_OK) {
-        st = sl2i_bvh_view_init(s->tree[d], j->lv->m, &j->lv->view[d], &j->err[d]);
+        sl2i_bvh_view *v = &j->lv->view[d];
+        memset(v, 0, sizeof(*v));
+        if (j->prev) {
+            *v = j->prev->view[d];
+            memset(&j->prev->view[d], 0, sizeof(*v));
+        }
+        st = sl2i_bvh_view_reuse(s->tree[d], j->lv->m, v, &j->err[d]);
     }
     j->st[d] = st;
 }
 
+/* Build lv's views (and the trees, the first time); prev: a level that
+ * is done with, whose view buffers are reused (NULL: none). */
 static sl2_status
-level_trees(search *s, level *lv, sl2_error *err)
+level_trees(search *s, level *lv, level *prev, sl2_error *err)
 {
     if (lv->view[0].gram) {
         return SL2_OK;
@@ -364,6 +373,7 @@ level_trees(search *s, level *lv, sl2_error *err)
     memset(&j, 0, sizeof(j));
     j.s = s;
     j.lv = lv;
+    j.prev = prev;
     pool_for(&s->pool, 2, tree_item, &j);
     s->build_s += sl2i_now() - t0;
     for (int d = 0; d < 2; d++) {
@@ -375,14 +385,6 @@ level_trees(search *s, level *lv, sl2_error *err)
         }
     }
     return SL2_OK;
-}
-
-static void
-level_drop_trees(level *lv)
-{
-    for (int d = 0; d < 2; d++) {
-        sl2i_bvh_view_free(&lv->view[d]);
-    }
 }
 
 /* ------------------------------------------------------------- evaluation */
@@ -960,7 +962,9 @@ run_fbs(search *s, bool keep_trees, sl2_error *err)
     uint64_t pgamma = 0;
     for (int k = 0; k < s->nlev && st == SL2_OK; k++) {
         level *lv = &s->lev[k];
-        if ((st = level_trees(s, lv, err)) != SL2_OK) {
+        /* without keep_trees the previous level's views are done with */
+        level *prev = !keep_trees && k > 0 ? &s->lev[k - 1] : NULL;
+        if ((st = level_trees(s, lv, prev, err)) != SL2_OK) {
             break;
         }
         lv->have_ref = false;
@@ -977,9 +981,6 @@ run_fbs(search *s, bool keep_trees, sl2_error *err)
             if ((st = report(s, err)) != SL2_OK) {
                 break;
             }
-        }
-        if (!keep_trees && k > 0) {
-            level_drop_trees(&s->lev[k - 1]);
         }
         parent = lv->ref;
         pgamma = lv->ref_gamma;
@@ -1007,7 +1008,7 @@ expand(search *s, int k, uint64_t pgamma, const vbuf *parent, cand *cbuf, sl2_er
 {
     level *lv = &s->lev[k];
     /* an FBS pass stopped at the cutoff has not built the later levels */
-    sl2_status st = level_trees(s, lv, err);
+    sl2_status st = level_trees(s, lv, NULL, err);
     if (st != SL2_OK) {
         return st;
     }
@@ -1239,7 +1240,7 @@ sl2_distance_signed(const sl2_embed *a, const sl2_embed *b, int n, uint64_t sign
         return st;
     }
     level *lv = &s.lev[0];
-    if ((st = level_trees(&s, lv, err)) == SL2_OK) {
+    if ((st = level_trees(&s, lv, NULL, err)) == SL2_OK) {
         const int32_t *hint[2] = {NULL, NULL};
         double lbsum[2] = {0.0, 0.0};
         evaluate(&s, lv, signs, INFINITY, false, lbsum, hint, false);

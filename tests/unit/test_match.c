@@ -400,6 +400,40 @@ check_view(const char *what, const double *pts, size_t nv, int stride, int nb, i
             }
         }
     }
+    /* every node's bound (slab or box) against the brute-force minimum
+     * over its own triangles, with the queries' rounding tolerance */
+    int32_t *lo = malloc(b->nnodes * sizeof(int32_t)), *hi = malloc(b->nnodes * sizeof(int32_t));
+    int bad_node = 0;
+    double tight = 0.0, tsum = 0.0;
+    for (size_t nd = b->nnodes; nd-- > 0;) {
+        int32_t first = b->node[2 * nd], count = b->node[2 * nd + 1];
+        lo[nd] = count > 0 ? first : lo[first];
+        hi[nd] = count > 0 ? first + count : hi[first + 1];
+    }
+    for (size_t i = 0; i < nq; i += 3) {
+        const double *q = queries + i * (size_t)qstride;
+        for (size_t nd = 0; nd < b->nnodes; nd++) {
+            if (hi[nd] - lo[nd] > 32) {
+                continue; /* the slab nodes and a few boxes above them */
+            }
+            double best = INFINITY;
+            for (int32_t sl = lo[nd]; sl < hi[nd]; sl++) {
+                const int32_t *f = faces + 3 * (size_t)b->face[sl];
+                double s, t;
+                best = fmin(best, sl2i_point_triangle(q, pts + (size_t)f[0] * (size_t)stride,
+                                                      pts + (size_t)f[1] * (size_t)stride,
+                                                      pts + (size_t)f[2] * (size_t)stride, m, &s, &t));
+            }
+            double l2 = sl2i_bvh_node_bound(b, &v, (int32_t)nd, q);
+            bad_node += sqrt(l2) > sqrt(best) + b->tol;
+            tight += sqrt(l2);
+            tsum += sqrt(best);
+        }
+    }
+    free(lo);
+    free(hi);
+    tap_ok(bad_node == 0, "%s: every small node's bound is below the distance to its triangles "
+           "(%d bad; bounds are %.0f%% of the distances)", what, bad_node, tsum > 0 ? 100.0 * tight / tsum : 100.0);
     tap_ok(bad == 0, "%s: view query equals brute force in %d of %d dimensions on %zu queries (%d bad; "
            "%zu slabs of %zu nodes; %.1f triangle tests per query vs %zu)", what, m, nb, nq, bad, slabs, b->nnodes,
            (double)visits / (double)nq, nf);
