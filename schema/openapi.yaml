@@ -348,7 +348,8 @@ components:
             done: {type: integer, description: pairs computed}
             total: {type: integer, description: 'pairs, m(m-1)/2'}
             elapsed_s: {type: number}
-            remaining_s: {type: number, nullable: true, description: estimate; null before the first pair}
+            computed: {type: integer, description: 'pairs this job computed itself (all its runs); the others came from the distance cache'}
+            remaining_s: {type: number, nullable: true, description: 'estimate, at the rate of the pairs the job computed (cached pairs cost nothing); null before the first computed pair'}
         params: {type: object}
         error:
           type: object

@@ -8,6 +8,7 @@ python3 = find_program('python3')
 schema_sql = files(
   '../schema/sql/001_init.sql',
   '../schema/sql/002_jobs.sql',
+  '../schema/sql/003_job_rate.sql',
 )
 schema_c = custom_target('schema_sql.c',
   input: ['embed_sql.py'] + schema_sql,

@@ -14,7 +14,7 @@
 
 static const char *const SQL_JOB =
     "SELECT id, type, params, status, done, total, elapsed_s, started, error_code, "
-    "error_message, result, created, finished FROM jobs WHERE id = ?";
+    "error_message, result, created, finished, computed, compute_s FROM jobs WHERE id = ?";
 
 static bool
 valid_job_id(const char *s)
@@ -37,19 +37,24 @@ job_json(sqlite3_stmt *st)
     if (strcmp(status, "running") == 0 && sqlite3_column_type(st, 7) != SQLITE_NULL) {
         elapsed += wall_s() - sqlite3_column_double(st, 7);
     }
+    long computed = (long)sqlite3_column_int64(st, 13);
+    double compute_s = sqlite3_column_double(st, 14);
+    /* the rest at the rate of the pairs this job computed: pairs taken
+     * from the distance cache (a resumed job's first ones) cost nothing
+     * and would make the estimate far too small */
     json_t *remaining = json_null();
     if (strcmp(status, "done") == 0) {
         remaining = json_real(0);
-    } else if (done > 0 && elapsed > 0 && (strcmp(status, "running") == 0 || strcmp(status, "queued") == 0)) {
-        remaining = json_real(elapsed / (double)done * (double)(total - done));
+    } else if (computed > 0 && (strcmp(status, "running") == 0 || strcmp(status, "queued") == 0)) {
+        remaining = json_real(compute_s / (double)computed * (double)(total - done));
     }
     json_error_t je;
     json_t *params = json_loads((const char *)sqlite3_column_text(st, 2), 0, &je);
-    json_t *j = json_pack("{s:s,s:s,s:s,s:{s:I,s:I,s:f,s:o},s:o,s:f}", "id",
+    json_t *j = json_pack("{s:s,s:s,s:s,s:{s:I,s:I,s:I,s:f,s:o},s:o,s:f}", "id",
                           (const char *)sqlite3_column_text(st, 0), "type",
                           (const char *)sqlite3_column_text(st, 1), "status", status, "progress",
-                          "done", (json_int_t)done, "total", (json_int_t)total, "elapsed_s",
-                          elapsed, "remaining_s", remaining, "params",
+                          "done", (json_int_t)done, "total", (json_int_t)total, "computed",
+                          (json_int_t)computed, "elapsed_s", elapsed, "remaining_s", remaining, "params",
                           params ? params : json_null(), "created", sqlite3_column_double(st, 11));
     if (!j) {
         return NULL;

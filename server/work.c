@@ -229,6 +229,30 @@ job_progress(void *user, double fraction)
     return (atomic_load(cancel) || pool_stopping()) ? 1 : 0;
 }
 
+/* The job's progress row: pairs done in this run, and the pairs computed
+ * (not from the cache) since the last call with their seconds, added to
+ * its totals (the estimate's rate). False once the row is no longer
+ * 'running' (canceled or deleted). */
+static bool
+job_counts(db *d, const char *id, size_t done, size_t *computed, double *compute_s)
+{
+    sqlite3_stmt *u = db_stmt(d, "UPDATE jobs SET done = ?2, computed = computed + ?3, "
+                                 "compute_s = compute_s + ?4 WHERE id = ?1 AND status = 'running'");
+    if (!u) {
+        return true;
+    }
+    sqlite3_bind_text(u, 1, id, -1, SQLITE_STATIC);
+    sqlite3_bind_int64(u, 2, (sqlite3_int64)done);
+    sqlite3_bind_int64(u, 3, (sqlite3_int64)*computed);
+    sqlite3_bind_double(u, 4, *compute_s);
+    sqlite3_step(u);
+    bool running = sqlite3_changes(db_sqlite(d)) > 0;
+    sqlite3_reset(u);
+    *computed = 0;
+    *compute_s = 0;
+    return running;
+}
+
 static void
 job_finish(db *d, const char *id, const char *status, const char *code, const char *msg,
            const char *result, double run_s, double not_before)
@@ -304,8 +328,8 @@ run_one_job(db *d)
     }
     log_msg(LOG_INFO, "job %s: started (%zu shapes)", id, m);
     double *D = calloc(m * m, sizeof *D);
-    size_t done = 0;
-    double last_update = 0;
+    size_t done = 0, computed = 0;
+    double last_update = 0, compute_s = 0;
     const char *fail_code = NULL;
     char fail_msg[420] = "";
     bool requeue = false, stop = false;
@@ -319,6 +343,7 @@ run_one_job(db *d)
             q.b = json_string_value(json_array_get(ids, j));
             dist_out o;
             apierr e;
+            double tp = now_s();
             if (compute_distance(d, &q, job_progress, &g_run.slot[slot].cancel, &o, &e) != 0) {
                 if (e.status == 409 && strcmp(e.code, "shape_not_ready") == 0) {
                     requeue = true;
@@ -333,22 +358,22 @@ run_one_job(db *d)
             D[i * m + j] = D[j * m + i] = o.res.distance;
             done++;
             double t = now_s();
+            if (!o.cached) {
+                computed++;
+                compute_s += t - tp;
+            }
             if (t - last_update > 0.25) {
                 last_update = t;
-                sqlite3_stmt *u = db_stmt(d, "UPDATE jobs SET done = ?2 WHERE id = ?1 AND status = 'running'");
-                if (u) {
-                    sqlite3_bind_text(u, 1, id, -1, SQLITE_STATIC);
-                    sqlite3_bind_int64(u, 2, (sqlite3_int64)done);
-                    sqlite3_step(u);
-                    if (sqlite3_changes(db_sqlite(d)) == 0) {
-                        stop = true; /* canceled or deleted */
-                    }
-                    sqlite3_reset(u);
+                if (!job_counts(d, id, done, &computed, &compute_s)) {
+                    stop = true; /* canceled or deleted */
                 }
             }
         }
     }
     double run_s = now_s() - t0;
+    if (D && (computed > 0 || fail_code || requeue || stop)) {
+        job_counts(d, id, done, &computed, &compute_s);
+    }
     if (!D) {
         job_finish(d, id, "queued", NULL, NULL, NULL, run_s, wall_s() + 5);
     } else if (fail_code) {
@@ -368,13 +393,7 @@ run_one_job(db *d)
         json_t *res = json_pack("{s:O,s:o}", "ids", ids, "matrix", mat);
         char *text = res ? codec_dump(res, NULL) : NULL;
         json_decref(res);
-        sqlite3_stmt *u = db_stmt(d, "UPDATE jobs SET done = ?2 WHERE id = ?1 AND status = 'running'");
-        if (u) {
-            sqlite3_bind_text(u, 1, id, -1, SQLITE_STATIC);
-            sqlite3_bind_int64(u, 2, (sqlite3_int64)done);
-            sqlite3_step(u);
-            sqlite3_reset(u);
-        }
+        job_counts(d, id, done, &computed, &compute_s);
         if (text) {
             job_finish(d, id, "done", NULL, NULL, text, run_s, 0);
             log_msg(LOG_INFO, "job %s: done, %zu pairs in %.3f s", id, done, run_s);

@@ -25,6 +25,7 @@ check "job finishes" wait_job "$J" done 120
 req GET "/v1/jobs/$J"
 is "$(jbody .progress.done)" 3 "all pairs done"
 is "$(jbody .progress.remaining_s)" 0 "nothing remaining"
+is "$(jbody .progress.computed)" 3 "the job computed its 3 pairs"
 check "elapsed recorded" jq -e '.progress.elapsed_s >= 0' "$T/body"
 is "$(jbody '.ids | length')" 3 "ids in the result"
 check "3 x 3 matrix" jq -e '.matrix | length == 3 and all(.[]; length == 3)' "$T/body"
@@ -52,6 +53,7 @@ J2=$(jbody .id)
 check "label job finishes" wait_job "$J2" done 60
 req GET "/v1/jobs/$J2"
 check "same matrix by label" jq -e --slurpfile f "$T/job.json" '.matrix == $f[0].matrix and .ids == $f[0].ids' "$T/body"
+is "$(jbody .progress.computed)" 0 "the label job took every pair from the cache"
 
 req DELETE "/v1/jobs/$J"
 expect_error 409 job_finished "cancel a finished job"
