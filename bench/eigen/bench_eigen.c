@@ -25,6 +25,7 @@
 #include <time.h>
 
 #include "sl2/sl2.h"
+#include "../bench_util.h"
 
 typedef struct {
     size_t nv, nf;
@@ -35,8 +36,7 @@ typedef struct {
 static void
 die(const char *msg)
 {
-    fprintf(stderr, "bench_eigen: %s\n", msg);
-    exit(2);
+    bench_die("bench_eigen", msg, NULL);
 }
 
 static soup
@@ -118,21 +118,6 @@ subdivide(const soup *s, double r)
     free(key);
     free(val);
     return o;
-}
-
-static double
-cpu_now(void)
-{
-    struct timespec t;
-    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
-    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-
-static int
-cmp(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
 }
 
 static void
@@ -250,11 +235,11 @@ main(int argc, char **argv)
     for (int r = 0; r < runs; r++) {
         sl2_eigen *e = NULL;
         sl2_error_clear(&err);
-        double c0 = cpu_now();
+        double c0 = bench_cpu_s();
         if (sl2_eigen_solve(op, &o, &e, &err) != SL2_OK) {
             die(err.message);
         }
-        cpu[r] = cpu_now() - c0;
+        cpu[r] = bench_cpu_s() - c0;
         sl2_eigen_timings_get(e, &last);
         t[r] = last.total_s;
         count = sl2_eigen_count(e);
@@ -267,8 +252,8 @@ main(int argc, char **argv)
     for (int r = 1; r < runs; r++) {
         tmin = fmin(tmin, t[r]);
     }
-    qsort(t, (size_t)runs, sizeof(double), cmp);
-    qsort(cpu, (size_t)runs, sizeof(double), cmp);
+    qsort(t, (size_t)runs, sizeof(double), bench_cmp_double);
+    qsort(cpu, (size_t)runs, sizeof(double), bench_cmp_double);
     struct rusage ru;
     getrusage(RUSAGE_SELF, &ru);
     printf("n=%zu k=%d count=%zu median_s=%.3f min_s=%.3f cpu_s=%.3f factor_s=%.3f arpack_s=%.3f verify_s=%.3f "

@@ -21,35 +21,12 @@
 #include <time.h>
 
 #include "sl2/sl2.h"
-
-static double
-cpu_s(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
-static double
-wall_s(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
+#include "../bench_util.h"
 
 static void
 die(const char *what, const sl2_error *err)
 {
-    fprintf(stderr, "bench_cutoff: %s: %s\n", what, err ? err->message : "");
-    exit(2);
-}
-
-static int
-dbl_cmp(const void *x, const void *y)
-{
-    double a = *(const double *)x, b = *(const double *)y;
-    return a < b ? -1 : (a > b ? 1 : 0);
+    bench_die("bench_cutoff", what, err);
 }
 
 #define MAX_RUNS 15
@@ -64,15 +41,15 @@ timed(const sl2_embed *a, const sl2_embed *b, const sl2_distance_opts *o, int ru
     for (int r = 0; r < runs; r++) {
         sl2_error err;
         sl2_error_clear(&err);
-        double c0 = cpu_s(), w0 = wall_s();
+        double c0 = bench_cpu_s(), w0 = bench_wall_s();
         if (sl2_distance(a, b, o, res, &err) != SL2_OK) {
             die("sl2_distance", &err);
         }
-        c[r] = cpu_s() - c0;
-        w[r] = wall_s() - w0;
+        c[r] = bench_cpu_s() - c0;
+        w[r] = bench_wall_s() - w0;
     }
-    qsort(c, (size_t)runs, sizeof(double), dbl_cmp);
-    qsort(w, (size_t)runs, sizeof(double), dbl_cmp);
+    qsort(c, (size_t)runs, sizeof(double), bench_cmp_double);
+    qsort(w, (size_t)runs, sizeof(double), bench_cmp_double);
     *cpu = c[runs / 2];
     *wall = w[runs / 2];
 }

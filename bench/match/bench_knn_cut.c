@@ -16,18 +16,11 @@
 #include <time.h>
 
 #include "sl2/sl2.h"
+#include "../bench_util.h"
 #include "sl2/retrieval.h"
 
 #define MAX_CAND 256
 #define NLEV 2
-
-static double
-cpu_s(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 typedef struct ctx {
     sl2_embed *q, *c[MAX_CAND];
@@ -49,9 +42,9 @@ call(ctx *c, size_t x, int level, double cutoff, double *v, bool *above, sl2_err
     o.threads = c->threads;
     o.cutoff = cutoff;
     sl2_distance_result r;
-    double t0 = cpu_s();
+    double t0 = bench_cpu_s();
     sl2_status st = sl2_distance(c->q, c->c[x], &o, &r, err);
-    c->level_cpu[level] += cpu_s() - t0;
+    c->level_cpu[level] += bench_cpu_s() - t0;
     *v = r.distance;
     if (above) {
         *above = r.above_cutoff;
@@ -136,12 +129,12 @@ main(int argc, char **argv)
         sl2_error err;
         sl2_error_clear(&err);
         memset(c.level_cpu, 0, sizeof(c.level_cpu));
-        double t0 = cpu_s();
+        double t0 = bench_cpu_s();
         sl2_status st = mode == 0 ? sl2_knn_staged(nc, NLEV, NULL, NULL, k, plain_fn, &c, idx[0], val[0], calls[0],
                                                    &res[0], &err)
                                   : sl2_knn_staged_cut(nc, NLEV, NULL, NULL, k, cut_fn, &c, idx[1], val[1], calls[1],
                                                        &res[1], &err);
-        cpu[mode] = cpu_s() - t0;
+        cpu[mode] = bench_cpu_s() - t0;
         memcpy(lev[mode], c.level_cpu, sizeof(c.level_cpu));
         if (st != SL2_OK) {
             fprintf(stderr, "bench_knn_cut: %s\n", err.message);

@@ -31,27 +31,13 @@
 #include <time.h>
 
 #include "sl2/sl2.h"
+#include "../bench_util.h"
 #include "../../core/src/bvh_int.h"
-
-static double
-cpu(void)
-{
-    return (double)clock() / CLOCKS_PER_SEC;
-}
-
-static double
-now(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 static void
 die(const char *what, const sl2_error *err)
 {
-    fprintf(stderr, "bench_match: %s: %s\n", what, err ? err->message : "");
-    exit(2);
+    bench_die("bench_match", what, err);
 }
 
 typedef struct pair_def {
@@ -102,7 +88,7 @@ load(const char *dir, const char *rel, shape *s)
     if (sl2_mesh_read(path, NULL, &s->mesh, &err) != SL2_OK) {
         die(path, &err);
     }
-    double t0 = now();
+    double t0 = bench_wall_s();
     sl2_operator *op;
     if (sl2_operator_build(s->mesh, NULL, &op, &err) != SL2_OK) {
         die("operator", &err);
@@ -114,7 +100,7 @@ load(const char *dir, const char *rel, shape *s)
         die("eigen", &err);
     }
     sl2_operator_destroy(op);
-    s->eig_s = now() - t0;
+    s->eig_s = bench_wall_s() - t0;
     if (sl2_embed_build(s->mesh, s->eig, 20, &s->emb, &err) != SL2_OK) {
         die("embed", &err);
     }
@@ -126,13 +112,6 @@ unload(shape *s)
     sl2_embed_destroy(s->emb);
     sl2_eigen_destroy(s->eig);
     sl2_mesh_destroy(s->mesh);
-}
-
-static int
-cmp_double(const void *x, const void *y)
-{
-    double a = *(const double *)x, b = *(const double *)y;
-    return a < b ? -1 : a > b;
 }
 
 /* Plain scan of `count` query vertices of q (evenly spread) against all
@@ -149,7 +128,7 @@ scan(const sl2_embed *q, const sl2_embed *t, int n, uint64_t signs, size_t count
     if (count > nq) {
         count = nq;
     }
-    double t0 = cpu(); /* one thread: CPU time, robust to other load */
+    double t0 = bench_cpu_s(); /* one thread: CPU time, robust to other load */
     double md = 0.0;
     for (size_t c = 0; c < count; c++) {
         size_t i = c * nq / count;
@@ -173,7 +152,7 @@ scan(const sl2_embed *q, const sl2_embed *t, int n, uint64_t signs, size_t count
         }
     }
     *maxdiff = md;
-    return (cpu() - t0) * (double)nq / (double)count;
+    return (bench_cpu_s() - t0) * (double)nq / (double)count;
 }
 
 int
@@ -241,13 +220,13 @@ main(int argc, char **argv)
         sl2_error err;
         double t[100], tc[100];
         for (int k = 0; k < runs; k++) {
-            double c0 = cpu();
-            double t0 = now();
+            double c0 = bench_cpu_s();
+            double t0 = bench_wall_s();
             if (sl2_distance(A.emb, B.emb, &o, &r, &err) != SL2_OK) {
                 die("distance", &err);
             }
-            t[k] = now() - t0;
-            tc[k] = cpu() - c0;
+            t[k] = bench_wall_s() - t0;
+            tc[k] = bench_cpu_s() - c0;
             printf("  FBS d_%d run %d: %.4f s wall, %.4f s cpu (build %.4f, search %.4f) d=%.10g signs=%llx vectors=%llu pruned=%llu "
                    "queries=%llu tri_tests/query=%.1f\n",
                    n, k, t[k], tc[k], r.build_s, r.search_s, r.distance, (unsigned long long)r.signs,
@@ -255,8 +234,8 @@ main(int argc, char **argv)
                    r.queries ? (double)r.triangle_tests / (double)r.queries : 0.0);
             fflush(stdout);
         }
-        qsort(t, (size_t)runs, sizeof(double), cmp_double);
-        qsort(tc, (size_t)runs, sizeof(double), cmp_double);
+        qsort(t, (size_t)runs, sizeof(double), bench_cmp_double);
+        qsort(tc, (size_t)runs, sizeof(double), bench_cmp_double);
         double fbs_med = t[runs / 2], fbs_cpu = tc[runs / 2];
 
         /* plain scan at the FBS signs, checked against sl2_map */
@@ -278,13 +257,13 @@ main(int argc, char **argv)
             sl2_distance_opts e = o;
             e.n = nex;
             e.method = SL2_SEARCH_EXHAUSTIVE;
-            double c0 = cpu();
-            double t0 = now();
+            double c0 = bench_cpu_s();
+            double t0 = bench_wall_s();
             sl2_distance_result x;
             if (sl2_distance(A.emb, B.emb, &e, &x, &err) != SL2_OK) {
                 die("exhaustive", &err);
             }
-            double ex_s = now() - t0, ex_cpu = cpu() - c0;
+            double ex_s = bench_wall_s() - t0, ex_cpu = bench_cpu_s() - c0;
             /* FBS at the same n for comparison */
             sl2_distance_opts f = o;
             f.n = nex;
