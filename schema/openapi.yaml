@@ -345,7 +345,7 @@ components:
         progress:
           type: object
           properties:
-            done: {type: integer, description: pairs computed}
+            done: {type: integer, description: 'pairs done, computed or taken from the distance cache'}
             total: {type: integer, description: 'pairs, m(m-1)/2'}
             elapsed_s: {type: number}
             computed: {type: integer, description: 'pairs this job computed itself (all its runs); the others came from the distance cache'}
