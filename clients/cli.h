@@ -21,6 +21,9 @@ int fail(const char *file, const sl2_error *err);
 /* print "specl2: <fmt with arg>; see `specl2 help`" and return 2 */
 int usage_error(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
 bool parse_int(const char *s, int lo, int hi, int *out);
+/* the whole of s as a number in [lo, hi] (not NaN, not out of double's
+ * range: strtod's ERANGE); lo, hi may be infinite */
+bool parse_real(const char *s, double lo, double hi, double *out);
 /* print j (and release it) to stdout; returns exit status */
 int json_print(json_t *j);
 double now_s(void);

@@ -280,16 +280,12 @@ parse_pair_args(int argc, char **argv, const char *cmd, pair_args *a, int defaul
         case 'o': a->out = optarg; break;
         case 'B': a->both = true; break;
         case 'L': a->mo.largest_component = true; break;
-        case 'C': {
-            char *end = NULL;
-            errno = 0;
-            a->cutoff = strtod(optarg, &end);
-            if (end == optarg || *end != '\0' || errno == ERANGE || isnan(a->cutoff)) {
+        case 'C':
+            if (!parse_real(optarg, -INFINITY, INFINITY, &a->cutoff)) {
                 return usage_error("--cutoff needs a number (the distance to decide against), not '%s'",
                                    optarg);
             }
             break;
-        }
         default: return usage_error("%s: unknown option", cmd);
         }
     }

@@ -27,6 +27,7 @@
  */
 #define _GNU_SOURCE
 #include <errno.h>
+#include <float.h>
 #include <getopt.h>
 #include <math.h>
 #include <stdio.h>
@@ -446,28 +447,23 @@ parse_opts(int argc, char **argv, const int *allowed, const char *usage, ropts *
             }
             break;
         }
-        case OPT_POLL: {
-            char *end;
-            o->poll = strtod(optarg, &end);
-            if (end == optarg || *end || !(o->poll >= 0.05 && o->poll <= 3600)) {
+        case OPT_POLL:
+            if (!parse_real(optarg, 0.05, 3600, &o->poll)) {
                 return usage_error(
                     "remote %s: --poll needs seconds between 0.05 and 3600, not '%s'", sub, optarg);
             }
             break;
-        }
         case OPT_EXHAUSTIVE:
             o->exhaustive = true;
             break;
-        case OPT_CUTOFF: {
-            char *end;
-            o->cutoff = strtod(optarg, &end);
-            if (end == optarg || *end || !isfinite(o->cutoff)) {
+        case OPT_CUTOFF:
+            /* finite: JSON has no infinity */
+            if (!parse_real(optarg, -DBL_MAX, DBL_MAX, &o->cutoff)) {
                 return usage_error("remote %s: --cutoff needs a finite number (the distance to decide against), not '%s'",
                                    sub, optarg);
             }
             o->has_cutoff = true;
             break;
-        }
         case OPT_LABEL:
             o->label = optarg;
             break;

@@ -79,6 +79,19 @@ parse_int(const char *s, int lo, int hi, int *out)
     return true;
 }
 
+bool
+parse_real(const char *s, double lo, double hi, double *out)
+{
+    char *end;
+    errno = 0;
+    double v = strtod(s, &end);
+    if (errno == ERANGE || end == s || *end || !(v >= lo && v <= hi)) {
+        return false;
+    }
+    *out = v;
+    return true;
+}
+
 int
 json_print(json_t *j)
 {
