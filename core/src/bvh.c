@@ -571,13 +571,20 @@ norm2(const double *v, int m)
     return d;
 }
 
+/* A slab in memory (SL2I_SLAB(m) doubles): the centre c (m), the axes
+ * coordinate by coordinate (u_0[k] .. u_3[k] for k = 0 .. m-1, so a query
+ * projects onto all four with one vector per coordinate), lo (4), hi (4),
+ * then the thickness h (< 0: no slab). */
+_Static_assert(SL2I_SLAB_AXES == 4, "node_d2 projects onto the slab axes 4 lanes at once");
+
 static void
 slab_fill(const sl2i_bvh *b, int m, size_t lo, size_t hi, double *sl)
 {
     double *c = sl, *ext = sl + (SL2I_SLAB_AXES + 1) * (size_t)m;
+    double ubuf[SL2I_SLAB_AXES][SL2_MAX_DIM];
     double *u[SL2I_SLAB_AXES];
     for (int j = 0; j < SL2I_SLAB_AXES; j++) {
-        u[j] = sl + (size_t)(j + 1) * (size_t)m;
+        u[j] = ubuf[j];
         memset(u[j], 0, (size_t)m * sizeof(double));
     }
     ext[2 * SL2I_SLAB_AXES] = -1.0;
@@ -703,9 +710,14 @@ slab_fill(const sl2i_bvh *b, int m, size_t lo, size_t hi, double *sl)
     /* rounding of the projections and of the vertex rows p0 + e the
      * distance routine evaluates: a few ulps of the coordinates */
     double pad = 64.0 * (double)(m + 4 + SL2I_SLAB_AXES) * DBL_EPSILON * (sqrt(rmax) + cn) + DBL_MIN;
+    for (int k = 0; k < m; k++) {
+        for (int a = 0; a < SL2I_SLAB_AXES; a++) {
+            sl[(size_t)m + SL2I_SLAB_AXES * (size_t)k + (size_t)a] = u[a][k];
+        }
+    }
     for (int a = 0; a < SL2I_SLAB_AXES; a++) {
-        ext[2 * a] = elo[a] - pad;
-        ext[2 * a + 1] = ehi[a] + pad;
+        ext[a] = elo[a] - pad;
+        ext[SL2I_SLAB_AXES + a] = ehi[a] + pad;
     }
     ext[2 * SL2I_SLAB_AXES] = sqrt(h2) + pad;
 }
@@ -834,37 +846,33 @@ node_d2(const sl2i_bvh *b, const sl2i_bvh_view *v, int32_t nd, const double *q, 
         const double *sl = v->slab + (size_t)nd * SL2I_SLAB(m);
         const double *ext = sl + (SL2I_SLAB_AXES + 1) * (size_t)m;
         if (ext[2 * SL2I_SLAB_AXES] >= 0.0) {
-            const double *c = sl;
-            v4d vc = {0.0, 0.0, 0.0, 0.0}, va[SL2I_SLAB_AXES];
-            for (int a = 0; a < SL2I_SLAB_AXES; a++) {
-                va[a] = vc;
-            }
+            /* r = q - c; |r|^2 and its projections x onto the 4 axes
+             * (one vector per coordinate of r, see slab_fill) */
+            const double *c = sl, *u = sl + m;
+            const v4d zero = {0.0, 0.0, 0.0, 0.0};
+            v4d vc = zero, x = zero;
             int k = 0;
             for (; k + 4 <= m; k += 4) {
                 v4d r = ld4(q + k) - ld4(c + k);
                 vc += r * r;
-                for (int a = 0; a < SL2I_SLAB_AXES; a++) {
-                    va[a] += r * ld4(sl + (a + 1) * m + k);
-                }
+                const double *w = u + SL2I_SLAB_AXES * (size_t)k;
+                x += (r[0] * ld4(w) + r[1] * ld4(w + 4)) + (r[2] * ld4(w + 8) + r[3] * ld4(w + 12));
             }
-            double dc2 = hsum4(vc), al[SL2I_SLAB_AXES];
-            for (int a = 0; a < SL2I_SLAB_AXES; a++) {
-                al[a] = hsum4(va[a]);
-            }
+            double dc2 = hsum4(vc);
             for (; k < m; k++) {
                 double r = q[k] - c[k];
                 dc2 += r * r;
-                for (int a = 0; a < SL2I_SLAB_AXES; a++) {
-                    al[a] += r * sl[(a + 1) * m + k];
-                }
+                x += r * ld4(u + SL2I_SLAB_AXES * (size_t)k);
             }
-            double d2 = 0.0, rp2 = dc2 - 8.0 * (double)(m + 4 + SL2I_SLAB_AXES) * DBL_EPSILON * dc2;
-            for (int a = 0; a < SL2I_SLAB_AXES; a++) {
-                double x = al[a];
-                double ds = x < ext[2 * a] ? ext[2 * a] - x : (x > ext[2 * a + 1] ? x - ext[2 * a + 1] : 0.0);
-                d2 += ds * ds;
-                rp2 -= x * x;
-            }
+            /* outside the extents along the axes (max(lo - x, x - hi, 0),
+             * branch-free as in box_d2), and the part of r off the axes
+             * beyond the thickness */
+            v4d a = ld4(ext) - x, e = x - ld4(ext + SL2I_SLAB_AXES);
+            v4l ae = a > e;
+            e = (v4d)(((v4l)a & ae) | ((v4l)e & ~ae));
+            e = (v4d)((v4l)e & (e > zero));
+            double d2 = hsum4(e * e);
+            double rp2 = dc2 - 8.0 * (double)(m + 4 + SL2I_SLAB_AXES) * DBL_EPSILON * dc2 - hsum4(x * x);
             double dn = rp2 > 0.0 ? sqrt(rp2) - ext[2 * SL2I_SLAB_AXES] : 0.0;
             dn = dn > 0.0 ? dn : 0.0;
             return d2 + dn * dn;
