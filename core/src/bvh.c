@@ -548,14 +548,12 @@ sl2i_bvh_build(const double *pts, size_t nv, int stride, int n, const int32_t *f
 
 #define SLAB_MAX 32 /* triangles in the largest node that gets a slab */
 
-/* v -= (v . u) u over m coordinates */
+/* v -= (v . u) u over m coordinates (the dot products 4 lanes wide, as
+ * everywhere in the fit: the slab's pad covers their rounding) */
 SL2_INLINE void
 deflate(double *v, const double *u, int m)
 {
-    double d = 0.0;
-    for (int k = 0; k < m; k++) {
-        d += v[k] * u[k];
-    }
+    double d = bdot(v, u, m);
     for (int k = 0; k < m; k++) {
         v[k] -= d * u[k];
     }
@@ -564,11 +562,7 @@ deflate(double *v, const double *u, int m)
 SL2_INLINE double
 norm2(const double *v, int m)
 {
-    double d = 0.0;
-    for (int k = 0; k < m; k++) {
-        d += v[k] * v[k];
-    }
-    return d;
+    return bdot(v, v, m);
 }
 
 /* A slab in memory (SL2I_SLAB(m) doubles): the centre c (m), the axes
@@ -688,10 +682,7 @@ slab_fill(const sl2i_bvh *b, int m, size_t lo, size_t hi, double *sl)
             r[k] = p[k] - c[k];
         }
         for (int a = 0; a < na; a++) {
-            pr[a] = 0.0;
-            for (int k = 0; k < m; k++) {
-                pr[a] += r[k] * u[a][k];
-            }
+            pr[a] = bdot(r, u[a], m);
             elo[a] = pr[a] < elo[a] ? pr[a] : elo[a];
             ehi[a] = pr[a] > ehi[a] ? pr[a] : ehi[a];
         }
