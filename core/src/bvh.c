@@ -157,6 +157,14 @@ pt_slot(const double *q, const double *g, int n, const double *gm, int m, double
      * bounded by (|r| + |e0| + |e1|)^2 <= 3 (rr + a + c), and the dot
      * products carry at most m roundings each. */
     const double err = 6.0 * (double)(m + 8) * DBL_EPSILON * (rr + a + c) + DBL_MIN;
+    /* every candidate has f = rr - 2 (s d0 + t d1) + |s e0 + t e1|^2 with
+     * s, t >= 0, s + t <= 1, so f >= rr - 2 max(d0, d1, 0): most far
+     * triangles end here, before any candidate */
+    double dmax = d0 > d1 ? d0 : d1;
+    dmax = dmax > 0.0 ? dmax : 0.0;
+    if (rr - 2.0 * dmax - 2.0 * err > thr2) {
+        return INFINITY;
+    }
     double cs[4], ct[4], cf[4];
     int nc = 0;
     if (det > 0.0) {
