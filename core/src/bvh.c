@@ -556,15 +556,17 @@ sl2i_bvh_build(const double *pts, size_t nv, int stride, int n, const int32_t *f
 
 #define SLAB_MAX 32 /* triangles in the largest node that gets a slab */
 
-/* v -= (v . u) u over m coordinates (the dot products 4 lanes wide, as
- * everywhere in the fit: the slab's pad covers their rounding) */
-SL2_INLINE void
+/* v -= (v . u) u over m coordinates; returns v . u (the dot products 4
+ * lanes wide, as everywhere in the fit: the slab's pad covers their
+ * rounding) */
+SL2_INLINE double
 deflate(double *v, const double *u, int m)
 {
     double d = bdot(v, u, m);
     for (int k = 0; k < m; k++) {
         v[k] -= d * u[k];
     }
+    return d;
 }
 
 SL2_INLINE double
@@ -637,6 +639,13 @@ slab_fill(const sl2i_bvh *b, int m, size_t lo, size_t hi, double *sl)
     int na = 2;
     double res[3 * SLAB_MAX * SL2_MAX_DIM];
     double rmax = 0.0;
+    /* Each vertex's residual is deflated axis by axis (modified
+     * Gram-Schmidt); the dot products are its coordinates along the axes,
+     * and what is left at the end is its distance off them. Both differ
+     * from the direct projections by a few ulps of |p - c|, which the pad
+     * below covers. rn: the residuals' squared norms, kept up to date, to
+     * choose the next axis. */
+    double pr[3 * SLAB_MAX][SL2I_SLAB_AXES], rn[3 * SLAB_MAX];
     for (size_t v = 0; v < nv; v++) {
         const double *p = b->pts + (size_t)vs[v] * (size_t)b->stride;
         double *x = res + v * (size_t)m;
@@ -645,18 +654,19 @@ slab_fill(const sl2i_bvh *b, int m, size_t lo, size_t hi, double *sl)
         }
         double rr = norm2(x, m);
         rmax = rr > rmax ? rr : rmax;
-        if (SL2I_SLAB_AXES > 2) {
-            deflate(x, u[0], m);
-            deflate(x, u[1], m);
+        pr[v][0] = deflate(x, u[0], m);
+        pr[v][1] = deflate(x, u[1], m);
+        rn[v] = rr - pr[v][0] * pr[v][0] - pr[v][1] * pr[v][1];
+        for (int a = 2; a < SL2I_SLAB_AXES; a++) {
+            pr[v][a] = 0.0;
         }
     }
     for (; na < SL2I_SLAB_AXES && na < m; na++) {
         double best = 0.0;
         size_t bv = 0;
         for (size_t v = 0; v < nv; v++) {
-            double rr = norm2(res + v * (size_t)m, m);
-            if (rr > best) {
-                best = rr;
+            if (rn[v] > best) {
+                best = rn[v];
                 bv = v;
             }
         }
@@ -674,32 +684,23 @@ slab_fill(const sl2i_bvh *b, int m, size_t lo, size_t hi, double *sl)
             u[na][k] *= nn;
         }
         for (size_t v = 0; v < nv; v++) {
-            deflate(res + v * (size_t)m, u[na], m);
+            double d = deflate(res + v * (size_t)m, u[na], m);
+            pr[v][na] = d;
+            rn[v] -= d * d;
         }
     }
-    /* extents and thickness, measured directly from the vertex rows */
+    /* extents and thickness */
     double elo[SL2I_SLAB_AXES], ehi[SL2I_SLAB_AXES], h2 = 0.0;
     for (int a = 0; a < SL2I_SLAB_AXES; a++) {
         elo[a] = a < na ? INFINITY : 0.0;
         ehi[a] = a < na ? -INFINITY : 0.0;
     }
     for (size_t v = 0; v < nv; v++) {
-        const double *p = b->pts + (size_t)vs[v] * (size_t)b->stride;
-        double r[SL2_MAX_DIM], pr[SL2I_SLAB_AXES];
-        for (int k = 0; k < m; k++) {
-            r[k] = p[k] - c[k];
-        }
         for (int a = 0; a < na; a++) {
-            pr[a] = bdot(r, u[a], m);
-            elo[a] = pr[a] < elo[a] ? pr[a] : elo[a];
-            ehi[a] = pr[a] > ehi[a] ? pr[a] : ehi[a];
+            elo[a] = pr[v][a] < elo[a] ? pr[v][a] : elo[a];
+            ehi[a] = pr[v][a] > ehi[a] ? pr[v][a] : ehi[a];
         }
-        for (int a = 0; a < na; a++) {
-            for (int k = 0; k < m; k++) {
-                r[k] -= pr[a] * u[a][k];
-            }
-        }
-        double rr = norm2(r, m);
+        double rr = norm2(res + v * (size_t)m, m);
         h2 = rr > h2 ? rr : h2;
     }
     double cn = 0.0;
