@@ -232,6 +232,16 @@ typedef struct level {
     uint64_t ref_gamma;
     double ref_val[2];
     double cur_val[2];
+    /* The distance from a child's query point to a known surface point y
+     * (the parent's or the best sibling's nearest point) splits into the
+     * coordinates every child shares, [0, start), and the band [start, m):
+     * per vertex, base = the shared part's squared distance and band = y's
+     * band coordinates, so each child's upper bound and processing order
+     * need only the band. par: y from the parent (children()), sib: from
+     * the best sibling (filled when first needed after it changes). */
+    double *par_base[2], *par_band[2];
+    double *sib_base[2], *sib_band[2];
+    bool sib_ok;
 } level;
 
 typedef struct search {
@@ -295,6 +305,10 @@ search_free(search *s)
                 sl2i_bvh_view_free(&lv->view[d]);
                 vbuf_free(&lv->cur[d]);
                 vbuf_free(&lv->ref[d]);
+                sl2i_free(lv->par_base[d]);
+                sl2i_free(lv->par_band[d]);
+                sl2i_free(lv->sib_base[d]);
+                sl2i_free(lv->sib_band[d]);
             }
         }
         sl2i_free(s->lev);
@@ -725,6 +739,45 @@ lower_bounds(search *s, level *lv, uint64_t gamma, const vbuf *parent, double th
     return true;
 }
 
+/* Fill base/band (see level) in direction dn from the nearest points in
+ * src of the query points flipped by gamma (any sign vector with the
+ * children's shared signs: the parent's or a sibling's). */
+static void
+split_fill(const search *s, const level *lv, int dn, const vbuf *src, uint64_t gamma, double *base,
+           double *band)
+{
+    const int m = lv->m, w = lv->m - lv->start;
+    const sl2_embed *qe = s->emb[dn], *te = s->emb[1 - dn];
+    double q[SL2_MAX_DIM], y[SL2_MAX_DIM];
+    for (size_t i = 0; i < s->nq[dn]; i++) {
+        flip_query(qe->points + i * (size_t)qe->dim, m, gamma, q);
+        surface_point(te, src[dn].tri[i], src[dn].st[2 * i], src[dn].st[2 * i + 1], m, y);
+        double r2 = 0.0;
+        for (int k = 0; k < lv->start; k++) {
+            r2 += (q[k] - y[k]) * (q[k] - y[k]);
+        }
+        base[i] = r2;
+        memcpy(band + i * (size_t)w, y + lv->start, (size_t)w * sizeof(double));
+    }
+}
+
+/* sqrt(base + |q_band - y_band|^2): vertex i's distance to its y, for the
+ * child gamma */
+static inline double
+split_dist(const sl2_embed *qe, const level *lv, uint64_t gamma, const double *base, const double *band,
+           size_t i)
+{
+    const int w = lv->m - lv->start;
+    const double *p = qe->points + i * (size_t)qe->dim + lv->start;
+    const double *y = band + i * (size_t)w;
+    double r2 = base[i];
+    for (int k = 0; k < w; k++) {
+        double x = ((gamma >> (lv->start + k)) & 1u) ? -p[k] : p[k];
+        r2 += (x - y[k]) * (x - y[k]);
+    }
+    return sqrt(r2);
+}
+
 /* Process first the query vertices whose term can rise most above its
  * lower bound (A_i (ub_i - lb_i), ub_i the distance to a known nearby
  * surface point: the best sibling's or the parent's nearest point), so
@@ -736,9 +789,9 @@ lower_bounds(search *s, level *lv, uint64_t gamma, const vbuf *parent, double th
 
 typedef struct ordjob {
     search *s;
-    const level *lv;
+    level *lv;
     uint64_t gamma;
-    const vbuf *src;
+    bool sib; /* the known points are the best sibling's (else the parent's) */
 } ordjob;
 
 static void
@@ -746,20 +799,17 @@ order_dir(void *ctx, size_t dn)
 {
     ordjob *j = ctx;
     search *s = j->s;
-    const vbuf *src = j->src;
-    const int m = j->lv->m;
-    double q[SL2_MAX_DIM], y[SL2_MAX_DIM];
-    const sl2_embed *qe = s->emb[dn], *te = s->emb[1 - dn];
+    level *lv = j->lv;
+    const sl2_embed *qe = s->emb[dn];
+    if (j->sib && !lv->sib_ok) {
+        split_fill(s, lv, (int)dn, lv->ref, lv->ref_gamma, lv->sib_base[dn], lv->sib_band[dn]);
+    }
+    const double *base = j->sib ? lv->sib_base[dn] : lv->par_base[dn];
+    const double *band = j->sib ? lv->sib_band[dn] : lv->par_band[dn];
     double *key = s->key[dn];
     double kmax = 0.0;
     for (size_t i = 0; i < s->nq[dn]; i++) {
-        flip_query(qe->points + i * (size_t)qe->dim, m, j->gamma, q);
-        surface_point(te, src[dn].tri[i], src[dn].st[2 * i], src[dn].st[2 * i + 1], m, y);
-        double r2 = 0.0;
-        for (int k = 0; k < m; k++) {
-            r2 += (q[k] - y[k]) * (q[k] - y[k]);
-        }
-        key[i] = qe->weights[i] * (sqrt(r2) - s->lb[dn][i]);
+        key[i] = qe->weights[i] * (split_dist(qe, lv, j->gamma, base, band, i) - s->lb[dn][i]);
         kmax = key[i] > kmax ? key[i] : kmax;
     }
     size_t cnt[ORDER_BUCKETS + 1] = {0};
@@ -781,30 +831,29 @@ order_dir(void *ctx, size_t dn)
     }
 }
 
-/* both directions in parallel */
+/* both directions in parallel; sib: order by the distances to the best
+ * sibling's nearest points (else the parent's, split by children()) */
 static void
-order_vertices(search *s, level *lv, uint64_t gamma, const vbuf *src)
+order_vertices(search *s, level *lv, uint64_t gamma, bool sib)
 {
-    ordjob j = {s, lv, gamma, src};
+    ordjob j = {s, lv, gamma, sib};
     pool_for(&s->pool, 2, order_dir, &j);
+    if (sib) {
+        lv->sib_ok = true;
+    }
 }
 
-/* Upper bound of gamma's value from the parent's nearest points. */
+/* Upper bound of gamma's value from the parent's nearest points (split
+ * by children()). */
 static double
-upper_bound(search *s, int m, uint64_t gamma, const vbuf *parent)
+upper_bound(search *s, const level *lv, uint64_t gamma)
 {
-    double ub = 0.0, q[SL2_MAX_DIM], y[SL2_MAX_DIM];
+    double ub = 0.0;
     for (int dn = 0; dn < 2; dn++) {
-        const sl2_embed *qe = s->emb[dn], *te = s->emb[1 - dn];
+        const sl2_embed *qe = s->emb[dn];
         double sum = 0.0;
         for (size_t i = 0; i < s->nq[dn]; i++) {
-            flip_query(qe->points + i * (size_t)qe->dim, m, gamma, q);
-            surface_point(te, parent[dn].tri[i], parent[dn].st[2 * i], parent[dn].st[2 * i + 1], m, y);
-            double r2 = 0.0;
-            for (int k = 0; k < m; k++) {
-                r2 += (q[k] - y[k]) * (q[k] - y[k]);
-            }
-            sum += qe->weights[i] * sqrt(r2);
+            sum += qe->weights[i] * split_dist(qe, lv, gamma, lv->par_base[dn], lv->par_band[dn], i);
         }
         if (sum > ub) {
             ub = sum;
@@ -840,7 +889,7 @@ consider(search *s, level *lv, uint64_t gamma, const vbuf *parent, double thr)
     const int32_t *hint[2] = {src ? src[0].tri : NULL, src ? src[1].tri : NULL};
     bool use_order = have_lb && src && thr < INFINITY;
     if (use_order) {
-        order_vertices(s, lv, gamma, src);
+        order_vertices(s, lv, gamma, lv->have_ref);
     }
     if (!evaluate(s, lv, gamma, thr, have_lb, lbsum, hint, use_order)) {
         s->pruned++;
@@ -854,6 +903,7 @@ consider(search *s, level *lv, uint64_t gamma, const vbuf *parent, double thr)
         lv->ref_val[0] = lv->cur_val[0];
         lv->ref_val[1] = lv->cur_val[1];
         lv->have_ref = true;
+        lv->sib_ok = false;
         lv->ref_gamma = gamma;
         return COMPLETE_REF;
     }
@@ -880,8 +930,9 @@ cand_cmp(const void *x, const void *y)
 
 typedef struct ubjob {
     search *s;
-    int m;
+    level *lv;
     const vbuf *parent;
+    uint64_t pgamma;
     cand *cs;
 } ubjob;
 
@@ -889,7 +940,14 @@ static void
 ub_item(void *ctx, size_t c)
 {
     ubjob *j = ctx;
-    j->cs[c].key = upper_bound(j->s, j->m, j->cs[c].gamma, j->parent);
+    j->cs[c].key = upper_bound(j->s, j->lv, j->cs[c].gamma);
+}
+
+static void
+par_item(void *ctx, size_t dn)
+{
+    ubjob *j = ctx;
+    split_fill(j->s, j->lv, (int)dn, j->parent, j->pgamma, j->lv->par_base[dn], j->lv->par_band[dn]);
 }
 
 /* The children of pgamma at level lv, most promising first (the upper
@@ -902,8 +960,10 @@ children(search *s, level *lv, uint64_t pgamma, const vbuf *parent, cand *cs)
         cs[c].gamma = pgamma | ((uint64_t)c << lv->start);
         cs[c].key = (double)c;
     }
+    lv->sib_ok = false;
     if (parent) {
-        ubjob j = {s, lv->m, parent, cs};
+        ubjob j = {s, lv, parent, pgamma, cs};
+        pool_for(&s->pool, 2, par_item, &j);
         pool_for(&s->pool, nc, ub_item, &j);
     }
     qsort(cs, nc, sizeof(cand), cand_cmp);
@@ -1080,8 +1140,14 @@ search_init(search *s, const sl2_embed *a, const sl2_embed *b, int n, int n0, in
         level *lv = &s->lev[k];
         lv->start = k * n0;
         lv->m = lv->start + n0 < n ? lv->start + n0 : n;
+        size_t w = (size_t)(lv->m - lv->start);
         for (int d = 0; d < 2 && ok; d++) {
             ok = vbuf_alloc(&lv->cur[d], s->nq[d]) && vbuf_alloc(&lv->ref[d], s->nq[d]);
+            lv->par_base[d] = sl2i_malloc_array(s->nq[d], sizeof(double));
+            lv->par_band[d] = sl2i_malloc_array(s->nq[d], w * sizeof(double));
+            lv->sib_base[d] = sl2i_malloc_array(s->nq[d], sizeof(double));
+            lv->sib_band[d] = sl2i_malloc_array(s->nq[d], w * sizeof(double));
+            ok = ok && lv->par_base[d] && lv->par_band[d] && lv->sib_base[d] && lv->sib_band[d];
         }
     }
     for (int d = 0; d < 2 && ok; d++) {
