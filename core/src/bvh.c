@@ -477,7 +477,7 @@ sl2i_bvh_build(const double *pts, size_t nv, int stride, int n, const int32_t *f
     b->stride = stride;
     b->tol = 1e-11 * (scale > 0.0 ? scale : 1.0);
     b->nnodes = 2 * nf; /* a binary tree with nf leaves at most has 2 nf - 1 nodes */
-    b->geo = sl2i_malloc_array(nf, b->gstride * sizeof(double));
+    b->geo = sl2i_malloc_big(nf, b->gstride * sizeof(double));
     b->gram = sl2i_malloc_array(nf, SL2I_GRAM * sizeof(double));
     b->face = sl2i_malloc_array(nf, sizeof(int32_t));
     b->slot = sl2i_malloc_array(nf, sizeof(int32_t));
@@ -747,7 +747,7 @@ sl2i_bvh_view_reuse(const sl2i_bvh *b, int m, sl2i_bvh_view *v, sl2_error *err)
     }
     if (!v->slab) {
         v->slab_cap = SL2I_SLAB(b->dim);
-        v->slab = sl2i_malloc_array(b->nnodes, v->slab_cap * sizeof(double));
+        v->slab = sl2i_malloc_big(b->nnodes, v->slab_cap * sizeof(double));
     }
     int32_t *rng = sl2i_malloc_array(b->nnodes, 2 * sizeof(int32_t));
     if (!v->gram || !v->slab || !rng) {

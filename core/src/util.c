@@ -8,6 +8,10 @@
 #include <string.h>
 #include <time.h>
 #include <stdatomic.h>
+#include <stdint.h>
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 #include "sl2/alloc_test.h"
 
@@ -144,6 +148,27 @@ sl2i_malloc_array(size_t n, size_t size)
         return NULL;
     }
     return sl2i_malloc(total);
+}
+
+void *
+sl2i_malloc_big(size_t n, size_t size)
+{
+    void *p = sl2i_malloc_array(n, size);
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+    /* A large array that is filled once and then read at random (a
+     * hierarchy's triangles, its slabs): ask for transparent huge pages
+     * over its 2 MiB-aligned interior, so that filling it takes a few
+     * page faults instead of thousands. Only a hint: no error either way. */
+    const uintptr_t huge = (uintptr_t)2 << 20;
+    if (p && n * size >= 2 * huge) {
+        uintptr_t lo = ((uintptr_t)p + huge - 1) & ~(huge - 1);
+        uintptr_t hi = ((uintptr_t)p + n * size) & ~(huge - 1);
+        if (hi > lo) {
+            (void)madvise((void *)lo, hi - lo, MADV_HUGEPAGE);
+        }
+    }
+#endif
+    return p;
 }
 
 void

@@ -28,6 +28,9 @@ void *sl2i_malloc(size_t size);
 void *sl2i_calloc(size_t n, size_t size);
 void *sl2i_realloc(void *p, size_t size);
 void *sl2i_malloc_array(size_t n, size_t size);
+/* As sl2i_malloc_array, for a large array filled once and then read at
+ * random: on Linux asks for transparent huge pages (a hint). */
+void *sl2i_malloc_big(size_t n, size_t size);
 void sl2i_free(void *p);
 
 /* true when a*b overflows size_t. */
