@@ -254,6 +254,7 @@ typedef struct search {
     double *lb[2];           /* per-vertex lower bounds, current candidate */
     int32_t *order[2];       /* processing order, current candidate */
     double *key[2];
+    void *arena;             /* the block the per-vertex arrays above and the levels' are carved from */
     double tol;              /* absolute distance tolerance */
     double scale;
     uint64_t sign_vectors, pruned, visits, queries;
@@ -275,24 +276,28 @@ typedef struct search {
     double above_bound;    /* then: a certified lower bound of it, > cutoff */
 } search;
 
-static void
-vbuf_free(vbuf *v)
+/* The search's per-vertex arrays are carved from one block (s->arena):
+ * one allocation, and on Linux huge pages (sl2i_malloc_big), instead of
+ * a few dozen arrays each faulted in page by page. */
+typedef struct carver {
+    char *base; /* NULL: only count */
+    size_t used;
+} carver;
+
+static void *
+carve(carver *c, size_t n, size_t size)
 {
-    sl2i_free(v->d);
-    sl2i_free(v->tri);
-    sl2i_free(v->st);
-    v->d = NULL;
-    v->tri = NULL;
-    v->st = NULL;
+    size_t off = (c->used + 63) & ~(size_t)63;
+    c->used = off + n * size;
+    return c->base ? c->base + off : NULL;
 }
 
-static bool
-vbuf_alloc(vbuf *v, size_t n)
+static void
+vbuf_carve(carver *c, vbuf *v, size_t n)
 {
-    v->d = sl2i_malloc_array(n, sizeof(double));
-    v->tri = sl2i_malloc_array(n, sizeof(int32_t));
-    v->st = sl2i_malloc_array(n, 2 * sizeof(double));
-    return v->d && v->tri && v->st;
+    v->d = carve(c, n, sizeof(double));
+    v->tri = carve(c, n, sizeof(int32_t));
+    v->st = carve(c, n, 2 * sizeof(double));
 }
 
 static void
@@ -303,22 +308,14 @@ search_free(search *s)
             level *lv = &s->lev[k];
             for (int d = 0; d < 2; d++) {
                 sl2i_bvh_view_free(&lv->view[d]);
-                vbuf_free(&lv->cur[d]);
-                vbuf_free(&lv->ref[d]);
-                sl2i_free(lv->par_base[d]);
-                sl2i_free(lv->par_band[d]);
-                sl2i_free(lv->sib_base[d]);
-                sl2i_free(lv->sib_band[d]);
             }
         }
         sl2i_free(s->lev);
     }
     for (int d = 0; d < 2; d++) {
         sl2i_bvh_destroy(s->tree[d]);
-        sl2i_free(s->lb[d]);
-        sl2i_free(s->order[d]);
-        sl2i_free(s->key[d]);
     }
+    sl2i_free(s->arena);
 }
 
 /* Flip and truncate a query point. */
@@ -1137,24 +1134,36 @@ search_init(search *s, const sl2_embed *a, const sl2_embed *b, int n, int n0, in
     s->lev = sl2i_calloc((size_t)s->nlev, sizeof(level));
     bool ok = s->lev != NULL;
     for (int k = 0; ok && k < s->nlev; k++) {
-        level *lv = &s->lev[k];
-        lv->start = k * n0;
-        lv->m = lv->start + n0 < n ? lv->start + n0 : n;
-        size_t w = (size_t)(lv->m - lv->start);
-        for (int d = 0; d < 2 && ok; d++) {
-            ok = vbuf_alloc(&lv->cur[d], s->nq[d]) && vbuf_alloc(&lv->ref[d], s->nq[d]);
-            lv->par_base[d] = sl2i_malloc_array(s->nq[d], sizeof(double));
-            lv->par_band[d] = sl2i_malloc_array(s->nq[d], w * sizeof(double));
-            lv->sib_base[d] = sl2i_malloc_array(s->nq[d], sizeof(double));
-            lv->sib_band[d] = sl2i_malloc_array(s->nq[d], w * sizeof(double));
-            ok = ok && lv->par_base[d] && lv->par_band[d] && lv->sib_base[d] && lv->sib_band[d];
-        }
+        s->lev[k].start = k * n0;
+        s->lev[k].m = s->lev[k].start + n0 < n ? s->lev[k].start + n0 : n;
     }
-    for (int d = 0; d < 2 && ok; d++) {
-        s->lb[d] = sl2i_malloc_array(s->nq[d], sizeof(double));
-        s->order[d] = sl2i_malloc_array(s->nq[d], sizeof(int32_t));
-        s->key[d] = sl2i_malloc_array(s->nq[d], sizeof(double));
-        ok = s->lb[d] && s->order[d] && s->key[d];
+    /* count, allocate, carve (mesh sizes are bounded by the readers'
+     * limits, far below an overflow of the total) */
+    carver c = {NULL, 0};
+    for (int pass = 0; ok && pass < 2; pass++) {
+        for (int k = 0; k < s->nlev; k++) {
+            level *lv = &s->lev[k];
+            size_t w = (size_t)(lv->m - lv->start);
+            for (int d = 0; d < 2; d++) {
+                vbuf_carve(&c, &lv->cur[d], s->nq[d]);
+                vbuf_carve(&c, &lv->ref[d], s->nq[d]);
+                lv->par_base[d] = carve(&c, s->nq[d], sizeof(double));
+                lv->par_band[d] = carve(&c, s->nq[d], w * sizeof(double));
+                lv->sib_base[d] = carve(&c, s->nq[d], sizeof(double));
+                lv->sib_band[d] = carve(&c, s->nq[d], w * sizeof(double));
+            }
+        }
+        for (int d = 0; d < 2; d++) {
+            s->lb[d] = carve(&c, s->nq[d], sizeof(double));
+            s->order[d] = carve(&c, s->nq[d], sizeof(int32_t));
+            s->key[d] = carve(&c, s->nq[d], sizeof(double));
+        }
+        if (pass == 0) {
+            s->arena = sl2i_malloc_big(c.used, 1);
+            ok = s->arena != NULL;
+            c.base = s->arena;
+            c.used = 0;
+        }
     }
     if (!ok) {
         search_free(s);
