@@ -349,7 +349,7 @@ components:
             total: {type: integer, description: 'pairs, m(m-1)/2'}
             elapsed_s: {type: number}
             computed: {type: integer, description: 'pairs this job computed itself (all its runs); the others came from the distance cache'}
-            remaining_s: {type: number, nullable: true, description: 'estimate, at the rate of the pairs the job computed (cached pairs cost nothing); null before the first computed pair'}
+            remaining_s: {type: number, nullable: true, description: 'estimate in seconds: the pairs left at the recent rate of the pairs the job computed (cached pairs cost nothing; an exponentially weighted mean over about the last 50, so a restart on a faster build or a quieter machine shows within minutes); null before the first computed pair'}
         params: {type: object}
         error:
           type: object

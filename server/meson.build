@@ -9,6 +9,7 @@ schema_sql = files(
   '../schema/sql/001_init.sql',
   '../schema/sql/002_jobs.sql',
   '../schema/sql/003_job_rate.sql',
+  '../schema/sql/004_job_recent_rate.sql',
 )
 schema_c = custom_target('schema_sql.c',
   input: ['embed_sql.py'] + schema_sql,
@@ -22,7 +23,7 @@ server_deps = [sl2core_dep, mhd_dep, jansson_dep, sqlite_dep, crypto_dep, thread
 
 # The pieces without HTTP or numerics (unit-tested in tests/server).
 specl2d_base = static_library('specl2d_base',
-  'config.c', 'log.c', 'errors.c', 'db.c', 'tokens.c', 'codec.c', schema_c,
+  'config.c', 'log.c', 'errors.c', 'db.c', 'tokens.c', 'codec.c', 'estimate.c', schema_c,
   include_directories: server_inc,
   dependencies: server_deps,
 )

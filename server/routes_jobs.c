@@ -14,7 +14,7 @@
 
 static const char *const SQL_JOB =
     "SELECT id, type, params, status, done, total, elapsed_s, started, error_code, "
-    "error_message, result, created, finished, computed, compute_s FROM jobs WHERE id = ?";
+    "error_message, result, created, finished, computed, compute_s, rate_s FROM jobs WHERE id = ?";
 
 static bool
 valid_job_id(const char *s)
@@ -39,14 +39,18 @@ job_json(sqlite3_stmt *st)
     }
     long computed = (long)sqlite3_column_int64(st, 13);
     double compute_s = sqlite3_column_double(st, 14);
-    /* the rest at the rate of the pairs this job computed: pairs taken
-     * from the distance cache (a resumed job's first ones) cost nothing
-     * and would make the estimate far too small */
+    /* the rest at the recent rate of the pairs this job computed (pairs
+     * taken from the distance cache, a resumed job's first ones, cost
+     * nothing and would make the estimate far too small; the whole
+     * history would keep an old pace for hours); a row from before the
+     * rate was kept: the average over every computed pair */
+    bool has_rate = sqlite3_column_type(st, 15) != SQLITE_NULL;
+    double rate = has_rate ? sqlite3_column_double(st, 15) : (computed > 0 ? compute_s / (double)computed : 0);
     json_t *remaining = json_null();
     if (strcmp(status, "done") == 0) {
         remaining = json_real(0);
-    } else if (computed > 0 && (strcmp(status, "running") == 0 || strcmp(status, "queued") == 0)) {
-        remaining = json_real(compute_s / (double)computed * (double)(total - done));
+    } else if ((has_rate || computed > 0) && (strcmp(status, "running") == 0 || strcmp(status, "queued") == 0)) {
+        remaining = json_real(rate * (double)(total - done));
     }
     json_error_t je;
     json_t *params = json_loads((const char *)sqlite3_column_text(st, 2), 0, &je);

@@ -323,6 +323,14 @@ void route_job_evaluation(req *r); /* routes_retrieval.c */
 void route_sulci(req *r);          /* routes_surface.c */
 void route_shape_export(req *r);   /* routes_surface.c: GET and POST */
 
+/* A matrix job's rate (estimate.c): seconds per computed pair as an
+ * exponentially weighted mean with a memory of about JOB_RATE_PAIRS
+ * pairs, so that the pairs of the current run (a faster build, a quieter
+ * machine) take over from the history. rate < 0: none yet; n pairs took
+ * secs in all. Returns the new rate (rate itself when n is 0). */
+#define JOB_RATE_PAIRS 50
+double job_rate_update(double rate, size_t n, double secs);
+
 /* background work (work.c): claim one queued eigen-system or job */
 bool work_background(void);
 /* at startup: shapes left 'computing' and jobs left 'running' by a crash

@@ -231,20 +231,26 @@ job_progress(void *user, double fraction)
 
 /* The job's progress row: pairs done in this run, and the pairs computed
  * (not from the cache) since the last call with their seconds, added to
- * its totals (the estimate's rate). False once the row is no longer
- * 'running' (canceled or deleted). */
+ * its totals and folded into its recent rate *rate (the estimate's).
+ * False once the row is no longer 'running' (canceled or deleted). */
 static bool
-job_counts(db *d, const char *id, size_t done, size_t *computed, double *compute_s)
+job_counts(db *d, const char *id, size_t done, size_t *computed, double *compute_s, double *rate)
 {
     sqlite3_stmt *u = db_stmt(d, "UPDATE jobs SET done = ?2, computed = computed + ?3, "
-                                 "compute_s = compute_s + ?4 WHERE id = ?1 AND status = 'running'");
+                                 "compute_s = compute_s + ?4, rate_s = ?5 WHERE id = ?1 AND status = 'running'");
     if (!u) {
         return true;
     }
+    *rate = job_rate_update(*rate, *computed, *compute_s);
     sqlite3_bind_text(u, 1, id, -1, SQLITE_STATIC);
     sqlite3_bind_int64(u, 2, (sqlite3_int64)done);
     sqlite3_bind_int64(u, 3, (sqlite3_int64)*computed);
     sqlite3_bind_double(u, 4, *compute_s);
+    if (*rate >= 0) {
+        sqlite3_bind_double(u, 5, *rate);
+    } else {
+        sqlite3_bind_null(u, 5);
+    }
     sqlite3_step(u);
     bool running = sqlite3_changes(db_sqlite(d)) > 0;
     sqlite3_reset(u);
@@ -291,7 +297,7 @@ run_one_job(db *d)
     double now = wall_s();
     sqlite3_stmt *st = db_stmt(d, "UPDATE jobs SET status = 'running', started = ?1 WHERE id = "
                                   "(SELECT id FROM jobs WHERE status = 'queued' AND not_before <= ?1 "
-                                  "ORDER BY created LIMIT 1) RETURNING id, params");
+                                  "ORDER BY created LIMIT 1) RETURNING id, params, rate_s");
     if (!st) {
         return false;
     }
@@ -304,6 +310,7 @@ run_one_job(db *d)
     snprintf(id, sizeof id, "%s", (const char *)sqlite3_column_text(st, 0));
     json_error_t je;
     json_t *params = json_loads((const char *)sqlite3_column_text(st, 1), 0, &je);
+    double rate = sqlite3_column_type(st, 2) == SQLITE_NULL ? -1.0 : sqlite3_column_double(st, 2);
     while (sqlite3_step(st) == SQLITE_ROW) {
     }
     sqlite3_reset(st);
@@ -364,7 +371,7 @@ run_one_job(db *d)
             }
             if (t - last_update > 0.25) {
                 last_update = t;
-                if (!job_counts(d, id, done, &computed, &compute_s)) {
+                if (!job_counts(d, id, done, &computed, &compute_s, &rate)) {
                     stop = true; /* canceled or deleted */
                 }
             }
@@ -372,7 +379,7 @@ run_one_job(db *d)
     }
     double run_s = now_s() - t0;
     if (D && (computed > 0 || fail_code || requeue || stop)) {
-        job_counts(d, id, done, &computed, &compute_s);
+        job_counts(d, id, done, &computed, &compute_s, &rate);
     }
     if (!D) {
         job_finish(d, id, "queued", NULL, NULL, NULL, run_s, wall_s() + 5);
@@ -393,7 +400,7 @@ run_one_job(db *d)
         json_t *res = json_pack("{s:O,s:o}", "ids", ids, "matrix", mat);
         char *text = res ? codec_dump(res, NULL) : NULL;
         json_decref(res);
-        job_counts(d, id, done, &computed, &compute_s);
+        job_counts(d, id, done, &computed, &compute_s, &rate);
         if (text) {
             job_finish(d, id, "done", NULL, NULL, text, run_s, 0);
             log_msg(LOG_INFO, "job %s: done, %zu pairs in %.3f s", id, done, run_s);

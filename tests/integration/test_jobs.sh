@@ -26,6 +26,10 @@ req GET "/v1/jobs/$J"
 is "$(jbody .progress.done)" 3 "all pairs done"
 is "$(jbody .progress.remaining_s)" 0 "nothing remaining"
 is "$(jbody .progress.computed)" 3 "the job computed its 3 pairs"
+# the recent rate behind remaining_s: a weighted mean of the 3 pairs'
+# seconds, so positive and at most their sum
+check "recent rate recorded (schema 004)" \
+    test "$(sqlite3 "$T/db" "SELECT rate_s > 0 AND rate_s <= compute_s FROM jobs WHERE id = '$J'")" = 1
 check "elapsed recorded" jq -e '.progress.elapsed_s >= 0' "$T/body"
 is "$(jbody '.ids | length')" 3 "ids in the result"
 check "3 x 3 matrix" jq -e '.matrix | length == 3 and all(.[]; length == 3)' "$T/body"

@@ -3,6 +3,7 @@
  * (fresh database and in-place upgrade from schema version 1), tokens
  * (stored hashed, checked by hash), the status -> HTTP table, the error
  * envelope and the JSON request codec. */
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -214,6 +215,31 @@ test_errors_codec(void)
     tap_ok(!codec_is_hex_id("0123456789ABCDEF0123456789abcdef0123456789abcdef0123456789abcdef"), "uppercase refused");
 }
 
+/* The job estimate's rate: the batch mean at first, then an exponentially
+ * weighted mean that forgets a slow history within a few times
+ * JOB_RATE_PAIRS pairs, whatever the batch sizes. */
+static void
+test_job_rate(void)
+{
+    tap_near(job_rate_update(-1.0, 4, 10.0), 2.5, 0, "first batch: its mean");
+    tap_near(job_rate_update(3.0, 0, 0.0), 3.0, 0, "an empty batch changes nothing");
+    /* one pair at 1 s after 8 s: moves 1/JOB_RATE_PAIRS of the way */
+    tap_near(job_rate_update(8.0, 1, 1.0), 8.0 - 7.0 / JOB_RATE_PAIRS, 1e-12, "one pair weighs 1/JOB_RATE_PAIRS");
+    /* 250 pairs at 1 s after a history of 8 s per pair, one at a time and
+     * in batches of 10: both within 1% of the new pace, and equal */
+    double r1 = 8.0, r10 = 8.0;
+    for (int i = 0; i < 250; i++) {
+        r1 = job_rate_update(r1, 1, 1.0);
+    }
+    for (int i = 0; i < 25; i++) {
+        r10 = job_rate_update(r10, 10, 10.0);
+    }
+    /* 1 + 7 (1 - 1/50)^250 = 1.045; the plain average after, say, 500
+     * pairs at 8 s and these 250 would still say 5.67 s */
+    tap_ok(r1 > 1.0 && r1 < 1.05, "5 x JOB_RATE_PAIRS pairs at a new pace: within 5%% of it (%.4f s)", r1);
+    tap_near(r10, r1, 1e-9, "batches of 10 weigh as 10 single pairs");
+}
+
 int
 main(void)
 {
@@ -227,6 +253,7 @@ main(void)
     test_db();
     test_tokens();
     test_errors_codec();
+    test_job_rate();
     char cmd[300];
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", tmpdir);
     if (system(cmd) != 0) {
