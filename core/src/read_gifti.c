@@ -352,7 +352,9 @@ fill_soup(gifti_image *g, const char *name, sl2i_soup *s, sl2_error *err)
                        "%d", name, tri->datatype);
     }
     for (long long i = 0; i < nv; i++) {
-        double xyz[3];
+        /* the type was checked above, so every get_ succeeds; the zeros
+         * only keep -O3's maybe-uninitialized analysis quiet */
+        double xyz[3] = {0.0, 0.0, 0.0};
         for (int c = 0; c < 3; c++) {
             get_double(pts, at(pts, i, c), &xyz[c]);
         }
@@ -361,7 +363,7 @@ fill_soup(gifti_image *g, const char *name, sl2i_soup *s, sl2_error *err)
         }
     }
     for (long long f = 0; f < nf; f++) {
-        int64_t idx[3];
+        int64_t idx[3] = {0, 0, 0};
         for (int c = 0; c < 3; c++) {
             get_int(tri, at(tri, f, c), &idx[c]);
         }
