@@ -53,6 +53,7 @@
 #define CHUNK 64           /* query vertices per work item */
 #define MAX_EXHAUSTIVE 32  /* 2^32 sign vectors is the practical end of exhaustive search */
 #define SCREEN_EXPAND 16   /* node expansions per vertex in the screening pass (0: none) */
+#define SCREEN_PROBE 4     /* screening passes a sibling group tries before it needs a kill */
 
 void
 sl2_distance_opts_init(sl2_distance_opts *opts)
@@ -242,6 +243,11 @@ typedef struct level {
     double *par_base[2], *par_band[2];
     double *sib_base[2], *sib_band[2];
     bool sib_ok;
+    /* screening passes tried and that abandoned their candidate, in the
+     * current sibling group (reset by children()): in a band whose flips
+     * move the query points less than their distances, screening proves
+     * nothing (measured: per level it ends all 15 losers or none) */
+    int scr_tries, scr_kills;
 } level;
 
 typedef struct search {
@@ -606,10 +612,14 @@ static bool
 evaluate(search *s, level *lv, uint64_t gamma, double thr, bool have_lb, double lbsum[2],
          const int32_t *const hint[2], bool use_order)
 {
-    if (have_lb && use_order && thr < INFINITY && SCREEN_EXPAND > 0) {
-        /* screening: cheap lower bounds in the same order first; most
-         * losing sign vectors end here */
+    if (have_lb && use_order && thr < INFINITY && SCREEN_EXPAND > 0 &&
+        (lv->scr_kills > 0 || lv->scr_tries < SCREEN_PROBE)) {
+        /* screening: cheap lower bounds in the same order first; where
+         * it works, most losing sign vectors end here, and where its
+         * first SCREEN_PROBE passes end none, the group goes without */
+        lv->scr_tries++;
         if (!run_pass(s, lv, gamma, thr, hint, SCREEN_EXPAND, true, true, lbsum)) {
+            lv->scr_kills++;
             return false;
         }
         for (int d = 0; d < 2; d++) {
@@ -958,6 +968,7 @@ children(search *s, level *lv, uint64_t pgamma, const vbuf *parent, cand *cs)
         cs[c].key = (double)c;
     }
     lv->sib_ok = false;
+    lv->scr_tries = lv->scr_kills = 0;
     if (parent) {
         ubjob j = {s, lv, parent, pgamma, cs};
         pool_for(&s->pool, 2, par_item, &j);
