@@ -545,9 +545,10 @@ sl2i_bvh_build(const double *pts, size_t nv, int stride, int n, const int32_t *f
  * up to three normal directions: with them among the axes, h is the
  * patch's third-order deviation, not its second-order bulge, so the bound
  * of a query far from the surface (where the loose ones visit the most
- * nodes) is much closer to the distance. K = 4 measured best (FBS d_20 on
- * a cross-class TOSCA pair 20% faster than K = 2, exhaustive d_15 25%;
- * K = 5 costs more per node test than it saves). The extents are measured
+ * nodes) is much closer to the distance. K = 4 against K = 2: FBS d_20 on
+ * a cross-class TOSCA pair 20% faster, exhaustive d_15 25%; K = 5 measured
+ * within the noise of K = 4, and node_d2 projects onto exactly 4 axes in
+ * one vector, so K is 4. The extents are measured
  * with the computed axes and padded, and |r_q|^2 = |q - c|^2 - sum al_j^2
  * is reduced by its rounding bound, so the bound stays below the true
  * distance; the remaining error (from the axes being orthonormal only to
@@ -585,10 +586,8 @@ static void
 slab_fill(const sl2i_bvh *b, int m, size_t lo, size_t hi, double *sl)
 {
     double *c = sl, *ext = sl + (SL2I_SLAB_AXES + 1) * (size_t)m;
-    double ubuf[SL2I_SLAB_AXES][SL2_MAX_DIM];
-    double *u[SL2I_SLAB_AXES];
+    double u[SL2I_SLAB_AXES][SL2_MAX_DIM];
     for (int j = 0; j < SL2I_SLAB_AXES; j++) {
-        u[j] = ubuf[j];
         memset(u[j], 0, (size_t)m * sizeof(double));
     }
     ext[2 * SL2I_SLAB_AXES] = -1.0;

@@ -775,12 +775,12 @@ split_dist(const sl2_embed *qe, const level *lv, uint64_t gamma, const double *b
            size_t i)
 {
     const int w = lv->m - lv->start;
-    const double *p = qe->points + i * (size_t)qe->dim + lv->start;
     const double *y = band + i * (size_t)w;
+    double x[SL2_MAX_DIM];
+    flip_query(qe->points + i * (size_t)qe->dim + lv->start, w, gamma >> lv->start, x);
     double r2 = base[i];
     for (int k = 0; k < w; k++) {
-        double x = ((gamma >> (lv->start + k)) & 1u) ? -p[k] : p[k];
-        r2 += (x - y[k]) * (x - y[k]);
+        r2 += (x[k] - y[k]) * (x[k] - y[k]);
     }
     return sqrt(r2);
 }
