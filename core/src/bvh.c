@@ -129,30 +129,63 @@ clamp01(double x)
  * without any residual. The value returned otherwise does not depend on
  * thr2, so a query that rejects triangles returns exactly what a scan
  * that evaluates all of them returns. */
-SL2_INLINE double
-pt_slot(const double *q, const double *g, int n, const double *gm, int m, double thr2, double *os,
-        double *ot)
+/* The lane sums of pt_slot's three dot products, (q - p0).e0, (q - p0).e1
+ * and |q - p0|^2, over whole blocks of 4 coordinates [k0, k1): a group
+ * query (sl2i_bvh_nearest_group) forms the blocks its queries share once
+ * and adds each query's own blocks in the same order, which gives the
+ * same bits as one pass. */
+typedef struct dots3 {
+    v4d v0, v1, vr;
+} dots3;
+
+SL2_INLINE void
+dots_blocks(const double *q, const double *g, int k0, int k1, dots3 *a)
 {
-    (void)n;
-    const double a = gm[0], b = gm[1], c = gm[2], det = gm[3];
-    const double ia = gm[5], ic = gm[6], ie12 = gm[7], idet = gm[8];
-    v4d v0 = {0.0, 0.0, 0.0, 0.0}, v1 = v0, vr = v0;
-    int k = 0;
-    for (; k + 4 <= m; k += 4) {
+    for (int k = k0; k + 4 <= k1; k += 4) {
         const double *x = g + 3 * k;
         v4d r = ld4(q + k) - ld4(x);
-        v0 += ld4(x + 4) * r;
-        v1 += ld4(x + 8) * r;
-        vr += r * r;
+        a->v0 += ld4(x + 4) * r;
+        a->v1 += ld4(x + 8) * r;
+        a->vr += r * r;
     }
-    double d0 = hsum4(v0), d1 = hsum4(v1), rr = hsum4(vr);
-    for (; k < m; k++) {
+}
+
+SL2_INLINE double pt_finish(const double *q, const double *g, const double *gm, int m, double thr2, double d0,
+                            double d1, double rr, double *os, double *ot);
+
+/* pt_slot from block sums over [0, m & ~3): the remaining coordinates. */
+SL2_INLINE double
+pt_from(const double *q, const double *g, const double *gm, int m, double thr2, const dots3 *a, double *os,
+        double *ot)
+{
+    double d0 = hsum4(a->v0), d1 = hsum4(a->v1), rr = hsum4(a->vr);
+    for (int k = m & ~3; k < m; k++) {
         const double *x = g + GP(k);
         double r = q[k] - x[0];
         d0 += x[4] * r;
         d1 += x[8] * r;
         rr += r * r;
     }
+    return pt_finish(q, g, gm, m, thr2, d0, d1, rr, os, ot);
+}
+
+SL2_INLINE double
+pt_slot(const double *q, const double *g, int n, const double *gm, int m, double thr2, double *os,
+        double *ot)
+{
+    (void)n;
+    dots3 a = {{0.0, 0.0, 0.0, 0.0}, {0.0, 0.0, 0.0, 0.0}, {0.0, 0.0, 0.0, 0.0}};
+    dots_blocks(q, g, 0, m & ~3, &a);
+    return pt_from(q, g, gm, m, thr2, &a, os, ot);
+}
+
+/* The rest of pt_slot from the three dot products. */
+SL2_INLINE double
+pt_finish(const double *q, const double *g, const double *gm, int m, double thr2, double d0, double d1,
+          double rr, double *os, double *ot)
+{
+    const double a = gm[0], b = gm[1], c = gm[2], det = gm[3];
+    const double ia = gm[5], ic = gm[6], ie12 = gm[7], idet = gm[8];
     /* |f_computed - f| <= err for every candidate: the terms of f are
      * bounded by (|r| + |e0| + |e1|)^2 <= 3 (rr + a + c), and the dot
      * products carry at most m roundings each. */
@@ -837,45 +870,85 @@ box_d2(const double *box, const double *q, int m, double limit)
 
 /* Lower bound of the squared distance from q to node nd's triangles: the
  * slab's when the node has one, else the box's (early exit above limit). */
+/* box_d2's sum over whole blocks [k0, k1), added to *d block by block as
+ * box_d2 adds them (no early exit) */
+SL2_INLINE void
+box_blocks(const double *box, const double *q, int k0, int k1, double *d)
+{
+    const v4d zero = {0.0, 0.0, 0.0, 0.0};
+    for (int k = k0; k + 4 <= k1; k += 4) {
+        const double *bx = box + 2 * k;
+        v4d qq = ld4(q + k);
+        v4d a = ld4(bx) - qq, c = qq - ld4(bx + 4);
+        v4l ac = a > c;
+        v4d e = (v4d)(((v4l)a & ac) | ((v4l)c & ~ac));
+        e = (v4d)((v4l)e & (e > zero));
+        *d += hsum4(e * e);
+    }
+}
+
+/* A slab's sums over whole blocks [k0, k1) of r = q - c: |r|^2 in lanes
+ * (vc) and the projections onto the 4 axes (x, one vector per coordinate
+ * of r, see slab_fill); split like dots_blocks. */
+SL2_INLINE void
+slab_blocks(const double *q, const double *c, const double *u, int k0, int k1, v4d *vc, v4d *x)
+{
+    for (int k = k0; k + 4 <= k1; k += 4) {
+        v4d r = ld4(q + k) - ld4(c + k);
+        *vc += r * r;
+        const double *w = u + SL2I_SLAB_AXES * (size_t)k;
+        *x += (r[0] * ld4(w) + r[1] * ld4(w + 4)) + (r[2] * ld4(w + 8) + r[3] * ld4(w + 12));
+    }
+}
+
+/* The slab bound from the block sums over [0, m & ~3). */
+SL2_INLINE double
+slab_from(const double *q, const double *sl, int m, v4d vc, v4d x)
+{
+    const double *c = sl, *u = sl + m;
+    const double *ext = sl + (SL2I_SLAB_AXES + 1) * (size_t)m;
+    const v4d zero = {0.0, 0.0, 0.0, 0.0};
+    double dc2 = hsum4(vc);
+    for (int k = m & ~3; k < m; k++) {
+        double r = q[k] - c[k];
+        dc2 += r * r;
+        x += r * ld4(u + SL2I_SLAB_AXES * (size_t)k);
+    }
+    /* outside the extents along the axes (max(lo - x, x - hi, 0),
+     * branch-free as in box_d2), and the part of r off the axes
+     * beyond the thickness */
+    v4d a = ld4(ext) - x, e = x - ld4(ext + SL2I_SLAB_AXES);
+    v4l ae = a > e;
+    e = (v4d)(((v4l)a & ae) | ((v4l)e & ~ae));
+    e = (v4d)((v4l)e & (e > zero));
+    double d2 = hsum4(e * e);
+    double rp2 = dc2 - 8.0 * (double)(m + 4 + SL2I_SLAB_AXES) * DBL_EPSILON * dc2 - hsum4(x * x);
+    double dn = rp2 > 0.0 ? sqrt(rp2) - ext[2 * SL2I_SLAB_AXES] : 0.0;
+    dn = dn > 0.0 ? dn : 0.0;
+    return d2 + dn * dn;
+}
+
+/* node nd's slab in view v, or NULL when it has none (use the box) */
+SL2_INLINE const double *
+node_slab(const sl2i_bvh_view *v, int32_t nd)
+{
+    if (!v->slab) {
+        return NULL;
+    }
+    const double *sl = v->slab + (size_t)nd * SL2I_SLAB(v->m);
+    return sl[(SL2I_SLAB_AXES + 1) * (size_t)v->m + 2 * SL2I_SLAB_AXES] >= 0.0 ? sl : NULL;
+}
+
 SL2_INLINE double
 node_d2(const sl2i_bvh *b, const sl2i_bvh_view *v, int32_t nd, const double *q, double limit)
 {
     const int m = v->m;
-    if (v->slab) {
-        const double *sl = v->slab + (size_t)nd * SL2I_SLAB(m);
-        const double *ext = sl + (SL2I_SLAB_AXES + 1) * (size_t)m;
-        if (ext[2 * SL2I_SLAB_AXES] >= 0.0) {
-            /* r = q - c; |r|^2 and its projections x onto the 4 axes
-             * (one vector per coordinate of r, see slab_fill) */
-            const double *c = sl, *u = sl + m;
-            const v4d zero = {0.0, 0.0, 0.0, 0.0};
-            v4d vc = zero, x = zero;
-            int k = 0;
-            for (; k + 4 <= m; k += 4) {
-                v4d r = ld4(q + k) - ld4(c + k);
-                vc += r * r;
-                const double *w = u + SL2I_SLAB_AXES * (size_t)k;
-                x += (r[0] * ld4(w) + r[1] * ld4(w + 4)) + (r[2] * ld4(w + 8) + r[3] * ld4(w + 12));
-            }
-            double dc2 = hsum4(vc);
-            for (; k < m; k++) {
-                double r = q[k] - c[k];
-                dc2 += r * r;
-                x += r * ld4(u + SL2I_SLAB_AXES * (size_t)k);
-            }
-            /* outside the extents along the axes (max(lo - x, x - hi, 0),
-             * branch-free as in box_d2), and the part of r off the axes
-             * beyond the thickness */
-            v4d a = ld4(ext) - x, e = x - ld4(ext + SL2I_SLAB_AXES);
-            v4l ae = a > e;
-            e = (v4d)(((v4l)a & ae) | ((v4l)e & ~ae));
-            e = (v4d)((v4l)e & (e > zero));
-            double d2 = hsum4(e * e);
-            double rp2 = dc2 - 8.0 * (double)(m + 4 + SL2I_SLAB_AXES) * DBL_EPSILON * dc2 - hsum4(x * x);
-            double dn = rp2 > 0.0 ? sqrt(rp2) - ext[2 * SL2I_SLAB_AXES] : 0.0;
-            dn = dn > 0.0 ? dn : 0.0;
-            return d2 + dn * dn;
-        }
+    const double *sl = node_slab(v, nd);
+    if (sl) {
+        const v4d zero = {0.0, 0.0, 0.0, 0.0};
+        v4d vc = zero, x = zero;
+        slab_blocks(q, sl, sl + m, 0, m & ~3, &vc, &x);
+        return slab_from(q, sl, m, vc, x);
     }
     return box_d2(b->box + (size_t)nd * b->bstride, q, m, limit);
 }
@@ -1086,6 +1159,210 @@ sl2i_bvh_lower_m(const sl2i_bvh *b, const sl2i_bvh_view *v, const double *q, int
         *visits += nvis;
     }
     return hn > 0 && h[0].d < best2 ? h[0].d : best2;
+}
+
+/* ---------------------------------------------------------- group query
+ *
+ * K queries that agree in their first st coordinates (the sign vectors of
+ * one FBS band: they differ only in the band's signs) walk the tree
+ * together. Every bound and every point-triangle value is formed as the
+ * single query forms it, with the shared blocks summed once and each
+ * query's own blocks added after them in the same order, so each query
+ * gets exactly the value, triangle and point that sl2i_bvh_nearest_m
+ * gives it; only the work is shared. A node is entered while any query
+ * can still improve in it, and each query is tested only where its own
+ * bound allows. */
+
+/* The bounds of node nd for the queries in mask; shared: row 0 of q. */
+SL2_INLINE void
+group_bound(const sl2i_bvh *b, const sl2i_bvh_view *v, int32_t nd, int st, const double *q, size_t qs,
+            uint32_t mask, double maxthr, double *d)
+{
+    const int m = v->m, m4 = m & ~3;
+    const double *sl = node_slab(v, nd);
+    const v4d zero = {0.0, 0.0, 0.0, 0.0};
+    if (sl) {
+        v4d vc0 = zero, x0 = zero;
+        slab_blocks(q, sl, sl + m, 0, st, &vc0, &x0);
+        for (uint32_t mm = mask; mm; mm &= mm - 1) {
+            int k = __builtin_ctz(mm);
+            const double *qk = q + (size_t)k * qs;
+            v4d vc = vc0, x = x0;
+            slab_blocks(qk, sl, sl + m, st, m4, &vc, &x);
+            d[k] = slab_from(qk, sl, m, vc, x);
+        }
+        return;
+    }
+    /* box_d2 checks its limit after every block: a shared part already
+     * above every query's limit ends them all (as box_d2 would) */
+    const double *box = b->box + (size_t)nd * b->bstride;
+    double d0 = 0.0;
+    for (int k = 0; k + 4 <= st; k += 4) {
+        box_blocks(box, q, k, k + 4, &d0);
+        if (d0 > maxthr) {
+            for (uint32_t mm = mask; mm; mm &= mm - 1) {
+                d[__builtin_ctz(mm)] = d0;
+            }
+            return;
+        }
+    }
+    for (uint32_t mm = mask; mm; mm &= mm - 1) {
+        int k = __builtin_ctz(mm);
+        const double *qk = q + (size_t)k * qs;
+        double dk = d0;
+        box_blocks(box, qk, st, m4, &dk);
+        for (int c = m4; c < m; c++) {
+            double a = box[BX(c)] - qk[c], e = qk[c] - box[BX(c) + 4];
+            e = a > e ? a : e;
+            e = e > 0.0 ? e : 0.0;
+            dk += e * e;
+        }
+        d[k] = dk;
+    }
+}
+
+SL2_HOT void
+sl2i_bvh_nearest_group(const sl2i_bvh *b, const sl2i_bvh_view *v, int st, int K, const double *q, size_t qs,
+                       int32_t hint, const double *bound2, sl2i_hit *hit, uint64_t *visits)
+{
+    const int m = v->m, m4 = m & ~3;
+    if (K < 1 || K > SL2I_GROUP_MAX || st < 0 || (st & 3) || m - st > 4) {
+        for (int k = 0; k < K; k++) {
+            sl2i_bvh_nearest_m(b, v, q + (size_t)k * qs, hint, bound2[k], &hit[k], visits);
+        }
+        return;
+    }
+    const double *gram = v->gram;
+    const size_t gs = b->gstride;
+    const v4d zero = {0.0, 0.0, 0.0, 0.0};
+    double best2[SL2I_GROUP_MAX], thr[SL2I_GROUP_MAX], bs[SL2I_GROUP_MAX], bt[SL2I_GROUP_MAX];
+    int32_t bestf[SL2I_GROUP_MAX];
+    uint64_t nvis = 0;
+    const uint32_t all = (1u << K) - 1u;
+    for (int k = 0; k < K; k++) {
+        best2[k] = bound2[k];
+        bestf[k] = -1;
+        bs[k] = bt[k] = 0.0;
+    }
+    if (hint >= 0 && (size_t)hint < b->nt) {
+        size_t sl = (size_t)b->slot[hint];
+        const double *g = b->geo + sl * gs, *gm = gram + SL2I_GRAM * sl;
+        dots3 a0 = {zero, zero, zero};
+        dots_blocks(q, g, 0, st, &a0);
+        for (int k = 0; k < K; k++) {
+            const double *qk = q + (size_t)k * qs;
+            dots3 a = a0;
+            dots_blocks(qk, g, st, m4, &a);
+            double s = 0.0, t = 0.0;
+            double f = pt_from(qk, g, gm, m, best2[k], &a, &s, &t);
+            nvis++;
+            if (f <= best2[k]) {
+                best2[k] = f;
+                bestf[k] = hint;
+                bs[k] = s;
+                bt[k] = t;
+            }
+        }
+    }
+    double maxthr = 0.0;
+    for (int k = 0; k < K; k++) {
+        thr[k] = prune_thr(best2[k], b->tol);
+        maxthr = thr[k] > maxthr ? thr[k] : maxthr;
+    }
+    int32_t stack[STACK_MAX];
+    uint32_t smask[STACK_MAX];
+    double sd[STACK_MAX][SL2I_GROUP_MAX]; /* bounds when pushed; re-tested on pop */
+    int sp = 0;
+    double dc[2][SL2I_GROUP_MAX];
+    group_bound(b, v, 0, st, q, qs, all, maxthr, dc[0]);
+    uint32_t m0 = 0;
+    for (int k = 0; k < K; k++) {
+        m0 |= dc[0][k] <= thr[k] ? 1u << k : 0u;
+    }
+    if (m0) {
+        stack[sp] = 0;
+        smask[sp] = m0;
+        memcpy(sd[sp++], dc[0], (size_t)K * sizeof(double));
+    }
+    while (sp > 0) {
+        sp--;
+        uint32_t mask = 0;
+        for (uint32_t mm = smask[sp]; mm; mm &= mm - 1) {
+            int k = __builtin_ctz(mm);
+            mask |= sd[sp][k] <= thr[k] ? 1u << k : 0u;
+        }
+        if (!mask) {
+            continue;
+        }
+        int32_t nd = stack[sp];
+        int32_t first = b->node[2 * nd], count = b->node[2 * nd + 1];
+        if (count > 0) {
+            for (int32_t i = first; i < first + count; i++) {
+                int32_t f = b->face[i];
+                if (f == hint) {
+                    continue;
+                }
+                const double *g = b->geo + (size_t)i * gs, *gm = gram + SL2I_GRAM * (size_t)i;
+                dots3 a0 = {zero, zero, zero};
+                dots_blocks(q, g, 0, st, &a0);
+                for (uint32_t mm = mask; mm; mm &= mm - 1) {
+                    int k = __builtin_ctz(mm);
+                    const double *qk = q + (size_t)k * qs;
+                    dots3 a = a0;
+                    dots_blocks(qk, g, st, m4, &a);
+                    double s = 0.0, t = 0.0;
+                    double d = pt_from(qk, g, gm, m, best2[k], &a, &s, &t);
+                    nvis++;
+                    if (d < best2[k] || (d == best2[k] && (bestf[k] < 0 || f < bestf[k]))) {
+                        best2[k] = d;
+                        bestf[k] = f;
+                        bs[k] = s;
+                        bt[k] = t;
+                        thr[k] = prune_thr(d, b->tol);
+                    }
+                }
+            }
+            continue;
+        }
+        maxthr = 0.0;
+        for (uint32_t mm = mask; mm; mm &= mm - 1) {
+            int k = __builtin_ctz(mm);
+            maxthr = thr[k] > maxthr ? thr[k] : maxthr;
+        }
+        uint32_t cm[2] = {0, 0};
+        double cmin[2] = {INFINITY, INFINITY};
+        for (int c = 0; c < 2; c++) {
+            group_bound(b, v, first + c, st, q, qs, mask, maxthr, dc[c]);
+            for (uint32_t mm = mask; mm; mm &= mm - 1) {
+                int k = __builtin_ctz(mm);
+                if (dc[c][k] <= thr[k]) {
+                    cm[c] |= 1u << k;
+                    cmin[c] = dc[c][k] < cmin[c] ? dc[c][k] : cmin[c];
+                }
+            }
+        }
+        /* the nearer child (smallest bound of a query it holds) on top */
+        int near = cmin[1] < cmin[0] ? 1 : 0, far = 1 - near;
+        if (cm[far]) {
+            stack[sp] = first + far;
+            smask[sp] = cm[far];
+            memcpy(sd[sp++], dc[far], (size_t)K * sizeof(double));
+        }
+        if (cm[near]) {
+            stack[sp] = first + near;
+            smask[sp] = cm[near];
+            memcpy(sd[sp++], dc[near], (size_t)K * sizeof(double));
+        }
+    }
+    for (int k = 0; k < K; k++) {
+        hit[k].d2 = best2[k];
+        hit[k].face = bestf[k];
+        hit[k].s = bs[k];
+        hit[k].t = bt[k];
+    }
+    if (visits) {
+        *visits += nvis;
+    }
 }
 
 void

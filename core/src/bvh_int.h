@@ -105,6 +105,16 @@ void sl2i_bvh_view_free(sl2i_bvh_view *v);
 void sl2i_bvh_nearest_m(const sl2i_bvh *b, const sl2i_bvh_view *v, const double *q, int32_t hint,
                         double bound2, sl2i_hit *hit, uint64_t *visits);
 
+/* As sl2i_bvh_nearest_m for K <= SL2I_GROUP_MAX queries at once (rows of
+ * q, qs doubles apart) that are equal in their first st coordinates, with
+ * st a multiple of 4 and m - st <= 4 (one FBS band's sign vectors); one
+ * hint, a bound per query. hit[k] is exactly what sl2i_bvh_nearest_m
+ * gives query k; the traversal and the shared coordinates' arithmetic are
+ * done once. Other shapes of group are answered query by query. */
+#define SL2I_GROUP_MAX 16
+void sl2i_bvh_nearest_group(const sl2i_bvh *b, const sl2i_bvh_view *v, int st, int K, const double *q,
+                            size_t qs, int32_t hint, const double *bound2, sl2i_hit *hit, uint64_t *visits);
+
 /* A lower bound of the squared distance from q to the triangles (first m
  * coordinates) from a best-first descent that expands at most max_expand
  * nodes: the smallest of the best triangle found and the node bounds of

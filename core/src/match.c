@@ -259,7 +259,20 @@ typedef struct search {
     pool pool;
     double *lb[2];           /* per-vertex lower bounds, current candidate */
     int32_t *order[2];       /* processing order, current candidate */
-    double *key[2];
+    double *key[2];          /* order_vertices: vertex i's key, the most its term can rise */
+    uint8_t *bucket[2];      /* order_vertices: vertex i's bucket */
+    double *wub[2];          /* order_vertices: A_i times vertex i's distance to the known point */
+    double keysum[2];        /* order_vertices: the sum of the keys */
+    /* Deferred candidates of the current FBS level (see evaluate_group):
+     * per slot a gamma, its lower bounds and its results per direction;
+     * gkey: the keys of the deferred candidates summed (their common
+     * processing order). nslots = 0: bands that are no group's shape. */
+    int nslots, ndefer;
+    uint64_t dgamma[SL2I_GROUP_MAX];
+    double *dlb[SL2I_GROUP_MAX][2];
+    double *dub[SL2I_GROUP_MAX][2]; /* A_i times an upper bound of vertex i's distance */
+    vbuf dres[SL2I_GROUP_MAX][2];
+    double *gkey[2];
     void *arena;             /* the block the per-vertex arrays above and the levels' are carved from */
     double tol;              /* absolute distance tolerance */
     double scale;
@@ -417,11 +430,42 @@ typedef struct evaljob {
     size_t nch[2], nitems;
     atomic_size_t next;
     atomic_int abandoned;
+    atomic_int futile;       /* screening: the pass cannot end its candidate */
     pthread_mutex_t mu;
     double V[2];             /* running lower bounds of the directed means */
+    double gain[2], kdone[2]; /* screening: gains and keys of the vertices done */
+    size_t ndone[2];
     atomic_uint_fast64_t visits;
     atomic_uint_fast64_t queries;
 } evaljob;
+
+/* A screening pass stops as futile (and the exact pass takes over) once,
+ * in both directions, the gains so far, extrapolated over the keys left at
+ * the rate gain / key of the vertices done, cannot lift the running value
+ * past thr: a key bounds its vertex's gain, and the vertices come in
+ * decreasing key order. Measured on the bench pairs, every pass that ended
+ * its candidate kept a rate above 0.19 and a failing one fell to 0.01-0.3:
+ * such a pass cost a full sweep over both surfaces for nothing. Only the
+ * order of work changes, never a value. SCREEN_SAMPLE vertices per
+ * direction come first. */
+#define SCREEN_SAMPLE (2 * CHUNK)
+
+static bool
+screen_futile(const evaljob *j)
+{
+    const search *s = j->s;
+    for (int d = 0; d < 2; d++) {
+        if (j->ndone[d] < SCREEN_SAMPLE && j->ndone[d] < s->nq[d]) {
+            return false;
+        }
+        double rest = s->keysum[d] - j->kdone[d];
+        double rate = j->kdone[d] > 0.0 ? j->gain[d] / j->kdone[d] : 1.0;
+        if (j->V[d] + rate * (rest > 0.0 ? rest : 0.0) > j->thr) {
+            return false;
+        }
+    }
+    return true;
+}
 
 /* Screening pass over one chunk: raise each vertex's lower bound with a
  * bounded best-first descent (sl2i_bvh_lower_m) and add the gain to the
@@ -438,11 +482,13 @@ lower_item(evaljob *j, int dn, size_t chunk)
     const int32_t *order = s->order[dn];
     size_t nq = s->nq[dn];
     size_t lo = chunk * CHUNK, hi = lo + CHUNK < nq ? lo + CHUNK : nq;
-    double acc = 0.0;
+    const double *key = s->key[dn];
+    double acc = 0.0, kacc = 0.0;
     uint64_t vis = 0;
     double q[SL2_MAX_DIM];
     for (size_t pos = lo; pos < hi; pos++) {
         size_t i = (size_t)order[pos];
+        kacc += key[i];
         if (!(wts[i] > 0.0)) {
             continue;
         }
@@ -458,8 +504,13 @@ lower_item(evaljob *j, int dn, size_t chunk)
     atomic_fetch_add(&j->visits, vis);
     pthread_mutex_lock(&j->mu);
     j->V[dn] += acc;
+    j->gain[dn] += acc;
+    j->kdone[dn] += kacc;
+    j->ndone[dn] += hi - lo;
     if (j->V[dn] > j->thr) {
         atomic_store(&j->abandoned, 1);
+    } else if (screen_futile(j)) {
+        atomic_store(&j->futile, 1);
     }
     pthread_mutex_unlock(&j->mu);
 }
@@ -533,7 +584,7 @@ eval_worker(void *arg)
 {
     evaljob *j = arg;
     for (;;) {
-        if (atomic_load(&j->abandoned)) {
+        if (atomic_load(&j->abandoned) || atomic_load(&j->futile)) {
             return;
         }
         size_t k = atomic_fetch_add(&j->next, 1);
@@ -583,6 +634,7 @@ run_pass(search *s, level *lv, uint64_t gamma, double thr, const int32_t *const 
     j.nitems = j.nch[0] + j.nch[1];
     atomic_init(&j.next, 0);
     atomic_init(&j.abandoned, 0);
+    atomic_init(&j.futile, 0);
     atomic_init(&j.visits, 0);
     atomic_init(&j.queries, 0);
     j.V[0] = V0[0];
@@ -608,9 +660,11 @@ weighted_sum(const double *w, const double *x, size_t n)
 
 /* Evaluate gamma at level lv into lv->cur. Returns true when complete
  * (values in lv->cur_val, summed in vertex order), false when abandoned. */
-static bool
+enum { EV_ABANDONED = 0, EV_COMPLETE = 1, EV_SCREENED = 2 };
+
+static int
 evaluate(search *s, level *lv, uint64_t gamma, double thr, bool have_lb, double lbsum[2],
-         const int32_t *const hint[2], bool use_order)
+         const int32_t *const hint[2], bool use_order, bool screen_only)
 {
     if (have_lb && use_order && thr < INFINITY && SCREEN_EXPAND > 0 &&
         (lv->scr_kills > 0 || lv->scr_tries < SCREEN_PROBE)) {
@@ -620,20 +674,23 @@ evaluate(search *s, level *lv, uint64_t gamma, double thr, bool have_lb, double 
         lv->scr_tries++;
         if (!run_pass(s, lv, gamma, thr, hint, SCREEN_EXPAND, true, true, lbsum)) {
             lv->scr_kills++;
-            return false;
+            return EV_ABANDONED;
         }
         for (int d = 0; d < 2; d++) {
             lbsum[d] = weighted_sum(s->emb[d]->weights, s->lb[d], s->nq[d]);
         }
     }
+    if (screen_only) {
+        return EV_SCREENED;
+    }
     const double zero[2] = {0.0, 0.0};
     if (!run_pass(s, lv, gamma, thr, hint, 0, have_lb, use_order, have_lb ? lbsum : zero)) {
-        return false;
+        return EV_ABANDONED;
     }
     for (int d = 0; d < 2; d++) {
         lv->cur_val[d] = weighted_sum(s->emb[d]->weights, lv->cur[d].d, s->nq[d]);
     }
-    return true;
+    return EV_COMPLETE;
 }
 
 /* Margin added to a best value before anything is abandoned: far above
@@ -801,6 +858,30 @@ typedef struct ordjob {
     bool sib; /* the known points are the best sibling's (else the parent's) */
 } ordjob;
 
+/* order: the n vertices by decreasing key (>= 0, largest kmax), bucket
+ * b = floor(-2 log2(key / kmax)) clamped, 0 holding the largest; bk:
+ * scratch */
+static void
+bucket_order(const double *key, double kmax, size_t n, uint8_t *bk, int32_t *order)
+{
+    size_t cnt[ORDER_BUCKETS + 1] = {0};
+    for (size_t i = 0; i < n; i++) {
+        int b = ORDER_BUCKETS - 1;
+        if (key[i] > 0.0 && kmax > 0.0) {
+            double l = -2.0 * log2(key[i] / kmax);
+            b = l < (double)(ORDER_BUCKETS - 1) ? (int)l : ORDER_BUCKETS - 1;
+        }
+        bk[i] = (uint8_t)b;
+        cnt[b + 1]++;
+    }
+    for (int b = 0; b < ORDER_BUCKETS; b++) {
+        cnt[b + 1] += cnt[b];
+    }
+    for (size_t i = 0; i < n; i++) {
+        order[cnt[bk[i]]++] = (int32_t)i;
+    }
+}
+
 static void
 order_dir(void *ctx, size_t dn)
 {
@@ -814,28 +895,21 @@ order_dir(void *ctx, size_t dn)
     const double *base = j->sib ? lv->sib_base[dn] : lv->par_base[dn];
     const double *band = j->sib ? lv->sib_band[dn] : lv->par_band[dn];
     double *key = s->key[dn];
-    double kmax = 0.0;
+    uint8_t *bk = s->bucket[dn];
+    double kmax = 0.0, ksum = 0.0;
     for (size_t i = 0; i < s->nq[dn]; i++) {
-        key[i] = qe->weights[i] * (split_dist(qe, lv, j->gamma, base, band, i) - s->lb[dn][i]);
-        kmax = key[i] > kmax ? key[i] : kmax;
-    }
-    size_t cnt[ORDER_BUCKETS + 1] = {0};
-    /* bucket b = floor(-2 log2(key / kmax)), clamped; 0 holds the largest */
-    for (size_t i = 0; i < s->nq[dn]; i++) {
-        int b = ORDER_BUCKETS - 1;
-        if (key[i] > 0.0 && kmax > 0.0) {
-            double l = -2.0 * log2(key[i] / kmax);
-            b = l < (double)(ORDER_BUCKETS - 1) ? (int)l : ORDER_BUCKETS - 1;
+        double wu = qe->weights[i] * split_dist(qe, lv, j->gamma, base, band, i);
+        if (s->wub[dn]) {
+            s->wub[dn][i] = wu;
         }
-        key[i] = (double)b; /* the key itself is not needed any more */
-        cnt[b + 1]++;
+        double k = wu - qe->weights[i] * s->lb[dn][i];
+        k = k > 0.0 ? k : 0.0;
+        key[i] = k;
+        ksum += k;
+        kmax = k > kmax ? k : kmax;
     }
-    for (int b = 0; b < ORDER_BUCKETS; b++) {
-        cnt[b + 1] += cnt[b];
-    }
-    for (size_t i = 0; i < s->nq[dn]; i++) {
-        s->order[dn][cnt[(int)key[i]]++] = (int32_t)i;
-    }
+    s->keysum[dn] = ksum;
+    bucket_order(key, kmax, s->nq[dn], bk, s->order[dn]);
 }
 
 /* both directions in parallel; sib: order by the distances to the best
@@ -877,13 +951,45 @@ swap_vbuf(vbuf *x, vbuf *y)
     *y = t;
 }
 
-enum { ABANDONED = 0, COMPLETE_REF = 1, COMPLETE = 2 };
+enum { ABANDONED = 0, COMPLETE_REF = 1, COMPLETE = 2, DEFERRED = 3 };
+
+/* Whether lv's candidates can be deferred to a group evaluation: slots,
+ * a reference to beat, and a band the group query takes. */
+static bool
+can_defer(const search *s, const level *lv)
+{
+    return s->nslots > 0 && lv->have_ref && (lv->start & 3) == 0 && lv->m - lv->start <= 4 &&
+           lv->m - lv->start <= SL2I_GROUP_MAX && s->ndefer < s->nslots;
+}
+
+/* A completed evaluation (values in vals, results in res) against the
+ * level's reference; the better one (ties: the lower gamma) becomes it,
+ * res then holding the old reference's buffers. */
+static bool
+take_if_better(level *lv, uint64_t gamma, const double vals[2], vbuf res[2])
+{
+    double v = fmax(vals[0], vals[1]);
+    double r = fmax(lv->ref_val[0], lv->ref_val[1]);
+    if (!lv->have_ref || v < r || (v == r && gamma < lv->ref_gamma)) {
+        swap_vbuf(&res[0], &lv->ref[0]);
+        swap_vbuf(&res[1], &lv->ref[1]);
+        lv->ref_val[0] = vals[0];
+        lv->ref_val[1] = vals[1];
+        lv->have_ref = true;
+        lv->sib_ok = false;
+        lv->ref_gamma = gamma;
+        return true;
+    }
+    return false;
+}
 
 /* Evaluate one sign vector at level lv (children of `parent`, NULL at the
  * first level) unless bounds prove it exceeds thr. A complete evaluation
- * that beats the best sibling becomes the level's reference. */
+ * that beats the best sibling becomes the level's reference. defer: a
+ * candidate that screening does not end is left for evaluate_group
+ * (DEFERRED) when the level allows it. */
 static int
-consider(search *s, level *lv, uint64_t gamma, const vbuf *parent, double thr)
+consider(search *s, level *lv, uint64_t gamma, const vbuf *parent, double thr, bool defer)
 {
     s->sign_vectors++;
     double lbsum[2] = {0.0, 0.0};
@@ -898,23 +1004,260 @@ consider(search *s, level *lv, uint64_t gamma, const vbuf *parent, double thr)
     if (use_order) {
         order_vertices(s, lv, gamma, lv->have_ref);
     }
-    if (!evaluate(s, lv, gamma, thr, have_lb, lbsum, hint, use_order)) {
+    defer = defer && use_order && can_defer(s, lv);
+    int ev = evaluate(s, lv, gamma, thr, have_lb, lbsum, hint, use_order, defer);
+    if (ev == EV_ABANDONED) {
         s->pruned++;
         return ABANDONED;
     }
-    double v = fmax(lv->cur_val[0], lv->cur_val[1]);
-    double r = fmax(lv->ref_val[0], lv->ref_val[1]);
-    if (!lv->have_ref || v < r || (v == r && gamma < lv->ref_gamma)) {
-        swap_vbuf(&lv->cur[0], &lv->ref[0]);
-        swap_vbuf(&lv->cur[1], &lv->ref[1]);
-        lv->ref_val[0] = lv->cur_val[0];
-        lv->ref_val[1] = lv->cur_val[1];
-        lv->have_ref = true;
-        lv->sib_ok = false;
-        lv->ref_gamma = gamma;
-        return COMPLETE_REF;
+    if (ev == EV_SCREENED) {
+        int g = s->ndefer++;
+        s->dgamma[g] = gamma;
+        for (int d = 0; d < 2; d++) {
+            memcpy(s->dlb[g][d], s->lb[d], s->nq[d] * sizeof(double));
+            memcpy(s->dub[g][d], s->wub[d], s->nq[d] * sizeof(double));
+            double *gk = s->gkey[d];
+            const double *k = s->key[d];
+            if (g == 0) {
+                memcpy(gk, k, s->nq[d] * sizeof(double));
+            } else {
+                for (size_t i = 0; i < s->nq[d]; i++) {
+                    gk[i] += k[i];
+                }
+            }
+        }
+        return DEFERRED;
     }
-    return COMPLETE;
+    return take_if_better(lv, gamma, lv->cur_val, lv->cur) ? COMPLETE_REF : COMPLETE;
+}
+
+/* ------------------------------------------------- deferred candidates
+ *
+ * Where screening cannot end a level's losing candidates (their flipped
+ * points are about as far from the other surface as the winner's: every
+ * cross-class pair), each would need a long exact pass of its own. They
+ * are deferred and evaluated together: one pass over the vertices in the
+ * order of their summed keys, one group query per vertex for all
+ * candidates still alive (sl2i_bvh_nearest_group: the coordinates before
+ * the band are shared), each candidate with its own lower bounds, budget
+ * and running value, abandoned as it would be alone. A candidate that
+ * completes has exactly the values it would have alone; the winner is the
+ * same (the smallest value, ties to the lower gamma). Without the
+ * reference changing in between, all were given the same threshold. */
+typedef struct grpjob {
+    search *s;
+    level *lv;
+    double thr;
+    const int32_t *hint[2];
+    size_t nch[2], nitems;
+    atomic_size_t next;
+    atomic_uint gone; /* bit g: slot g abandoned */
+    pthread_mutex_t mu;
+    double V[SL2I_GROUP_MAX][2];
+    /* U: upper bounds of the directed means (computed terms plus the
+     * known points' distances of the rest); a candidate whose value is
+     * proven above the margin of another's U cannot win, so thr drops to
+     * the smallest U's margin as candidates progress, as it would drop in
+     * turn for candidates evaluated one by one */
+    double U[SL2I_GROUP_MAX][2];
+    atomic_uint_fast64_t visits, queries;
+} grpjob;
+
+/* min(thr, the margin of the smallest upper bound of a candidate alive);
+ * under j->mu */
+static double
+group_thr(const grpjob *j, uint32_t gone)
+{
+    double t = j->thr;
+    for (int g = 0; g < j->s->ndefer; g++) {
+        if (!((gone >> g) & 1u)) {
+            double u = margin_thr(j->s, fmax(j->U[g][0], j->U[g][1]));
+            t = u < t ? u : t;
+        }
+    }
+    return t;
+}
+
+static void
+group_item(grpjob *j, int dn, size_t chunk)
+{
+    search *s = j->s;
+    level *lv = j->lv;
+    const sl2_embed *qe = s->emb[dn];
+    const int m = lv->m, dim = qe->dim, K = s->ndefer;
+    const uint32_t allk = (1u << K) - 1u;
+    const double *wts = qe->weights;
+    const int32_t *order = s->order[dn];
+    size_t nq = s->nq[dn];
+    size_t lo = chunk * CHUNK, hi = lo + CHUNK < nq ? lo + CHUNK : nq;
+    uint32_t alive = ~atomic_load(&j->gone) & allk;
+    if (!alive) {
+        return;
+    }
+    double vsnap[SL2I_GROUP_MAX], acc[SL2I_GROUP_MAX] = {0}, uacc[SL2I_GROUP_MAX] = {0};
+    pthread_mutex_lock(&j->mu);
+    for (int g = 0; g < K; g++) {
+        vsnap[g] = j->V[g][dn];
+    }
+    const double thr = group_thr(j, atomic_load(&j->gone));
+    pthread_mutex_unlock(&j->mu);
+    uint32_t lost = 0;
+    uint64_t vis = 0, nqd = 0;
+    double rows[SL2I_GROUP_MAX * SL2_MAX_DIM], b2[SL2I_GROUP_MAX];
+    int slot[SL2I_GROUP_MAX];
+    sl2i_hit hits[SL2I_GROUP_MAX];
+    for (size_t pos = lo; pos < hi && alive; pos++) {
+        size_t i = (size_t)order[pos];
+        int nk = 0;
+        for (uint32_t mm = alive; mm; mm &= mm - 1) {
+            int g = __builtin_ctz(mm);
+            flip_query(qe->points + i * (size_t)dim, m, s->dgamma[g], rows + (size_t)nk * (size_t)m);
+            double bound2 = INFINITY;
+            if (wts[i] > 0.0) {
+                double budget = s->dlb[g][dn][i] + (thr - (vsnap[g] + acc[g])) / wts[i];
+                budget = budget > 0.0 ? budget : 0.0;
+                bound2 = budget * budget;
+            }
+            b2[nk] = bound2;
+            slot[nk++] = g;
+        }
+        int32_t hint = j->hint[dn] ? j->hint[dn][i] : -1;
+        sl2i_bvh_nearest_group(s->tree[dn], &lv->view[dn], lv->start, nk, rows, (size_t)m, hint, b2, hits, &vis);
+        nqd += (uint64_t)nk;
+        for (int t = 0; t < nk; t++) {
+            int g = slot[t];
+            if (hits[t].face < 0) {
+                alive &= ~(1u << g);
+                lost |= 1u << g;
+                continue;
+            }
+            vbuf *out = &s->dres[g][dn];
+            double d = sqrt(hits[t].d2);
+            out->d[i] = d;
+            out->tri[i] = hits[t].face;
+            out->st[2 * i] = hits[t].s;
+            out->st[2 * i + 1] = hits[t].t;
+            acc[g] += wts[i] * (d - s->dlb[g][dn][i]);
+            uacc[g] += wts[i] * d - s->dub[g][dn][i];
+        }
+    }
+    atomic_fetch_add(&j->visits, vis);
+    atomic_fetch_add(&j->queries, nqd);
+    pthread_mutex_lock(&j->mu);
+    uint32_t over = lost | atomic_load(&j->gone);
+    for (int g = 0; g < K; g++) {
+        if (!((over >> g) & 1u)) {
+            j->V[g][dn] += acc[g];
+            j->U[g][dn] += uacc[g];
+        }
+    }
+    const double t2 = group_thr(j, over);
+    for (int g = 0; g < K; g++) {
+        if (!((over >> g) & 1u) && (j->V[g][0] > t2 || j->V[g][1] > t2)) {
+            over |= 1u << g;
+        }
+    }
+    atomic_fetch_or(&j->gone, over);
+    pthread_mutex_unlock(&j->mu);
+}
+
+static void
+group_worker(void *arg)
+{
+    grpjob *j = arg;
+    const uint32_t allk = (1u << j->s->ndefer) - 1u;
+    for (;;) {
+        if ((atomic_load(&j->gone) & allk) == allk) {
+            return;
+        }
+        size_t k = atomic_fetch_add(&j->next, 1);
+        if (k >= j->nitems) {
+            return;
+        }
+        size_t both = j->nch[0] < j->nch[1] ? j->nch[0] : j->nch[1];
+        int dn;
+        size_t c;
+        if (k < 2 * both) {
+            dn = (int)(k & 1);
+            c = k >> 1;
+        } else {
+            dn = j->nch[0] > j->nch[1] ? 0 : 1;
+            c = k - both;
+        }
+        group_item(j, dn, c);
+    }
+}
+
+typedef struct gordjob {
+    search *s;
+} gordjob;
+
+static void
+group_order_dir(void *ctx, size_t dn)
+{
+    search *s = ((gordjob *)ctx)->s;
+    double kmax = 0.0;
+    for (size_t i = 0; i < s->nq[dn]; i++) {
+        kmax = s->gkey[dn][i] > kmax ? s->gkey[dn][i] : kmax;
+    }
+    bucket_order(s->gkey[dn], kmax, s->nq[dn], s->bucket[dn], s->order[dn]);
+}
+
+/* Evaluate the s->ndefer deferred candidates of lv against thr; the ones
+ * that complete compete for the reference in deferral order. Returns
+ * the number abandoned. */
+static int
+evaluate_group(search *s, level *lv, double thr)
+{
+    const int K = s->ndefer;
+    gordjob oj = {s};
+    pool_for(&s->pool, 2, group_order_dir, &oj);
+    grpjob j;
+    memset(&j, 0, sizeof(j));
+    j.s = s;
+    j.lv = lv;
+    j.thr = thr;
+    j.hint[0] = lv->ref[0].tri;
+    j.hint[1] = lv->ref[1].tri;
+    j.nch[0] = (s->nq[0] + CHUNK - 1) / CHUNK;
+    j.nch[1] = (s->nq[1] + CHUNK - 1) / CHUNK;
+    j.nitems = j.nch[0] + j.nch[1];
+    atomic_init(&j.next, 0);
+    atomic_init(&j.gone, 0);
+    atomic_init(&j.visits, 0);
+    atomic_init(&j.queries, 0);
+    for (int g = 0; g < K; g++) {
+        for (int d = 0; d < 2; d++) {
+            j.V[g][d] = weighted_sum(s->emb[d]->weights, s->dlb[g][d], s->nq[d]);
+            j.U[g][d] = 0.0;
+            for (size_t i = 0; i < s->nq[d]; i++) {
+                j.U[g][d] += s->dub[g][d][i];
+            }
+            if (j.V[g][d] > thr) {
+                atomic_fetch_or(&j.gone, 1u << g);
+            }
+        }
+    }
+    pthread_mutex_init(&j.mu, NULL);
+    pool_run(&s->pool, group_worker, &j);
+    pthread_mutex_destroy(&j.mu);
+    s->visits += atomic_load(&j.visits);
+    s->queries += atomic_load(&j.queries);
+    uint32_t gone = atomic_load(&j.gone);
+    int abandoned = 0;
+    for (int g = 0; g < K; g++) {
+        if ((gone >> g) & 1u) {
+            s->pruned++;
+            abandoned++;
+            continue;
+        }
+        double vals[2];
+        for (int d = 0; d < 2; d++) {
+            vals[d] = weighted_sum(s->emb[d]->weights, s->dres[g][d].d, s->nq[d]);
+        }
+        take_if_better(lv, s->dgamma[g], vals, s->dres[g]);
+    }
+    return abandoned;
 }
 
 typedef struct cand {
@@ -1042,7 +1385,7 @@ run_fbs(search *s, bool keep_trees, sl2_error *err)
             double thr = lv->have_ref ? margin_thr(s, fmax(lv->ref_val[0], lv->ref_val[1])) : INFINITY;
             bool by_cut;
             thr = cut_min(s, thr, &by_cut);
-            if (consider(s, lv, cs[c].gamma, parent, thr) == ABANDONED && by_cut) {
+            if (consider(s, lv, cs[c].gamma, parent, thr, true) == ABANDONED && by_cut) {
                 cut_any = true;
             }
             s->covered += 1.0;
@@ -1050,6 +1393,19 @@ run_fbs(search *s, bool keep_trees, sl2_error *err)
                 break;
             }
         }
+        if (st == SL2_OK && s->ndefer > 0) {
+            /* the reference has not changed since the first deferral, so
+             * every deferred candidate was given this threshold */
+            bool by_cut;
+            double thr = cut_min(s, margin_thr(s, fmax(lv->ref_val[0], lv->ref_val[1])), &by_cut);
+            if (evaluate_group(s, lv, thr) > 0 && by_cut) {
+                cut_any = true;
+            }
+            if ((st = report(s, err)) != SL2_OK) {
+                break;
+            }
+        }
+        s->ndefer = 0;
         parent = lv->ref;
         pgamma = lv->ref_gamma;
         if (st == SL2_OK && fbs_above(s, lv, cut_any, k == s->nlev - 1)) {
@@ -1087,7 +1443,7 @@ expand(search *s, int k, uint64_t pgamma, const vbuf *parent, cand *cbuf, sl2_er
     for (size_t c = 0; c < nc && st == SL2_OK; c++) {
         uint64_t g = cs[c].gamma;
         bool by_cut;
-        int r = consider(s, lv, g, parent, cut_min(s, margin_thr(s, s->best), &by_cut));
+        int r = consider(s, lv, g, parent, cut_min(s, margin_thr(s, s->best), &by_cut), false);
         if (r == ABANDONED) {
             s->cut_any |= by_cut;
             s->covered += leaves;
@@ -1148,6 +1504,13 @@ search_init(search *s, const sl2_embed *a, const sl2_embed *b, int n, int n0, in
         s->lev[k].start = k * n0;
         s->lev[k].m = s->lev[k].start + n0 < n ? s->lev[k].start + n0 : n;
     }
+    /* FBS levels whose band is a group's shape (a whole block of 4 or the
+     * last, shorter one: n0 = 4) defer the candidates that screening
+     * cannot end and evaluate them together */
+    s->nslots = 0;
+    if (ok && n0 == 4) {
+        s->nslots = (1 << n0) - 1;
+    }
     /* count, allocate, carve (mesh sizes are bounded by the readers'
      * limits, far below an overflow of the total) */
     carver c = {NULL, 0};
@@ -1164,10 +1527,22 @@ search_init(search *s, const sl2_embed *a, const sl2_embed *b, int n, int n0, in
                 lv->sib_band[d] = carve(&c, s->nq[d], w * sizeof(double));
             }
         }
+        for (int g = 0; g < s->nslots; g++) {
+            for (int d = 0; d < 2; d++) {
+                s->dlb[g][d] = carve(&c, s->nq[d], sizeof(double));
+                s->dub[g][d] = carve(&c, s->nq[d], sizeof(double));
+                vbuf_carve(&c, &s->dres[g][d], s->nq[d]);
+            }
+        }
         for (int d = 0; d < 2; d++) {
+            if (s->nslots > 0) {
+                s->gkey[d] = carve(&c, s->nq[d], sizeof(double));
+                s->wub[d] = carve(&c, s->nq[d], sizeof(double));
+            }
             s->lb[d] = carve(&c, s->nq[d], sizeof(double));
             s->order[d] = carve(&c, s->nq[d], sizeof(int32_t));
             s->key[d] = carve(&c, s->nq[d], sizeof(double));
+            s->bucket[d] = carve(&c, s->nq[d], sizeof(uint8_t));
         }
         if (pass == 0) {
             s->arena = sl2i_malloc_big(c.used, 1);
@@ -1329,7 +1704,7 @@ sl2_distance_signed(const sl2_embed *a, const sl2_embed *b, int n, uint64_t sign
     if ((st = level_trees(&s, lv, NULL, err)) == SL2_OK) {
         const int32_t *hint[2] = {NULL, NULL};
         double lbsum[2] = {0.0, 0.0};
-        evaluate(&s, lv, signs, INFINITY, false, lbsum, hint, false);
+        evaluate(&s, lv, signs, INFINITY, false, lbsum, hint, false, false);
         if (ab) {
             *ab = lv->cur_val[0];
         }

@@ -439,6 +439,42 @@ check_view(const char *what, const double *pts, size_t nv, int stride, int nb, i
            (double)visits / (double)nq, nf);
     tap_ok(bad_hint == 0, "%s: view query independent of the hint", what);
     tap_ok(bad_bound == 0, "%s: view query honours the bound", what);
+    /* group queries: the sign vectors of the last band of at most 4
+     * coordinates, each with its own bound (none, its distance, just
+     * below it), against the single query bit for bit */
+    {
+        const int st = ((m - 1) / 4) * 4, K = 1 << (m - st);
+        double *rows = malloc((size_t)K * (size_t)m * sizeof(double));
+        int bad_group = 0, groups = 0;
+        uint64_t gvis = 0, svis = 0;
+        for (size_t i = 0; i < nq; i++) {
+            const double *q = queries + i * (size_t)qstride;
+            double bound[16];
+            sl2i_hit one[16], grp[16];
+            int32_t hint = i % 2 ? (int32_t)(i * 7 % nf) : -1;
+            for (int k = 0; k < K; k++) {
+                double *r = rows + (size_t)k * (size_t)m;
+                for (int c = 0; c < m; c++) {
+                    r[c] = c >= st && ((k >> (c - st)) & 1) ? -q[c] : q[c];
+                }
+                sl2i_hit h;
+                sl2i_bvh_nearest_m(b, &v, r, -1, INFINITY, &h, NULL);
+                bound[k] = (k + (int)i) % 3 == 0 ? INFINITY : ((k + (int)i) % 3 == 1 ? h.d2 : h.d2 * 0.999 - 1e-300);
+                sl2i_bvh_nearest_m(b, &v, r, hint, bound[k], &one[k], &svis);
+            }
+            sl2i_bvh_nearest_group(b, &v, st, K, rows, (size_t)m, hint, bound, grp, &gvis);
+            for (int k = 0; k < K; k++) {
+                bad_group += memcmp(&one[k].d2, &grp[k].d2, sizeof(double)) != 0 || one[k].face != grp[k].face ||
+                             memcmp(&one[k].s, &grp[k].s, sizeof(double)) != 0 ||
+                             memcmp(&one[k].t, &grp[k].t, sizeof(double)) != 0;
+            }
+            groups++;
+        }
+        tap_ok(bad_group == 0, "%s: %d groups of %d sign vectors (band %d..%d) equal the single queries bit for bit "
+               "(%d bad; %.1f vs %.1f triangle tests per query)", what, groups, K, st, m - 1, bad_group,
+               (double)gvis / ((double)groups * K), (double)svis / ((double)groups * K));
+        free(rows);
+    }
     tap_ok(bad_lower == 0, "%s: screening bound below the true distance for 1..1000 expansions "
            "(16 expansions: %.0f%% of the summed distances)", what, dsum > 0 ? 100.0 * lsum / dsum : 100.0);
     sl2i_bvh_view_free(&v);
