@@ -405,6 +405,9 @@ cmd_distance(int argc, char **argv)
             "sign_vectors", (json_int_t)res.sign_vectors, "pruned", (json_int_t)res.pruned,
             "timings", "search_s", res.search_s, "build_s", res.build_s, "embed_s", r.embed_s,
             "load_s", sa.load_s + sb.load_s, "eigen_s", sa.eigen_s + sb.eigen_s);
+        if (j) {
+            json_object_set_new(j, "deferred", json_integer((json_int_t)res.deferred));
+        }
         if (j && a.cutoff < INFINITY) {
             json_object_set_new(j, "cutoff", json_real(a.cutoff));
             json_object_set_new(j, "above_cutoff", json_boolean(res.above_cutoff));

@@ -228,10 +228,10 @@ main(int argc, char **argv)
             t[k] = bench_wall_s() - t0;
             tc[k] = bench_cpu_s() - c0;
             printf("  FBS d_%d run %d: %.4f s wall, %.4f s cpu (build %.4f, search %.4f) d=%.10g signs=%llx vectors=%llu pruned=%llu "
-                   "queries=%llu tri_tests/query=%.1f\n",
+                   "deferred=%llu queries=%llu tri_tests/query=%.1f\n",
                    n, k, t[k], tc[k], r.build_s, r.search_s, r.distance, (unsigned long long)r.signs,
-                   (unsigned long long)r.sign_vectors, (unsigned long long)r.pruned, (unsigned long long)r.queries,
-                   r.queries ? (double)r.triangle_tests / (double)r.queries : 0.0);
+                   (unsigned long long)r.sign_vectors, (unsigned long long)r.pruned, (unsigned long long)r.deferred,
+                   (unsigned long long)r.queries, r.queries ? (double)r.triangle_tests / (double)r.queries : 0.0);
             fflush(stdout);
         }
         qsort(t, (size_t)runs, sizeof(double), bench_cmp_double);

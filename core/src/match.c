@@ -276,7 +276,7 @@ typedef struct search {
     void *arena;             /* the block the per-vertex arrays above and the levels' are carved from */
     double tol;              /* absolute distance tolerance */
     double scale;
-    uint64_t sign_vectors, pruned, visits, queries;
+    uint64_t sign_vectors, pruned, visits, queries, deferred, deferred_won;
     double build_s;
     sl2_progress_fn progress;
     void *progress_user;
@@ -1012,6 +1012,7 @@ consider(search *s, level *lv, uint64_t gamma, const vbuf *parent, double thr, b
     }
     if (ev == EV_SCREENED) {
         int g = s->ndefer++;
+        s->deferred++;
         s->dgamma[g] = gamma;
         for (int d = 0; d < 2; d++) {
             memcpy(s->dlb[g][d], s->lb[d], s->nq[d] * sizeof(double));
@@ -1245,6 +1246,7 @@ evaluate_group(search *s, level *lv, double thr)
     s->queries += atomic_load(&j.queries);
     uint32_t gone = atomic_load(&j.gone);
     int abandoned = 0;
+    bool won = false;
     for (int g = 0; g < K; g++) {
         if ((gone >> g) & 1u) {
             s->pruned++;
@@ -1255,8 +1257,9 @@ evaluate_group(search *s, level *lv, double thr)
         for (int d = 0; d < 2; d++) {
             vals[d] = weighted_sum(s->emb[d]->weights, s->dres[g][d].d, s->nq[d]);
         }
-        take_if_better(lv, s->dgamma[g], vals, s->dres[g]);
+        won |= take_if_better(lv, s->dgamma[g], vals, s->dres[g]);
     }
+    s->deferred_won += won;
     return abandoned;
 }
 
@@ -1682,6 +1685,8 @@ sl2_distance(const sl2_embed *a, const sl2_embed *b, const sl2_distance_opts *op
         res->build_s = s.build_s;
         res->queries = s.queries;
         res->triangle_tests = s.visits;
+        res->deferred = s.deferred;
+        res->deferred_won = s.deferred_won;
         res->search_s = sl2i_now() - t0 - s.build_s;
     }
     search_finish(&s);

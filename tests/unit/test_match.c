@@ -714,6 +714,74 @@ test_reference(void)
     synth_shape_free(&B);
 }
 
+/* FBS by its definition: band by band, every child of the previous band's
+ * winner evaluated by the reference (eqs. 3.4-3.6 in the band's m
+ * dimensions), the smallest value winning, ties to the lowest gamma. */
+static uint64_t
+ref_fbs(const sl2_embed *a, const sl2_embed *b, int n, int n0, double *val)
+{
+    uint64_t pg = 0;
+    double best = INFINITY;
+    for (int st = 0; st < n; st += n0) {
+        int m = st + n0 < n ? st + n0 : n;
+        uint64_t bg = 0;
+        best = INFINITY;
+        for (uint64_t c = 0; c < ((uint64_t)1 << (m - st)); c++) {
+            uint64_t g = pg | (c << st);
+            double v = fmax(ref_directed(a, b, m, g), ref_directed(b, a, m, g));
+            if (v < best) {
+                best = v;
+                bg = g;
+            }
+        }
+        pg = bg;
+    }
+    *val = best;
+    return pg;
+}
+
+/* The band-wise search (with its screening, deferred groups and bounds)
+ * picks exactly the reference FBS winner at every band: near and far
+ * pairs, whole bands and a last short one (n = 10), 1 and 2 threads. The
+ * candidates that screening cannot end are evaluated together
+ * (sl2i_bvh_nearest_group); at least one pair must exercise that. */
+static void
+test_fbs_reference(void)
+{
+    synth_shape A, B, C;
+    synth_seed(77);
+    synth_shape_make(&A, synth_torus(18, 12, 0.15), 13, 12, NULL, NULL);
+    synth_shape_make(&B, synth_torus(17, 13, 0.2), 13, 12, NULL, NULL);
+    synth_shape_make(&C, synth_torus(24, 6, 0.5), 13, 12, NULL, NULL);
+    const synth_shape *pairs[][2] = {{&A, &B}, {&A, &C}, {&C, &B}};
+    uint64_t deferred = 0, won = 0;
+    for (int p = 0; p < 3; p++) {
+        const sl2_embed *x = pairs[p][0]->emb, *y = pairs[p][1]->emb;
+        const int ns[] = {12, 10};
+        for (int t = 0; t < 2; t++) {
+            int n = ns[t];
+            double rv;
+            uint64_t rs = ref_fbs(x, y, n, 4, &rv);
+            for (int th = 1; th <= 2; th++) {
+                sl2_distance_result r = dist(x, y, n, 4, SL2_SEARCH_FBS, th);
+                deferred += r.deferred;
+                won += r.deferred_won;
+                tap_ok(r.signs == rs && fabs(r.distance - rv) <= 1e-12 * rv,
+                       "pair %d, FBS d_%d n0=4, %d thread(s): the reference FBS winner (%llx, %.12g; got %llx, "
+                       "%.12g; %llu of %llu candidates deferred, %llu bands won by one)",
+                       p, n, th, (unsigned long long)rs, rv, (unsigned long long)r.signs, r.distance,
+                       (unsigned long long)r.deferred, (unsigned long long)r.sign_vectors,
+                       (unsigned long long)r.deferred_won);
+            }
+        }
+    }
+    tap_ok(deferred > 0 && won > 0, "the group evaluation ran (%llu candidates deferred in all, %llu bands won by one)",
+           (unsigned long long)deferred, (unsigned long long)won);
+    synth_shape_free(&A);
+    synth_shape_free(&B);
+    synth_shape_free(&C);
+}
+
 /* --------------------------------------------- planted flips, permutations */
 
 static void
@@ -1305,6 +1373,7 @@ main(void)
     test_point_triangle();
     test_bvh();
     test_reference();
+    test_fbs_reference();
     test_planted();
     test_permuted();
     test_threads();

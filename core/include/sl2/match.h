@@ -100,6 +100,9 @@ typedef struct sl2_distance_result {
     double build_s;         /* wall time building the hierarchies */
     uint64_t queries;       /* point-to-surface queries answered (both directions) */
     uint64_t triangle_tests;/* point-triangle distances computed in those queries */
+    uint64_t deferred;      /* FBS candidates that screening could not end, evaluated
+                               together in one pass per band (n0 = 4; may vary with threads) */
+    uint64_t deferred_won;  /* bands whose winner was such a deferred candidate */
 } sl2_distance_result;
 
 /* d_n between two embeddings (which may have more dimensions than n).
