@@ -248,6 +248,10 @@ typedef struct level {
      * move the query points less than their distances, screening proves
      * nothing (measured: per level it ends all 15 losers or none) */
     int scr_tries, scr_kills;
+    /* a candidate considered after the reference last changed lost to
+     * it: the reference is likely the group's winner, and candidates may
+     * be deferred (reset by children()) */
+    bool settled;
 } level;
 
 typedef struct search {
@@ -958,7 +962,7 @@ enum { ABANDONED = 0, COMPLETE_REF = 1, COMPLETE = 2, DEFERRED = 3 };
 static bool
 can_defer(const search *s, const level *lv)
 {
-    return s->nslots > 0 && lv->have_ref && (lv->start & 3) == 0 && lv->m - lv->start <= 4 &&
+    return s->nslots > 0 && lv->have_ref && lv->settled && (lv->start & 3) == 0 && lv->m - lv->start <= 4 &&
            lv->m - lv->start <= SL2I_GROUP_MAX && s->ndefer < s->nslots;
 }
 
@@ -996,6 +1000,7 @@ consider(search *s, level *lv, uint64_t gamma, const vbuf *parent, double thr, b
     bool have_lb = lv->have_ref || parent;
     if (have_lb && !lower_bounds(s, lv, gamma, parent, thr, lbsum)) {
         s->pruned++;
+        lv->settled = lv->have_ref;
         return ABANDONED;
     }
     const vbuf *src = lv->have_ref ? lv->ref : parent;
@@ -1008,6 +1013,7 @@ consider(search *s, level *lv, uint64_t gamma, const vbuf *parent, double thr, b
     int ev = evaluate(s, lv, gamma, thr, have_lb, lbsum, hint, use_order, defer);
     if (ev == EV_ABANDONED) {
         s->pruned++;
+        lv->settled = lv->have_ref;
         return ABANDONED;
     }
     if (ev == EV_SCREENED) {
@@ -1017,19 +1023,21 @@ consider(search *s, level *lv, uint64_t gamma, const vbuf *parent, double thr, b
         for (int d = 0; d < 2; d++) {
             memcpy(s->dlb[g][d], s->lb[d], s->nq[d] * sizeof(double));
             memcpy(s->dub[g][d], s->wub[d], s->nq[d] * sizeof(double));
+            /* the group's order: the vertices' keys (what a term can add
+             * to a candidate's value) summed over the candidates
+             * (measured: dividing each key by what its candidate still
+             * needs was no better) */
             double *gk = s->gkey[d];
             const double *k = s->key[d];
-            if (g == 0) {
-                memcpy(gk, k, s->nq[d] * sizeof(double));
-            } else {
-                for (size_t i = 0; i < s->nq[d]; i++) {
-                    gk[i] += k[i];
-                }
+            for (size_t i = 0; i < s->nq[d]; i++) {
+                gk[i] = g == 0 ? k[i] : gk[i] + k[i];
             }
         }
         return DEFERRED;
     }
-    return take_if_better(lv, gamma, lv->cur_val, lv->cur) ? COMPLETE_REF : COMPLETE;
+    bool better = take_if_better(lv, gamma, lv->cur_val, lv->cur);
+    lv->settled = !better;
+    return better ? COMPLETE_REF : COMPLETE;
 }
 
 /* ------------------------------------------------- deferred candidates
@@ -1315,6 +1323,7 @@ children(search *s, level *lv, uint64_t pgamma, const vbuf *parent, cand *cs)
     }
     lv->sib_ok = false;
     lv->scr_tries = lv->scr_kills = 0;
+    lv->settled = false;
     if (parent) {
         ubjob j = {s, lv, parent, pgamma, cs};
         pool_for(&s->pool, 2, par_item, &j);
