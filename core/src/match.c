@@ -35,6 +35,11 @@
  *    plus lower bounds of the rest) is a lower bound, and each query is
  *    given the remaining budget as a distance bound, so a far query stops
  *    as soon as the hierarchy proves it exceeds the budget.
+ * Candidates that screening cannot end (FBS, n0 = 4, once one has lost to
+ * the band's reference) are deferred and evaluated together: one pass,
+ * one group query per vertex (sl2i_bvh_nearest_group: they agree before
+ * the band), each with its own bounds and running value; the same values
+ * and winner as one by one (see evaluate_group).
  * Statistics (pruned) may vary with the thread count; results do not.
  */
 #include <math.h>
