@@ -255,7 +255,9 @@ typedef struct level {
     int scr_tries, scr_kills;
     /* a candidate considered after the reference last changed lost to
      * it: the reference is likely the group's winner, and candidates may
-     * be deferred (reset by children()) */
+     * be deferred (reset by children()). Needed in the first band only:
+     * later bands consider their children in the order of their upper
+     * bounds, and the first is the usual winner. */
     bool settled;
 } level;
 
@@ -967,7 +969,8 @@ enum { ABANDONED = 0, COMPLETE_REF = 1, COMPLETE = 2, DEFERRED = 3 };
 static bool
 can_defer(const search *s, const level *lv)
 {
-    return s->nslots > 0 && lv->have_ref && lv->settled && (lv->start & 3) == 0 && lv->m - lv->start <= 4 &&
+    return s->nslots > 0 && lv->have_ref && (lv->settled || lv->start > 0) && (lv->start & 3) == 0 &&
+           lv->m - lv->start <= 4 &&
            lv->m - lv->start <= SL2I_GROUP_MAX && s->ndefer < s->nslots;
 }
 
