@@ -1655,12 +1655,16 @@ sl2_distance(const sl2_embed *a, const sl2_embed *b, const sl2_distance_opts *op
     for (int k = 0; k < s.nlev; k++) {
         s.total += ldexp(1.0, s.lev[k].m - s.lev[k].start);
     }
-    if (exhaustive) {
+    /* With a single level (n <= 4) FBS evaluates every sign vector, so
+     * its result is d_n (and its cutoff verdict holds for d_n): the
+     * branch-and-bound would only evaluate them all again. */
+    bool bnb = exhaustive && s.nlev > 1;
+    if (bnb) {
         s.total += ldexp(1.0, n);
     }
     /* FBS first: for exhaustive search it provides the initial best. */
-    st = run_fbs(&s, exhaustive, err);
-    if (st == SL2_OK && exhaustive) {
+    st = run_fbs(&s, bnb, err);
+    if (st == SL2_OK && bnb) {
         if (s.above) {
             /* the FBS value exceeds the cutoff; d_n may not: no initial best */
             s.above = false;

@@ -697,6 +697,23 @@ test_reference(void)
         }
     }
     tap_ok(bad == 0, "sl2_distance_signed equals the reference for all 32 sign vectors");
+    /* n <= 4: one level, where FBS is the exhaustive search (the
+     * branch-and-bound is skipped): the reference minimum, and with a
+     * cutoff below it a certified bound in (cutoff, d_n] */
+    for (int m = 1; m <= 4; m++) {
+        uint64_t ms = 0;
+        double md = ref_distance(A.emb, B.emb, m, &ms, NULL);
+        sl2_distance_result e = dist(A.emb, B.emb, m, m, SL2_SEARCH_EXHAUSTIVE, 2);
+        tap_ok(e.signs == ms && fabs(e.distance - md) <= 1e-12 * md && e.sign_vectors == ((uint64_t)1 << m),
+               "exhaustive d_%d (one level) equals the reference (%.12g, signs %llx, %llu sign vectors)", m, md,
+               (unsigned long long)ms, (unsigned long long)e.sign_vectors);
+        sl2_distance_result lo = dist_cut(A.emb, B.emb, m, m, SL2_SEARCH_EXHAUSTIVE, 2, 0.9 * md);
+        sl2_distance_result hi = dist_cut(A.emb, B.emb, m, m, SL2_SEARCH_EXHAUSTIVE, 2, 1.1 * md);
+        tap_ok(lo.above_cutoff && lo.distance > 0.9 * md && lo.distance <= md * (1 + 1e-12) && !hi.above_cutoff &&
+               hi.distance == e.distance && hi.signs == e.signs,
+               "exhaustive d_%d (one level) with cutoffs 0.9 and 1.1 x d: bound %.12g, value %.12g", m, lo.distance,
+               hi.distance);
+    }
     for (int n0 = 1; n0 <= 5; n0++) {
         sl2_distance_result fb = dist(A.emb, B.emb, n, n0, SL2_SEARCH_FBS, 1);
         tap_ok(fb.distance >= ex.distance, "FBS n0=%d (%.10g) never below exhaustive (%.10g)", n0, fb.distance,
