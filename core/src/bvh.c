@@ -954,6 +954,13 @@ node_d2(const sl2i_bvh *b, const sl2i_bvh_view *v, int32_t nd, const double *q, 
 }
 
 double
+sl2i_bvh_face_point(const sl2i_bvh *b, const sl2i_bvh_view *v, const double *q, int32_t face, double *s, double *t)
+{
+    size_t sl = (size_t)b->slot[face];
+    return pt_slot(q, b->geo + sl * b->gstride, b->dim, v->gram + SL2I_GRAM * sl, v->m, INFINITY, s, t);
+}
+
+double
 sl2i_bvh_node_bound(const sl2i_bvh *b, const sl2i_bvh_view *v, int32_t nd, const double *q)
 {
     return node_d2(b, v, nd, q, INFINITY);

@@ -131,6 +131,11 @@ double sl2i_bvh_lower_m(const sl2i_bvh *b, const sl2i_bvh_view *v, const double 
  * (exported for tests). */
 double sl2i_bvh_node_bound(const sl2i_bvh *b, const sl2i_bvh_view *v, int32_t nd, const double *q);
 
+/* The squared distance from q (v->m coordinates) to one face and its
+ * nearest point's (s, t): the bits a query that returns this face gives. */
+double sl2i_bvh_face_point(const sl2i_bvh *b, const sl2i_bvh_view *v, const double *q, int32_t face, double *s,
+                           double *t);
+
 /* Nearest vertex (of any face) to q (all n coordinates); ties: lowest vertex id. */
 int32_t sl2i_bvh_nearest_vertex(const sl2i_bvh *b, const double *q, double *d2);
 

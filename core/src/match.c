@@ -272,7 +272,6 @@ typedef struct search {
     int32_t *order[2];       /* processing order, current candidate */
     double *key[2];          /* order_vertices: vertex i's key, the most its term can rise */
     uint8_t *bucket[2];      /* order_vertices: vertex i's bucket */
-    double *wub[2];          /* order_vertices: A_i times vertex i's distance to the known point */
     double keysum[2];        /* order_vertices: the sum of the keys */
     /* Deferred candidates of the current FBS level (see evaluate_group):
      * per slot a gamma, its lower bounds and its results per direction;
@@ -281,7 +280,6 @@ typedef struct search {
     int nslots, ndefer;
     uint64_t dgamma[SL2I_GROUP_MAX];
     double *dlb[SL2I_GROUP_MAX][2];
-    double *dub[SL2I_GROUP_MAX][2]; /* A_i times an upper bound of vertex i's distance */
     vbuf dres[SL2I_GROUP_MAX][2];
     double *gkey[2];
     void *arena;             /* the block the per-vertex arrays above and the levels' are carved from */
@@ -909,11 +907,7 @@ order_dir(void *ctx, size_t dn)
     uint8_t *bk = s->bucket[dn];
     double kmax = 0.0, ksum = 0.0;
     for (size_t i = 0; i < s->nq[dn]; i++) {
-        double wu = qe->weights[i] * split_dist(qe, lv, j->gamma, base, band, i);
-        if (s->wub[dn]) {
-            s->wub[dn][i] = wu;
-        }
-        double k = wu - qe->weights[i] * s->lb[dn][i];
+        double k = qe->weights[i] * (split_dist(qe, lv, j->gamma, base, band, i) - s->lb[dn][i]);
         k = k > 0.0 ? k : 0.0;
         key[i] = k;
         ksum += k;
@@ -1030,7 +1024,6 @@ consider(search *s, level *lv, uint64_t gamma, const vbuf *parent, double thr, b
         s->dgamma[g] = gamma;
         for (int d = 0; d < 2; d++) {
             memcpy(s->dlb[g][d], s->lb[d], s->nq[d] * sizeof(double));
-            memcpy(s->dub[g][d], s->wub[d], s->nq[d] * sizeof(double));
             /* the group's order: the vertices' keys (what a term can add
              * to a candidate's value) summed over the candidates
              * (measured: dividing each key by what its candidate still
@@ -1152,10 +1145,8 @@ group_item(grpjob *j, int dn, size_t chunk)
             double d = sqrt(hits[t].d2);
             out->d[i] = d;
             out->tri[i] = hits[t].face;
-            out->st[2 * i] = hits[t].s;
-            out->st[2 * i + 1] = hits[t].t;
             acc[g] += wts[i] * (d - s->dlb[g][dn][i]);
-            uacc[g] += wts[i] * d - s->dub[g][dn][i];
+            uacc[g] += wts[i] * (d - split_dist(qe, lv, s->dgamma[g], lv->sib_base[dn], lv->sib_band[dn], i));
         }
     }
     atomic_fetch_add(&j->visits, vis);
@@ -1220,6 +1211,27 @@ group_order_dir(void *ctx, size_t dn)
     bucket_order(s->gkey[dn], kmax, s->nq[dn], s->bucket[dn], s->order[dn]);
 }
 
+typedef struct wpjob {
+    search *s;
+    level *lv;
+    int g;
+} wpjob;
+
+static void
+winner_points(void *ctx, size_t dn)
+{
+    wpjob *j = ctx;
+    const search *s = j->s;
+    const sl2_embed *qe = s->emb[dn];
+    const vbuf *r = &s->dres[j->g][dn];
+    double *st = j->lv->cur[dn].st;
+    double q[SL2_MAX_DIM];
+    for (size_t i = 0; i < s->nq[dn]; i++) {
+        flip_query(qe->points + i * (size_t)qe->dim, j->lv->m, s->dgamma[j->g], q);
+        sl2i_bvh_face_point(s->tree[dn], &j->lv->view[dn], q, r->tri[i], &st[2 * i], &st[2 * i + 1]);
+    }
+}
+
 /* Evaluate the s->ndefer deferred candidates of lv against thr; the ones
  * that complete compete for the reference in deferral order. Returns
  * the number abandoned. */
@@ -1248,7 +1260,8 @@ evaluate_group(search *s, level *lv, double thr)
             j.V[g][d] = weighted_sum(s->emb[d]->weights, s->dlb[g][d], s->nq[d]);
             j.U[g][d] = 0.0;
             for (size_t i = 0; i < s->nq[d]; i++) {
-                j.U[g][d] += s->dub[g][d][i];
+                j.U[g][d] += s->emb[d]->weights[i] * split_dist(s->emb[d], lv, s->dgamma[g], lv->sib_base[d],
+                                                                lv->sib_band[d], i);
             }
             if (j.V[g][d] > thr) {
                 atomic_fetch_or(&j.gone, 1u << g);
@@ -1273,7 +1286,23 @@ evaluate_group(search *s, level *lv, double thr)
         for (int d = 0; d < 2; d++) {
             vals[d] = weighted_sum(s->emb[d]->weights, s->dres[g][d].d, s->nq[d]);
         }
-        won |= take_if_better(lv, s->dgamma[g], vals, s->dres[g]);
+        double v = fmax(vals[0], vals[1]), r = fmax(lv->ref_val[0], lv->ref_val[1]);
+        if (!(v < r || (v == r && s->dgamma[g] < lv->ref_gamma))) {
+            continue;
+        }
+        /* the new reference: its nearest points from its faces, into the
+         * level's scratch evaluation (lv->cur is not needed any more) */
+        pool_for(&s->pool, 2, winner_points, &(wpjob){s, lv, g});
+        vbuf res[2];
+        for (int d = 0; d < 2; d++) {
+            res[d] = (vbuf){s->dres[g][d].d, s->dres[g][d].tri, lv->cur[d].st};
+        }
+        won |= take_if_better(lv, s->dgamma[g], vals, res);
+        for (int d = 0; d < 2; d++) {
+            s->dres[g][d].d = res[d].d;
+            s->dres[g][d].tri = res[d].tri;
+            lv->cur[d].st = res[d].st;
+        }
     }
     s->deferred_won += won;
     return abandoned;
@@ -1550,14 +1579,16 @@ search_init(search *s, const sl2_embed *a, const sl2_embed *b, int n, int n0, in
         for (int g = 0; g < s->nslots; g++) {
             for (int d = 0; d < 2; d++) {
                 s->dlb[g][d] = carve(&c, s->nq[d], sizeof(double));
-                s->dub[g][d] = carve(&c, s->nq[d], sizeof(double));
-                vbuf_carve(&c, &s->dres[g][d], s->nq[d]);
+                /* distances and faces only: the winner's points are
+                 * recomputed from its faces (evaluate_group) */
+                s->dres[g][d].d = carve(&c, s->nq[d], sizeof(double));
+                s->dres[g][d].tri = carve(&c, s->nq[d], sizeof(int32_t));
+                s->dres[g][d].st = NULL;
             }
         }
         for (int d = 0; d < 2; d++) {
             if (s->nslots > 0) {
                 s->gkey[d] = carve(&c, s->nq[d], sizeof(double));
-                s->wub[d] = carve(&c, s->nq[d], sizeof(double));
             }
             s->lb[d] = carve(&c, s->nq[d], sizeof(double));
             s->order[d] = carve(&c, s->nq[d], sizeof(int32_t));
