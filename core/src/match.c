@@ -35,8 +35,9 @@
  *    plus lower bounds of the rest) is a lower bound, and each query is
  *    given the remaining budget as a distance bound, so a far query stops
  *    as soon as the hierarchy proves it exceeds the budget.
- * Candidates that screening cannot end (FBS, n0 = 4, once one has lost to
- * the band's reference) are deferred and evaluated together: one pass,
+ * Candidates that screening cannot end (FBS, n0 = 4; in the first band
+ * only once one has lost to the reference) are deferred and evaluated
+ * together: one pass,
  * one group query per vertex (sl2i_bvh_nearest_group: they agree before
  * the band), each with its own bounds and running value; the same values
  * and winner as one by one (see evaluate_group).
@@ -667,8 +668,9 @@ weighted_sum(const double *w, const double *x, size_t n)
     return v;
 }
 
-/* Evaluate gamma at level lv into lv->cur. Returns true when complete
- * (values in lv->cur_val, summed in vertex order), false when abandoned. */
+/* Evaluate gamma at level lv into lv->cur: EV_COMPLETE (values in
+ * lv->cur_val, summed in vertex order), EV_ABANDONED, or with screen_only
+ * EV_SCREENED once screening has not ended it (nothing exact computed). */
 enum { EV_ABANDONED = 0, EV_COMPLETE = 1, EV_SCREENED = 2 };
 
 static int
@@ -964,8 +966,7 @@ static bool
 can_defer(const search *s, const level *lv)
 {
     return s->nslots > 0 && lv->have_ref && (lv->settled || lv->start > 0) && (lv->start & 3) == 0 &&
-           lv->m - lv->start <= 4 &&
-           lv->m - lv->start <= SL2I_GROUP_MAX && s->ndefer < s->nslots;
+           lv->m - lv->start <= 4 && s->ndefer < s->nslots;
 }
 
 /* A completed evaluation (values in vals, results in res) against the
