@@ -118,17 +118,6 @@ clamp01(double x)
     return x > 0.0 ? (x < 1.0 ? x : 1.0) : 0.0;
 }
 
-/* Core routine on a prepared slot: p0, e0, e1, then a b c det e12.
- *
- * Candidates (the interior stationary point, one clamped point per edge)
- * are compared with the expanded quadratic form, which is cheap, and only
- * those within its rounding bound `err` of the smallest are evaluated from
- * the explicit residual; the returned value is the smallest explicit one.
- * When even the smallest quadratic form exceeds thr2 by more than err the
- * triangle is certainly farther than thr2 and INFINITY is returned
- * without any residual. The value returned otherwise does not depend on
- * thr2, so a query that rejects triangles returns exactly what a scan
- * that evaluates all of them returns. */
 /* The lane sums of pt_slot's three dot products, (q - p0).e0, (q - p0).e1
  * and |q - p0|^2, over whole blocks of 4 coordinates [k0, k1): a group
  * query (sl2i_bvh_nearest_group) forms the blocks its queries share once
@@ -169,6 +158,17 @@ pt_from(const double *q, const double *g, const double *gm, int m, double thr2, 
     return pt_finish(q, g, gm, m, thr2, d0, d1, rr, os, ot);
 }
 
+/* Core routine on a prepared slot: p0, e0, e1, then a b c det e12.
+ *
+ * Candidates (the interior stationary point, one clamped point per edge)
+ * are compared with the expanded quadratic form, which is cheap, and only
+ * those within its rounding bound `err` of the smallest are evaluated from
+ * the explicit residual; the returned value is the smallest explicit one.
+ * When even the smallest quadratic form exceeds thr2 by more than err the
+ * triangle is certainly farther than thr2 and INFINITY is returned
+ * without any residual. The value returned otherwise does not depend on
+ * thr2, so a query that rejects triangles returns exactly what a scan
+ * that evaluates all of them returns. */
 SL2_INLINE double
 pt_slot(const double *q, const double *g, int n, const double *gm, int m, double thr2, double *os,
         double *ot)
@@ -868,8 +868,6 @@ box_d2(const double *box, const double *q, int m, double limit)
     return d;
 }
 
-/* Lower bound of the squared distance from q to node nd's triangles: the
- * slab's when the node has one, else the box's (early exit above limit). */
 /* box_d2's sum over whole blocks [k0, k1), added to *d block by block as
  * box_d2 adds them (no early exit) */
 SL2_INLINE void
@@ -939,6 +937,8 @@ node_slab(const sl2i_bvh_view *v, int32_t nd)
     return sl[(SL2I_SLAB_AXES + 1) * (size_t)v->m + 2 * SL2I_SLAB_AXES] >= 0.0 ? sl : NULL;
 }
 
+/* Lower bound of the squared distance from q to node nd's triangles: the
+ * slab's when the node has one, else the box's (early exit above limit). */
 SL2_INLINE double
 node_d2(const sl2i_bvh *b, const sl2i_bvh_view *v, int32_t nd, const double *q, double limit)
 {
