@@ -838,6 +838,20 @@ sl2i_bvh_destroy(sl2i_bvh *b)
 
 /* ------------------------------------------------------------------ query */
 
+/* box_d2's coordinates [k0, m) one by one (the tail after its blocks),
+ * added to d */
+SL2_INLINE double
+box_tail(const double *box, const double *q, int k0, int m, double d)
+{
+    for (int k = k0; k < m; k++) {
+        double a = box[BX(k)] - q[k], c = q[k] - box[BX(k) + 4];
+        double e = a > c ? a : c;
+        e = e > 0.0 ? e : 0.0;
+        d += e * e;
+    }
+    return d;
+}
+
 /* Squared distance from q to a box (first m of n coordinates); stops
  * early (checked every 4 coordinates, branch-free inside) once above limit. */
 SL2_INLINE double
@@ -859,13 +873,7 @@ box_d2(const double *box, const double *q, int m, double limit)
             return d;
         }
     }
-    for (; k < m; k++) {
-        double a = box[BX(k)] - q[k], c = q[k] - box[BX(k) + 4];
-        double e = a > c ? a : c;
-        e = e > 0.0 ? e : 0.0;
-        d += e * e;
-    }
-    return d;
+    return box_tail(box, q, k, m, d);
 }
 
 /* box_d2's sum over whole blocks [k0, k1), added to *d block by block as
@@ -1218,13 +1226,7 @@ group_bound(const sl2i_bvh *b, const sl2i_bvh_view *v, int32_t nd, int st, const
         const double *qk = q + (size_t)k * qs;
         double dk = d0;
         box_blocks(box, qk, st, m4, &dk);
-        for (int c = m4; c < m; c++) {
-            double a = box[BX(c)] - qk[c], e = qk[c] - box[BX(c) + 4];
-            e = a > e ? a : e;
-            e = e > 0.0 ? e : 0.0;
-            dk += e * e;
-        }
-        d[k] = dk;
+        d[k] = box_tail(box, qk, m4, m, dk);
     }
 }
 

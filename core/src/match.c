@@ -589,6 +589,21 @@ eval_item(evaljob *j, int dn, size_t chunk)
     }
 }
 
+/* Work item k of a pass over both directions' chunks (nch[d] each): the
+ * directions interleaved, so that either can trigger abandonment early.
+ * Returns the chunk, *dn its direction. */
+static size_t
+item_chunk(const size_t nch[2], size_t k, int *dn)
+{
+    size_t both = nch[0] < nch[1] ? nch[0] : nch[1];
+    if (k < 2 * both) {
+        *dn = (int)(k & 1);
+        return k >> 1;
+    }
+    *dn = nch[0] > nch[1] ? 0 : 1;
+    return k - both;
+}
+
 static void
 eval_worker(void *arg)
 {
@@ -601,17 +616,8 @@ eval_worker(void *arg)
         if (k >= j->nitems) {
             return;
         }
-        /* interleave the two directions so either can trigger abandonment */
-        size_t both = j->nch[0] < j->nch[1] ? j->nch[0] : j->nch[1];
         int dn;
-        size_t c;
-        if (k < 2 * both) {
-            dn = (int)(k & 1);
-            c = k >> 1;
-        } else {
-            dn = j->nch[0] > j->nch[1] ? 0 : 1;
-            c = k - both;
-        }
+        size_t c = item_chunk(j->nch, k, &dn);
         if (j->lower_expand > 0) {
             lower_item(j, dn, c);
         } else {
@@ -973,11 +979,17 @@ can_defer(const search *s, const level *lv)
  * level's reference; the better one (ties: the lower gamma) becomes it,
  * res then holding the old reference's buffers. */
 static bool
-take_if_better(level *lv, uint64_t gamma, const double vals[2], vbuf res[2])
+beats_ref(const level *lv, uint64_t gamma, const double vals[2])
 {
     double v = fmax(vals[0], vals[1]);
     double r = fmax(lv->ref_val[0], lv->ref_val[1]);
-    if (!lv->have_ref || v < r || (v == r && gamma < lv->ref_gamma)) {
+    return !lv->have_ref || v < r || (v == r && gamma < lv->ref_gamma);
+}
+
+static bool
+take_if_better(level *lv, uint64_t gamma, const double vals[2], vbuf res[2])
+{
+    if (beats_ref(lv, gamma, vals)) {
         swap_vbuf(&res[0], &lv->ref[0]);
         swap_vbuf(&res[1], &lv->ref[1]);
         lv->ref_val[0] = vals[0];
@@ -1183,16 +1195,8 @@ group_worker(void *arg)
         if (k >= j->nitems) {
             return;
         }
-        size_t both = j->nch[0] < j->nch[1] ? j->nch[0] : j->nch[1];
         int dn;
-        size_t c;
-        if (k < 2 * both) {
-            dn = (int)(k & 1);
-            c = k >> 1;
-        } else {
-            dn = j->nch[0] > j->nch[1] ? 0 : 1;
-            c = k - both;
-        }
+        size_t c = item_chunk(j->nch, k, &dn);
         group_item(j, dn, c);
     }
 }
@@ -1287,8 +1291,7 @@ evaluate_group(search *s, level *lv, double thr)
         for (int d = 0; d < 2; d++) {
             vals[d] = weighted_sum(s->emb[d]->weights, s->dres[g][d].d, s->nq[d]);
         }
-        double v = fmax(vals[0], vals[1]), r = fmax(lv->ref_val[0], lv->ref_val[1]);
-        if (!(v < r || (v == r && s->dgamma[g] < lv->ref_gamma))) {
+        if (!beats_ref(lv, s->dgamma[g], vals)) {
             continue;
         }
         /* the new reference: its nearest points from its faces, into the
@@ -1298,7 +1301,8 @@ evaluate_group(search *s, level *lv, double thr)
         for (int d = 0; d < 2; d++) {
             res[d] = (vbuf){s->dres[g][d].d, s->dres[g][d].tri, lv->cur[d].st};
         }
-        won |= take_if_better(lv, s->dgamma[g], vals, res);
+        take_if_better(lv, s->dgamma[g], vals, res);
+        won = true;
         for (int d = 0; d < 2; d++) {
             s->dres[g][d].d = res[d].d;
             s->dres[g][d].tri = res[d].tri;
