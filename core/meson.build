@@ -19,6 +19,7 @@ core_sources = files(
   'src/embed.c',
   'src/bvh.c',
   'src/match.c',
+  'src/fold.c',
   'src/eigen.c',
 )
 

@@ -191,12 +191,20 @@ components:
         candidates: {type: integer, description: 'shapes ranked (ready, label filter applied, query left out)'}
         computed: {type: integer, description: full distances (the ranked quantity) computed by this request; the others came from the cache or were ruled out by a bound}
         cut: {type: integer, description: 'of `computed`, the calls that stopped at the cutoff (the current k-th best value): the search proved the value above it, so the candidate is out of the top k, and only a lower bound was computed (never cached)'}
-        bounds_computed: {type: integer, description: lower bounds (exhaustive d_m) computed by this request}
+        bounds_computed: {type: integer, description: 'lower bounds (folded bounds and exhaustive d_m; see bound_levels) computed by this request'}
         bounds_cut: {type: integer, description: 'of `bounds_computed`, the calls that stopped at the cutoff (a bound proven above the k-th best value rules the candidate out)'}
         bound_n:
           type: array
           items: {type: integer}
           description: the dimensions m of the exhaustive d_m bounds used (m < n, at most nearest_bound_max_n)
+        bound_levels:
+          type: array
+          description: 'every bound level in the order the search tries them for a candidate, with the calls this request made of it: "fold D/L" (the sign-free folded bound at n, vertex clusters of depth D against groups of L triangles; nearest_fold_bounds), then "d_M" (the exhaustive d_M)'
+          items:
+            type: object
+            properties:
+              bound: {type: string}
+              calls: {type: integer}
         pruned: {type: boolean, description: whether lower bounds were used (the request's prune)}
         results:
           type: array
@@ -552,7 +560,10 @@ paths:
         the FBS value, an upper bound of d_n that depends on n0, so the
         answer is the exact top k of the FBS values, not necessarily the
         top k of d_n. Candidates are ruled out only by bounds proven below
-        the ranked value: the exhaustive d_m for m < n (m = 2, 4, .. up to
+        the ranked value: first the sign-free (folded) bound at n, at three
+        levels from coarse to fine (|x - s.y| >= ||x| - |y|| for every sign
+        vector s, so the mean distance between the folded surfaces bounds
+        d_n and FBS_n; nearest_fold_bounds), then the exhaustive d_m for m < n (m = 2, 4, .. up to
         nearest_bound_max_n; d_m <= d_n <= FBS_n, since projecting onto fewer
         coordinates shrinks every nearest-point distance) and cached values.
         No triangle-inequality (pivot) bounds are used: the computed mean

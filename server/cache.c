@@ -1,16 +1,16 @@
 /* server/cache.c: the in-memory cache of loaded shapes ("bundles").
  *
  * A bundle holds a ready shape's mesh and eigen-system, unpacked from its
- * spectrum BLOB once, and the embeddings built from them, one per dimension
- * n, built on first use. Bundles are shared by reference count (atomic):
+ * spectrum BLOB once, and the embeddings and folds (the sign-free bounds'
+ * data, sl2_fold) built from them, one per dimension n, built on first use. Bundles are shared by reference count (atomic):
  * cache_get() returns a new reference, bundle_unref() drops it, and the
  * cache itself holds one reference per entry. Entries are evicted least
  * recently used first when the total size passes cache_mb; an evicted
  * bundle lives on until its last user drops it.
  *
  * Locking: g.mu guards the hash table, the LRU list and g.bytes; b->mu
- * guards b->emb[] (so one thread builds an embedding while others wait for
- * it). Mesh and eigen-system are immutable and read without locks.
+ * guards b->emb[] and b->fold[] (so one thread builds an embedding while
+ * others wait for it). Mesh and eigen-system are immutable and read without locks.
  */
 #include <pthread.h>
 #include <stdio.h>
@@ -28,6 +28,7 @@ struct bundle {
     sl2_eigen *e;
     pthread_mutex_t mu;
     sl2_embed *emb[SL2_MAX_DIM + 1];
+    sl2_fold *fold[SL2_MAX_DIM + 1];
     size_t bytes;
     bool cached;
     bundle *hnext;        /* hash chain */
@@ -56,6 +57,7 @@ bundle_free(bundle *b)
 {
     for (int i = 0; i <= SL2_MAX_DIM; i++) {
         sl2_embed_destroy(b->emb[i]);
+        sl2_fold_destroy(b->fold[i]);
     }
     sl2_mesh_destroy(b->m);
     sl2_eigen_destroy(b->e);
@@ -282,35 +284,79 @@ bundle_new(const char *id, sl2_mesh *m, sl2_eigen *e)
     return b;
 }
 
-const sl2_embed *
-bundle_embed(bundle *b, int n, sl2_error *err)
+/* a bundle grew by add bytes (under b->mu) */
+static void
+bundle_grew(bundle *b, size_t add)
 {
-    if (n < 1 || n > SL2_MAX_DIM) {
-        sl2_error_clear(err);
-        err->code = SL2_EINVAL;
-        snprintf(err->message, sizeof err->message, "embedding dimension %d is not in [1, %d]",
-                 n, SL2_MAX_DIM);
-        return NULL;
+    pthread_mutex_lock(&g.mu);
+    b->bytes += add;
+    if (b->cached) {
+        g.bytes += add;
     }
-    pthread_mutex_lock(&b->mu);
+    pthread_mutex_unlock(&g.mu);
+}
+
+static bool
+dim_ok(int n, sl2_error *err)
+{
+    if (n >= 1 && n <= SL2_MAX_DIM) {
+        return true;
+    }
+    sl2_error_clear(err);
+    err->code = SL2_EINVAL;
+    snprintf(err->message, sizeof err->message, "embedding dimension %d is not in [1, %d]", n,
+             SL2_MAX_DIM);
+    return false;
+}
+
+/* under b->mu */
+static sl2_embed *
+embed_locked(bundle *b, int n, sl2_error *err)
+{
     sl2_embed *em = b->emb[n];
     if (!em) {
         if (sl2_embed_build(b->m, b->e, n, &em, err) == SL2_OK) {
             b->emb[n] = em;
-            size_t add = 8 * sl2_embed_vertex_count(em) * ((size_t)n + 1) +
-                         12 * sl2_embed_face_count(em);
-            pthread_mutex_lock(&g.mu);
-            b->bytes += add;
-            if (b->cached) {
-                g.bytes += add;
-            }
-            pthread_mutex_unlock(&g.mu);
+            bundle_grew(b, 8 * sl2_embed_vertex_count(em) * ((size_t)n + 1) +
+                               12 * sl2_embed_face_count(em));
         } else {
             em = NULL;
         }
     }
+    return em;
+}
+
+const sl2_embed *
+bundle_embed(bundle *b, int n, sl2_error *err)
+{
+    if (!dim_ok(n, err)) {
+        return NULL;
+    }
+    pthread_mutex_lock(&b->mu);
+    sl2_embed *em = embed_locked(b, n, err);
     pthread_mutex_unlock(&b->mu);
     return em;
+}
+
+const sl2_fold *
+bundle_fold(bundle *b, int n, sl2_error *err)
+{
+    if (!dim_ok(n, err)) {
+        return NULL;
+    }
+    pthread_mutex_lock(&b->mu);
+    sl2_fold *f = b->fold[n];
+    sl2_embed *em = f ? NULL : embed_locked(b, n, err);
+    if (em) {
+        if (sl2_fold_build(em, n, &f, err) == SL2_OK) {
+            b->fold[n] = f;
+            bundle_grew(b, sl2_fold_bytes(f));
+        } else {
+            f = NULL;
+        }
+    }
+    pthread_mutex_unlock(&b->mu);
+    return f;
 }
 
 void

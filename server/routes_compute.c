@@ -439,7 +439,10 @@ route_distance(req *r)
  * Exact k-nearest with lower bounds (sl2_knn_staged_cut). The ranked quantity
  * f(q, x) is the one /v1/distance returns for the request's (n, n0,
  * method): the exhaustive d_n, or the FBS value FBS_n >= d_n. Bounds that
- * are valid for both: the exhaustive d_m for m < n (projection onto fewer
+ * are valid for both: first the sign-free (folded) bound at n
+ * (sl2_fold_bound, three levels from coarse to fine, FOLD_LEVELS; not
+ * cached in the database, the folds live in the shape cache; off with
+ * nearest_fold_bounds = false), then the exhaustive d_m for m < n (projection onto fewer
  * coordinates shrinks every nearest-point distance, so d_m <= d_n <=
  * FBS_n), computed at dimensions m = 2, 4, 8, 16 up to nearest_bound_max_n
  * (cheapest first, only for candidates not yet ruled out), and any cached
@@ -467,8 +470,17 @@ typedef struct pending_dist {
     sl2_distance_result res;
 } pending_dist;
 
-#define NN_MAX_LEVELS 4
+#define NN_MAX_LEVELS 8
 #define NN_FLUSH 64
+
+/* the folded bound's levels (vertex cluster depth, triangle group size),
+ * cheapest first; measured on tosca_r5k (5k vertices, n = 20): about 0.7,
+ * 3.6 and 35 ms per candidate, 26%, 40% and 60% of FBS d_20 on cross-class
+ * pairs (README, "Exact k-nearest retrieval with pruning") */
+static const struct {
+    int depth, leaf;
+} FOLD_LEVELS[] = {{6, 32}, {8, 8}, {10, 1}};
+#define NFOLD (int)(sizeof FOLD_LEVELS / sizeof FOLD_LEVELS[0])
 
 typedef struct nn_ctx {
     req *r;
@@ -481,7 +493,8 @@ typedef struct nn_ctx {
     size_t nc;
     dist_req q;                  /* the ranked quantity */
     int levels;                  /* bound levels before f */
-    int dims[NN_MAX_LEVELS];     /* exhaustive d_m of each level */
+    int folds;                   /* levels 0 .. folds-1: FOLD_LEVELS */
+    int dims[NN_MAX_LEVELS];     /* levels folds ..: the exhaustive d_m */
     pending_dist pend[NN_FLUSH]; /* computed, not yet cached */
     int npend;
     double bounds_s, exact_s;
@@ -529,6 +542,24 @@ nn_level(void *user, size_t x, int level, double cutoff, double *value, bool *ab
     bundle *ob = NULL;
     dist_out o;
     int rc = cache_get(c->d, c->c[x].id, &ob, &c->e);
+    if (rc == 0 && level < c->folds) {
+        sl2_error ferr;
+        sl2_error_clear(&ferr);
+        const sl2_fold *fq = bundle_fold(c->qb, c->q.n, &ferr);
+        const sl2_fold *fx = fq ? bundle_fold(ob, c->q.n, &ferr) : NULL;
+        if (fq && fx) {
+            *value = sl2_fold_bound(fq, fx, FOLD_LEVELS[level].depth, FOLD_LEVELS[level].leaf,
+                                    cutoff);
+            *above = *value > cutoff;
+        } else {
+            *value = 0; /* no bound (out of memory): the next level decides */
+            log_msg(LOG_WARN, "nearest %s: no folded bound for %s: %s", c->qid, c->c[x].id,
+                    ferr.message);
+        }
+        bundle_unref(ob);
+        c->bounds_s += now_s() - t0;
+        return SL2_OK;
+    }
     if (rc == 0) {
         rc = compute_bundles_cut(c->d, c->qb, ob, NULL, NULL, &q, cutoff, http_progress, c->r,
                                  &o, &c->e);
@@ -614,7 +645,7 @@ nn_cached(nn_ctx *c, double *lower, int *start)
                 lower[x] = v;
             }
             int lv = 0;
-            while (lv < c->levels && c->dims[lv] <= n) {
+            while (c->folds == 0 && lv < c->levels && c->dims[lv] <= n) {
                 lv++; /* a bound at least as good as these levels is known */
             }
             if (lv > start[x]) {
@@ -744,6 +775,10 @@ nearest_work(req *r, bool canceled)
         c->nc = nc;
         c->q = p->q;
         c->levels = 0;
+        c->folds = p->prune && g_cfg.nearest_fold_bounds ? NFOLD : 0;
+        for (; c->levels < c->folds; c->levels++) {
+            c->dims[c->levels] = 0;
+        }
         for (int m = 2; p->prune && m <= g_cfg.nearest_bound_max_n && m < p->q.n &&
                         c->levels < NN_MAX_LEVELS;
              m *= 2) {
@@ -787,10 +822,18 @@ nearest_work(req *r, bool canceled)
                                              h->label ? h->label : "", "distance", val[j]));
     }
     size_t bounds = 0;
-    json_t *bn = json_array();
+    json_t *bn = json_array(), *bl = json_array();
     for (int l = 0; c && l < c->levels; l++) {
         bounds += calls[l];
-        json_array_append_new(bn, json_integer(c->dims[l]));
+        char name[32];
+        if (l < c->folds) {
+            snprintf(name, sizeof name, "fold %d/%d", FOLD_LEVELS[l].depth, FOLD_LEVELS[l].leaf);
+        } else {
+            json_array_append_new(bn, json_integer(c->dims[l]));
+            snprintf(name, sizeof name, "d_%d", c->dims[l]);
+        }
+        json_array_append_new(bl, json_pack("{s:s,s:I}", "bound", name, "calls",
+                                            (json_int_t)calls[l]));
     }
     for (size_t i = 0; i < nc; i++) {
         free(cs[i].name);
@@ -805,16 +848,18 @@ nearest_work(req *r, bool canceled)
     free(val);
     if (rc != 0) {
         json_decref(bn);
+        json_decref(bl);
         http_reply_err(r, &e);
         return;
     }
-    json_t *j = json_pack("{s:s,s:b,s:i,s:i,s:s,s:I,s:I,s:I,s:I,s:I,s:o,s:b,s:o,"
+    json_t *j = json_pack("{s:s,s:b,s:i,s:i,s:s,s:I,s:I,s:I,s:I,s:I,s:o,s:o,s:b,s:o,"
                           "s:{s:f,s:f,s:f,s:f}}",
                           "query", qid, "stored", stored, "n", p->q.n, "n0", p->q.n0, "method",
                           method_name(p->q.method), "candidates", (json_int_t)(nc - gone),
                           "computed", (json_int_t)kres.computed, "cut", (json_int_t)kres.cut,
                           "bounds_computed", (json_int_t)bounds, "bounds_cut",
-                          (json_int_t)kres.bounds_cut, "bound_n", bn, "pruned", p->prune,
+                          (json_int_t)kres.bounds_cut, "bound_n", bn, "bound_levels", bl,
+                          "pruned", p->prune,
                           "results", res,
                           "timings", "eigen_s", eigen_s, "bounds_s", bounds_s, "distances_s",
                           exact_s, "total_s", now_s() - t0);

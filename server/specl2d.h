@@ -60,6 +60,7 @@ typedef struct config {
     size_t cache_bytes;       /* in-memory shape cache budget */
     int distance_threads;     /* threads of one sl2_distance call */
     int nearest_bound_max_n;  /* nearest: exhaustive d_m bounds, m = 2, 4, .. up to this (0: none) */
+    bool nearest_fold_bounds; /* nearest: the folded (sign-free) bounds first */
     int retry_after_s;        /* Retry-After of a 503 */
     int busy_timeout_ms;      /* SQLite busy timeout */
     int log_level;            /* LOG_ERROR .. LOG_DEBUG */
@@ -228,6 +229,8 @@ const sl2_mesh *bundle_mesh(const bundle *b);
 const sl2_eigen *bundle_eigen(const bundle *b);
 /* Embedding of dimension n (built once, then shared). NULL with err. */
 const sl2_embed *bundle_embed(bundle *b, int n, sl2_error *err);
+/* The fold of dimension n (sign-free bounds; built once, then shared). */
+const sl2_fold *bundle_fold(bundle *b, int n, sl2_error *err);
 void cache_forget(const char *id); /* after DELETE */
 /* A bundle that is not in the cache (a query mesh): takes m and e; refs = 1. */
 bundle *bundle_new(const char *id, sl2_mesh *m, sl2_eigen *e);

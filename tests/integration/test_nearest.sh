@@ -7,7 +7,9 @@
 # stopped at the cutoff (the k-th best value, "cut", "bounds_cut"); a
 # cut-off call's lower bound is never cached as a distance; "prune": false
 # computes every distance and gives the same answer; the bounds (exhaustive
-# d_2, d_4) are below the ranked values.
+# d_2, d_4) are below the ranked values. The folded (sign-free) bounds come
+# first; at the end, daemons with only the folded bounds and with only d_m
+# give the exact top k too.
 . "$(dirname "$0")/lib.sh"
 write_conf
 start_daemon
@@ -134,6 +136,10 @@ ok $bad "mixed query: every cached forward distance equals the reverse one (no l
 computed_full=$(jq -r '.computed - .cut' "$T/mixed.json")
 is "$ncached" "$computed_full" "mixed query: exactly the full values it computed are cached ($ncached)"
 check "the response reports the bound dimensions" jq -e '.bound_n == [2, 4] and .pruned == true' "$T/nn.json"
+check "the response reports every bound level, the folded ones first, with its calls" \
+    jq -e '[.bound_levels[].bound] == ["fold 6/32", "fold 8/8", "fold 10/1", "d_2", "d_4"] and
+           .bound_levels[0].calls == .candidates and
+           ([.bound_levels[].calls] | add) == .bounds_computed' "$T/nn.json"
 
 # the bounds the searches cached are below the ranked values (d_4 <= d_8 <= FBS_8)
 q="${IDS[0]}"
@@ -213,4 +219,20 @@ is "$STATUS" "$st_small" "a face with a bad vertex, large body: the small body's
 check "same message" jq -e --slurpfile s "$T/small_err.json" '.error.message == $s[0].error.message' "$T/body"
 req POST "/v1/nearest?k=2&n=8" --data-binary "@$T/bad_big.off"
 expect_error 422 mesh_invalid "nearest with a large unusable mesh body"
+
+# Only the folded bounds (nearest_bound_max_n = 0), then only d_m
+# (nearest_fold_bounds = false), each on a ranking nothing has cached yet.
+stop_daemon
+write_conf nearest_bound_max_n=0
+start_daemon
+check_query "folded bounds only, fbs n=11 q3" "${IDS[3]}" 3 11 ""
+check "folded bounds only: three fold levels, no d_m" \
+    jq -e '[.bound_levels[].bound] == ["fold 6/32", "fold 8/8", "fold 10/1"] and .bound_n == [] and
+           .bounds_computed >= .candidates' "$T/nn.json"
+stop_daemon
+write_conf nearest_fold_bounds=false
+start_daemon
+check_query "d_m bounds only, fbs n=12 q9" "${IDS[9]}" 2 12 ""
+check "d_m bounds only: d_2, d_4" \
+    jq -e '[.bound_levels[].bound] == ["d_2", "d_4"] and .bound_n == [2, 4]' "$T/nn.json"
 done_testing

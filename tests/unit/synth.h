@@ -143,6 +143,30 @@ synth_shape_make(synth_shape *sh, synth_mesh raw, size_t count, int n, const dou
     return 0;
 }
 
+/* One search (sl2_distance) of two embeddings; NAN on error (the message in
+ * *err when err is not NULL), so a comparison with it fails. */
+static inline double
+synth_distance(const sl2_embed *a, const sl2_embed *b, int n, int n0, sl2_search method,
+               int threads, sl2_error *err)
+{
+    sl2_distance_opts o;
+    sl2_distance_opts_init(&o);
+    o.n = n;
+    o.n0 = n0;
+    o.method = method;
+    o.threads = threads;
+    sl2_distance_result r;
+    sl2_error e;
+    sl2_error_clear(&e);
+    if (sl2_distance(a, b, &o, &r, &e) != SL2_OK) {
+        if (err) {
+            *err = e;
+        }
+        return NAN;
+    }
+    return r.distance;
+}
+
 static inline void
 synth_shape_free(synth_shape *sh)
 {

@@ -126,6 +126,35 @@ sl2_status sl2_map(const sl2_embed *a, const sl2_embed *b, int n, uint64_t signs
                    int32_t *triangle, double *bary, int32_t *nearest_vertex, double *dist,
                    sl2_error *err);
 
+/* ------------------------------------------------------------ sign-free lower bound
+ *
+ * Folding a point x to |x| (coordinate-wise) forgets every sign: for all
+ * sign vectors s, |x - s.y| >= ||x| - |y||. So the mean distance from the
+ * folded vertices of one surface to the folded surface of the other bounds
+ * ab(s) (and likewise ba(s)) from below for every s at once, and hence
+ * d_n (exhaustive) and the FBS value, with no sign search at all. The
+ * bound is computed against boxes that contain the folded triangles, from
+ * either every vertex or clusters of vertices (a cluster with centre c
+ * contributes max(0, W dist(c, boxes) - sum_v w_v ||v| - c|), valid by the
+ * triangle inequality), so it is cheap: clusters of depth d are 2^d
+ * segments of a balanced median split of the folded vertices.
+ *
+ * sl2_fold_build() folds the first n coordinates of an embedding (n <= its
+ * dim). The fold is immutable and may be shared by threads.
+ * sl2_fold_bound() returns a lower bound of d_n(a, b) for n = the common
+ * dimension (0 if the dimensions differ); depth < 0 or deep enough uses
+ * every vertex. It may stop and return a smaller bound that is still above
+ * `cutoff` once the sum passes it (INFINITY: never stop). */
+typedef struct sl2_fold sl2_fold;
+
+#define SL2_FOLD_MAX_DEPTH 12 /* deepest cluster level kept; deeper: every vertex */
+
+sl2_status sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error *err);
+void sl2_fold_destroy(sl2_fold *f); /* NULL: no-op */
+int sl2_fold_dim(const sl2_fold *f);
+size_t sl2_fold_bytes(const sl2_fold *f); /* memory held */
+double sl2_fold_bound(const sl2_fold *a, const sl2_fold *b, int depth, int leaf, double cutoff);
+
 #ifdef __cplusplus
 }
 #endif

@@ -1,0 +1,441 @@
+/* fold.c: the sign-free (folded) lower bound of d_n; see sl2/match.h.
+ *
+ * Folding maps a point x of R^n to |x| (coordinate-wise absolute value).
+ * It is 1-Lipschitz and |x - s.y| >= ||x| - |y|| for every sign vector s,
+ * so the distance from |x| to the folded surface |S| bounds the distance
+ * from x to every sign-flipped copy s.S from below, and so do
+ *   - the distance from |x| to a box that contains |T| for every triangle
+ *     T (|T| is not flat, but lies in the box of the folded coordinate
+ *     ranges: [min |t_i|, max |t_i|] over the vertices, or [0, max |t_i|]
+ *     when T crosses 0 in coordinate i), and
+ *   - dist(c, |S|) - ||x| - c| for any point c (Lipschitz).
+ * The directed mean over the vertices of a is then bounded below by
+ * sum over clusters C of max(0, W_C dist(c_C, boxes of b) - E_C), with W_C
+ * the weight of the cluster and E_C = sum_{v in C} w_v ||v| - c_C|. A bound
+ * valid for every sign vector of both directions bounds d_n from below
+ * (d_n = min_s max(ab(s), ba(s)) >= max(min_s ab(s), min_s ba(s))).
+ *
+ * Data: the folded vertices sorted by a balanced median split (so that the
+ * clusters of depth d are the 2^d segments of the recursion), and a box tree
+ * over the folded triangle boxes (median splits of the box centres, one
+ * triangle per leaf).
+ */
+#include "sl2/match.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "util.h"
+
+struct sl2_fold {
+    int dim;
+    size_t nv, nf;
+    /* vertex side, in split order */
+    double *pt;     /* nv x dim folded points */
+    double *w;      /* nv weights */
+    /* cluster summaries of every depth 0..depths-1: offsets into the arrays
+     * below; depth d has min(2^d, nv) clusters (segments of size >= 1) */
+    int depths;
+    size_t *depth_off;  /* depths + 1 */
+    double *cc;         /* clusters x dim centres */
+    double *cw, *ce;    /* weight W and spread E per cluster */
+    /* box tree: node i has lo/hi (dim each, single precision rounded
+     * outwards, so every box still contains its folded triangles); a leaf
+     * has right[i] = 0 */
+    size_t nodes;
+    float *lo, *hi;
+    uint32_t *right;    /* index of the right child; the left child is i + 1 */
+    uint32_t *count;    /* triangles under node i */
+};
+
+int sl2_fold_dim(const sl2_fold *f) { return f ? f->dim : 0; }
+
+size_t sl2_fold_bytes(const sl2_fold *f)
+{
+    if (!f)
+        return 0;
+    size_t clusters = f->depth_off[f->depths];
+    return sizeof *f + f->nv * ((size_t)f->dim + 1) * sizeof(double) +
+           (size_t)(f->depths + 1) * sizeof(size_t) +
+           clusters * ((size_t)f->dim + 2) * sizeof(double) +
+           f->nodes * (2 * (size_t)f->dim * sizeof(float) + 2 * sizeof(uint32_t));
+}
+
+void sl2_fold_destroy(sl2_fold *f)
+{
+    if (!f)
+        return;
+    sl2i_free(f->pt);
+    sl2i_free(f->w);
+    sl2i_free(f->depth_off);
+    sl2i_free(f->cc);
+    sl2i_free(f->cw);
+    sl2i_free(f->ce);
+    sl2i_free(f->lo);
+    sl2i_free(f->hi);
+    sl2i_free(f->right);
+    sl2i_free(f->count);
+    sl2i_free(f);
+}
+
+/* ------------------------------------------------------------ splitting */
+
+/* Reorder idx[0..count) so that the first half has key <= the second half
+ * (quickselect on key[idx[i] * stride + axis]; ties by index, so the order
+ * is deterministic). */
+static bool key_less(const double *key, size_t stride, int axis, uint32_t a, uint32_t b)
+{
+    double ka = key[(size_t)a * stride + axis], kb = key[(size_t)b * stride + axis];
+    return ka < kb || (ka == kb && a < b);
+}
+
+static void select_half(uint32_t *idx, size_t count, const double *key, size_t stride, int axis)
+{
+    size_t lo = 0, hi = count, k = count / 2;
+    while (hi - lo > 1) {
+        uint32_t piv = idx[lo + (hi - lo - 1) / 2]; /* not the last: j < hi - 1 */
+        size_t i = lo, j = hi - 1;
+        for (;;) {
+            while (key_less(key, stride, axis, idx[i], piv))
+                i++;
+            while (key_less(key, stride, axis, piv, idx[j]))
+                j--;
+            if (i >= j)
+                break;
+            uint32_t t = idx[i];
+            idx[i] = idx[j];
+            idx[j] = t;
+            i++;
+            j--;
+        }
+        /* [lo, j] <= piv <= [j + 1, hi) */
+        if (k <= j)
+            hi = j + 1;
+        else
+            lo = j + 1;
+    }
+}
+
+static int widest_axis(const uint32_t *idx, size_t count, const double *key, size_t stride, int dim)
+{
+    int best = 0;
+    double spread = -1;
+    for (int a = 0; a < dim; a++) {
+        double mn = INFINITY, mx = -INFINITY;
+        for (size_t i = 0; i < count; i++) {
+            double v = key[(size_t)idx[i] * stride + a];
+            mn = v < mn ? v : mn;
+            mx = v > mx ? v : mx;
+        }
+        if (mx - mn > spread) {
+            spread = mx - mn;
+            best = a;
+        }
+    }
+    return best;
+}
+
+static void split_vertices(uint32_t *idx, size_t count, const double *key, int dim)
+{
+    if (count < 2)
+        return;
+    select_half(idx, count, key, (size_t)dim, widest_axis(idx, count, key, (size_t)dim, dim));
+    split_vertices(idx, count / 2, key, dim);
+    split_vertices(idx + count / 2, count - count / 2, key, dim);
+}
+
+/* clusters of depth d: the segments of the recursion above */
+static size_t segments(size_t lo, size_t count, int d, size_t *start, size_t *len, size_t at)
+{
+    if (d == 0 || count < 2) {
+        start[at] = lo;
+        len[at] = count;
+        return at + 1;
+    }
+    at = segments(lo, count / 2, d - 1, start, len, at);
+    return segments(lo + count / 2, count - count / 2, d - 1, start, len, at);
+}
+
+typedef struct box_build {
+    int dim;
+    const float *tlo, *thi;  /* per triangle */
+    const double *centre;
+    float *lo, *hi;
+    uint32_t *right, *count;
+    size_t next;
+} box_build;
+
+/* node boxes bottom-up: a leaf's is its triangle's, an inner node's the
+ * union of its children's */
+static size_t build_boxes(box_build *b, uint32_t *idx, size_t count)
+{
+    size_t node = b->next++;
+    size_t dim = (size_t)b->dim;
+    float *lo = b->lo + node * dim, *hi = b->hi + node * dim;
+    b->count[node] = (uint32_t)count;
+    if (count == 1) {
+        b->right[node] = 0;
+        memcpy(lo, b->tlo + (size_t)idx[0] * dim, dim * sizeof *lo);
+        memcpy(hi, b->thi + (size_t)idx[0] * dim, dim * sizeof *hi);
+        return node;
+    }
+    select_half(idx, count, b->centre, dim, widest_axis(idx, count, b->centre, dim, (int)dim));
+    size_t l = build_boxes(b, idx, count / 2);
+    size_t r = build_boxes(b, idx + count / 2, count - count / 2);
+    b->right[node] = (uint32_t)r;
+    for (size_t a = 0; a < dim; a++) {
+        lo[a] = fminf(b->lo[l * dim + a], b->lo[r * dim + a]);
+        hi[a] = fmaxf(b->hi[l * dim + a], b->hi[r * dim + a]);
+    }
+    return node;
+}
+
+/* single precision, rounded so that [lo, hi] still contains [l, h] */
+static float round_down(double x)
+{
+    float f = (float)x;
+    return (double)f > x ? nextafterf(f, -INFINITY) : f;
+}
+
+static float round_up(double x)
+{
+    float f = (float)x;
+    return (double)f < x ? nextafterf(f, INFINITY) : f;
+}
+
+sl2_status sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error *err)
+{
+    *out = NULL;
+    int edim = sl2_embed_dim(em);
+    size_t nv = sl2_embed_vertex_count(em), nf = sl2_embed_face_count(em);
+    if (n < 1 || n > edim)
+        return SL2_ERR(err, SL2_EINVAL, NULL, "fold dimension %d is outside 1..%d (the embedding's dimension)", n,
+                             edim);
+    if (nv < 1 || nf < 1 || nv > UINT32_MAX / 2 || nf > UINT32_MAX / 2)
+        return SL2_ERR(err, SL2_EINVAL, NULL, "cannot fold an embedding with %zu vertices and %zu faces", nv, nf);
+    const double *p = sl2_embed_points(em), *w = sl2_embed_weights(em);
+    const int32_t *f = sl2_embed_faces(em);
+
+    sl2_fold *fo = sl2i_calloc(1, sizeof *fo);
+    uint32_t *idx = sl2i_malloc_array((nv > nf ? nv : nf), sizeof *idx);
+    double *fp = sl2i_malloc_array(nv * n, sizeof *fp);
+    float *tlo = sl2i_malloc_array(nf * n, sizeof *tlo), *thi = sl2i_malloc_array(nf * n, sizeof *thi);
+    double *tc = sl2i_malloc_array(nf * n, sizeof *tc);
+    if (!fo || !idx || !fp || !tlo || !thi || !tc)
+        goto nomem;
+    fo->dim = n;
+    fo->nv = nv;
+    fo->nf = nf;
+
+    /* vertices */
+    for (size_t v = 0; v < nv; v++)
+        for (int a = 0; a < n; a++)
+            fp[v * n + a] = fabs(p[v * edim + a]);
+    for (size_t v = 0; v < nv; v++)
+        idx[v] = (uint32_t)v;
+    split_vertices(idx, nv, fp, n);
+    fo->pt = sl2i_malloc_array(nv * n, sizeof *fo->pt);
+    fo->w = sl2i_malloc_array(nv, sizeof *fo->w);
+    if (!fo->pt || !fo->w)
+        goto nomem;
+    for (size_t i = 0; i < nv; i++) {
+        memcpy(fo->pt + i * n, fp + (size_t)idx[i] * n, sizeof(double) * n);
+        fo->w[i] = w[idx[i]];
+    }
+
+    /* cluster summaries of every depth until the segments are single vertices */
+    int depths = 1;
+    while (((size_t)1 << (depths - 1)) < nv && depths <= SL2_FOLD_MAX_DEPTH)
+        depths++;
+    fo->depths = depths;
+    fo->depth_off = sl2i_malloc_array((depths + 1), sizeof *fo->depth_off);
+    if (!fo->depth_off)
+        goto nomem;
+    size_t total = 0;
+    for (int d = 0; d < depths; d++) {
+        fo->depth_off[d] = total;
+        size_t c = (size_t)1 << d;
+        total += c < nv ? c : nv;
+    }
+    fo->depth_off[depths] = total;
+    fo->cc = sl2i_malloc_array(total * n, sizeof *fo->cc);
+    fo->cw = sl2i_malloc_array(total, sizeof *fo->cw);
+    fo->ce = sl2i_malloc_array(total, sizeof *fo->ce);
+    size_t *start = sl2i_malloc_array(nv, sizeof *start), *len = sl2i_malloc_array(nv, sizeof *len);
+    if (!fo->cc || !fo->cw || !fo->ce || !start || !len) {
+        sl2i_free(start);
+        sl2i_free(len);
+        goto nomem;
+    }
+    for (int d = 0; d < depths; d++) {
+        size_t c = segments(0, nv, d, start, len, 0), off = fo->depth_off[d];
+        for (size_t k = 0; k < c; k++) {
+            double *cen = fo->cc + (off + k) * n, W = 0, E = 0;
+            for (int a = 0; a < n; a++)
+                cen[a] = 0;
+            for (size_t i = start[k]; i < start[k] + len[k]; i++) {
+                W += fo->w[i];
+                for (int a = 0; a < n; a++)
+                    cen[a] += fo->w[i] * fo->pt[i * n + a];
+            }
+            for (int a = 0; a < n; a++)
+                cen[a] = W > 0 ? cen[a] / W : fo->pt[start[k] * n + a];
+            for (size_t i = start[k]; i < start[k] + len[k]; i++) {
+                double s = 0;
+                for (int a = 0; a < n; a++) {
+                    double g = fo->pt[i * n + a] - cen[a];
+                    s += g * g;
+                }
+                E += fo->w[i] * sqrt(s);
+            }
+            fo->cw[off + k] = W;
+            /* rounding: E is used as a subtrahend, so round it up */
+            fo->ce[off + k] = len[k] > 1 ? E * (1 + 1e-12) : 0;
+        }
+    }
+    sl2i_free(start);
+    sl2i_free(len);
+
+    /* triangle boxes */
+    for (size_t t = 0; t < nf; t++)
+        for (int a = 0; a < n; a++) {
+            double x = p[(size_t)f[3 * t] * edim + a], y = p[(size_t)f[3 * t + 1] * edim + a],
+                   z = p[(size_t)f[3 * t + 2] * edim + a];
+            double mn = fmin(x, fmin(y, z)), mx = fmax(x, fmax(y, z)), l, h;
+            if (mn <= 0 && mx >= 0) {
+                l = 0;
+                h = fmax(-mn, mx);
+            } else {
+                l = fmin(fabs(mn), fabs(mx));
+                h = fmax(fabs(mn), fabs(mx));
+            }
+            tlo[t * n + a] = round_down(l);
+            thi[t * n + a] = round_up(h);
+            tc[t * n + a] = 0.5 * (l + h);
+        }
+    fo->nodes = 2 * nf - 1;
+    fo->lo = sl2i_malloc_array(fo->nodes * n, sizeof *fo->lo);
+    fo->hi = sl2i_malloc_array(fo->nodes * n, sizeof *fo->hi);
+    fo->right = sl2i_malloc_array(fo->nodes, sizeof *fo->right);
+    fo->count = sl2i_malloc_array(fo->nodes, sizeof *fo->count);
+    if (!fo->lo || !fo->hi || !fo->right || !fo->count)
+        goto nomem;
+    for (size_t t = 0; t < nf; t++)
+        idx[t] = (uint32_t)t;
+    box_build bb = {n, tlo, thi, tc, fo->lo, fo->hi, fo->right, fo->count, 0};
+    build_boxes(&bb, idx, nf);
+
+    sl2i_free(idx);
+    sl2i_free(fp);
+    sl2i_free(tlo);
+    sl2i_free(thi);
+    sl2i_free(tc);
+    *out = fo;
+    return SL2_OK;
+nomem:
+    sl2i_free(idx);
+    sl2i_free(fp);
+    sl2i_free(tlo);
+    sl2i_free(thi);
+    sl2i_free(tc);
+    sl2_fold_destroy(fo);
+    return SL2_ERR(err, SL2_ENOMEM, NULL, "out of memory folding an embedding of %zu vertices",
+                   nv);
+}
+
+/* ------------------------------------------------------------ bound */
+
+static double box_d2(const double *q, const float *lo, const float *hi, int dim, double stop)
+{
+    double s = 0;
+    for (int a = 0; a < dim; a++) {
+        double l = lo[a], h = hi[a];
+        double g = q[a] < l ? l - q[a] : q[a] > h ? q[a] - h : 0;
+        s += g * g;
+        if (s >= stop)
+            return s;
+    }
+    return s;
+}
+
+/* squared distance from q to the nearest leaf box of b (a lower bound of
+ * the squared distance from q to |S_b|). *hint: a leaf to try first (the
+ * previous query's answer; consecutive queries are close), updated. */
+static double nearest_box(const sl2_fold *b, const double *q, uint32_t leaf, uint32_t *hint)
+{
+    int dim = b->dim;
+    uint32_t stack[128], found = *hint;
+    double sd[128];
+    while (b->right[found] != 0 && b->count[found] > leaf)
+        found++; /* down to a leaf: its distance is attained */
+    double best = box_d2(q, b->lo + (size_t)found * dim, b->hi + (size_t)found * dim, dim,
+                         INFINITY);
+    int top = 0;
+    stack[top] = 0;
+    sd[top++] = box_d2(q, b->lo, b->hi, dim, best);
+    while (top > 0) {
+        top--;
+        uint32_t i = stack[top];
+        if (sd[top] >= best)
+            continue;
+        if (b->right[i] == 0 || b->count[i] <= leaf) {
+            best = sd[top];
+            found = i;
+            continue;
+        }
+        uint32_t l = i + 1, r = b->right[i];
+        double dl = box_d2(q, b->lo + (size_t)l * dim, b->hi + (size_t)l * dim, dim, best);
+        double dr = box_d2(q, b->lo + (size_t)r * dim, b->hi + (size_t)r * dim, dim, best);
+        /* the nearer child on top; a balanced tree of < 2^64 leaves needs < 128 entries */
+        uint32_t first = dl < dr ? r : l, second = dl < dr ? l : r;
+        double d1 = dl < dr ? dr : dl, d2 = dl < dr ? dl : dr;
+        if (d1 < best) {
+            stack[top] = first;
+            sd[top++] = d1;
+        }
+        if (d2 < best) {
+            stack[top] = second;
+            sd[top++] = d2;
+        }
+    }
+    *hint = found;
+    return best;
+}
+
+static double directed(const sl2_fold *a, const sl2_fold *b, int depth, uint32_t leaf, double cutoff)
+{
+    int dim = a->dim;
+    double sum = 0;
+    uint32_t hint = 0;
+    if (depth < 0 || depth >= a->depths) {
+        for (size_t i = 0; i < a->nv; i++) {
+            sum += a->w[i] * sqrt(nearest_box(b, a->pt + i * dim, leaf, &hint));
+            if (sum > cutoff)
+                return sum;
+        }
+        return sum;
+    }
+    for (size_t k = a->depth_off[depth]; k < a->depth_off[depth + 1]; k++) {
+        double t = a->cw[k] * sqrt(nearest_box(b, a->cc + k * dim, leaf, &hint)) - a->ce[k];
+        if (t > 0)
+            sum += t;
+        if (sum > cutoff)
+            return sum;
+    }
+    return sum;
+}
+
+double sl2_fold_bound(const sl2_fold *a, const sl2_fold *b, int depth, int leaf, double cutoff)
+{
+    if (!a || !b || a->dim != b->dim)
+        return 0;
+    uint32_t lf = leaf < 1 ? 1 : (uint32_t)leaf;
+    double lb = directed(a, b, depth, lf, cutoff);
+    if (lb <= cutoff) {
+        double ba = directed(b, a, depth, lf, cutoff);
+        lb = ba > lb ? ba : lb;
+    }
+    /* sums of products may round up: stay below the true bound */
+    return lb * (1 - 1e-12);
+}
