@@ -42,7 +42,7 @@ config_defaults(config *c)
     c->auth_reads = false;
     c->cache_bytes = (size_t)1024 << 20;
     c->distance_threads = 1;
-    c->nearest_bound_max_n = 4;
+    c->nearest_bound_max_n = 0;
     c->nearest_fold_bounds = true;
     c->retry_after_s = 2;
     c->busy_timeout_ms = 10000;

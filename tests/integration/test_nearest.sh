@@ -11,7 +11,7 @@
 # first; at the end, daemons with only the folded bounds and with only d_m
 # give the exact top k too.
 . "$(dirname "$0")/lib.sh"
-write_conf
+write_conf nearest_bound_max_n=4
 start_daemon
 
 # Random ellipsoids (icosphere with 162 vertices, axes in [1, 3], a smooth
@@ -223,14 +223,14 @@ expect_error 422 mesh_invalid "nearest with a large unusable mesh body"
 # Only the folded bounds (nearest_bound_max_n = 0), then only d_m
 # (nearest_fold_bounds = false), each on a ranking nothing has cached yet.
 stop_daemon
-write_conf nearest_bound_max_n=0
+write_conf # the defaults: nearest_bound_max_n = 0
 start_daemon
 check_query "folded bounds only, fbs n=11 q3" "${IDS[3]}" 3 11 ""
 check "folded bounds only: three fold levels, no d_m" \
     jq -e '[.bound_levels[].bound] == ["fold 6/32", "fold 8/8", "fold 10/1"] and .bound_n == [] and
            .bounds_computed >= .candidates' "$T/nn.json"
 stop_daemon
-write_conf nearest_fold_bounds=false
+write_conf nearest_fold_bounds=false nearest_bound_max_n=4
 start_daemon
 check_query "d_m bounds only, fbs n=12 q9" "${IDS[9]}" 2 12 ""
 check "d_m bounds only: d_2, d_4" \

@@ -43,6 +43,10 @@
  *     a metric by Theorem 2.5; FBS_n >= d_n^ex is the band-wise value):
  *       - d_m^ex <= d_n^ex for m < n (projection shrinks every distance),
  *         and so d_m^ex <= FBS_n too: valid for both rankings;
+ *       - the folded bound sl2_fold_bound() at n (sl2/match.h: the mean
+ *         distance between the surfaces with every coordinate replaced by
+ *         its absolute value bounds every sign vector's value): valid for
+ *         both rankings;
  *       - an FBS value FBS_m is an UPPER bound of d_m^ex and need not be
  *         below d_n^ex: never use it to prune a ranking of d_n^ex;
  *       - the triangle inequality |d(q,p) - d(x,p)| <= d(q,x) needs a
