@@ -252,13 +252,11 @@ sl2_status sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error 
     fo->depth_off = sl2i_malloc_array((depths + 1), sizeof *fo->depth_off);
     if (!fo->depth_off)
         goto nomem;
-    size_t total = 0;
+    size_t total = 0; /* at most min(2^d, nv) segments at depth d */
     for (int d = 0; d < depths; d++) {
-        fo->depth_off[d] = total;
         size_t c = (size_t)1 << d;
         total += c < nv ? c : nv;
     }
-    fo->depth_off[depths] = total;
     fo->cc = sl2i_malloc_array(total * n, sizeof *fo->cc);
     fo->cw = sl2i_malloc_array(total, sizeof *fo->cw);
     fo->ce = sl2i_malloc_array(total, sizeof *fo->ce);
@@ -268,8 +266,10 @@ sl2_status sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error 
         sl2i_free(len);
         goto nomem;
     }
+    fo->depth_off[0] = 0;
     for (int d = 0; d < depths; d++) {
-        size_t c = segments(0, nv, d, start, len, 0), off = fo->depth_off[d];
+        size_t off = fo->depth_off[d], c = segments(0, nv, d, start, len, 0);
+        fo->depth_off[d + 1] = off + c; /* the segments counted, not the bound */
         for (size_t k = 0; k < c; k++) {
             double *cen = fo->cc + (off + k) * n, W = 0, E = 0;
             for (int a = 0; a < n; a++)

@@ -147,7 +147,7 @@ sl2_status sl2_map(const sl2_embed *a, const sl2_embed *b, int n, uint64_t signs
  * `cutoff` once the sum passes it (INFINITY: never stop). */
 typedef struct sl2_fold sl2_fold;
 
-#define SL2_FOLD_MAX_DEPTH 12 /* deepest cluster level kept; deeper: every vertex */
+#define SL2_FOLD_MAX_DEPTH 10 /* deepest cluster level kept (1024 clusters); deeper: every vertex */
 
 sl2_status sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error *err);
 void sl2_fold_destroy(sl2_fold *f); /* NULL: no-op */
