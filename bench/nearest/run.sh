@@ -16,7 +16,9 @@
 #   env: K (5), NN (n, 20), N0 (4), METHOD (fbs), FULL=1 also runs every
 #        query with "prune": false and checks the pruned top k against it
 #        (costs N full distances per query), KEEP=DIR keeps the database
-#        there, BOUND_MAX_N (nearest_bound_max_n, default 4), WORKERS (2)
+#        there, BOUND_MAX_N (nearest_bound_max_n, default 0 as the daemon),
+#        FOLDS (nearest_fold_bounds, default true), CACHE_MB (cache_mb,
+#        default 1024), WORKERS (2)
 #
 # Prints per query: candidates, full distances computed (and how many of them
 # stopped early, certified above the k-th best: "cut"), bounds computed,
@@ -45,7 +47,9 @@ http_threads = 4
 log_level = warn
 request_timeout_s = 86400
 max_queued_shapes = 100000
-nearest_bound_max_n = ${BOUND_MAX_N:-4}
+nearest_bound_max_n = ${BOUND_MAX_N:-0}
+nearest_fold_bounds = ${FOLDS:-true}
+cache_mb = ${CACHE_MB:-1024}
 EOF
 "$B/server/specl2d" --db "$D/db" --listen 127.0.0.1:0 --port-file "$D/port" --config "$D/conf" \
     >"$D/out" 2>"$D/err" &
@@ -55,7 +59,7 @@ for _ in $(seq 1 100); do [ -s "$D/port" ] && break; sleep 0.1; done
 S="http://127.0.0.1:$(cat "$D/port")"
 cpu() { awk '{print ($14 + $15) / 100}' /proc/$PID/stat; } # daemon user+system CPU seconds
 echo "# bench/nearest, $(date -u +%FT%TZ), $(nproc) CPUs, load $(cut -d' ' -f1-3 /proc/loadavg)"
-echo "# N=$N FAMILIES=$FAMILIES SRC=$SRC K=$K n=$NN n0=$N0 method=$METHOD AMP=$AMP bound_max_n=${BOUND_MAX_N:-4}"
+echo "# N=$N FAMILIES=$FAMILIES SRC=$SRC K=$K n=$NN n0=$N0 method=$METHOD AMP=$AMP bound_max_n=${BOUND_MAX_N:-0} folds=${FOLDS:-true} cache_mb=${CACHE_MB:-1024}"
 
 # ---- 1. the collection
 python3 - "$SRC" "$D/meshes" "$N" "$AMP" "$FAMILIES" <<'PY'
@@ -130,7 +134,7 @@ for qi in $(seq 0 $((Q - 1))); do
     curl -s -d "$body}" "$S/v1/nearest" >"$D/q$qi.json"
     c1=$(cpu)
     jq -r --arg name "$name" --arg cpu "$(echo "$c1 - $c0" | bc -l)" \
-        '"query \($name): computed \(.computed) of \(.candidates) full distances (\(100 * .computed / .candidates | floor)%; \(.cut // 0) of them stopped at the cutoff), \(.bounds_computed) bounds d_m (\(.bounds_cut // 0) stopped at the cutoff), m in \(.bound_n); \(.timings.total_s | . * 100 | round / 100) s wall (bounds \(.timings.bounds_s | . * 10 | round / 10) s, distances \(.timings.distances_s | . * 10 | round / 10) s), \($cpu | tonumber | . * 10 | round / 10) s daemon CPU; top \(.results | length): \([.results[] | "\(.name) \(.distance * 1000 | round / 1000)"] | join(", "))"' \
+        '"query \($name): computed \(.computed) of \(.candidates) full distances (\(100 * .computed / .candidates | floor)%; \(.cut // 0) of them stopped at the cutoff), \(.bounds_computed) bounds (\(.bounds_cut // 0) stopped at the cutoff; \([.bound_levels[]? | "\(.bound) \(.calls)"] | join(", "))); \(.timings.total_s | . * 100 | round / 100) s wall (bounds \(.timings.bounds_s | . * 10 | round / 10) s, distances \(.timings.distances_s | . * 10 | round / 10) s), \($cpu | tonumber | . * 10 | round / 10) s daemon CPU; top \(.results | length): \([.results[] | "\(.name) \(.distance * 1000 | round / 1000)"] | join(", "))"' \
         "$D/q$qi.json"
     if [ "${FULL:-0}" = 1 ]; then
         c0=$(cpu)
