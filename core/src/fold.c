@@ -119,20 +119,23 @@ static void select_half(uint32_t *idx, size_t count, const double *key, size_t s
 
 static int widest_axis(const uint32_t *idx, size_t count, const double *key, size_t stride, int dim)
 {
-    int best = 0;
-    double spread = -1;
+    double mn[SL2_MAX_DIM], mx[SL2_MAX_DIM];
     for (int a = 0; a < dim; a++) {
-        double mn = INFINITY, mx = -INFINITY;
-        for (size_t i = 0; i < count; i++) {
-            double v = key[(size_t)idx[i] * stride + a];
-            mn = v < mn ? v : mn;
-            mx = v > mx ? v : mx;
-        }
-        if (mx - mn > spread) {
-            spread = mx - mn;
-            best = a;
+        mn[a] = INFINITY;
+        mx[a] = -INFINITY;
+    }
+    /* one pass, each key row read once */
+    for (size_t i = 0; i < count; i++) {
+        const double *k = key + (size_t)idx[i] * stride;
+        for (int a = 0; a < dim; a++) {
+            mn[a] = k[a] < mn[a] ? k[a] : mn[a];
+            mx[a] = k[a] > mx[a] ? k[a] : mx[a];
         }
     }
+    int best = 0;
+    for (int a = 1; a < dim; a++)
+        if (mx[a] - mn[a] > mx[best] - mn[best])
+            best = a;
     return best;
 }
 
@@ -157,40 +160,6 @@ static size_t segments(size_t lo, size_t count, int d, size_t *start, size_t *le
     return segments(lo + count / 2, count - count / 2, d - 1, start, len, at);
 }
 
-typedef struct box_build {
-    int dim;
-    const float *tlo, *thi;  /* per triangle */
-    const double *centre;
-    float *lo, *hi;
-    uint32_t *right, *count;
-    size_t next;
-} box_build;
-
-/* node boxes bottom-up: a leaf's is its triangle's, an inner node's the
- * union of its children's */
-static size_t build_boxes(box_build *b, uint32_t *idx, size_t count)
-{
-    size_t node = b->next++;
-    size_t dim = (size_t)b->dim;
-    float *lo = b->lo + node * dim, *hi = b->hi + node * dim;
-    b->count[node] = (uint32_t)count;
-    if (count == 1) {
-        b->right[node] = 0;
-        memcpy(lo, b->tlo + (size_t)idx[0] * dim, dim * sizeof *lo);
-        memcpy(hi, b->thi + (size_t)idx[0] * dim, dim * sizeof *hi);
-        return node;
-    }
-    select_half(idx, count, b->centre, dim, widest_axis(idx, count, b->centre, dim, (int)dim));
-    size_t l = build_boxes(b, idx, count / 2);
-    size_t r = build_boxes(b, idx + count / 2, count - count / 2);
-    b->right[node] = (uint32_t)r;
-    for (size_t a = 0; a < dim; a++) {
-        lo[a] = fminf(b->lo[l * dim + a], b->lo[r * dim + a]);
-        hi[a] = fmaxf(b->hi[l * dim + a], b->hi[r * dim + a]);
-    }
-    return node;
-}
-
 /* single precision, rounded so that [lo, hi] still contains [l, h] */
 static float round_down(double x)
 {
@@ -202,6 +171,68 @@ static float round_up(double x)
 {
     float f = (float)x;
     return (double)f < x ? nextafterf(f, INFINITY) : f;
+}
+
+/* coordinate a of triangle t's folded box: [min |x|, max |x|] over its
+ * vertices, or [0, max |x|] when it crosses 0 */
+static void tri_box(const double *p, const int32_t *f, size_t t, int edim, int a, double *l,
+                    double *h)
+{
+    double x = p[(size_t)f[3 * t] * edim + a], y = p[(size_t)f[3 * t + 1] * edim + a],
+           z = p[(size_t)f[3 * t + 2] * edim + a];
+    /* finite coordinates: plain comparisons (fmin/fmax are NaN-aware calls) */
+    double mn = x < y ? x : y, mx = x < y ? y : x;
+    mn = z < mn ? z : mn;
+    mx = z > mx ? z : mx;
+    if (mn <= 0 && mx >= 0) {
+        *l = 0;
+        *h = -mn > mx ? -mn : mx;
+    } else if (mn > 0) {
+        *l = mn;
+        *h = mx;
+    } else {
+        *l = -mx;
+        *h = -mn;
+    }
+}
+
+typedef struct box_build {
+    int dim, edim;
+    const double *p;         /* the embedding, edim per vertex */
+    const int32_t *f;        /* its triangles */
+    const double *centre;    /* per triangle: the folded box's centre */
+    float *lo, *hi;
+    uint32_t *right, *count;
+    size_t next;
+} box_build;
+
+/* node boxes bottom-up: a leaf's is its triangle's folded box, an inner
+ * node's the union of its children's */
+static size_t build_boxes(box_build *b, uint32_t *idx, size_t count)
+{
+    size_t node = b->next++;
+    size_t dim = (size_t)b->dim;
+    float *lo = b->lo + node * dim, *hi = b->hi + node * dim;
+    b->count[node] = (uint32_t)count;
+    if (count == 1) {
+        b->right[node] = 0;
+        for (size_t a = 0; a < dim; a++) {
+            double l, h;
+            tri_box(b->p, b->f, idx[0], b->edim, (int)a, &l, &h);
+            lo[a] = round_down(l);
+            hi[a] = round_up(h);
+        }
+        return node;
+    }
+    select_half(idx, count, b->centre, dim, widest_axis(idx, count, b->centre, dim, (int)dim));
+    size_t l = build_boxes(b, idx, count / 2);
+    size_t r = build_boxes(b, idx + count / 2, count - count / 2);
+    b->right[node] = (uint32_t)r;
+    for (size_t a = 0; a < dim; a++) {
+        lo[a] = fminf(b->lo[l * dim + a], b->lo[r * dim + a]);
+        hi[a] = fmaxf(b->hi[l * dim + a], b->hi[r * dim + a]);
+    }
+    return node;
 }
 
 sl2_status sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error *err)
@@ -219,10 +250,10 @@ sl2_status sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error 
 
     sl2_fold *fo = sl2i_calloc(1, sizeof *fo);
     uint32_t *idx = sl2i_malloc_array((nv > nf ? nv : nf), sizeof *idx);
-    double *fp = sl2i_malloc_array(nv * n, sizeof *fp);
-    float *tlo = sl2i_malloc_array(nf * n, sizeof *tlo), *thi = sl2i_malloc_array(nf * n, sizeof *thi);
-    double *tc = sl2i_malloc_array(nf * n, sizeof *tc);
-    if (!fo || !idx || !fp || !tlo || !thi || !tc)
+    /* one scratch array: the folded vertices (split keys), then the
+     * triangle boxes' centres */
+    double *fp = sl2i_malloc_array((nv > nf ? nv : nf) * n, sizeof *fp), *tc = fp;
+    if (!fo || !idx || !fp)
         goto nomem;
     fo->dim = n;
     fo->nv = nv;
@@ -300,18 +331,8 @@ sl2_status sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error 
     /* triangle boxes */
     for (size_t t = 0; t < nf; t++)
         for (int a = 0; a < n; a++) {
-            double x = p[(size_t)f[3 * t] * edim + a], y = p[(size_t)f[3 * t + 1] * edim + a],
-                   z = p[(size_t)f[3 * t + 2] * edim + a];
-            double mn = fmin(x, fmin(y, z)), mx = fmax(x, fmax(y, z)), l, h;
-            if (mn <= 0 && mx >= 0) {
-                l = 0;
-                h = fmax(-mn, mx);
-            } else {
-                l = fmin(fabs(mn), fabs(mx));
-                h = fmax(fabs(mn), fabs(mx));
-            }
-            tlo[t * n + a] = round_down(l);
-            thi[t * n + a] = round_up(h);
+            double l, h;
+            tri_box(p, f, t, edim, a, &l, &h);
             tc[t * n + a] = 0.5 * (l + h);
         }
     fo->nodes = 2 * nf - 1;
@@ -323,22 +344,16 @@ sl2_status sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error 
         goto nomem;
     for (size_t t = 0; t < nf; t++)
         idx[t] = (uint32_t)t;
-    box_build bb = {n, tlo, thi, tc, fo->lo, fo->hi, fo->right, fo->count, 0};
+    box_build bb = {n, edim, p, f, tc, fo->lo, fo->hi, fo->right, fo->count, 0};
     build_boxes(&bb, idx, nf);
 
     sl2i_free(idx);
     sl2i_free(fp);
-    sl2i_free(tlo);
-    sl2i_free(thi);
-    sl2i_free(tc);
     *out = fo;
     return SL2_OK;
 nomem:
     sl2i_free(idx);
     sl2i_free(fp);
-    sl2i_free(tlo);
-    sl2i_free(thi);
-    sl2i_free(tc);
     sl2_fold_destroy(fo);
     return SL2_ERR(err, SL2_ENOMEM, NULL, "out of memory folding an embedding of %zu vertices",
                    nv);
