@@ -40,11 +40,12 @@ struct sl2_fold {
     size_t *depth_off;  /* depths + 1 */
     double *cc;         /* clusters x dim centres */
     double *cw, *ce;    /* weight W and spread E per cluster */
-    /* box tree: node i has lo/hi (dim each, single precision rounded
-     * outwards, so every box still contains its folded triangles); a leaf
+    /* box tree: node i has box[2 dim i ..]: lo (dim floats) then hi (dim),
+     * single precision rounded outwards, so every box still contains its
+     * folded triangles (one block per node: a visit reads one run); a leaf
      * has right[i] = 0 */
     size_t nodes;
-    float *lo, *hi;
+    float *box;
     uint32_t *right;    /* index of the right child; the left child is i + 1 */
     uint32_t *count;    /* triangles under node i */
 };
@@ -72,8 +73,7 @@ void sl2_fold_destroy(sl2_fold *f)
     sl2i_free(f->cc);
     sl2i_free(f->cw);
     sl2i_free(f->ce);
-    sl2i_free(f->lo);
-    sl2i_free(f->hi);
+    sl2i_free(f->box);
     sl2i_free(f->right);
     sl2i_free(f->count);
     sl2i_free(f);
@@ -201,7 +201,7 @@ typedef struct box_build {
     const double *p;         /* the embedding, edim per vertex */
     const int32_t *f;        /* its triangles */
     const double *centre;    /* per triangle: the folded box's centre */
-    float *lo, *hi;
+    float *box;              /* the nodes, lo and hi each */
     uint32_t *right, *count;
     size_t next;
 } box_build;
@@ -212,7 +212,7 @@ static size_t build_boxes(box_build *b, uint32_t *idx, size_t count)
 {
     size_t node = b->next++;
     size_t dim = (size_t)b->dim;
-    float *lo = b->lo + node * dim, *hi = b->hi + node * dim;
+    float *lo = b->box + 2 * node * dim, *hi = lo + dim;
     b->count[node] = (uint32_t)count;
     if (count == 1) {
         b->right[node] = 0;
@@ -229,8 +229,9 @@ static size_t build_boxes(box_build *b, uint32_t *idx, size_t count)
     size_t r = build_boxes(b, idx + count / 2, count - count / 2);
     b->right[node] = (uint32_t)r;
     for (size_t a = 0; a < dim; a++) {
-        lo[a] = fminf(b->lo[l * dim + a], b->lo[r * dim + a]);
-        hi[a] = fmaxf(b->hi[l * dim + a], b->hi[r * dim + a]);
+        const float *bl = b->box + 2 * l * dim, *br = b->box + 2 * r * dim;
+        lo[a] = fminf(bl[a], br[a]);
+        hi[a] = fmaxf(bl[dim + a], br[dim + a]);
     }
     return node;
 }
@@ -336,15 +337,14 @@ sl2_status sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error 
             tc[t * n + a] = 0.5 * (l + h);
         }
     fo->nodes = 2 * nf - 1;
-    fo->lo = sl2i_malloc_array(fo->nodes * n, sizeof *fo->lo);
-    fo->hi = sl2i_malloc_array(fo->nodes * n, sizeof *fo->hi);
+    fo->box = sl2i_malloc_array(fo->nodes * 2 * n, sizeof *fo->box);
     fo->right = sl2i_malloc_array(fo->nodes, sizeof *fo->right);
     fo->count = sl2i_malloc_array(fo->nodes, sizeof *fo->count);
-    if (!fo->lo || !fo->hi || !fo->right || !fo->count)
+    if (!fo->box || !fo->right || !fo->count)
         goto nomem;
     for (size_t t = 0; t < nf; t++)
         idx[t] = (uint32_t)t;
-    box_build bb = {n, edim, p, f, tc, fo->lo, fo->hi, fo->right, fo->count, 0};
+    box_build bb = {n, edim, p, f, tc, fo->box, fo->right, fo->count, 0};
     build_boxes(&bb, idx, nf);
 
     sl2i_free(idx);
@@ -363,13 +363,25 @@ nomem:
 
 static double box_d2(const double *q, const float *lo, const float *hi, int dim, double stop)
 {
+    /* four coordinates at a time (independent lanes the compiler can pair),
+     * with the early exit between groups */
     double s = 0;
-    for (int a = 0; a < dim; a++) {
+    int a = 0;
+    for (; a + 4 <= dim; a += 4) {
+        double g[4];
+        for (int j = 0; j < 4; j++) {
+            double l = lo[a + j], h = hi[a + j], x = q[a + j];
+            double u = l - x, v = x - h;
+            g[j] = u > 0 ? u : v > 0 ? v : 0;
+        }
+        s += (g[0] * g[0] + g[1] * g[1]) + (g[2] * g[2] + g[3] * g[3]);
+        if (s >= stop)
+            return s;
+    }
+    for (; a < dim; a++) {
         double l = lo[a], h = hi[a];
         double g = q[a] < l ? l - q[a] : q[a] > h ? q[a] - h : 0;
         s += g * g;
-        if (s >= stop)
-            return s;
     }
     return s;
 }
@@ -384,11 +396,11 @@ static double nearest_box(const sl2_fold *b, const double *q, uint32_t leaf, uin
     double sd[128];
     while (b->right[found] != 0 && b->count[found] > leaf)
         found++; /* down to a leaf: its distance is attained */
-    double best = box_d2(q, b->lo + (size_t)found * dim, b->hi + (size_t)found * dim, dim,
+    double best = box_d2(q, b->box + 2 * (size_t)found * dim, b->box + (2 * (size_t)found + 1) * dim, dim,
                          INFINITY);
     int top = 0;
     stack[top] = 0;
-    sd[top++] = box_d2(q, b->lo, b->hi, dim, best);
+    sd[top++] = box_d2(q, b->box, b->box + dim, dim, best);
     while (top > 0) {
         top--;
         uint32_t i = stack[top];
@@ -400,8 +412,9 @@ static double nearest_box(const sl2_fold *b, const double *q, uint32_t leaf, uin
             continue;
         }
         uint32_t l = i + 1, r = b->right[i];
-        double dl = box_d2(q, b->lo + (size_t)l * dim, b->hi + (size_t)l * dim, dim, best);
-        double dr = box_d2(q, b->lo + (size_t)r * dim, b->hi + (size_t)r * dim, dim, best);
+        const float *bl = b->box + 2 * (size_t)l * dim, *br = b->box + 2 * (size_t)r * dim;
+        double dl = box_d2(q, bl, bl + dim, dim, best);
+        double dr = box_d2(q, br, br + dim, dim, best);
         /* the nearer child on top; a balanced tree of < 2^64 leaves needs < 128 entries */
         uint32_t first = dl < dr ? r : l, second = dl < dr ? l : r;
         double d1 = dl < dr ? dr : dl, d2 = dl < dr ? dl : dr;

@@ -205,6 +205,43 @@ static void test_errors(const synth_shape *A, const synth_shape *B)
     sl2_fold_destroy(NULL);
 }
 
+/* the smallest surfaces: one triangle, two triangles; every level of the
+ * tree and the clusters degenerates to a leaf or a single vertex */
+static void test_tiny(void)
+{
+    const double p1[] = {0.5, -0.2, 0.3, 0.4, -0.6, 0.1};          /* 3 vertices, dim 2 */
+    const int32_t f1[] = {0, 1, 2};
+    const double p2[] = {1.0, 0.5, 1.2, 0.7, 0.9, 1.1, 1.4, 0.8}; /* 4 vertices, dim 2 */
+    const int32_t f2[] = {0, 1, 2, 1, 3, 2};
+    sl2_error err;
+    sl2_error_clear(&err);
+    sl2_embed *a = NULL, *b = NULL;
+    bool made = sl2_embed_from_arrays(3, 2, p1, 1, f1, NULL, &a, &err) == SL2_OK &&
+                sl2_embed_from_arrays(4, 2, p2, 2, f2, NULL, &b, &err) == SL2_OK;
+    tap_ok(made, "tiny embeddings (%s)", made ? "ok" : err.message);
+    if (!made) {
+        sl2_embed_destroy(a);
+        return;
+    }
+    sl2_fold *fa = fold(a, 2), *fb = fold(b, 2);
+    double want = fmax(brute_directed(a, b, 2), brute_directed(b, a, 2));
+    int bad = 0;
+    for (int i = 0; i < NDEPTHS; i++) {
+        for (int j = 0; j < NLEAVES; j++) {
+            double lb = sl2_fold_bound(fa, fb, DEPTHS[i], LEAVES[j], INFINITY);
+            bad += !(lb >= 0 && lb <= want) || sl2_fold_bound(fa, fa, DEPTHS[i], LEAVES[j], INFINITY) != 0;
+        }
+    }
+    double every = sl2_fold_bound(fa, fb, -1, 1, INFINITY);
+    tap_ok(bad == 0 && every <= want && every >= want * (1 - 1e-6) && want > 0,
+           "one and two triangles: every level in [0, brute force %.9g], every vertex %.9g, 0 from itself", want,
+           every);
+    sl2_fold_destroy(fa);
+    sl2_fold_destroy(fb);
+    sl2_embed_destroy(a);
+    sl2_embed_destroy(b);
+}
+
 int main(void)
 {
     synth_shape A, B, C;
@@ -219,6 +256,7 @@ int main(void)
     test_valid(&C, &B, "C/B");
     test_invariance(&A, &B);
     test_errors(&A, &B);
+    test_tiny();
     synth_shape_free(&A);
     synth_shape_free(&B);
     synth_shape_free(&C);
