@@ -64,6 +64,7 @@ int cmd_export(int argc, char **argv);
 int cmd_segment(int argc, char **argv);
 int cmd_sulci(int argc, char **argv);
 int cmd_matrix(int argc, char **argv);   /* cmd_retrieval.c */
+int cmd_nearest(int argc, char **argv);
 int cmd_mds(int argc, char **argv);
 int cmd_evaluate(int argc, char **argv);
 int cmd_refine_map(int argc, char **argv);

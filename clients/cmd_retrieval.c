@@ -1,4 +1,4 @@
-/* clients/cmd_retrieval.c: specl2 matrix, mds, evaluate (offline
+/* clients/cmd_retrieval.c: specl2 matrix, nearest, mds, evaluate (offline
  * classification and retrieval, sl2/retrieval.h).
  *
  * The matrix CSV (written by `specl2 matrix`, by clients/classify.sh, read
@@ -619,6 +619,7 @@ typedef struct mshape {
     sl2_mesh *mesh;
     sl2_eigen *eigen;
     sl2_embed *embed;
+    sl2_fold *fold; /* nearest: the folded bound's data */
     sl2_error err;
     sl2_status st;
 } mshape;
@@ -629,6 +630,7 @@ typedef struct matrix_job {
     int n, n0;
     method how;
     bool exhaustive;
+    bool fold; /* nearest: fold every shape once it is loaded */
     sl2_mesh_opts mo;
     /* work items: shapes (loading) then pairs */
     size_t npairs;
@@ -688,6 +690,9 @@ load_one(matrix_job *j, mshape *s)
     }
     if (st == SL2_OK && j->how == METHOD_L2) {
         st = sl2_embed_build(s->mesh, s->eigen, j->n, &s->embed, &err);
+    }
+    if (st == SL2_OK && j->fold) {
+        st = sl2_fold_build(s->embed, j->n, &s->fold, &err);
     }
     if (st != SL2_OK) {
         job_fail(j, s->path, &err);
@@ -786,6 +791,79 @@ fmt_time(char *buf, size_t len, double s)
     }
 }
 
+/* defaults of `matrix` and `nearest`: FBS d_20, n0 = 4, the spectral l2-distance */
+static void
+job_init(matrix_job *j)
+{
+    memset(j, 0, sizeof(*j));
+    j->n = 20;
+    j->n0 = 4;
+    j->how = METHOD_L2;
+    sl2_mesh_opts_init(&j->mo);
+}
+
+/* -n, --n0 and --exhaustive of `matrix` and `nearest`: 0 handled, 1 not
+ * one of them, 2 a usage error (printed) */
+static int
+search_option(int c, matrix_job *j, bool *n0_set)
+{
+    switch (c) {
+    case 'n':
+        if (!parse_int(optarg, 1, SL2_MAX_DIM, &j->n)) {
+            usage_error("-n needs an integer between 1 and 64, not '%s'", optarg);
+            return 2;
+        }
+        return 0;
+    case 'b':
+        if (!parse_int(optarg, 1, 16, &j->n0)) {
+            usage_error("--n0 needs an integer between 1 and 16, not '%s'", optarg);
+            return 2;
+        }
+        *n0_set = true;
+        return 0;
+    case 'x': j->exhaustive = true; return 0;
+    default: return 1;
+    }
+}
+
+/* the checks of those options once all are read; 0 or 2 (printed) */
+static int
+search_check(const char *cmd, matrix_job *j, bool n0_set)
+{
+    if (n0_set && j->exhaustive) {
+        return usage_error("%s: --n0 and --exhaustive exclude each other", cmd);
+    }
+    if (j->exhaustive && j->n > 30) {
+        return usage_error("%s: --exhaustive tries 2^n sign vectors; use n <= 30", cmd);
+    }
+    if (j->n0 > j->n) {
+        j->n0 = j->n;
+    }
+    return 0;
+}
+
+static int
+cpu_threads(int threads)
+{
+    if (threads > 0) {
+        return threads;
+    }
+    long cpus = sysconf(_SC_NPROCESSORS_ONLN);
+    return cpus > 0 ? (int)cpus : 1;
+}
+
+static void
+mshapes_free(mshape *shapes, size_t n)
+{
+    for (size_t i = 0; shapes && i < n; i++) {
+        sl2_fold_destroy(shapes[i].fold);
+        sl2_embed_destroy(shapes[i].embed);
+        sl2_eigen_destroy(shapes[i].eigen);
+        sl2_mesh_destroy(shapes[i].mesh);
+    }
+    free(shapes);
+}
+
 static const char matrix_usage[] =
     "matrix FILES... [-n 20] [--n0 4 | --exhaustive] [--method l2|shapedna|shapedna-inv] [--labels CSV | --labels-from prefix|dir] [-o MATRIX.csv] [--json] [--jobs J]";
 
@@ -807,27 +885,19 @@ cmd_matrix(int argc, char **argv)
         {NULL, 0, NULL, 0},
     };
     matrix_job j;
-    memset(&j, 0, sizeof(j));
-    j.n = 20;
-    j.n0 = 4;
-    sl2_mesh_opts_init(&j.mo);
+    job_init(&j);
     bool n0_set = false, json = false;
     const char *labels_csv = NULL, *labels_from = NULL, *out = NULL, *confusion = NULL;
     int jobs = 0, c;
     while ((c = getopt_long(argc, argv, "n:o:", opts, NULL)) != -1) {
+        int so = search_option(c, &j, &n0_set);
+        if (so != 1) {
+            if (so == 2) {
+                return EXIT_BAD_INPUT;
+            }
+            continue;
+        }
         switch (c) {
-        case 'n':
-            if (!parse_int(optarg, 1, SL2_MAX_DIM, &j.n)) {
-                return usage_error("-n needs an integer between 1 and 64, not '%s'", optarg);
-            }
-            break;
-        case 'b':
-            if (!parse_int(optarg, 1, 16, &j.n0)) {
-                return usage_error("--n0 needs an integer between 1 and 16, not '%s'", optarg);
-            }
-            n0_set = true;
-            break;
-        case 'x': j.exhaustive = true; break;
         case 'm':
             if (strcmp(optarg, "l2") == 0) {
                 j.how = METHOD_L2;
@@ -862,22 +932,13 @@ cmd_matrix(int argc, char **argv)
         return usage_error("matrix needs at least two FILES (meshes or spectrum files); usage: specl2 %s",
                            matrix_usage);
     }
-    if (n0_set && j.exhaustive) {
-        return usage_error("%s: --n0 and --exhaustive exclude each other", "matrix");
-    }
-    if (j.exhaustive && j.n > 30) {
-        return usage_error("%s: --exhaustive tries 2^n sign vectors; use n <= 30", "matrix");
-    }
-    if (j.n0 > j.n) {
-        j.n0 = j.n;
+    if (search_check("matrix", &j, n0_set) != 0) {
+        return EXIT_BAD_INPUT;
     }
     if (labels_csv && labels_from) {
         return usage_error("%s: --labels and --labels-from exclude each other", "matrix");
     }
-    if (jobs == 0) {
-        long cpus = sysconf(_SC_NPROCESSORS_ONLN);
-        jobs = cpus > 0 ? (int)cpus : 1;
-    }
+    jobs = cpu_threads(jobs);
     size_t n = (size_t)(argc - optind);
     char **paths = argv + optind;
     lmatrix m;
@@ -1061,17 +1122,227 @@ cmd_matrix(int argc, char **argv)
         fprintf(stderr, "specl2: %zu pairs in %.2f s\n", j.npairs, total_s);
     }
 done:
-    if (j.shapes) {
-        for (size_t i = 0; i < n; i++) {
-            sl2_embed_destroy(j.shapes[i].embed);
-            sl2_eigen_destroy(j.shapes[i].eigen);
-            sl2_mesh_destroy(j.shapes[i].mesh);
-        }
-    }
-    free(j.shapes);
+    mshapes_free(j.shapes, n);
     free(j.pi);
     free(j.pj);
     lmatrix_free(&m);
+    return rc;
+}
+
+/* ------------------------------------------------------------ nearest */
+
+/* the folded bound's levels, cheapest first: the daemon's (server/routes_compute.c) */
+static const struct {
+    int depth, leaf;
+} NN_FOLDS[] = {{6, 32}, {8, 8}, {10, 1}};
+#define NN_NFOLD (int)(sizeof NN_FOLDS / sizeof NN_FOLDS[0])
+
+typedef struct nn_cli {
+    matrix_job *j;
+    int threads;
+    bool prune;
+    double bounds_s, exact_s;
+} nn_cli;
+
+/* candidate x is shape x + 1 (shape 0 is the query) */
+static sl2_status
+nn_cli_level(void *user, size_t x, int level, double cutoff, double *value, bool *above,
+             sl2_error *err)
+{
+    nn_cli *c = user;
+    const mshape *q = &c->j->shapes[0], *s = &c->j->shapes[x + 1];
+    double t0 = now_s();
+    if (c->prune && level < NN_NFOLD) {
+        *value = sl2_fold_bound(q->fold, s->fold, NN_FOLDS[level].depth, NN_FOLDS[level].leaf,
+                                cutoff);
+        *above = *value > cutoff;
+        c->bounds_s += now_s() - t0;
+        return SL2_OK;
+    }
+    sl2_distance_opts o;
+    sl2_distance_opts_init(&o);
+    o.n = c->j->n;
+    o.n0 = c->j->exhaustive ? (c->j->n < 4 ? c->j->n : 4) : c->j->n0;
+    o.method = c->j->exhaustive ? SL2_SEARCH_EXHAUSTIVE : SL2_SEARCH_FBS;
+    o.threads = c->threads;
+    o.cutoff = c->prune ? cutoff : INFINITY;
+    sl2_distance_result r;
+    sl2_status st = sl2_distance(q->embed, s->embed, &o, &r, err);
+    c->exact_s += now_s() - t0;
+    *value = r.distance;
+    *above = st == SL2_OK && r.above_cutoff;
+    return st;
+}
+
+static const char nearest_usage[] =
+    "nearest QUERY FILES... [-k 5] [-n 20] [--n0 4 | --exhaustive] [--no-prune] [--json] [--threads T]";
+
+int
+cmd_nearest(int argc, char **argv)
+{
+    static const struct option opts[] = {
+        {"n0", required_argument, NULL, 'b'},
+        {"exhaustive", no_argument, NULL, 'x'},
+        {"no-prune", no_argument, NULL, 'P'},
+        {"json", no_argument, NULL, 'j'},
+        {"threads", required_argument, NULL, 'T'},
+        {"largest-component", no_argument, NULL, 'L'},
+        {NULL, 0, NULL, 0},
+    };
+    matrix_job j;
+    job_init(&j);
+    bool n0_set = false, json = false, prune = true;
+    int k = 5, threads = 0, c;
+    while ((c = getopt_long(argc, argv, "k:n:", opts, NULL)) != -1) {
+        int so = search_option(c, &j, &n0_set);
+        if (so != 1) {
+            if (so == 2) {
+                return EXIT_BAD_INPUT;
+            }
+            continue;
+        }
+        switch (c) {
+        case 'k':
+            if (!parse_int(optarg, 1, 1000000, &k)) {
+                return usage_error("-k needs an integer between 1 and 1000000, not '%s'", optarg);
+            }
+            break;
+        case 'P': prune = false; break;
+        case 'j': json = true; break;
+        case 'T':
+            if (!parse_int(optarg, 0, 1024, &threads)) {
+                return usage_error("--threads needs an integer between 0 and 1024, not '%s'", optarg);
+            }
+            break;
+        case 'L': j.mo.largest_component = true; break;
+        default: return usage_error("unknown option; usage: specl2 %s", nearest_usage);
+        }
+    }
+    if (optind + 2 > argc) {
+        return usage_error("nearest needs a QUERY and at least one candidate FILE (meshes or spectrum files); "
+                           "usage: specl2 %s",
+                           nearest_usage);
+    }
+    if (search_check("nearest", &j, n0_set) != 0) {
+        return EXIT_BAD_INPUT;
+    }
+    threads = cpu_threads(threads);
+    size_t n = (size_t)(argc - optind), nc = n - 1;
+    char **paths = argv + optind;
+    size_t kk = (size_t)k < nc ? (size_t)k : nc;
+    j.shapes = calloc(n, sizeof(mshape));
+    size_t *idx = malloc(kk * sizeof *idx);
+    double *val = malloc(kk * sizeof *val);
+    int rc = 0;
+    if (!j.shapes || !idx || !val) {
+        fprintf(stderr, "specl2: out of memory for %zu shapes\n", n);
+        rc = EXIT_INTERNAL;
+        goto done;
+    }
+    for (size_t i = 0; i < n; i++) {
+        j.shapes[i].path = paths[i];
+    }
+    /* load (and fold) every shape in parallel: the matrix workers with no pairs */
+    j.count = n;
+    j.fold = prune;
+    pthread_mutex_init(&j.lock, NULL);
+    double t0 = now_s();
+    pthread_t *th = calloc((size_t)threads, sizeof(pthread_t));
+    int started = 0;
+    for (int t = 0; th && t < threads; t++) {
+        started += pthread_create(&th[t], NULL, matrix_worker, &j) == 0;
+    }
+    if (started == 0) {
+        free(th);
+        fprintf(stderr, "specl2: cannot start a worker thread\n");
+        rc = EXIT_INTERNAL;
+        goto done;
+    }
+    bool tty = isatty(2) != 0;
+    while (!atomic_load(&j.stop) && atomic_load(&j.loaded) < n) {
+        struct timespec ts = {0, 100000000};
+        nanosleep(&ts, NULL);
+        if (tty) {
+            fprintf(stderr, "\r\033[Kspecl2: nearest: loaded %zu/%zu shapes", atomic_load(&j.loaded), n);
+            fflush(stderr);
+        }
+    }
+    for (int t = 0; t < started; t++) {
+        pthread_join(th[t], NULL);
+    }
+    free(th);
+    if (tty) {
+        fprintf(stderr, "\r\033[K");
+    }
+    if (j.st != SL2_OK) {
+        rc = fail(j.err_file, &j.err);
+        goto done;
+    }
+    double load_s = now_s() - t0;
+    nn_cli ctx = {&j, threads, prune, 0, 0};
+    int levels = prune ? NN_NFOLD : 0;
+    size_t calls[NN_NFOLD + 1] = {0};
+    sl2_knn_result kres;
+    memset(&kres, 0, sizeof kres);
+    sl2_error err;
+    sl2_error_clear(&err);
+    sl2_status st = sl2_knn_staged_cut(nc, levels, NULL, NULL, kk, nn_cli_level, &ctx, idx, val,
+                                       calls, &kres, &err);
+    if (st != SL2_OK) {
+        rc = fail(NULL, &err);
+        goto done;
+    }
+    double total_s = now_s() - t0;
+    size_t bounds = 0;
+    for (int l = 0; l < levels; l++) {
+        bounds += calls[l];
+    }
+    const char *mname = j.exhaustive ? "exhaustive" : "fbs";
+    if (json) {
+        json_t *res = json_array(), *bl = json_array();
+        for (size_t r = 0; r < kres.found; r++) {
+            char *name = base_name(paths[idx[r] + 1]);
+            json_array_append_new(res, json_pack("{s:I, s:s, s:s, s:f}", "rank", (json_int_t)(r + 1),
+                                                 "file", paths[idx[r] + 1], "name", name ? name : "",
+                                                 "distance", val[r]));
+            free(name);
+        }
+        for (int l = 0; l < levels; l++) {
+            char b[32];
+            snprintf(b, sizeof b, "fold %d/%d", NN_FOLDS[l].depth, NN_FOLDS[l].leaf);
+            json_array_append_new(bl, json_pack("{s:s, s:I}", "bound", b, "calls", (json_int_t)calls[l]));
+        }
+        json_t *o = json_pack("{s:s, s:s, s:i, s:i, s:I, s:I, s:I, s:I, s:I, s:o, s:b, s:o, "
+                              "s:{s:f, s:f, s:f, s:f, s:i}}",
+                              "query", paths[0], "method", mname, "n", j.n, "n0",
+                              j.exhaustive ? j.n : j.n0, "k", (json_int_t)kk, "candidates",
+                              (json_int_t)nc, "computed", (json_int_t)kres.computed, "cut",
+                              (json_int_t)kres.cut, "bounds_computed", (json_int_t)bounds,
+                              "bound_levels", bl, "pruned", prune, "results", res, "timings",
+                              "load_s", load_s, "bounds_s", ctx.bounds_s, "distances_s", ctx.exact_s,
+                              "total_s", total_s, "threads", threads);
+        rc = json_print(o);
+        goto done;
+    }
+    char band[32] = "";
+    if (!j.exhaustive) {
+        snprintf(band, sizeof band, ", n0 = %d", j.n0);
+    }
+    printf("# %s: %zu nearest of %zu candidates (%s, n = %d%s): %zu full distances computed (%zu stopped "
+           "at the cutoff), %zu bounds",
+           paths[0], kres.found, nc, mname, j.n, band, kres.computed, kres.cut, bounds);
+    for (int l = 0; l < levels; l++) {
+        printf("%sfold %d/%d %zu", l ? ", " : " (", NN_FOLDS[l].depth, NN_FOLDS[l].leaf, calls[l]);
+    }
+    printf("%s; %.2f s (loading %.2f s, bounds %.2f s, distances %.2f s)\n", levels ? ")" : "",
+           total_s, load_s, ctx.bounds_s, ctx.exact_s);
+    for (size_t r = 0; r < kres.found; r++) {
+        printf("%zu\t%.17g\t%s\n", r + 1, val[r], paths[idx[r] + 1]);
+    }
+done:
+    mshapes_free(j.shapes, n);
+    free(idx);
+    free(val);
     return rc;
 }
 

@@ -47,6 +47,9 @@ static const char usage_text[] =
     "         [--labels CSV | --labels-from prefix|dir] [-o MATRIX.csv] [--json] [--jobs J]\n"
     "      labelled distance matrix of meshes or spectrum files (CSV name,label,...);\n"
     "      with -o and labels, also the retrieval evaluation\n"
+    "  nearest QUERY FILES... [-k 5] [-n 20] [--n0 4 | --exhaustive] [--no-prune] [--json]\n"
+    "          [--threads T]\n"
+    "      the exact k nearest FILES to QUERY (pruned by the folded bound; --no-prune: all)\n"
     "  mds MATRIX.csv [--dims 2] [-o mds.csv] [--svg mds.svg] [--title T] [--json] [--labels CSV]\n"
     "      classical MDS coordinates of a matrix; --svg draws a labelled scatter plot\n"
     "  evaluate MATRIX.csv [--json] [--confusion OUT.csv] [--labels CSV]\n"
@@ -84,6 +87,7 @@ static const struct {
     {"segment", cmd_segment},
     {"sulci", cmd_sulci},
     {"matrix", cmd_matrix},
+    {"nearest", cmd_nearest},
     {"mds", cmd_mds},
     {"evaluate", cmd_evaluate},
     {"refine-map", cmd_refine_map},

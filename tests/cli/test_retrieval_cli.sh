@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# CLI tests (TAP) for specl2 matrix, mds and evaluate.
-# Truth: `specl2 distance` for matrix entries, eigenvalues from `specl2 eigen
+# CLI tests (TAP) for specl2 matrix, nearest, mds and evaluate.
+# Truth: `specl2 distance` for matrix entries and nearest rankings, eigenvalues from `specl2 eigen
 # --json` for ShapeDNA, a hand-computed ranking for evaluate, and pairwise
 # distances of a planar point set for mds.
 # usage: test_retrieval_cli.sh SPECL2_BINARY
@@ -120,6 +120,47 @@ ok $([ $rc = 2 ] && grep -q 'use --dims <= 5' "$T/err" && echo 0 || echo 1) "--d
 ok $([ $rc = 2 ] && echo 0 || echo 1) "matrix of one file: exit 2"
 "$SPECL2" matrix "$T/egg/e1.off" "$T/nonexistent.off" -n 4 >/dev/null 2>"$T/err"; rc=$?
 ok $([ $rc = 2 ] && grep -q 'nonexistent.off' "$T/err" && echo 0 || echo 1) "matrix with a missing file: exit 2 naming it"
+
+# ---- nearest: the exact top k of `specl2 distance` values
+ell ball b1 1 1.1 1.25
+ell ball b2 1 1.15 1.2
+C=("$T/egg/e2.off" "$T/cigar/c1.off" "$T/cigar/c2.off" "$T/ball/b1.off" "$T/ball/b2.off")
+truth() { # truth EXTRA...: "file distance" of every candidate, ascending (ties: argument order)
+    local i=0 f
+    for f in "${C[@]}"; do
+        echo "$i $f $("$SPECL2" distance "$T/egg/e1.off" "$f" "$@" --json | jq -r .distance)"
+        i=$((i + 1))
+    done | sort -k3,3g -k1,1n | awk '{print $2, $3}'
+}
+truth -n 6 --n0 3 >"$T/truth"
+"$SPECL2" nearest "$T/egg/e1.off" "${C[@]}" -k 3 -n 6 --n0 3 --json >"$T/nn" 2>"$T/err"
+ok $? "nearest --json exits 0"
+check "nearest: the top 3 files of the full ranking of specl2 distance" \
+    bash -c "[ \"\$(jq -r '.results[].file' '$T/nn' | tr '\n' ' ')\" = \"\$(head -3 '$T/truth' | cut -d' ' -f1 | tr '\n' ' ')\" ]"
+check "nearest: their distances identical to specl2 distance" \
+    jq -e --rawfile t "$T/truth" '[$t | split("\n")[:3][] | split(" ")[1] | tonumber] == [.results[].distance]' "$T/nn"
+check "nearest: three folded bound levels, every candidate bounded, the cigars ruled out by them" \
+    jq -e '[.bound_levels[].bound] == ["fold 6/32", "fold 8/8", "fold 10/1"] and .candidates == 5 and
+           .bound_levels[0].calls == 5 and ([.bound_levels[].calls] | add) == .bounds_computed and
+           .computed >= 3 and .computed < 5 and .cut <= .computed - 3 and .pruned == true' "$T/nn"
+"$SPECL2" nearest "$T/egg/e1.off" "${C[@]}" -k 3 -n 6 --n0 3 --no-prune --json >"$T/nnf" 2>/dev/null
+check "nearest --no-prune: every distance, no bounds, the same answer" \
+    jq -e --slurpfile p "$T/nn" '.computed == 5 and .bounds_computed == 0 and .cut == 0 and .results == $p[0].results' "$T/nnf"
+truth -n 4 --exhaustive >"$T/truthx"
+"$SPECL2" nearest "$T/egg/e1.off" "${C[@]}" -k 1 -n 4 --exhaustive --json >"$T/nnx" 2>/dev/null
+check "nearest --exhaustive -k 1: the exhaustive d_4 minimum" \
+    jq -e --rawfile t "$T/truthx" '($t | split("\n")[0] | split(" ")) as $w | .results[0].file == $w[0] and .results[0].distance == ($w[1] | tonumber) and .method == "exhaustive"' "$T/nnx"
+"$SPECL2" nearest "$T/egg/e1.off" "${C[@]}" -k 2 -n 6 >"$T/nnt" 2>/dev/null
+check "nearest (text): a header line, then rank, distance, file" \
+    bash -c "head -1 '$T/nnt' | grep -q '^# .*e1.off: 2 nearest of 5 candidates' && [ \$(wc -l <'$T/nnt') = 3 ] && sed -n 2p '$T/nnt' | grep -qP '^1\t[0-9.e-]+\t'"
+"$SPECL2" nearest "$T/egg/e1.off" -k 2 >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && grep -q '^specl2: nearest needs a QUERY and at least one candidate' "$T/err" && echo 0 || echo 1) "nearest without candidates: exit 2"
+"$SPECL2" nearest "$T/egg/e1.off" "$T/egg/e2.off" -k 0 >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && grep -q '^specl2: -k needs an integer' "$T/err" && echo 0 || echo 1) "nearest -k 0: exit 2"
+"$SPECL2" nearest "$T/egg/e1.off" "$T/missing.off" >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && grep -q 'missing.off' "$T/err" && echo 0 || echo 1) "nearest with a missing file: exit 2 naming it"
+"$SPECL2" nearest "$T/egg/e1.off" "$T/egg/e2.off" --n0 2 --exhaustive >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && echo 0 || echo 1) "nearest --n0 with --exhaustive: exit 2"
 
 echo "1..$n"
 [ "$failed" -eq 0 ]
