@@ -948,10 +948,24 @@ remote_nearest(client *c, int argc, char **argv, const ropts *o)
     } else {
         snprintf(query, sizeof(query), "%s", jstr(j, "query"));
     }
-    char bounds[64] = "";
-    json_t *nb = json_object_get(j, "bounds_computed");
+    char bounds[256] = "";
+    json_t *nb = json_object_get(j, "bounds_computed"), *bl = json_object_get(j, "bound_levels");
     if (json_is_integer(nb)) {
-        snprintf(bounds, sizeof(bounds), ", %lld lower bounds", (long long)json_integer_value(nb));
+        int len = snprintf(bounds, sizeof(bounds), ", %lld lower bounds",
+                           (long long)json_integer_value(nb));
+        /* per level, as the server lists them: (fold 6/32 999, fold 8/8 307, ...) */
+        for (size_t l = 0; json_is_array(bl) && l < json_array_size(bl) && len > 0 &&
+                           (size_t)len < sizeof(bounds);
+             l++) {
+            json_t *e = json_array_get(bl, l);
+            len += snprintf(bounds + len, sizeof(bounds) - (size_t)len, "%s%s %lld",
+                            l ? ", " : " (", jstr(e, "bound"),
+                            (long long)json_integer_value(json_object_get(e, "calls")));
+        }
+        if (json_is_array(bl) && json_array_size(bl) > 0 && len > 0 &&
+            (size_t)len + 1 < sizeof(bounds)) {
+            strcat(bounds, ")");
+        }
     }
     printf("# nearest to %s: n = %d, %s%s; %d candidates, %d distances computed%s, %.3f s on "
            "the server\n",

@@ -172,6 +172,7 @@ is "$RC" 0 "nearest text: exit 0"
 check "text: header, then rank, distance, id, name, label (tab-separated)" \
     awk -F'\t' -v id="$(awk 'NR == 1 { print $2 }' "$T/truth.txt")" \
     'NR == 1 && !/^# nearest to / { exit 1 } NR == 3 && !($1 == 1 && $3 == id && NF == 5) { exit 1 } END { exit NR != 5 }' "$T/out"
+check "text header: the lower bounds per level (fold 6/32 first)" grep -q '^# nearest to .* lower bounds (fold 6/32 [0-9]' "$T/out"
 run nearest "$BOB" -k 3 -n 8 --no-prune --json --server "$S"
 check "--no-prune: pruned false, the same results" \
     jq -e --slurpfile a "$T/near.json" '.pruned == false and
