@@ -11,6 +11,7 @@
  * eigen-system of each shape (k = min(k_max, vertices - 2) pairs).
  */
 #include <math.h>
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -482,6 +483,31 @@ static const struct {
 } FOLD_LEVELS[] = {{6, 32}, {8, 8}, {10, 1}};
 #define NFOLD (int)(sizeof FOLD_LEVELS / sizeof FOLD_LEVELS[0])
 
+/* The folded bounds of the last FOLD_MEMO queries (query id, n), by
+ * candidate id: they depend on nothing else, and a query over many shapes
+ * that are not in the shape cache spends most of its time on them (loading
+ * and folding every candidate), so without this a retry after 504 would
+ * start again from nothing and could time out forever. Each request checks
+ * its deadline after every folded bound (each attempt makes progress) and
+ * leaves what it computed here, also when it fails. */
+#define FOLD_MEMO 8
+
+typedef struct fold_memo {
+    char qid[65];
+    int n;
+    size_t count;
+    char (*ids)[65]; /* ascending, like the candidates */
+    int *level;      /* fold levels done */
+    double *value;   /* the largest of their bounds */
+    unsigned long used;
+} fold_memo;
+
+static struct {
+    pthread_mutex_t mu;
+    fold_memo m[FOLD_MEMO];
+    unsigned long clock;
+} g_memo = {.mu = PTHREAD_MUTEX_INITIALIZER};
+
 typedef struct nn_ctx {
     req *r;
     db *d;
@@ -494,6 +520,8 @@ typedef struct nn_ctx {
     dist_req q;                  /* the ranked quantity */
     int levels;                  /* bound levels before f */
     int folds;                   /* levels 0 .. folds-1: FOLD_LEVELS */
+    int *fold_level;             /* per candidate: fold levels done (for g_memo) */
+    double *fold_value;          /* and the largest of their bounds */
     int dims[NN_MAX_LEVELS];     /* levels folds ..: the exhaustive d_m */
     pending_dist pend[NN_FLUSH]; /* computed, not yet cached */
     int npend;
@@ -551,6 +579,10 @@ nn_level(void *user, size_t x, int level, double cutoff, double *value, bool *ab
             *value = sl2_fold_bound(fq, fx, FOLD_LEVELS[level].depth, FOLD_LEVELS[level].leaf,
                                     cutoff);
             *above = *value > cutoff;
+            if (c->fold_level && c->fold_level[x] == level) {
+                c->fold_level[x] = level + 1;
+                c->fold_value[x] = fmax(c->fold_value[x], *value);
+            }
         } else {
             *value = 0; /* no bound (out of memory): the next level decides */
             log_msg(LOG_WARN, "nearest %s: no folded bound for %s: %s", c->qid, c->c[x].id,
@@ -558,6 +590,14 @@ nn_level(void *user, size_t x, int level, double cutoff, double *value, bool *ab
         }
         bundle_unref(ob);
         c->bounds_s += now_s() - t0;
+        if (http_progress(c->r, 0) != 0) { /* after the bound: every attempt progresses */
+            sl2_error cerr;
+            sl2_error_clear(&cerr);
+            cerr.code = SL2_ECANCELED;
+            apierr_from_sl2(&c->e, &cerr);
+            err->code = SL2_ECANCELED;
+            return SL2_ECANCELED;
+        }
         return SL2_OK;
     }
     if (rc == 0) {
@@ -654,6 +694,86 @@ nn_cached(nn_ctx *c, double *lower, int *start)
         }
     }
     sqlite3_reset(st);
+}
+
+/* the memo's folded bounds of this query onto lower/start (merge by id) */
+static void
+memo_load(nn_ctx *c, double *lower, int *start)
+{
+    pthread_mutex_lock(&g_memo.mu);
+    for (int i = 0; i < FOLD_MEMO; i++) {
+        fold_memo *m = &g_memo.m[i];
+        if (m->count == 0 || m->n != c->q.n || strcmp(m->qid, c->qid) != 0) {
+            continue;
+        }
+        m->used = ++g_memo.clock;
+        size_t a = 0, b = 0;
+        while (a < c->nc && b < m->count) {
+            int cmp = strcmp(c->c[a].id, m->ids[b]);
+            if (cmp == 0) {
+                int lv = m->level[b] < c->folds ? m->level[b] : c->folds;
+                if (lv > c->fold_level[a]) {
+                    c->fold_level[a] = lv;
+                    c->fold_value[a] = m->value[b];
+                }
+                if (lv > start[a] && start[a] <= c->folds) {
+                    start[a] = lv;
+                }
+                if (m->value[b] > lower[a]) {
+                    lower[a] = m->value[b];
+                }
+            }
+            a += cmp <= 0;
+            b += cmp >= 0;
+        }
+        break;
+    }
+    pthread_mutex_unlock(&g_memo.mu);
+}
+
+/* this query's folded bounds into the memo (replacing its entry, or the
+ * least recently used one); out of memory: nothing is kept */
+static void
+memo_save(nn_ctx *c)
+{
+    char(*ids)[65] = malloc((c->nc ? c->nc : 1) * sizeof *ids);
+    int *level = malloc((c->nc ? c->nc : 1) * sizeof *level);
+    double *value = malloc((c->nc ? c->nc : 1) * sizeof *value);
+    if (!ids || !level || !value) {
+        free(ids);
+        free(level);
+        free(value);
+        return;
+    }
+    for (size_t x = 0; x < c->nc; x++) {
+        memcpy(ids[x], c->c[x].id, 65);
+        level[x] = c->fold_level[x];
+        value[x] = c->fold_value[x];
+    }
+    pthread_mutex_lock(&g_memo.mu);
+    int slot = 0;
+    for (int i = 0; i < FOLD_MEMO; i++) {
+        fold_memo *m = &g_memo.m[i];
+        if (m->count > 0 && m->n == c->q.n && strcmp(m->qid, c->qid) == 0) {
+            slot = i;
+            break;
+        }
+        if (m->used < g_memo.m[slot].used) {
+            slot = i;
+        }
+    }
+    fold_memo *m = &g_memo.m[slot];
+    free(m->ids);
+    free(m->level);
+    free(m->value);
+    snprintf(m->qid, sizeof m->qid, "%s", c->qid);
+    m->n = c->q.n;
+    m->count = c->nc;
+    m->ids = ids;
+    m->level = level;
+    m->value = value;
+    m->used = ++g_memo.clock;
+    pthread_mutex_unlock(&g_memo.mu);
 }
 
 static void
@@ -787,10 +907,25 @@ nearest_work(req *r, bool canceled)
         if (stored) {
             nn_cached(c, lower, start);
         }
+        if (c->folds > 0) {
+            c->fold_level = calloc(nc ? nc : 1, sizeof *c->fold_level);
+            c->fold_value = calloc(nc ? nc : 1, sizeof *c->fold_value);
+            if (!c->fold_level || !c->fold_value) {
+                free(c->fold_level);
+                free(c->fold_value);
+                c->fold_level = NULL; /* no memo: still exact */
+                c->fold_value = NULL;
+            } else {
+                memo_load(c, lower, start);
+            }
+        }
         sl2_error err;
         sl2_error_clear(&err);
         sl2_status s = sl2_knn_staged_cut(nc, c->levels, lower, start, k, nn_level, c, idx, val,
                                           calls, &kres, &err);
+        if (c->fold_level) {
+            memo_save(c);
+        }
         if (s != SL2_OK) {
             if (s == SL2_ECANCELED) {
                 e = c->e;
@@ -840,6 +975,10 @@ nearest_work(req *r, bool canceled)
         free(cs[i].label);
     }
     double bounds_s = c ? c->bounds_s : 0, exact_s = c ? c->exact_s : 0;
+    if (c) {
+        free(c->fold_level);
+        free(c->fold_value);
+    }
     free(cs);
     free(c);
     free(lower);

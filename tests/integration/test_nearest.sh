@@ -100,6 +100,11 @@ check_query() {
 }
 
 check_query "fbs n=8 q0" "${IDS[0]}" 3 8 ""
+check "fbs n=8 q0: a folded bound for every candidate" jq -e '.bound_levels[0].calls == .candidates' "$T/nn.json"
+# another ranking of the same query at the same n: the folded bounds come
+# from the daemon's memo of recent queries (what lets a retry after 504 resume)
+check_query "fbs n=8 n0=2 q0, folded bounds from the memo" "${IDS[0]}" 3 8 ',"n0":2'
+check "fbs n=8 n0=2 q0: no level-0 folded bound recomputed" jq -e '.bound_levels[0].calls == 0' "$T/nn.json"
 check_query "fbs n=8 q7" "${IDS[7]}" 2 8 ""
 check_query "fbs n=10 n0=2 q11" "${IDS[11]}" 4 10 ',"n0":2'
 check_query "exhaustive n=6 q4" "${IDS[4]}" 3 6 ',"method":"exhaustive"'
