@@ -18,7 +18,8 @@
 #        (costs N full distances per query), KEEP=DIR keeps the database
 #        there, BOUND_MAX_N (nearest_bound_max_n, default 0 as the daemon),
 #        FOLDS (nearest_fold_bounds, default true), CACHE_MB (cache_mb,
-#        default 1024), WORKERS (2)
+#        default 1024), TIMEOUT (request_timeout_s, default 86400: a query
+#        answered 504 is retried, and the attempts are counted), WORKERS (2)
 #
 # Prints per query: candidates, full distances computed (and how many of them
 # stopped early, certified above the k-th best: "cut"), bounds computed,
@@ -45,7 +46,7 @@ k_max = 20
 workers = ${WORKERS:-2}
 http_threads = 4
 log_level = warn
-request_timeout_s = 86400
+request_timeout_s = ${TIMEOUT:-86400}
 max_queued_shapes = 100000
 nearest_bound_max_n = ${BOUND_MAX_N:-0}
 nearest_fold_bounds = ${FOLDS:-true}
@@ -131,8 +132,15 @@ for qi in $(seq 0 $((Q - 1))); do
     name=$(curl -s "$S/v1/shapes/$q" | jq -r .name)
     body="{\"shape\":\"$q\",\"k\":$K,\"n\":$NN,\"n0\":$N0,\"method\":\"$METHOD\""
     c0=$(cpu)
-    curl -s -d "$body}" "$S/v1/nearest" >"$D/q$qi.json"
+    w0=$(date +%s.%N)
+    attempts=0
+    while :; do
+        attempts=$((attempts + 1))
+        code=$(curl -s -o "$D/q$qi.json" -w '%{http_code}' -d "$body}" "$S/v1/nearest")
+        [ "$code" = 504 ] && [ "$attempts" -lt 50 ] || break
+    done
     c1=$(cpu)
+    [ "$attempts" -gt 1 ] && echo "  ($attempts attempts: $((attempts - 1)) answered 504; $(echo "$(date +%s.%N) - $w0" | bc -l | xargs printf '%.1f') s wall in all; the last one:)"
     jq -r --arg name "$name" --arg cpu "$(echo "$c1 - $c0" | bc -l)" \
         '"query \($name): computed \(.computed) of \(.candidates) full distances (\(100 * .computed / .candidates | floor)%; \(.cut // 0) of them stopped at the cutoff), \(.bounds_computed) bounds (\(.bounds_cut // 0) stopped at the cutoff; \([.bound_levels[]? | "\(.bound) \(.calls)"] | join(", "))); \(.timings.total_s | . * 100 | round / 100) s wall (bounds \(.timings.bounds_s | . * 10 | round / 10) s, distances \(.timings.distances_s | . * 10 | round / 10) s), \($cpu | tonumber | . * 10 | round / 10) s daemon CPU; top \(.results | length): \([.results[] | "\(.name) \(.distance * 1000 | round / 1000)"] | join(", "))"' \
         "$D/q$qi.json"

@@ -32,30 +32,36 @@ struct sl2_fold {
     int dim;
     size_t nv, nf;
     /* vertex side, in split order */
-    double *pt;     /* nv x dim folded points */
-    double *w;      /* nv weights */
+    double *pt; /* nv x dim folded points */
+    double *w;  /* nv weights */
     /* cluster summaries of every depth 0..depths-1: offsets into the arrays
      * below; depth d has min(2^d, nv) clusters (segments of size >= 1) */
     int depths;
-    size_t *depth_off;  /* depths + 1 */
-    double *cc;         /* clusters x dim centres */
-    double *cw, *ce;    /* weight W and spread E per cluster */
+    size_t *depth_off; /* depths + 1 */
+    double *cc;        /* clusters x dim centres */
+    double *cw, *ce;   /* weight W and spread E per cluster */
     /* box tree: node i has box[2 dim i ..]: lo (dim floats) then hi (dim),
      * single precision rounded outwards, so every box still contains its
      * folded triangles (one block per node: a visit reads one run); a leaf
      * has right[i] = 0 */
     size_t nodes;
     float *box;
-    uint32_t *right;    /* index of the right child; the left child is i + 1 */
-    uint32_t *count;    /* triangles under node i */
+    uint32_t *right; /* index of the right child; the left child is i + 1 */
+    uint32_t *count; /* triangles under node i */
 };
 
-int sl2_fold_dim(const sl2_fold *f) { return f ? f->dim : 0; }
-
-size_t sl2_fold_bytes(const sl2_fold *f)
+int
+sl2_fold_dim(const sl2_fold *f)
 {
-    if (!f)
+    return f ? f->dim : 0;
+}
+
+size_t
+sl2_fold_bytes(const sl2_fold *f)
+{
+    if (!f) {
         return 0;
+    }
     size_t clusters = f->depth_off[f->depths];
     return sizeof *f + f->nv * ((size_t)f->dim + 1) * sizeof(double) +
            (size_t)(f->depths + 1) * sizeof(size_t) +
@@ -63,10 +69,12 @@ size_t sl2_fold_bytes(const sl2_fold *f)
            f->nodes * (2 * (size_t)f->dim * sizeof(float) + 2 * sizeof(uint32_t));
 }
 
-void sl2_fold_destroy(sl2_fold *f)
+void
+sl2_fold_destroy(sl2_fold *f)
 {
-    if (!f)
+    if (!f) {
         return;
+    }
     sl2i_free(f->pt);
     sl2i_free(f->w);
     sl2i_free(f->depth_off);
@@ -84,25 +92,30 @@ void sl2_fold_destroy(sl2_fold *f)
 /* Reorder idx[0..count) so that the first half has key <= the second half
  * (quickselect on key[idx[i] * stride + axis]; ties by index, so the order
  * is deterministic). */
-static bool key_less(const double *key, size_t stride, int axis, uint32_t a, uint32_t b)
+static bool
+key_less(const double *key, size_t stride, int axis, uint32_t a, uint32_t b)
 {
     double ka = key[(size_t)a * stride + axis], kb = key[(size_t)b * stride + axis];
     return ka < kb || (ka == kb && a < b);
 }
 
-static void select_half(uint32_t *idx, size_t count, const double *key, size_t stride, int axis)
+static void
+select_half(uint32_t *idx, size_t count, const double *key, size_t stride, int axis)
 {
     size_t lo = 0, hi = count, k = count / 2;
     while (hi - lo > 1) {
         uint32_t piv = idx[lo + (hi - lo - 1) / 2]; /* not the last: j < hi - 1 */
         size_t i = lo, j = hi - 1;
         for (;;) {
-            while (key_less(key, stride, axis, idx[i], piv))
+            while (key_less(key, stride, axis, idx[i], piv)) {
                 i++;
-            while (key_less(key, stride, axis, piv, idx[j]))
+            }
+            while (key_less(key, stride, axis, piv, idx[j])) {
                 j--;
-            if (i >= j)
+            }
+            if (i >= j) {
                 break;
+            }
             uint32_t t = idx[i];
             idx[i] = idx[j];
             idx[j] = t;
@@ -110,14 +123,16 @@ static void select_half(uint32_t *idx, size_t count, const double *key, size_t s
             j--;
         }
         /* [lo, j] <= piv <= [j + 1, hi) */
-        if (k <= j)
+        if (k <= j) {
             hi = j + 1;
-        else
+        } else {
             lo = j + 1;
+        }
     }
 }
 
-static int widest_axis(const uint32_t *idx, size_t count, const double *key, size_t stride, int dim)
+static int
+widest_axis(const uint32_t *idx, size_t count, const double *key, size_t stride, int dim)
 {
     double mn[SL2_MAX_DIM], mx[SL2_MAX_DIM];
     for (int a = 0; a < dim; a++) {
@@ -133,23 +148,28 @@ static int widest_axis(const uint32_t *idx, size_t count, const double *key, siz
         }
     }
     int best = 0;
-    for (int a = 1; a < dim; a++)
-        if (mx[a] - mn[a] > mx[best] - mn[best])
+    for (int a = 1; a < dim; a++) {
+        if (mx[a] - mn[a] > mx[best] - mn[best]) {
             best = a;
+        }
+    }
     return best;
 }
 
-static void split_vertices(uint32_t *idx, size_t count, const double *key, int dim)
+static void
+split_vertices(uint32_t *idx, size_t count, const double *key, int dim)
 {
-    if (count < 2)
+    if (count < 2) {
         return;
+    }
     select_half(idx, count, key, (size_t)dim, widest_axis(idx, count, key, (size_t)dim, dim));
     split_vertices(idx, count / 2, key, dim);
     split_vertices(idx + count / 2, count - count / 2, key, dim);
 }
 
 /* clusters of depth d: the segments of the recursion above */
-static size_t segments(size_t lo, size_t count, int d, size_t *start, size_t *len, size_t at)
+static size_t
+segments(size_t lo, size_t count, int d, size_t *start, size_t *len, size_t at)
 {
     if (d == 0 || count < 2) {
         start[at] = lo;
@@ -161,13 +181,15 @@ static size_t segments(size_t lo, size_t count, int d, size_t *start, size_t *le
 }
 
 /* single precision, rounded so that [lo, hi] still contains [l, h] */
-static float round_down(double x)
+static float
+round_down(double x)
 {
     float f = (float)x;
     return (double)f > x ? nextafterf(f, -INFINITY) : f;
 }
 
-static float round_up(double x)
+static float
+round_up(double x)
 {
     float f = (float)x;
     return (double)f < x ? nextafterf(f, INFINITY) : f;
@@ -175,8 +197,8 @@ static float round_up(double x)
 
 /* coordinate a of triangle t's folded box: [min |x|, max |x|] over its
  * vertices, or [0, max |x|] when it crosses 0 */
-static void tri_box(const double *p, const int32_t *f, size_t t, int edim, int a, double *l,
-                    double *h)
+static void
+tri_box(const double *p, const int32_t *f, size_t t, int edim, int a, double *l, double *h)
 {
     double x = p[(size_t)f[3 * t] * edim + a], y = p[(size_t)f[3 * t + 1] * edim + a],
            z = p[(size_t)f[3 * t + 2] * edim + a];
@@ -198,17 +220,18 @@ static void tri_box(const double *p, const int32_t *f, size_t t, int edim, int a
 
 typedef struct box_build {
     int dim, edim;
-    const double *p;         /* the embedding, edim per vertex */
-    const int32_t *f;        /* its triangles */
-    const double *centre;    /* per triangle: the folded box's centre */
-    float *box;              /* the nodes, lo and hi each */
+    const double *p;      /* the embedding, edim per vertex */
+    const int32_t *f;     /* its triangles */
+    const double *centre; /* per triangle: the folded box's centre */
+    float *box;           /* the nodes, lo and hi each */
     uint32_t *right, *count;
     size_t next;
 } box_build;
 
 /* node boxes bottom-up: a leaf's is its triangle's folded box, an inner
  * node's the union of its children's */
-static size_t build_boxes(box_build *b, uint32_t *idx, size_t count)
+static size_t
+build_boxes(box_build *b, uint32_t *idx, size_t count)
 {
     size_t node = b->next++;
     size_t dim = (size_t)b->dim;
@@ -236,16 +259,20 @@ static size_t build_boxes(box_build *b, uint32_t *idx, size_t count)
     return node;
 }
 
-sl2_status sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error *err)
+sl2_status
+sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error *err)
 {
     *out = NULL;
     int edim = sl2_embed_dim(em);
     size_t nv = sl2_embed_vertex_count(em), nf = sl2_embed_face_count(em);
-    if (n < 1 || n > edim)
-        return SL2_ERR(err, SL2_EINVAL, NULL, "fold dimension %d is outside 1..%d (the embedding's dimension)", n,
-                             edim);
-    if (nv < 1 || nf < 1 || nv > UINT32_MAX / 2 || nf > UINT32_MAX / 2)
-        return SL2_ERR(err, SL2_EINVAL, NULL, "cannot fold an embedding with %zu vertices and %zu faces", nv, nf);
+    if (n < 1 || n > edim) {
+        return SL2_ERR(err, SL2_EINVAL, NULL,
+                       "fold dimension %d is outside 1..%d (the embedding's dimension)", n, edim);
+    }
+    if (nv < 1 || nf < 1 || nv > UINT32_MAX / 2 || nf > UINT32_MAX / 2) {
+        return SL2_ERR(err, SL2_EINVAL, NULL,
+                       "cannot fold an embedding with %zu vertices and %zu faces", nv, nf);
+    }
     const double *p = sl2_embed_points(em), *w = sl2_embed_weights(em);
     const int32_t *f = sl2_embed_faces(em);
 
@@ -254,36 +281,44 @@ sl2_status sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error 
     /* one scratch array: the folded vertices (split keys), then the
      * triangle boxes' centres */
     double *fp = sl2i_malloc_array((nv > nf ? nv : nf) * n, sizeof *fp), *tc = fp;
-    if (!fo || !idx || !fp)
+    if (!fo || !idx || !fp) {
         goto nomem;
+    }
     fo->dim = n;
     fo->nv = nv;
     fo->nf = nf;
 
     /* vertices */
-    for (size_t v = 0; v < nv; v++)
-        for (int a = 0; a < n; a++)
+    for (size_t v = 0; v < nv; v++) {
+        for (int a = 0; a < n; a++) {
             fp[v * n + a] = fabs(p[v * edim + a]);
-    for (size_t v = 0; v < nv; v++)
+        }
+    }
+    for (size_t v = 0; v < nv; v++) {
         idx[v] = (uint32_t)v;
+    }
     split_vertices(idx, nv, fp, n);
     fo->pt = sl2i_malloc_array(nv * n, sizeof *fo->pt);
     fo->w = sl2i_malloc_array(nv, sizeof *fo->w);
-    if (!fo->pt || !fo->w)
+    if (!fo->pt || !fo->w) {
         goto nomem;
+    }
     for (size_t i = 0; i < nv; i++) {
         memcpy(fo->pt + i * n, fp + (size_t)idx[i] * n, sizeof(double) * n);
         fo->w[i] = w[idx[i]];
     }
 
-    /* cluster summaries of every depth until the segments are single vertices */
+    /* cluster summaries of depths 0 .. SL2_FOLD_MAX_DEPTH, or until the segments are single
+     * vertices */
     int depths = 1;
-    while (((size_t)1 << (depths - 1)) < nv && depths <= SL2_FOLD_MAX_DEPTH)
+    while (((size_t)1 << (depths - 1)) < nv && depths <= SL2_FOLD_MAX_DEPTH) {
         depths++;
+    }
     fo->depths = depths;
     fo->depth_off = sl2i_malloc_array((depths + 1), sizeof *fo->depth_off);
-    if (!fo->depth_off)
+    if (!fo->depth_off) {
         goto nomem;
+    }
     size_t total = 0; /* at most min(2^d, nv) segments at depth d */
     for (int d = 0; d < depths; d++) {
         size_t c = (size_t)1 << d;
@@ -304,15 +339,18 @@ sl2_status sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error 
         fo->depth_off[d + 1] = off + c; /* the segments counted, not the bound */
         for (size_t k = 0; k < c; k++) {
             double *cen = fo->cc + (off + k) * n, W = 0, E = 0;
-            for (int a = 0; a < n; a++)
+            for (int a = 0; a < n; a++) {
                 cen[a] = 0;
+            }
             for (size_t i = start[k]; i < start[k] + len[k]; i++) {
                 W += fo->w[i];
-                for (int a = 0; a < n; a++)
+                for (int a = 0; a < n; a++) {
                     cen[a] += fo->w[i] * fo->pt[i * n + a];
+                }
             }
-            for (int a = 0; a < n; a++)
+            for (int a = 0; a < n; a++) {
                 cen[a] = W > 0 ? cen[a] / W : fo->pt[start[k] * n + a];
+            }
             for (size_t i = start[k]; i < start[k] + len[k]; i++) {
                 double s = 0;
                 for (int a = 0; a < n; a++) {
@@ -330,20 +368,23 @@ sl2_status sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error 
     sl2i_free(len);
 
     /* triangle boxes */
-    for (size_t t = 0; t < nf; t++)
+    for (size_t t = 0; t < nf; t++) {
         for (int a = 0; a < n; a++) {
             double l, h;
             tri_box(p, f, t, edim, a, &l, &h);
             tc[t * n + a] = 0.5 * (l + h);
         }
+    }
     fo->nodes = 2 * nf - 1;
     fo->box = sl2i_malloc_array(fo->nodes * 2 * n, sizeof *fo->box);
     fo->right = sl2i_malloc_array(fo->nodes, sizeof *fo->right);
     fo->count = sl2i_malloc_array(fo->nodes, sizeof *fo->count);
-    if (!fo->box || !fo->right || !fo->count)
+    if (!fo->box || !fo->right || !fo->count) {
         goto nomem;
-    for (size_t t = 0; t < nf; t++)
+    }
+    for (size_t t = 0; t < nf; t++) {
         idx[t] = (uint32_t)t;
+    }
     box_build bb = {n, edim, p, f, tc, fo->box, fo->right, fo->count, 0};
     build_boxes(&bb, idx, nf);
 
@@ -355,13 +396,13 @@ nomem:
     sl2i_free(idx);
     sl2i_free(fp);
     sl2_fold_destroy(fo);
-    return SL2_ERR(err, SL2_ENOMEM, NULL, "out of memory folding an embedding of %zu vertices",
-                   nv);
+    return SL2_ERR(err, SL2_ENOMEM, NULL, "out of memory folding an embedding of %zu vertices", nv);
 }
 
 /* ------------------------------------------------------------ bound */
 
-static double box_d2(const double *q, const float *lo, const float *hi, int dim, double stop)
+static double
+box_d2(const double *q, const float *lo, const float *hi, int dim, double stop)
 {
     /* four coordinates at a time (independent lanes the compiler can pair),
      * with the early exit between groups */
@@ -375,8 +416,9 @@ static double box_d2(const double *q, const float *lo, const float *hi, int dim,
             g[j] = u > 0 ? u : v > 0 ? v : 0;
         }
         s += (g[0] * g[0] + g[1] * g[1]) + (g[2] * g[2] + g[3] * g[3]);
-        if (s >= stop)
+        if (s >= stop) {
             return s;
+        }
     }
     for (; a < dim; a++) {
         double l = lo[a], h = hi[a];
@@ -389,23 +431,26 @@ static double box_d2(const double *q, const float *lo, const float *hi, int dim,
 /* squared distance from q to the nearest leaf box of b (a lower bound of
  * the squared distance from q to |S_b|). *hint: a leaf to try first (the
  * previous query's answer; consecutive queries are close), updated. */
-static double nearest_box(const sl2_fold *b, const double *q, uint32_t leaf, uint32_t *hint)
+static double
+nearest_box(const sl2_fold *b, const double *q, uint32_t leaf, uint32_t *hint)
 {
     int dim = b->dim;
     uint32_t stack[128], found = *hint;
     double sd[128];
-    while (b->right[found] != 0 && b->count[found] > leaf)
+    while (b->right[found] != 0 && b->count[found] > leaf) {
         found++; /* down to a leaf: its distance is attained */
-    double best = box_d2(q, b->box + 2 * (size_t)found * dim, b->box + (2 * (size_t)found + 1) * dim, dim,
-                         INFINITY);
+    }
+    double best = box_d2(q, b->box + 2 * (size_t)found * dim,
+                         b->box + (2 * (size_t)found + 1) * dim, dim, INFINITY);
     int top = 0;
     stack[top] = 0;
     sd[top++] = box_d2(q, b->box, b->box + dim, dim, best);
     while (top > 0) {
         top--;
         uint32_t i = stack[top];
-        if (sd[top] >= best)
+        if (sd[top] >= best) {
             continue;
+        }
         if (b->right[i] == 0 || b->count[i] <= leaf) {
             best = sd[top];
             found = i;
@@ -431,7 +476,8 @@ static double nearest_box(const sl2_fold *b, const double *q, uint32_t leaf, uin
     return best;
 }
 
-static double directed(const sl2_fold *a, const sl2_fold *b, int depth, uint32_t leaf, double cutoff)
+static double
+directed(const sl2_fold *a, const sl2_fold *b, int depth, uint32_t leaf, double cutoff)
 {
     int dim = a->dim;
     double sum = 0;
@@ -439,25 +485,30 @@ static double directed(const sl2_fold *a, const sl2_fold *b, int depth, uint32_t
     if (depth < 0 || depth >= a->depths) {
         for (size_t i = 0; i < a->nv; i++) {
             sum += a->w[i] * sqrt(nearest_box(b, a->pt + i * dim, leaf, &hint));
-            if (sum > cutoff)
+            if (sum > cutoff) {
                 return sum;
+            }
         }
         return sum;
     }
     for (size_t k = a->depth_off[depth]; k < a->depth_off[depth + 1]; k++) {
         double t = a->cw[k] * sqrt(nearest_box(b, a->cc + k * dim, leaf, &hint)) - a->ce[k];
-        if (t > 0)
+        if (t > 0) {
             sum += t;
-        if (sum > cutoff)
+        }
+        if (sum > cutoff) {
             return sum;
+        }
     }
     return sum;
 }
 
-double sl2_fold_bound(const sl2_fold *a, const sl2_fold *b, int depth, int leaf, double cutoff)
+double
+sl2_fold_bound(const sl2_fold *a, const sl2_fold *b, int depth, int leaf, double cutoff)
 {
-    if (!a || !b || a->dim != b->dim)
+    if (!a || !b || a->dim != b->dim) {
         return 0;
+    }
     uint32_t lf = leaf < 1 ? 1 : (uint32_t)leaf;
     double lb = directed(a, b, depth, lf, cutoff);
     if (lb <= cutoff) {

@@ -16,7 +16,8 @@
 
 /* mean over a's vertices of the distance from |a_v| to the nearest box of
  * |T|, T a triangle of b (first n coordinates) */
-static double brute_directed(const sl2_embed *a, const sl2_embed *b, int n)
+static double
+brute_directed(const sl2_embed *a, const sl2_embed *b, int n)
 {
     int da = sl2_embed_dim(a), db = sl2_embed_dim(b);
     const double *pa = sl2_embed_points(a), *pb = sl2_embed_points(b), *wa = sl2_embed_weights(a);
@@ -51,7 +52,8 @@ static double brute_directed(const sl2_embed *a, const sl2_embed *b, int n)
     return sum;
 }
 
-static sl2_fold *fold(const sl2_embed *em, int n)
+static sl2_fold *
+fold(const sl2_embed *em, int n)
 {
     sl2_error err;
     sl2_error_clear(&err);
@@ -62,7 +64,8 @@ static sl2_fold *fold(const sl2_embed *em, int n)
     return f;
 }
 
-static double exhaustive(const sl2_embed *a, const sl2_embed *b, int n)
+static double
+exhaustive(const sl2_embed *a, const sl2_embed *b, int n)
 {
     sl2_error err;
     sl2_error_clear(&err);
@@ -80,7 +83,8 @@ static const int LEAVES[] = {1, 4, 32};
 
 /* every vertex, single triangles: the brute-force bound, up to the
  * outward rounding of the single-precision boxes (which only lowers it) */
-static void test_brute(const synth_shape *A, const synth_shape *B, const char *what)
+static void
+test_brute(const synth_shape *A, const synth_shape *B, const char *what)
 {
     const int ns[] = {3, 8, 12};
     for (int t = 0; t < 3; t++) {
@@ -89,7 +93,8 @@ static void test_brute(const synth_shape *A, const synth_shape *B, const char *w
         double want = fmax(brute_directed(A->emb, B->emb, n), brute_directed(B->emb, A->emb, n));
         double got = sl2_fold_bound(fa, fb, -1, 1, INFINITY);
         tap_ok(got <= want && got >= want * (1 - 1e-6) && want > 0,
-               "%s, n=%d: every-vertex bound %.12g equals the brute-force folded box bound %.12g (to the "
+               "%s, n=%d: every-vertex bound %.12g equals the brute-force folded box bound %.12g "
+               "(to the "
                "float boxes' outward rounding)",
                what, n, got, want);
         double sym = sl2_fold_bound(fb, fa, -1, 1, INFINITY);
@@ -100,7 +105,8 @@ static void test_brute(const synth_shape *A, const synth_shape *B, const char *w
 }
 
 /* no level of the bound exceeds the exhaustive d_n; group boxes only lower it */
-static void test_valid(const synth_shape *A, const synth_shape *B, const char *what)
+static void
+test_valid(const synth_shape *A, const synth_shape *B, const char *what)
 {
     const int ns[] = {2, 4, 8, 10};
     for (int t = 0; t < 4; t++) {
@@ -124,7 +130,8 @@ static void test_valid(const synth_shape *A, const synth_shape *B, const char *w
             }
         }
         tap_ok(bad == 0 && nonmono == 0 && zero == 0,
-               "%s, n=%d: %d bounds (depths x leaves) all <= exhaustive d_n = %.6g (largest ratio %.3f; "
+               "%s, n=%d: %d bounds (depths x leaves) all <= exhaustive d_n = %.6g (largest ratio "
+               "%.3f; "
                "every-vertex bound %.6g), larger groups never raise it",
                what, n, NDEPTHS * NLEAVES, d, worst, best);
         sl2_fold_destroy(fa);
@@ -134,7 +141,8 @@ static void test_valid(const synth_shape *A, const synth_shape *B, const char *w
 
 /* flipping eigenfunctions of either surface changes no bit; a surface is
  * at bound 0 from itself; the cutoff stops early only above it */
-static void test_invariance(const synth_shape *A, const synth_shape *B)
+static void
+test_invariance(const synth_shape *A, const synth_shape *B)
 {
     int n = 10;
     size_t count = sl2_eigen_count(B->eig), nv = B->nv;
@@ -151,7 +159,8 @@ static void test_invariance(const synth_shape *A, const synth_shape *B)
     raw.tri = malloc(3 * raw.nf * sizeof *raw.tri);
     memcpy(raw.xyz, B->raw.xyz, 3 * raw.nv * sizeof *raw.xyz);
     memcpy(raw.tri, B->raw.tri, 3 * raw.nf * sizeof *raw.tri);
-    tap_ok(synth_shape_make(&F, raw, count, 12, B->lambda, phi) == 0, "B with eigenfunctions 1, 4, 7, 10 negated");
+    tap_ok(synth_shape_make(&F, raw, count, 12, B->lambda, phi) == 0,
+           "B with eigenfunctions 1, 4, 7, 10 negated");
     sl2_fold *fa = fold(A->emb, n), *fb = fold(B->emb, n), *ff = fold(F.emb, n);
     int diff = 0;
     for (int i = 0; i < NDEPTHS; i++) {
@@ -170,17 +179,19 @@ static void test_invariance(const synth_shape *A, const synth_shape *B)
             self += sl2_fold_bound(fb, ff, DEPTHS[i], LEAVES[j], INFINITY) != 0;
         }
     }
-    tap_ok(self == 0, "at every level a surface is at bound 0 from itself and from its sign-flipped copy (%d not)",
+    tap_ok(self == 0,
+           "at every level a surface is at bound 0 from itself and from its sign-flipped copy (%d "
+           "not)",
            self);
 
     double full = sl2_fold_bound(fa, fb, -1, 1, INFINITY);
     double low = sl2_fold_bound(fa, fb, -1, 1, 0.5 * full);
     double high = sl2_fold_bound(fa, fb, -1, 1, 2 * full);
     double at = sl2_fold_bound(fa, fb, -1, 1, full * (1 - 1e-9));
-    tap_ok(low > 0.5 * full && low <= full, "cutoff below the bound: stops with a value above it (%.9g > %.9g)", low,
-           0.5 * full);
-    tap_ok(high == full && at > full * (1 - 1e-9), "cutoff above the bound: the bound itself (%.17g, %.17g)", high,
-           full);
+    tap_ok(low > 0.5 * full && low <= full,
+           "cutoff below the bound: stops with a value above it (%.9g > %.9g)", low, 0.5 * full);
+    tap_ok(high == full && at > full * (1 - 1e-9),
+           "cutoff above the bound: the bound itself (%.17g, %.17g)", high, full);
     sl2_fold_destroy(fa);
     sl2_fold_destroy(fb);
     sl2_fold_destroy(ff);
@@ -188,18 +199,23 @@ static void test_invariance(const synth_shape *A, const synth_shape *B)
     free(phi);
 }
 
-static void test_errors(const synth_shape *A, const synth_shape *B)
+static void
+test_errors(const synth_shape *A, const synth_shape *B)
 {
     sl2_error err;
     sl2_error_clear(&err);
     sl2_fold *f = (sl2_fold *)1;
     sl2_status s = sl2_fold_build(A->emb, 13, &f, &err);
-    tap_ok(s == SL2_EINVAL && f == NULL, "a fold of 13 dimensions from a 12-dimensional embedding is refused");
-    tap_str(err.message, "fold dimension 13 is outside 1..12 (the embedding's dimension)", "its message");
+    tap_ok(s == SL2_EINVAL && f == NULL,
+           "a fold of 13 dimensions from a 12-dimensional embedding is refused");
+    tap_str(err.message, "fold dimension 13 is outside 1..12 (the embedding's dimension)",
+            "its message");
     sl2_fold *a = fold(A->emb, 6), *b = fold(B->emb, 7);
-    tap_ok(sl2_fold_bound(a, b, -1, 1, INFINITY) == 0 && sl2_fold_bound(a, NULL, 3, 1, INFINITY) == 0,
+    tap_ok(sl2_fold_bound(a, b, -1, 1, INFINITY) == 0 &&
+               sl2_fold_bound(a, NULL, 3, 1, INFINITY) == 0,
            "folds of different dimensions (or none) bound nothing: 0");
-    tap_ok(sl2_fold_dim(a) == 6 && sl2_fold_bytes(a) > 0 && sl2_fold_bytes(NULL) == 0, "dim and bytes");
+    tap_ok(sl2_fold_dim(a) == 6 && sl2_fold_bytes(a) > 0 && sl2_fold_bytes(NULL) == 0,
+           "dim and bytes");
     sl2_fold_destroy(a);
     sl2_fold_destroy(b);
     sl2_fold_destroy(NULL);
@@ -207,9 +223,10 @@ static void test_errors(const synth_shape *A, const synth_shape *B)
 
 /* the smallest surfaces: one triangle, two triangles; every level of the
  * tree and the clusters degenerates to a leaf or a single vertex */
-static void test_tiny(void)
+static void
+test_tiny(void)
 {
-    const double p1[] = {0.5, -0.2, 0.3, 0.4, -0.6, 0.1};          /* 3 vertices, dim 2 */
+    const double p1[] = {0.5, -0.2, 0.3, 0.4, -0.6, 0.1}; /* 3 vertices, dim 2 */
     const int32_t f1[] = {0, 1, 2};
     const double p2[] = {1.0, 0.5, 1.2, 0.7, 0.9, 1.1, 1.4, 0.8}; /* 4 vertices, dim 2 */
     const int32_t f2[] = {0, 1, 2, 1, 3, 2};
@@ -229,20 +246,23 @@ static void test_tiny(void)
     for (int i = 0; i < NDEPTHS; i++) {
         for (int j = 0; j < NLEAVES; j++) {
             double lb = sl2_fold_bound(fa, fb, DEPTHS[i], LEAVES[j], INFINITY);
-            bad += !(lb >= 0 && lb <= want) || sl2_fold_bound(fa, fa, DEPTHS[i], LEAVES[j], INFINITY) != 0;
+            bad += !(lb >= 0 && lb <= want) ||
+                   sl2_fold_bound(fa, fa, DEPTHS[i], LEAVES[j], INFINITY) != 0;
         }
     }
     double every = sl2_fold_bound(fa, fb, -1, 1, INFINITY);
     tap_ok(bad == 0 && every <= want && every >= want * (1 - 1e-6) && want > 0,
-           "one and two triangles: every level in [0, brute force %.9g], every vertex %.9g, 0 from itself", want,
-           every);
+           "one and two triangles: every level in [0, brute force %.9g], every vertex %.9g, 0 from "
+           "itself",
+           want, every);
     sl2_fold_destroy(fa);
     sl2_fold_destroy(fb);
     sl2_embed_destroy(a);
     sl2_embed_destroy(b);
 }
 
-int main(void)
+int
+main(void)
 {
     synth_shape A, B, C;
     synth_seed(5);
