@@ -483,13 +483,17 @@ static const struct {
 } FOLD_LEVELS[] = {{6, 32}, {8, 8}, {10, 1}};
 #define NFOLD (int)(sizeof FOLD_LEVELS / sizeof FOLD_LEVELS[0])
 
-/* The folded bounds of the last FOLD_MEMO queries (query id, n), by
- * candidate id: they depend on nothing else, and a query over many shapes
- * that are not in the shape cache spends most of its time on them (loading
- * and folding every candidate), so without this a retry after 504 would
- * start again from nothing and could time out forever. Each request checks
- * its deadline after every folded bound (each attempt makes progress) and
- * leaves what it computed here, also when it fails. */
+/* The lower bounds of the last FOLD_MEMO queries (query id, n), by
+ * candidate id: the folded ones and the exhaustive d_m (levels done and the
+ * largest value: valid for every ranking at this n) and the certified bounds of searches stopped
+ * at the cutoff (valid only for the ranking that computed them, FBS with
+ * its n0 or exhaustive: an FBS bound does not bound d_n). A query over many
+ * shapes that are not in the shape cache spends most of its time loading
+ * and folding them and on searches stopped at the cutoff, which the
+ * database does not keep (they are not distances); without this a retry
+ * after 504 would start again from nothing and could time out forever.
+ * Each request checks its deadline after every folded bound (each attempt
+ * makes progress) and leaves what it computed here, also when it fails. */
 #define FOLD_MEMO 8
 
 typedef struct fold_memo {
@@ -499,6 +503,9 @@ typedef struct fold_memo {
     char (*ids)[65]; /* ascending, like the candidates */
     int *level;      /* fold levels done */
     double *value;   /* the largest of their bounds */
+    int n0;          /* the ranking of cut[] */
+    sl2_search method;
+    double *cut;     /* bounds of searches stopped at the cutoff (0: none) */
     unsigned long used;
 } fold_memo;
 
@@ -522,6 +529,7 @@ typedef struct nn_ctx {
     int folds;                   /* levels 0 .. folds-1: FOLD_LEVELS */
     int *fold_level;             /* per candidate: fold levels done (for g_memo) */
     double *fold_value;          /* and the largest of their bounds */
+    double *cut_value;           /* bounds of searches of f stopped at the cutoff */
     int dims[NN_MAX_LEVELS];     /* levels folds ..: the exhaustive d_m */
     pending_dist pend[NN_FLUSH]; /* computed, not yet cached */
     int npend;
@@ -616,8 +624,16 @@ nn_level(void *user, size_t x, int level, double cutoff, double *value, bool *ab
         return SL2_ECANCELED;
     }
     *value = o.res.distance;
+    if (c->fold_value && level < c->levels) {
+        /* an exhaustive d_m (m < n), or a bound of it: valid for every ranking at n */
+        c->fold_value[x] = fmax(c->fold_value[x], *value);
+    }
     if (o.res.above_cutoff) {
         *above = true; /* a lower bound above the k-th best: not cached */
+        if (c->cut_value && level == c->levels) {
+            /* but kept in the memo: a retry after 504 need not recompute it */
+            c->cut_value[x] = fmax(c->cut_value[x], *value);
+        }
         return SL2_OK;
     }
     if (c->stored) {
@@ -707,6 +723,7 @@ memo_load(nn_ctx *c, double *lower, int *start)
             continue;
         }
         m->used = ++g_memo.clock;
+        bool same = m->method == c->q.method && m->n0 == c->q.n0;
         size_t a = 0, b = 0;
         while (a < c->nc && b < m->count) {
             int cmp = strcmp(c->c[a].id, m->ids[b]);
@@ -719,8 +736,10 @@ memo_load(nn_ctx *c, double *lower, int *start)
                 if (lv > start[a] && start[a] <= c->folds) {
                     start[a] = lv;
                 }
-                if (m->value[b] > lower[a]) {
-                    lower[a] = m->value[b];
+                lower[a] = fmax(lower[a], m->value[b]);
+                if (same && m->cut[b] > 0) {
+                    c->cut_value[a] = m->cut[b];
+                    lower[a] = fmax(lower[a], m->cut[b]);
                 }
             }
             a += cmp <= 0;
@@ -736,19 +755,22 @@ memo_load(nn_ctx *c, double *lower, int *start)
 static void
 memo_save(nn_ctx *c)
 {
-    char(*ids)[65] = malloc((c->nc ? c->nc : 1) * sizeof *ids);
-    int *level = malloc((c->nc ? c->nc : 1) * sizeof *level);
-    double *value = malloc((c->nc ? c->nc : 1) * sizeof *value);
-    if (!ids || !level || !value) {
+    size_t cnt = c->nc ? c->nc : 1;
+    char(*ids)[65] = malloc(cnt * sizeof *ids);
+    int *level = malloc(cnt * sizeof *level);
+    double *value = malloc(cnt * sizeof *value), *cut = malloc(cnt * sizeof *cut);
+    if (!ids || !level || !value || !cut) {
         free(ids);
         free(level);
         free(value);
+        free(cut);
         return;
     }
     for (size_t x = 0; x < c->nc; x++) {
         memcpy(ids[x], c->c[x].id, 65);
         level[x] = c->fold_level[x];
         value[x] = c->fold_value[x];
+        cut[x] = c->cut_value[x];
     }
     pthread_mutex_lock(&g_memo.mu);
     int slot = 0;
@@ -766,12 +788,16 @@ memo_save(nn_ctx *c)
     free(m->ids);
     free(m->level);
     free(m->value);
+    free(m->cut);
     snprintf(m->qid, sizeof m->qid, "%s", c->qid);
     m->n = c->q.n;
     m->count = c->nc;
     m->ids = ids;
     m->level = level;
     m->value = value;
+    m->n0 = c->q.n0;
+    m->method = c->q.method;
+    m->cut = cut;
     m->used = ++g_memo.clock;
     pthread_mutex_unlock(&g_memo.mu);
 }
@@ -910,11 +936,14 @@ nearest_work(req *r, bool canceled)
         if (c->folds > 0) {
             c->fold_level = calloc(nc ? nc : 1, sizeof *c->fold_level);
             c->fold_value = calloc(nc ? nc : 1, sizeof *c->fold_value);
-            if (!c->fold_level || !c->fold_value) {
+            c->cut_value = calloc(nc ? nc : 1, sizeof *c->cut_value);
+            if (!c->fold_level || !c->fold_value || !c->cut_value) {
                 free(c->fold_level);
                 free(c->fold_value);
+                free(c->cut_value);
                 c->fold_level = NULL; /* no memo: still exact */
                 c->fold_value = NULL;
+                c->cut_value = NULL;
             } else {
                 memo_load(c, lower, start);
             }
@@ -978,6 +1007,7 @@ nearest_work(req *r, bool canceled)
     if (c) {
         free(c->fold_level);
         free(c->fold_value);
+        free(c->cut_value);
     }
     free(cs);
     free(c);

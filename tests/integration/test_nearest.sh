@@ -140,6 +140,12 @@ done
 ok $bad "mixed query: every cached forward distance equals the reverse one (no lower bound cached)"
 computed_full=$(jq -r '.computed - .cut' "$T/mixed.json")
 is "$ncached" "$computed_full" "mixed query: exactly the full values it computed are cached ($ncached)"
+# the same query again: the full values come from the database, the bounds
+# (folded, d_m and those of the searches stopped at the cutoff) from the
+# daemon's memo of recent queries, so nothing is computed
+req POST /v1/nearest -d "{\"shape\":\"${IDS[5]}\",\"k\":2,\"n\":9}"
+check "mixed query again: the same results, nothing computed (database and memo)" \
+    jq -e --slurpfile m "$T/mixed.json" '.results == $m[0].results and .computed == 0 and .bounds_computed == 0' "$T/body"
 check "the response reports the bound dimensions" jq -e '.bound_n == [2, 4] and .pruned == true' "$T/nn.json"
 check "the response reports every bound level, the folded ones first, with its calls" \
     jq -e '[.bound_levels[].bound] == ["fold 6/32", "fold 8/8", "fold 10/1", "d_2", "d_4"] and
@@ -231,6 +237,15 @@ stop_daemon
 write_conf # the defaults: nearest_bound_max_n = 0
 start_daemon
 check_query "folded bounds only, fbs n=11 q3" "${IDS[3]}" 3 11 ""
+# a search stopped at the cutoff leaves no distance in the database, only a
+# bound in the memo: q8's nearest (k = 1, n = 7) stops some, and the same
+# query again computes nothing (without the memo it stops the same ones again)
+req POST /v1/nearest -d "{\"shape\":\"${IDS[8]}\",\"k\":1,\"n\":7}"
+cp "$T/body" "$T/q8.json"
+check "q8 k=1 n=7: some searches stopped at the cutoff" jq -e '.cut > 0' "$T/q8.json"
+req POST /v1/nearest -d "{\"shape\":\"${IDS[8]}\",\"k\":1,\"n\":7}"
+check "q8 k=1 n=7 again: the same answer, no search (their bounds from the memo)" \
+    jq -e --slurpfile f "$T/q8.json" '.results == $f[0].results and .computed == 0 and .cut == 0' "$T/body"
 check "folded bounds only: three fold levels, no d_m" \
     jq -e '[.bound_levels[].bound] == ["fold 6/32", "fold 8/8", "fold 10/1"] and .bound_n == [] and
            .bounds_computed >= .candidates' "$T/nn.json"
