@@ -505,6 +505,7 @@ typedef struct fold_memo {
     double *value;   /* the largest of their bounds */
     int n0;          /* the ranking of cut[] */
     sl2_search method;
+    size_t k;        /* and its k */
     double *cut;     /* bounds of searches stopped at the cutoff (0: none) */
     unsigned long used;
 } fold_memo;
@@ -524,6 +525,7 @@ typedef struct nn_ctx {
     bool prune;                  /* bounds and cutoffs; false: every f in full */
     cand *c;
     size_t nc;
+    size_t k;                    /* results asked */
     dist_req q;                  /* the ranked quantity */
     int levels;                  /* bound levels before f */
     int folds;                   /* levels 0 .. folds-1: FOLD_LEVELS */
@@ -724,6 +726,20 @@ memo_load(nn_ctx *c, double *lower, int *start)
         }
         m->used = ++g_memo.clock;
         bool same = m->method == c->q.method && m->n0 == c->q.n0;
+        /* A bound of a search stopped at the cutoff T proves f > T >= the
+         * k-th best value F of that query. If this query has every candidate
+         * of that one (more can only lower F) and k <= that k, then F_now <=
+         * F and the candidate is out exactly as the search itself treats an
+         * "above" result: as a known value that ranks after the top k
+         * (sl2_knn_staged_cut; start = levels + 1). Otherwise the bound is
+         * only a lower bound. */
+        bool superset = c->k <= m->k;
+        for (size_t a = 0, b = 0; superset && b < m->count; b++) {
+            while (a < c->nc && strcmp(c->c[a].id, m->ids[b]) < 0) {
+                a++;
+            }
+            superset = a < c->nc && strcmp(c->c[a].id, m->ids[b]) == 0;
+        }
         size_t a = 0, b = 0;
         while (a < c->nc && b < m->count) {
             int cmp = strcmp(c->c[a].id, m->ids[b]);
@@ -737,9 +753,14 @@ memo_load(nn_ctx *c, double *lower, int *start)
                     start[a] = lv;
                 }
                 lower[a] = fmax(lower[a], m->value[b]);
-                if (same && m->cut[b] > 0) {
-                    c->cut_value[a] = m->cut[b];
+                if (same && m->cut[b] > 0 && start[a] <= c->levels) {
                     lower[a] = fmax(lower[a], m->cut[b]);
+                    if (superset) {
+                        /* kept for the next query only when valid for this k and set */
+                        c->cut_value[a] = m->cut[b];
+                        start[a] = c->levels + 1;
+                        lower[a] = m->cut[b];
+                    }
                 }
             }
             a += cmp <= 0;
@@ -797,6 +818,7 @@ memo_save(nn_ctx *c)
     m->value = value;
     m->n0 = c->q.n0;
     m->method = c->q.method;
+    m->k = c->k;
     m->cut = cut;
     m->used = ++g_memo.clock;
     pthread_mutex_unlock(&g_memo.mu);
@@ -919,6 +941,7 @@ nearest_work(req *r, bool canceled)
         c->prune = p->prune;
         c->c = cs;
         c->nc = nc;
+        c->k = k;
         c->q = p->q;
         c->levels = 0;
         c->folds = p->prune && g_cfg.nearest_fold_bounds ? NFOLD : 0;

@@ -255,4 +255,30 @@ start_daemon
 check_query "d_m bounds only, fbs n=12 q9" "${IDS[9]}" 2 12 ""
 check "d_m bounds only: d_2, d_4" \
     jq -e '[.bound_levels[].bound] == ["d_2", "d_4"] and .bound_n == [2, 4]' "$T/nn.json"
+
+# A deadline shorter than the query: each attempt answers 504 but leaves its
+# bounds in the memo, so retrying reaches the exact answer (before, a search
+# stopped at the cutoff came back only as a bound just above the k-th best,
+# was run again on every attempt, and a query could answer 504 forever).
+stop_daemon
+write_conf request_timeout_s=0.15
+start_daemon
+retry() { # retry BODY: POST /v1/nearest until it is not 504 (at most 60 times)
+    local i
+    ATTEMPTS=0
+    for i in $(seq 1 60); do
+        ATTEMPTS=$i
+        req POST /v1/nearest -d "$1"
+        [ "$STATUS" = 504 ] || return 0
+    done
+}
+for qi in 1 6 10; do
+    body="{\"shape\":\"${IDS[$qi]}\",\"k\":3,\"n\":16"
+    retry "$body}"
+    is "$STATUS" 200 "deadline 0.15 s, q$qi n=16: answered after $ATTEMPTS attempt(s)"
+    cp "$T/body" "$T/short.json"
+    retry "$body,\"prune\":false}"
+    check "deadline 0.15 s, q$qi: the same top 3 as every distance" \
+        jq -e --slurpfile s "$T/short.json" '.results == $s[0].results' "$T/body"
+done
 done_testing
