@@ -2,7 +2,8 @@
  *
  * A bundle holds a ready shape's mesh and eigen-system, unpacked from its
  * spectrum BLOB once, and the embeddings and folds (the sign-free bounds'
- * data, sl2_fold) built from them, one per dimension n, built on first use. Bundles are shared by reference count (atomic):
+ * data, sl2_fold) built from them, one per dimension n, built on first use.
+ * Bundles are shared by reference count (atomic):
  * cache_get() returns a new reference, bundle_unref() drops it, and the
  * cache itself holds one reference per entry. Entries are evicted least
  * recently used first when the total size passes cache_mb; an evicted
@@ -10,7 +11,8 @@
  *
  * Locking: g.mu guards the hash table, the LRU list and g.bytes; b->mu
  * guards b->emb[] and b->fold[] (so one thread builds an embedding while
- * others wait for it). Mesh and eigen-system are immutable and read without locks.
+ * others wait for it). Mesh and eigen-system are immutable and read without
+ * locks.
  */
 #include <pthread.h>
 #include <stdio.h>
