@@ -802,28 +802,22 @@ job_init(matrix_job *j)
     sl2_mesh_opts_init(&j->mo);
 }
 
-/* -n, --n0 and --exhaustive of `matrix` and `nearest`: 0 handled, 1 not
- * one of them, 2 a usage error (printed) */
+/* -n, --n0 or --exhaustive (c = 'n', 'b', 'x') of `matrix` and `nearest`:
+ * 0, or EXIT_BAD_INPUT after printing the usage error */
 static int
 search_option(int c, matrix_job *j, bool *n0_set)
 {
-    switch (c) {
-    case 'n':
-        if (!parse_int(optarg, 1, SL2_MAX_DIM, &j->n)) {
-            usage_error("-n needs an integer between 1 and 64, not '%s'", optarg);
-            return 2;
-        }
-        return 0;
-    case 'b':
+    if (c == 'x') {
+        j->exhaustive = true;
+    } else if (c == 'n' && !parse_int(optarg, 1, SL2_MAX_DIM, &j->n)) {
+        return usage_error("-n needs an integer between 1 and 64, not '%s'", optarg);
+    } else if (c == 'b') {
         if (!parse_int(optarg, 1, 16, &j->n0)) {
-            usage_error("--n0 needs an integer between 1 and 16, not '%s'", optarg);
-            return 2;
+            return usage_error("--n0 needs an integer between 1 and 16, not '%s'", optarg);
         }
         *n0_set = true;
-        return 0;
-    case 'x': j->exhaustive = true; return 0;
-    default: return 1;
     }
+    return 0;
 }
 
 /* the checks of those options once all are read; 0 or 2 (printed) */
@@ -890,14 +884,14 @@ cmd_matrix(int argc, char **argv)
     const char *labels_csv = NULL, *labels_from = NULL, *out = NULL, *confusion = NULL;
     int jobs = 0, c;
     while ((c = getopt_long(argc, argv, "n:o:", opts, NULL)) != -1) {
-        int so = search_option(c, &j, &n0_set);
-        if (so != 1) {
-            if (so == 2) {
+        switch (c) {
+        case 'n':
+        case 'b':
+        case 'x':
+            if (search_option(c, &j, &n0_set) != 0) {
                 return EXIT_BAD_INPUT;
             }
-            continue;
-        }
-        switch (c) {
+            break;
         case 'm':
             if (strcmp(optarg, "l2") == 0) {
                 j.how = METHOD_L2;
@@ -1194,14 +1188,14 @@ cmd_nearest(int argc, char **argv)
     bool n0_set = false, json = false, prune = true;
     int k = 5, threads = 0, c;
     while ((c = getopt_long(argc, argv, "k:n:", opts, NULL)) != -1) {
-        int so = search_option(c, &j, &n0_set);
-        if (so != 1) {
-            if (so == 2) {
+        switch (c) {
+        case 'n':
+        case 'b':
+        case 'x':
+            if (search_option(c, &j, &n0_set) != 0) {
                 return EXIT_BAD_INPUT;
             }
-            continue;
-        }
-        switch (c) {
+            break;
         case 'k':
             if (!parse_int(optarg, 1, 1000000, &k)) {
                 return usage_error("-k needs an integer between 1 and 1000000, not '%s'", optarg);

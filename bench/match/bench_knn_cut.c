@@ -201,8 +201,14 @@ main(int argc, char **argv)
     for (size_t i = 1; i < nf; i++) {
         c.c[nc++] = load(files[i], c.n);
     }
+    bool folds = false; /* a fold level in either list: build the folds */
+    for (int i = 0; i < 2; i++) {
+        for (int l = 0; l < nlevs[i]; l++) {
+            folds = folds || levs[i][l].m == 0;
+        }
+    }
     double fold_cpu = bench_cpu_s();
-    {
+    if (folds) {
         sl2_error err;
         sl2_error_clear(&err);
         if (sl2_fold_build(c.q, c.n, &c.fq, &err) != SL2_OK) {
