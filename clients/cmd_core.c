@@ -407,6 +407,8 @@ cmd_distance(int argc, char **argv)
             "load_s", sa.load_s + sb.load_s, "eigen_s", sa.eigen_s + sb.eigen_s);
         if (j) {
             json_object_set_new(j, "deferred", json_integer((json_int_t)res.deferred));
+            json_object_set_new(j, "queries", json_integer((json_int_t)res.queries));
+            json_object_set_new(j, "triangle_tests", json_integer((json_int_t)res.triangle_tests));
         }
         if (j && a.cutoff < INFINITY) {
             json_object_set_new(j, "cutoff", json_real(a.cutoff));

@@ -438,6 +438,7 @@ typedef struct evaljob {
     bool have_lb, use_order;
     int lower_expand;        /* > 0: only raise the lower bounds (screening pass) */
     size_t nch[2], nitems;
+    int first;               /* item_chunk's order */
     atomic_size_t next;
     atomic_int abandoned;
     atomic_int futile;       /* screening: the pass cannot end its candidate */
@@ -589,12 +590,29 @@ eval_item(evaljob *j, int dn, size_t chunk)
     }
 }
 
-/* Work item k of a pass over both directions' chunks (nch[d] each): the
- * directions interleaved, so that either can trigger abandonment early.
+/* A loser usually exceeds the reference in the direction of the
+ * reference's larger mean (the value is the max): that direction first.
+ * The sweep over the other one is only needed by a candidate that
+ * survives it, and measured on cross-class TOSCA pairs the losers of a
+ * band come within 0.05% of the reference there, so that an interleaved
+ * pass had all but completed the other direction for each of them. */
+static int
+lead_dir(const level *lv)
+{
+    return !lv->have_ref ? -1 : (lv->ref_val[1] > lv->ref_val[0] ? 1 : 0);
+}
+
+/* Work item k of a pass over both directions' chunks (nch[d] each).
+ * first < 0: the directions interleaved, so that either can trigger
+ * abandonment early; else all of direction `first`, then the other.
  * Returns the chunk, *dn its direction. */
 static size_t
-item_chunk(const size_t nch[2], size_t k, int *dn)
+item_chunk(const size_t nch[2], int first, size_t k, int *dn)
 {
+    if (first >= 0) {
+        *dn = k < nch[first] ? first : 1 - first;
+        return k < nch[first] ? k : k - nch[first];
+    }
     size_t both = nch[0] < nch[1] ? nch[0] : nch[1];
     if (k < 2 * both) {
         *dn = (int)(k & 1);
@@ -617,7 +635,7 @@ eval_worker(void *arg)
             return;
         }
         int dn;
-        size_t c = item_chunk(j->nch, k, &dn);
+        size_t c = item_chunk(j->nch, j->first, k, &dn);
         if (j->lower_expand > 0) {
             lower_item(j, dn, c);
         } else {
@@ -643,6 +661,9 @@ run_pass(search *s, level *lv, uint64_t gamma, double thr, const int32_t *const 
     j.hint[0] = hint[0];
     j.hint[1] = hint[1];
     j.lower_expand = lower_expand;
+    /* screening keeps the interleaved order: its futility test needs
+     * a sample of both directions */
+    j.first = lower_expand > 0 ? -1 : lead_dir(lv);
     j.have_lb = have_lb;
     j.use_order = use_order;
     j.nch[0] = (s->nq[0] + CHUNK - 1) / CHUNK;
@@ -1073,6 +1094,7 @@ typedef struct grpjob {
     double thr;
     const int32_t *hint[2];
     size_t nch[2], nitems;
+    int first;               /* item_chunk's order */
     atomic_size_t next;
     atomic_uint gone; /* bit g: slot g abandoned */
     pthread_mutex_t mu;
@@ -1196,7 +1218,7 @@ group_worker(void *arg)
             return;
         }
         int dn;
-        size_t c = item_chunk(j->nch, k, &dn);
+        size_t c = item_chunk(j->nch, j->first, k, &dn);
         group_item(j, dn, c);
     }
 }
@@ -1251,6 +1273,7 @@ evaluate_group(search *s, level *lv, double thr)
     j.s = s;
     j.lv = lv;
     j.thr = thr;
+    j.first = lead_dir(lv);
     j.hint[0] = lv->ref[0].tri;
     j.hint[1] = lv->ref[1].tri;
     j.nch[0] = (s->nq[0] + CHUNK - 1) / CHUNK;
