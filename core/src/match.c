@@ -458,19 +458,22 @@ typedef struct evaljob {
  * its candidate kept a rate above 0.19 and a failing one fell to 0.01-0.3:
  * such a pass cost a full sweep over both surfaces for nothing. Only the
  * order of work changes, never a value. SCREEN_SAMPLE vertices per
- * direction come first. */
+ * direction come first; a pass that sweeps the lead direction first
+ * (lead_dir) judges the other one, before it starts, at the lead's rate. */
 #define SCREEN_SAMPLE (2 * CHUNK)
 
 static bool
 screen_futile(const evaljob *j)
 {
     const search *s = j->s;
+    const int f = j->first;
     for (int d = 0; d < 2; d++) {
-        if (j->ndone[d] < SCREEN_SAMPLE && j->ndone[d] < s->nq[d]) {
+        int e = f >= 0 && j->ndone[d] == 0 ? f : d;
+        if (j->ndone[e] < SCREEN_SAMPLE && j->ndone[e] < s->nq[e]) {
             return false;
         }
         double rest = s->keysum[d] - j->kdone[d];
-        double rate = j->kdone[d] > 0.0 ? j->gain[d] / j->kdone[d] : 1.0;
+        double rate = j->kdone[e] > 0.0 ? j->gain[e] / j->kdone[e] : 1.0;
         if (j->V[d] + rate * (rest > 0.0 ? rest : 0.0) > j->thr) {
             return false;
         }
@@ -661,9 +664,7 @@ run_pass(search *s, level *lv, uint64_t gamma, double thr, const int32_t *const 
     j.hint[0] = hint[0];
     j.hint[1] = hint[1];
     j.lower_expand = lower_expand;
-    /* screening keeps the interleaved order: its futility test needs
-     * a sample of both directions */
-    j.first = lower_expand > 0 ? -1 : lead_dir(lv);
+    j.first = lead_dir(lv);
     j.have_lb = have_lb;
     j.use_order = use_order;
     j.nch[0] = (s->nq[0] + CHUNK - 1) / CHUNK;
