@@ -13,6 +13,9 @@
  */
 #include <errno.h>
 #include <getopt.h>
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
 #include <pthread.h>
 #include <signal.h>
 #include <stdio.h>
@@ -168,6 +171,21 @@ main(int argc, char **argv)
     }
     log_set_level(g_cfg.log_level);
     openblas_set_num_threads(1);
+#ifdef __GLIBC__
+    /* One malloc arena for all threads. glibc gives each thread that
+     * contends for the lock an arena of its own, and an arena keeps the
+     * pages of what it freed: the shapes a worker loaded stay resident in
+     * its arena after eviction while the next worker fills its own. Measured
+     * with cache_mb = 1024, 1,000 shapes and three nearest queries
+     * (bench/nearest/run.sh): 2.27 GB resident for 1.07 GB cached, against
+     * 1.16 GB with one arena, no slower (38.1 / 41.8 / 167.4 s per query
+     * against 44.4 / 46.4 / 165.6 s). Fixing the mmap threshold instead
+     * (large blocks mapped and unmapped each time) also kept it at 1.31 GB,
+     * but made the same queries 1.4-1.8x slower: page faults are expensive
+     * here. The daemon allocates outside its inner loops, so one arena's
+     * lock costs nothing measurable. */
+    mallopt(M_ARENA_MAX, 1);
+#endif
     signal(SIGPIPE, SIG_IGN);
 
     db *d = db_open(g_cfg.db_path, g_cfg.busy_timeout_ms, msg, sizeof msg);
