@@ -23,7 +23,8 @@
 #
 # Prints per query: candidates, full distances computed (and how many of them
 # stopped early, certified above the k-th best: "cut"), bounds computed,
-# the server's wall time and the daemon's CPU time for it; with FULL=1 the
+# the server's wall time and the daemon's CPU time for it, the daemon's
+# resident memory (now and peak) beside the shape cache's; with FULL=1 the
 # same for the unpruned query and whether the top k agree. Everything runs
 # with OPENBLAS_NUM_THREADS=1; quote CPU times (the machine is shared).
 set -u
@@ -144,6 +145,9 @@ for qi in $(seq 0 $((Q - 1))); do
     jq -r --arg name "$name" --arg cpu "$(echo "$c1 - $c0" | bc -l)" \
         '"query \($name): computed \(.computed) of \(.candidates) full distances (\(100 * .computed / .candidates | floor)%; \(.cut // 0) of them stopped at the cutoff), \(.bounds_computed) bounds (\(.bounds_cut // 0) stopped at the cutoff; \([.bound_levels[]? | "\(.bound) \(.calls)"] | join(", "))); \(.timings.total_s | . * 100 | round / 100) s wall (bounds \(.timings.bounds_s | . * 10 | round / 10) s, distances \(.timings.distances_s | . * 10 | round / 10) s), \($cpu | tonumber | . * 10 | round / 10) s daemon CPU; top \(.results | length): \([.results[] | "\(.name) \(.distance * 1000 | round / 1000)"] | join(", "))"' \
         "$D/q$qi.json"
+    cache=$(curl -s "$S/metrics" | awk '/^specl2d_shape_cache_bytes /{printf "%.0f", $2 / 1048576}')
+    awk -v c="$cache" '/^VmRSS/{r=$2} /^VmHWM/{h=$2} END{printf "  memory: %.0f MiB resident (peak %.0f MiB), %s MiB in the shape cache\n", r/1024, h/1024, c}' \
+        "/proc/$PID/status"
     if [ "${FULL:-0}" = 1 ]; then
         c0=$(cpu)
         curl -s -d "$body,\"prune\":false}" "$S/v1/nearest" >"$D/f$qi.json"
