@@ -44,6 +44,7 @@ config_defaults(config *c)
     c->distance_threads = 1;
     c->nearest_bound_max_n = 0;
     c->nearest_fold_bounds = true;
+    c->nearest_threads = 0;
     c->retry_after_s = 2;
     c->busy_timeout_ms = 10000;
     c->log_level = LOG_INFO;
@@ -83,6 +84,7 @@ static const key keys[] = {
     {"distance_threads", K_INT, F(distance_threads), 0, 256, 0},
     {"nearest_bound_max_n", K_INT, F(nearest_bound_max_n), 0, 16, 0},
     {"nearest_fold_bounds", K_BOOL, F(nearest_fold_bounds), 0, 0, 0},
+    {"nearest_threads", K_INT, F(nearest_threads), 0, 256, 0},
     {"retry_after_s", K_INT, F(retry_after_s), 1, 3600, 0},
     {"busy_timeout_ms", K_INT, F(busy_timeout_ms), 0, 600000, 0},
     {"log_level", K_LEVEL, F(log_level), 0, 0, 0},

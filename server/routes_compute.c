@@ -12,8 +12,10 @@
  */
 #include <math.h>
 #include <pthread.h>
+#include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "sl2/retrieval.h"
 #include "specl2d.h"
@@ -650,6 +652,111 @@ nn_level(void *user, size_t x, int level, double cutoff, double *value, bool *ab
     return SL2_OK;
 }
 
+/* The first folded level of every candidate not yet past it, on
+ * nearest_threads threads (this one included), before the staged search.
+ * That search computes this level for every candidate anyway, one after
+ * the other, and on a collection larger than the shape cache this is most
+ * of a query's time: loading and folding each candidate (about 30 ms for 5k
+ * vertices) for a bound that takes 0.7 ms. The results enter exactly as the
+ * memo's do (start 1, lower the bound; an error leaves the candidate to the
+ * staged search, which reports it), so the staged search and its answer
+ * are unchanged; only the work is spread. Returns the bounds computed. */
+typedef struct prefold {
+    nn_ctx *c;
+    double *lower;
+    int *start;
+    const sl2_fold *fq;
+    const size_t *todo;
+    size_t ntodo;
+    atomic_size_t next, done;
+    atomic_int stop;
+} prefold;
+
+static void *
+prefold_run(void *arg)
+{
+    prefold *p = arg;
+    nn_ctx *c = p->c;
+    db *d = db_thread();
+    while (d && !atomic_load(&p->stop)) {
+        size_t i = atomic_fetch_add(&p->next, 1);
+        if (i >= p->ntodo) {
+            break;
+        }
+        size_t x = p->todo[i];
+        bundle *ob = NULL;
+        apierr e;
+        memset(&e, 0, sizeof e);
+        if (cache_get(d, c->c[x].id, &ob, &e) == 0) {
+            sl2_error ferr;
+            sl2_error_clear(&ferr);
+            const sl2_fold *fx = bundle_fold(ob, c->q.n, &ferr);
+            if (fx) {
+                /* x is this thread's alone until the join */
+                double v = sl2_fold_bound(p->fq, fx, FOLD_LEVELS[0].depth, FOLD_LEVELS[0].leaf, INFINITY);
+                c->fold_level[x] = 1;
+                c->fold_value[x] = fmax(c->fold_value[x], v);
+                p->lower[x] = fmax(p->lower[x], v);
+                p->start[x] = 1;
+                atomic_fetch_add(&p->done, 1);
+            }
+            bundle_unref(ob);
+        }
+        if (http_progress(c->r, 0) != 0) {
+            atomic_store(&p->stop, 1); /* the staged search answers 504; the memo keeps these */
+        }
+    }
+    return NULL;
+}
+
+static size_t
+nn_prefold(nn_ctx *c, double *lower, int *start)
+{
+    if (c->folds < 1 || !c->fold_level || c->levels < 1) {
+        return 0;
+    }
+    int t = g_cfg.nearest_threads;
+    if (t <= 0) {
+        long ncpu = sysconf(_SC_NPROCESSORS_ONLN);
+        t = ncpu > 0 ? (int)ncpu : 1;
+    }
+    sl2_error ferr;
+    sl2_error_clear(&ferr);
+    const sl2_fold *fq = t > 1 ? bundle_fold(c->qb, c->q.n, &ferr) : NULL;
+    size_t *todo = fq ? malloc((c->nc ? c->nc : 1) * sizeof *todo) : NULL;
+    if (!todo) {
+        return 0; /* one thread, or no memory: the staged search does it all */
+    }
+    size_t ntodo = 0;
+    for (size_t x = 0; x < c->nc; x++) {
+        if (start[x] == 0) {
+            todo[ntodo++] = x;
+        }
+    }
+    if ((size_t)t > ntodo) {
+        t = ntodo > 0 ? (int)ntodo : 1;
+    }
+    prefold p = {.c = c, .lower = lower, .start = start, .fq = fq, .todo = todo, .ntodo = ntodo};
+    atomic_init(&p.next, 0);
+    atomic_init(&p.done, 0);
+    atomic_init(&p.stop, 0);
+    double t0 = now_s();
+    pthread_t th[63];
+    int nth = 0;
+    for (; nth < t - 1 && nth < 63; nth++) {
+        if (pthread_create(&th[nth], NULL, prefold_run, &p) != 0) {
+            break;
+        }
+    }
+    prefold_run(&p);
+    for (int i = 0; i < nth; i++) {
+        pthread_join(th[i], NULL);
+    }
+    c->bounds_s += now_s() - t0;
+    free(todo);
+    return atomic_load(&p.done);
+}
+
 static const char *const SQL_CANDIDATES =
     "SELECT id, name, label FROM shapes WHERE status = 'ready' AND id != ?1 "
     "AND (?2 IS NULL OR label = ?2) ORDER BY rowid";
@@ -971,10 +1078,12 @@ nearest_work(req *r, bool canceled)
                 memo_load(c, lower, start);
             }
         }
+        size_t pre = nn_prefold(c, lower, start);
         sl2_error err;
         sl2_error_clear(&err);
         sl2_status s = sl2_knn_staged_cut(nc, c->levels, lower, start, k, nn_level, c, idx, val,
                                           calls, &kres, &err);
+        calls[0] += pre; /* the first level's calls, wherever they ran */
         if (c->fold_level) {
             memo_save(c);
         }

@@ -61,6 +61,7 @@ typedef struct config {
     int distance_threads;     /* threads of one sl2_distance call */
     int nearest_bound_max_n;  /* nearest: exhaustive d_m bounds, m = 2, 4, .. up to this (0: none) */
     bool nearest_fold_bounds; /* nearest: the folded (sign-free) bounds first */
+    int nearest_threads;      /* nearest: threads of the first folded level (0: one per CPU) */
     int retry_after_s;        /* Retry-After of a 503 */
     int busy_timeout_ms;      /* SQLite busy timeout */
     int log_level;            /* LOG_ERROR .. LOG_DEBUG */

@@ -249,6 +249,18 @@ check "q8 k=1 n=7 again: the same answer, no search (their bounds from the memo)
 check "folded bounds only: three fold levels, no d_m" \
     jq -e '[.bound_levels[].bound] == ["fold 6/32", "fold 8/8", "fold 10/1"] and .bound_n == [] and
            .bounds_computed >= .candidates' "$T/nn.json"
+# The first folded level runs on nearest_threads threads before the staged
+# search (the defaults above: one per CPU): more threads than CPUs and one
+# thread give the exact answer too, each candidate getting that level once.
+for t in 3 1; do
+    stop_daemon
+    write_conf nearest_threads=$t
+    start_daemon
+    qi=$((t == 3 ? 5 : 10)) n=$((t == 3 ? 13 : 14))
+    check_query "nearest_threads=$t, fbs n=$n q$qi" "${IDS[$qi]}" 3 $n ""
+    check "nearest_threads=$t: fold 6/32 once per candidate" \
+        jq -e '.bound_levels[0] == {"bound": "fold 6/32", "calls": .candidates}' "$T/nn.json"
+done
 stop_daemon
 write_conf nearest_fold_bounds=false nearest_bound_max_n=4
 start_daemon
