@@ -250,16 +250,24 @@ check "folded bounds only: three fold levels, no d_m" \
     jq -e '[.bound_levels[].bound] == ["fold 6/32", "fold 8/8", "fold 10/1"] and .bound_n == [] and
            .bounds_computed >= .candidates' "$T/nn.json"
 # The first folded level runs on nearest_threads threads before the staged
-# search (the defaults above: one per CPU): more threads than CPUs and one
-# thread give the exact answer too, each candidate getting that level once.
+# search (the defaults above: one per CPU) for every candidate without a
+# cached value (none at this n): more threads than CPUs give the exact
+# answer and that level once per candidate. One thread leaves it to the
+# staged search, which may skip a candidate whose cached exhaustive d_m
+# already rules it out, so there at most once per candidate.
 for t in 3 1; do
     stop_daemon
     write_conf nearest_threads=$t
     start_daemon
     qi=$((t == 3 ? 5 : 10)) n=$((t == 3 ? 13 : 14))
     check_query "nearest_threads=$t, fbs n=$n q$qi" "${IDS[$qi]}" 3 $n ""
-    check "nearest_threads=$t: fold 6/32 once per candidate" \
-        jq -e '.bound_levels[0] == {"bound": "fold 6/32", "calls": .candidates}' "$T/nn.json"
+    if [ "$t" = 3 ]; then
+        check "nearest_threads=3: fold 6/32 once per candidate" \
+            jq -e '.bound_levels[0] == {"bound": "fold 6/32", "calls": .candidates}' "$T/nn.json"
+    else
+        check "nearest_threads=1: fold 6/32 at most once per candidate" \
+            jq -e '.bound_levels[0].bound == "fold 6/32" and .bound_levels[0].calls <= .candidates' "$T/nn.json"
+    fi
 done
 stop_daemon
 write_conf nearest_fold_bounds=false nearest_bound_max_n=4
