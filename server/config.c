@@ -42,6 +42,7 @@ config_defaults(config *c)
     c->auth_reads = false;
     c->cache_bytes = (size_t)1024 << 20;
     c->distance_threads = 1;
+    c->job_threads = 0;
     c->nearest_bound_max_n = 0;
     c->nearest_fold_bounds = true;
     c->nearest_threads = 0;
@@ -82,6 +83,7 @@ static const key keys[] = {
     {"auth_reads", K_BOOL, F(auth_reads), 0, 0, 0},
     {"cache_mb", K_MB, F(cache_bytes), 0, 1e7, 0},
     {"distance_threads", K_INT, F(distance_threads), 0, 256, 0},
+    {"job_threads", K_INT, F(job_threads), 0, 256, 0},
     {"nearest_bound_max_n", K_INT, F(nearest_bound_max_n), 0, 16, 0},
     {"nearest_fold_bounds", K_BOOL, F(nearest_fold_bounds), 0, 0, 0},
     {"nearest_threads", K_INT, F(nearest_threads), 0, 256, 0},

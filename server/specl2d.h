@@ -59,6 +59,7 @@ typedef struct config {
     bool auth_reads;          /* reads need a token once one exists */
     size_t cache_bytes;       /* in-memory shape cache budget */
     int distance_threads;     /* threads of one sl2_distance call */
+    int job_threads;          /* pairs of one matrix job computed at once (0: one per CPU) */
     int nearest_bound_max_n;  /* nearest: exhaustive d_m bounds, m = 2, 4, .. up to this (0: none) */
     bool nearest_fold_bounds; /* nearest: the folded (sign-free) bounds first */
     int nearest_threads;      /* nearest: threads of the first folded level (0: one per CPU) */

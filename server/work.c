@@ -16,6 +16,7 @@
 #include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "specl2d.h"
 
@@ -291,6 +292,100 @@ job_finish(db *d, const char *id, const char *status, const char *code, const ch
     sqlite3_reset(st);
 }
 
+/* One matrix job's pairs, on job_threads threads (the worker that runs
+ * it included): each thread takes the next pair (i < j, row by row) and
+ * computes it on one thread of its own (distance_threads), through its own
+ * database connection, so the pairs of one job run side by side with no
+ * synchronisation inside a search. The first error or stop ends the
+ * handing out; the worker's thread also writes the progress row. Values
+ * do not depend on the thread count (each pair is computed as alone). */
+typedef struct jobrun {
+    const char *id;
+    json_t *ids;
+    size_t m;
+    dist_req q;
+    int slot, nthreads;
+    double *D;
+    pthread_mutex_t mu;  /* guards everything below */
+    size_t next_i, next_j;
+    size_t done, computed; /* computed: since the last progress row */
+    double compute_s;      /* their seconds, shared out over the threads */
+    double rate;           /* job_counts' */
+    const char *fail_code;
+    char fail_msg[420];
+    bool requeue, stop;
+} jobrun;
+
+static bool
+job_take(jobrun *r, size_t *i, size_t *j)
+{
+    if (r->fail_code || r->requeue || r->stop || r->next_i + 1 >= r->m) {
+        return false;
+    }
+    if (atomic_load(&g_run.slot[r->slot].cancel) || pool_stopping()) {
+        r->stop = true;
+        return false;
+    }
+    *i = r->next_i;
+    *j = r->next_j;
+    if (++r->next_j >= r->m) {
+        r->next_i++;
+        r->next_j = r->next_i + 1;
+    }
+    return true;
+}
+
+static void
+job_pairs(jobrun *r, db *d, bool progress)
+{
+    double last_update = 0;
+    pthread_mutex_lock(&r->mu);
+    size_t i, j;
+    while (d && r->D && job_take(r, &i, &j)) {
+        pthread_mutex_unlock(&r->mu);
+        dist_req q = r->q;
+        q.a = json_string_value(json_array_get(r->ids, i));
+        q.b = json_string_value(json_array_get(r->ids, j));
+        dist_out o;
+        apierr e;
+        double tp = now_s();
+        int rc = compute_distance(d, &q, job_progress, &g_run.slot[r->slot].cancel, &o, &e);
+        double t = now_s();
+        pthread_mutex_lock(&r->mu);
+        if (rc != 0) {
+            if (e.status == 409 && strcmp(e.code, "shape_not_ready") == 0) {
+                r->requeue = true;
+            } else if (e.status == 504) {
+                r->stop = true;
+            } else if (!r->fail_code) {
+                r->fail_code = e.code;
+                snprintf(r->fail_msg, sizeof r->fail_msg, "pair (%zu, %zu): %.360s", i, j, e.message);
+            }
+            break;
+        }
+        r->D[i * r->m + j] = r->D[j * r->m + i] = o.res.distance;
+        r->done++;
+        if (!o.cached) {
+            r->computed++;
+            r->compute_s += (t - tp) / r->nthreads; /* the rate is of the job, not of a thread */
+        }
+        if (progress && t - last_update > 0.25) {
+            last_update = t;
+            if (!job_counts(d, r->id, r->done, &r->computed, &r->compute_s, &r->rate)) {
+                r->stop = true; /* canceled or deleted */
+            }
+        }
+    }
+    pthread_mutex_unlock(&r->mu);
+}
+
+static void *
+job_thread(void *arg)
+{
+    job_pairs(arg, db_thread(), false);
+    return NULL;
+}
+
 static bool
 run_one_job(db *d)
 {
@@ -334,49 +429,38 @@ run_one_job(db *d)
         return false;
     }
     log_msg(LOG_INFO, "job %s: started (%zu shapes)", id, m);
-    double *D = calloc(m * m, sizeof *D);
-    size_t done = 0, computed = 0;
-    double last_update = 0, compute_s = 0;
-    const char *fail_code = NULL;
-    char fail_msg[420] = "";
-    bool requeue = false, stop = false;
-    for (size_t i = 0; D && i < m && !fail_code && !requeue && !stop; i++) {
-        for (size_t j = i + 1; j < m && !fail_code && !requeue && !stop; j++) {
-            if (atomic_load(&g_run.slot[slot].cancel) || pool_stopping()) {
-                stop = true;
-                break;
-            }
-            q.a = json_string_value(json_array_get(ids, i));
-            q.b = json_string_value(json_array_get(ids, j));
-            dist_out o;
-            apierr e;
-            double tp = now_s();
-            if (compute_distance(d, &q, job_progress, &g_run.slot[slot].cancel, &o, &e) != 0) {
-                if (e.status == 409 && strcmp(e.code, "shape_not_ready") == 0) {
-                    requeue = true;
-                } else if (e.status == 504) {
-                    stop = true;
-                } else {
-                    fail_code = e.code;
-                    snprintf(fail_msg, sizeof fail_msg, "pair (%zu, %zu): %.360s", i, j, e.message);
-                }
-                break;
-            }
-            D[i * m + j] = D[j * m + i] = o.res.distance;
-            done++;
-            double t = now_s();
-            if (!o.cached) {
-                computed++;
-                compute_s += t - tp;
-            }
-            if (t - last_update > 0.25) {
-                last_update = t;
-                if (!job_counts(d, id, done, &computed, &compute_s, &rate)) {
-                    stop = true; /* canceled or deleted */
-                }
-            }
+    jobrun r = {.id = id, .ids = ids, .m = m, .q = q, .slot = slot, .next_j = 1, .rate = rate};
+    r.D = calloc(m * m, sizeof *r.D);
+    pthread_mutex_init(&r.mu, NULL);
+    int t = g_cfg.job_threads;
+    if (t <= 0) {
+        long ncpu = sysconf(_SC_NPROCESSORS_ONLN);
+        t = ncpu > 0 ? (int)ncpu : 1;
+    }
+    size_t pairs = m * (m - 1) / 2;
+    if ((size_t)t > pairs) {
+        t = (int)pairs;
+    }
+    r.nthreads = t;
+    pthread_t th[255];
+    int nth = 0;
+    for (; r.D && nth < t - 1 && nth < 255; nth++) {
+        if (pthread_create(&th[nth], NULL, job_thread, &r) != 0) {
+            break;
         }
     }
+    job_pairs(&r, d, true);
+    for (int i = 0; i < nth; i++) {
+        pthread_join(th[i], NULL);
+    }
+    pthread_mutex_destroy(&r.mu);
+    double *D = r.D;
+    size_t done = r.done, computed = r.computed;
+    double compute_s = r.compute_s;
+    const char *fail_code = r.fail_code;
+    const char *fail_msg = r.fail_msg;
+    bool requeue = r.requeue, stop = r.stop;
+    rate = r.rate;
     double run_s = now_s() - t0;
     if (D && (computed > 0 || fail_code || requeue || stop)) {
         job_counts(d, id, done, &computed, &compute_s, &rate);

@@ -45,6 +45,31 @@ for i in 0 1 2; do for j in 0 1 2; do
 done; done
 ok $bad "matrix entries are the (cached) /v1/distance values"
 
+# The pairs of a job run side by side on job_threads threads (the default
+# above: one per CPU): 3 threads (one per pair, more than the CPUs) and 1
+# thread compute the same bits, each without the other's cached values.
+mats=()
+for t in 3 1; do
+    stop_daemon
+    write_conf "max_job_shapes=4" "job_threads=$t"
+    start_daemon
+    sqlite3 "$T/db" "DELETE FROM distances WHERE n = 7"
+    req POST /v1/jobs -d "{\"type\":\"matrix\",\"shapes\":$LIST,\"n\":7}"
+    Jt=$(jbody .id)
+    check "job_threads=$t: job finishes" wait_job "$Jt" done 120
+    req GET "/v1/jobs/$Jt"
+    is "$(jbody .progress.computed)" 3 "job_threads=$t: computed its 3 pairs"
+    check "job_threads=$t: recent rate recorded, positive, at most the seconds in all" \
+        test "$(sqlite3 "$T/db" "SELECT rate_s > 0 AND rate_s <= compute_s FROM jobs WHERE id = '$Jt'")" = 1
+    mats+=("$(jq -c .matrix "$T/body")")
+done
+is "${mats[0]}" "${mats[1]}" "job_threads 3 and 1: the same matrix"
+check "n = 7 differs from n = 6 (the matrices are not trivially equal)" \
+    jq -e --argjson m "${mats[0]}" '.matrix != $m' "$T/job.json"
+stop_daemon
+write_conf "max_job_shapes=4"
+start_daemon
+
 # nearest from the last shape finds every pair in the cache (the job stored
 # them as (earlier, later): the reverse pairs count)
 req POST /v1/nearest -d "{\"shape\":\"${ids[2]}\",\"k\":2,\"n\":6}"
