@@ -118,8 +118,8 @@ cache_store(db *d, const char *a, const char *b, const dist_req *q, const sl2_di
  * never cached. */
 static int
 compute_bundles_cut(db *d, bundle *ba, bundle *bb, const char *ida, const char *idb,
-                    const dist_req *q, double cutoff, sl2_progress_fn progress, void *user,
-                    dist_out *out, apierr *e)
+                    const dist_req *q, double cutoff, int threads, sl2_progress_fn progress,
+                    void *user, dist_out *out, apierr *e)
 {
     double t0 = now_s();
     sl2_error err;
@@ -140,7 +140,7 @@ compute_bundles_cut(db *d, bundle *ba, bundle *bb, const char *ida, const char *
     o.n = q->n;
     o.n0 = q->n0;
     o.method = q->method;
-    o.threads = g_cfg.distance_threads;
+    o.threads = threads;
     o.progress = progress;
     o.progress_user = user;
     o.cutoff = cutoff;
@@ -166,7 +166,8 @@ compute_distance_bundles(db *d, bundle *ba, bundle *bb, const char *ida, const c
                          const dist_req *q, sl2_progress_fn progress, void *user, dist_out *out,
                          apierr *e)
 {
-    return compute_bundles_cut(d, ba, bb, ida, idb, q, INFINITY, progress, user, out, e);
+    return compute_bundles_cut(d, ba, bb, ida, idb, q, INFINITY, g_cfg.distance_threads, progress,
+                               user, out, e);
 }
 
 /* compute_distance() with a certified cutoff (INFINITY: none): a cached
@@ -192,7 +193,8 @@ compute_distance_cut(db *d, const dist_req *q, double cutoff, sl2_progress_fn pr
         return -1;
     }
     double load_s = now_s() - t0;
-    int rc = compute_bundles_cut(d, ba, bb, q->a, q->b, q, cutoff, progress, user, out, e);
+    int rc = compute_bundles_cut(d, ba, bb, q->a, q->b, q, cutoff, g_cfg.distance_threads, progress,
+                                 user, out, e);
     bundle_unref(ba);
     bundle_unref(bb);
     out->load_s = load_s;
@@ -531,6 +533,7 @@ typedef struct nn_ctx {
     dist_req q;                  /* the ranked quantity */
     int levels;                  /* bound levels before f */
     int folds;                   /* levels 0 .. folds-1: FOLD_LEVELS */
+    int threads;                 /* nearest_threads resolved (>= 1, >= distance_threads) */
     int *fold_level;             /* per candidate: fold levels done (for g_memo) */
     double *fold_value;          /* and the largest of their bounds */
     double *cut_value;           /* bounds of searches of f stopped at the cutoff */
@@ -613,8 +616,8 @@ nn_level(void *user, size_t x, int level, double cutoff, double *value, bool *ab
         return SL2_OK;
     }
     if (rc == 0) {
-        rc = compute_bundles_cut(c->d, c->qb, ob, NULL, NULL, &q, cutoff, http_progress, c->r,
-                                 &o, &c->e);
+        rc = compute_bundles_cut(c->d, c->qb, ob, NULL, NULL, &q, cutoff, c->threads, http_progress,
+                                 c->r, &o, &c->e);
         bundle_unref(ob);
     }
     (level < c->levels ? &c->bounds_s : &c->exact_s)[0] += now_s() - t0;
@@ -715,11 +718,7 @@ nn_prefold(nn_ctx *c, double *lower, int *start)
     if (c->folds < 1 || !c->fold_level || c->levels < 1) {
         return 0;
     }
-    int t = g_cfg.nearest_threads;
-    if (t <= 0) {
-        long ncpu = sysconf(_SC_NPROCESSORS_ONLN);
-        t = ncpu > 0 ? (int)ncpu : 1;
-    }
+    int t = c->threads;
     sl2_error ferr;
     sl2_error_clear(&ferr);
     const sl2_fold *fq = t > 1 ? bundle_fold(c->qb, c->q.n, &ferr) : NULL;
@@ -1051,6 +1050,11 @@ nearest_work(req *r, bool canceled)
         c->k = k;
         c->q = p->q;
         c->levels = 0;
+        long ncpu = sysconf(_SC_NPROCESSORS_ONLN);
+        int all = ncpu > 0 ? (int)ncpu : 1;
+        int dt = g_cfg.distance_threads > 0 ? g_cfg.distance_threads : all;
+        c->threads = g_cfg.nearest_threads > 0 ? g_cfg.nearest_threads : all;
+        c->threads = c->threads > dt ? c->threads : dt;
         c->folds = p->prune && g_cfg.nearest_fold_bounds ? NFOLD : 0;
         for (; c->levels < c->folds; c->levels++) {
             c->dims[c->levels] = 0;
