@@ -696,7 +696,8 @@ prefold_run(void *arg)
             const sl2_fold *fx = bundle_fold(ob, c->q.n, &ferr);
             if (fx) {
                 /* x is this thread's alone until the join */
-                double v = sl2_fold_bound(p->fq, fx, FOLD_LEVELS[0].depth, FOLD_LEVELS[0].leaf, INFINITY);
+                double v = sl2_fold_bound(p->fq, fx, FOLD_LEVELS[0].depth, FOLD_LEVELS[0].leaf,
+                                          INFINITY);
                 c->fold_level[x] = 1;
                 c->fold_value[x] = fmax(c->fold_value[x], v);
                 p->lower[x] = fmax(p->lower[x], v);

@@ -359,7 +359,8 @@ job_pairs(jobrun *r, db *d, bool progress)
                 r->stop = true;
             } else if (!r->fail_code) {
                 r->fail_code = e.code;
-                snprintf(r->fail_msg, sizeof r->fail_msg, "pair (%zu, %zu): %.360s", i, j, e.message);
+                snprintf(r->fail_msg, sizeof r->fail_msg, "pair (%zu, %zu): %.360s", i, j,
+                         e.message);
             }
             break;
         }
@@ -441,14 +442,16 @@ run_one_job(db *d)
     if ((size_t)t > pairs) {
         t = (int)pairs;
     }
-    r.nthreads = t;
     pthread_t th[255];
     int nth = 0;
+    pthread_mutex_lock(&r.mu); /* the helpers wait for the count of threads started */
     for (; r.D && nth < t - 1 && nth < 255; nth++) {
         if (pthread_create(&th[nth], NULL, job_thread, &r) != 0) {
             break;
         }
     }
+    r.nthreads = nth + 1;
+    pthread_mutex_unlock(&r.mu);
     job_pairs(&r, d, true);
     for (int i = 0; i < nth; i++) {
         pthread_join(th[i], NULL);
