@@ -1125,10 +1125,10 @@ done:
 
 /* ------------------------------------------------------------ nearest */
 
-/* the folded bound's levels, cheapest first: the daemon's (server/routes_compute.c) */
+/* the folded bound's levels, cheapest first: the daemon's too (sl2/match.h) */
 static const struct {
     int depth, leaf;
-} NN_FOLDS[] = {{6, 32}, {8, 8}, {10, 1}};
+} NN_FOLDS[] = SL2_FOLD_LEVELS;
 #define NN_NFOLD (int)(sizeof NN_FOLDS / sizeof NN_FOLDS[0])
 
 typedef struct nn_cli {

@@ -478,13 +478,10 @@ typedef struct pending_dist {
 #define NN_MAX_LEVELS 8
 #define NN_FLUSH 64
 
-/* the folded bound's levels (vertex cluster depth, triangle group size),
- * cheapest first; measured on tosca_r5k (5k vertices, n = 20): about 0.7,
- * 3.6 and 35 ms per candidate, 26%, 40% and 60% of FBS d_20 on cross-class
- * pairs (README, "Exact k-nearest retrieval with pruning") */
+/* the folded bound's levels, cheapest first (sl2/match.h) */
 static const struct {
     int depth, leaf;
-} FOLD_LEVELS[] = {{6, 32}, {8, 8}, {10, 1}};
+} FOLD_LEVELS[] = SL2_FOLD_LEVELS;
 #define NFOLD (int)(sizeof FOLD_LEVELS / sizeof FOLD_LEVELS[0])
 
 /* The lower bounds of the last FOLD_MEMO queries (query id, n), by
@@ -566,6 +563,26 @@ nn_flush(nn_ctx *c)
     c->npend = 0;
 }
 
+/* Candidate x's folded bound at fold level `level` (ob: x's bundle),
+ * recorded for the memo; false when a fold cannot be built (ferr says
+ * why). Thread-safe for distinct x. */
+static bool
+nn_fold_bound(nn_ctx *c, bundle *ob, size_t x, int level, double cutoff, double *value,
+              sl2_error *ferr)
+{
+    const sl2_fold *fq = bundle_fold(c->qb, c->q.n, ferr);
+    const sl2_fold *fx = fq ? bundle_fold(ob, c->q.n, ferr) : NULL;
+    if (!fx) {
+        return false;
+    }
+    *value = sl2_fold_bound(fq, fx, FOLD_LEVELS[level].depth, FOLD_LEVELS[level].leaf, cutoff);
+    if (c->fold_level && c->fold_level[x] == level) {
+        c->fold_level[x] = level + 1;
+        c->fold_value[x] = fmax(c->fold_value[x], *value);
+    }
+    return true;
+}
+
 static sl2_status
 nn_level(void *user, size_t x, int level, double cutoff, double *value, bool *above,
          sl2_error *err)
@@ -588,16 +605,8 @@ nn_level(void *user, size_t x, int level, double cutoff, double *value, bool *ab
     if (rc == 0 && level < c->folds) {
         sl2_error ferr;
         sl2_error_clear(&ferr);
-        const sl2_fold *fq = bundle_fold(c->qb, c->q.n, &ferr);
-        const sl2_fold *fx = fq ? bundle_fold(ob, c->q.n, &ferr) : NULL;
-        if (fq && fx) {
-            *value = sl2_fold_bound(fq, fx, FOLD_LEVELS[level].depth, FOLD_LEVELS[level].leaf,
-                                    cutoff);
+        if (nn_fold_bound(c, ob, x, level, cutoff, value, &ferr)) {
             *above = *value > cutoff;
-            if (c->fold_level && c->fold_level[x] == level) {
-                c->fold_level[x] = level + 1;
-                c->fold_value[x] = fmax(c->fold_value[x], *value);
-            }
         } else {
             *value = 0; /* no bound (out of memory): the next level decides */
             log_msg(LOG_WARN, "nearest %s: no folded bound for %s: %s", c->qid, c->c[x].id,
@@ -668,7 +677,6 @@ typedef struct prefold {
     nn_ctx *c;
     double *lower;
     int *start;
-    const sl2_fold *fq;
     const size_t *todo;
     size_t ntodo;
     atomic_size_t next, done;
@@ -693,13 +701,9 @@ prefold_run(void *arg)
         if (cache_get(d, c->c[x].id, &ob, &e) == 0) {
             sl2_error ferr;
             sl2_error_clear(&ferr);
-            const sl2_fold *fx = bundle_fold(ob, c->q.n, &ferr);
-            if (fx) {
-                /* x is this thread's alone until the join */
-                double v = sl2_fold_bound(p->fq, fx, FOLD_LEVELS[0].depth, FOLD_LEVELS[0].leaf,
-                                          INFINITY);
-                c->fold_level[x] = 1;
-                c->fold_value[x] = fmax(c->fold_value[x], v);
+            double v;
+            /* x is this thread's alone until the join */
+            if (nn_fold_bound(c, ob, x, 0, INFINITY, &v, &ferr)) {
                 p->lower[x] = fmax(p->lower[x], v);
                 p->start[x] = 1;
                 atomic_fetch_add(&p->done, 1);
@@ -722,7 +726,8 @@ nn_prefold(nn_ctx *c, double *lower, int *start)
     int t = c->threads;
     sl2_error ferr;
     sl2_error_clear(&ferr);
-    const sl2_fold *fq = t > 1 ? bundle_fold(c->qb, c->q.n, &ferr) : NULL;
+    /* the query's fold first, once, before the threads share it */
+    bool fq = t > 1 && bundle_fold(c->qb, c->q.n, &ferr) != NULL;
     size_t *todo = fq ? malloc((c->nc ? c->nc : 1) * sizeof *todo) : NULL;
     if (!todo) {
         return 0; /* one thread, or no memory: the staged search does it all */
@@ -736,7 +741,7 @@ nn_prefold(nn_ctx *c, double *lower, int *start)
     if ((size_t)t > ntodo) {
         t = ntodo > 0 ? (int)ntodo : 1;
     }
-    prefold p = {.c = c, .lower = lower, .start = start, .fq = fq, .todo = todo, .ntodo = ntodo};
+    prefold p = {.c = c, .lower = lower, .start = start, .todo = todo, .ntodo = ntodo};
     atomic_init(&p.next, 0);
     atomic_init(&p.done, 0);
     atomic_init(&p.stop, 0);

@@ -149,6 +149,14 @@ typedef struct sl2_fold sl2_fold;
 
 #define SL2_FOLD_MAX_DEPTH 10 /* deepest cluster level kept (1024 clusters); deeper: every vertex */
 
+/* The levels (vertex cluster depth, triangles per leaf) that the nearest
+ * searches of `specl2 nearest` and specl2d try, cheapest first, as an
+ * initializer of struct { int depth, leaf; }[]. Measured on tosca_r5k (5k
+ * vertices, n = 20): about 0.7, 3.6 and 35 ms per candidate, 26%, 40% and
+ * 60% of FBS d_20 on cross-class pairs (README, "Exact k-nearest retrieval
+ * with pruning"). */
+#define SL2_FOLD_LEVELS {{6, 32}, {8, 8}, {10, 1}}
+
 sl2_status sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error *err);
 void sl2_fold_destroy(sl2_fold *f); /* NULL: no-op */
 int sl2_fold_dim(const sl2_fold *f);
