@@ -361,6 +361,30 @@ bundle_fold(bundle *b, int n, sl2_error *err)
     return f;
 }
 
+bundle *
+cache_peek_fold(const char *id, int n)
+{
+    if (n < 1 || n > SL2_MAX_DIM) {
+        return NULL;
+    }
+    pthread_mutex_lock(&g.mu);
+    bundle *b = lookup_locked(id);
+    if (b) {
+        pthread_mutex_lock(&b->mu);
+        bool has = b->fold[n] != NULL;
+        pthread_mutex_unlock(&b->mu);
+        if (has) {
+            atomic_fetch_add(&b->refs, 1);
+            lru_unlink(b);
+            lru_push(b);
+        } else {
+            b = NULL;
+        }
+    }
+    pthread_mutex_unlock(&g.mu);
+    return b;
+}
+
 void
 cache_forget(const char *id)
 {

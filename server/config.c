@@ -46,6 +46,7 @@ config_defaults(config *c)
     c->nearest_bound_max_n = 0;
     c->nearest_fold_bounds = true;
     c->nearest_threads = 0;
+    c->fold_store_n = 20;
     c->retry_after_s = 2;
     c->busy_timeout_ms = 10000;
     c->log_level = LOG_INFO;
@@ -87,6 +88,7 @@ static const key keys[] = {
     {"nearest_bound_max_n", K_INT, F(nearest_bound_max_n), 0, 16, 0},
     {"nearest_fold_bounds", K_BOOL, F(nearest_fold_bounds), 0, 0, 0},
     {"nearest_threads", K_INT, F(nearest_threads), 0, 256, 0},
+    {"fold_store_n", K_INT, F(fold_store_n), 0, SL2_MAX_DIM, 0},
     {"retry_after_s", K_INT, F(retry_after_s), 1, 3600, 0},
     {"busy_timeout_ms", K_INT, F(busy_timeout_ms), 0, 600000, 0},
     {"log_level", K_LEVEL, F(log_level), 0, 0, 0},

@@ -10,6 +10,7 @@ schema_sql = files(
   '../schema/sql/002_jobs.sql',
   '../schema/sql/003_job_rate.sql',
   '../schema/sql/004_job_recent_rate.sql',
+  '../schema/sql/005_folds.sql',
 )
 schema_c = custom_target('schema_sql.c',
   input: ['embed_sql.py'] + schema_sql,
@@ -35,7 +36,7 @@ specl2d_base_dep = declare_dependency(link_with: specl2d_base, include_directori
 specl2d_ready = true
 if specl2d_ready
   specl2d = executable('specl2d',
-    'main.c', 'pool.c', 'http.c', 'pipeline.c', 'cache.c', 'metrics.c', 'work.c',
+    'main.c', 'pool.c', 'http.c', 'pipeline.c', 'cache.c', 'folds.c', 'metrics.c', 'work.c',
     'routes_misc.c', 'routes_shapes.c', 'routes_compute.c', 'routes_jobs.c',
     'routes_retrieval.c', 'routes_surface.c',
     dependencies: specl2d_base_dep,

@@ -535,6 +535,7 @@ typedef struct nn_ctx {
     double *fold_value;          /* and the largest of their bounds */
     double *cut_value;           /* bounds of searches of f stopped at the cutoff */
     int dims[NN_MAX_LEVELS];     /* levels folds ..: the exhaustive d_m */
+    atomic_size_t stored_folds;  /* folded bounds from stored folds (folds.c) */
     pending_dist pend[NN_FLUSH]; /* computed, not yet cached */
     int npend;
     double bounds_s, exact_s;
@@ -563,6 +564,16 @@ nn_flush(nn_ctx *c)
     c->npend = 0;
 }
 
+/* a folded bound of candidate x at `level`, for the memo */
+static void
+nn_fold_record(nn_ctx *c, size_t x, int level, double value)
+{
+    if (c->fold_level && c->fold_level[x] == level) {
+        c->fold_level[x] = level + 1;
+        c->fold_value[x] = fmax(c->fold_value[x], value);
+    }
+}
+
 /* Candidate x's folded bound at fold level `level` (ob: x's bundle),
  * recorded for the memo; false when a fold cannot be built (ferr says
  * why). Thread-safe for distinct x. */
@@ -576,10 +587,38 @@ nn_fold_bound(nn_ctx *c, bundle *ob, size_t x, int level, double cutoff, double 
         return false;
     }
     *value = sl2_fold_bound(fq, fx, FOLD_LEVELS[level].depth, FOLD_LEVELS[level].leaf, cutoff);
-    if (c->fold_level && c->fold_level[x] == level) {
-        c->fold_level[x] = level + 1;
-        c->fold_value[x] = fmax(c->fold_value[x], *value);
+    nn_fold_record(c, x, level, *value);
+    return true;
+}
+
+/* Candidate x's folded bound at level `level` from its stored (packed)
+ * fold, when the level is one the stored folds keep and x's fold is not
+ * at hand in the shape cache: the same bits as nn_fold_bound, without
+ * loading x (its spectrum read, unpacked, embedded and folded: 30-50 ms
+ * for 5k vertices, against about 1 ms). false: no stored fold, the caller
+ * loads x. Thread-safe for distinct x (d: this thread's connection). */
+static bool
+nn_stored_bound(nn_ctx *c, db *d, size_t x, int level, double cutoff, double *value)
+{
+    if (level >= FOLD_STORED_LEVELS || level >= c->folds) {
+        return false;
     }
+    bundle *cached = cache_peek_fold(c->c[x].id, c->q.n);
+    if (cached) {
+        bundle_unref(cached); /* its full fold is built: nn_fold_bound takes it */
+        return false;
+    }
+    sl2_error ferr;
+    sl2_error_clear(&ferr);
+    const sl2_fold *fq = bundle_fold(c->qb, c->q.n, &ferr);
+    sl2_fold *fx = NULL;
+    if (!fq || folds_load(d, c->c[x].id, c->q.n, &fx) != 1) {
+        return false;
+    }
+    *value = sl2_fold_bound(fq, fx, FOLD_LEVELS[level].depth, FOLD_LEVELS[level].leaf, cutoff);
+    sl2_fold_destroy(fx);
+    nn_fold_record(c, x, level, *value);
+    atomic_fetch_add(&c->stored_folds, 1);
     return true;
 }
 
@@ -601,11 +640,14 @@ nn_level(void *user, size_t x, int level, double cutoff, double *value, bool *ab
     double t0 = now_s();
     bundle *ob = NULL;
     dist_out o;
-    int rc = cache_get(c->d, c->c[x].id, &ob, &c->e);
+    bool stored = nn_stored_bound(c, c->d, x, level, cutoff, value);
+    int rc = stored ? 0 : cache_get(c->d, c->c[x].id, &ob, &c->e);
     if (rc == 0 && level < c->folds) {
         sl2_error ferr;
         sl2_error_clear(&ferr);
-        if (nn_fold_bound(c, ob, x, level, cutoff, value, &ferr)) {
+        if (stored) {
+            *above = *value > cutoff;
+        } else if (nn_fold_bound(c, ob, x, level, cutoff, value, &ferr)) {
             *above = *value > cutoff;
         } else {
             *value = 0; /* no bound (out of memory): the next level decides */
@@ -698,7 +740,12 @@ prefold_run(void *arg)
         bundle *ob = NULL;
         apierr e;
         memset(&e, 0, sizeof e);
-        if (cache_get(d, c->c[x].id, &ob, &e) == 0) {
+        double sv;
+        if (nn_stored_bound(c, d, x, 0, INFINITY, &sv)) {
+            p->lower[x] = fmax(p->lower[x], sv);
+            p->start[x] = 1;
+            atomic_fetch_add(&p->done, 1);
+        } else if (cache_get(d, c->c[x].id, &ob, &e) == 0) {
             sl2_error ferr;
             sl2_error_clear(&ferr);
             double v;
@@ -1146,6 +1193,7 @@ nearest_work(req *r, bool canceled)
         free(cs[i].label);
     }
     double bounds_s = c ? c->bounds_s : 0, exact_s = c ? c->exact_s : 0;
+    size_t stored_folds = c ? atomic_load(&c->stored_folds) : 0;
     if (c) {
         free(c->fold_level);
         free(c->fold_value);
@@ -1163,13 +1211,14 @@ nearest_work(req *r, bool canceled)
         http_reply_err(r, &e);
         return;
     }
-    json_t *j = json_pack("{s:s,s:b,s:i,s:i,s:s,s:I,s:I,s:I,s:I,s:I,s:o,s:o,s:b,s:o,"
+    json_t *j = json_pack("{s:s,s:b,s:i,s:i,s:s,s:I,s:I,s:I,s:I,s:I,s:I,s:o,s:o,s:b,s:o,"
                           "s:{s:f,s:f,s:f,s:f}}",
                           "query", qid, "stored", stored, "n", p->q.n, "n0", p->q.n0, "method",
                           method_name(p->q.method), "candidates", (json_int_t)(nc - gone),
                           "computed", (json_int_t)kres.computed, "cut", (json_int_t)kres.cut,
                           "bounds_computed", (json_int_t)bounds, "bounds_cut",
-                          (json_int_t)kres.bounds_cut, "bound_n", bn, "bound_levels", bl,
+                          (json_int_t)kres.bounds_cut, "stored_folds", (json_int_t)stored_folds,
+                          "bound_n", bn, "bound_levels", bl,
                           "pruned", p->prune,
                           "results", res,
                           "timings", "eigen_s", eigen_s, "bounds_s", bounds_s, "distances_s",

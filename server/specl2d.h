@@ -63,6 +63,7 @@ typedef struct config {
     int nearest_bound_max_n;  /* nearest: exhaustive d_m bounds, m = 2, 4, .. up to this (0: none) */
     bool nearest_fold_bounds; /* nearest: the folded (sign-free) bounds first */
     int nearest_threads;      /* nearest: threads of the first folded level (0: one per CPU) */
+    int fold_store_n;         /* n of the packed folds stored per shape (0: none) */
     int retry_after_s;        /* Retry-After of a 503 */
     int busy_timeout_ms;      /* SQLite busy timeout */
     int log_level;            /* LOG_ERROR .. LOG_DEBUG */
@@ -233,11 +234,36 @@ const sl2_eigen *bundle_eigen(const bundle *b);
 const sl2_embed *bundle_embed(bundle *b, int n, sl2_error *err);
 /* The fold of dimension n (sign-free bounds; built once, then shared). */
 const sl2_fold *bundle_fold(bundle *b, int n, sl2_error *err);
+/* A new reference to a cached bundle whose fold of dimension n is built,
+ * else NULL (never loads). */
+bundle *cache_peek_fold(const char *id, int n);
 void cache_forget(const char *id); /* after DELETE */
 /* A bundle that is not in the cache (a query mesh): takes m and e; refs = 1. */
 bundle *bundle_new(const char *id, sl2_mesh *m, sl2_eigen *e);
 void cache_stats(size_t *entries, size_t *bytes);
 void cache_clear(void);
+
+/* ------------------------------------------------------------- folds.c */
+
+/* Packed folds beside the eigen-systems (schema/sql/005_folds.sql): what
+ * the first FOLD_STORED_LEVELS levels of SL2_FOLD_LEVELS read, so that
+ * /v1/nearest bounds a candidate that is not in the shape cache without
+ * loading it (the same bound bits as its full fold). */
+#define FOLD_STORED_LEVELS 2
+/* Fold the eigen-system at min(n, its k) dimensions and pack it (blob:
+ * free()); *n_out the dimensions used. */
+sl2_status folds_pack(const sl2_mesh *m, const sl2_eigen *e, int n, void **blob, size_t *size,
+                      int *n_out, sl2_error *err);
+/* Store a packed fold of shape id (replacing any at n). SQLite's code. */
+int folds_insert(db *d, const char *id, int n, const void *blob, size_t size);
+/* The stored fold of shape id at n: 1 found (*out new), 0 none usable (a
+ * damaged row is logged and deleted; the background pass folds it again). */
+int folds_load(db *d, const char *id, int n, sl2_fold **out);
+/* Background: fold one ready shape that has no stored fold at
+ * fold_store_n; false when there is none left. */
+bool folds_backfill_one(db *d);
+/* A shape may need folding again (its fold was damaged or not stored). */
+void folds_backfill_kick(void);
 
 /* ----------------------------------------------------------- metrics.c */
 

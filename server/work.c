@@ -102,6 +102,19 @@ run_one_eigen(db *d)
     if (s == SL2_OK) {
         s = pipeline_eigen(m, stop_progress, NULL, &blob, &blob_size, &e, &solve_s, &err);
     }
+    /* the packed fold for the nearest bounds (folds.c), stored with it */
+    void *fblob = NULL;
+    size_t fsize = 0;
+    int fn = 0;
+    if (s == SL2_OK && g_cfg.fold_store_n > 0) {
+        sl2_error ferr;
+        sl2_error_clear(&ferr);
+        if (folds_pack(m, e, g_cfg.fold_store_n, &fblob, &fsize, &fn, &ferr) != SL2_OK) {
+            log_msg(LOG_WARN, "folding %s for the nearest bounds failed (its queries load it instead): %s",
+                    id, ferr.message);
+            fblob = NULL;
+        }
+    }
     sl2_mesh_destroy(m);
     if (s == SL2_ECANCELED || (s == SL2_ENOMEM && pool_stopping())) {
         shape_set_status(d, id, "queued", NULL, NULL); /* resumes at the next start */
@@ -143,6 +156,22 @@ run_one_eigen(db *d)
     } else {
         ok = false;
     }
+    if (ok) {
+        /* folds of a replaced eigen-system are not this one's */
+        st = db_stmt(d, "DELETE FROM folds WHERE shape_id = ?");
+        ok = st != NULL;
+        if (st) {
+            sqlite3_bind_text(st, 1, id, -1, SQLITE_STATIC);
+            ok = sqlite3_step(st) == SQLITE_DONE;
+            sqlite3_reset(st);
+        }
+        if (ok && fblob && folds_insert(d, id, fn, fblob, fsize) != SQLITE_OK) {
+            /* not worth losing the eigen-system for: the background pass retries */
+            log_msg(LOG_WARN, "storing the fold of %s: %s (folded again in the background)", id,
+                    db_errmsg(d));
+            folds_backfill_kick();
+        }
+    }
     int changed = 0;
     if (ok) {
         st = db_stmt(d, "UPDATE shapes SET status = 'ready', error_code = NULL, "
@@ -162,6 +191,7 @@ run_one_eigen(db *d)
         db_rollback(d); /* deleted meanwhile, or an error */
     }
     free(blob);
+    free(fblob);
     sl2_eigen_destroy(e);
     metrics_eigen_done(ok, now_s() - t0);
     if (ok && changed == 1) {
@@ -513,7 +543,10 @@ work_background(void)
     if (run_one_eigen(d)) {
         return true;
     }
-    return run_one_job(d);
+    if (run_one_job(d)) {
+        return true;
+    }
+    return folds_backfill_one(d); /* last: it only makes queries faster */
 }
 
 void

@@ -26,6 +26,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include <zlib.h>
+
 #include "util.h"
 
 struct sl2_fold {
@@ -63,7 +65,7 @@ sl2_fold_bytes(const sl2_fold *f)
         return 0;
     }
     size_t clusters = f->depth_off[f->depths];
-    return sizeof *f + f->nv * ((size_t)f->dim + 1) * sizeof(double) +
+    return sizeof *f + (f->pt ? f->nv * ((size_t)f->dim + 1) * sizeof(double) : 0) +
            (size_t)(f->depths + 1) * sizeof(size_t) +
            clusters * ((size_t)f->dim + 2) * sizeof(double) +
            f->nodes * (2 * (size_t)f->dim * sizeof(float) + 2 * sizeof(uint32_t));
@@ -482,6 +484,9 @@ directed(const sl2_fold *a, const sl2_fold *b, int depth, uint32_t leaf, double 
     int dim = a->dim;
     double sum = 0;
     uint32_t hint = 0;
+    if ((depth < 0 || depth >= a->depths) && !a->pt) {
+        depth = a->depths - 1; /* a packed fold keeps no vertices: its deepest clusters */
+    }
     if (depth < 0 || depth >= a->depths) {
         for (size_t i = 0; i < a->nv; i++) {
             sum += a->w[i] * sqrt(nearest_box(b, a->pt + i * dim, leaf, &hint));
@@ -517,4 +522,279 @@ sl2_fold_bound(const sl2_fold *a, const sl2_fold *b, int depth, int leaf, double
     }
     /* sums of products may round up: stay below the true bound */
     return lb * (1 - 1e-12);
+}
+
+/* ------------------------------------------------------------ packed form
+ *
+ * Little-endian, 64 bytes of header, then the arrays:
+ *   0 magic "SL2FOLD\0"   8 u32 version   12 u32 dim   16 u64 nv   24 u64 nf
+ *  32 u32 depths (cluster levels kept: 0 .. depths-1)   36 u32 leaf (no node
+ *     with count <= leaf keeps its children)   40 u64 nodes   48 u64 clusters
+ *  56 u32 CRC-32 (zlib) of every other byte   60 u32 0
+ *  then depth_off (depths + 1 u64), cc (clusters x dim f64), cw, ce
+ *  (clusters f64 each), box (nodes x 2 dim f32 bits), right, count (nodes
+ *  u32 each). The nodes are the kept part of the tree in the same preorder
+ *  (left child i + 1), so a bound walks the same nodes in the same order. */
+
+#define PACK_HEADER 64
+
+/* CRC-32 of the blob but its own field: a bound from damaged data would
+ * not be a bound, so a flipped bit anywhere is an error, not a value */
+static uint32_t
+pack_crc(const unsigned char *b, size_t size)
+{
+    uLong c = crc32(0L, Z_NULL, 0);
+    c = crc32(c, b, 56);
+    for (size_t off = 60; off < size;) {
+        uInt chunk = size - off > (1u << 30) ? (1u << 30) : (uInt)(size - off);
+        c = crc32(c, b + off, chunk);
+        off += chunk;
+    }
+    return (uint32_t)c;
+}
+
+/* copy the subtree of full node i into p's node arrays from index *at;
+ * returns its new index */
+static uint32_t
+pack_nodes(const sl2_fold *f, uint32_t i, uint32_t leaf, float *box, uint32_t *right,
+           uint32_t *count, uint32_t *at)
+{
+    uint32_t k = (*at)++;
+    size_t dim = (size_t)f->dim;
+    memcpy(box + 2 * k * dim, f->box + 2 * (size_t)i * dim, 2 * dim * sizeof *box);
+    count[k] = f->count[i];
+    right[k] = 0;
+    if (f->right[i] != 0 && f->count[i] > leaf) {
+        pack_nodes(f, i + 1, leaf, box, right, count, at);
+        right[k] = pack_nodes(f, f->right[i], leaf, box, right, count, at);
+    }
+    return k;
+}
+
+/* nodes of the kept tree */
+static size_t
+kept_nodes(const sl2_fold *f, uint32_t i, uint32_t leaf)
+{
+    if (f->right[i] == 0 || f->count[i] <= leaf) {
+        return 1;
+    }
+    return 1 + kept_nodes(f, i + 1, leaf) + kept_nodes(f, f->right[i], leaf);
+}
+
+sl2_status
+sl2_fold_pack(const sl2_fold *f, int depth, int leaf, void **data, size_t *size, sl2_error *err)
+{
+    *data = NULL;
+    *size = 0;
+    if (!f || depth < 0 || leaf < 1) {
+        return SL2_ERR(err, SL2_EINVAL, NULL, "sl2_fold_pack: no fold, or depth %d < 0 or leaf %d < 1",
+                       depth, leaf);
+    }
+    uint32_t depths = (uint32_t)(depth + 1 < f->depths ? depth + 1 : f->depths);
+    size_t dim = (size_t)f->dim, clusters = f->depth_off[depths];
+    size_t nodes = kept_nodes(f, 0, (uint32_t)leaf);
+    size_t total = PACK_HEADER + 8 * (depths + 1) + 8 * clusters * (dim + 2) + 4 * nodes * (2 * dim + 2);
+    unsigned char *b = sl2i_calloc(1, total);
+    float *box = sl2i_malloc_array(nodes * 2 * dim, sizeof *box);
+    uint32_t *right = sl2i_malloc_array(nodes, sizeof *right), *count = sl2i_malloc_array(nodes, sizeof *count);
+    if (!b || !box || !right || !count) {
+        sl2i_free(b);
+        sl2i_free(box);
+        sl2i_free(right);
+        sl2i_free(count);
+        return SL2_ENOMEM_ERR(err, "a packed fold");
+    }
+    uint32_t at = 0;
+    pack_nodes(f, 0, (uint32_t)leaf, box, right, count, &at);
+    memcpy(b, SL2_FOLD_MAGIC, 8);
+    sl2i_put_le32(b + 8, SL2_FOLD_VERSION);
+    sl2i_put_le32(b + 12, (uint32_t)dim);
+    sl2i_put_le64(b + 16, f->nv);
+    sl2i_put_le64(b + 24, f->nf);
+    sl2i_put_le32(b + 32, depths);
+    sl2i_put_le32(b + 36, (uint32_t)leaf);
+    sl2i_put_le64(b + 40, nodes);
+    sl2i_put_le64(b + 48, clusters);
+    unsigned char *p = b + PACK_HEADER;
+    for (size_t d = 0; d <= depths; d++, p += 8) {
+        sl2i_put_le64(p, f->depth_off[d]);
+    }
+    for (size_t i = 0; i < clusters * dim; i++, p += 8) {
+        sl2i_put_lef64(p, f->cc[i]);
+    }
+    for (size_t i = 0; i < clusters; i++, p += 8) {
+        sl2i_put_lef64(p, f->cw[i]);
+    }
+    for (size_t i = 0; i < clusters; i++, p += 8) {
+        sl2i_put_lef64(p, f->ce[i]);
+    }
+    for (size_t i = 0; i < nodes * 2 * dim; i++, p += 4) {
+        uint32_t u;
+        memcpy(&u, &box[i], 4);
+        sl2i_put_le32(p, u);
+    }
+    for (size_t i = 0; i < nodes; i++, p += 4) {
+        sl2i_put_le32(p, right[i]);
+    }
+    for (size_t i = 0; i < nodes; i++, p += 4) {
+        sl2i_put_le32(p, count[i]);
+    }
+    sl2i_put_le32(b + 56, pack_crc(b, total));
+    sl2i_free(box);
+    sl2i_free(right);
+    sl2i_free(count);
+    *data = b;
+    *size = total;
+    return SL2_OK;
+}
+
+/* The kept tree must be a proper preorder tree (every node reached once,
+ * in index order, children's counts adding up) no deeper than the bound's
+ * stack allows; returns the next index expected, or 0 on a defect
+ * (*what says which node). */
+static uint32_t
+check_tree(const sl2_fold *f, uint32_t i, int depth, uint32_t *bad)
+{
+    if (i >= f->nodes || depth > 60 || f->count[i] == 0) {
+        *bad = i;
+        return 0;
+    }
+    uint32_t r = f->right[i];
+    if (r == 0) {
+        return i + 1;
+    }
+    uint32_t next = check_tree(f, i + 1, depth + 1, bad);
+    if (next == 0 || next != r || (uint64_t)f->count[i + 1] + f->count[r] != f->count[i]) {
+        if (next != 0) {
+            *bad = i;
+        }
+        return 0;
+    }
+    return check_tree(f, r, depth + 1, bad);
+}
+
+sl2_status
+sl2_fold_unpack(const void *data, size_t size, sl2_fold **out, sl2_error *err)
+{
+    *out = NULL;
+    const unsigned char *b = data;
+    if (!b || size < PACK_HEADER || memcmp(b, SL2_FOLD_MAGIC, 8) != 0) {
+        return SL2_ERR(err, SL2_EFORMAT, NULL, "not a packed fold (%zu bytes, no SL2FOLD header)", size);
+    }
+    uint32_t version = sl2i_get_le32(b + 8), dim = sl2i_get_le32(b + 12);
+    if (version != SL2_FOLD_VERSION) {
+        return SL2_ERR(err, SL2_EFORMAT, NULL, "packed fold of version %u; this build reads version %u "
+                       "(fold the embedding again)", version, SL2_FOLD_VERSION);
+    }
+    uint64_t nv = sl2i_get_le64(b + 16), nf = sl2i_get_le64(b + 24), nodes = sl2i_get_le64(b + 40),
+             clusters = sl2i_get_le64(b + 48);
+    uint32_t depths = sl2i_get_le32(b + 32), leaf = sl2i_get_le32(b + 36);
+    if (dim < 1 || dim > SL2_MAX_DIM || depths < 1 || depths > SL2_FOLD_MAX_DEPTH + 1 || leaf < 1 ||
+        nv < 1 || nv > UINT32_MAX / 2 || nf < 1 || nf > UINT32_MAX / 2 || nodes < 1 || nodes > 2 * nf - 1 ||
+        clusters < 1 || clusters > ((uint64_t)1 << depths)) {
+        return SL2_ERR(err, SL2_EFORMAT, NULL,
+                       "packed fold header out of range (dim %u, %llu vertices, %llu triangles, %u "
+                       "depths, %llu nodes, %llu clusters)",
+                       dim, (unsigned long long)nv, (unsigned long long)nf, depths,
+                       (unsigned long long)nodes, (unsigned long long)clusters);
+    }
+    uint64_t want = PACK_HEADER + 8 * ((uint64_t)depths + 1) + 8 * clusters * (dim + 2) +
+                    4 * nodes * (2 * (uint64_t)dim + 2);
+    if (want != size) {
+        return SL2_ERR(err, SL2_EFORMAT, NULL, "packed fold of %zu bytes; its header describes %llu",
+                       size, (unsigned long long)want);
+    }
+    uint32_t crc = pack_crc(b, size);
+    if (crc != sl2i_get_le32(b + 56)) {
+        return SL2_ERR(err, SL2_EFORMAT, NULL,
+                       "packed fold damaged: checksum %08x, computed %08x (fold the embedding again)",
+                       sl2i_get_le32(b + 56), crc);
+    }
+    sl2_fold *f = sl2i_calloc(1, sizeof *f);
+    if (!f) {
+        return SL2_ENOMEM_ERR(err, "a fold");
+    }
+    f->dim = (int)dim;
+    f->nv = nv;
+    f->nf = nf;
+    f->depths = (int)depths;
+    f->nodes = nodes;
+    f->depth_off = sl2i_malloc_array(depths + 1, sizeof *f->depth_off);
+    f->cc = sl2i_malloc_array(clusters * dim, sizeof *f->cc);
+    f->cw = sl2i_malloc_array(clusters, sizeof *f->cw);
+    f->ce = sl2i_malloc_array(clusters, sizeof *f->ce);
+    f->box = sl2i_malloc_array(nodes * 2 * dim, sizeof *f->box);
+    f->right = sl2i_malloc_array(nodes, sizeof *f->right);
+    f->count = sl2i_malloc_array(nodes, sizeof *f->count);
+    if (!f->depth_off || !f->cc || !f->cw || !f->ce || !f->box || !f->right || !f->count) {
+        sl2_fold_destroy(f);
+        return SL2_ENOMEM_ERR(err, "a fold");
+    }
+    const unsigned char *p = b + PACK_HEADER;
+    for (size_t d = 0; d <= depths; d++, p += 8) {
+        f->depth_off[d] = sl2i_get_le64(p);
+    }
+    for (size_t i = 0; i < clusters * dim; i++, p += 8) {
+        f->cc[i] = sl2i_get_lef64(p);
+    }
+    for (size_t i = 0; i < clusters; i++, p += 8) {
+        f->cw[i] = sl2i_get_lef64(p);
+    }
+    for (size_t i = 0; i < clusters; i++, p += 8) {
+        f->ce[i] = sl2i_get_lef64(p);
+    }
+    for (size_t i = 0; i < nodes * 2 * dim; i++, p += 4) {
+        uint32_t u = sl2i_get_le32(p);
+        memcpy(&f->box[i], &u, 4);
+    }
+    for (size_t i = 0; i < nodes; i++, p += 4) {
+        f->right[i] = sl2i_get_le32(p);
+    }
+    for (size_t i = 0; i < nodes; i++, p += 4) {
+        f->count[i] = sl2i_get_le32(p);
+    }
+    const char *what = NULL;
+    size_t at = 0;
+    /* cluster levels: depth d has 1 <= segments <= 2^d, ending at clusters */
+    if (f->depth_off[0] != 0 || f->depth_off[depths] != clusters) {
+        what = "cluster offsets";
+    }
+    for (uint32_t d = 0; d < depths && !what; d++) {
+        uint64_t c = f->depth_off[d + 1] - f->depth_off[d];
+        if (f->depth_off[d + 1] <= f->depth_off[d] || c > ((uint64_t)1 << d) || c > nv) {
+            what = "cluster offsets";
+            at = d;
+        }
+    }
+    for (size_t i = 0; i < clusters && !what; i++) {
+        bool ok = isfinite(f->cw[i]) && f->cw[i] >= 0 && isfinite(f->ce[i]) && f->ce[i] >= 0;
+        for (size_t a = 0; a < dim && ok; a++) {
+            ok = isfinite(f->cc[i * dim + a]);
+        }
+        if (!ok) {
+            what = "cluster";
+            at = i;
+        }
+    }
+    for (size_t i = 0; i < nodes && !what; i++) {
+        const float *lo = f->box + 2 * i * dim, *hi = lo + dim;
+        for (size_t a = 0; a < dim; a++) {
+            if (!(lo[a] >= 0 && lo[a] <= hi[a] && isfinite(hi[a]))) {
+                what = "node box";
+                at = i;
+                break;
+            }
+        }
+    }
+    uint32_t bad = 0;
+    if (!what && (f->count[0] != nf || check_tree(f, 0, 0, &bad) != nodes)) {
+        what = "tree node";
+        at = bad;
+    }
+    if (what) {
+        sl2_fold_destroy(f);
+        return SL2_ERR(err, SL2_EFORMAT, NULL, "packed fold damaged: %s %zu is inconsistent", what, at);
+    }
+    *out = f;
+    return SL2_OK;
 }

@@ -16,59 +16,6 @@
 
 #define HEADER_SIZE 48
 
-static void
-put_u32(unsigned char *p, uint32_t v)
-{
-    for (int i = 0; i < 4; i++) {
-        p[i] = (unsigned char)(v >> (8 * i));
-    }
-}
-
-static void
-put_u64(unsigned char *p, uint64_t v)
-{
-    for (int i = 0; i < 8; i++) {
-        p[i] = (unsigned char)(v >> (8 * i));
-    }
-}
-
-static uint32_t
-get_u32(const unsigned char *p)
-{
-    uint32_t v = 0;
-    for (int i = 0; i < 4; i++) {
-        v |= (uint32_t)p[i] << (8 * i);
-    }
-    return v;
-}
-
-static uint64_t
-get_u64(const unsigned char *p)
-{
-    uint64_t v = 0;
-    for (int i = 0; i < 8; i++) {
-        v |= (uint64_t)p[i] << (8 * i);
-    }
-    return v;
-}
-
-static void
-put_f64(unsigned char *p, double d)
-{
-    uint64_t v;
-    memcpy(&v, &d, 8);
-    put_u64(p, v);
-}
-
-static double
-get_f64(const unsigned char *p)
-{
-    uint64_t v = get_u64(p);
-    double d;
-    memcpy(&d, &v, 8);
-    return d;
-}
-
 bool
 sl2_spectrum_sniff(const void *data, size_t size)
 {
@@ -94,38 +41,38 @@ sl2_spectrum_pack(const sl2_mesh *m, const sl2_eigen *e, bool lumped, void **dat
         return SL2_ENOMEM_ERR(err, "the spectrum buffer");
     }
     memcpy(buf, SL2_SPECTRUM_MAGIC, 8);
-    put_u32(buf + 8, SL2_SPECTRUM_VERSION);
-    put_u32(buf + 12, lumped ? 1u : 0u);
-    put_u64(buf + 16, nv_in);
-    put_u64(buf + 24, nf);
-    put_u64(buf + 32, n);
-    put_u64(buf + 40, count);
+    sl2i_put_le32(buf + 8, SL2_SPECTRUM_VERSION);
+    sl2i_put_le32(buf + 12, lumped ? 1u : 0u);
+    sl2i_put_le64(buf + 16, nv_in);
+    sl2i_put_le64(buf + 24, nf);
+    sl2i_put_le64(buf + 32, n);
+    sl2i_put_le64(buf + 40, count);
     unsigned char *p = buf + HEADER_SIZE;
     const double *pos = sl2_mesh_positions(m);
     /* input slots: kept vertices at their input index, others zero */
     for (size_t c = 0; c < n; c++) {
         size_t i = sl2_mesh_input_index(m, c);
         for (int j = 0; j < 3; j++) {
-            put_f64(p + 8 * (3 * i + (size_t)j), pos[3 * c + (size_t)j]);
+            sl2i_put_lef64(p + 8 * (3 * i + (size_t)j), pos[3 * c + (size_t)j]);
         }
     }
     p += 8 * 3 * nv_in;
     const int32_t *f = sl2_mesh_faces(m);
     for (size_t t = 0; t < 3 * nf; t++) {
-        put_u64(p, (uint64_t)sl2_mesh_input_index(m, (size_t)f[t]));
+        sl2i_put_le64(p, (uint64_t)sl2_mesh_input_index(m, (size_t)f[t]));
         p += 8;
     }
     const double *lam = sl2_eigen_values(e), *res = sl2_eigen_residuals(e), *phi = sl2_eigen_vectors(e);
     for (size_t i = 0; i < count; i++) {
-        put_f64(p, lam[i]);
+        sl2i_put_lef64(p, lam[i]);
         p += 8;
     }
     for (size_t i = 0; i < count; i++) {
-        put_f64(p, res[i]);
+        sl2i_put_lef64(p, res[i]);
         p += 8;
     }
     for (size_t i = 0; i < n * count; i++) {
-        put_f64(p, phi[i]);
+        sl2i_put_lef64(p, phi[i]);
         p += 8;
     }
     *data = buf;
@@ -146,11 +93,11 @@ sl2_spectrum_unpack(const void *data, size_t size, const char *name, sl2_mesh **
     if (!sl2_spectrum_sniff(data, size) || size < HEADER_SIZE) {
         return SL2_ERR(err, SL2_EFORMAT, name, "%s is not a specl2 spectrum file (bad magic); write one with `specl2 eigen MESH -o FILE`", name);
     }
-    uint32_t version = get_u32(b + 8);
+    uint32_t version = sl2i_get_le32(b + 8);
     if (version != SL2_SPECTRUM_VERSION) {
         return SL2_ERR(err, SL2_EFORMAT, name, "%s has spectrum format version %u but this specl2 reads version %u; recompute it with `specl2 eigen`", name, version, SL2_SPECTRUM_VERSION);
     }
-    uint64_t nv_in = get_u64(b + 16), nf = get_u64(b + 24), n = get_u64(b + 32), count = get_u64(b + 40);
+    uint64_t nv_in = sl2i_get_le64(b + 16), nf = sl2i_get_le64(b + 24), n = sl2i_get_le64(b + 32), count = sl2i_get_le64(b + 40);
     /* every count is bounded by the bytes present before any multiplication can overflow */
     uint64_t avail = (size - HEADER_SIZE) / 8;
     if (nv_in > avail / 3 || nf > avail / 3 || count > avail || n > avail ||
@@ -173,19 +120,19 @@ sl2_spectrum_unpack(const void *data, size_t size, const char *name, sl2_mesh **
     }
     const unsigned char *p = b + HEADER_SIZE;
     for (uint64_t i = 0; i < 3 * nv_in; i++, p += 8) {
-        xyz[i] = get_f64(p);
+        xyz[i] = sl2i_get_lef64(p);
     }
     for (uint64_t i = 0; i < 3 * nf; i++, p += 8) {
-        tri[i] = (int64_t)get_u64(p);
+        tri[i] = (int64_t)sl2i_get_le64(p);
     }
     for (uint64_t i = 0; i < count; i++, p += 8) {
-        lam[i] = get_f64(p);
+        lam[i] = sl2i_get_lef64(p);
     }
     for (uint64_t i = 0; i < count; i++, p += 8) {
-        res[i] = get_f64(p);
+        res[i] = sl2i_get_lef64(p);
     }
     for (uint64_t i = 0; i < n * count; i++, p += 8) {
-        phi[i] = get_f64(p);
+        phi[i] = sl2i_get_lef64(p);
     }
     st = sl2_mesh_from_arrays(nv_in, xyz, nf, tri, NULL, mout, err);
     if (st != SL2_OK) {

@@ -6,6 +6,7 @@
 #include <stddef.h>
 #include <stdint.h>
 #include <stdbool.h>
+#include <string.h>
 
 #include "sl2/error.h"
 
@@ -37,6 +38,55 @@ void sl2i_free(void *p);
 static inline bool sl2i_mul_overflow(size_t a, size_t b, size_t *out)
 {
     return __builtin_mul_overflow(a, b, out);
+}
+
+/* Little-endian fields of the binary formats (spectrum files, packed
+ * folds), whatever the host's byte order. */
+static inline void sl2i_put_le32(unsigned char *p, uint32_t v)
+{
+    for (int i = 0; i < 4; i++) {
+        p[i] = (unsigned char)(v >> (8 * i));
+    }
+}
+
+static inline void sl2i_put_le64(unsigned char *p, uint64_t v)
+{
+    for (int i = 0; i < 8; i++) {
+        p[i] = (unsigned char)(v >> (8 * i));
+    }
+}
+
+static inline uint32_t sl2i_get_le32(const unsigned char *p)
+{
+    uint32_t v = 0;
+    for (int i = 0; i < 4; i++) {
+        v |= (uint32_t)p[i] << (8 * i);
+    }
+    return v;
+}
+
+static inline uint64_t sl2i_get_le64(const unsigned char *p)
+{
+    uint64_t v = 0;
+    for (int i = 0; i < 8; i++) {
+        v |= (uint64_t)p[i] << (8 * i);
+    }
+    return v;
+}
+
+static inline void sl2i_put_lef64(unsigned char *p, double d)
+{
+    uint64_t v;
+    memcpy(&v, &d, 8);
+    sl2i_put_le64(p, v);
+}
+
+static inline double sl2i_get_lef64(const unsigned char *p)
+{
+    uint64_t v = sl2i_get_le64(p);
+    double d;
+    memcpy(&d, &v, 8);
+    return d;
 }
 
 /* Monotonic wall clock in seconds. */

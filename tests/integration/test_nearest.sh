@@ -276,6 +276,64 @@ check_query "d_m bounds only, fbs n=12 q9" "${IDS[9]}" 2 12 ""
 check "d_m bounds only: d_2, d_4" \
     jq -e '[.bound_levels[].bound] == ["d_2", "d_4"] and .bound_n == [2, 4]' "$T/nn.json"
 
+# Stored folds (schema/sql/005_folds.sql): each shape's coarse fold is
+# stored with its eigen-system at fold_store_n (default 20, here k_max), and
+# a background pass folds the shapes stored before (here at a new
+# fold_store_n). A query at that n takes its first two folded levels from
+# them ("stored_folds") instead of loading every candidate, with the same
+# bounds, calls and answer as when it folds them itself; a damaged row is
+# refused, logged, deleted and folded again. cache_mb = 0 keeps no shape
+# in memory, so every candidate takes the stored path.
+is "$(sqlite3 "$T/db" "SELECT count(*) FROM folds WHERE n = 20")" "${#IDS[@]}" \
+    "a stored fold per shape at n = 20, written with its eigen-system"
+wait_folds() { # wait_folds N COUNT: until COUNT shapes have a stored fold at n = N (60 s)
+    local i
+    for i in $(seq 1 300); do
+        [ "$(sqlite3 "$T/db" "SELECT count(*) FROM folds WHERE n = $1")" = "$2" ] && return 0
+        sleep 0.2
+    done
+    return 1
+}
+stop_daemon
+write_conf fold_store_n=15 cache_mb=0
+start_daemon
+check "fold_store_n = 15: the background pass folds every stored shape at n = 15" wait_folds 15 "${#IDS[@]}"
+q="${IDS[12]}"
+check_query "stored folds, fbs n=15 q12" "$q" 3 15 ""
+cp "$T/nn.json" "$T/sf.json"
+check "stored folds: the first two folded levels of every candidate come from them" \
+    jq -e '.stored_folds > 0 and .stored_folds == .bound_levels[0].calls + .bound_levels[1].calls' "$T/sf.json"
+forget_q() { sqlite3 "$T/db" "DELETE FROM distances WHERE (a = '$1' OR b = '$1') AND n = 15"; }
+stop_daemon
+sqlite3 "$T/db" "DELETE FROM folds"
+forget_q "$q"
+write_conf fold_store_n=0 cache_mb=0
+start_daemon
+req POST /v1/nearest -d "{\"shape\":\"$q\",\"k\":3,\"n\":15}"
+check "no stored folds (fold_store_n = 0): the same answer, bound calls, computed and cut" \
+    jq -e --slurpfile s "$T/sf.json" '.results == $s[0].results and .bound_levels == $s[0].bound_levels and
+        .computed == $s[0].computed and .cut == $s[0].cut and .stored_folds == 0' "$T/body"
+is "$(sqlite3 "$T/db" "SELECT count(*) FROM folds")" 0 "fold_store_n = 0: nothing folded in the background"
+stop_daemon
+write_conf fold_store_n=15 cache_mb=0
+start_daemon
+check "folded again at n = 15" wait_folds 15 "${#IDS[@]}"
+victim="${IDS[3]}"
+sqlite3 "$T/db" "UPDATE folds SET data = substr(data, 2) WHERE shape_id = '$victim' AND n = 15"
+forget_q "$q"
+req POST /v1/nearest -d "{\"shape\":\"$q\",\"k\":3,\"n\":15}"
+check "a damaged stored fold: the same answer and bound calls" \
+    jq -e --slurpfile s "$T/sf.json" '.results == $s[0].results and .bound_levels == $s[0].bound_levels' "$T/body"
+check "the damaged fold is logged as unreadable and deleted" \
+    grep -q "stored fold of $victim (n = 15) is unreadable, deleted (folded again in the background): not a packed fold" "$T/stderr"
+check "and folded again in the background" wait_folds 15 "${#IDS[@]}"
+forget_q "$q"
+stop_daemon
+start_daemon
+req POST /v1/nearest -d "{\"shape\":\"$q\",\"k\":3,\"n\":15}"
+check "after the refold: the same answer, every candidate's first two levels from stored folds" \
+    jq -e --slurpfile s "$T/sf.json" '.results == $s[0].results and .stored_folds == $s[0].stored_folds' "$T/body"
+
 # A deadline shorter than the query: each attempt answers 504 but leaves its
 # bounds in the memo, so retrying reaches the exact answer (before, a search
 # stopped at the cutoff came back only as a bound just above the k-th best,

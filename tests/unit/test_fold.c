@@ -10,6 +10,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include <zlib.h>
+
 #include "sl2/sl2.h"
 #include "synth.h"
 #include "tap.h"
@@ -221,6 +223,197 @@ test_errors(const synth_shape *A, const synth_shape *B)
     sl2_fold_destroy(NULL);
 }
 
+static sl2_fold *
+unpacked(const void *data, size_t size)
+{
+    sl2_error err;
+    sl2_error_clear(&err);
+    sl2_fold *f = NULL;
+    if (sl2_fold_unpack(data, size, &f, &err) != SL2_OK) {
+        tap_diag("sl2_fold_unpack: %s", err.message);
+    }
+    return f;
+}
+
+/* A packed fold answers the levels it keeps with the full fold's bits, on
+ * either side of the bound; deeper and finer levels stay valid; packing it
+ * again gives the same bytes. */
+static void
+test_pack(const synth_shape *A, const synth_shape *B, const char *what)
+{
+    static const struct {
+        int depth, leaf;
+    } packs[] = {{6, 32}, {8, 8}, {2, 4}, {0, 1}};
+    int n = 8;
+    double d = exhaustive(A->emb, B->emb, n);
+    sl2_fold *fa = fold(A->emb, n), *fb = fold(B->emb, n);
+    for (size_t p = 0; p < sizeof packs / sizeof packs[0]; p++) {
+        int pd = packs[p].depth, pl = packs[p].leaf;
+        void *blob = NULL, *again = NULL;
+        size_t size = 0, size2 = 0;
+        sl2_error err;
+        sl2_error_clear(&err);
+        bool ok = sl2_fold_pack(fb, pd, pl, &blob, &size, &err) == SL2_OK;
+        sl2_fold *pb = ok ? unpacked(blob, size) : NULL;
+        tap_ok(pb != NULL, "%s: fold packed at depth %d, leaf %d (%zu of %zu bytes) and unpacked", what,
+               pd, pl, size, sl2_fold_bytes(fb));
+        if (!pb) {
+            free(blob);
+            continue;
+        }
+        int same = 0, kept = 0, bad = 0;
+        for (int i = 0; i < NDEPTHS; i++) {
+            for (int j = 0; j < NLEAVES; j++) {
+                double full = sl2_fold_bound(fa, fb, DEPTHS[i], LEAVES[j], INFINITY);
+                double x = sl2_fold_bound(fa, pb, DEPTHS[i], LEAVES[j], INFINITY);
+                double y = sl2_fold_bound(pb, fa, DEPTHS[i], LEAVES[j], INFINITY);
+                double z = sl2_fold_bound(pb, pb, DEPTHS[i], LEAVES[j], INFINITY);
+                if (DEPTHS[i] >= 0 && DEPTHS[i] <= pd && LEAVES[j] >= pl) {
+                    kept++;
+                    same += x == full && y == full;
+                } else {
+                    bad += !(x >= 0 && x <= d && y >= 0 && y <= d);
+                }
+                bad += z != 0;
+            }
+        }
+        tap_ok(kept > 0 && same == kept && bad == 0,
+               "%s, packed at %d/%d: the %d levels it keeps give the full fold's bits on either side "
+               "(%d do), the others stay in [0, exhaustive d_n = %.6g] (%d not), 0 from itself",
+               what, pd, pl, kept, same, d, bad);
+        sl2_error_clear(&err);
+        tap_ok(sl2_fold_pack(pb, pd, pl, &again, &size2, &err) == SL2_OK && size2 == size &&
+                   memcmp(again, blob, size) == 0,
+               "%s, packed at %d/%d: packing the unpacked fold again gives the same %zu bytes", what, pd,
+               pl, size);
+        sl2_fold_destroy(pb);
+        free(blob);
+        free(again);
+    }
+    sl2_fold_destroy(fa);
+    sl2_fold_destroy(fb);
+}
+
+/* the blob's CRC-32 field, recomputed (as sl2_fold_pack writes it), so
+ * that the checks behind it are reached */
+static void
+reseal(unsigned char *c, size_t size)
+{
+    uLong crc = crc32(0L, Z_NULL, 0);
+    crc = crc32(crc, c, 56);
+    crc = crc32(crc, c + 60, (uInt)(size - 60));
+    for (int i = 0; i < 4; i++) {
+        c[56 + i] = (unsigned char)(crc >> (8 * i));
+    }
+}
+
+/* a damaged blob is an error that names the defect, never a crash or a
+ * fold with out-of-range data: every byte of a small blob flipped in turn */
+static void
+test_pack_errors(const synth_shape *A)
+{
+    sl2_fold *fa = fold(A->emb, 4);
+    void *blob = NULL;
+    size_t size = 0;
+    sl2_error err;
+    sl2_error_clear(&err);
+    sl2_fold_pack(fa, 3, 8, &blob, &size, &err);
+    unsigned char *b = blob, *c = malloc(size);
+    sl2_fold *f = (sl2_fold *)1;
+
+    sl2_error_clear(&err);
+    tap_ok(sl2_fold_unpack(b, size - 1, &f, &err) == SL2_EFORMAT && f == NULL, "a truncated blob is refused");
+    char want[160];
+    snprintf(want, sizeof want, "packed fold of %zu bytes; its header describes %zu", size - 1, size);
+    tap_str(err.message, want, "its message");
+
+    memcpy(c, b, size);
+    c[0] = 'X';
+    sl2_error_clear(&err);
+    tap_ok(sl2_fold_unpack(c, size, &f, &err) == SL2_EFORMAT, "a foreign blob is refused");
+    snprintf(want, sizeof want, "not a packed fold (%zu bytes, no SL2FOLD header)", size);
+    tap_str(err.message, want, "its message");
+
+    memcpy(c, b, size);
+    c[8] = 9;
+    sl2_error_clear(&err);
+    tap_ok(sl2_fold_unpack(c, size, &f, &err) == SL2_EFORMAT, "another version is refused");
+    tap_str(err.message, "packed fold of version 9; this build reads version 1 (fold the embedding again)",
+            "its message");
+
+    /* the first node's right child (after the header, offsets, clusters and boxes) */
+    size_t depths = 4, clusters = 15, dim = 4, nodes = (size - 64 - 8 * (depths + 1) - 8 * clusters * (dim + 2)) /
+                                                       (4 * (2 * dim + 2));
+    size_t right0 = 64 + 8 * (depths + 1) + 8 * clusters * (dim + 2) + 4 * nodes * 2 * dim;
+    memcpy(c, b, size);
+    c[right0] ^= 1;
+    reseal(c, size);
+    sl2_error_clear(&err);
+    tap_ok(sl2_fold_unpack(c, size, &f, &err) == SL2_EFORMAT, "a tree with a wrong child index is refused");
+    tap_str(err.message, "packed fold damaged: tree node 0 is inconsistent", "its message");
+
+    memcpy(c, b, size);
+    memset(c + 64 + 8 * (depths + 1) + 8 * dim, 0xff, 8); /* cluster 1's first coordinate: NaN */
+    reseal(c, size);
+    sl2_error_clear(&err);
+    tap_ok(sl2_fold_unpack(c, size, &f, &err) == SL2_EFORMAT, "a NaN cluster centre is refused");
+    tap_str(err.message, "packed fold damaged: cluster 1 is inconsistent", "its message");
+
+    memcpy(c, b, size);
+    c[size / 2] ^= 0x10;
+    sl2_error_clear(&err);
+    tap_ok(sl2_fold_unpack(c, size, &f, &err) == SL2_EFORMAT, "a flipped bit is refused");
+    tap_ok(strncmp(err.message, "packed fold damaged: checksum ", 30) == 0 &&
+               strstr(err.message, "(fold the embedding again)") != NULL,
+           "its message names the checksum (%s)", err.message);
+
+    int crashed = 0, accepted = 0;
+    for (size_t i = 0; i < size; i++) {
+        memcpy(c, b, size);
+        c[i] ^= 0xa5;
+        sl2_fold *g = NULL;
+        sl2_error_clear(&err);
+        if (sl2_fold_unpack(c, size, &g, &err) == SL2_OK) {
+            accepted++;
+            double lb = sl2_fold_bound(fa, g, 6, 1, INFINITY) + sl2_fold_bound(g, fa, -1, 1, INFINITY);
+            crashed += !(lb >= 0) || isnan(lb);
+            sl2_fold_destroy(g);
+        } else {
+            crashed += err.code != SL2_EFORMAT || g != NULL;
+        }
+    }
+    tap_ok(crashed == 0 && accepted == 0, "each of the %zu bytes flipped: refused with SL2_EFORMAT (%d "
+           "accepted)", size, accepted);
+    /* behind the checksum: every byte flipped and resealed; what passes the
+     * structure checks differs in values only */
+    crashed = 0;
+    accepted = 0;
+    for (size_t i = 0; i < size; i++) {
+        if (i >= 56 && i < 60) {
+            continue;
+        }
+        memcpy(c, b, size);
+        c[i] ^= 0xa5;
+        reseal(c, size);
+        sl2_fold *g = NULL;
+        sl2_error_clear(&err);
+        if (sl2_fold_unpack(c, size, &g, &err) == SL2_OK) {
+            accepted++;
+            double lb = sl2_fold_bound(fa, g, 6, 1, INFINITY) + sl2_fold_bound(g, fa, -1, 1, INFINITY);
+            crashed += !(lb >= 0);
+            sl2_fold_destroy(g);
+        } else {
+            crashed += err.code != SL2_EFORMAT || g != NULL;
+        }
+    }
+    tap_ok(crashed == 0, "each byte flipped behind a valid checksum: refused with SL2_EFORMAT, or (%d, "
+           "values only) a fold whose bounds are numbers >= 0", accepted);
+    (void)clusters;
+    free(c);
+    free(blob);
+    sl2_fold_destroy(fa);
+}
+
 /* the smallest surfaces: one triangle, two triangles; every level of the
  * tree and the clusters degenerates to a leaf or a single vertex */
 static void
@@ -276,6 +469,9 @@ main(void)
     test_valid(&C, &B, "C/B");
     test_invariance(&A, &B);
     test_errors(&A, &B);
+    test_pack(&A, &B, "A/B");
+    test_pack(&C, &A, "C/A");
+    test_pack_errors(&A);
     test_tiny();
     synth_shape_free(&A);
     synth_shape_free(&B);

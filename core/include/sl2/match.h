@@ -157,6 +157,23 @@ typedef struct sl2_fold sl2_fold;
  * with pruning"). */
 #define SL2_FOLD_LEVELS {{6, 32}, {8, 8}, {10, 1}}
 
+/* A fold's coarse part, to keep beside an eigen-system (specl2d stores one
+ * per shape): sl2_fold_pack() writes what the bounds of cluster depth <=
+ * `depth` and leaves >= `leaf` read (the cluster levels and the top of the
+ * box tree; little-endian, SL2_FOLD_MAGIC, SL2_FOLD_VERSION) to a new
+ * buffer (*data, free() it); for 5k vertices and n = 20 about 0.8 MB at
+ * depth 8, leaf 8, a sixth of the fold. sl2_fold_unpack() reads it back
+ * (checking every count, offset, value and the tree's shape: a damaged
+ * blob is SL2_EFORMAT, never a crash). The unpacked fold gives exactly the
+ * same bound bits as the full one at those levels, and at deeper or finer
+ * ones the bound of its own deepest level (smaller, still valid: it keeps
+ * no vertices). */
+#define SL2_FOLD_MAGIC "SL2FOLD"
+#define SL2_FOLD_VERSION 1u
+sl2_status sl2_fold_pack(const sl2_fold *f, int depth, int leaf, void **data, size_t *size,
+                         sl2_error *err);
+sl2_status sl2_fold_unpack(const void *data, size_t size, sl2_fold **out, sl2_error *err);
+
 sl2_status sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error *err);
 void sl2_fold_destroy(sl2_fold *f); /* NULL: no-op */
 int sl2_fold_dim(const sl2_fold *f);
