@@ -93,26 +93,33 @@ sl2_fold_destroy(sl2_fold *f)
 
 /* Reorder idx[0..count) so that the first half has key <= the second half
  * (quickselect on key[idx[i] * stride + axis]; ties by index, so the order
- * is deterministic). */
-static bool
-key_less(const double *key, size_t stride, int axis, uint32_t a, uint32_t b)
+ * is deterministic). The keys of the axis are gathered into kv (count
+ * entries) and move with their indices, so the partition reads them in
+ * order instead of one random row per comparison; the comparisons, and so
+ * the result, are those of the plain loop. */
+static inline bool
+kv_less(double ka, uint32_t a, double kb, uint32_t b)
 {
-    double ka = key[(size_t)a * stride + axis], kb = key[(size_t)b * stride + axis];
     return ka < kb || (ka == kb && a < b);
 }
 
 static void
-select_half(uint32_t *idx, size_t count, const double *key, size_t stride, int axis)
+select_half(uint32_t *idx, size_t count, const double *key, size_t stride, int axis, double *kv)
 {
+    for (size_t i = 0; i < count; i++) {
+        kv[i] = key[(size_t)idx[i] * stride + (size_t)axis];
+    }
     size_t lo = 0, hi = count, k = count / 2;
     while (hi - lo > 1) {
-        uint32_t piv = idx[lo + (hi - lo - 1) / 2]; /* not the last: j < hi - 1 */
+        size_t pm = lo + (hi - lo - 1) / 2; /* not the last: j < hi - 1 */
+        uint32_t piv = idx[pm];
+        double pk = kv[pm];
         size_t i = lo, j = hi - 1;
         for (;;) {
-            while (key_less(key, stride, axis, idx[i], piv)) {
+            while (kv_less(kv[i], idx[i], pk, piv)) {
                 i++;
             }
-            while (key_less(key, stride, axis, piv, idx[j])) {
+            while (kv_less(pk, piv, kv[j], idx[j])) {
                 j--;
             }
             if (i >= j) {
@@ -121,6 +128,9 @@ select_half(uint32_t *idx, size_t count, const double *key, size_t stride, int a
             uint32_t t = idx[i];
             idx[i] = idx[j];
             idx[j] = t;
+            double tk = kv[i];
+            kv[i] = kv[j];
+            kv[j] = tk;
             i++;
             j--;
         }
@@ -159,14 +169,14 @@ widest_axis(const uint32_t *idx, size_t count, const double *key, size_t stride,
 }
 
 static void
-split_vertices(uint32_t *idx, size_t count, const double *key, int dim)
+split_vertices(uint32_t *idx, size_t count, const double *key, int dim, double *kv)
 {
     if (count < 2) {
         return;
     }
-    select_half(idx, count, key, (size_t)dim, widest_axis(idx, count, key, (size_t)dim, dim));
-    split_vertices(idx, count / 2, key, dim);
-    split_vertices(idx + count / 2, count - count / 2, key, dim);
+    select_half(idx, count, key, (size_t)dim, widest_axis(idx, count, key, (size_t)dim, dim), kv);
+    split_vertices(idx, count / 2, key, dim, kv);
+    split_vertices(idx + count / 2, count - count / 2, key, dim, kv);
 }
 
 /* clusters of depth d: the segments of the recursion above */
@@ -197,34 +207,37 @@ round_up(double x)
     return (double)f < x ? nextafterf(f, INFINITY) : f;
 }
 
-/* coordinate a of triangle t's folded box: [min |x|, max |x|] over its
- * vertices, or [0, max |x|] when it crosses 0 */
+/* triangle t's folded box in the first n coordinates: per coordinate
+ * [min |x|, max |x|] over its vertices, or [0, max |x|] when it crosses 0;
+ * l and h in double, for the centre */
 static void
-tri_box(const double *p, const int32_t *f, size_t t, int edim, int a, double *l, double *h)
+tri_box(const double *p, const int32_t *f, size_t t, int edim, int n, double *l, double *h)
 {
-    double x = p[(size_t)f[3 * t] * edim + a], y = p[(size_t)f[3 * t + 1] * edim + a],
-           z = p[(size_t)f[3 * t + 2] * edim + a];
-    /* finite coordinates: plain comparisons (fmin/fmax are NaN-aware calls) */
-    double mn = x < y ? x : y, mx = x < y ? y : x;
-    mn = z < mn ? z : mn;
-    mx = z > mx ? z : mx;
-    if (mn <= 0 && mx >= 0) {
-        *l = 0;
-        *h = -mn > mx ? -mn : mx;
-    } else if (mn > 0) {
-        *l = mn;
-        *h = mx;
-    } else {
-        *l = -mx;
-        *h = -mn;
+    const double *x = p + (size_t)f[3 * t] * (size_t)edim, *y = p + (size_t)f[3 * t + 1] * (size_t)edim,
+                 *z = p + (size_t)f[3 * t + 2] * (size_t)edim;
+    for (int a = 0; a < n; a++) {
+        /* finite coordinates: plain comparisons (fmin/fmax are NaN-aware calls) */
+        double mn = x[a] < y[a] ? x[a] : y[a], mx = x[a] < y[a] ? y[a] : x[a];
+        mn = z[a] < mn ? z[a] : mn;
+        mx = z[a] > mx ? z[a] : mx;
+        if (mn <= 0 && mx >= 0) {
+            l[a] = 0;
+            h[a] = -mn > mx ? -mn : mx;
+        } else if (mn > 0) {
+            l[a] = mn;
+            h[a] = mx;
+        } else {
+            l[a] = -mx;
+            h[a] = -mn;
+        }
     }
 }
 
 typedef struct box_build {
-    int dim, edim;
-    const double *p;      /* the embedding, edim per vertex */
-    const int32_t *f;     /* its triangles */
+    int dim;
+    const float *tbox;    /* per triangle: its folded box (lo, hi), rounded outwards */
     const double *centre; /* per triangle: the folded box's centre */
+    double *kv;           /* select_half's scratch */
     float *box;           /* the nodes, lo and hi each */
     uint32_t *right, *count;
     size_t next;
@@ -241,22 +254,18 @@ build_boxes(box_build *b, uint32_t *idx, size_t count)
     b->count[node] = (uint32_t)count;
     if (count == 1) {
         b->right[node] = 0;
-        for (size_t a = 0; a < dim; a++) {
-            double l, h;
-            tri_box(b->p, b->f, idx[0], b->edim, (int)a, &l, &h);
-            lo[a] = round_down(l);
-            hi[a] = round_up(h);
-        }
+        memcpy(lo, b->tbox + 2 * (size_t)idx[0] * dim, 2 * dim * sizeof *lo);
         return node;
     }
-    select_half(idx, count, b->centre, dim, widest_axis(idx, count, b->centre, dim, (int)dim));
+    select_half(idx, count, b->centre, dim, widest_axis(idx, count, b->centre, dim, (int)dim), b->kv);
     size_t l = build_boxes(b, idx, count / 2);
     size_t r = build_boxes(b, idx + count / 2, count - count / 2);
     b->right[node] = (uint32_t)r;
+    const float *bl = b->box + 2 * l * dim, *br = b->box + 2 * r * dim;
     for (size_t a = 0; a < dim; a++) {
-        const float *bl = b->box + 2 * l * dim, *br = b->box + 2 * r * dim;
-        lo[a] = fminf(bl[a], br[a]);
-        hi[a] = fmaxf(bl[dim + a], br[dim + a]);
+        /* finite, never -0: plain comparisons give fminf's and fmaxf's values */
+        lo[a] = bl[a] < br[a] ? bl[a] : br[a];
+        hi[a] = bl[dim + a] > br[dim + a] ? bl[dim + a] : br[dim + a];
     }
     return node;
 }
@@ -283,7 +292,9 @@ sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error *err)
     /* one scratch array: the folded vertices (split keys), then the
      * triangle boxes' centres */
     double *fp = sl2i_malloc_array((nv > nf ? nv : nf) * n, sizeof *fp), *tc = fp;
-    if (!fo || !idx || !fp) {
+    double *kv = sl2i_malloc_array((nv > nf ? nv : nf), sizeof *kv); /* select_half's keys */
+    float *tb = NULL;                                                 /* triangle boxes */
+    if (!fo || !idx || !fp || !kv) {
         goto nomem;
     }
     fo->dim = n;
@@ -299,7 +310,7 @@ sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error *err)
     for (size_t v = 0; v < nv; v++) {
         idx[v] = (uint32_t)v;
     }
-    split_vertices(idx, nv, fp, n);
+    split_vertices(idx, nv, fp, n, kv);
     fo->pt = sl2i_malloc_array(nv * n, sizeof *fo->pt);
     fo->w = sl2i_malloc_array(nv, sizeof *fo->w);
     if (!fo->pt || !fo->w) {
@@ -369,12 +380,19 @@ sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error *err)
     sl2i_free(start);
     sl2i_free(len);
 
-    /* triangle boxes */
+    /* triangle boxes, once: their centres (split keys) and the leaves' boxes */
+    tb = sl2i_malloc_array(nf * 2 * n, sizeof *tb);
+    if (!tb) {
+        goto nomem;
+    }
     for (size_t t = 0; t < nf; t++) {
+        double l[SL2_MAX_DIM], h[SL2_MAX_DIM];
+        tri_box(p, f, t, edim, n, l, h);
+        float *bt = tb + 2 * t * n;
         for (int a = 0; a < n; a++) {
-            double l, h;
-            tri_box(p, f, t, edim, a, &l, &h);
-            tc[t * n + a] = 0.5 * (l + h);
+            tc[t * n + a] = 0.5 * (l[a] + h[a]);
+            bt[a] = round_down(l[a]);
+            bt[n + a] = round_up(h[a]);
         }
     }
     fo->nodes = 2 * nf - 1;
@@ -387,16 +405,20 @@ sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error *err)
     for (size_t t = 0; t < nf; t++) {
         idx[t] = (uint32_t)t;
     }
-    box_build bb = {n, edim, p, f, tc, fo->box, fo->right, fo->count, 0};
+    box_build bb = {n, tb, tc, kv, fo->box, fo->right, fo->count, 0};
     build_boxes(&bb, idx, nf);
+    sl2i_free(tb);
 
     sl2i_free(idx);
     sl2i_free(fp);
+    sl2i_free(kv);
     *out = fo;
     return SL2_OK;
 nomem:
     sl2i_free(idx);
     sl2i_free(fp);
+    sl2i_free(kv);
+    sl2i_free(tb);
     sl2_fold_destroy(fo);
     return SL2_ERR(err, SL2_ENOMEM, NULL, "out of memory folding an embedding of %zu vertices", nv);
 }
