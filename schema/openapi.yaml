@@ -193,6 +193,7 @@ components:
         cut: {type: integer, description: 'of `computed`, the calls that stopped at the cutoff (the current k-th best value): the search proved the value above it, so the candidate is out of the top k, and only a lower bound was computed (never cached)'}
         bounds_computed: {type: integer, description: 'lower bounds (folded bounds and exhaustive d_m; see bound_levels) computed by this request'}
         bounds_cut: {type: integer, description: 'of `bounds_computed`, the calls that stopped at the cutoff (a bound proven above the k-th best value rules the candidate out)'}
+        bounds_ahead: {type: integer, description: 'of `bounds_computed`, the "fold 10/1" bounds that a second thread computed ahead of the staged search (nearest_threads >= 2); the same values and decisions as computed in turn'}
         stored_folds: {type: integer, description: 'of `bounds_computed`, the folded bounds (levels "fold 6/32" and "fold 8/8") read from the coarse folds stored in the database (config fold_store_n) instead of loading and folding the candidate; the same values either way'}
         bound_n:
           type: array

@@ -536,6 +536,8 @@ typedef struct nn_ctx {
     double *cut_value;           /* bounds of searches of f stopped at the cutoff */
     int dims[NN_MAX_LEVELS];     /* levels folds ..: the exhaustive d_m */
     atomic_size_t stored_folds;  /* folded bounds from stored folds (folds.c) */
+    struct nn_ahead *ah;         /* look-ahead of the first level that needs whole folds, or NULL */
+    size_t ahead_used;           /* bounds of that level the look-ahead computed */
     pending_dist pend[NN_FLUSH]; /* computed, not yet cached */
     int npend;
     double bounds_s, exact_s;
@@ -622,6 +624,254 @@ nn_stored_bound(nn_ctx *c, db *d, size_t x, int level, double cutoff, double *va
     return true;
 }
 
+/* Look-ahead of level AHEAD_LEVEL (the first folded level that needs a
+ * candidate's whole fold: loading, unpacking and folding it is 25-50 ms of
+ * each such bound on 5k vertices, and the staged search asks them one
+ * after the other). While the staged search runs on this request's
+ * thread, one more thread computes that level for the candidates that
+ * passed the levels before it (the stored ones) in the order the staged
+ * search will ask them (smallest bound first; the second in line, so that
+ * the staged search computes the first meanwhile), with the cutoff of the
+ * moment; the staged search then takes the value instead of computing it. A bound
+ * computed with an earlier (larger) cutoff leads to the same decision as
+ * with the current one: it either exceeds the earlier cutoff, so also the
+ * current one, or it is the whole bound. So the calls, values used and
+ * answer are those of the plain search; only the work is spread. The
+ * look-ahead pauses while the query's full distance searches (already on
+ * nearest_threads threads) run. Per candidate, state: 0 free, 1 taken by
+ * the look-ahead, 2 its value is ready, 3 taken by the staged search, 4
+ * the look-ahead failed (the staged search computes it and reports). */
+#define AHEAD_LEVEL FOLD_STORED_LEVELS
+
+typedef struct nn_ahead {
+    nn_ctx *c;
+    pthread_t th;
+    pthread_mutex_t mu;
+    pthread_cond_t cv;  /* work queued, pause lifted, a value ready, stop */
+    size_t *hx;         /* min-heap of (key, candidate) by key, then index */
+    double *hk;
+    size_t nh;
+    double cutoff;      /* the staged search's latest */
+    bool paused, stop;
+    atomic_int *state;
+    double *val;
+} nn_ahead;
+
+static bool
+ah_before(const nn_ahead *a, size_t i, size_t j)
+{
+    return a->hk[i] < a->hk[j] || (a->hk[i] == a->hk[j] && a->hx[i] < a->hx[j]);
+}
+
+static void
+ah_swap(nn_ahead *a, size_t i, size_t j)
+{
+    size_t x = a->hx[i];
+    double k = a->hk[i];
+    a->hx[i] = a->hx[j];
+    a->hk[i] = a->hk[j];
+    a->hx[j] = x;
+    a->hk[j] = k;
+}
+
+/* under a->mu; each candidate is pushed at most once (after its last stored level) */
+static void
+ah_push(nn_ahead *a, size_t x, double key)
+{
+    size_t i = a->nh++;
+    a->hx[i] = x;
+    a->hk[i] = key;
+    while (i > 0 && ah_before(a, i, (i - 1) / 2)) {
+        ah_swap(a, i, (i - 1) / 2);
+        i = (i - 1) / 2;
+    }
+}
+
+static void
+ah_pop(nn_ahead *a, size_t *x, double *key)
+{
+    *x = a->hx[0];
+    *key = a->hk[0];
+    a->nh--;
+    if (a->nh > 0) {
+        a->hx[0] = a->hx[a->nh];
+        a->hk[0] = a->hk[a->nh];
+        for (size_t i = 0;;) {
+            size_t l = 2 * i + 1, m = i;
+            if (l < a->nh && ah_before(a, l, m)) {
+                m = l;
+            }
+            if (l + 1 < a->nh && ah_before(a, l + 1, m)) {
+                m = l + 1;
+            }
+            if (m == i) {
+                break;
+            }
+            ah_swap(a, i, m);
+            i = m;
+        }
+    }
+}
+
+static void *
+ah_run(void *arg)
+{
+    nn_ahead *a = arg;
+    nn_ctx *c = a->c;
+    db *d = db_thread();
+    pthread_mutex_lock(&a->mu);
+    while (d) {
+        while (!a->stop && (a->paused || a->nh == 0)) {
+            pthread_cond_wait(&a->cv, &a->mu);
+        }
+        if (a->stop) {
+            break;
+        }
+        /* the second in line when there is one: the staged search takes
+         * the first itself, so the two are computed side by side */
+        size_t x, x1;
+        double key, key1, cutoff = a->cutoff;
+        ah_pop(a, &x1, &key1);
+        if (a->nh > 0 && key1 <= cutoff && atomic_load(&a->state[x1]) == 0) {
+            ah_pop(a, &x, &key);
+            ah_push(a, x1, key1);
+        } else {
+            x = x1;
+            key = key1;
+        }
+        int free_state = 0;
+        if (key > cutoff || !atomic_compare_exchange_strong(&a->state[x], &free_state, 1)) {
+            continue; /* out already, or the staged search has it */
+        }
+        pthread_mutex_unlock(&a->mu);
+        bundle *ob = NULL;
+        apierr e;
+        memset(&e, 0, sizeof e);
+        int done = 4;
+        if (cache_get(d, c->c[x].id, &ob, &e) == 0) {
+            sl2_error ferr;
+            sl2_error_clear(&ferr);
+            const sl2_fold *fq = bundle_fold(c->qb, c->q.n, &ferr);
+            const sl2_fold *fx = fq ? bundle_fold(ob, c->q.n, &ferr) : NULL;
+            if (fx) {
+                a->val[x] = sl2_fold_bound(fq, fx, FOLD_LEVELS[AHEAD_LEVEL].depth,
+                                           FOLD_LEVELS[AHEAD_LEVEL].leaf, cutoff);
+                done = 2;
+            }
+            bundle_unref(ob);
+        }
+        pthread_mutex_lock(&a->mu);
+        atomic_store(&a->state[x], done);
+        pthread_cond_broadcast(&a->cv);
+    }
+    pthread_mutex_unlock(&a->mu);
+    return NULL;
+}
+
+static void
+ah_free(nn_ahead *a)
+{
+    free(a->hx);
+    free(a->hk);
+    free((void *)a->state);
+    free(a->val);
+    pthread_mutex_destroy(&a->mu);
+    pthread_cond_destroy(&a->cv);
+    free(a);
+}
+
+/* Start the look-ahead for c (none with one thread or without the level) */
+static void
+ah_start(nn_ctx *c)
+{
+    if (c->threads < 2 || AHEAD_LEVEL >= c->folds || !c->prune || c->nc < 2) {
+        return;
+    }
+    nn_ahead *a = calloc(1, sizeof *a);
+    if (!a) {
+        return;
+    }
+    a->c = c;
+    a->hx = malloc(c->nc * sizeof *a->hx);
+    a->hk = malloc(c->nc * sizeof *a->hk);
+    a->state = calloc(c->nc, sizeof *a->state);
+    a->val = calloc(c->nc, sizeof *a->val);
+    a->cutoff = INFINITY;
+    pthread_mutex_init(&a->mu, NULL);
+    pthread_cond_init(&a->cv, NULL);
+    if (!a->hx || !a->hk || !a->state || !a->val || pthread_create(&a->th, NULL, ah_run, a) != 0) {
+        ah_free(a);
+        return; /* the staged search does it all */
+    }
+    c->ah = a;
+}
+
+static void
+ah_stop(nn_ctx *c)
+{
+    nn_ahead *a = c->ah;
+    if (!a) {
+        return;
+    }
+    pthread_mutex_lock(&a->mu);
+    a->stop = true;
+    pthread_cond_broadcast(&a->cv);
+    pthread_mutex_unlock(&a->mu);
+    pthread_join(a->th, NULL);
+    ah_free(a);
+    c->ah = NULL;
+}
+
+/* The staged search's side. After candidate x's last level before
+ * AHEAD_LEVEL (not ruled out, bound `key`): queue it. */
+static void
+ah_queue(nn_ctx *c, size_t x, double key, double cutoff)
+{
+    nn_ahead *a = c->ah;
+    pthread_mutex_lock(&a->mu);
+    a->cutoff = cutoff;
+    ah_push(a, x, key);
+    pthread_cond_broadcast(&a->cv);
+    pthread_mutex_unlock(&a->mu);
+}
+
+/* At AHEAD_LEVEL: true with *value when the look-ahead computed it (after
+ * waiting if it is computing it now); false when this thread is to compute
+ * it (it is taken, so the look-ahead leaves it). */
+static bool
+ah_take(nn_ctx *c, size_t x, double cutoff, double *value)
+{
+    nn_ahead *a = c->ah;
+    pthread_mutex_lock(&a->mu);
+    a->cutoff = cutoff;
+    int st = 0;
+    if (atomic_compare_exchange_strong(&a->state[x], &st, 3)) {
+        pthread_mutex_unlock(&a->mu);
+        return false;
+    }
+    while ((st = atomic_load(&a->state[x])) == 1) {
+        pthread_cond_wait(&a->cv, &a->mu);
+    }
+    pthread_mutex_unlock(&a->mu);
+    if (st == 2) {
+        *value = a->val[x];
+        return true;
+    }
+    return false; /* it failed there: compute (and report) here */
+}
+
+static void
+ah_pause(nn_ctx *c, bool paused)
+{
+    nn_ahead *a = c->ah;
+    if (a) {
+        pthread_mutex_lock(&a->mu);
+        a->paused = paused;
+        pthread_cond_broadcast(&a->cv);
+        pthread_mutex_unlock(&a->mu);
+    }
+}
+
 static sl2_status
 nn_level(void *user, size_t x, int level, double cutoff, double *value, bool *above,
          sl2_error *err)
@@ -641,11 +891,16 @@ nn_level(void *user, size_t x, int level, double cutoff, double *value, bool *ab
     bundle *ob = NULL;
     dist_out o;
     bool stored = nn_stored_bound(c, c->d, x, level, cutoff, value);
-    int rc = stored ? 0 : cache_get(c->d, c->c[x].id, &ob, &c->e);
+    bool ahead = !stored && c->ah && level == AHEAD_LEVEL && ah_take(c, x, cutoff, value);
+    if (ahead) {
+        nn_fold_record(c, x, level, *value);
+        c->ahead_used++;
+    }
+    int rc = stored || ahead ? 0 : cache_get(c->d, c->c[x].id, &ob, &c->e);
     if (rc == 0 && level < c->folds) {
         sl2_error ferr;
         sl2_error_clear(&ferr);
-        if (stored) {
+        if (stored || ahead) {
             *above = *value > cutoff;
         } else if (nn_fold_bound(c, ob, x, level, cutoff, value, &ferr)) {
             *above = *value > cutoff;
@@ -655,6 +910,9 @@ nn_level(void *user, size_t x, int level, double cutoff, double *value, bool *ab
                     ferr.message);
         }
         bundle_unref(ob);
+        if (c->ah && level == AHEAD_LEVEL - 1 && !*above) {
+            ah_queue(c, x, c->fold_value ? c->fold_value[x] : *value, cutoff);
+        }
         c->bounds_s += now_s() - t0;
         if (http_progress(c->r, 0) != 0) { /* after the bound: every attempt progresses */
             sl2_error cerr;
@@ -667,8 +925,10 @@ nn_level(void *user, size_t x, int level, double cutoff, double *value, bool *ab
         return SL2_OK;
     }
     if (rc == 0) {
+        ah_pause(c, true); /* the search takes every thread */
         rc = compute_bundles_cut(c->d, c->qb, ob, NULL, NULL, &q, cutoff, c->threads, http_progress,
                                  c->r, &o, &c->e);
+        ah_pause(c, false);
         bundle_unref(ob);
     }
     (level < c->levels ? &c->bounds_s : &c->exact_s)[0] += now_s() - t0;
@@ -1138,8 +1398,10 @@ nearest_work(req *r, bool canceled)
         size_t pre = nn_prefold(c, lower, start);
         sl2_error err;
         sl2_error_clear(&err);
+        ah_start(c);
         sl2_status s = sl2_knn_staged_cut(nc, c->levels, lower, start, k, nn_level, c, idx, val,
                                           calls, &kres, &err);
+        ah_stop(c);
         calls[0] += pre; /* the first level's calls, wherever they ran */
         if (c->fold_level) {
             memo_save(c);
@@ -1194,6 +1456,7 @@ nearest_work(req *r, bool canceled)
     }
     double bounds_s = c ? c->bounds_s : 0, exact_s = c ? c->exact_s : 0;
     size_t stored_folds = c ? atomic_load(&c->stored_folds) : 0;
+    size_t ahead_used = c ? c->ahead_used : 0;
     if (c) {
         free(c->fold_level);
         free(c->fold_value);
@@ -1211,13 +1474,14 @@ nearest_work(req *r, bool canceled)
         http_reply_err(r, &e);
         return;
     }
-    json_t *j = json_pack("{s:s,s:b,s:i,s:i,s:s,s:I,s:I,s:I,s:I,s:I,s:I,s:o,s:o,s:b,s:o,"
+    json_t *j = json_pack("{s:s,s:b,s:i,s:i,s:s,s:I,s:I,s:I,s:I,s:I,s:I,s:I,s:o,s:o,s:b,s:o,"
                           "s:{s:f,s:f,s:f,s:f}}",
                           "query", qid, "stored", stored, "n", p->q.n, "n0", p->q.n0, "method",
                           method_name(p->q.method), "candidates", (json_int_t)(nc - gone),
                           "computed", (json_int_t)kres.computed, "cut", (json_int_t)kres.cut,
                           "bounds_computed", (json_int_t)bounds, "bounds_cut",
                           (json_int_t)kres.bounds_cut, "stored_folds", (json_int_t)stored_folds,
+                          "bounds_ahead", (json_int_t)ahead_used,
                           "bound_n", bn, "bound_levels", bl,
                           "pruned", p->prune,
                           "results", res,

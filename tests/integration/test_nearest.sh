@@ -334,6 +334,33 @@ req POST /v1/nearest -d "{\"shape\":\"$q\",\"k\":3,\"n\":15}"
 check "after the refold: the same answer, every candidate's first two levels from stored folds" \
     jq -e --slurpfile s "$T/sf.json" '.results == $s[0].results and .stored_folds == $s[0].stored_folds' "$T/body"
 
+# The look-ahead of fold 10/1 (with nearest_threads >= 2 a second thread
+# computes that level for the candidates next in line while the staged
+# search works) changes no call and no value: the same query on the same
+# ranking (its cached distances deleted, a fresh daemon, so no memo) with 3
+# threads and with 1 (no look-ahead) gives the same answer, the same calls
+# of every level after the first (the first runs on all threads before the
+# staged search with 3), the same computed and cut. cache_mb = 0 makes every
+# fold 10/1 load its candidate.
+q="${IDS[6]}"
+for t in 3 1; do
+    stop_daemon
+    write_conf nearest_threads=$t cache_mb=0
+    sqlite3 "$T/db" "DELETE FROM distances WHERE (a = '$q' OR b = '$q') AND n = 20"
+    start_daemon
+    req POST /v1/nearest -d "{\"shape\":\"$q\",\"k\":3,\"n\":20}"
+    is "$STATUS" 200 "nearest_threads=$t, fbs n=20 q6: 200"
+    cp "$T/body" "$T/ahead$t.json"
+done
+check "look-ahead (3 threads) or none (1): the same answer, calls after the first level, computed, cut" \
+    jq -e --slurpfile s "$T/ahead1.json" '.results == $s[0].results and
+        .bound_levels[1:] == $s[0].bound_levels[1:] and .computed == $s[0].computed and .cut == $s[0].cut' \
+    "$T/ahead3.json"
+check "one thread: no look-ahead" jq -e '.bounds_ahead == 0' "$T/ahead1.json"
+check "the look-ahead computes at most the fold 10/1 calls" \
+    jq -e '.bounds_ahead >= 0 and .bounds_ahead <= .bound_levels[2].calls' "$T/ahead3.json"
+diag "look-ahead: $(jq .bounds_ahead "$T/ahead3.json") of $(jq '.bound_levels[2].calls' "$T/ahead3.json") fold 10/1 bounds"
+
 # A deadline shorter than the query: each attempt answers 504 but leaves its
 # bounds in the memo, so retrying reaches the exact answer (before, a search
 # stopped at the cutoff came back only as a bound just above the k-th best,
