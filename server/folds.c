@@ -1,14 +1,13 @@
 /* server/folds.c: packed folds beside the eigen-systems (see specl2d.h and
  * schema/sql/005_folds.sql).
  *
- * Written three ways: with the eigen-system, in the same transaction
- * (work.c); by the background pass for shapes stored before (or whose fold
- * could not be stored), the lowest priority of the background work; and
+ * Written two ways: with the eigen-system, in the same transaction
+ * (work.c), and by the background pass for shapes stored before (or whose
+ * fold could not be stored), the lowest priority of the background work;
  * never by a query, which only reads them. A row is only used when its
  * version and levels are this build's; a row that does not unpack is
  * deleted and folded again, so a damaged blob costs one slow bound, never
  * a wrong one (the blob's CRC-32 is checked by sl2_fold_unpack). */
-#include <pthread.h>
 #include <stdatomic.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -88,11 +87,16 @@ folds_insert(db *d, const char *id, int n, const void *blob, size_t size)
     return rc == SQLITE_DONE ? SQLITE_OK : rc;
 }
 
-static atomic_bool g_backfill_idle; /* the last pass found nothing to fold */
+/* The background pass walks the eigen rows once in rowid order (so a
+ * database of many shapes costs one scan, not one per shape), folding
+ * those without a current fold; a kick starts it again from the first. */
+static atomic_bool g_backfill_idle;        /* the last pass found nothing more to fold */
+static atomic_llong g_backfill_from;       /* rowid of the last row it took */
 
 void
 folds_backfill_kick(void)
 {
+    atomic_store(&g_backfill_from, 0);
     atomic_store(&g_backfill_idle, false);
     pool_kick();
 }
@@ -139,39 +143,6 @@ folds_load(db *d, const char *id, int n, sl2_fold **out)
     return 0;
 }
 
-/* Ids the pass could not fold (kept for the process's life, so that one
- * bad shape is not retried every second). */
-#define SKIP_MAX 64
-static struct {
-    pthread_mutex_t mu;
-    char id[SKIP_MAX][65];
-    int n;
-} g_skip = {.mu = PTHREAD_MUTEX_INITIALIZER};
-
-static bool
-skipped(const char *id)
-{
-    pthread_mutex_lock(&g_skip.mu);
-    bool found = false;
-    for (int i = 0; i < g_skip.n && !found; i++) {
-        found = strcmp(g_skip.id[i], id) == 0;
-    }
-    pthread_mutex_unlock(&g_skip.mu);
-    return found;
-}
-
-static void
-skip(const char *id)
-{
-    pthread_mutex_lock(&g_skip.mu);
-    if (g_skip.n < SKIP_MAX) {
-        snprintf(g_skip.id[g_skip.n++], 65, "%s", id);
-    } else {
-        atomic_store(&g_backfill_idle, true); /* that many failures: stop until a restart */
-    }
-    pthread_mutex_unlock(&g_skip.mu);
-}
-
 bool
 folds_backfill_one(db *d)
 {
@@ -180,13 +151,13 @@ folds_backfill_one(db *d)
     }
     int depth, leaf;
     pack_levels(&depth, &leaf);
-    /* the n a shape's fold is stored at: fold_store_n, or its k when fewer */
-    /* ids only, in rowid order: e.created lies after the spectrum BLOB, so
-     * reading or sorting by it would walk every spectrum's overflow pages */
-    sqlite3_stmt *st = db_stmt(d, "SELECT e.shape_id FROM eigen e "
-                                  "WHERE NOT EXISTS (SELECT 1 FROM folds f WHERE f.shape_id = e.shape_id "
+    /* the n a shape's fold is stored at: fold_store_n, or its k when fewer.
+     * Ids only: e.created lies after the spectrum BLOB, so reading or
+     * sorting by it would walk every spectrum's overflow pages. */
+    sqlite3_stmt *st = db_stmt(d, "SELECT e.rowid, e.shape_id FROM eigen e WHERE e.rowid > ?5 "
+                                  "AND NOT EXISTS (SELECT 1 FROM folds f WHERE f.shape_id = e.shape_id "
                                   "AND f.n = min(?1, e.count - 1) AND f.version = ?2 AND f.depth = ?3 "
-                                  "AND f.leaf = ?4) ORDER BY e.rowid LIMIT ?5");
+                                  "AND f.leaf = ?4) ORDER BY e.rowid LIMIT 1");
     if (!st) {
         return false;
     }
@@ -194,19 +165,15 @@ folds_backfill_one(db *d)
     sqlite3_bind_int(st, 2, (int)SL2_FOLD_VERSION);
     sqlite3_bind_int(st, 3, depth);
     sqlite3_bind_int(st, 4, leaf);
-    sqlite3_bind_int(st, 5, SKIP_MAX + 1);
+    sqlite3_bind_int64(st, 5, (sqlite3_int64)atomic_load(&g_backfill_from));
     char id[65] = "";
     void *spec = NULL;
     size_t spec_size = 0;
     double created = 0;
-    int rc;
-    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
-        const char *x = (const char *)sqlite3_column_text(st, 0);
-        if (!x || skipped(x)) {
-            continue;
-        }
-        snprintf(id, sizeof id, "%s", x);
-        break;
+    int rc = sqlite3_step(st);
+    if (rc == SQLITE_ROW) {
+        atomic_store(&g_backfill_from, (long long)sqlite3_column_int64(st, 0));
+        snprintf(id, sizeof id, "%s", (const char *)sqlite3_column_text(st, 1));
     }
     sqlite3_reset(st);
     if (!id[0]) {
@@ -250,8 +217,7 @@ folds_backfill_one(db *d)
     if (s != SL2_OK) {
         log_msg(LOG_WARN, "folding %s for the nearest bounds failed (its queries load it instead): %s",
                 id, err.message);
-        skip(id);
-        return true;
+        return true; /* the pass goes on past it */
     }
     /* only for the eigen-system it was folded from */
     bool ok = db_begin(d) == SQLITE_OK;
