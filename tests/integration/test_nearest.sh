@@ -386,4 +386,10 @@ for qi in 1 6 10; do
     check "deadline 0.15 s, q$qi: the same top 3 as every distance" \
         jq -e --slurpfile s "$T/short.json" '.results == $s[0].results' "$T/body"
 done
+# deleting a shape deletes its stored folds (with its eigen-system)
+gone="${IDS[14]}"
+check "q14 has stored folds" test "$(sqlite3 "$T/db" "SELECT count(*) FROM folds WHERE shape_id = '$gone'")" -gt 0
+req DELETE "/v1/shapes/$gone"
+is "$STATUS" 200 "DELETE q14: 200"
+is "$(sqlite3 "$T/db" "SELECT count(*) FROM folds WHERE shape_id = '$gone'")" 0 "its stored folds are gone with it"
 done_testing
