@@ -678,6 +678,9 @@ ah_swap(nn_ahead *a, size_t i, size_t j)
 static void
 ah_push(nn_ahead *a, size_t x, double key)
 {
+    if (a->nh == a->c->nc) {
+        return; /* cannot happen (once per candidate); the staged search would compute it */
+    }
     size_t i = a->nh++;
     a->hx[i] = x;
     a->hk[i] = key;

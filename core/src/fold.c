@@ -612,7 +612,7 @@ sl2_fold_pack(const sl2_fold *f, int depth, int leaf, void **data, size_t *size,
         return SL2_ERR(err, SL2_EINVAL, NULL, "sl2_fold_pack: no fold, or depth %d < 0 or leaf %d < 1",
                        depth, leaf);
     }
-    uint32_t depths = (uint32_t)(depth + 1 < f->depths ? depth + 1 : f->depths);
+    uint32_t depths = depth >= f->depths - 1 ? (uint32_t)f->depths : (uint32_t)depth + 1;
     size_t dim = (size_t)f->dim, clusters = f->depth_off[depths];
     size_t nodes = kept_nodes(f, 0, (uint32_t)leaf);
     size_t total = PACK_HEADER + 8 * (depths + 1) + 8 * clusters * (dim + 2) + 4 * nodes * (2 * dim + 2);
@@ -672,8 +672,8 @@ sl2_fold_pack(const sl2_fold *f, int depth, int leaf, void **data, size_t *size,
 
 /* The kept tree must be a proper preorder tree (every node reached once,
  * in index order, children's counts adding up) no deeper than the bound's
- * stack allows; returns the next index expected, or 0 on a defect
- * (*what says which node). */
+ * stack allows; returns the next index expected, or 0 on a defect (*bad
+ * says at which node). */
 static uint32_t
 check_tree(const sl2_fold *f, uint32_t i, int depth, uint32_t *bad)
 {

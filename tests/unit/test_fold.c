@@ -321,6 +321,20 @@ test_pack_errors(const synth_shape *A)
     unsigned char *b = blob, *c = malloc(size);
     sl2_fold *f = (sl2_fold *)1;
 
+    void *x = (void *)1, *y = NULL, *z = NULL;
+    size_t xs = 1, ys = 0, zs = 0;
+    sl2_error_clear(&err);
+    tap_ok(sl2_fold_pack(fa, -1, 8, &x, &xs, &err) == SL2_EINVAL && x == NULL && xs == 0,
+           "packing at depth -1 is refused");
+    tap_str(err.message, "sl2_fold_pack: no fold, or depth -1 < 0 or leaf 8 < 1", "its message");
+    sl2_error_clear(&err);
+    tap_ok(sl2_fold_pack(fa, 2147483647, 8, &y, &ys, &err) == SL2_OK &&
+               sl2_fold_pack(fa, SL2_FOLD_MAX_DEPTH, 8, &z, &zs, &err) == SL2_OK && ys == zs &&
+               memcmp(y, z, ys) == 0,
+           "a depth past the deepest kept level packs every cluster level, as the deepest does");
+    free(y);
+    free(z);
+
     sl2_error_clear(&err);
     tap_ok(sl2_fold_unpack(b, size - 1, &f, &err) == SL2_EFORMAT && f == NULL, "a truncated blob is refused");
     char want[160];
