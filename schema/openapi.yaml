@@ -395,6 +395,12 @@ paths:
                   workers_busy: {type: integer}
                   k_max: {type: integer}
                   max_n: {type: integer}
+                  folds:
+                    type: object
+                    description: 'the coarse folds stored for the nearest bounds (config fold_store_n): `stored` shapes have one at n (the background pass folds the others; compare with shapes.ready)'
+                    properties:
+                      n: {type: integer}
+                      stored: {type: integer}
         '503': {$ref: '#/components/responses/Error'}
   /metrics:
     get:

@@ -87,6 +87,25 @@ folds_insert(db *d, const char *id, int n, const void *blob, size_t size)
     return rc == SQLITE_DONE ? SQLITE_OK : rc;
 }
 
+long
+folds_stored(db *d)
+{
+    int depth, leaf;
+    pack_levels(&depth, &leaf);
+    sqlite3_stmt *st = db_stmt(d, "SELECT count(*) FROM folds WHERE n = ? AND version = ? AND depth = ? "
+                                  "AND leaf = ?");
+    if (!st) {
+        return -1;
+    }
+    sqlite3_bind_int(st, 1, g_cfg.fold_store_n);
+    sqlite3_bind_int(st, 2, (int)SL2_FOLD_VERSION);
+    sqlite3_bind_int(st, 3, depth);
+    sqlite3_bind_int(st, 4, leaf);
+    long count = sqlite3_step(st) == SQLITE_ROW ? (long)sqlite3_column_int64(st, 0) : -1;
+    sqlite3_reset(st);
+    return count;
+}
+
 /* The background pass walks the eigen rows once in rowid order (so a
  * database of many shapes costs one scan, not one per shape), folding
  * those without a current fold; a kick starts it again from the first. */

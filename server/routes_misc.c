@@ -22,13 +22,16 @@ route_health(req *r)
         http_error(r, 503, "unavailable", "database", "the database is not answering; retry later");
         return;
     }
-    json_t *j = json_pack("{s:s,s:s,s:i,s:{s:I,s:I,s:I,s:I},s:I,s:i,s:i,s:i,s:i}", "status", "ok",
+    long folds = folds_stored(d);
+    json_t *j = json_pack("{s:s,s:s,s:i,s:{s:I,s:I,s:I,s:I},s:I,s:i,s:i,s:i,s:i,s:{s:i,s:I}}",
+                          "status", "ok",
                           "version", SPECL2D_VERSION, "schema_version", schema_migration_count,
                           "shapes", "queued", (json_int_t)counts[0], "computing",
                           (json_int_t)counts[1], "ready", (json_int_t)counts[2], "failed",
                           (json_int_t)counts[3], "queue_depth", (json_int_t)pool_queue_depth(),
                           "workers", g_cfg.workers, "workers_busy", pool_active(), "k_max",
-                          g_cfg.k_max, "max_n", g_cfg.max_n);
+                          g_cfg.k_max, "max_n", g_cfg.max_n, "folds", "n", g_cfg.fold_store_n,
+                          "stored", (json_int_t)(folds > 0 ? folds : 0));
     http_reply_json(r, 200, j);
 }
 

@@ -262,6 +262,8 @@ int folds_load(db *d, const char *id, int n, sl2_fold **out);
 /* Background: fold one ready shape that has no stored fold at
  * fold_store_n; false when there is none left. */
 bool folds_backfill_one(db *d);
+/* Shapes with a usable stored fold at fold_store_n (-1: the database failed). */
+long folds_stored(db *d);
 /* A shape may need folding again (its fold was damaged or not stored). */
 void folds_backfill_kick(void);
 
