@@ -102,8 +102,10 @@ run_one_eigen(db *d)
     if (s == SL2_OK) {
         s = pipeline_eigen(m, stop_progress, NULL, &blob, &blob_size, &e, &solve_s, &err);
     }
-    /* the packed fold for the nearest bounds (folds.c), stored with it */
+    /* the packed fold for the nearest bounds (folds.c), stored with it; if
+     * that fails, the background pass tries again once this commits */
     void *fblob = NULL;
+    bool refold = g_cfg.fold_store_n > 0;
     size_t fsize = 0;
     int fn = 0;
     if (s == SL2_OK && g_cfg.fold_store_n > 0) {
@@ -165,11 +167,13 @@ run_one_eigen(db *d)
             ok = sqlite3_step(st) == SQLITE_DONE;
             sqlite3_reset(st);
         }
-        if (ok && fblob && folds_insert(d, id, fn, fblob, fsize) != SQLITE_OK) {
-            /* not worth losing the eigen-system for: the background pass retries */
-            log_msg(LOG_WARN, "storing the fold of %s: %s (folded again in the background)", id,
-                    db_errmsg(d));
-            folds_backfill_kick();
+        if (ok && fblob) {
+            /* a failure is not worth losing the eigen-system for */
+            refold = folds_insert(d, id, fn, fblob, fsize) != SQLITE_OK;
+            if (refold) {
+                log_msg(LOG_WARN, "storing the fold of %s: %s (folded again in the background)", id,
+                        db_errmsg(d));
+            }
         }
     }
     int changed = 0;
@@ -196,6 +200,9 @@ run_one_eigen(db *d)
     metrics_eigen_done(ok, now_s() - t0);
     if (ok && changed == 1) {
         log_msg(LOG_INFO, "eigen-system of %s: %zu pairs in %.3f s", id, count, solve_s);
+        if (refold) {
+            folds_backfill_kick();
+        }
         pool_kick(); /* jobs may be waiting for it */
     } else if (!ok) {
         shape_set_status(d, id, "queued", NULL, NULL);
