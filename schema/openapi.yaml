@@ -406,7 +406,7 @@ paths:
     get:
       tags: [operations]
       summary: Prometheus text exposition
-      description: requests by route, method and status; latency histograms; queue depth; cache hits; shapes stored by status; eigen-system counters
+      description: requests by route, method and status; latency histograms; queue depth; cache hits; shapes stored by status; shapes with a stored fold (specl2d_folds_stored{n}); eigen-system counters
       responses:
         '200':
           description: ok

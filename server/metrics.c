@@ -7,6 +7,7 @@
  * specl2d_distance_cache_{hits,misses}_total    SQLite distance cache
  * specl2d_shape_cache_{hits,misses}_total       in-memory shape cache
  * specl2d_shapes{status}                        shapes stored
+ * specl2d_folds_stored{n}                       shapes with a stored fold at fold_store_n
  * specl2d_eigen_{computed,failed}_total, specl2d_eigen_seconds_total
  * All counters are relaxed atomics: exact totals, no ordering promises.
  */
@@ -207,6 +208,12 @@ metrics_render(db *d, size_t *len)
         if (st) {
             sqlite3_reset(st);
         }
+    }
+    long folds = d ? folds_stored(d) : -1;
+    if (folds >= 0) {
+        put(&b, "# HELP specl2d_folds_stored Shapes with a stored fold for the nearest bounds (at n = fold_store_n).\n");
+        put(&b, "# TYPE specl2d_folds_stored gauge\nspecl2d_folds_stored{n=\"%d\"} %ld\n", g_cfg.fold_store_n,
+            folds);
     }
     put(&b, "# HELP specl2d_background_queued Background work waiting or running.\n");
     put(&b, "# TYPE specl2d_background_queued gauge\n");

@@ -300,6 +300,8 @@ start_daemon
 check "fold_store_n = 15: the background pass folds every stored shape at n = 15" wait_folds 15 "${#IDS[@]}"
 req GET /v1/health
 check "health reports the stored folds at n = 15" jq -e --argjson c "${#IDS[@]}" '.folds == {"n": 15, "stored": $c}' "$T/body"
+req GET /metrics
+check "and so does /metrics" grep -q "^specl2d_folds_stored{n=\"15\"} ${#IDS[@]}\$" "$T/body"
 q="${IDS[12]}"
 check_query "stored folds, fbs n=15 q12" "$q" 3 15 ""
 cp "$T/nn.json" "$T/sf.json"
