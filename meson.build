@@ -59,6 +59,17 @@ if data_dir == ''
   endif
 endif
 
+# Fuzzing (tests/fuzz/fuzz_read.c says how to run it): coverage for every
+# target, the fuzzer's main only for the fuzz targets.
+if get_option('fuzz')
+  if cc.get_id() != 'clang'
+    error('-Dfuzz=true needs clang (CC=clang meson setup ...): libFuzzer is part of clang')
+  endif
+  # clang does not honour bvh.c's GCC pragma for the 4-wide vectors' ABI note
+  add_project_arguments('-fsanitize=fuzzer-no-link', cc.get_supported_arguments('-Wno-psabi'),
+                        language: 'c')
+endif
+
 subdir('core')
 subdir('clients')
 if get_option('server')
@@ -67,6 +78,9 @@ endif
 if get_option('tests')
   subdir('tests')
   subdir('bench')
+endif
+if get_option('fuzz')
+  subdir('tests/fuzz')
 endif
 
 summary({
@@ -78,5 +92,6 @@ summary({
 summary({
   'server (specl2d)': get_option('server'),
   'tests': get_option('tests'),
+  'fuzz targets': get_option('fuzz'),
   'shared data': data_dir,
 }, section: 'Configuration')
