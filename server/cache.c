@@ -12,7 +12,9 @@
  * Locking: g.mu guards the hash table, the LRU list and g.bytes; b->mu
  * guards b->emb[] and b->fold[] (so one thread builds an embedding while
  * others wait for it). Mesh and eigen-system are immutable and read without
- * locks.
+ * locks. Lock order: b->mu, then g.mu (bundle_grew under b->mu), never the
+ * other way round (ThreadSanitizer found cache_peek_fold's first version
+ * taking b->mu under g.mu).
  */
 #include <pthread.h>
 #include <stdio.h>
@@ -367,19 +369,28 @@ cache_peek_fold(const char *id, int n)
     if (n < 1 || n > SL2_MAX_DIM) {
         return NULL;
     }
+    /* b->mu is never taken under g.mu: bundle_fold holds b->mu and then
+     * takes g.mu (bundle_grew), so the other order could deadlock */
     pthread_mutex_lock(&g.mu);
     bundle *b = lookup_locked(id);
     if (b) {
-        pthread_mutex_lock(&b->mu);
-        bool has = b->fold[n] != NULL;
-        pthread_mutex_unlock(&b->mu);
-        if (has) {
-            atomic_fetch_add(&b->refs, 1);
-            lru_unlink(b);
-            lru_push(b);
-        } else {
-            b = NULL;
-        }
+        atomic_fetch_add(&b->refs, 1);
+    }
+    pthread_mutex_unlock(&g.mu);
+    if (!b) {
+        return NULL;
+    }
+    pthread_mutex_lock(&b->mu);
+    bool has = b->fold[n] != NULL;
+    pthread_mutex_unlock(&b->mu);
+    if (!has) {
+        bundle_unref(b);
+        return NULL;
+    }
+    pthread_mutex_lock(&g.mu);
+    if (b->cached) { /* not evicted meanwhile */
+        lru_unlink(b);
+        lru_push(b);
     }
     pthread_mutex_unlock(&g.mu);
     return b;
