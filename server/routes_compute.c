@@ -576,12 +576,11 @@ nn_fold_record(nn_ctx *c, size_t x, int level, double value)
     }
 }
 
-/* Candidate x's folded bound at fold level `level` (ob: x's bundle),
- * recorded for the memo; false when a fold cannot be built (ferr says
- * why). Thread-safe for distinct x. */
+/* The folded bound at fold level `level` against a candidate's bundle
+ * ob (its fold built on first use); false when a fold cannot be built
+ * (ferr says why). Records nothing: thread-safe. */
 static bool
-nn_fold_bound(nn_ctx *c, bundle *ob, size_t x, int level, double cutoff, double *value,
-              sl2_error *ferr)
+nn_bound_of(nn_ctx *c, bundle *ob, int level, double cutoff, double *value, sl2_error *ferr)
 {
     const sl2_fold *fq = bundle_fold(c->qb, c->q.n, ferr);
     const sl2_fold *fx = fq ? bundle_fold(ob, c->q.n, ferr) : NULL;
@@ -589,6 +588,18 @@ nn_fold_bound(nn_ctx *c, bundle *ob, size_t x, int level, double cutoff, double 
         return false;
     }
     *value = sl2_fold_bound(fq, fx, FOLD_LEVELS[level].depth, FOLD_LEVELS[level].leaf, cutoff);
+    return true;
+}
+
+/* nn_bound_of for candidate x, recorded for the memo. Thread-safe for
+ * distinct x. */
+static bool
+nn_fold_bound(nn_ctx *c, bundle *ob, size_t x, int level, double cutoff, double *value,
+              sl2_error *ferr)
+{
+    if (!nn_bound_of(c, ob, level, cutoff, value, ferr)) {
+        return false;
+    }
     nn_fold_record(c, x, level, *value);
     return true;
 }
@@ -754,11 +765,8 @@ ah_run(void *arg)
         if (cache_get(d, c->c[x].id, &ob, &e) == 0) {
             sl2_error ferr;
             sl2_error_clear(&ferr);
-            const sl2_fold *fq = bundle_fold(c->qb, c->q.n, &ferr);
-            const sl2_fold *fx = fq ? bundle_fold(ob, c->q.n, &ferr) : NULL;
-            if (fx) {
-                a->val[x] = sl2_fold_bound(fq, fx, FOLD_LEVELS[AHEAD_LEVEL].depth,
-                                           FOLD_LEVELS[AHEAD_LEVEL].leaf, cutoff);
+            /* not recorded here: the staged search records what it takes */
+            if (nn_bound_of(c, ob, AHEAD_LEVEL, cutoff, &a->val[x], &ferr)) {
                 done = 2;
             }
             bundle_unref(ob);
@@ -1003,22 +1011,18 @@ prefold_run(void *arg)
         bundle *ob = NULL;
         apierr e;
         memset(&e, 0, sizeof e);
-        double sv;
-        if (nn_stored_bound(c, d, x, 0, INFINITY, &sv)) {
-            p->lower[x] = fmax(p->lower[x], sv);
+        double v;
+        sl2_error ferr;
+        sl2_error_clear(&ferr);
+        /* x is this thread's alone until the join */
+        bool got = nn_stored_bound(c, d, x, 0, INFINITY, &v) ||
+                   (cache_get(d, c->c[x].id, &ob, &e) == 0 &&
+                    nn_fold_bound(c, ob, x, 0, INFINITY, &v, &ferr));
+        bundle_unref(ob);
+        if (got) {
+            p->lower[x] = fmax(p->lower[x], v);
             p->start[x] = 1;
             atomic_fetch_add(&p->done, 1);
-        } else if (cache_get(d, c->c[x].id, &ob, &e) == 0) {
-            sl2_error ferr;
-            sl2_error_clear(&ferr);
-            double v;
-            /* x is this thread's alone until the join */
-            if (nn_fold_bound(c, ob, x, 0, INFINITY, &v, &ferr)) {
-                p->lower[x] = fmax(p->lower[x], v);
-                p->start[x] = 1;
-                atomic_fetch_add(&p->done, 1);
-            }
-            bundle_unref(ob);
         }
         if (http_progress(c->r, 0) != 0) {
             atomic_store(&p->stop, 1); /* the staged search answers 504; the memo keeps these */
