@@ -70,6 +70,12 @@ bundle_free(bundle *b)
 }
 
 void
+bundle_ref(bundle *b)
+{
+    atomic_fetch_add(&b->refs, 1);
+}
+
+void
 bundle_unref(bundle *b)
 {
     if (b && atomic_fetch_sub(&b->refs, 1) == 1) {

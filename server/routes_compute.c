@@ -118,8 +118,8 @@ cache_store(db *d, const char *a, const char *b, const dist_req *q, const sl2_di
  * never cached. */
 static int
 compute_bundles_cut(db *d, bundle *ba, bundle *bb, const char *ida, const char *idb,
-                    const dist_req *q, double cutoff, int threads, sl2_progress_fn progress,
-                    void *user, dist_out *out, apierr *e)
+                    const dist_req *q, double cutoff, int threads, const sl2_index *ia,
+                    sl2_progress_fn progress, void *user, dist_out *out, apierr *e)
 {
     double t0 = now_s();
     sl2_error err;
@@ -144,6 +144,7 @@ compute_bundles_cut(db *d, bundle *ba, bundle *bb, const char *ida, const char *
     o.progress = progress;
     o.progress_user = user;
     o.cutoff = cutoff;
+    o.index_a = ia;
     memset(out, 0, sizeof *out);
     if (sl2_distance(ea, eb, &o, &out->res, &err) != SL2_OK) {
         if (err.code == SL2_EINVAL) {
@@ -166,16 +167,58 @@ compute_distance_bundles(db *d, bundle *ba, bundle *bb, const char *ida, const c
                          const dist_req *q, sl2_progress_fn progress, void *user, dist_out *out,
                          apierr *e)
 {
-    return compute_bundles_cut(d, ba, bb, ida, idb, q, INFINITY, g_cfg.distance_threads, progress,
-                               user, out, e);
+    return compute_bundles_cut(d, ba, bb, ida, idb, q, INFINITY, g_cfg.distance_threads, NULL,
+                               progress, user, out, e);
 }
 
 /* compute_distance() with a certified cutoff (INFINITY: none): a cached
  * value is returned as it is (exact); a search proven above the cutoff
  * answers a lower bound, which is not cached. */
+void
+held_index_release(held_index *h)
+{
+    sl2_index_free(h->ix);
+    bundle_unref(h->b);
+    memset(h, 0, sizeof *h);
+}
+
+/* h's index of shape id at (n, n0), built (with its bundle held) when h
+ * holds another one or none; NULL when it cannot be built (the search
+ * then builds what it needs itself). *ba: h's bundle, referenced. */
+static const sl2_index *
+held_index_get(held_index *h, db *d, const char *id, int n, int n0, bundle **ba, apierr *e,
+               bool *failed)
+{
+    *failed = false;
+    if (h->ix && h->n == n && h->n0 == n0 && strcmp(h->id, id) == 0) {
+        bundle_ref(h->b);
+        *ba = h->b;
+        return h->ix;
+    }
+    held_index_release(h);
+    if (cache_get(d, id, ba, e) != 0) {
+        *failed = true;
+        return NULL;
+    }
+    sl2_error err;
+    sl2_error_clear(&err);
+    const sl2_embed *em = bundle_embed(*ba, n, &err);
+    sl2_index *ix = NULL;
+    if (!em || sl2_index_build(em, n, n0, &ix, &err) != SL2_OK) {
+        return NULL; /* the search reports what is wrong, or does without */
+    }
+    bundle_ref(*ba);
+    h->b = *ba;
+    h->ix = ix;
+    h->n = n;
+    h->n0 = n0;
+    snprintf(h->id, sizeof h->id, "%s", id);
+    return ix;
+}
+
 static int
-compute_distance_cut(db *d, const dist_req *q, double cutoff, sl2_progress_fn progress, void *user,
-                     dist_out *out, apierr *e)
+compute_distance_cut(db *d, const dist_req *q, double cutoff, held_index *h,
+                     sl2_progress_fn progress, void *user, dist_out *out, apierr *e)
 {
     double t0 = now_s();
     if (cache_lookup(d, q, out)) {
@@ -183,7 +226,14 @@ compute_distance_cut(db *d, const dist_req *q, double cutoff, sl2_progress_fn pr
         return 0;
     }
     bundle *ba = NULL, *bb = NULL;
-    if (cache_get(d, q->a, &ba, e) != 0) {
+    const sl2_index *ia = NULL;
+    bool failed = false;
+    if (h) {
+        ia = held_index_get(h, d, q->a, q->n, q->n0, &ba, e, &failed);
+    } else {
+        failed = cache_get(d, q->a, &ba, e) != 0;
+    }
+    if (failed) {
         strncpy(e->where, "a", sizeof e->where);
         return -1;
     }
@@ -193,8 +243,8 @@ compute_distance_cut(db *d, const dist_req *q, double cutoff, sl2_progress_fn pr
         return -1;
     }
     double load_s = now_s() - t0;
-    int rc = compute_bundles_cut(d, ba, bb, q->a, q->b, q, cutoff, g_cfg.distance_threads, progress,
-                                 user, out, e);
+    int rc = compute_bundles_cut(d, ba, bb, q->a, q->b, q, cutoff, g_cfg.distance_threads, ia,
+                                 progress, user, out, e);
     bundle_unref(ba);
     bundle_unref(bb);
     out->load_s = load_s;
@@ -206,7 +256,14 @@ int
 compute_distance(db *d, const dist_req *q, sl2_progress_fn progress, void *user, dist_out *out,
                  apierr *e)
 {
-    return compute_distance_cut(d, q, INFINITY, progress, user, out, e);
+    return compute_distance_cut(d, q, INFINITY, NULL, progress, user, out, e);
+}
+
+int
+compute_distance_held(db *d, const dist_req *q, held_index *h, sl2_progress_fn progress,
+                      void *user, dist_out *out, apierr *e)
+{
+    return compute_distance_cut(d, q, INFINITY, h, progress, user, out, e);
 }
 
 static json_t *
@@ -384,7 +441,7 @@ distance_work(req *r, bool canceled)
     }
     dist_out o;
     apierr e;
-    if (compute_distance_cut(d, &p->q, p->cutoff, http_progress, r, &o, &e) != 0) {
+    if (compute_distance_cut(d, &p->q, p->cutoff, NULL, http_progress, r, &o, &e) != 0) {
         http_reply_err(r, &e);
         return;
     }
@@ -537,6 +594,9 @@ typedef struct nn_ctx {
     int dims[NN_MAX_LEVELS];     /* levels folds ..: the exhaustive d_m */
     atomic_size_t stored_folds;  /* folded bounds from stored folds (folds.c) */
     struct nn_ahead *ah;         /* look-ahead of the first level that needs whole folds, or NULL */
+    sl2_index *qix;              /* the query's index for its full searches (built at the second) */
+    bool qix_tried;
+    int full_runs;               /* full searches started */
     size_t ahead_used;           /* bounds of that level the look-ahead computed */
     pending_dist pend[NN_FLUSH]; /* computed, not yet cached */
     int npend;
@@ -937,8 +997,20 @@ nn_level(void *user, size_t x, int level, double cutoff, double *value, bool *ab
     }
     if (rc == 0) {
         ah_pause(c, true); /* the search takes every thread */
-        rc = compute_bundles_cut(c->d, c->qb, ob, NULL, NULL, &q, cutoff, c->threads, http_progress,
-                                 c->r, &o, &c->e);
+        if (level == c->levels && !c->qix_tried && c->full_runs++ > 0) {
+            /* the query's hierarchy, once for all its full searches from
+             * the second on (an attempt with one search builds nothing
+             * more than before it, which matters under a short deadline) */
+            c->qix_tried = true;
+            sl2_error ierr;
+            sl2_error_clear(&ierr);
+            const sl2_embed *qe = bundle_embed(c->qb, q.n, &ierr);
+            if (qe) {
+                sl2_index_build(qe, q.n, q.n0, &c->qix, &ierr);
+            }
+        }
+        rc = compute_bundles_cut(c->d, c->qb, ob, NULL, NULL, &q, cutoff, c->threads,
+                                 level == c->levels ? c->qix : NULL, http_progress, c->r, &o, &c->e);
         ah_pause(c, false);
         bundle_unref(ob);
     }
@@ -1409,6 +1481,8 @@ nearest_work(req *r, bool canceled)
         sl2_status s = sl2_knn_staged_cut(nc, c->levels, lower, start, k, nn_level, c, idx, val,
                                           calls, &kres, &err);
         ah_stop(c);
+        sl2_index_free(c->qix);
+        c->qix = NULL;
         calls[0] += pre; /* the first level's calls, wherever they ran */
         if (c->fold_level) {
             memo_save(c);

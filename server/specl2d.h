@@ -228,6 +228,7 @@ typedef struct bundle bundle;
  * 404 (unknown), 409 (not ready / failed) or 500 in e. */
 int cache_get(db *d, const char *id, bundle **out, apierr *e);
 void bundle_unref(bundle *b);
+void bundle_ref(bundle *b); /* another reference to a bundle already held */
 const sl2_mesh *bundle_mesh(const bundle *b);
 const sl2_eigen *bundle_eigen(const bundle *b);
 /* Embedding of dimension n (built once, then shared). NULL with err. */
@@ -388,6 +389,19 @@ typedef struct dist_out {
 } dist_out;
 int compute_distance(db *d, const dist_req *q, sl2_progress_fn progress, void *user,
                      dist_out *out, apierr *e);
+/* A run of distances that share their first shape (a matrix job's row)
+ * holds that shape's sl2_index (and bundle) between calls: */
+typedef struct held_index {
+    char id[65];
+    int n, n0;
+    bundle *b;
+    sl2_index *ix;
+} held_index; /* zero-initialised: holds nothing */
+/* compute_distance() with q->a's index kept in h (built when h holds
+ * another); the same result bits */
+int compute_distance_held(db *d, const dist_req *q, held_index *h, sl2_progress_fn progress,
+                          void *user, dist_out *out, apierr *e);
+void held_index_release(held_index *h);
 /* the same between two bundles already loaded (no cache read); stores the
  * result in the cache when ids are given */
 int compute_distance_bundles(db *d, bundle *ba, bundle *bb, const char *ida, const char *idb,

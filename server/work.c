@@ -376,6 +376,7 @@ static void
 job_pairs(jobrun *r, db *d, bool progress)
 {
     double last_update = 0;
+    held_index row = {0}; /* the row's shape: its hierarchy once per row, not per pair */
     pthread_mutex_lock(&r->mu);
     size_t i, j;
     while (d && r->D && job_take(r, &i, &j)) {
@@ -386,7 +387,7 @@ job_pairs(jobrun *r, db *d, bool progress)
         dist_out o;
         apierr e;
         double tp = now_s();
-        int rc = compute_distance(d, &q, job_progress, &g_run.slot[r->slot].cancel, &o, &e);
+        int rc = compute_distance_held(d, &q, &row, job_progress, &g_run.slot[r->slot].cancel, &o, &e);
         double t = now_s();
         pthread_mutex_lock(&r->mu);
         if (rc != 0) {
@@ -415,6 +416,7 @@ job_pairs(jobrun *r, db *d, bool progress)
         }
     }
     pthread_mutex_unlock(&r->mu);
+    held_index_release(&row);
 }
 
 static void *

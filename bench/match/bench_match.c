@@ -16,6 +16,9 @@
  *    vertices and to the number of sign vectors each search considers
  *    (FBS: sum over bands of 2^width = 80; exhaustive: 2^15). The sampled
  *    distances are compared with sl2_map's, which must agree exactly.
+ * Then FBS again with the first surface's sl2_index built beforehand (as a
+ * nearest query or a matrix job's row reuses it), which must give the same
+ * bits.
  * Prints one line per measurement and a summary table with the ratios
  * (scan time / search time; the scan runs on one thread, so its wall and
  * CPU times agree; the search uses T threads: "wall" compares elapsed
@@ -237,6 +240,40 @@ main(int argc, char **argv)
         qsort(t, (size_t)runs, sizeof(double), bench_cmp_double);
         qsort(tc, (size_t)runs, sizeof(double), bench_cmp_double);
         double fbs_med = t[runs / 2], fbs_cpu = tc[runs / 2];
+
+        /* the same with A's index built beforehand (what a nearest query
+         * or a matrix row reuses over its distances): the same bits */
+        {
+            double i0 = bench_wall_s();
+            sl2_index *ia = NULL;
+            if (sl2_index_build(A.emb, n, n0, &ia, &err) != SL2_OK) {
+                die("index", &err);
+            }
+            double ib = bench_wall_s() - i0;
+            sl2_distance_opts oi = o;
+            oi.index_a = ia;
+            double ti[100], tb[100];
+            for (int k = 0; k < runs; k++) {
+                sl2_distance_result ri;
+                double t0 = bench_wall_s();
+                if (sl2_distance(A.emb, B.emb, &oi, &ri, &err) != SL2_OK) {
+                    die("distance with index", &err);
+                }
+                ti[k] = bench_wall_s() - t0;
+                tb[k] = ri.build_s;
+                if (ri.distance != r.distance || ri.signs != r.signs || ri.ab != r.ab || ri.ba != r.ba) {
+                    fprintf(stderr, "bench_match: the index changed the result (%.17g against %.17g)\n", ri.distance,
+                            r.distance);
+                    return 1;
+                }
+            }
+            qsort(ti, (size_t)runs, sizeof(double), bench_cmp_double);
+            qsort(tb, (size_t)runs, sizeof(double), bench_cmp_double);
+            printf("  with A's index (built once in %.4f s, %.1f MB): FBS d_%d median %.4f s wall (build %.4f) against "
+                   "%.4f s (%.2fx), the same bits\n",
+                   ib, (double)sl2_index_bytes(ia) / 1e6, n, ti[runs / 2], tb[runs / 2], fbs_med, fbs_med / ti[runs / 2]);
+            sl2_index_free(ia);
+        }
 
         /* plain scan at the FBS signs, checked against sl2_map */
         double *da = malloc(na * sizeof(double)), *db = malloc(nb * sizeof(double));

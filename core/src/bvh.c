@@ -517,10 +517,12 @@ sl2i_bvh_build(const double *pts, size_t nv, int stride, int n, const int32_t *f
     b->vid = sl2i_malloc_array(nf, 3 * sizeof(int32_t));
     b->box = sl2i_malloc_array(b->nnodes, b->bstride * sizeof(double));
     b->node = sl2i_malloc_array(b->nnodes, 2 * sizeof(int32_t));
+    b->rng = sl2i_malloc_array(b->nnodes, 2 * sizeof(int32_t));
     cent = sl2i_malloc_array(nf, (size_t)n * sizeof(double));
     idx = sl2i_malloc_array(nf, sizeof(int32_t));
     double *kv = sl2i_malloc_array(nf, sizeof(double));
-    if (!b->geo || !b->gram || !b->face || !b->slot || !b->vid || !b->box || !b->node || !cent || !idx || !kv) {
+    if (!b->geo || !b->gram || !b->face || !b->slot || !b->vid || !b->box || !b->node || !b->rng || !cent || !idx ||
+        !kv) {
         sl2i_free(cent);
         sl2i_free(idx);
         sl2i_free(kv);
@@ -553,6 +555,17 @@ sl2i_bvh_build(const double *pts, size_t nv, int stride, int n, const int32_t *f
         gram_fill(b->gram + SL2I_GRAM * i, g, n, n);
     }
     fill_boxes(b);
+    /* slot range of every node, children (larger indices) before parents */
+    for (size_t nd = b->nnodes; nd-- > 0;) {
+        int32_t first = b->node[2 * nd], count = b->node[2 * nd + 1];
+        if (count > 0) {
+            b->rng[2 * nd] = first;
+            b->rng[2 * nd + 1] = first + count;
+        } else {
+            b->rng[2 * nd] = b->rng[2 * (size_t)first];
+            b->rng[2 * nd + 1] = b->rng[2 * (size_t)first + 3];
+        }
+    }
     sl2i_free(cent);
     sl2i_free(idx);
     sl2i_free(kv);
@@ -764,6 +777,16 @@ sl2i_bvh_view_init(const sl2i_bvh *b, int m, sl2i_bvh_view *v, sl2_error *err)
 sl2_status
 sl2i_bvh_view_reuse(const sl2i_bvh *b, int m, sl2i_bvh_view *v, sl2_error *err)
 {
+    sl2_status st = sl2i_bvh_view_alloc(b, m, false, v, err);
+    if (st == SL2_OK) {
+        sl2i_bvh_view_fill(b, v, 0, 1);
+    }
+    return st;
+}
+
+sl2_status
+sl2i_bvh_view_alloc(const sl2i_bvh *b, int m, bool exact, sl2i_bvh_view *v, sl2_error *err)
+{
     if (m < 1 || m > b->dim) {
         return SL2_ERR(err, SL2_EINTERNAL, NULL, "hierarchy of %d dimensions queried in %d", b->dim, m);
     }
@@ -778,36 +801,31 @@ sl2i_bvh_view_reuse(const sl2i_bvh *b, int m, sl2i_bvh_view *v, sl2_error *err)
         v->slab = NULL;
     }
     if (!v->slab) {
-        v->slab_cap = SL2I_SLAB(b->dim);
+        v->slab_cap = SL2I_SLAB(exact ? m : b->dim);
         v->slab = sl2i_malloc_big(b->nnodes, v->slab_cap * sizeof(double));
     }
-    int32_t *rng = sl2i_malloc_array(b->nnodes, 2 * sizeof(int32_t));
-    if (!v->gram || !v->slab || !rng) {
-        sl2i_free(rng);
+    if (!v->gram || !v->slab) {
         sl2i_bvh_view_free(v);
         return SL2_ENOMEM_ERR(err, "triangle Gram entries and slabs");
     }
-    for (size_t i = 0; i < b->nt; i++) {
+    return SL2_OK;
+}
+
+void
+sl2i_bvh_view_fill(const sl2i_bvh *b, sl2i_bvh_view *v, size_t part, size_t nparts)
+{
+    const int m = v->m;
+    for (size_t i = b->nt * part / nparts, e = b->nt * (part + 1) / nparts; i < e; i++) {
         gram_fill(v->gram + SL2I_GRAM * i, b->geo + i * b->gstride, b->dim, m);
     }
-    /* slot range of every node, children before parents */
-    for (size_t nd = b->nnodes; nd-- > 0;) {
-        int32_t first = b->node[2 * nd], count = b->node[2 * nd + 1];
-        if (count > 0) {
-            rng[2 * nd] = first;
-            rng[2 * nd + 1] = first + count;
-        } else {
-            rng[2 * nd] = rng[2 * (size_t)first];
-            rng[2 * nd + 1] = rng[2 * (size_t)first + 3];
-        }
+    for (size_t nd = b->nnodes * part / nparts, e = b->nnodes * (part + 1) / nparts; nd < e; nd++) {
+        const int32_t lo = b->rng[2 * nd], hi = b->rng[2 * nd + 1];
         double *sl = v->slab + nd * SL2I_SLAB(m);
         sl[SL2I_SLAB(m) - 1] = -1.0;
-        if (m >= 3 && rng[2 * nd + 1] - rng[2 * nd] <= SLAB_MAX) {
-            slab_fill(b, m, (size_t)rng[2 * nd], (size_t)rng[2 * nd + 1], sl);
+        if (m >= 3 && hi - lo <= SLAB_MAX) {
+            slab_fill(b, m, (size_t)lo, (size_t)hi, sl);
         }
     }
-    sl2i_free(rng);
-    return SL2_OK;
 }
 
 void
@@ -833,6 +851,7 @@ sl2i_bvh_destroy(sl2i_bvh *b)
     sl2i_free(b->vid);
     sl2i_free(b->box);
     sl2i_free(b->node);
+    sl2i_free(b->rng);
     sl2i_free(b);
 }
 

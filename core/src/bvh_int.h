@@ -27,6 +27,7 @@
 
 #include <stddef.h>
 #include <stdint.h>
+#include <stdbool.h>
 
 #include "sl2/embed.h" /* SL2_MAX_DIM */
 #include "sl2/error.h"
@@ -48,6 +49,7 @@ typedef struct sl2i_bvh {
     double *box;       /* bstride per node, per block: lo (4), hi (4) */
     int32_t *node;     /* 2 per node: (first, count); count > 0: leaf slots
                           [first, first+count); count == 0: children first, first+1 */
+    int32_t *rng;      /* 2 per node: the slots [lo, hi) of its triangles */
     double tol;        /* absolute distance tolerance for pruning */
     const double *pts; /* borrowed vertex coordinates (row stride `stride`) */
     int stride;
@@ -99,6 +101,14 @@ sl2_status sl2i_bvh_view_init(const sl2i_bvh *b, int m, sl2i_bvh_view *v, sl2_er
  * of the same tree, whose buffers it reuses (the search's levels, one
  * after another). On failure v is freed. */
 sl2_status sl2i_bvh_view_reuse(const sl2i_bvh *b, int m, sl2i_bvh_view *v, sl2_error *err);
+/* sl2i_bvh_view_reuse in two steps, so that several threads can fill one
+ * view: _alloc sizes v's buffers for m (on failure v is freed), then
+ * _fill(part, nparts) for part = 0 .. nparts-1, in any order and on any
+ * threads, fills its share of the slots and nodes. The same bits as
+ * sl2i_bvh_view_reuse for any nparts. exact: new slab buffers sized for
+ * m itself (a view kept for good), not for m = n (one to be reused). */
+sl2_status sl2i_bvh_view_alloc(const sl2i_bvh *b, int m, bool exact, sl2i_bvh_view *v, sl2_error *err);
+void sl2i_bvh_view_fill(const sl2i_bvh *b, sl2i_bvh_view *v, size_t part, size_t nparts);
 void sl2i_bvh_view_free(sl2i_bvh_view *v);
 
 /* As sl2i_bvh_nearest, in the first v->m coordinates (q has m entries). */

@@ -233,6 +233,8 @@ typedef struct vbuf {
 typedef struct level {
     int m, start;
     sl2i_bvh_view view[2]; /* the trees' Gram entries and slabs in m dimensions */
+    bool view_ready;       /* view[] built (or borrowed) */
+    bool view_borrowed[2]; /* view[d] belongs to an sl2_index */
     vbuf cur[2];        /* the last evaluation */
     vbuf ref[2];        /* the best complete sibling so far */
     bool have_ref;
@@ -268,6 +270,7 @@ typedef struct search {
     int n, nlev;
     level *lev;
     sl2i_bvh *tree[2];       /* tree[0] over b (queried by a), tree[1] over a; n dims */
+    const sl2_index *index[2]; /* index[d]: tree[d] and its views borrowed from it (or NULL) */
     pool pool;
     double *lb[2];           /* per-vertex lower bounds, current candidate */
     int32_t *order[2];       /* processing order, current candidate */
@@ -336,13 +339,17 @@ search_free(search *s)
         for (int k = 0; k < s->nlev; k++) {
             level *lv = &s->lev[k];
             for (int d = 0; d < 2; d++) {
-                sl2i_bvh_view_free(&lv->view[d]);
+                if (!lv->view_borrowed[d]) {
+                    sl2i_bvh_view_free(&lv->view[d]);
+                }
             }
         }
         sl2i_free(s->lev);
     }
     for (int d = 0; d < 2; d++) {
-        sl2i_bvh_destroy(s->tree[d]);
+        if (!s->index[d]) {
+            sl2i_bvh_destroy(s->tree[d]);
+        }
     }
     sl2i_free(s->arena);
 }
@@ -369,62 +376,266 @@ surface_point(const sl2_embed *t, int32_t f, double ss, double tt, int m, double
     }
 }
 
-/* The two directions' trees and views are independent: one per thread. */
+/* ------------------------------------------------------------- indexes */
+
+struct sl2_index {
+    const sl2_embed *e;
+    int n, n0;
+    sl2i_bvh *tree;
+    size_t tree_bytes;
+    int nview;
+    /* The levels' views (m ascending), each built by the first search that
+     * needs it, under mu; ready[k] (release/acquire) publishes view[k]
+     * to searches that read it without the lock. */
+    sl2i_bvh_view *view;
+    atomic_int *ready;
+    pthread_mutex_t mu;
+};
+
+/* The index's level of m dimensions, or -1 */
+static int
+index_level(const sl2_index *ix, int m)
+{
+    for (int i = 0; ix && i < ix->nview; i++) {
+        if (ix->view[i].m == m) {
+            return i;
+        }
+    }
+    return -1;
+}
+
+static sl2_status index_view_ready(sl2_index *ix, int k, pool *pl, sl2_error *err);
+
+/* Views are filled in VIEW_PARTS shares per thread, so that one view
+ * spreads over every thread (the shares are uneven: slab nodes cluster). */
+#define VIEW_PARTS 4
+
+typedef struct viewjob {
+    const sl2i_bvh *tree[2];
+    sl2i_bvh_view *view[2];
+    int nview;
+    size_t parts;
+} viewjob;
+
+static void
+view_item(void *ctx, size_t i)
+{
+    viewjob *j = ctx;
+    size_t v = i / j->parts;
+    sl2i_bvh_view_fill(j->tree[v], j->view[v], i % j->parts, j->parts);
+}
+
+/* Fill views v[0 .. nv-1] (allocated) of trees t[] on the pool. */
+static void
+fill_views(pool *pl, const sl2i_bvh *const *t, sl2i_bvh_view *const *v, int nv)
+{
+    viewjob j = {{NULL, NULL}, {NULL, NULL}, nv, (size_t)VIEW_PARTS * (size_t)pl->n};
+    for (int i = 0; i < nv; i++) {
+        j.tree[i] = t[i];
+        j.view[i] = v[i];
+    }
+    pool_for(pl, (size_t)nv * j.parts, view_item, &j);
+}
+
+/* ----------------------------------------------------------------- levels */
+
+/* The trees a search builds itself (a side without an index): one per
+ * thread. Each tree's pruning tolerance comes from its own surface, as in
+ * an sl2_index, so that a search gives the same bits either way. */
 typedef struct treejob {
     search *s;
-    level *lv;
-    level *prev; /* a finished level whose views' buffers lv takes over, or NULL */
+    int which[2];
+    int ntrees;
     sl2_status st[2];
     sl2_error err[2];
 } treejob;
 
 static void
-tree_item(void *ctx, size_t d)
+tree_item(void *ctx, size_t i)
 {
     treejob *j = ctx;
     search *s = j->s;
+    int d = j->which[i];
     const sl2_embed *t = s->emb[1 - d];
-    sl2_status st = SL2_OK;
-    if (!s->tree[d]) {
-        st = sl2i_bvh_build(t->points, t->nv, t->dim, s->n, t->faces, t->nf, s->scale, &s->tree[d], &j->err[d]);
-    }
-    if (st == SL2_OK) {
-        sl2i_bvh_view *v = &j->lv->view[d];
-        memset(v, 0, sizeof(*v));
-        if (j->prev) {
-            *v = j->prev->view[d];
-            memset(&j->prev->view[d], 0, sizeof(*v));
-        }
-        st = sl2i_bvh_view_reuse(s->tree[d], j->lv->m, v, &j->err[d]);
-    }
-    j->st[d] = st;
+    j->st[i] = sl2i_bvh_build(t->points, t->nv, t->dim, s->n, t->faces, t->nf, t->scale, &s->tree[d], &j->err[i]);
 }
 
 /* Build lv's views (and the trees, the first time); prev: a level that
- * is done with, whose view buffers are reused (NULL: none). */
+ * is done with, whose view buffers are reused (NULL: none). A side with an
+ * index borrows its tree and, where the index has one for lv->m, its view. */
 static sl2_status
 level_trees(search *s, level *lv, level *prev, sl2_error *err)
 {
-    if (lv->view[0].gram) {
+    if (lv->view_ready) {
         return SL2_OK;
     }
     double t0 = sl2i_now();
     treejob j;
     memset(&j, 0, sizeof(j));
     j.s = s;
-    j.lv = lv;
-    j.prev = prev;
-    pool_for(&s->pool, 2, tree_item, &j);
-    s->build_s += sl2i_now() - t0;
     for (int d = 0; d < 2; d++) {
-        if (j.st[d] != SL2_OK) {
-            if (err) {
-                *err = j.err[d];
+        if (!s->tree[d]) {
+            if (s->index[d]) {
+                s->tree[d] = s->index[d]->tree;
+            } else {
+                j.which[j.ntrees++] = d;
             }
-            return j.st[d];
         }
     }
+    if (j.ntrees > 0) {
+        pool_for(&s->pool, (size_t)j.ntrees, tree_item, &j);
+        for (int i = 0; i < j.ntrees; i++) {
+            if (j.st[i] != SL2_OK) {
+                if (err) {
+                    *err = j.err[i];
+                }
+                return j.st[i];
+            }
+        }
+    }
+    const sl2i_bvh *ft[2];
+    sl2i_bvh_view *fv[2];
+    int nfill = 0;
+    for (int d = 0; d < 2; d++) {
+        sl2i_bvh_view *v = &lv->view[d];
+        memset(v, 0, sizeof(*v));
+        int il = index_level(s->index[d], lv->m);
+        if (il >= 0) {
+            /* an index is read-only to its users; building a view it
+             * lacks is its own business (under its lock) */
+            sl2_status st = index_view_ready((sl2_index *)s->index[d], il, &s->pool, err);
+            if (st != SL2_OK) {
+                return st;
+            }
+            *v = s->index[d]->view[il];
+            lv->view_borrowed[d] = true;
+            continue;
+        }
+        if (prev && !prev->view_borrowed[d]) {
+            *v = prev->view[d];
+            memset(&prev->view[d], 0, sizeof(*v));
+        }
+        sl2_status st = sl2i_bvh_view_alloc(s->tree[d], lv->m, false, v, err);
+        if (st != SL2_OK) {
+            return st;
+        }
+        ft[nfill] = s->tree[d];
+        fv[nfill++] = v;
+    }
+    if (nfill > 0) {
+        fill_views(&s->pool, ft, fv, nfill);
+    }
+    lv->view_ready = true;
+    s->build_s += sl2i_now() - t0;
     return SL2_OK;
+}
+
+void
+sl2_index_free(sl2_index *ix)
+{
+    if (!ix) {
+        return;
+    }
+    for (int i = 0; i < ix->nview; i++) {
+        sl2i_bvh_view_free(&ix->view[i]);
+    }
+    sl2i_free(ix->view);
+    sl2i_free(ix->ready);
+    sl2i_bvh_destroy(ix->tree);
+    pthread_mutex_destroy(&ix->mu);
+    sl2i_free(ix);
+}
+
+size_t
+sl2_index_bytes(const sl2_index *ix)
+{
+    if (!ix) {
+        return 0;
+    }
+    size_t bytes = ix->tree_bytes;
+    for (int k = 0; k < ix->nview; k++) {
+        if (atomic_load_explicit(&ix->ready[k], memory_order_acquire)) {
+            bytes += ix->tree->nt * SL2I_GRAM * sizeof(double) + ix->tree->nnodes * ix->view[k].slab_cap * sizeof(double);
+        }
+    }
+    return bytes;
+}
+
+sl2_status
+sl2_index_build(const sl2_embed *e, int n, int n0, sl2_index **out, sl2_error *err)
+{
+    if (!out) {
+        return SL2_ERR(err, SL2_EINVAL, NULL, "sl2_index_build: NULL output");
+    }
+    *out = NULL;
+    if (!e) {
+        return SL2_ERR(err, SL2_EINVAL, NULL, "NULL embedding");
+    }
+    if (n < 1 || n > e->dim) {
+        return SL2_ERR(err, SL2_EINVAL, NULL, "n = %d is out of range; the embedding has %d dimensions (use 1 <= n <= %d)",
+                       n, e->dim, e->dim);
+    }
+    if (n0 < 1 || n0 > n) {
+        return SL2_ERR(err, SL2_EINVAL, NULL, "band width n0 = %d is out of range; use 1 <= n0 <= n = %d", n0, n);
+    }
+    sl2_index *ix = sl2i_calloc(1, sizeof(*ix));
+    if (!ix) {
+        return SL2_ENOMEM_ERR(err, "a surface index");
+    }
+    pthread_mutex_init(&ix->mu, NULL);
+    ix->e = e;
+    ix->n = n;
+    ix->n0 = n0;
+    int nl = (n + n0 - 1) / n0;
+    ix->view = sl2i_calloc((size_t)nl, sizeof(sl2i_bvh_view));
+    ix->ready = sl2i_calloc((size_t)nl, sizeof(atomic_int));
+    if (!ix->view || !ix->ready) {
+        sl2_index_free(ix);
+        return SL2_ENOMEM_ERR(err, "a surface index");
+    }
+    ix->nview = nl;
+    for (int k = 0; k < nl; k++) {
+        ix->view[k].m = (k + 1) * n0 < n ? (k + 1) * n0 : n;
+        atomic_init(&ix->ready[k], 0);
+    }
+    sl2_status st = sl2i_bvh_build(e->points, e->nv, e->dim, n, e->faces, e->nf, e->scale, &ix->tree, err);
+    if (st != SL2_OK) {
+        sl2_index_free(ix);
+        return st;
+    }
+    const sl2i_bvh *b = ix->tree;
+    ix->tree_bytes = sizeof(*ix) + (size_t)nl * (sizeof(sl2i_bvh_view) + sizeof(atomic_int)) + sizeof(*b) +
+                     b->nt * (b->gstride + SL2I_GRAM) * sizeof(double) + b->nt * 5 * sizeof(int32_t) +
+                     b->nnodes * (b->bstride * sizeof(double) + 4 * sizeof(int32_t));
+    *out = ix;
+    return SL2_OK;
+}
+
+/* Level k's view of ix, built on pl's threads by the first caller (the
+ * others wait for it, then read it without the lock). */
+static sl2_status
+index_view_ready(sl2_index *ixc, int k, pool *pl, sl2_error *err)
+{
+    if (atomic_load_explicit(&ixc->ready[k], memory_order_acquire)) {
+        return SL2_OK;
+    }
+    pthread_mutex_lock(&ixc->mu);
+    sl2_status st = SL2_OK;
+    if (!atomic_load_explicit(&ixc->ready[k], memory_order_relaxed)) {
+        sl2i_bvh_view *v = &ixc->view[k];
+        int m = v->m;
+        memset(v, 0, sizeof(*v));
+        if ((st = sl2i_bvh_view_alloc(ixc->tree, m, true, v, err)) == SL2_OK) {
+            const sl2i_bvh *ft[2] = {ixc->tree, ixc->tree};
+            sl2i_bvh_view *fv[2] = {v, v};
+            fill_views(pl, ft, fv, 1);
+            atomic_store_explicit(&ixc->ready[k], 1, memory_order_release);
+        } else {
+            v->m = m; /* failed (and freed): a later search tries again */
+        }
+    }
+    pthread_mutex_unlock(&ixc->mu);
+    return st;
 }
 
 /* ------------------------------------------------------------- evaluation */
@@ -1697,6 +1908,19 @@ sl2_distance(const sl2_embed *a, const sl2_embed *b, const sl2_distance_opts *op
         res->method = opts->method;
         return SL2_OK;
     }
+    const sl2_index *ix[2] = {opts->index_a, opts->index_b};
+    for (int i = 0; i < 2; i++) {
+        const char *which = i == 0 ? "index_a" : "index_b";
+        if (ix[i] && ix[i]->e != (i == 0 ? a : b)) {
+            return SL2_ERR(err, SL2_EINVAL, NULL,
+                           "opts.%s was built from another embedding than the %s surface's; build it from that one",
+                           which, i == 0 ? "first" : "second");
+        }
+        if (ix[i] && ix[i]->n != n) {
+            return SL2_ERR(err, SL2_EINVAL, NULL, "opts.%s was built for n = %d, but this search has n = %d; build it with n = %d",
+                           which, ix[i]->n, n, n);
+        }
+    }
     double t0 = sl2i_now();
     search s;
     /* Exhaustive search uses levels of at most 4 new signs: finer levels
@@ -1707,6 +1931,8 @@ sl2_distance(const sl2_embed *a, const sl2_embed *b, const sl2_distance_opts *op
     }
     s.progress = opts->progress;
     s.progress_user = opts->progress_user;
+    s.index[0] = ix[1]; /* tree[0] is over b */
+    s.index[1] = ix[0];
     if (opts->cutoff < INFINITY) {
         s.cutoff = opts->cutoff;
         s.cut_proof = margin_thr(&s, s.cutoff);

@@ -36,14 +36,21 @@ check "3 x 3 matrix" jq -e '.matrix | length == 3 and all(.[]; length == 3)' "$T
 check "zero diagonal" jq -e '[range(0;3) as $i | .matrix[$i][$i]] == [0,0,0]' "$T/body"
 check "symmetric" jq -e '[range(0;3) as $i | range(0;3) as $j | .matrix[$i][$j] == .matrix[$j][$i]] | all' "$T/body"
 cp "$T/body" "$T/job.json"
-bad=0
-for i in 0 1 2; do for j in 0 1 2; do
-    [ "$i" -lt "$j" ] || continue
-    req POST /v1/distance -d "{\"a\":\"${ids[$i]}\",\"b\":\"${ids[$j]}\",\"n\":6}"
-    [ "$(jbody .cached)" = true ] || bad=1
-    [ "$(jbody .distance)" = "$(jq -r ".matrix[$i][$j]" "$T/job.json")" ] || bad=1
-done; done
-ok $bad "matrix entries are the (cached) /v1/distance values"
+same_as_distance() { # same_as_distance CACHED MSG: every pair's /v1/distance is the matrix entry
+    local i j bad=0
+    for i in 0 1 2; do for j in 0 1 2; do
+        [ "$i" -lt "$j" ] || continue
+        req POST /v1/distance -d "{\"a\":\"${ids[$i]}\",\"b\":\"${ids[$j]}\",\"n\":6}"
+        [ "$(jbody .cached)" = "$1" ] || bad=1
+        [ "$(jbody .distance)" = "$(jq -r ".matrix[$i][$j]" "$T/job.json")" ] || bad=1
+    done; done
+    ok $bad "$2"
+}
+same_as_distance true "matrix entries are the (cached) /v1/distance values"
+# A job keeps its row shape's hierarchy (sl2_index) over the row; a
+# distance computed afresh, which builds its own, gives the same bits.
+sqlite3 "$T/db" "DELETE FROM distances WHERE n = 6"
+same_as_distance false "matrix entries equal /v1/distance computed afresh (without the row's index)"
 
 # The pairs of a job run side by side on job_threads threads (the default
 # above: one per CPU): 3 threads (one per pair, more than the CPUs) and 1

@@ -9,6 +9,7 @@
  *    vertex-permuted copies, thread-count independence, triangle
  *    inequality. */
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -641,8 +642,8 @@ ref_distance(const sl2_embed *a, const sl2_embed *b, int n, uint64_t *signs, dou
 }
 
 static sl2_distance_result
-dist_cut(const sl2_embed *a, const sl2_embed *b, int n, int n0, sl2_search method, int threads,
-         double cutoff)
+dist_ix(const sl2_embed *a, const sl2_embed *b, int n, int n0, sl2_search method, int threads, double cutoff,
+        const sl2_index *ia, const sl2_index *ib)
 {
     sl2_distance_opts o;
     sl2_distance_opts_init(&o);
@@ -651,6 +652,8 @@ dist_cut(const sl2_embed *a, const sl2_embed *b, int n, int n0, sl2_search metho
     o.method = method;
     o.threads = threads;
     o.cutoff = cutoff;
+    o.index_a = ia;
+    o.index_b = ib;
     sl2_distance_result r;
     sl2_error err;
     if (sl2_distance(a, b, &o, &r, &err) != SL2_OK) {
@@ -659,6 +662,13 @@ dist_cut(const sl2_embed *a, const sl2_embed *b, int n, int n0, sl2_search metho
         r.distance = NAN;
     }
     return r;
+}
+
+static sl2_distance_result
+dist_cut(const sl2_embed *a, const sl2_embed *b, int n, int n0, sl2_search method, int threads,
+         double cutoff)
+{
+    return dist_ix(a, b, n, n0, method, threads, cutoff, NULL, NULL);
 }
 
 static sl2_distance_result
@@ -1383,6 +1393,143 @@ test_errors(void)
     synth_shape_free(&A);
 }
 
+/* sl2_index: a prebuilt hierarchy gives the bits of the search that
+ * builds its own, on either side or both, for FBS, exhaustive search
+ * (whose levels the index may lack) and a cutoff; with one thread the
+ * statistics too (they follow the bounds, which a wrong view changes);
+ * two searches at once on one new index, which build its levels. */
+static bool
+same_bits(const sl2_distance_result *x, const sl2_distance_result *y, bool stats)
+{
+    bool v = x->distance == y->distance && x->ab == y->ab && x->ba == y->ba && x->signs == y->signs &&
+             x->above_cutoff == y->above_cutoff;
+    return v && (!stats || (x->sign_vectors == y->sign_vectors && x->pruned == y->pruned &&
+                            x->queries == y->queries && x->triangle_tests == y->triangle_tests &&
+                            x->deferred == y->deferred));
+}
+
+typedef struct ixjob {
+    const sl2_embed *a, *b;
+    const sl2_index *ib;
+    sl2_distance_result r;
+} ixjob;
+
+static void *
+ixjob_run(void *p)
+{
+    ixjob *j = p;
+    j->r = dist_ix(j->a, j->b, 12, 4, SL2_SEARCH_FBS, 2, INFINITY, NULL, j->ib);
+    return NULL;
+}
+
+static void
+test_index(void)
+{
+    synth_shape A, B;
+    synth_seed(71);
+    synth_shape_make(&A, synth_torus(30, 20, 0.2), 13, 12, NULL, NULL);
+    synth_shape_make(&B, synth_torus(28, 22, 0.3), 13, 12, NULL, NULL);
+    sl2_error err;
+    sl2_error_clear(&err);
+    sl2_index *ia = NULL, *ib = NULL, *ia3 = NULL, *ia8 = NULL, *ib8 = NULL;
+    bool built = sl2_index_build(A.emb, 12, 4, &ia, &err) == SL2_OK &&
+                 sl2_index_build(B.emb, 12, 4, &ib, &err) == SL2_OK &&
+                 sl2_index_build(A.emb, 12, 3, &ia3, &err) == SL2_OK &&
+                 sl2_index_build(A.emb, 8, 4, &ia8, &err) == SL2_OK &&
+                 sl2_index_build(B.emb, 8, 4, &ib8, &err) == SL2_OK;
+    if (!tap_ok(built, "sl2_index_build (n = 12 and 8, n0 = 4 and 3)%s%s", built ? "" : ": ",
+                built ? "" : err.message)) {
+        goto out;
+    }
+    size_t nf = 2 * 30 * 20, bytes0 = sl2_index_bytes(ia);
+    tap_ok(bytes0 > nf * 12 * 3 * sizeof(double) && bytes0 < nf * 1000,
+           "sl2_index_bytes: %zu for %zu triangles at n = 12, before any level", bytes0, nf);
+    /* two searches at once on a new index: both build its levels (one
+     * does, the other waits), both get the bits of the plain search */
+    {
+        sl2_distance_result plain = dist_ix(A.emb, B.emb, 12, 4, SL2_SEARCH_FBS, 1, INFINITY, NULL, NULL);
+        ixjob jobs[2] = {{.a = A.emb, .b = B.emb, .ib = ib}, {.a = A.emb, .b = B.emb, .ib = ib}};
+        pthread_t th[2];
+        int started = 0;
+        for (int t = 0; t < 2; t++) {
+            started += pthread_create(&th[t], NULL, ixjob_run, &jobs[t]) == 0;
+        }
+        for (int t = 0; t < started; t++) {
+            pthread_join(th[t], NULL);
+        }
+        tap_ok(started == 2 && same_bits(&plain, &jobs[0].r, false) && same_bits(&plain, &jobs[1].r, false),
+               "two searches at once on one new index: the plain search's bits (%.12g)", plain.distance);
+    }
+    tap_ok(sl2_index_bytes(ib) > bytes0 + nf * 9 * sizeof(double), "sl2_index_bytes grows with its levels: %zu",
+           sl2_index_bytes(ib));
+    for (int threads = 1; threads <= 2; threads++) {
+        bool stats = threads == 1;
+        sl2_distance_result r0 = dist_ix(A.emb, B.emb, 12, 4, SL2_SEARCH_FBS, threads, INFINITY, NULL, NULL);
+        sl2_distance_result ra = dist_ix(A.emb, B.emb, 12, 4, SL2_SEARCH_FBS, threads, INFINITY, ia, NULL);
+        sl2_distance_result rb = dist_ix(A.emb, B.emb, 12, 4, SL2_SEARCH_FBS, threads, INFINITY, NULL, ib);
+        sl2_distance_result rab = dist_ix(A.emb, B.emb, 12, 4, SL2_SEARCH_FBS, threads, INFINITY, ia, ib);
+        tap_ok(r0.distance > 0 && same_bits(&r0, &ra, stats) && same_bits(&r0, &rb, stats) &&
+                   same_bits(&r0, &rab, stats),
+               "FBS d_12, %d thread(s): index of a, of b, of both give the same bits%s (%.12g)", threads,
+               stats ? " and statistics" : "", r0.distance);
+        sl2_distance_result ba0 = dist_ix(B.emb, A.emb, 12, 4, SL2_SEARCH_FBS, threads, INFINITY, NULL, NULL);
+        sl2_distance_result bai = dist_ix(B.emb, A.emb, 12, 4, SL2_SEARCH_FBS, threads, INFINITY, ib, ia);
+        tap_ok(same_bits(&ba0, &bai, stats) && ba0.distance == r0.distance, "the same, directions swapped");
+        sl2_distance_result f30 = dist_ix(A.emb, B.emb, 12, 3, SL2_SEARCH_FBS, threads, INFINITY, NULL, NULL);
+        sl2_distance_result f3i = dist_ix(A.emb, B.emb, 12, 3, SL2_SEARCH_FBS, threads, INFINITY, ia3, NULL);
+        sl2_distance_result f3x = dist_ix(A.emb, B.emb, 12, 3, SL2_SEARCH_FBS, threads, INFINITY, ia, ib);
+        tap_ok(same_bits(&f30, &f3i, stats) && same_bits(&f30, &f3x, stats),
+               "FBS n0 = 3: an index for n0 = 3, and one for n0 = 4 (of whose levels only 12 fits), give the same bits");
+        double cut = 0.9 * r0.distance;
+        sl2_distance_result c0 = dist_ix(A.emb, B.emb, 12, 4, SL2_SEARCH_FBS, threads, cut, NULL, NULL);
+        sl2_distance_result ci = dist_ix(A.emb, B.emb, 12, 4, SL2_SEARCH_FBS, threads, cut, ia, ib);
+        tap_ok(c0.above_cutoff && same_bits(&c0, &ci, stats), "with a cutoff of 0.9 d: the same bound %.12g",
+               ci.distance);
+        sl2_distance_result e0 = dist_ix(A.emb, B.emb, 8, 4, SL2_SEARCH_EXHAUSTIVE, threads, INFINITY, NULL, NULL);
+        sl2_distance_result ei = dist_ix(A.emb, B.emb, 8, 4, SL2_SEARCH_EXHAUSTIVE, threads, INFINITY, ia8, ib8);
+        sl2_distance_result e6 = dist_ix(A.emb, B.emb, 8, 8, SL2_SEARCH_EXHAUSTIVE, threads, INFINITY, ia8, NULL);
+        tap_ok(e0.distance > 0 && same_bits(&e0, &ei, stats) && same_bits(&e0, &e6, stats),
+               "exhaustive d_8 with indexes (levels of 4; n0 = 8 too) the same bits (%.12g)", e0.distance);
+        sl2_distance_result s0 = dist_ix(A.emb, A.emb, 12, 4, SL2_SEARCH_FBS, threads, INFINITY, NULL, NULL);
+        sl2_distance_result si = dist_ix(A.emb, A.emb, 12, 4, SL2_SEARCH_FBS, threads, INFINITY, ia, ia);
+        tap_ok(same_bits(&s0, &si, stats) && s0.distance < 1e-12,
+               "a surface against itself, one index on both sides: %.3g", si.distance);
+    }
+    /* misuse is an error that says what to do */
+    sl2_distance_opts o;
+    sl2_distance_opts_init(&o);
+    o.n = 12;
+    o.index_b = ia;
+    sl2_distance_result r;
+    sl2_error_clear(&err);
+    tap_ok(sl2_distance(A.emb, B.emb, &o, &r, &err) == SL2_EINVAL &&
+               strstr(err.message, "opts.index_b was built from another embedding") &&
+               strstr(err.message, "build it from that one"),
+           "an index of the other surface: %s", err.message);
+    o.index_b = NULL;
+    o.index_a = ia8;
+    sl2_error_clear(&err);
+    tap_ok(sl2_distance(A.emb, B.emb, &o, &r, &err) == SL2_EINVAL &&
+               strstr(err.message, "opts.index_a was built for n = 8, but this search has n = 12; build it with n = 12"),
+           "an index of another n: %s", err.message);
+    sl2_index *bad = NULL;
+    sl2_error_clear(&err);
+    tap_ok(sl2_index_build(A.emb, 13, 4, &bad, &err) == SL2_EINVAL && !bad && strstr(err.message, "n = 13"),
+           "index with n beyond the embedding: %s", err.message);
+    sl2_error_clear(&err);
+    tap_ok(sl2_index_build(A.emb, 12, 13, &bad, &err) == SL2_EINVAL && !bad && strstr(err.message, "n0 = 13"),
+           "index with n0 > n: %s", err.message);
+out:
+    sl2_index_free(ia);
+    sl2_index_free(ib);
+    sl2_index_free(ia3);
+    sl2_index_free(ia8);
+    sl2_index_free(ib8);
+    sl2_index_free(NULL);
+    synth_shape_free(&A);
+    synth_shape_free(&B);
+}
+
 int
 main(void)
 {
@@ -1399,5 +1546,6 @@ main(void)
     test_errors();
     test_real_copy();
     test_cutoff();
+    test_index();
     return tap_done();
 }

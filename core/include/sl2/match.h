@@ -77,9 +77,34 @@ typedef struct sl2_distance_opts {
      * never depends on it. The bound is close to the cutoff, not to the
      * value: the search stops as soon as it passes the cutoff. */
     double cutoff;
+    /* Prebuilt indexes of the first and second surface (sl2_index_build,
+     * below), or NULL (the default): the search builds what it needs. */
+    const struct sl2_index *index_a, *index_b;
 } sl2_distance_opts;
 
 void sl2_distance_opts_init(sl2_distance_opts *opts);
+
+/* An index of one embedded surface: its triangle hierarchy in n dimensions
+ * and the bounds of each level m = n0, 2 n0, ..., n of it, which is what
+ * sl2_distance otherwise builds for that surface on every call (on a
+ * 5k-vertex surface about 0.02 s for the hierarchy and 0.01-0.03 s per
+ * level). Build it once for a surface that takes part in many distances
+ * (the query of a nearest search, a row of a matrix) and pass it as
+ * opts.index_a or opts.index_b: every result is bit-identical to the call
+ * without it, and so are the statistics. sl2_index_build builds the
+ * hierarchy; each level's bounds are built by the first search that
+ * reaches that level (a search stopped at a cutoff builds no more), on
+ * its threads. It must be built from that very embedding (which it
+ * borrows: keep it alive and unchanged) with the search's n; a search
+ * whose levels it lacks (exhaustive search uses levels of at most 4 signs)
+ * builds those itself. One index may serve many calls at once, on any
+ * threads. Errors: SL2_EINVAL (n, n0 out of range), SL2_ENOMEM. */
+typedef struct sl2_index sl2_index;
+sl2_status sl2_index_build(const sl2_embed *e, int n, int n0, sl2_index **out, sl2_error *err);
+/* Heap bytes the index holds now (its levels add to it as they are built:
+ * at n = 20, n0 = 4 about 22 MB for 10k triangles with every level). */
+size_t sl2_index_bytes(const sl2_index *ix);
+void sl2_index_free(sl2_index *ix);
 
 typedef struct sl2_distance_result {
     double distance;   /* d_n = max(ab, ba) at the minimising signs; with
