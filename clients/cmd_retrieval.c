@@ -620,6 +620,7 @@ typedef struct mshape {
     sl2_eigen *eigen;
     sl2_embed *embed;
     sl2_fold *fold; /* nearest: the folded bound's data */
+    sl2_index *ix;  /* its hierarchy for every distance it takes part in, or NULL */
     sl2_error err;
     sl2_status st;
 } mshape;
@@ -631,6 +632,10 @@ typedef struct matrix_job {
     method how;
     bool exhaustive;
     bool fold; /* nearest: fold every shape once it is loaded */
+    /* matrix: shapes get an sl2_index while the indexes' full sizes stay
+     * within index_budget bytes (0: none) */
+    size_t index_budget;
+    atomic_size_t index_bytes;
     sl2_mesh_opts mo;
     /* work items: shapes (loading) then pairs */
     size_t npairs;
@@ -694,6 +699,23 @@ load_one(matrix_job *j, mshape *s)
     if (st == SL2_OK && j->fold) {
         st = sl2_fold_build(s->embed, j->n, &s->fold, &err);
     }
+    if (st == SL2_OK && j->how == METHOD_L2 && j->index_budget > 0 &&
+        atomic_load(&j->index_bytes) < j->index_budget) {
+        /* the hierarchy of a shape that meets every other: built once
+         * instead of once per pair (the same bits; without memory for it,
+         * the pairs build their own) */
+        sl2_error ierr;
+        sl2_error_clear(&ierr);
+        int n0 = j->exhaustive ? (j->n < 4 ? j->n : 4) : j->n0;
+        if (sl2_index_build(s->embed, j->n, n0, &s->ix, &ierr) == SL2_OK) {
+            size_t full = sl2_index_bytes_full(s->ix);
+            if (atomic_fetch_add(&j->index_bytes, full) + full > j->index_budget) {
+                atomic_fetch_sub(&j->index_bytes, full);
+                sl2_index_free(s->ix);
+                s->ix = NULL;
+            }
+        }
+    }
     if (st != SL2_OK) {
         job_fail(j, s->path, &err);
     }
@@ -716,6 +738,8 @@ pair_value(matrix_job *j, size_t a, size_t b, sl2_error *err, sl2_status *st)
     o.n0 = j->n0;
     o.method = j->exhaustive ? SL2_SEARCH_EXHAUSTIVE : SL2_SEARCH_FBS;
     o.threads = 1; /* parallel over pairs instead */
+    o.index_a = j->shapes[a].ix;
+    o.index_b = j->shapes[b].ix;
     sl2_distance_result r;
     *st = sl2_distance(j->shapes[a].embed, j->shapes[b].embed, &o, &r, err);
     return r.distance;
@@ -850,6 +874,7 @@ static void
 mshapes_free(mshape *shapes, size_t n)
 {
     for (size_t i = 0; shapes && i < n; i++) {
+        sl2_index_free(shapes[i].ix);
         sl2_fold_destroy(shapes[i].fold);
         sl2_embed_destroy(shapes[i].embed);
         sl2_eigen_destroy(shapes[i].eigen);
@@ -859,7 +884,7 @@ mshapes_free(mshape *shapes, size_t n)
 }
 
 static const char matrix_usage[] =
-    "matrix FILES... [-n 20] [--n0 4 | --exhaustive] [--method l2|shapedna|shapedna-inv] [--labels CSV | --labels-from prefix|dir] [-o MATRIX.csv] [--json] [--jobs J]";
+    "matrix FILES... [-n 20] [--n0 4 | --exhaustive] [--method l2|shapedna|shapedna-inv] [--labels CSV | --labels-from prefix|dir] [-o MATRIX.csv] [--json] [--jobs J] [--index-mb M]";
 
 int
 cmd_matrix(int argc, char **argv)
@@ -876,10 +901,12 @@ cmd_matrix(int argc, char **argv)
         {"threads", required_argument, NULL, 'J'},
         {"largest-component", no_argument, NULL, 'L'},
         {"confusion", required_argument, NULL, 'c'},
+        {"index-mb", required_argument, NULL, 'I'},
         {NULL, 0, NULL, 0},
     };
     matrix_job j;
     job_init(&j);
+    int index_mb = 1024;
     bool n0_set = false, json = false;
     const char *labels_csv = NULL, *labels_from = NULL, *out = NULL, *confusion = NULL;
     int jobs = 0, c;
@@ -919,6 +946,11 @@ cmd_matrix(int argc, char **argv)
             break;
         case 'L': j.mo.largest_component = true; break;
         case 'c': confusion = optarg; break;
+        case 'I':
+            if (!parse_int(optarg, 0, 1 << 20, &index_mb)) {
+                return usage_error("--index-mb needs an integer between 0 and %d (MB), not '%s'", 1 << 20, optarg);
+            }
+            break;
         default: return usage_error("unknown option; usage: specl2 %s", matrix_usage);
         }
     }
@@ -933,6 +965,7 @@ cmd_matrix(int argc, char **argv)
         return usage_error("%s: --labels and --labels-from exclude each other", "matrix");
     }
     jobs = cpu_threads(jobs);
+    j.index_budget = (size_t)index_mb << 20;
     size_t n = (size_t)(argc - optind);
     char **paths = argv + optind;
     lmatrix m;
@@ -1136,6 +1169,8 @@ typedef struct nn_cli {
     int threads;
     bool prune;
     double bounds_s, exact_s;
+    int full_runs;   /* full searches started */
+    sl2_index *qix;  /* the query's index, from its second full search */
 } nn_cli;
 
 /* candidate x is shape x + 1 (shape 0 is the query) */
@@ -1160,6 +1195,14 @@ nn_cli_level(void *user, size_t x, int level, double cutoff, double *value, bool
     o.method = c->j->exhaustive ? SL2_SEARCH_EXHAUSTIVE : SL2_SEARCH_FBS;
     o.threads = c->threads;
     o.cutoff = c->prune ? cutoff : INFINITY;
+    if (c->full_runs++ == 1) {
+        /* the query meets every candidate that gets this far: its
+         * hierarchy once (without one, each search builds its own) */
+        sl2_error ierr;
+        sl2_error_clear(&ierr);
+        sl2_index_build(q->embed, o.n, o.n0, &c->qix, &ierr);
+    }
+    o.index_a = c->qix;
     sl2_distance_result r;
     sl2_status st = sl2_distance(q->embed, s->embed, &o, &r, err);
     c->exact_s += now_s() - t0;
@@ -1273,7 +1316,7 @@ cmd_nearest(int argc, char **argv)
         goto done;
     }
     double load_s = now_s() - t0;
-    nn_cli ctx = {&j, threads, prune, 0, 0};
+    nn_cli ctx = {&j, threads, prune, 0, 0, 0, NULL};
     int levels = prune ? NN_NFOLD : 0;
     size_t calls[NN_NFOLD + 1] = {0};
     sl2_knn_result kres;
@@ -1282,6 +1325,7 @@ cmd_nearest(int argc, char **argv)
     sl2_error_clear(&err);
     sl2_status st = sl2_knn_staged_cut(nc, levels, NULL, NULL, kk, nn_cli_level, &ctx, idx, val,
                                        calls, &kres, &err);
+    sl2_index_free(ctx.qix);
     if (st != SL2_OK) {
         rc = fail(NULL, &err);
         goto done;

@@ -546,19 +546,33 @@ sl2_index_free(sl2_index *ix)
     sl2i_free(ix);
 }
 
-size_t
-sl2_index_bytes(const sl2_index *ix)
+/* The index's bytes: the tree's and its levels' (all: built or not). Its
+ * views' slabs are sized for their own m (sl2i_bvh_view_alloc exact). */
+static size_t
+index_bytes(const sl2_index *ix, bool all)
 {
     if (!ix) {
         return 0;
     }
     size_t bytes = ix->tree_bytes;
     for (int k = 0; k < ix->nview; k++) {
-        if (atomic_load_explicit(&ix->ready[k], memory_order_acquire)) {
-            bytes += ix->tree->nt * SL2I_GRAM * sizeof(double) + ix->tree->nnodes * ix->view[k].slab_cap * sizeof(double);
+        if (all || atomic_load_explicit(&ix->ready[k], memory_order_acquire)) {
+            bytes += ix->tree->nt * SL2I_GRAM * sizeof(double) + ix->tree->nnodes * SL2I_SLAB(ix->view[k].m) * sizeof(double);
         }
     }
     return bytes;
+}
+
+size_t
+sl2_index_bytes(const sl2_index *ix)
+{
+    return index_bytes(ix, false);
+}
+
+size_t
+sl2_index_bytes_full(const sl2_index *ix)
+{
+    return index_bytes(ix, true);
 }
 
 sl2_status

@@ -36,6 +36,18 @@ got=$(awk -F, 'NR==2{print $5}' "$T/m.csv")
 check "matrix entry (e1,c1) = specl2 distance e1 c1 ($got vs $want)" \
     awk -v a="$got" -v b="$want" 'BEGIN{d=a-b;if(d<0)d=-d;exit !(d<=1e-12*b)}'
 check "with -o and labels, prints the evaluation" grep -q '^accuracy: ' "$T/out"
+# every shape's hierarchy built once (the default --index-mb) or by every
+# pair (--index-mb 0): the same matrix, digit for digit
+"$SPECL2" matrix "$T"/egg/e1.off "$T"/egg/e2.off "$T"/cigar/c1.off "$T"/cigar/c2.off -n 6 --n0 3 \
+    --index-mb 0 -o "$T/m0.csv" >/dev/null 2>&1
+"$SPECL2" matrix "$T"/egg/e1.off "$T"/egg/e2.off "$T"/cigar/c1.off "$T"/cigar/c2.off -n 6 \
+    --exhaustive --index-mb 0 -o "$T/x0.csv" >/dev/null 2>&1
+"$SPECL2" matrix "$T"/egg/e1.off "$T"/egg/e2.off "$T"/cigar/c1.off "$T"/cigar/c2.off -n 6 \
+    --exhaustive -o "$T/x1.csv" >/dev/null 2>&1
+check "matrix --index-mb 0 (no indexes) equals the default" cmp <(cut -d, -f1,3- "$T/m.csv") <(cut -d, -f1,3- "$T/m0.csv")
+check "the same for --exhaustive" bash -c "test -s '$T/x0.csv' && cmp '$T/x0.csv' '$T/x1.csv'"
+"$SPECL2" matrix "$T"/egg/e1.off "$T"/cigar/c1.off --index-mb -1 >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && grep -q 'index-mb needs an integer' "$T/err" && echo 0 || echo 1) "--index-mb -1: exit 2"
 "$SPECL2" matrix "$T"/egg/e1.off "$T"/cigar/c1.off -n 6 --n0 3 --json >"$T/j" 2>/dev/null
 check "matrix --json: names, matrix, timings" jq -e '.names == ["e1","c1"] and (.matrix|length) == 2 and .matrix[0][0] == 0 and .timings.total_s >= 0 and .method == "fbs"' "$T/j"
 

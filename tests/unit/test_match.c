@@ -1462,6 +1462,9 @@ test_index(void)
     }
     tap_ok(sl2_index_bytes(ib) > bytes0 + nf * 9 * sizeof(double), "sl2_index_bytes grows with its levels: %zu",
            sl2_index_bytes(ib));
+    tap_ok(sl2_index_bytes_full(ia) > sl2_index_bytes(ia) && sl2_index_bytes_full(ib) == sl2_index_bytes(ib),
+           "sl2_index_bytes_full: %zu before the levels are built, and what a search that reached all holds",
+           sl2_index_bytes_full(ia));
     for (int threads = 1; threads <= 2; threads++) {
         bool stats = threads == 1;
         sl2_distance_result r0 = dist_ix(A.emb, B.emb, 12, 4, SL2_SEARCH_FBS, threads, INFINITY, NULL, NULL);

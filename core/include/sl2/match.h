@@ -104,6 +104,8 @@ sl2_status sl2_index_build(const sl2_embed *e, int n, int n0, sl2_index **out, s
 /* Heap bytes the index holds now (its levels add to it as they are built:
  * at n = 20, n0 = 4 about 22 MB for 10k triangles with every level). */
 size_t sl2_index_bytes(const sl2_index *ix);
+/* What it will hold with every level built (for a memory budget). */
+size_t sl2_index_bytes_full(const sl2_index *ix);
 void sl2_index_free(sl2_index *ix);
 
 typedef struct sl2_distance_result {
