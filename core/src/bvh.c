@@ -393,17 +393,25 @@ select_kth(double *kv, int32_t *v, size_t lo, size_t hi, size_t k)
     }
 }
 
-/* Topology only; boxes are filled bottom-up afterwards. */
-static void
-build_node(build_ctx *bc, size_t node, size_t lo, size_t hi)
+/* Internal nodes of the subtree over c triangles: the median split makes
+ * the node numbering a function of the counts alone, so two subtrees can
+ * be built at once with the numbers the serial build gives them. */
+static size_t
+internal_nodes(size_t c)
+{
+    return c <= SL2I_BVH_LEAF ? 0 : 1 + internal_nodes(c / 2) + internal_nodes(c - c / 2);
+}
+
+static void build_node(build_ctx *bc, size_t node, size_t lo, size_t hi);
+
+/* Split node (over [lo, hi), more than a leaf) at the median of its
+ * widest centroid extent; returns its first child's index (the next two
+ * free ones) and the split in *mid. */
+static size_t
+split_node(build_ctx *bc, size_t node, size_t lo, size_t hi, size_t *midp)
 {
     const int n = bc->n;
     sl2i_bvh *b = bc->b;
-    if (hi - lo <= SL2I_BVH_LEAF) {
-        b->node[2 * node] = (int32_t)lo;
-        b->node[2 * node + 1] = (int32_t)(hi - lo);
-        return;
-    }
     double clo[64], chi[64];
     for (int k = 0; k < n; k++) {
         clo[k] = INFINITY;
@@ -433,16 +441,33 @@ build_node(build_ctx *bc, size_t node, size_t lo, size_t hi)
     bc->next += 2;
     b->node[2 * node] = (int32_t)child;
     b->node[2 * node + 1] = 0;
+    *midp = mid;
+    return child;
+}
+
+/* Topology only; boxes are filled bottom-up afterwards. */
+static void
+build_node(build_ctx *bc, size_t node, size_t lo, size_t hi)
+{
+    sl2i_bvh *b = bc->b;
+    if (hi - lo <= SL2I_BVH_LEAF) {
+        b->node[2 * node] = (int32_t)lo;
+        b->node[2 * node + 1] = (int32_t)(hi - lo);
+        return;
+    }
+    size_t mid;
+    size_t child = split_node(bc, node, lo, hi, &mid);
     build_node(bc, child, lo, mid);
     build_node(bc, child + 1, mid, hi);
 }
 
-/* Node boxes from the leaves up (children always have larger indices). */
+/* Node boxes from the leaves up (children always have larger indices):
+ * the nodes [lo, hi), last first. */
 static void
-fill_boxes(sl2i_bvh *b)
+fill_boxes(sl2i_bvh *b, size_t nlo, size_t nhi)
 {
     const int n = b->dim;
-    for (size_t nd = b->nnodes; nd-- > 0;) {
+    for (size_t nd = nhi; nd-- > nlo;) {
         double *box = b->box + nd * b->bstride;
         int32_t first = b->node[2 * nd], count = b->node[2 * nd + 1];
         /* blocked: box[BX(k)] = lo_k, box[BX(k) + 4] = hi_k; padding 0 */
@@ -487,9 +512,70 @@ fill_boxes(sl2i_bvh *b)
     }
 }
 
+/* The two halves of a parallel build (sl2i_bvh_build_par): part i of 2
+ * builds the subtree of the root's child i, fills its triangles' slots
+ * and its boxes. */
+typedef struct halfjob {
+    build_ctx bc[2];
+    size_t child, mid, nf;
+    size_t first[2], last[2]; /* node ranges of the two subtrees (beside the child itself) */
+    const double *pts;
+    int stride;
+    const int32_t *faces;
+} halfjob;
+
+static void fill_slots(sl2i_bvh *b, const double *pts, int stride, const int32_t *faces, const int32_t *idx,
+                       size_t lo, size_t hi);
+
+static void
+half_topology(void *ctx, size_t i)
+{
+    halfjob *h = ctx;
+    size_t lo = i == 0 ? 0 : h->mid, hi = i == 0 ? h->mid : h->nf;
+    build_node(&h->bc[i], h->child + i, lo, hi);
+}
+
+static void
+half_fill(void *ctx, size_t i)
+{
+    halfjob *h = ctx;
+    sl2i_bvh *b = h->bc[0].b;
+    size_t lo = i == 0 ? 0 : h->mid, hi = i == 0 ? h->mid : h->nf;
+    fill_slots(b, h->pts, h->stride, h->faces, h->bc[0].idx, lo, hi);
+    fill_boxes(b, h->first[i], h->last[i]);
+    fill_boxes(b, h->child + i, h->child + i + 1);
+}
+
+/* The slots [lo, hi) in tree order: face ids, geometry, Gram entries. */
+static void
+fill_slots(sl2i_bvh *b, const double *pts, int stride, const int32_t *faces, const int32_t *idx, size_t lo,
+           size_t hi)
+{
+    const int n = b->dim;
+    for (size_t i = lo; i < hi; i++) {
+        size_t f = (size_t)idx[i];
+        b->face[i] = (int32_t)f;
+        b->slot[f] = (int32_t)i;
+        for (int j = 0; j < 3; j++) {
+            b->vid[3 * i + (size_t)j] = faces[3 * f + (size_t)j];
+        }
+        double *g = b->geo + i * b->gstride;
+        geo_fill(g, pts + (size_t)faces[3 * f] * (size_t)stride, pts + (size_t)faces[3 * f + 1] * (size_t)stride,
+                 pts + (size_t)faces[3 * f + 2] * (size_t)stride, n);
+        gram_fill(b->gram + SL2I_GRAM * i, g, n, n);
+    }
+}
+
 sl2_status
 sl2i_bvh_build(const double *pts, size_t nv, int stride, int n, const int32_t *faces, size_t nf,
                double scale, sl2i_bvh **out, sl2_error *err)
+{
+    return sl2i_bvh_build_par(pts, nv, stride, n, faces, nf, scale, NULL, NULL, out, err);
+}
+
+sl2_status
+sl2i_bvh_build_par(const double *pts, size_t nv, int stride, int n, const int32_t *faces, size_t nf,
+                   double scale, sl2i_pfor pfor, void *pool, sl2i_bvh **out, sl2_error *err)
 {
     *out = NULL;
     if (n < 1 || n > 64 || stride < n || nf == 0 || nf > (size_t)INT32_MAX / 2) {
@@ -540,21 +626,32 @@ sl2i_bvh_build(const double *pts, size_t nv, int stride, int n, const int32_t *f
         idx[f] = (int32_t)f;
     }
     build_ctx bc = {n, cent, idx, kv, b, 1};
-    build_node(&bc, 0, 0, nf);
-    b->nnodes = bc.next;
-    for (size_t i = 0; i < nf; i++) {
-        size_t f = (size_t)idx[i];
-        b->face[i] = (int32_t)f;
-        b->slot[f] = (int32_t)i;
-        for (int j = 0; j < 3; j++) {
-            b->vid[3 * i + (size_t)j] = faces[3 * f + (size_t)j];
-        }
-        double *g = b->geo + i * b->gstride;
-        geo_fill(g, pts + (size_t)faces[3 * f] * (size_t)stride, pts + (size_t)faces[3 * f + 1] * (size_t)stride,
-                 pts + (size_t)faces[3 * f + 2] * (size_t)stride, n);
-        gram_fill(b->gram + SL2I_GRAM * i, g, n, n);
+    if (pfor && nf > SL2I_BVH_LEAF) {
+        /* the root's split here, its two subtrees on two threads with the
+         * node numbers the serial build gives them (the same tree) */
+        halfjob h;
+        memset(&h, 0, sizeof(h));
+        h.nf = nf;
+        h.pts = pts;
+        h.stride = stride;
+        h.faces = faces;
+        h.child = split_node(&bc, 0, 0, nf, &h.mid);
+        h.bc[0] = bc;
+        h.bc[1] = bc;
+        h.first[0] = bc.next;
+        h.last[0] = h.first[1] = bc.next + 2 * internal_nodes(h.mid);
+        h.last[1] = h.first[1] + 2 * internal_nodes(nf - h.mid);
+        h.bc[1].next = h.first[1];
+        pfor(pool, 2, half_topology, &h);
+        b->nnodes = h.last[1];
+        pfor(pool, 2, half_fill, &h);
+        fill_boxes(b, 0, 1);
+    } else {
+        build_node(&bc, 0, 0, nf);
+        b->nnodes = bc.next;
+        fill_slots(b, pts, stride, faces, idx, 0, nf);
+        fill_boxes(b, 0, b->nnodes);
     }
-    fill_boxes(b);
     /* slot range of every node, children (larger indices) before parents */
     for (size_t nd = b->nnodes; nd-- > 0;) {
         int32_t first = b->node[2 * nd], count = b->node[2 * nd + 1];

@@ -67,6 +67,12 @@ typedef struct sl2i_hit {
  * (for the rounding tolerance). */
 sl2_status sl2i_bvh_build(const double *pts, size_t nv, int stride, int m, const int32_t *faces,
                           size_t nf, double scale, sl2i_bvh **out, sl2_error *err);
+/* fn(ctx, i) for i in [0, n), each on one of pool's threads (match.c's pool_for) */
+typedef void (*sl2i_pfor)(void *pool, size_t n, void (*fn)(void *ctx, size_t i), void *ctx);
+/* sl2i_bvh_build on two threads of pool (pfor NULL: serial); the same tree */
+sl2_status sl2i_bvh_build_par(const double *pts, size_t nv, int stride, int m, const int32_t *faces,
+                              size_t nf, double scale, sl2i_pfor pfor, void *pool, sl2i_bvh **out,
+                              sl2_error *err);
 void sl2i_bvh_destroy(sl2i_bvh *b);
 
 /* Nearest point of the triangles to q (m coordinates). hint: a face to try

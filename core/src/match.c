@@ -439,6 +439,12 @@ fill_views(pool *pl, const sl2i_bvh *const *t, sl2i_bvh_view *const *v, int nv)
 
 /* ----------------------------------------------------------------- levels */
 
+static void
+pool_pfor(void *pl, size_t n, void (*fn)(void *ctx, size_t i), void *ctx)
+{
+    pool_for(pl, n, fn, ctx);
+}
+
 /* The trees a search builds itself (a side without an index): one per
  * thread. Each tree's pruning tolerance comes from its own surface, as in
  * an sl2_index, so that a search gives the same bits either way. */
@@ -482,8 +488,16 @@ level_trees(search *s, level *lv, level *prev, sl2_error *err)
             }
         }
     }
-    if (j.ntrees > 0) {
+    if (j.ntrees == 1 && s->pool.n > 1) {
+        /* the other side is an index's: this tree gets both threads */
+        int d = j.which[0];
+        const sl2_embed *t = s->emb[1 - d];
+        j.st[0] = sl2i_bvh_build_par(t->points, t->nv, t->dim, s->n, t->faces, t->nf, t->scale, pool_pfor,
+                                     &s->pool, &s->tree[d], &j.err[0]);
+    } else if (j.ntrees > 0) {
         pool_for(&s->pool, (size_t)j.ntrees, tree_item, &j);
+    }
+    if (j.ntrees > 0) {
         for (int i = 0; i < j.ntrees; i++) {
             if (j.st[i] != SL2_OK) {
                 if (err) {

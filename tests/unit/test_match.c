@@ -277,6 +277,50 @@ brute_nearest(const double *pts, int stride, int m, const int32_t *faces, size_t
     }
 }
 
+/* A pfor for sl2i_bvh_build_par: item 1 on a thread of its own, item 0 here. */
+typedef struct pfor_arg {
+    void (*fn)(void *ctx, size_t i);
+    void *ctx;
+} pfor_arg;
+
+static void *
+pfor_one(void *p)
+{
+    pfor_arg *a = p;
+    a->fn(a->ctx, 1);
+    return NULL;
+}
+
+static void
+test_pfor(void *pool, size_t n, void (*fn)(void *ctx, size_t i), void *ctx)
+{
+    (void)pool;
+    pfor_arg a = {fn, ctx};
+    pthread_t th;
+    bool two = n == 2 && pthread_create(&th, NULL, pfor_one, &a) == 0;
+    fn(ctx, 0);
+    if (two) {
+        pthread_join(th, NULL);
+    }
+    for (size_t i = two ? 2 : 1; i < n; i++) {
+        fn(ctx, i);
+    }
+}
+
+/* The two-thread build gives the serial build's tree, byte for byte. */
+static bool
+same_tree(const sl2i_bvh *x, const sl2i_bvh *y)
+{
+    return x->nnodes == y->nnodes && x->nt == y->nt &&
+           !memcmp(x->node, y->node, x->nnodes * 2 * sizeof(int32_t)) &&
+           !memcmp(x->rng, y->rng, x->nnodes * 2 * sizeof(int32_t)) &&
+           !memcmp(x->box, y->box, x->nnodes * x->bstride * sizeof(double)) &&
+           !memcmp(x->face, y->face, x->nt * sizeof(int32_t)) && !memcmp(x->slot, y->slot, x->nt * sizeof(int32_t)) &&
+           !memcmp(x->vid, y->vid, x->nt * 3 * sizeof(int32_t)) &&
+           !memcmp(x->geo, y->geo, x->nt * x->gstride * sizeof(double)) &&
+           !memcmp(x->gram, y->gram, x->nt * SL2I_GRAM * sizeof(double));
+}
+
 static void
 check_bvh(const char *what, const double *pts, size_t nv, int stride, int m, const int32_t *faces, size_t nf,
           const double *queries, size_t nq, int qstride)
@@ -290,6 +334,11 @@ check_bvh(const char *what, const double *pts, size_t nv, int stride, int m, con
     if (!tap_ok(sl2i_bvh_build(pts, nv, stride, m, faces, nf, scale, &b, &err) == SL2_OK, "%s: build", what)) {
         return;
     }
+    sl2i_bvh *bp = NULL;
+    tap_ok(sl2i_bvh_build_par(pts, nv, stride, m, faces, nf, scale, test_pfor, NULL, &bp, &err) == SL2_OK &&
+               same_tree(b, bp),
+           "%s: the two-thread build is the serial build's tree (%zu nodes)", what, b->nnodes);
+    sl2i_bvh_destroy(bp);
     int bad_d = 0, bad_f = 0, bad_hint = 0, bad_bound = 0, bad_v = 0;
     uint64_t visits = 0;
     for (size_t i = 0; i < nq; i++) {
