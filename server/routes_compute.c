@@ -171,9 +171,6 @@ compute_distance_bundles(db *d, bundle *ba, bundle *bb, const char *ida, const c
                                progress, user, out, e);
 }
 
-/* compute_distance() with a certified cutoff (INFINITY: none): a cached
- * value is returned as it is (exact); a search proven above the cutoff
- * answers a lower bound, which is not cached. */
 void
 held_index_release(held_index *h)
 {
@@ -182,24 +179,24 @@ held_index_release(held_index *h)
     memset(h, 0, sizeof *h);
 }
 
-/* h's index of shape id at (n, n0), built (with its bundle held) when h
- * holds another one or none; NULL when it cannot be built (the search
- * then builds what it needs itself). *ba: h's bundle, referenced. */
+/* Shape id's bundle (cache_get: *failed and e when it is gone or not
+ * ready) and its index at (n, n0): h's when h holds it for this very
+ * bundle, else built and held (with the bundle) in h; NULL when it cannot
+ * be built (the search then builds what it needs itself). The bundle is
+ * looked up every time, so a shape deleted meanwhile fails as before, and
+ * one evicted and reloaded gets an index of its new embedding. */
 static const sl2_index *
 held_index_get(held_index *h, db *d, const char *id, int n, int n0, bundle **ba, apierr *e,
                bool *failed)
 {
-    *failed = false;
-    if (h->ix && h->n == n && h->n0 == n0 && strcmp(h->id, id) == 0) {
-        bundle_ref(h->b);
-        *ba = h->b;
+    *failed = cache_get(d, id, ba, e) != 0;
+    if (*failed) {
+        return NULL;
+    }
+    if (h->ix && h->b == *ba && h->n == n && h->n0 == n0 && strcmp(h->id, id) == 0) {
         return h->ix;
     }
     held_index_release(h);
-    if (cache_get(d, id, ba, e) != 0) {
-        *failed = true;
-        return NULL;
-    }
     sl2_error err;
     sl2_error_clear(&err);
     const sl2_embed *em = bundle_embed(*ba, n, &err);
@@ -216,6 +213,10 @@ held_index_get(held_index *h, db *d, const char *id, int n, int n0, bundle **ba,
     return ix;
 }
 
+/* compute_distance() with a certified cutoff (INFINITY: none): a cached
+ * value is returned as it is (exact); a search proven above the cutoff
+ * answers a lower bound, which is not cached. h: hold q->a's index there
+ * (NULL: none). */
 static int
 compute_distance_cut(db *d, const dist_req *q, double cutoff, held_index *h,
                      sl2_progress_fn progress, void *user, dist_out *out, apierr *e)
