@@ -91,7 +91,8 @@ void sl2_distance_opts_init(sl2_distance_opts *opts);
  * level). Build it once for a surface that takes part in many distances
  * (the query of a nearest search, a row of a matrix) and pass it as
  * opts.index_a or opts.index_b: every result is bit-identical to the call
- * without it, and so are the statistics. sl2_index_build builds the
+ * without it, and so are the statistics (which, with or without it, may
+ * vary with the thread count). sl2_index_build builds the
  * hierarchy; each level's bounds are built by the first search that
  * reaches that level (a search stopped at a cutoff builds no more), on
  * its threads. It must be built from that very embedding (which it
