@@ -596,7 +596,6 @@ typedef struct nn_ctx {
     atomic_size_t stored_folds;  /* folded bounds from stored folds (folds.c) */
     struct nn_ahead *ah;         /* look-ahead of the first level that needs whole folds, or NULL */
     sl2_index *qix;              /* the query's index for its full searches (built at the second) */
-    bool qix_tried;
     int full_runs;               /* full searches started */
     size_t ahead_used;           /* bounds of that level the look-ahead computed */
     pending_dist pend[NN_FLUSH]; /* computed, not yet cached */
@@ -998,11 +997,10 @@ nn_level(void *user, size_t x, int level, double cutoff, double *value, bool *ab
     }
     if (rc == 0) {
         ah_pause(c, true); /* the search takes every thread */
-        if (level == c->levels && !c->qix_tried && c->full_runs++ > 0) {
+        if (level == c->levels && c->full_runs++ == 1) {
             /* the query's hierarchy, once for all its full searches from
              * the second on (an attempt with one search builds nothing
              * more than before it, which matters under a short deadline) */
-            c->qix_tried = true;
             sl2_error ierr;
             sl2_error_clear(&ierr);
             const sl2_embed *qe = bundle_embed(c->qb, q.n, &ierr);

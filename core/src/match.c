@@ -413,7 +413,6 @@ static sl2_status index_view_ready(sl2_index *ix, int k, pool *pl, sl2_error *er
 typedef struct viewjob {
     const sl2i_bvh *tree[2];
     sl2i_bvh_view *view[2];
-    int nview;
     size_t parts;
 } viewjob;
 
@@ -429,7 +428,7 @@ view_item(void *ctx, size_t i)
 static void
 fill_views(pool *pl, const sl2i_bvh *const *t, sl2i_bvh_view *const *v, int nv)
 {
-    viewjob j = {{NULL, NULL}, {NULL, NULL}, nv, (size_t)VIEW_PARTS * (size_t)pl->n};
+    viewjob j = {{NULL, NULL}, {NULL, NULL}, (size_t)VIEW_PARTS * (size_t)pl->n};
     for (int i = 0; i < nv; i++) {
         j.tree[i] = t[i];
         j.view[i] = v[i];
