@@ -291,7 +291,7 @@ else
     done
     trap - INT TERM
     JOB_S=$(( $(date +%s) - T2 ))
-    say "classify.sh: job $JOB done: $TOTAL pairs in $(fmt_s $JOB_S) ($(jq -r '.progress.elapsed_s' "$RESP") s server time)"
+    say "classify.sh: job $JOB done: $TOTAL pairs in $(fmt_s $JOB_S) ($(fmt_s "$(jq -r '.progress.elapsed_s' "$RESP")") server time)"
     cp "$RESP" "$OUT/job.json"
 
     # matrix.csv: rows in our order (the job's ids are ours)

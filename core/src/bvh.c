@@ -698,7 +698,7 @@ sl2i_bvh_build_par(const double *pts, size_t nv, int stride, int n, const int32_
  * rounding; each is orthogonalised twice) is far below the pruning
  * tolerance. */
 
-#define SLAB_MAX 32 /* triangles in the largest node that gets a slab */
+#define SLAB_MAX SL2I_SLAB_MAX
 
 /* v -= (v . u) u over m coordinates; returns v . u (the dot products 4
  * lanes wide, as everywhere in the fit: the slab's pad covers their

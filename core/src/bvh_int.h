@@ -99,6 +99,7 @@ typedef struct sl2i_bvh_view {
 } sl2i_bvh_view;
 
 #define SL2I_SLAB_AXES 4 /* axes of a slab (bvh.c) */
+#define SL2I_SLAB_MAX 32 /* triangles in the largest node that gets a slab */
 /* doubles per node and query dimension m: c, u_1 .. u_K (m each), lo/hi per axis, h */
 #define SL2I_SLAB(m) ((SL2I_SLAB_AXES + 1) * (size_t)(m) + 2 * SL2I_SLAB_AXES + 1)
 

@@ -251,6 +251,7 @@ typedef struct level {
     double *par_base[2], *par_band[2];
     double *sib_base[2], *sib_band[2];
     bool sib_ok;
+    unsigned sib_gen; /* counts the refills of sib_base/sib_band */
     /* screening passes tried and that abandoned their candidate, in the
      * current sibling group (reset by children()): in a band whose flips
      * move the query points less than their distances, screening proves
@@ -286,6 +287,14 @@ typedef struct search {
     double *dlb[SL2I_GROUP_MAX][2];
     vbuf dres[SL2I_GROUP_MAX][2];
     double *gkey[2];
+    /* sdist[d]: split_dist of every child (nsplit of them, rows of nq[d])
+     * to the best sibling's nearest points, for the level sd_lv[d] at its
+     * sib_gen sd_gen[d] (NULL when a band has more than SPLIT_MAX
+     * children: then split_dist is called per child) */
+    int nsplit;
+    double *sdist[2];
+    const level *sd_lv[2];
+    unsigned sd_gen[2];
     void *arena;             /* the block the per-vertex arrays above and the levels' are carved from */
     double tol;              /* absolute distance tolerance */
     double scale;
@@ -1119,6 +1128,77 @@ split_dist(const sl2_embed *qe, const level *lv, uint64_t gamma, const double *b
     return sqrt(r2);
 }
 
+/* split_dist for every child c < nc (<= SPLIT_MAX) of the band at once:
+ * d[c] is split_dist of the child whose band signs are c, to the bit (the
+ * same squares, added to base in the same order), with the band's squares
+ * formed once per sign instead of once per child. */
+#define SPLIT_MAX 16
+
+static inline void
+split_all(const sl2_embed *qe, const level *lv, const double *base, const double *band, size_t i, int nc,
+          double *d)
+{
+    const int w = lv->m - lv->start;
+    const double *y = band + i * (size_t)w;
+    const double *p = qe->points + i * (size_t)qe->dim + lv->start;
+    double t[SL2_MAX_DIM][2];
+    for (int k = 0; k < w; k++) {
+        double x0 = p[k], x1 = -p[k];
+        t[k][0] = (x0 - y[k]) * (x0 - y[k]);
+        t[k][1] = (x1 - y[k]) * (x1 - y[k]);
+    }
+    for (int c = 0; c < nc; c++) {
+        double r2 = base[i];
+        for (int k = 0; k < w; k++) {
+            r2 += t[k][(c >> k) & 1];
+        }
+        d[c] = sqrt(r2);
+    }
+}
+
+/* The children of lv's band (2^(m - start)), or 0 when there are more
+ * than SPLIT_MAX */
+static inline int
+split_children(const level *lv)
+{
+    int w = lv->m - lv->start;
+    return w <= 4 && (1 << w) <= SPLIT_MAX ? 1 << w : 0;
+}
+
+/* Fill s->sdist[dn] for lv's current best sibling (its sib arrays filled)
+ * unless it holds them already. */
+static void
+sib_dists(search *s, const level *lv, int dn)
+{
+    if (s->sd_lv[dn] == lv && s->sd_gen[dn] == lv->sib_gen) {
+        return;
+    }
+    const int nc = split_children(lv);
+    const sl2_embed *qe = s->emb[dn];
+    const size_t nq = s->nq[dn];
+    double *sd = s->sdist[dn], d[SPLIT_MAX];
+    for (size_t i = 0; i < nq; i++) {
+        split_all(qe, lv, lv->sib_base[dn], lv->sib_band[dn], i, nc, d);
+        for (int c = 0; c < nc; c++) {
+            sd[(size_t)c * nq + i] = d[c];
+        }
+    }
+    s->sd_lv[dn] = lv;
+    s->sd_gen[dn] = lv->sib_gen;
+}
+
+/* s->sdist's row of gamma at lv, when it holds lv's current best
+ * sibling's distances (else NULL: call split_dist) */
+static inline const double *
+sib_row(const search *s, const level *lv, int dn, uint64_t gamma)
+{
+    if (!s->sdist[dn] || !split_children(lv) || !lv->sib_ok || s->sd_lv[dn] != lv || s->sd_gen[dn] != lv->sib_gen) {
+        return NULL;
+    }
+    uint64_t c = (gamma >> lv->start) & (uint64_t)(split_children(lv) - 1);
+    return s->sdist[dn] + (size_t)c * s->nq[dn];
+}
+
 /* Process first the query vertices whose term can rise most above its
  * lower bound (A_i (ub_i - lb_i), ub_i the distance to a known nearby
  * surface point: the best sibling's or the parent's nearest point), so
@@ -1171,11 +1251,17 @@ order_dir(void *ctx, size_t dn)
     }
     const double *base = j->sib ? lv->sib_base[dn] : lv->par_base[dn];
     const double *band = j->sib ? lv->sib_band[dn] : lv->par_band[dn];
+    const double *row = NULL;
+    if (j->sib && s->sdist[dn] && split_children(lv)) {
+        sib_dists(s, lv, (int)dn);
+        row = s->sdist[dn] + (size_t)((j->gamma >> lv->start) & (uint64_t)(split_children(lv) - 1)) * s->nq[dn];
+    }
     double *key = s->key[dn];
     uint8_t *bk = s->bucket[dn];
     double kmax = 0.0, ksum = 0.0;
     for (size_t i = 0; i < s->nq[dn]; i++) {
-        double k = qe->weights[i] * (split_dist(qe, lv, j->gamma, base, band, i) - s->lb[dn][i]);
+        double dist = row ? row[i] : split_dist(qe, lv, j->gamma, base, band, i);
+        double k = qe->weights[i] * (dist - s->lb[dn][i]);
         k = k > 0.0 ? k : 0.0;
         key[i] = k;
         ksum += k;
@@ -1191,6 +1277,9 @@ static void
 order_vertices(search *s, level *lv, uint64_t gamma, bool sib)
 {
     ordjob j = {s, lv, gamma, sib};
+    if (sib && !lv->sib_ok) {
+        lv->sib_gen++; /* order_dir refills the sib arrays */
+    }
     pool_for(&s->pool, 2, order_dir, &j);
     if (sib) {
         lv->sib_ok = true;
@@ -1390,6 +1479,10 @@ group_item(grpjob *j, int dn, size_t chunk)
     double rows[SL2I_GROUP_MAX * SL2_MAX_DIM], b2[SL2I_GROUP_MAX];
     int slot[SL2I_GROUP_MAX];
     sl2i_hit hits[SL2I_GROUP_MAX];
+    const double *srow[SL2I_GROUP_MAX];
+    for (int g = 0; g < K; g++) {
+        srow[g] = sib_row(s, lv, dn, s->dgamma[g]);
+    }
     for (size_t pos = lo; pos < hi && alive; pos++) {
         size_t i = (size_t)order[pos];
         int nk = 0;
@@ -1420,7 +1513,8 @@ group_item(grpjob *j, int dn, size_t chunk)
             out->d[i] = d;
             out->tri[i] = hits[t].face;
             acc[g] += wts[i] * (d - s->dlb[g][dn][i]);
-            uacc[g] += wts[i] * (d - split_dist(qe, lv, s->dgamma[g], lv->sib_base[dn], lv->sib_band[dn], i));
+            double sd = srow[g] ? srow[g][i] : split_dist(qe, lv, s->dgamma[g], lv->sib_base[dn], lv->sib_band[dn], i);
+            uacc[g] += wts[i] * (d - sd);
         }
     }
     atomic_fetch_add(&j->visits, vis);
@@ -1526,9 +1620,11 @@ evaluate_group(search *s, level *lv, double thr)
         for (int d = 0; d < 2; d++) {
             j.V[g][d] = weighted_sum(s->emb[d]->weights, s->dlb[g][d], s->nq[d]);
             j.U[g][d] = 0.0;
+            const double *row = sib_row(s, lv, d, s->dgamma[g]);
             for (size_t i = 0; i < s->nq[d]; i++) {
-                j.U[g][d] += s->emb[d]->weights[i] * split_dist(s->emb[d], lv, s->dgamma[g], lv->sib_base[d],
-                                                                lv->sib_band[d], i);
+                double sd = row ? row[i]
+                                : split_dist(s->emb[d], lv, s->dgamma[g], lv->sib_base[d], lv->sib_band[d], i);
+                j.U[g][d] += s->emb[d]->weights[i] * sd;
             }
             if (j.V[g][d] > thr) {
                 atomic_fetch_or(&j.gone, 1u << g);
@@ -1615,6 +1711,35 @@ par_item(void *ctx, size_t dn)
     split_fill(j->s, j->lv, (int)dn, j->parent, j->pgamma, j->lv->par_base[dn], j->lv->par_band[dn]);
 }
 
+/* Direction dn's sums of upper_bound for every child at once (sum[dn][c],
+ * each formed in vertex order as upper_bound forms it), after its split. */
+typedef struct ubsumjob {
+    search *s;
+    level *lv;
+    const vbuf *parent;
+    uint64_t pgamma;
+    int nc;
+    double sum[2][SPLIT_MAX];
+} ubsumjob;
+
+static void
+ubsum_dir(void *ctx, size_t dn)
+{
+    ubsumjob *j = ctx;
+    search *s = j->s;
+    const level *lv = j->lv;
+    split_fill(s, lv, (int)dn, j->parent, j->pgamma, lv->par_base[dn], lv->par_band[dn]);
+    const sl2_embed *qe = s->emb[dn];
+    double sum[SPLIT_MAX] = {0}, d[SPLIT_MAX];
+    for (size_t i = 0; i < s->nq[dn]; i++) {
+        split_all(qe, lv, lv->par_base[dn], lv->par_band[dn], i, j->nc, d);
+        for (int c = 0; c < j->nc; c++) {
+            sum[c] += qe->weights[i] * d[c];
+        }
+    }
+    memcpy(j->sum[dn], sum, sizeof(sum));
+}
+
 /* The children of pgamma at level lv, most promising first (the upper
  * bounds computed in parallel, one child per thread at a time). */
 static size_t
@@ -1628,7 +1753,18 @@ children(search *s, level *lv, uint64_t pgamma, const vbuf *parent, cand *cs)
     lv->sib_ok = false;
     lv->scr_tries = lv->scr_kills = 0;
     lv->settled = false;
-    if (parent) {
+    if (parent && split_children(lv) == (int)nc) {
+        /* cs[c] is still child c here */
+        ubsumjob j = {s, lv, parent, pgamma, (int)nc, {{0}}};
+        pool_for(&s->pool, 2, ubsum_dir, &j);
+        for (size_t c = 0; c < nc; c++) {
+            double ub = 0.0;
+            for (int dn = 0; dn < 2; dn++) {
+                ub = j.sum[dn][c] > ub ? j.sum[dn][c] : ub;
+            }
+            cs[c].key = ub;
+        }
+    } else if (parent) {
         ubjob j = {s, lv, parent, pgamma, cs};
         pool_for(&s->pool, 2, par_item, &j);
         pool_for(&s->pool, nc, ub_item, &j);
@@ -1827,6 +1963,9 @@ search_init(search *s, const sl2_embed *a, const sl2_embed *b, int n, int n0, in
     if (ok && n0 == 4) {
         s->nslots = (1 << n0) - 1;
     }
+    /* every child's distance to the best sibling's points (sdist) where
+     * a band has at most SPLIT_MAX children */
+    s->nsplit = ok && n0 <= 4 && (1 << n0) <= SPLIT_MAX ? 1 << n0 : 0;
     /* count, allocate, carve (mesh sizes are bounded by the readers'
      * limits, far below an overflow of the total) */
     carver c = {NULL, 0};
@@ -1854,6 +1993,9 @@ search_init(search *s, const sl2_embed *a, const sl2_embed *b, int n, int n0, in
             }
         }
         for (int d = 0; d < 2; d++) {
+            if (s->nsplit > 0) {
+                s->sdist[d] = carve(&c, s->nq[d], (size_t)s->nsplit * sizeof(double));
+            }
             if (s->nslots > 0) {
                 s->gkey[d] = carve(&c, s->nq[d], sizeof(double));
             }

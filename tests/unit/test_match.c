@@ -463,7 +463,7 @@ check_view(const char *what, const double *pts, size_t nv, int stride, int nb, i
     for (size_t i = 0; i < nq; i += 3) {
         const double *q = queries + i * (size_t)qstride;
         for (size_t nd = 0; nd < b->nnodes; nd++) {
-            if (hi[nd] - lo[nd] > 32) {
+            if (hi[nd] - lo[nd] > SL2I_SLAB_MAX) {
                 continue; /* the slab nodes and a few boxes above them */
             }
             double best = INFINITY;
