@@ -725,7 +725,7 @@ norm2(const double *v, int m)
  * then the thickness h (< 0: no slab). */
 _Static_assert(SL2I_SLAB_AXES == 4, "node_d2 projects onto the slab axes 4 lanes at once");
 
-static void
+SL2_HOT static void
 slab_fill(const sl2i_bvh *b, int m, size_t lo, size_t hi, double *sl)
 {
     double *c = sl, *ext = sl + (SL2I_SLAB_AXES + 1) * (size_t)m;

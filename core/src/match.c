@@ -293,6 +293,9 @@ typedef struct search {
      * children: then split_dist is called per child) */
     int nsplit;
     double *sdist[2];
+    /* local_order: scratch of counting sorts by slot (LOCAL_SHIFT) of the
+     * faces of the tree a direction queries */
+    int32_t *lcount[2];
     const level *sd_lv[2];
     unsigned sd_gen[2];
     void *arena;             /* the block the per-vertex arrays above and the levels' are carved from */
@@ -1199,6 +1202,48 @@ sib_row(const search *s, const level *lv, int dn, uint64_t gamma)
     return s->sdist[dn] + (size_t)c * s->nq[dn];
 }
 
+/* An exact pass without a threshold (a level's first candidate) ends
+ * nowhere, so its vertices may come in any order: in the order of their
+ * hints' positions in the tree (the leaves'), queries that follow one
+ * another walk the same nodes, which then stay in cache. The values are
+ * stored per vertex and summed in vertex order as before. */
+#define LOCAL_SHIFT 2
+
+typedef struct locjob {
+    search *s;
+    const int32_t *hint[2];
+} locjob;
+
+static void
+local_dir(void *ctx, size_t dn)
+{
+    locjob *j = ctx;
+    search *s = j->s;
+    const sl2i_bvh *t = s->tree[dn];
+    const size_t nq = s->nq[dn], nb = (t->nt >> LOCAL_SHIFT) + 3; /* bucket 0: no hint */
+    int32_t *cnt = s->lcount[dn], *order = s->order[dn];
+    const int32_t *h = j->hint[dn];
+    memset(cnt, 0, nb * sizeof(int32_t));
+    for (size_t i = 0; i < nq; i++) {
+        size_t b = h[i] >= 0 && (size_t)h[i] < t->nt ? ((size_t)t->slot[h[i]] >> LOCAL_SHIFT) + 1 : 0;
+        cnt[b + 1]++;
+    }
+    for (size_t b = 1; b < nb; b++) {
+        cnt[b] += cnt[b - 1];
+    }
+    for (size_t i = 0; i < nq; i++) {
+        size_t b = h[i] >= 0 && (size_t)h[i] < t->nt ? ((size_t)t->slot[h[i]] >> LOCAL_SHIFT) + 1 : 0;
+        order[cnt[b]++] = (int32_t)i;
+    }
+}
+
+static void
+local_order(search *s, const int32_t *const hint[2])
+{
+    locjob j = {s, {hint[0], hint[1]}};
+    pool_for(&s->pool, 2, local_dir, &j);
+}
+
 /* Process first the query vertices whose term can rise most above its
  * lower bound (A_i (ub_i - lb_i), ub_i the distance to a known nearby
  * surface point: the best sibling's or the parent's nearest point), so
@@ -1374,7 +1419,12 @@ consider(search *s, level *lv, uint64_t gamma, const vbuf *parent, double thr, b
         order_vertices(s, lv, gamma, lv->have_ref);
     }
     defer = defer && use_order && can_defer(s, lv);
-    int ev = evaluate(s, lv, gamma, thr, have_lb, lbsum, hint, use_order, defer);
+    /* no threshold (then there is no screening either): the cache's order */
+    bool local = !use_order && hint[0] && hint[1] && !(thr < INFINITY) && s->lcount[0] && s->lcount[1];
+    if (local) {
+        local_order(s, hint);
+    }
+    int ev = evaluate(s, lv, gamma, thr, have_lb, lbsum, hint, use_order || local, defer);
     if (ev == EV_ABANDONED) {
         s->pruned++;
         lv->settled = lv->have_ref;
@@ -2000,6 +2050,7 @@ search_init(search *s, const sl2_embed *a, const sl2_embed *b, int n, int n0, in
                 s->gkey[d] = carve(&c, s->nq[d], sizeof(double));
             }
             s->lb[d] = carve(&c, s->nq[d], sizeof(double));
+            s->lcount[d] = carve(&c, (s->emb[1 - d]->nf >> LOCAL_SHIFT) + 3, sizeof(int32_t));
             s->order[d] = carve(&c, s->nq[d], sizeof(int32_t));
             s->key[d] = carve(&c, s->nq[d], sizeof(double));
             s->bucket[d] = carve(&c, s->nq[d], sizeof(uint8_t));
