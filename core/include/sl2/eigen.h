@@ -14,7 +14,10 @@
  *  - eigenvectors are B-orthonormal (Phi' B Phi = I to ~1e-12);
  *  - determinism: a fixed start vector, so the same operator gives the same
  *    bits on every run (with the same number of OpenBLAS threads: blocked
- *    BLAS sums in a thread-count dependent order); each eigenvector's sign
+ *    BLAS sums in a thread-count dependent order; and the same OpenBLAS
+ *    kernels, which OpenBLAS picks by CPU: across CPU generations the
+ *    last bits differ, about 1e-14 relative, unless OPENBLAS_CORETYPE pins
+ *    them); each eigenvector's sign
  *    is normalised so that its entry of largest magnitude is positive
  *    (ties: the lowest index);
  *  - residuals ||A x - lambda B x|| / ||B x|| are reported per pair.
