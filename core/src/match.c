@@ -293,11 +293,11 @@ typedef struct search {
      * children: then split_dist is called per child) */
     int nsplit;
     double *sdist[2];
-    /* local_order: scratch of counting sorts by slot (LOCAL_SHIFT) of the
-     * faces of the tree a direction queries */
-    int32_t *lcount[2];
     const level *sd_lv[2];
     unsigned sd_gen[2];
+    /* local_order's counts: the buckets of slots (LOCAL_SHIFT) of the
+     * faces in the tree a direction queries */
+    int32_t *lcount[2];
     void *arena;             /* the block the per-vertex arrays above and the levels' are carved from */
     double tol;              /* absolute distance tolerance */
     double scale;
@@ -1138,8 +1138,8 @@ split_dist(const sl2_embed *qe, const level *lv, uint64_t gamma, const double *b
 #define SPLIT_MAX 16
 
 static inline void
-split_all(const sl2_embed *qe, const level *lv, const double *base, const double *band, size_t i, int nc,
-          double *d)
+split_all(const sl2_embed *qe, const level *lv, const double *base, const double *band, size_t i,
+          int nc, double *d)
 {
     const int w = lv->m - lv->start;
     const double *y = band + i * (size_t)w;
@@ -1190,16 +1190,22 @@ sib_dists(search *s, const level *lv, int dn)
     s->sd_gen[dn] = lv->sib_gen;
 }
 
-/* s->sdist's row of gamma at lv, when it holds lv's current best
- * sibling's distances (else NULL: call split_dist) */
+/* gamma's row of s->sdist[dn] (a child of lv's band) */
+static inline const double *
+sdist_row(const search *s, const level *lv, int dn, uint64_t gamma)
+{
+    uint64_t c = (gamma >> lv->start) & (uint64_t)(split_children(lv) - 1);
+    return s->sdist[dn] + (size_t)c * s->nq[dn];
+}
+
+/* That row when s->sdist holds lv's current best sibling's distances
+ * (else NULL: call split_dist) */
 static inline const double *
 sib_row(const search *s, const level *lv, int dn, uint64_t gamma)
 {
-    if (!s->sdist[dn] || !split_children(lv) || !lv->sib_ok || s->sd_lv[dn] != lv || s->sd_gen[dn] != lv->sib_gen) {
-        return NULL;
-    }
-    uint64_t c = (gamma >> lv->start) & (uint64_t)(split_children(lv) - 1);
-    return s->sdist[dn] + (size_t)c * s->nq[dn];
+    bool held = s->sdist[dn] && split_children(lv) && lv->sib_ok && s->sd_lv[dn] == lv &&
+                s->sd_gen[dn] == lv->sib_gen;
+    return held ? sdist_row(s, lv, dn, gamma) : NULL;
 }
 
 /* An exact pass without a threshold (a level's first candidate) ends
@@ -1214,6 +1220,13 @@ typedef struct locjob {
     const int32_t *hint[2];
 } locjob;
 
+/* face h's bucket: its slot's, counted from 1 (0: no hint) */
+static inline size_t
+hint_bucket(const sl2i_bvh *t, int32_t h)
+{
+    return h >= 0 && (size_t)h < t->nt ? ((size_t)t->slot[h] >> LOCAL_SHIFT) + 1 : 0;
+}
+
 static void
 local_dir(void *ctx, size_t dn)
 {
@@ -1225,15 +1238,13 @@ local_dir(void *ctx, size_t dn)
     const int32_t *h = j->hint[dn];
     memset(cnt, 0, nb * sizeof(int32_t));
     for (size_t i = 0; i < nq; i++) {
-        size_t b = h[i] >= 0 && (size_t)h[i] < t->nt ? ((size_t)t->slot[h[i]] >> LOCAL_SHIFT) + 1 : 0;
-        cnt[b + 1]++;
+        cnt[hint_bucket(t, h[i]) + 1]++;
     }
     for (size_t b = 1; b < nb; b++) {
         cnt[b] += cnt[b - 1];
     }
     for (size_t i = 0; i < nq; i++) {
-        size_t b = h[i] >= 0 && (size_t)h[i] < t->nt ? ((size_t)t->slot[h[i]] >> LOCAL_SHIFT) + 1 : 0;
-        order[cnt[b]++] = (int32_t)i;
+        order[cnt[hint_bucket(t, h[i])]++] = (int32_t)i;
     }
 }
 
@@ -1299,7 +1310,7 @@ order_dir(void *ctx, size_t dn)
     const double *row = NULL;
     if (j->sib && s->sdist[dn] && split_children(lv)) {
         sib_dists(s, lv, (int)dn);
-        row = s->sdist[dn] + (size_t)((j->gamma >> lv->start) & (uint64_t)(split_children(lv) - 1)) * s->nq[dn];
+        row = sdist_row(s, lv, (int)dn, j->gamma);
     }
     double *key = s->key[dn];
     uint8_t *bk = s->bucket[dn];
@@ -1420,7 +1431,7 @@ consider(search *s, level *lv, uint64_t gamma, const vbuf *parent, double thr, b
     }
     defer = defer && use_order && can_defer(s, lv);
     /* no threshold (then there is no screening either): the cache's order */
-    bool local = !use_order && hint[0] && hint[1] && !(thr < INFINITY) && s->lcount[0] && s->lcount[1];
+    bool local = !use_order && hint[0] && hint[1] && !(thr < INFINITY) && s->lcount[0];
     if (local) {
         local_order(s, hint);
     }
@@ -1563,7 +1574,8 @@ group_item(grpjob *j, int dn, size_t chunk)
             out->d[i] = d;
             out->tri[i] = hits[t].face;
             acc[g] += wts[i] * (d - s->dlb[g][dn][i]);
-            double sd = srow[g] ? srow[g][i] : split_dist(qe, lv, s->dgamma[g], lv->sib_base[dn], lv->sib_band[dn], i);
+            double sd = srow[g] ? srow[g][i]
+                                : split_dist(qe, lv, s->dgamma[g], lv->sib_base[dn], lv->sib_band[dn], i);
             uacc[g] += wts[i] * (d - sd);
         }
     }
@@ -1672,8 +1684,8 @@ evaluate_group(search *s, level *lv, double thr)
             j.U[g][d] = 0.0;
             const double *row = sib_row(s, lv, d, s->dgamma[g]);
             for (size_t i = 0; i < s->nq[d]; i++) {
-                double sd = row ? row[i]
-                                : split_dist(s->emb[d], lv, s->dgamma[g], lv->sib_base[d], lv->sib_band[d], i);
+                const sl2_embed *qe = s->emb[d];
+                double sd = row ? row[i] : split_dist(qe, lv, s->dgamma[g], lv->sib_base[d], lv->sib_band[d], i);
                 j.U[g][d] += s->emb[d]->weights[i] * sd;
             }
             if (j.V[g][d] > thr) {
