@@ -60,6 +60,7 @@
 #define MAX_EXHAUSTIVE 32  /* 2^32 sign vectors is the practical end of exhaustive search */
 #define SCREEN_EXPAND 16   /* node expansions per vertex in the screening pass (0: none) */
 #define SCREEN_PROBE 4     /* screening passes a sibling group tries before it needs a kill */
+#define NEAR_CUT 1.25      /* FBS under a cutoff: a first candidate this close is evaluated (consider) */
 
 void
 sl2_distance_opts_init(sl2_distance_opts *opts)
@@ -1411,9 +1412,10 @@ take_if_better(level *lv, uint64_t gamma, const double vals[2], vbuf res[2])
  * first level) unless bounds prove it exceeds thr. A complete evaluation
  * that beats the best sibling becomes the level's reference. defer: a
  * candidate that screening does not end is left for evaluate_group
- * (DEFERRED) when the level allows it. */
+ * (DEFERRED) when the level allows it. ub: an upper bound of its value
+ * (children()'s key; INFINITY: none). */
 static int
-consider(search *s, level *lv, uint64_t gamma, const vbuf *parent, double thr, bool defer)
+consider(search *s, level *lv, uint64_t gamma, const vbuf *parent, double thr, bool defer, double ub)
 {
     s->sign_vectors++;
     double lbsum[2] = {0.0, 0.0};
@@ -1422,6 +1424,21 @@ consider(search *s, level *lv, uint64_t gamma, const vbuf *parent, double thr, b
         s->pruned++;
         lv->settled = lv->have_ref;
         return ABANDONED;
+    }
+    /* Passes without a threshold (no screening, in cache order), where
+     * one would gain little: (1) a candidate whose upper bound is below
+     * thr (with a margin far above the bound's rounding) cannot be
+     * abandoned; (2) under a cutoff, FBS's (defer's) first candidate of a
+     * level whose upper bound is within NEAR_CUT of the threshold: were it
+     * abandoned, it would be late, and its siblings would then have no
+     * reference to be bounded by, only the parent; evaluated, it is that
+     * reference. Neither once candidates are deferred: they were all given
+     * the reference of the moment, which this one could replace. Only the
+     * work changes: a result <= the cutoff is the same, one above it is
+     * proven as before. */
+    if (thr < INFINITY && s->ndefer == 0 &&
+        (ub + 1e-9 * ub + s->tol < thr || (defer && !lv->have_ref && ub < NEAR_CUT * thr))) {
+        thr = INFINITY;
     }
     const vbuf *src = lv->have_ref ? lv->ref : parent;
     const int32_t *hint[2] = {src ? src[0].tri : NULL, src ? src[1].tri : NULL};
@@ -1899,7 +1916,8 @@ run_fbs(search *s, bool keep_trees, sl2_error *err)
             double thr = lv->have_ref ? margin_thr(s, fmax(lv->ref_val[0], lv->ref_val[1])) : INFINITY;
             bool by_cut;
             thr = cut_min(s, thr, &by_cut);
-            if (consider(s, lv, cs[c].gamma, parent, thr, true) == ABANDONED && by_cut) {
+            double ub = parent ? cs[c].key : INFINITY;
+            if (consider(s, lv, cs[c].gamma, parent, thr, true, ub) == ABANDONED && by_cut) {
                 cut_any = true;
             }
             s->covered += 1.0;
@@ -1957,7 +1975,8 @@ expand(search *s, int k, uint64_t pgamma, const vbuf *parent, cand *cbuf, sl2_er
     for (size_t c = 0; c < nc && st == SL2_OK; c++) {
         uint64_t g = cs[c].gamma;
         bool by_cut;
-        int r = consider(s, lv, g, parent, cut_min(s, margin_thr(s, s->best), &by_cut), false);
+        double ub = parent ? cs[c].key : INFINITY;
+        int r = consider(s, lv, g, parent, cut_min(s, margin_thr(s, s->best), &by_cut), false, ub);
         if (r == ABANDONED) {
             s->cut_any |= by_cut;
             s->covered += leaves;
