@@ -405,16 +405,18 @@ struct sl2_index {
     pthread_mutex_t mu;
 };
 
-/* The index's level of m dimensions, or -1 */
+/* The index's level of m dimensions, or -1. From n and n0, not from
+ * view[].m: another search may be building a view under the lock. */
 static int
 index_level(const sl2_index *ix, int m)
 {
-    for (int i = 0; ix && i < ix->nview; i++) {
-        if (ix->view[i].m == m) {
-            return i;
-        }
+    if (!ix || m < 1 || m > ix->n) {
+        return -1;
     }
-    return -1;
+    if (m == ix->n) {
+        return ix->nview - 1;
+    }
+    return m % ix->n0 == 0 ? m / ix->n0 - 1 : -1;
 }
 
 static sl2_status index_view_ready(sl2_index *ix, int k, pool *pl, sl2_error *err);
