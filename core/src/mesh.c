@@ -218,6 +218,78 @@ cmp_half_edge(const void *pa, const void *pb)
     return a->t < b->t ? -1 : (a->t > b->t);
 }
 
+/* The two sorts below as stable counting sorts (least significant key
+ * first, nb buckets: the vertex count), O(n + nb) per key instead of a
+ * comparison sort's O(n log n) calls of the comparator. Both arrays are
+ * built in triangle order, so stability gives exactly the comparators'
+ * order, ties included. False when the scratch cannot be allocated (the
+ * caller then uses qsort). */
+static bool
+sort_tri_keys(tri_key *k, size_t n, size_t nb)
+{
+    tri_key *tmp = sl2i_malloc_array(n, sizeof(*tmp));
+    size_t *cnt = sl2i_malloc_array(nb + 1, sizeof(*cnt));
+    if (!tmp || !cnt) {
+        sl2i_free(tmp);
+        sl2i_free(cnt);
+        return false;
+    }
+    tri_key *src = k, *dst = tmp;
+    for (int d = 2; d >= 0; d--) {
+        memset(cnt, 0, (nb + 1) * sizeof(*cnt));
+        for (size_t i = 0; i < n; i++) {
+            cnt[src[i].v[d] + 1]++;
+        }
+        for (size_t b = 1; b <= nb; b++) {
+            cnt[b] += cnt[b - 1];
+        }
+        for (size_t i = 0; i < n; i++) {
+            dst[cnt[src[i].v[d]]++] = src[i];
+        }
+        tri_key *t = src;
+        src = dst;
+        dst = t;
+    }
+    if (src != k) {
+        memcpy(k, src, n * sizeof(*k));
+    }
+    sl2i_free(tmp);
+    sl2i_free(cnt);
+    return true;
+}
+
+static bool
+sort_half_edges(half_edge *h, size_t n, size_t nb)
+{
+    half_edge *tmp = sl2i_malloc_array(n, sizeof(*tmp));
+    size_t *cnt = sl2i_malloc_array(nb + 1, sizeof(*cnt));
+    if (!tmp || !cnt) {
+        sl2i_free(tmp);
+        sl2i_free(cnt);
+        return false;
+    }
+    half_edge *src = h, *dst = tmp;
+    for (int shift = 0; shift <= 32; shift += 32) { /* max, then min */
+        memset(cnt, 0, (nb + 1) * sizeof(*cnt));
+        for (size_t i = 0; i < n; i++) {
+            cnt[(uint32_t)(src[i].key >> shift) + 1]++;
+        }
+        for (size_t b = 1; b <= nb; b++) {
+            cnt[b] += cnt[b - 1];
+        }
+        for (size_t i = 0; i < n; i++) {
+            dst[cnt[(uint32_t)(src[i].key >> shift)]++] = src[i];
+        }
+        half_edge *t = src;
+        src = dst;
+        dst = t;
+    }
+    /* two passes: the result is back in h */
+    sl2i_free(tmp);
+    sl2i_free(cnt);
+    return src == h;
+}
+
 static size_t
 uf_find(size_t *parent, size_t x)
 {
@@ -388,7 +460,9 @@ sl2i_mesh_build(const sl2i_soup *s, const sl2_mesh_opts *opts, sl2_mesh **out, s
         keys[t].v[2] = c;
         keys[t].t = t;
     }
-    qsort(keys, nt, sizeof(*keys), cmp_tri_key);
+    if (!sort_tri_keys(keys, nt, nv)) {
+        qsort(keys, nt, sizeof(*keys), cmp_tri_key);
+    }
     {
         /* report the duplicate with the smallest later face number */
         size_t best = SIZE_MAX, first = 0;
@@ -568,7 +642,9 @@ sl2i_mesh_build(const sl2i_soup *s, const sl2_mesh_opts *opts, sl2_mesh **out, s
             h->t = (uint32_t)t;
         }
     }
-    qsort(he, 3 * cnf, sizeof(*he), cmp_half_edge);
+    if (!sort_half_edges(he, 3 * cnf, m->nv)) {
+        qsort(he, 3 * cnf, sizeof(*he), cmp_half_edge);
+    }
     /* Orientation: BFS over manifold edges; neighbour across a consistent edge
      * keeps the orientation, across an inconsistent one it flips. */
     orient = sl2i_calloc(cnf, 1);
