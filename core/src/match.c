@@ -1449,8 +1449,9 @@ consider(search *s, level *lv, uint64_t gamma, const vbuf *parent, double thr, b
         order_vertices(s, lv, gamma, lv->have_ref);
     }
     defer = defer && use_order && can_defer(s, lv);
-    /* no threshold (then there is no screening either): the cache's order */
-    bool local = !use_order && hint[0] && hint[1] && !(thr < INFINITY) && s->lcount[0];
+    /* with hints (src) but no order, there is no threshold (nor
+     * screening): the cache's order */
+    bool local = !use_order && src;
     if (local) {
         local_order(s, hint);
     }
