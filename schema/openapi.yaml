@@ -188,7 +188,8 @@ components:
         n: {type: integer}
         n0: {type: integer}
         method: {type: string}
-        candidates: {type: integer, description: 'shapes ranked (ready, label filter applied, query left out)'}
+        candidates: {type: integer, description: 'shapes ranked (ready, label filter applied, query left out, holding at least n eigenfunctions)'}
+        too_small: {type: integer, description: 'ready shapes (label filter applied, query left out) that hold fewer than n eigenfunctions beyond lambda_0 and so have no d_n: left out of the ranking (a mesh of V vertices keeps min(k_max, V - 2)); ask with a smaller n to rank them'}
         computed: {type: integer, description: full distances (the ranked quantity) computed by this request; the others came from the cache or were ruled out by a bound}
         cut: {type: integer, description: 'of `computed`, the calls that stopped at the cutoff (the current k-th best value): the search proved the value above it, so the candidate is out of the top k, and only a lower bound was computed (never cached)'}
         bounds_computed: {type: integer, description: 'lower bounds (folded bounds and exhaustive d_m; see bound_levels) computed by this request'}

@@ -13,6 +13,7 @@
  * sl2_mesh_from_arrays() on it rebuilds the same compact numbering and the
  * same input numbering, which is what maps report.
  */
+#include <limits.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -148,6 +149,36 @@ pipeline_k_for(size_t nv)
         k = (long)nv - 2;
     }
     return k < 1 ? 1 : (int)k;
+}
+
+int
+shape_max_n(db *d, const char *id, long *max_n, long *vertices, char *name, size_t namelen)
+{
+    *max_n = LONG_MAX;
+    *vertices = 0;
+    if (namelen > 0) {
+        name[0] = '\0';
+    }
+    sqlite3_stmt *st = db_stmt(d, "SELECT s.vertices, s.name, e.count FROM shapes s "
+                                  "LEFT JOIN eigen e ON e.shape_id = s.id WHERE s.id = ?");
+    if (!st) {
+        return -1;
+    }
+    sqlite3_bind_text(st, 1, id, -1, SQLITE_TRANSIENT);
+    int rc = sqlite3_step(st);
+    if (rc == SQLITE_ROW) {
+        *vertices = (long)sqlite3_column_int64(st, 0);
+        const char *nm = (const char *)sqlite3_column_text(st, 1);
+        if (namelen > 0) {
+            snprintf(name, namelen, "%s", nm ? nm : "");
+        }
+        /* held: eigenpairs minus lambda_0; not computed yet: what will be */
+        long held = sqlite3_column_type(st, 2) == SQLITE_NULL ? pipeline_k_for((size_t)*vertices)
+                                                               : (long)sqlite3_column_int64(st, 2) - 1;
+        *max_n = held < SL2_MAX_DIM ? held : SL2_MAX_DIM;
+    }
+    sqlite3_reset(st);
+    return rc == SQLITE_ROW || rc == SQLITE_DONE ? 0 : -1;
 }
 
 sl2_status

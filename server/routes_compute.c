@@ -316,6 +316,13 @@ parse_nm(json_t *o, long def_n, params *p, apierr *e)
                    (long long)json_integer_value(jn), nmax, g_cfg.k_max, g_cfg.max_n);
         return -1;
     }
+    if ((!jn || json_is_null(jn)) && def_n > nmax) {
+        apierr_set(e, 400, "bad_parameter", "n",
+                   "n defaults to %ld here, more than this server offers: %ld (min of k_max = %d "
+                   "and max_n = %d); pass \"n\" <= %ld",
+                   def_n, nmax, g_cfg.k_max, g_cfg.max_n, nmax);
+        return -1;
+    }
     if (codec_int(o, "n", def_n, 1, nmax, &n, e) != 0) {
         return -1;
     }
@@ -407,6 +414,33 @@ check_ready(db *d, const char *id, const char *field, apierr *e)
     return ret;
 }
 
+/* 400 when the ready shape id holds fewer eigenfunctions than n (a small
+ * mesh: the daemon keeps min(k_max, vertices - 2) beyond lambda_0). */
+static int
+check_n(db *d, const char *id, const char *field, int n, apierr *e)
+{
+    long max_n, nv;
+    char name[128];
+    if (shape_max_n(d, id, &max_n, &nv, name, sizeof name) != 0) {
+        apierr_set(e, 500, "internal_error", "", "internal error reading the database");
+        return -1;
+    }
+    if (max_n < n) {
+        apierr_set(e, 400, "bad_parameter", field,
+                   "n = %d is more than shape %.64s%s%.100s%s holds: %ld eigenfunctions beyond lambda_0 "
+                   "(a mesh of %ld vertices keeps min(k_max, vertices - 2)); use n <= %ld",
+                   n, id, name[0] ? " (" : "", name, name[0] ? ")" : "", max_n, nv, max_n);
+        return -1;
+    }
+    return 0;
+}
+
+static int
+check_ready_n(db *d, const char *id, const char *field, int n, apierr *e)
+{
+    return check_ready(d, id, field, e) != 0 ? -1 : check_n(d, id, field, n, e);
+}
+
 /* ---- POST /v1/distance ---- */
 
 static json_t *
@@ -490,7 +524,7 @@ route_distance(req *r)
         http_reply_json(r, 200, distance_json(p, &out));
         return;
     }
-    if (check_ready(d, p->a, "a", &e) != 0 || check_ready(d, p->b, "b", &e) != 0) {
+    if (check_ready_n(d, p->a, "a", p->q.n, &e) != 0 || check_ready_n(d, p->b, "b", p->q.n, &e) != 0) {
         http_reply_err(r, &e);
         return;
     }
@@ -1147,9 +1181,16 @@ nn_prefold(nn_ctx *c, double *lower, int *start)
     return atomic_load(&p.done);
 }
 
+/* ?3: n; a shape holding fewer eigenfunctions has no d_n (SQL_TOO_SMALL
+ * counts those left out) */
 static const char *const SQL_CANDIDATES =
-    "SELECT id, name, label FROM shapes WHERE status = 'ready' AND id != ?1 "
-    "AND (?2 IS NULL OR label = ?2) ORDER BY rowid";
+    "SELECT s.id, s.name, s.label FROM shapes s JOIN eigen e ON e.shape_id = s.id "
+    "WHERE s.status = 'ready' AND s.id != ?1 AND (?2 IS NULL OR s.label = ?2) "
+    "AND e.count - 1 >= ?3 ORDER BY s.rowid";
+static const char *const SQL_TOO_SMALL =
+    "SELECT count(*) FROM shapes s JOIN eigen e ON e.shape_id = s.id "
+    "WHERE s.status = 'ready' AND s.id != ?1 AND (?2 IS NULL OR s.label = ?2) "
+    "AND e.count - 1 < ?3";
 
 /* Every cached distance of the query that is f itself or an exhaustive
  * bound; forward rows (a = query) first, so they win over reverse ones. */
@@ -1395,6 +1436,20 @@ nearest_work(req *r, bool canceled)
     if (p->has_label) {
         sqlite3_bind_text(st, 2, p->label, -1, SQLITE_STATIC);
     }
+    sqlite3_bind_int(st, 3, p->q.n);
+    long too_small = 0;
+    sqlite3_stmt *ts = db_stmt(d, SQL_TOO_SMALL);
+    if (ts) {
+        sqlite3_bind_text(ts, 1, qid, -1, SQLITE_STATIC);
+        if (p->has_label) {
+            sqlite3_bind_text(ts, 2, p->label, -1, SQLITE_STATIC);
+        }
+        sqlite3_bind_int(ts, 3, p->q.n);
+        if (sqlite3_step(ts) == SQLITE_ROW) {
+            too_small = (long)sqlite3_column_int64(ts, 0);
+        }
+        sqlite3_reset(ts);
+    }
     nn_ctx *c = calloc(1, sizeof *c);
     size_t cap = 64, nc = 0;
     cand *cs = malloc(cap * sizeof *cs);
@@ -1554,14 +1609,14 @@ nearest_work(req *r, bool canceled)
         http_reply_err(r, &e);
         return;
     }
-    json_t *j = json_pack("{s:s,s:b,s:i,s:i,s:s,s:I,s:I,s:I,s:I,s:I,s:I,s:I,s:o,s:o,s:b,s:o,"
+    json_t *j = json_pack("{s:s,s:b,s:i,s:i,s:s,s:I,s:I,s:I,s:I,s:I,s:I,s:I,s:I,s:o,s:o,s:b,s:o,"
                           "s:{s:f,s:f,s:f,s:f}}",
                           "query", qid, "stored", stored, "n", p->q.n, "n0", p->q.n0, "method",
                           method_name(p->q.method), "candidates", (json_int_t)(nc - gone),
                           "computed", (json_int_t)kres.computed, "cut", (json_int_t)kres.cut,
                           "bounds_computed", (json_int_t)bounds, "bounds_cut",
                           (json_int_t)kres.bounds_cut, "stored_folds", (json_int_t)stored_folds,
-                          "bounds_ahead", (json_int_t)ahead_used,
+                          "bounds_ahead", (json_int_t)ahead_used, "too_small", (json_int_t)too_small,
                           "bound_n", bn, "bound_levels", bl,
                           "pruned", p->prune,
                           "results", res,
@@ -1690,7 +1745,7 @@ route_nearest(req *r)
     }
     /* a mesh body is read by the worker (nearest_work): it is real work */
     p->mesh_body = !is_json;
-    if (is_json && check_ready(d, p->a, "shape", &e) != 0) {
+    if (is_json && check_ready_n(d, p->a, "shape", p->q.n, &e) != 0) {
         http_reply_err(r, &e);
         return;
     }
@@ -1839,7 +1894,7 @@ route_map(req *r)
         http_error(r, 503, "unavailable", "database", "the database cannot be opened; retry later");
         return;
     }
-    if (check_ready(d, p->a, "source", &e) != 0 || check_ready(d, p->b, "target", &e) != 0) {
+    if (check_ready_n(d, p->a, "source", p->q.n, &e) != 0 || check_ready_n(d, p->b, "target", p->q.n, &e) != 0) {
         http_reply_err(r, &e);
         return;
     }

@@ -233,6 +233,19 @@ route_jobs_post(req *r)
             json_decref(ids);
             goto bad;
         }
+        long max_n, nv;
+        char name[128];
+        if (shape_max_n(d, sid, &max_n, &nv, name, sizeof name) == 0 && max_n < n) {
+            char where[32];
+            snprintf(where, sizeof where, "shapes[%zu]", i);
+            apierr_set(&e, 400, "bad_parameter", where,
+                       "n = %ld is more than shape %.64s%s%.100s%s holds: %ld eigenfunctions beyond "
+                       "lambda_0 (a mesh of %ld vertices keeps min(k_max, vertices - 2)); use n <= %ld "
+                       "or leave the shape out",
+                       n, sid, name[0] ? " (" : "", name, name[0] ? ")" : "", max_n, nv, max_n);
+            json_decref(ids);
+            goto bad;
+        }
     }
     unsigned char rnd[16];
     char id[33];

@@ -220,11 +220,12 @@ body_dims(json_t *o, long def_n, bool with_method, const bundle *x, const char *
         n = json_integer_value(jn) > nmax + 1 ? nmax + 1 : (long)json_integer_value(jn);
     }
     if (n > nmax) {
+        bool dflt = !jn || json_is_null(jn);
         apierr_set(e, 400, "bad_parameter", "n",
-                   "n = %lld exceeds the largest embedding dimension this server offers, %ld "
-                   "(min of k_max = %d and max_n = %d)",
-                   jn ? (long long)json_integer_value(jn) : (long long)n, nmax, g_cfg.k_max,
-                   g_cfg.max_n);
+                   "n = %lld%s exceeds the largest embedding dimension this server offers, %ld "
+                   "(min of k_max = %d and max_n = %d); pass \"n\" <= %ld",
+                   dflt ? (long long)n : (long long)json_integer_value(jn), dflt ? " (the default)" : "",
+                   nmax, g_cfg.k_max, g_cfg.max_n, nmax);
         return -1;
     }
     const bundle *bs[2] = {x, y};

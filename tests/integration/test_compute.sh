@@ -175,8 +175,31 @@ PY
 ok $? "CSV and JSON maps agree to the last bit"
 req POST /v1/map -d "{\"source\":\"$B\",\"target\":\"$A\"}"
 expect_error 400 bad_parameter "map default n = 30 > k_max = 20"
+check "the message says n was the default and what to pass" jq -e '.error.message | contains("n defaults to 30") and contains("pass \"n\" <= 20")' "$T/body"
 req POST /v1/map -d "{\"source\":\"$B\"}"
 expect_error 400 missing_field "map without target"
+req POST /v1/distance -d "{\"a\":\"$A\",\"b\":\"$B\",\"n\":null,\"n0\":null}"
+is "$(jbody .n)" 20 "distance: n null is the default, 20 (= k_max here)"
+
+# a shape too small for n: 8 vertices keep k = 6 eigenfunctions beyond lambda_0
+Q=$(up "$(testdata valid/cube_quads.off)" "name=cube&label=sphere")
+check "cube ready" wait_status "$Q" ready 60
+dist "$A" "$Q" 8
+expect_error 400 bad_parameter "distance with n beyond a small shape's eigenpairs"
+check "the message names the shape and what it holds" jq -e --arg q "$Q" '(.error.message | contains($q) and contains("(cube)") and contains("6 eigenfunctions") and contains("use n <= 6")) and .error.where == "b"' "$T/body"
+dist "$A" "$Q" 6
+is "$STATUS" 200 "distance with n = 6 on the cube"
+req POST /v1/map -d "{\"source\":\"$Q\",\"target\":\"$A\",\"n\":8}"
+expect_error 400 bad_parameter "map from a shape with too few eigenpairs"
+req POST /v1/nearest -d "{\"shape\":\"$Q\",\"k\":2,\"n\":8}"
+expect_error 400 bad_parameter "nearest from a shape with too few eigenpairs"
+req POST /v1/nearest -d "{\"shape\":\"$A\",\"k\":3,\"n\":8,\"label\":\"sphere\"}"
+is "$STATUS" 200 "nearest with a small candidate: 200"
+is "$(jbody '[.results[].id] | join(",")')" "$C" "the small candidate is left out of the results"
+is "$(jbody .too_small)" 1 "too_small counts it"
+is "$(jbody .candidates)" 1 "candidates: the one that has d_8"
+req POST /v1/nearest -d "{\"shape\":\"$A\",\"k\":3,\"n\":6,\"label\":\"sphere\"}"
+is "$(jbody '.results | length'),$(jbody .too_small)" "2,0" "with n = 6 the cube is a candidate"
 
 # identical to the CLI on the same eigen-systems
 if [ -n "${SPECL2:-}" ]; then

@@ -110,6 +110,17 @@ expect_error 404 not_found "unknown shape in a job"
 is "$(jbody .error.where)" "shapes[1]" "where names the list entry"
 req POST /v1/jobs -d "{\"type\":\"matrix\",\"shapes\":$LIST,\"n\":30}"
 expect_error 400 bad_parameter "n > k_max"
+# a shape with fewer eigenfunctions than n is refused when the job is
+# submitted (it would fail at its first pair), ready or not yet computed
+upload "$(testdata valid/cube_quads.off)" "name=cube"
+CUBE=$(jbody .id)
+req POST /v1/jobs -d "{\"type\":\"matrix\",\"shapes\":[\"${ids[0]}\",\"$CUBE\"],\"n\":8}"
+expect_error 400 bad_parameter "a job with a shape too small for n"
+is "$(jbody .error.where)" "shapes[1]" "where names the small shape"
+check "the message says what it holds" jq -e '.error.message | contains("(cube)") and contains("6 eigenfunctions") and contains("use n <= 6")' "$T/body"
+check "cube ready" wait_status "$CUBE" ready 60
+req POST /v1/jobs -d "{\"type\":\"matrix\",\"shapes\":[\"${ids[0]}\",\"$CUBE\"],\"n\":8}"
+expect_error 400 bad_parameter "the same once the cube is ready"
 five=$(printf '"%064x",' 1 2 3 4 5)
 req POST /v1/jobs -d "{\"type\":\"matrix\",\"shapes\":[${five%,}]}"
 expect_error 413 job_too_large "more than max_job_shapes"
