@@ -16,6 +16,14 @@
 json_t *
 codec_parse_object(const char *body, size_t len, const char *const *allowed, apierr *e)
 {
+    size_t sp = 0;
+    while (body && sp < len && (body[sp] == ' ' || body[sp] == '\t' || body[sp] == '\r' || body[sp] == '\n')) {
+        sp++;
+    }
+    if (sp == len) {
+        apierr_set(e, 400, "empty_body", "body", "the body is empty; send a JSON object, e.g. curl -d '{...}'");
+        return NULL;
+    }
     json_error_t je;
     json_t *j = json_loadb(body ? body : "", len, JSON_REJECT_DUPLICATES, &je);
     if (!j) {

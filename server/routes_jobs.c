@@ -324,7 +324,11 @@ route_job_delete(req *r)
         return;
     }
     db *d = db_thread();
-    sqlite3_stmt *st = d ? db_stmt(d, "UPDATE jobs SET status = 'canceled', finished = ?2 "
+    /* a running job's current run counts into its elapsed time (the
+     * worker's own update applies only while the job is running) */
+    sqlite3_stmt *st = d ? db_stmt(d, "UPDATE jobs SET status = 'canceled', finished = ?2, "
+                                      "elapsed_s = elapsed_s + CASE WHEN status = 'running' AND "
+                                      "started IS NOT NULL THEN max(0, ?2 - started) ELSE 0 END "
                                       "WHERE id = ?1 AND status IN ('queued', 'running')")
                          : NULL;
     if (!st) {

@@ -89,6 +89,13 @@ load_job_matrix(req *r, const char *id, job_matrix *jm)
         res = json_loads((const char *)sqlite3_column_text(st, 3), 0, &je);
     }
     sqlite3_reset(st);
+    if (strcmp(status, "failed") == 0 || strcmp(status, "canceled") == 0) {
+        http_error(r, 409, "job_not_done", id,
+                   "job %.40s is %s (%ld of %ld pairs) and will not finish, so it has no matrix; "
+                   "GET /v1/jobs/%.40s says why, and a new POST /v1/jobs computes it again",
+                   id, status, done, total, id);
+        return -1;
+    }
     if (strcmp(status, "done") != 0) {
         http_error(r, 409, "job_not_done", id,
                    "job %.40s is %s (%ld of %ld pairs); ask again when GET /v1/jobs/%.40s says done",

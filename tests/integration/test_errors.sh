@@ -48,6 +48,10 @@ expect_error 400 unknown_field "unknown field"
 is "$(jbody .error.where)" nn "where names the field"
 req POST /v1/distance -d '[1,2]'
 expect_error 400 bad_json "JSON array instead of object"
+req POST /v1/distance -d ''
+expect_error 400 empty_body "empty body on a JSON endpoint"
+req POST /v1/jobs -H "Content-Type: application/json" --data-binary @/dev/null
+expect_error 400 empty_body "empty body on jobs"
 req POST /v1/distance -d '{"b":"00"}'
 expect_error 400 missing_field "missing a"
 req GET "/v1/shapes?colour=red"

@@ -134,6 +134,21 @@ is "$(jbody .status)" canceled "status canceled"
 sleep 0.5
 req GET "/v1/jobs/$J3"
 is "$(jbody .status)" canceled "stays canceled"
+# canceled while running: the run so far counts into elapsed_s, which then stays
+req POST /v1/jobs -d "{\"type\":\"matrix\",\"shapes\":$LIST,\"n\":12,\"method\":\"exhaustive\"}"
+J5=$(jbody .id)
+check "job running" wait_job "$J5" running 30
+sleep 0.6
+req DELETE "/v1/jobs/$J5"
+is "$(jbody .status)" canceled "canceled while running"
+E5=$(jbody .progress.elapsed_s)
+check "elapsed_s of a job canceled while running counts its run (>= 0.5 s): $E5" jq -e '.progress.elapsed_s >= 0.5' "$T/body"
+sleep 0.3
+req GET "/v1/jobs/$J5"
+is "$(jbody .progress.elapsed_s)" "$E5" "and does not grow after the cancel"
+req GET "/v1/jobs/$J5/mds"
+expect_error 409 job_not_done "mds of a canceled job"
+check "the message says it will not finish" jq -e '.error.message | contains("canceled") and contains("will not finish")' "$T/body"
 
 # a job accepted (202) survives kill -9 at once and resumes after a restart
 req POST /v1/jobs -d "{\"type\":\"matrix\",\"shapes\":$LIST,\"n\":9,\"method\":\"exhaustive\"}"

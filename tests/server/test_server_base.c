@@ -200,6 +200,10 @@ test_errors_codec(void)
     tap_ok(!o && strcmp(e.code, "unknown_field") == 0 && strcmp(e.where, "m") == 0, "unknown field rejected");
     o = codec_parse_object("[1]", 3, allowed, &e);
     tap_ok(!o && strcmp(e.code, "bad_json") == 0, "non-object rejected");
+    o = codec_parse_object(" \r\n", 3, allowed, &e);
+    tap_ok(!o && e.status == 400 && strcmp(e.code, "empty_body") == 0, "blank body: empty_body");
+    o = codec_parse_object(NULL, 0, allowed, &e);
+    tap_ok(!o && strcmp(e.code, "empty_body") == 0, "no body: empty_body");
     o = codec_parse_object("{\"n\": 7}", 8, allowed, &e);
     long v;
     tap_ok(o && codec_int(o, "n", 20, 1, 64, &v, &e) == 0 && v == 7, "integer read");
