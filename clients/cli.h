@@ -20,6 +20,10 @@ int status_exit(sl2_status s);
 int fail(const char *file, const sl2_error *err);
 /* print "specl2: <fmt with arg>; see `specl2 help`" and return 2 */
 int usage_error(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
+/* getopt_long returned c ('?' unknown option, ':' missing value; the
+ * optstring must start with ':' and opterr be 0): print one line naming
+ * the option and return 2 */
+int option_error(const char *cmd, int c, char **argv);
 bool parse_int(const char *s, int lo, int hi, int *out);
 /* the whole of s as a number in [lo, hi] (not NaN, not out of double's
  * range: strtod's ERANGE); lo, hi may be infinite */
@@ -47,8 +51,9 @@ typedef struct shape {
 } shape;
 bool file_is_spectrum(const char *path);
 /* need_k > 0: make sure at least need_k eigenpairs beyond lambda_0 exist
- * (computed when loading a mesh file) */
-sl2_status shape_load(shape *s, const char *path, const sl2_mesh_opts *mo, int need_k,
+ * (computed when loading a mesh file); why names what asks for them in
+ * the error ("-n 20"; NULL: "this command") */
+sl2_status shape_load(shape *s, const char *path, const sl2_mesh_opts *mo, int need_k, const char *why,
                       bool lumped, sl2_error *err);
 void shape_finish(shape *s);
 

@@ -28,11 +28,11 @@ cmd_info(int argc, char **argv)
     sl2_mesh_opts mo;
     sl2_mesh_opts_init(&mo);
     int c;
-    while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
+    while ((c = getopt_long(argc, argv, ":", opts, NULL)) != -1) {
         switch (c) {
         case 'j': json = true; break;
         case 'L': mo.largest_component = true; break;
-        default: return usage_error("%s: unknown option", "info");
+        default: return option_error("info", c, argv);
         }
     }
     if (optind + 1 != argc) {
@@ -117,7 +117,7 @@ cmd_eigen(int argc, char **argv)
     sl2_eigen_opts eo;
     sl2_eigen_opts_init(&eo);
     int c;
-    while ((c = getopt_long(argc, argv, "k:o:", opts, NULL)) != -1) {
+    while ((c = getopt_long(argc, argv, ":k:o:", opts, NULL)) != -1) {
         switch (c) {
         case 'k':
             if (!parse_int(optarg, 1, 10000, &k)) {
@@ -130,7 +130,7 @@ cmd_eigen(int argc, char **argv)
         case 'L': mo.largest_component = true; break;
         case 's': eo.sigma = strtod(optarg, NULL); break;
         case 't': eo.tol = strtod(optarg, NULL); break;
-        default: return usage_error("%s: unknown option", "eigen");
+        default: return option_error("eigen", c, argv);
         }
     }
     if (optind + 1 != argc) {
@@ -257,7 +257,7 @@ parse_pair_args(int argc, char **argv, const char *cmd, pair_args *a, int defaul
     sl2_mesh_opts_init(&a->mo);
     bool n0_set = false;
     int c;
-    while ((c = getopt_long(argc, argv, "n:o:", opts, NULL)) != -1) {
+    while ((c = getopt_long(argc, argv, ":n:o:", opts, NULL)) != -1) {
         switch (c) {
         case 'n':
             if (!parse_int(optarg, 1, SL2_MAX_DIM, &a->n)) {
@@ -286,7 +286,7 @@ parse_pair_args(int argc, char **argv, const char *cmd, pair_args *a, int defaul
                                    optarg);
             }
             break;
-        default: return usage_error("%s: unknown option", cmd);
+        default: return option_error(cmd, c, argv);
         }
     }
     if (optind + 2 != argc) {
@@ -295,8 +295,12 @@ parse_pair_args(int argc, char **argv, const char *cmd, pair_args *a, int defaul
     if (n0_set && a->exhaustive) {
         return usage_error("%s: --n0 and --exhaustive exclude each other", cmd);
     }
+    if (n0_set && a->n0 > a->n) {
+        return usage_error("%s: --n0 %d is wider than the embedding, -n %d; use --n0 <= %d", cmd, a->n0,
+                           a->n, a->n);
+    }
     if (a->n0 > a->n) {
-        a->n0 = a->n;
+        a->n0 = a->n; /* the default 4, for n < 4 */
     }
     if (a->exhaustive && a->n > 30) {
         return usage_error("%s: --exhaustive tries 2^n sign vectors; use n <= 30 or the band-wise search",
@@ -359,9 +363,11 @@ pair_run_start(char **argv, const pair_args *a, pair_run *r)
     sl2_error err;
     sl2_error_clear(&err);
     int rc = 0;
-    if (shape_load(&r->sa, argv[0], &a->mo, a->n, false, &err) != SL2_OK) {
+    char why[32];
+    snprintf(why, sizeof(why), "-n %d", a->n);
+    if (shape_load(&r->sa, argv[0], &a->mo, a->n, why, false, &err) != SL2_OK) {
         rc = fail(argv[0], &err);
-    } else if (shape_load(&r->sb, argv[1], &a->mo, a->n, false, &err) != SL2_OK) {
+    } else if (shape_load(&r->sb, argv[1], &a->mo, a->n, why, false, &err) != SL2_OK) {
         rc = fail(argv[1], &err);
     } else if (pair_distance(&r->sa, &r->sb, a, &r->ea, &r->eb, &r->res, &r->embed_s, &err) !=
                SL2_OK) {

@@ -1429,7 +1429,7 @@ static const char remote_usage[] =
     "usage: specl2 remote SUBCOMMAND [--server URL] [--token T] ...\n"
     "  upload FILE... [--label L | --labels CSV | --labels-from dir|prefix] [--name N] [--wait]\n"
     "      [--json]\n"
-    "  distance A B [-n 20] [--n0 4 | --exhaustive] [--json]\n"
+    "  distance A B [-n 20] [--n0 4 | --exhaustive] [--json] [--cutoff T]\n"
     "  nearest (ID | --mesh FILE) [-k 5] [-n 20] [--n0 4 | --exhaustive] [--label L] [--no-prune]\n"
     "      [--json]\n"
     "  job (--shapes ID,ID,...|@FILE | --label L) [-n 20] [--n0 4 | --exhaustive] [-o MATRIX.csv]\n"

@@ -21,6 +21,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <sys/resource.h>
 #include <time.h>
 #include <unistd.h>
@@ -682,6 +683,17 @@ load_one(matrix_job *j, mshape *s)
     } else {
         st = sl2_mesh_read(s->path, &j->mo, &s->mesh, &err);
         sl2_operator *op = NULL;
+        size_t nv = st == SL2_OK ? sl2_mesh_vertex_count(s->mesh) : 0;
+        if (st == SL2_OK && (size_t)need + 2 > nv) {
+            /* the solver would say "k = ...": name the option */
+            st = SL2_EINVAL;
+            sl2_error_clear(&err);
+            err.code = st;
+            snprintf(err.message, sizeof(err.message),
+                     "has %zu vertices, so at most %zu eigenfunctions beyond lambda_0 (vertices - 2), but -n %d "
+                     "needs %d; use -n %zu or less, or leave the file out",
+                     nv, nv >= 2 ? nv - 2 : 0, need, need, nv >= 2 ? nv - 2 : 0);
+        }
         if (st == SL2_OK) {
             st = sl2_operator_build(s->mesh, NULL, &op, &err);
         }
@@ -854,8 +866,12 @@ search_check(const char *cmd, matrix_job *j, bool n0_set)
     if (j->exhaustive && j->n > 30) {
         return usage_error("%s: --exhaustive tries 2^n sign vectors; use n <= 30", cmd);
     }
+    if (n0_set && j->n0 > j->n) {
+        return usage_error("%s: --n0 %d is wider than the embedding, -n %d; use --n0 <= %d", cmd, j->n0,
+                           j->n, j->n);
+    }
     if (j->n0 > j->n) {
-        j->n0 = j->n;
+        j->n0 = j->n; /* the default 4, for n < 4 */
     }
     return 0;
 }
@@ -910,7 +926,7 @@ cmd_matrix(int argc, char **argv)
     bool n0_set = false, json = false;
     const char *labels_csv = NULL, *labels_from = NULL, *out = NULL, *confusion = NULL;
     int jobs = 0, c;
-    while ((c = getopt_long(argc, argv, "n:o:", opts, NULL)) != -1) {
+    while ((c = getopt_long(argc, argv, ":n:o:", opts, NULL)) != -1) {
         switch (c) {
         case 'n':
         case 'b':
@@ -951,7 +967,7 @@ cmd_matrix(int argc, char **argv)
                 return usage_error("--index-mb needs an integer between 0 and %d (MB), not '%s'", 1 << 20, optarg);
             }
             break;
-        default: return usage_error("unknown option; usage: specl2 %s", matrix_usage);
+        default: return option_error("matrix", c, argv);
         }
     }
     if (optind + 2 > argc) {
@@ -1230,7 +1246,7 @@ cmd_nearest(int argc, char **argv)
     job_init(&j);
     bool n0_set = false, json = false, prune = true;
     int k = 5, threads = 0, c;
-    while ((c = getopt_long(argc, argv, "k:n:", opts, NULL)) != -1) {
+    while ((c = getopt_long(argc, argv, ":k:n:", opts, NULL)) != -1) {
         switch (c) {
         case 'n':
         case 'b':
@@ -1252,7 +1268,7 @@ cmd_nearest(int argc, char **argv)
             }
             break;
         case 'L': j.mo.largest_component = true; break;
-        default: return usage_error("unknown option; usage: specl2 %s", nearest_usage);
+        default: return option_error("nearest", c, argv);
         }
     }
     if (optind + 2 > argc) {
@@ -1264,8 +1280,29 @@ cmd_nearest(int argc, char **argv)
         return EXIT_BAD_INPUT;
     }
     threads = cpu_threads(threads);
-    size_t n = (size_t)(argc - optind), nc = n - 1;
-    char **paths = argv + optind;
+    /* QUERY itself among the FILES (the same file, e.g. a glob that covers
+     * it) is left out, as the daemon leaves a stored query out */
+    char **paths = malloc((size_t)(argc - optind) * sizeof *paths);
+    if (!paths) {
+        fprintf(stderr, "specl2: out of memory\n");
+        return EXIT_INTERNAL;
+    }
+    size_t n = 1, self = 0;
+    paths[0] = argv[optind];
+    struct stat qst, fst;
+    bool qok = stat(paths[0], &qst) == 0;
+    for (int a = optind + 1; a < argc; a++) {
+        if (qok && stat(argv[a], &fst) == 0 && fst.st_dev == qst.st_dev && fst.st_ino == qst.st_ino) {
+            self++;
+            continue;
+        }
+        paths[n++] = argv[a];
+    }
+    size_t nc = n - 1;
+    if (nc == 0) {
+        free(paths);
+        return usage_error("nearest: every candidate FILE is QUERY itself; give other files to rank");
+    }
     size_t kk = (size_t)k < nc ? (size_t)k : nc;
     j.shapes = calloc(n, sizeof(mshape));
     size_t *idx = malloc(kk * sizeof *idx);
@@ -1350,11 +1387,11 @@ cmd_nearest(int argc, char **argv)
             snprintf(b, sizeof b, "fold %d/%d", NN_FOLDS[l].depth, NN_FOLDS[l].leaf);
             json_array_append_new(bl, json_pack("{s:s, s:I}", "bound", b, "calls", (json_int_t)calls[l]));
         }
-        json_t *o = json_pack("{s:s, s:s, s:i, s:i, s:I, s:I, s:I, s:I, s:I, s:o, s:b, s:o, "
+        json_t *o = json_pack("{s:s, s:s, s:i, s:i, s:I, s:I, s:I, s:I, s:I, s:I, s:o, s:b, s:o, "
                               "s:{s:f, s:f, s:f, s:f, s:i}}",
                               "query", paths[0], "method", mname, "n", j.n, "n0",
                               j.exhaustive ? j.n : j.n0, "k", (json_int_t)kk, "candidates",
-                              (json_int_t)nc, "computed", (json_int_t)kres.computed, "cut",
+                              (json_int_t)nc, "left_out", (json_int_t)self, "computed", (json_int_t)kres.computed, "cut",
                               (json_int_t)kres.cut, "bounds_computed", (json_int_t)bounds,
                               "bound_levels", bl, "pruned", prune, "results", res, "timings",
                               "load_s", load_s, "bounds_s", ctx.bounds_s, "distances_s", ctx.exact_s,
@@ -1372,13 +1409,18 @@ cmd_nearest(int argc, char **argv)
     for (int l = 0; l < levels; l++) {
         printf("%sfold %d/%d %zu", l ? ", " : " (", NN_FOLDS[l].depth, NN_FOLDS[l].leaf, calls[l]);
     }
-    printf("%s; %.2f s (loading %.2f s, bounds %.2f s, distances %.2f s)\n", levels ? ")" : "",
+    printf("%s; %.2f s (loading %.2f s, bounds %.2f s, distances %.2f s)", levels ? ")" : "",
            total_s, load_s, ctx.bounds_s, ctx.exact_s);
+    if (self > 0) {
+        printf("; QUERY itself left out of the FILES");
+    }
+    printf("\n");
     for (size_t r = 0; r < kres.found; r++) {
         printf("%zu\t%.17g\t%s\n", r + 1, val[r], paths[idx[r] + 1]);
     }
 done:
     mshapes_free(j.shapes, n);
+    free(paths);
     free(idx);
     free(val);
     return rc;
@@ -1492,7 +1534,7 @@ cmd_mds(int argc, char **argv)
     int dims = 2, c;
     const char *out = NULL, *svg = NULL, *title = NULL, *labels = NULL;
     bool json = false;
-    while ((c = getopt_long(argc, argv, "o:", opts, NULL)) != -1) {
+    while ((c = getopt_long(argc, argv, ":o:", opts, NULL)) != -1) {
         switch (c) {
         case 'd':
             if (!parse_int(optarg, 1, 100, &dims)) {
@@ -1505,8 +1547,7 @@ cmd_mds(int argc, char **argv)
         case 'l': labels = optarg; break;
         case 'j': json = true; break;
         default:
-            return usage_error("%s: unknown option; usage: specl2 mds MATRIX.csv [--dims 2] [-o mds.csv] [--svg mds.svg] [--json]",
-                               "mds");
+            return option_error("mds", c, argv);
         }
     }
     if (optind + 1 != argc) {
@@ -1613,14 +1654,13 @@ cmd_evaluate(int argc, char **argv)
     bool json = false;
     const char *confusion = NULL, *labels = NULL;
     int c;
-    while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
+    while ((c = getopt_long(argc, argv, ":", opts, NULL)) != -1) {
         switch (c) {
         case 'j': json = true; break;
         case 'c': confusion = optarg; break;
         case 'l': labels = optarg; break;
         default:
-            return usage_error("%s: unknown option; usage: specl2 evaluate MATRIX.csv [--json] [--confusion OUT.csv] [--labels CSV]",
-                               "evaluate");
+            return option_error("evaluate", c, argv);
         }
     }
     if (optind + 1 != argc) {

@@ -231,13 +231,14 @@ write_vertex_labels(const char *path, const sl2_mesh *m, const int32_t *v)
     return close_out(f, path);
 }
 
-/* input vertex -> compact, with a message when dropped/out of range */
+/* input vertex -> compact, with a message when dropped/out of range; mesh:
+ * its file (for the message) */
 static bool
-to_compact(const sl2_mesh *m, int64_t in, int32_t *out, const char *what)
+to_compact(const sl2_mesh *m, const char *mesh, int64_t in, int32_t *out, const char *what)
 {
     if (in < 0 || (size_t)in >= sl2_mesh_input_vertex_count(m)) {
-        fprintf(stderr, "specl2: %s %lld is out of range; the mesh has %zu vertices\n", what,
-                (long long)in, sl2_mesh_input_vertex_count(m));
+        fprintf(stderr, "specl2: %s %lld is out of range; %s has %zu vertices\n", what, (long long)in, mesh,
+                sl2_mesh_input_vertex_count(m));
         return false;
     }
     int64_t c = sl2_mesh_compact_index(m, (size_t)in);
@@ -281,13 +282,13 @@ cmd_geodesic(int argc, char **argv)
     sl2_mesh_opts mo;
     sl2_mesh_opts_init(&mo);
     int c;
-    while ((c = getopt_long(argc, argv, "s:o:", opts, NULL)) != -1) {
+    while ((c = getopt_long(argc, argv, ":s:o:", opts, NULL)) != -1) {
         switch (c) {
         case 's': src_arg = optarg; break;
         case 'o': out = optarg; break;
         case 't': go.t_factor = atof(optarg); break;
         case 'L': mo.largest_component = true; break;
-        default: return usage_error("%s: unknown option", "geodesic");
+        default: return option_error("geodesic", c, argv);
         }
     }
     if (optind + 1 != argc || !src_arg) {
@@ -310,7 +311,7 @@ cmd_geodesic(int argc, char **argv)
             return usage_error("geodesic: --source '%s' must be up to 256 comma-separated vertex numbers",
                                src_arg);
         }
-        if (!to_compact(m, v, &src[ns], "source vertex")) {
+        if (!to_compact(m, path, v, &src[ns], "--source vertex")) {
             sl2_mesh_destroy(m);
             return EXIT_BAD_INPUT;
         }
@@ -557,7 +558,7 @@ cmd_evaluate_map(int argc, char **argv)
     sl2_mesh_opts mo;
     sl2_mesh_opts_init(&mo);
     int c;
-    while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
+    while ((c = getopt_long(argc, argv, ":", opts, NULL)) != -1) {
         switch (c) {
         case 'T': truth_spec = optarg; break;
         case 'S': sym_spec = optarg; break;
@@ -575,7 +576,7 @@ cmd_evaluate_map(int argc, char **argv)
                 return usage_error("evaluate-map: --threads '%s' must be 1..64", optarg);
             }
             break;
-        default: return usage_error("%s: unknown option", "evaluate-map");
+        default: return option_error("evaluate-map", c, argv);
         }
     }
     if (optind + 2 != argc || !truth_spec) {
@@ -654,8 +655,10 @@ cmd_evaluate_map(int argc, char **argv)
             continue;
         }
         used++;
-        if (!to_compact(m, mc.nearest[r], &mapped[r], "mapped vertex") ||
-            !to_compact(m, tv, &tr[r], "true vertex")) {
+        char w1[600], w2[600];
+        snprintf(w1, sizeof(w1), "%s: the row for vertex %lld maps to vertex", map_path, (long long)s);
+        snprintf(w2, sizeof(w2), "--truth: the true vertex of source vertex %lld is", (long long)s);
+        if (!to_compact(m, tpath, mc.nearest[r], &mapped[r], w1) || !to_compact(m, tpath, tv, &tr[r], w2)) {
             rc = EXIT_BAD_INPUT;
             goto out1;
         }
@@ -679,7 +682,9 @@ cmd_evaluate_map(int argc, char **argv)
         } else if (selfsym) {
             sv = (tv < (int64_t)nself) ? selfsym[tv] : -1;
         }
-        if (sv >= 0 && !to_compact(m, sv, &st[r], "symmetric true vertex")) {
+        char w3[600];
+        snprintf(w3, sizeof(w3), "--symmetry: the mirrored true vertex of source vertex %lld is", (long long)s);
+        if (sv >= 0 && !to_compact(m, tpath, sv, &st[r], w3)) {
             rc = EXIT_BAD_INPUT;
             goto out1;
         }
@@ -739,7 +744,8 @@ cmd_evaluate_map(int argc, char **argv)
         }
         rc = json_print(j);
     } else {
-        printf("map %s -> %s: %zu vertices with truth (point: %s), errors / sqrt(area) = %.6g\n",
+        printf("map %s -> %s: %zu vertices with truth (point: %s); errors are geodesic distances "
+               "divided by sqrt(target area) = %.6g\n",
                map_path, tpath, ev.pairs, point, ev.sqrt_area);
         printf("mean %.4f  median %.4f  max %.4f", ev.mean, ev.median, ev.max);
         if (sym) {
@@ -789,13 +795,13 @@ cmd_export(int argc, char **argv)
     sl2_mesh_opts mo;
     sl2_mesh_opts_init(&mo);
     int c;
-    while ((c = getopt_long(argc, argv, "c:o:", opts, NULL)) != -1) {
+    while ((c = getopt_long(argc, argv, ":c:o:", opts, NULL)) != -1) {
         switch (c) {
         case 'c': spec = optarg; break;
         case 'o': out = optarg; break;
         case 's': src_path = optarg; break;
         case 'L': mo.largest_component = true; break;
-        default: return usage_error("%s: unknown option", "export");
+        default: return option_error("export", c, argv);
         }
     }
     if (optind + 1 != argc || !out) {
@@ -813,7 +819,9 @@ cmd_export(int argc, char **argv)
     sl2_error err;
     sl2_error_clear(&err);
     shape s;
-    if (shape_load(&s, path, &mo, is_eig ? (K > 1 ? K : 1) : 0, false, &err) != SL2_OK) {
+    char why[48];
+    snprintf(why, sizeof(why), "--color eigenfunction:%d", K);
+    if (shape_load(&s, path, &mo, is_eig ? (K > 1 ? K : 1) : 0, why, false, &err) != SL2_OK) {
         shape_finish(&s);
         return fail(path, &err);
     }
@@ -875,8 +883,11 @@ cmd_export(int argc, char **argv)
                     if (mc.nearest[r] < 0) {
                         continue;
                     }
-                    if (!to_compact(src, mc.vertex[r], &sc, "map source vertex") ||
-                        !to_compact(s.mesh, mc.nearest[r], &tc, "map target vertex")) {
+                    char w1[600], w2[600];
+                    snprintf(w1, sizeof(w1), "%s row %zu: source vertex", arg, r + 1);
+                    snprintf(w2, sizeof(w2), "%s row %zu: nearest target vertex", arg, r + 1);
+                    if (!to_compact(src, src_path, mc.vertex[r], &sc, w1) ||
+                        !to_compact(s.mesh, path, mc.nearest[r], &tc, w2)) {
                         rc = EXIT_BAD_INPUT;
                         break;
                     }
@@ -953,21 +964,32 @@ cmd_segment(int argc, char **argv)
     sl2_mesh_opts mo;
     sl2_mesh_opts_init(&mo);
     int c;
-    while ((c = getopt_long(argc, argv, "o:", opts, NULL)) != -1) {
+    while ((c = getopt_long(argc, argv, ":o:", opts, NULL)) != -1) {
         switch (c) {
         case 'o': out = optarg; break;
         case 'i': image = optarg; break;
-        case 'm': so.mu = atof(optarg); break;
+        case 'm':
+            if (!parse_real(optarg, 0.0, INFINITY, &so.mu) || !(so.mu > 0.0) || !isfinite(so.mu)) {
+                return usage_error("segment: --mu needs a positive number (the smallest feature kept "
+                                   "grows with it; default 100), not '%s'",
+                                   optarg);
+            }
+            break;
         case 'r': regions = optarg; break;
-        case 'a': min_region = atof(optarg); break;
+        case 'a':
+            if (!parse_real(optarg, 0.0, 1.0, &min_region)) {
+                return usage_error("segment: --min-region needs a fraction of the area in [0, 1], not '%s'", optarg);
+            }
+            break;
         case 'u': uout = optarg; break;
         case 'j': json = true; break;
         case 'L': mo.largest_component = true; break;
-        default: return usage_error("%s: unknown option", "segment");
+        default: return option_error("segment", c, argv);
         }
     }
     if (optind + 1 != argc || (!out && !regions && !uout)) {
-        return usage_error("%s needs MESH -o MASK.txt (or --regions / --u)", "segment");
+        return usage_error("%s needs MESH and at least one output: -o MASK.txt, --regions R.txt or --u U.txt",
+                           "segment");
     }
     const char *path = argv[optind];
     sl2_error err;
@@ -1055,7 +1077,7 @@ cmd_sulci(int argc, char **argv)
     sl2_sulci_opts so;
     sl2_sulci_opts_init(&so);
     int c;
-    while ((c = getopt_long(argc, argv, "n:o:", opts, NULL)) != -1) {
+    while ((c = getopt_long(argc, argv, ":n:o:", opts, NULL)) != -1) {
         switch (c) {
         case 'T': tpath = optarg; break;
         case 'l': lpath = optarg; break;
@@ -1081,7 +1103,7 @@ cmd_sulci(int argc, char **argv)
             }
             break;
         case 'j': json = true; break;
-        default: return usage_error("%s: unknown option", "sulci");
+        default: return option_error("sulci", c, argv);
         }
     }
     if (optind + 1 != argc || !tpath || !lpath || !out) {
@@ -1096,11 +1118,13 @@ cmd_sulci(int argc, char **argv)
     sl2_embed *et = NULL, *eg = NULL;
     int32_t *tl = NULL, *lab = NULL, *tru = NULL;
     double t0 = now_s();
-    if (shape_load(&st, tpath, NULL, so.n, false, &err) != SL2_OK) {
+    char why[32];
+    snprintf(why, sizeof(why), "-n %d", so.n);
+    if (shape_load(&st, tpath, NULL, so.n, why, false, &err) != SL2_OK) {
         rc = fail(tpath, &err);
         goto done;
     }
-    if (shape_load(&sg, gpath, NULL, so.n, false, &err) != SL2_OK) {
+    if (shape_load(&sg, gpath, NULL, so.n, why, false, &err) != SL2_OK) {
         rc = fail(gpath, &err);
         goto done;
     }
@@ -1221,7 +1245,7 @@ cmd_refine_map(int argc, char **argv)
     const char *out = NULL;
     int k0 = 20, k1 = 80, step = 5;
     int c;
-    while ((c = getopt_long(argc, argv, "o:", opts, NULL)) != -1) {
+    while ((c = getopt_long(argc, argv, ":o:", opts, NULL)) != -1) {
         switch (c) {
         case 'o': out = optarg; break;
         case 'a':
@@ -1239,7 +1263,7 @@ cmd_refine_map(int argc, char **argv)
                 return usage_error("refine-map: --step '%s' must be 1..1000", optarg);
             }
             break;
-        default: return usage_error("%s: unknown option", "refine-map");
+        default: return option_error("refine-map", c, argv);
         }
     }
     if (optind + 3 != argc || !out) {
@@ -1262,11 +1286,13 @@ cmd_refine_map(int argc, char **argv)
     int8_t *corner = NULL;
     double *wa = NULL;
     double t0 = now_s();
-    if (shape_load(&sa, apath, NULL, k1 - 1, false, &err) != SL2_OK) {
+    char why[32];
+    snprintf(why, sizeof(why), "--k1 %d", k1);
+    if (shape_load(&sa, apath, NULL, k1 - 1, why, false, &err) != SL2_OK) {
         rc = fail(apath, &err);
         goto done;
     }
-    if (shape_load(&sb, bpath, NULL, k1 - 1, false, &err) != SL2_OK) {
+    if (shape_load(&sb, bpath, NULL, k1 - 1, why, false, &err) != SL2_OK) {
         rc = fail(bpath, &err);
         goto done;
     }
@@ -1288,8 +1314,10 @@ cmd_refine_map(int argc, char **argv)
         if (mc.nearest[r] < 0) {
             continue;
         }
-        if (!to_compact(sa.mesh, mc.vertex[r], &ca, "map source vertex") ||
-            !to_compact(sb.mesh, mc.nearest[r], &cb, "map target vertex")) {
+        char w1[600], w2[600];
+        snprintf(w1, sizeof(w1), "%s row %zu: source vertex", mpath, r + 1);
+        snprintf(w2, sizeof(w2), "%s row %zu: nearest target vertex", mpath, r + 1);
+        if (!to_compact(sa.mesh, apath, mc.vertex[r], &ca, w1) || !to_compact(sb.mesh, bpath, mc.nearest[r], &cb, w2)) {
             rc = EXIT_BAD_INPUT;
             goto done;
         }

@@ -66,6 +66,26 @@ usage_error(const char *fmt, ...)
     return EXIT_BAD_INPUT;
 }
 
+int
+option_error(const char *cmd, int c, char **argv)
+{
+    /* the option as typed: a long one up to its '=', a short one from optopt
+     * (inside a cluster such as -xk, argv[optind - 1] is not the option) */
+    char opt[72];
+    const char *a = optind > 0 ? argv[optind - 1] : "";
+    if (strncmp(a, "--", 2) == 0) {
+        size_t l = strcspn(a, "=");
+        snprintf(opt, sizeof(opt), "%.*s", (int)(l < 64 ? l : 64), a);
+    } else if (optopt > ' ' && optopt < 127) {
+        snprintf(opt, sizeof(opt), "-%c", optopt);
+    } else {
+        snprintf(opt, sizeof(opt), "%.64s", a);
+    }
+    fprintf(stderr, "specl2: %s: %s '%s'; see `specl2 %s --help`\n", cmd,
+            c == ':' ? "missing value for option" : "unknown option", opt, cmd);
+    return EXIT_BAD_INPUT;
+}
+
 bool
 parse_int(const char *s, int lo, int hi, int *out)
 {
@@ -169,9 +189,12 @@ file_is_spectrum(const char *path)
 /* Load a mesh file or a spectrum file; compute an eigen-system with at
  * least k pairs beyond lambda_0 when need_k > 0. */
 sl2_status
-shape_load(shape *s, const char *path, const sl2_mesh_opts *mo, int need_k, bool lumped,
+shape_load(shape *s, const char *path, const sl2_mesh_opts *mo, int need_k, const char *why, bool lumped,
            sl2_error *err)
 {
+    if (!why) {
+        why = "this command";
+    }
     memset(s, 0, sizeof(*s));
     s->path = path;
     double t0 = now_s();
@@ -188,8 +211,8 @@ shape_load(shape *s, const char *path, const sl2_mesh_opts *mo, int need_k, bool
             err->code = SL2_EINVAL;
             snprintf(err->where, sizeof(err->where), "%s", path);
             snprintf(err->message, sizeof(err->message),
-                     "%s holds %zu eigenpairs beyond lambda_0 but %d are needed; recompute it with `specl2 eigen MESH -k %d -o FILE`",
-                     path, sl2_eigen_count(s->eigen) - 1, need_k, need_k);
+                     "%s holds %zu eigenpairs beyond lambda_0 but %s needs %d; recompute it with `specl2 eigen MESH -k %d -o FILE`",
+                     path, sl2_eigen_count(s->eigen) - 1, why, need_k, need_k);
             return SL2_EINVAL;
         }
         return SL2_OK;
@@ -198,6 +221,19 @@ shape_load(shape *s, const char *path, const sl2_mesh_opts *mo, int need_k, bool
     s->load_s = now_s() - t0;
     if (st != SL2_OK || need_k <= 0) {
         return st;
+    }
+    size_t nv = sl2_mesh_vertex_count(s->mesh);
+    if ((size_t)need_k + 2 > nv) {
+        /* the solver would say "k = ...": name the option that asked */
+        size_t most = nv >= 2 ? nv - 2 : 0;
+        sl2_error_clear(err);
+        err->code = SL2_EINVAL;
+        snprintf(err->where, sizeof(err->where), "%s", path);
+        snprintf(err->message, sizeof(err->message),
+                 "%s has %zu vertices, so at most %zu eigenfunctions beyond lambda_0 (vertices - 2), "
+                 "but %s needs %d; use a value of at most %zu",
+                 path, nv, most, why, need_k, most);
+        return SL2_EINVAL;
     }
     double t1 = now_s();
     sl2_operator_opts oo;

@@ -39,8 +39,10 @@ static const char usage_text[] =
     "  export MESH --color SPEC -o OUT.ply [--source SRC]\n"
     "      PLY with vertex colours; SPEC = eigenfunction:K | labels:FILE | scalar:FILE |\n"
     "      curvature | positions | map:MAP.csv (MESH = the map's target, --source its source)\n"
-    "  segment MESH -o MASK.txt [--regions R.txt] [--image curvature|FILE] [--mu MU]\n"
-    "      convexified Chan-Vese segmentation of the mean curvature (sulci = 1)\n"
+    "  segment MESH -o MASK.txt [--regions R.txt] [--u U.txt] [--image curvature|FILE] [--mu 100]\n"
+    "          [--min-region 0.001] [--json] [--largest-component]\n"
+    "      convexified Chan-Vese segmentation of the mean curvature (sulci = 1); --u writes\n"
+    "      the relaxed u in [0, 1] (the mask is u >= 1/2)\n"
     "  sulci --template T --labels T_LABELS.txt TARGET [-n 20] -o LABELS.txt [--truth L.txt]\n"
     "      template labels of sulcal regions transferred in the optimal embedding\n"
     "  matrix FILES... [-n 20] [--n0 4 | --exhaustive] [--method l2|shapedna|shapedna-inv]\n"
@@ -96,6 +98,36 @@ static const struct {
     {"remote", cmd_remote},
 };
 
+/* `specl2 CMD --help`: CMD's lines of usage_text on stdout (a command's
+ * lines start with two spaces and its name; its continuation and
+ * description lines are indented further). */
+static int
+command_help(const char *cmd)
+{
+    size_t cl = strlen(cmd);
+    bool in = false;
+    for (const char *p = usage_text; *p;) {
+        const char *e = strchr(p, '\n');
+        size_t len = e ? (size_t)(e - p) : strlen(p);
+        bool head = len > 2 && p[0] == ' ' && p[1] == ' ' && p[2] != ' ';
+        if (head) {
+            in = len >= 2 + cl && strncmp(p + 2, cmd, cl) == 0 && (len == 2 + cl || p[2 + cl] == ' ');
+        } else if (len < 2 || p[0] != ' ') {
+            in = false;
+        }
+        if (in) {
+            if (head) {
+                printf("usage: specl2 %.*s\n", (int)(len - 2), p + 2);
+            } else {
+                printf("%.*s\n", (int)len, p);
+            }
+        }
+        p += len + (e ? 1 : 0);
+    }
+    printf("exit status: 0 ok, 2 bad input, 1 internal error (README.md describes every option)\n");
+    return 0;
+}
+
 /* ------------------------------------------------------------ main */
 
 int
@@ -115,8 +147,14 @@ main(int argc, char **argv)
     argc--;
     argv++;
     optind = 1;
+    opterr = 0; /* option_error() reports, in one line */
     for (size_t i = 0; i < sizeof(commands) / sizeof(commands[0]); i++) {
         if (strcmp(cmd, commands[i].name) == 0) {
+            for (int a = 1; a < argc && strcmp(argv[a], "--") != 0; a++) {
+                if (strcmp(argv[a], "--help") == 0 || strcmp(argv[a], "-h") == 0) {
+                    return command_help(cmd);
+                }
+            }
             return commands[i].fn(argc, argv);
         }
     }

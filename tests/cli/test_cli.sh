@@ -43,6 +43,28 @@ ok $([ $rc = 2 ] && grep -q "needs -k K" "$T/err" && echo 0 || echo 1) "eigen wi
 "$SPECL2" eigen "$ICO" -k 500 >/dev/null 2>"$T/err"; rc=$?
 ok $([ $rc = 2 ] && [ "$(wc -l <"$T/err")" = 1 ] && echo 0 || echo 1) "k larger than the mesh allows exits 2 with one line: $(cat "$T/err")"
 
+# --- options: per-command help on stdout (exit 0); one line naming a bad option (exit 2)
+"$SPECL2" distance --help >"$T/out" 2>"$T/err"; rc=$?
+ok $([ $rc = 0 ] && head -1 "$T/out" | grep -q '^usage: specl2 distance A B' && [ ! -s "$T/err" ] && echo 0 || echo 1) "distance --help: usage on stdout, exit 0"
+"$SPECL2" remote nearest -h >"$T/out" 2>/dev/null; rc=$?
+ok $([ $rc = 0 ] && grep -q '^usage: specl2 remote nearest' "$T/out" && ! grep -q '^usage: specl2 info' "$T/out" && echo 0 || echo 1) "remote -h: the remote lines only"
+"$SPECL2" distance "$ICO" "$BOB" --frobnicate >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && [ "$(cat "$T/err")" = "specl2: distance: unknown option '--frobnicate'; see \`specl2 distance --help\`" ] && echo 0 || echo 1) "unknown long option: exit 2, one line: $(cat "$T/err")"
+"$SPECL2" eigen "$ICO" -q -k 3 >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && [ "$(wc -l <"$T/err")" = 1 ] && grep -q "unknown option '-q'" "$T/err" && echo 0 || echo 1) "unknown short option named: $(cat "$T/err")"
+"$SPECL2" eigen "$ICO" -k >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && [ "$(wc -l <"$T/err")" = 1 ] && grep -q "eigen: missing value for option '-k'" "$T/err" && echo 0 || echo 1) "missing value named: $(cat "$T/err")"
+"$SPECL2" matrix "$ICO" "$BOB" --n0 >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && grep -q "matrix: missing value for option '--n0'" "$T/err" && echo 0 || echo 1) "missing value of a long option named: $(cat "$T/err")"
+"$SPECL2" distance "$ICO" "$BOB" -n 6 --n0 7 >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && grep -q -- "--n0 7 is wider than the embedding, -n 6" "$T/err" && echo 0 || echo 1) "--n0 > -n refused (as the daemon does): $(cat "$T/err")"
+"$SPECL2" matrix "$ICO" "$BOB" -n 6 --n0 7 >/dev/null 2>&1; rc=$?
+ok $([ $rc = 2 ] && echo 0 || echo 1) "matrix: --n0 > -n refused"
+"$SPECL2" distance "$ICO" "$TDATA/valid/cube_quads.off" >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && grep -q "cube_quads.off has 8 vertices, so at most 6 eigenfunctions beyond lambda_0 (vertices - 2), but -n 20 needs 20" "$T/err" && echo 0 || echo 1) "a mesh too small for -n: the message names -n: $(cat "$T/err")"
+"$SPECL2" segment "$ICO" -o "$T/m.txt" --mu -1 >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && grep -q "segment: --mu needs a positive number" "$T/err" && echo 0 || echo 1) "segment --mu -1: the option named: $(cat "$T/err")"
+
 # --- eigen
 out=$("$SPECL2" eigen "$ICO" -k 8 --json -o "$T/ico.sl2"); rc=$?
 ok $rc "eigen --json -o exits 0"
@@ -92,7 +114,7 @@ ok $([ -n "$d1" ] && [ "$d1" = "$d2" ] && echo 0 || echo 1) "spectrum files and 
 d3=$("$SPECL2" distance "$T/sph.sl2" "$T/bob.sl2" -n 12 --json | jq .distance)
 ok $(python3 -c "import sys; a,b=float('$d1'),float('$d3'); sys.exit(0 if abs(a-b) <= 1e-12*max(1,abs(a)) else 1)" && echo 0 || echo 1) "d(A,B) = d(B,A) ($d1, $d3)"
 "$SPECL2" distance "$T/ico.sl2" "$T/bob.sl2" -n 12 >/dev/null 2>"$T/err"; rc=$?
-ok $([ $rc = 2 ] && grep -q "holds 8 eigenpairs beyond lambda_0 but 12 are needed" "$T/err" && echo 0 || echo 1) "too few stored eigenpairs is a clear error"
+ok $([ $rc = 2 ] && grep -q "holds 8 eigenpairs beyond lambda_0 but -n 12 needs 12" "$T/err" && echo 0 || echo 1) "too few stored eigenpairs is a clear error"
 
 # --cutoff: at or above the value the same answer to the last digit; below it
 # a certified lower bound in (cutoff, value] and no signs

@@ -165,6 +165,11 @@ check "nearest --exhaustive -k 1: the exhaustive d_4 minimum" \
 "$SPECL2" nearest "$T/egg/e1.off" "${C[@]}" -k 2 -n 6 >"$T/nnt" 2>/dev/null
 check "nearest (text): a header line, then rank, distance, file" \
     bash -c "head -1 '$T/nnt' | grep -q '^# .*e1.off: 2 nearest of 5 candidates' && [ \$(wc -l <'$T/nnt') = 3 ] && sed -n 2p '$T/nnt' | grep -qP '^1\t[0-9.e-]+\t'"
+"$SPECL2" nearest "$T/egg/e1.off" "$T/egg/e1.off" "${C[@]}" -k 3 -n 6 --n0 3 --json >"$T/nns" 2>/dev/null
+check "nearest with QUERY among the FILES: left out (counted), the same answer" \
+    jq -e --slurpfile a "$T/nn" '.left_out == 1 and .candidates == $a[0].candidates and .results == $a[0].results' "$T/nns"
+"$SPECL2" nearest "$T/egg/e1.off" "$T/egg/../egg/e1.off" -k 1 >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && grep -q 'every candidate FILE is QUERY itself' "$T/err" && echo 0 || echo 1) "nearest whose only candidate is QUERY (another path to it): exit 2"
 "$SPECL2" nearest "$T/egg/e1.off" -k 2 >/dev/null 2>"$T/err"; rc=$?
 ok $([ $rc = 2 ] && grep -q '^specl2: nearest needs a QUERY and at least one candidate' "$T/err" && echo 0 || echo 1) "nearest without candidates: exit 2"
 "$SPECL2" nearest "$T/egg/e1.off" "$T/egg/e2.off" -k 0 >/dev/null 2>"$T/err"; rc=$?
