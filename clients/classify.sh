@@ -9,7 +9,8 @@
 #                                   a first row `file,label` is a header)
 #
 # With a daemon (the default, --server http://127.0.0.1:8080): uploads every
-# mesh with its label (POST /v1/shapes; a mesh already stored is reused),
+# mesh with its label (POST /v1/shapes; a mesh already stored is reused and,
+# when stored with another label, relabelled: PATCH /v1/shapes/{id}),
 # waits for the eigen-systems, starts one matrix job (POST /v1/jobs) and
 # shows its progress, then fetches GET /v1/jobs/{id}/mds and /evaluation.
 # --offline computes the same with the local `specl2 matrix`, `mds` and
@@ -219,8 +220,13 @@ else
         esac
         id=$(jq -r '.id' "$RESP")
         stored_label=$(jq -r '.label // empty' "$RESP")
-        if [ "$code" = 200 ] && [ -n "$stored_label" ] && [ "$stored_label" != "${LABELS[$i]}" ]; then
-            say "classify.sh: warning: $f is already stored as shape $id with label '$stored_label' (not '${LABELS[$i]}'); the daemon's evaluation uses the stored label"
+        if [ "$code" = 200 ] && [ "$stored_label" != "${LABELS[$i]}" ]; then
+            # this run's labels are the folders' (or the CSV's): the daemon's
+            # evaluation reads the stored ones, so store them
+            body=$(jq -cn --arg l "${LABELS[$i]}" '{label: $l}')
+            pcode=$(api PATCH "/v1/shapes/$id" -d "$body" -H 'Content-Type: application/json')
+            [ "$pcode" = 200 ] || api_fail "relabelling shape $id ($f)" "$pcode"
+            say "classify.sh: $f was already stored as shape $id with label '$stored_label'; relabelled '${LABELS[$i]}'"
         fi
         for k in "${!IDS[@]}"; do
             [ "${IDS[$k]}" = "$id" ] && EXIT=2 die "$f is the same mesh as ${FILES[$k]} (shape $id); list each shape once"

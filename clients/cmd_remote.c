@@ -711,8 +711,17 @@ remote_upload(client *c, int argc, char **argv, const ropts *o)
         if (labels[i][0] && strcmp(stored, labels[i]) != 0) {
             fprintf(stderr,
                     "specl2: remote: warning: %s is stored already as shape %s with label '%s' "
-                    "(not '%s'); the stored label stays\n",
+                    "(not '%s'); the stored label stays (PATCH /v1/shapes/ID changes it)\n",
                     paths[i], jstr(recs[i], "id"), stored, labels[i]);
+        }
+        /* the server's other warnings on a surface stored already (the
+         * vertex numbering that per-vertex outputs follow) */
+        json_t *ws = json_object_get(recs[i], "warnings");
+        for (size_t w = 0; w < json_array_size(ws); w++) {
+            const char *t = json_string_value(json_array_get(ws, w));
+            if (t && !strstr(t, "kept the stored label")) {
+                fprintf(stderr, "specl2: remote: warning: %s: %s\n", paths[i], t);
+            }
         }
         if (!o->wait && !o->json) {
             printf("%s %s %s\n", jstr(recs[i], "id"), jstr(recs[i], "status"), paths[i]);

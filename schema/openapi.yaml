@@ -120,6 +120,10 @@ components:
         solve_s: {type: number}
         created: {type: number, description: unix seconds}
         updated: {type: number}
+        warnings:
+          type: array
+          items: {type: string}
+          description: 'only in the 200 answer of an upload of a surface already stored: where this upload differs from the stored record, which keeps its first upload''s vertex numbering (so maps, labels and exports follow that file), name and label'
     Upload:
       type: object
       required: [id, status]
@@ -423,6 +427,7 @@ paths:
       parameters:
         - {name: name, in: query, schema: {type: string, maxLength: 256}}
         - {name: label, in: query, schema: {type: string, maxLength: 256}}
+        - {name: largest_component, in: query, description: 'keep the largest connected component (by vertices) of a mesh with several, instead of answering 422; the shape is that component', schema: {type: string, enum: ['true', 'false'], default: 'false'}}
       requestBody:
         required: true
         description: the mesh file itself, whatever the Content-Type (curl --data-binary sends application/x-www-form-urlencoded)
@@ -438,7 +443,7 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/Upload'}
         '200':
-          description: the same surface is stored already; its record
+          description: 'the same surface (the same vertex positions to the last bit and the same triangles, unused vertices aside) is stored already; its record, with `warnings` where this upload differs from it'
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Shape'}
@@ -472,6 +477,28 @@ paths:
       responses:
         '200':
           description: ok
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Shape'}
+        default: {$ref: '#/components/responses/Error'}
+    patch:
+      tags: [shapes]
+      summary: rename or relabel a shape (its mesh and everything computed from it stay)
+      security: [{bearer: []}, {}]
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              additionalProperties: false
+              minProperties: 1
+              properties:
+                name: {type: string, maxLength: 256}
+                label: {type: string, maxLength: 256}
+      responses:
+        '200':
+          description: the updated record
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Shape'}

@@ -47,6 +47,7 @@ const route g_routes[] = {
     {"GET", "/v1/shapes", route_shapes_list, SCOPE_READ},
     {"GET", "/v1/shapes/*", route_shape_get, SCOPE_READ},
     {"DELETE", "/v1/shapes/*", route_shape_delete, SCOPE_WRITE},
+    {"PATCH", "/v1/shapes/*", route_shape_patch, SCOPE_WRITE},
     {"GET", "/v1/shapes/*/eigen", route_shape_eigen, SCOPE_READ},
     {"GET", "/v1/shapes/*/spectrum", route_shape_spectrum, SCOPE_READ},
     {"POST", "/v1/distance", route_distance, SCOPE_READ},

@@ -94,11 +94,25 @@ valid_text(const char *s)
     return t != NULL;
 }
 
+static int reply_shape_warn(req *r, db *d, const char *id, int status, json_t *warnings);
+
 static int
 reply_shape(req *r, db *d, const char *id, int status)
 {
+    return reply_shape_warn(r, d, id, status, NULL);
+}
+
+/* The record, with "warnings" (stolen; NULL or empty: none) */
+static int
+reply_shape_warn(req *r, db *d, const char *id, int status, json_t *warnings)
+{
+    if (warnings && json_array_size(warnings) == 0) {
+        json_decref(warnings);
+        warnings = NULL;
+    }
     sqlite3_stmt *st = db_stmt(d, SQL_SHAPE);
     if (!st) {
+        json_decref(warnings);
         http_error(r, 500, "internal_error", "", "internal error reading the database");
         return -1;
     }
@@ -106,17 +120,24 @@ reply_shape(req *r, db *d, const char *id, int status)
     int rc = sqlite3_step(st);
     if (rc == SQLITE_DONE) {
         sqlite3_reset(st);
+        json_decref(warnings);
         http_error(r, 404, "not_found", id, "no shape with id %.64s", id);
         return -1;
     }
     if (rc != SQLITE_ROW) {
         log_msg(LOG_ERROR, "reading shape %s: %s", id, db_errmsg(d));
         sqlite3_reset(st);
+        json_decref(warnings);
         http_error(r, 500, "internal_error", "", "internal error reading the database");
         return -1;
     }
     json_t *j = shape_json(st, true);
     sqlite3_reset(st);
+    if (j && warnings) {
+        json_object_set_new(j, "warnings", warnings);
+    } else {
+        json_decref(warnings);
+    }
     http_reply_json(r, status, j);
     return 0;
 }
@@ -145,8 +166,13 @@ static void shapes_post_work(req *r, bool canceled);
 void
 route_shapes_post(req *r)
 {
-    static const char *const params[] = {"name", "label", NULL};
+    static const char *const params[] = {"name", "label", "largest_component", NULL};
     if (http_check_query(r, params) != 0 || reject_form(r)) {
+        return;
+    }
+    const char *lc = http_query(r, "largest_component");
+    if (lc && strcmp(lc, "true") != 0 && strcmp(lc, "false") != 0) {
+        http_error(r, 400, "bad_parameter", "largest_component", "largest_component must be true or false");
         return;
     }
     const char *name = http_query(r, "name");
@@ -186,10 +212,20 @@ shapes_post_work(req *r, bool canceled)
     const char *body = http_body(r, &len);
     sl2_mesh_opts mo;
     pipeline_mesh_opts(&mo);
+    const char *lc = http_query(r, "largest_component");
+    mo.largest_component = lc && strcmp(lc, "true") == 0;
     sl2_mesh *m = NULL;
     sl2_error err;
     sl2_error_clear(&err);
     if (sl2_mesh_read_buffer(body, len, "body", &mo, &m, &err) != SL2_OK) {
+        /* the reader's advice names the CLI's flag; here it is a parameter */
+        char *flag = strstr(err.message, "(--largest-component)");
+        if (flag) {
+            char tail[sizeof err.message];
+            snprintf(tail, sizeof tail, "%s", flag + strlen("(--largest-component)"));
+            snprintf(flag, sizeof err.message - (size_t)(flag - err.message),
+                     "(upload with ?largest_component=true)%s", tail);
+        }
         apierr e;
         apierr_from_sl2(&e, &err);
         http_reply_err(r, &e);
@@ -218,12 +254,42 @@ shapes_post_work(req *r, bool canceled)
         http_error(r, 503, "unavailable", "database", "the database cannot be opened; retry later");
         return;
     }
-    /* Already stored? Answer with the existing record. */
-    sqlite3_stmt *st = db_stmt(d, "SELECT 1 FROM shapes WHERE id = ?");
+    /* Already stored? Answer with the existing record, saying where this
+     * upload differs from it (the record keeps its first upload's vertex
+     * numbering, name and label). */
+    sqlite3_stmt *st = db_stmt(d, "SELECT mesh, name, label, input_vertices FROM shapes WHERE id = ?");
     bool exists = false;
+    json_t *dup_warn = NULL;
     if (st) {
         sqlite3_bind_text(st, 1, id, -1, SQLITE_TRANSIENT);
         exists = sqlite3_step(st) == SQLITE_ROW;
+        if (exists) {
+            dup_warn = json_array();
+            const void *old = sqlite3_column_blob(st, 0);
+            size_t old_size = (size_t)sqlite3_column_bytes(st, 0);
+            const char *oname = (const char *)sqlite3_column_text(st, 1);
+            const char *olabel = (const char *)sqlite3_column_text(st, 2);
+            long long onv = (long long)sqlite3_column_int64(st, 3);
+            char w[600];
+            if (old_size != blob_size || (blob_size > 0 && memcmp(old, blob, blob_size) != 0)) {
+                snprintf(w, sizeof w,
+                         "this surface is already stored, from an upload with %lld input vertices "
+                         "(this file has %zu) or in another vertex order; per-vertex inputs and "
+                         "outputs (maps, labels, exports) follow that upload's numbering, not this file's",
+                         onv, sl2_mesh_input_vertex_count(m));
+                json_array_append_new(dup_warn, json_string(w));
+            }
+            if (oname && name[0] && strcmp(oname, name) != 0) {
+                snprintf(w, sizeof w, "kept the stored name \"%.256s\", not \"%.256s\" (PATCH /v1/shapes/%s changes it)",
+                         oname, name, id);
+                json_array_append_new(dup_warn, json_string(w));
+            }
+            if (olabel && label[0] && strcmp(olabel, label) != 0) {
+                snprintf(w, sizeof w, "kept the stored label \"%.256s\", not \"%.256s\" (PATCH /v1/shapes/%s changes it)",
+                         olabel, label, id);
+                json_array_append_new(dup_warn, json_string(w));
+            }
+        }
         sqlite3_reset(st);
     }
     if (!exists) {
@@ -284,6 +350,7 @@ shapes_post_work(req *r, bool canceled)
     sl2_mesh_destroy(m);
     if (rc != SQLITE_DONE) {
         json_decref(warnings);
+        json_decref(dup_warn);
         log_msg(LOG_ERROR, "storing shape %s: %s", id, db_errmsg(d));
         if (rc == SQLITE_BUSY || rc == SQLITE_FULL) {
             apierr e;
@@ -302,11 +369,12 @@ shapes_post_work(req *r, bool canceled)
         char loc[96];
         snprintf(loc, sizeof loc, "/v1/shapes/%s", id);
         http_add_header(r, "Location", loc);
+        json_decref(dup_warn);
         http_reply_json(r, 202, j);
         return;
     }
     json_decref(warnings);
-    reply_shape(r, d, id, 200);
+    reply_shape_warn(r, d, id, 200, dup_warn);
 }
 
 void
@@ -406,6 +474,71 @@ route_shape_get(req *r)
     db *d = db_thread();
     if (!d) {
         http_error(r, 503, "unavailable", "database", "the database cannot be opened; retry later");
+        return;
+    }
+    reply_shape(r, d, id, 200);
+}
+
+/* PATCH /v1/shapes/{id} {"name", "label"}: rename or relabel a shape
+ * (the mesh and everything computed from it stay). */
+void
+route_shape_patch(req *r)
+{
+    static const char *const params[] = {NULL};
+    static const char *const fields[] = {"name", "label", NULL};
+    const char *id = http_path_arg(r, 0);
+    if (http_check_query(r, params) != 0 || !check_id(r, id) || !http_json_body_ok(r)) {
+        return;
+    }
+    size_t len;
+    const char *body = http_body(r, &len);
+    apierr e;
+    json_t *o = codec_parse_object(body, len, fields, &e);
+    const char *name = NULL, *label = NULL;
+    if (!o || codec_str(o, "name", NULL, &name, &e) != 0 || codec_str(o, "label", NULL, &label, &e) != 0) {
+        json_decref(o);
+        http_reply_err(r, &e);
+        return;
+    }
+    if (!name && !label) {
+        json_decref(o);
+        http_error(r, 400, "missing_field", "body", "give \"name\", \"label\" or both");
+        return;
+    }
+    if ((name && !valid_text(name)) || (label && !valid_text(label))) {
+        http_error(r, 400, "bad_parameter", name && !valid_text(name) ? "name" : "label",
+                   "name and label must be UTF-8 text of at most 256 bytes without control characters");
+        json_decref(o);
+        return;
+    }
+    db *d = db_thread();
+    sqlite3_stmt *st = d ? db_stmt(d, "UPDATE shapes SET name = coalesce(?2, name), label = coalesce(?3, label), "
+                                      "updated = ?4 WHERE id = ?1")
+                         : NULL;
+    if (!st) {
+        json_decref(o);
+        http_error(r, 503, "unavailable", "database", "the database cannot be opened; retry later");
+        return;
+    }
+    sqlite3_bind_text(st, 1, id, -1, SQLITE_TRANSIENT);
+    if (name) {
+        sqlite3_bind_text(st, 2, name, -1, SQLITE_TRANSIENT);
+    }
+    if (label) {
+        sqlite3_bind_text(st, 3, label, -1, SQLITE_TRANSIENT);
+    }
+    sqlite3_bind_double(st, 4, wall_s());
+    int rc = sqlite3_step(st);
+    int changed = sqlite3_changes(db_sqlite(d));
+    sqlite3_reset(st);
+    json_decref(o);
+    if (rc != SQLITE_DONE) {
+        log_msg(LOG_ERROR, "updating shape %s: %s", id, db_errmsg(d));
+        http_error(r, 500, "internal_error", "", "internal error updating the shape");
+        return;
+    }
+    if (changed == 0) {
+        http_error(r, 404, "not_found", id, "no shape with id %.64s", id);
         return;
     }
     reply_shape(r, d, id, 200);

@@ -348,6 +348,7 @@ void route_metrics(req *r);
 void route_shapes_post(req *r);
 void route_shapes_list(req *r);
 void route_shape_get(req *r);
+void route_shape_patch(req *r);
 void route_shape_delete(req *r);
 void route_shape_eigen(req *r);
 void route_shape_spectrum(req *r);

@@ -194,6 +194,16 @@ ok $([ $? = 2 ] && echo 0 || echo 1) "-n zero exits 2"
 bash "$CLASSIFY" --server "$URL" -n 8 --n0 4 --poll 0.2 --out "$T/out_csv" "$T/list.csv" >"$T/csv.stdout" 2>/dev/null
 ok $? "classify.sh with a CSV list exits 0 (the shapes are reused: same mesh, same id)"
 check "CSV list: same matrix as the folder run" cmp "$T/out/matrix.csv" "$T/out_csv/matrix.csv"
+# a shape stored under another label (an older upload): the run relabels it,
+# so the daemon's evaluation and the files agree
+E1=$(jq -r '.ids[0]' "$T/out/job.json")
+curl -s -o /dev/null -X PATCH -d '{"label":"wrong"}' "$URL/v1/shapes/$E1"
+bash "$CLASSIFY" --server "$URL" -n 8 --n0 4 --poll 0.2 --out "$T/out_re" "$T/data" >"$T/re.stdout" 2>"$T/re.stderr"
+ok $? "classify.sh over a shape stored with another label exits 0"
+check "it says it relabelled the shape" grep -q "with label 'wrong'; relabelled" "$T/re.stderr"
+check "the stored label is the folder's again" \
+    bash -c "curl -s '$URL/v1/shapes/$E1' | jq -e '.label != \"wrong\"'"
+check "the evaluation is the first run's (accuracy 1)" grep -qx 'accuracy: 1' "$T/re.stdout"
 
 echo "1..$n"
 [ "$failed" -eq 0 ]

@@ -56,6 +56,8 @@ run upload "$T/bob_copy.off" --name other --label elsewhere --server "$S"
 is "$RC" 0 "re-upload of the same surface: exit 0"
 is "$(cut -d' ' -f1,2 "$T/out")" "$BOB ready" "same id, already ready"
 check "warning names the stored label" grep -q "stored already as shape $BOB with label 'toy' (not 'elsewhere')" "$T/err"
+check "the server's warning on the kept name is shown too" grep -q "^specl2: remote: warning: $T/bob_copy.off: kept the stored name" "$T/err"
+check "and the label warning once" test "$(grep -c label "$T/err")" = 1
 run upload "$FBOB" "$FKNIGHT" --name x --server "$S"
 is "$RC" 2 "--name with two files: exit 2"
 printf 'file,label\nbob_small.off,toy\n' >"$T/part.csv"

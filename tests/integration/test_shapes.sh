@@ -34,6 +34,24 @@ upload "$ICO" "name=again"
 is "$STATUS" 200 "same mesh again: 200"
 is "$(jbody .id)" "$A" "same id"
 is "$(jbody .name)" ico "existing record kept (name)"
+check "the 200 warns that the name was kept and how to change it" \
+    jq -e '[.warnings[] | select(contains("kept the stored name \"ico\", not \"again\"") and contains("PATCH"))] | length == 1' "$T/body"
+upload "$ICO"
+check "the same file again, no name: no warnings" jq -e 'has("warnings") | not' "$T/body"
+# the same surface with an unused vertex: same id, but another input numbering
+python3 - "$ICO" "$T/ico_extra.off" <<'PY'
+import sys
+L = open(sys.argv[1]).read().split('\n')
+toks = L[1].split()
+nv, nf = int(toks[0]), int(toks[1])
+out = ['OFF', '%d %d 0' % (nv + 1, nf)] + L[2:2 + nv] + ['5 5 5'] + L[2 + nv:2 + nv + nf]
+open(sys.argv[2], 'w').write('\n'.join(out) + '\n')
+PY
+upload "$T/ico_extra.off"
+is "$STATUS" 200 "the same surface plus an unused vertex: 200, same shape"
+is "$(jbody .id)" "$A" "same id (unused vertices are not part of the surface)"
+check "a warning says per-vertex data follow the first upload's numbering" \
+    jq -e '[.warnings[] | select(contains("162 input vertices") and contains("163") and contains("numbering"))] | length == 1' "$T/body"
 
 upload "$(testdata valid/icosphere_80.obj)" "name=obj&label=small"
 is "$STATUS" 202 "upload OBJ: 202"
@@ -112,7 +130,9 @@ for dir in "$SL2_TEST_DATA"/invalid/*/; do
     [ -f "$dir/opts" ] && continue
     want_code=$(sed -n 1p "$dir/error")
     want_where=$(sed -n 2p "$dir/error" | sed 's/\binput\b/body/g')
-    want_msg=$(sed -n 3p "$dir/error" | sed 's/\binput\b/body/g')
+    # the reader's message, with the daemon's names: the body for the file,
+    # its upload parameter for the CLI's --largest-component
+    want_msg=$(sed -n 3p "$dir/error" | sed 's/\binput\b/body/g; s/(--largest-component)/(upload with ?largest_component=true)/')
     case "$want_code" in
     bad_format) want_status=400 ;;
     mesh_invalid) want_status=422 ;;
@@ -136,6 +156,25 @@ is "$bad" 0 "every invalid input answered with the reader's status, where and me
 
 upload "$(testdata invalid/mesh_two_components/input)"
 expect_error 422 mesh_invalid "two components"
+check "the daemon's advice is its own parameter, not the CLI flag" \
+    jq -e '.error.message | contains("?largest_component=true") and (contains("--largest-component") | not)' "$T/body"
+# an icosphere and a stray triangle: largest_component=true keeps the sphere
+python3 - "$ICO" "$T/ico_stray.off" <<'PY'
+import sys
+L = open(sys.argv[1]).read().split('\n')
+toks = L[1].split()
+nv, nf = int(toks[0]), int(toks[1])
+out = ['OFF', '%d %d 0' % (nv + 3, nf + 1)] + L[2:2 + nv] + ['5 5 5', '6 5 5', '5 6 5'] + \
+      L[2 + nv:2 + nv + nf] + ['3 %d %d %d' % (nv, nv + 1, nv + 2)]
+open(sys.argv[2], 'w').write('\n'.join(out) + '\n')
+PY
+upload "$T/ico_stray.off"
+expect_error 422 mesh_invalid "sphere + stray triangle: two components"
+upload "$T/ico_stray.off" "largest_component=true"
+is "$STATUS" 200 "largest_component=true: the sphere, already stored"
+is "$(jbody .id)" "$A" "the largest component is the icosphere (same id)"
+upload "$T/ico_stray.off" "largest_component=yes"
+expect_error 400 bad_parameter "largest_component must be true or false"
 upload "$(data classic/decimated-knight.off)"
 is "$STATUS" 202 "502 vertices under max_vertices = 2000"
 upload "$(data classic/spot.off)"
@@ -144,6 +183,23 @@ req POST "/v1/shapes?name=%01bad" --data-binary "@$ICO"
 expect_error 400 bad_parameter "control character in name"
 req POST "/v1/shapes?colour=1" --data-binary "@$ICO"
 expect_error 400 unknown_parameter "unknown upload parameter"
+
+# rename / relabel
+req PATCH "/v1/shapes/$C" -d '{"label":"figure"}'
+is "$STATUS" 200 "PATCH label: 200"
+is "$(jbody .label),$(jbody .name)" "figure,bob" "the label changed, the name kept"
+req GET "/v1/shapes?label=figure"
+is "$(jbody '[.shapes[].id] | join(",")')" "$C" "the list filters by the new label"
+req PATCH "/v1/shapes/$C" -d '{"name":"bobby","label":"toy"}'
+is "$(jbody .label),$(jbody .name),$(jbody .status)" "toy,bobby,ready" "both changed; the eigen-system stays"
+req PATCH "/v1/shapes/$C" -d '{}'
+expect_error 400 missing_field "PATCH with nothing to change"
+req PATCH "/v1/shapes/$C" -d '{"colour":"red"}'
+expect_error 400 unknown_field "PATCH with an unknown field"
+req PATCH "/v1/shapes/$C" -d '{"label":"a\u0001b"}'
+expect_error 400 bad_parameter "PATCH with a control character"
+req PATCH "/v1/shapes/ffffffffffffffffffffffffffffffffffffffffffffffffffffffffffffffff" -d '{"label":"x"}'
+expect_error 404 not_found "PATCH an unknown shape"
 
 req DELETE "/v1/shapes/$C"
 is "$STATUS" 200 "delete"
