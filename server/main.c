@@ -2,6 +2,8 @@
  *
  *   specl2d [--db FILE] [--listen ADDR:PORT] [--config FILE] [--port-file FILE]
  *   specl2d token create --db FILE --scope read|write|admin
+ *   specl2d token list --db FILE
+ *   specl2d token revoke --db FILE ID|TOKEN
  *
  * Startup: defaults, then the config file, then the options; open the
  * database (creating it with the schema, or upgrading it in place), put
@@ -29,12 +31,17 @@
  * parallelism, so BLAS inside one solve runs single-threaded. */
 void openblas_set_num_threads(int num_threads);
 
+#define TOKEN_USAGE                                                                        \
+    "specl2d token create --db FILE --scope read|write|admin\n"                             \
+    "       specl2d token list --db FILE\n"                                                  \
+    "       specl2d token revoke --db FILE ID|TOKEN\n"
+
 static void
 usage(FILE *f)
 {
     fprintf(f,
             "usage: specl2d [--db FILE] [--listen ADDR:PORT] [--config FILE] [--port-file FILE]\n"
-            "       specl2d token create --db FILE --scope read|write|admin\n"
+            "       " TOKEN_USAGE
             "\n"
             "  --db FILE          SQLite database (default ./specl2.db; created on first start)\n"
             "  --listen ADDR:PORT address to listen on (default 127.0.0.1:8080; port 0 = any free)\n"
@@ -46,28 +53,38 @@ usage(FILE *f)
 static int
 cmd_token(int argc, char **argv)
 {
-    if (argc < 3 || strcmp(argv[2], "create") != 0) {
-        fprintf(stderr, "specl2d: usage: specl2d token create --db FILE --scope read|write|admin\n");
+    const char *sub = argc >= 3 ? argv[2] : "";
+    bool create = strcmp(sub, "create") == 0, list = strcmp(sub, "list") == 0,
+         revoke = strcmp(sub, "revoke") == 0;
+    if (!create && !list && !revoke) {
+        fprintf(stderr, "specl2d: usage: " TOKEN_USAGE);
         return 2;
     }
-    const char *dbpath = NULL;
+    const char *dbpath = NULL, *which = NULL;
     int scope = -1;
     for (int i = 3; i < argc; i++) {
         if (strcmp(argv[i], "--db") == 0 && i + 1 < argc) {
             dbpath = argv[++i];
-        } else if (strcmp(argv[i], "--scope") == 0 && i + 1 < argc) {
+        } else if (create && strcmp(argv[i], "--scope") == 0 && i + 1 < argc) {
             scope = scope_parse(argv[++i]);
             if (scope < 0) {
                 fprintf(stderr, "specl2d: --scope must be read, write or admin, not '%s'\n", argv[i]);
                 return 2;
             }
+        } else if (revoke && !which && argv[i][0] != '-') {
+            which = argv[i];
         } else {
-            fprintf(stderr, "specl2d: token create: unexpected argument '%s'\n", argv[i]);
+            fprintf(stderr, "specl2d: token %s: unexpected argument '%s'; usage: " TOKEN_USAGE, sub, argv[i]);
             return 2;
         }
     }
-    if (!dbpath || scope < 0) {
-        fprintf(stderr, "specl2d: token create needs --db FILE and --scope read|write|admin\n");
+    if (!dbpath || (create && scope < 0) || (revoke && !which)) {
+        fprintf(stderr, "specl2d: token %s needs %s\n", sub,
+                create ? "--db FILE and --scope read|write|admin" : revoke ? "--db FILE and the token's ID (or the token)" : "--db FILE");
+        return 2;
+    }
+    if (access(dbpath, F_OK) != 0 && !create) {
+        fprintf(stderr, "specl2d: %s: no such database\n", dbpath);
         return 2;
     }
     char msg[512];
@@ -81,15 +98,34 @@ cmd_token(int argc, char **argv)
         db_close(d);
         return 1;
     }
-    char token[128];
-    if (tokens_create(d, scope, token, sizeof token, msg, sizeof msg) != 0) {
-        fprintf(stderr, "specl2d: %s\n", msg);
-        db_close(d);
-        return 1;
+    int rc = 0;
+    if (create) {
+        char token[128];
+        if (tokens_create(d, scope, token, sizeof token, msg, sizeof msg) != 0) {
+            fprintf(stderr, "specl2d: %s\n", msg);
+            rc = 1;
+        } else {
+            printf("%s\n", token);
+        }
+    } else if (list) {
+        int n = tokens_list(d, stdout, msg, sizeof msg);
+        if (n < 0) {
+            fprintf(stderr, "specl2d: %s\n", msg);
+            rc = 1;
+        } else if (n == 0) {
+            fprintf(stderr, "specl2d: no tokens: the daemon is open to every client\n");
+        }
+    } else {
+        int r = tokens_revoke(d, which, msg, sizeof msg);
+        if (r != 0) {
+            fprintf(stderr, "specl2d: token revoke: %s\n", msg);
+            rc = r < 0 ? 1 : 2;
+        } else if (!tokens_any(d)) {
+            fprintf(stderr, "specl2d: revoked; no tokens are left, so the daemon is open to every client again\n");
+        }
     }
     db_close(d);
-    printf("%s\n", token);
-    return 0;
+    return rc;
 }
 
 static int

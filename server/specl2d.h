@@ -144,6 +144,14 @@ const char *scope_name(int scope);
 int tokens_create(db *d, int scope, char *out, size_t outlen, char *msg, size_t msglen);
 /* true when at least one token exists. */
 bool tokens_any(db *d);
+/* `specl2d token list`: "ID<TAB>SCOPE<TAB>CREATED" per token on out; the
+ * count, or -1 (msg) */
+int tokens_list(db *d, FILE *out, char *msg, size_t msglen);
+/* `specl2d token revoke`: which is a token's id or the token itself; 0
+ * revoked, 1 no such token or not an id (msg), -1 database error (msg).
+ * Requests check the table each time: a revoked token stops working at
+ * once, and with none left the daemon is open again. */
+int tokens_revoke(db *d, const char *which, char *msg, size_t msglen);
 /* Scope of the bearer token `token` (the text after "Bearer "), SCOPE_NONE
  * if unknown. Compared by hash in constant time. */
 int tokens_check(db *d, const char *token);

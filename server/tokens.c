@@ -10,6 +10,7 @@
  */
 #include <stdio.h>
 #include <string.h>
+#include <time.h>
 
 #include <openssl/crypto.h>
 #include <openssl/evp.h>
@@ -143,4 +144,65 @@ tokens_check(db *d, const char *token)
     }
     sqlite3_reset(st);
     return scope;
+}
+
+int
+tokens_list(db *d, FILE *out, char *msg, size_t msglen)
+{
+    sqlite3_stmt *st = db_stmt(d, "SELECT id, scope, created FROM tokens ORDER BY created, id");
+    if (!st) {
+        snprintf(msg, msglen, "cannot read the tokens: %s", db_errmsg(d));
+        return -1;
+    }
+    int n = 0;
+    while (sqlite3_step(st) == SQLITE_ROW) {
+        time_t t = (time_t)sqlite3_column_double(st, 2);
+        struct tm tm;
+        char when[32] = "?";
+        if (gmtime_r(&t, &tm)) {
+            strftime(when, sizeof when, "%Y-%m-%dT%H:%M:%SZ", &tm);
+        }
+        fprintf(out, "%s\t%s\t%s\n", (const char *)sqlite3_column_text(st, 0),
+                (const char *)sqlite3_column_text(st, 1), when);
+        n++;
+    }
+    sqlite3_reset(st);
+    return n;
+}
+
+int
+tokens_revoke(db *d, const char *which, char *msg, size_t msglen)
+{
+    /* the id (16 hex digits), or the whole token, whose id it holds */
+    char idhex[ID_HEX + 1];
+    size_t len = strlen(which);
+    if (len == 4 + ID_HEX + 1 + 2 * SECRET_BYTES && strncmp(which, "sl2_", 4) == 0) {
+        memcpy(idhex, which + 4, ID_HEX);
+    } else if (len == ID_HEX) {
+        memcpy(idhex, which, ID_HEX);
+    } else {
+        snprintf(msg, msglen,
+                 "'%.80s' is neither a token id (16 hex digits, as `specl2d token list` prints) nor a token",
+                 which);
+        return 1;
+    }
+    idhex[ID_HEX] = '\0';
+    sqlite3_stmt *st = db_stmt(d, "DELETE FROM tokens WHERE id = ?");
+    if (!st) {
+        snprintf(msg, msglen, "cannot delete the token: %s", db_errmsg(d));
+        return -1;
+    }
+    sqlite3_bind_text(st, 1, idhex, -1, SQLITE_TRANSIENT);
+    int rc = sqlite3_step(st);
+    int changed = sqlite3_changes(db_sqlite(d));
+    sqlite3_reset(st);
+    if (rc != SQLITE_DONE) {
+        snprintf(msg, msglen, "cannot delete the token: %s", db_errmsg(d));
+        return -1;
+    }
+    if (changed == 0) {
+        snprintf(msg, msglen, "no token with id %s (`specl2d token list` prints the ids)", idhex);
+        return 1;
+    }
+    return 0;
 }

@@ -68,4 +68,31 @@ req GET /metrics
 expect_error 401 unauthorized "auth_reads: metrics need a token"
 req GET /v1/health
 is "$STATUS" 200 "health is always open"
+
+# list and revoke, on the running daemon
+"$SPECL2D" token list --db "$T/db" >"$T/tokens" 2>/dev/null
+ok $? "token list"
+is "$(wc -l <"$T/tokens")" 3 "three tokens listed"
+check "a line is ID, scope, ISO time; the ID is the token's" \
+    grep -Eq "^${W:4:16}"$'\t'"write"$'\t'"[0-9]{4}-[0-9]{2}-[0-9]{2}T[0-9:]{8}Z$" "$T/tokens"
+check "the listing holds no secret" bash -c "! grep -q '${W:21}' '$T/tokens'"
+"$SPECL2D" token revoke --db "$T/db" "${R:4:16}"
+ok $? "revoke the read token by its id"
+req GET /v1/shapes -H "Authorization: Bearer $R"
+expect_error 401 unauthorized "a revoked token stops working at once"
+req GET /v1/shapes -H "Authorization: Bearer $W"
+is "$STATUS" 200 "the others still work"
+"$SPECL2D" token revoke --db "$T/db" "${R:4:16}" 2>"$T/err"
+is "$?" 2 "revoking it again: exit 2"
+check "and the message says there is no such token" grep -q "no token with id ${R:4:16}" "$T/err"
+"$SPECL2D" token revoke --db "$T/db" nonsense 2>/dev/null
+is "$?" 2 "revoke with neither an id nor a token: exit 2"
+"$SPECL2D" token revoke --db "$T/db" "$W" && "$SPECL2D" token revoke --db "$T/db" "$AD" 2>"$T/err"
+ok $? "revoke the others by their token text"
+check "revoking the last says the daemon is open again" grep -q "open to every client again" "$T/err"
+req GET /v1/shapes
+is "$STATUS" 200 "no tokens left: open again (auth_reads or not)"
+"$SPECL2D" token list --db "$T/nonexistent.db" 2>/dev/null
+is "$?" 2 "token list of a missing database: exit 2 (not created)"
+check "... and not created" test ! -e "$T/nonexistent.db"
 done_testing
