@@ -677,6 +677,25 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/Job'}
         default: {$ref: '#/components/responses/Error'}
+    get:
+      tags: [jobs]
+      summary: list jobs, newest first (summaries without ids and matrix)
+      parameters:
+        - {name: status, in: query, schema: {type: string, enum: [queued, running, done, failed, canceled]}}
+        - {name: limit, in: query, schema: {type: integer, minimum: 1, maximum: 1000, default: 100}}
+        - {name: cursor, in: query, description: next_cursor of the previous page, schema: {type: string}}
+      responses:
+        '200':
+          description: ok
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  jobs: {type: array, items: {$ref: '#/components/schemas/Job'}}
+                  count: {type: integer}
+                  next_cursor: {type: string, nullable: true}
+        default: {$ref: '#/components/responses/Error'}
   /v1/jobs/{id}:
     parameters: [{$ref: '#/components/parameters/JobId'}]
     get:

@@ -54,6 +54,7 @@ const route g_routes[] = {
     {"POST", "/v1/nearest", route_nearest, SCOPE_READ},
     {"POST", "/v1/map", route_map, SCOPE_READ},
     {"POST", "/v1/jobs", route_jobs_post, SCOPE_WRITE},
+    {"GET", "/v1/jobs", route_jobs_list, SCOPE_READ},
     {"GET", "/v1/jobs/*", route_job_get, SCOPE_READ},
     {"DELETE", "/v1/jobs/*", route_job_delete, SCOPE_WRITE},
     {"GET", "/v1/jobs/*/mds", route_job_mds, SCOPE_READ},               /* routes_retrieval.c */

@@ -16,6 +16,12 @@ static const char *const SQL_JOB =
     "SELECT id, type, params, status, done, total, elapsed_s, started, error_code, "
     "error_message, result, created, finished, computed, compute_s, rate_s FROM jobs WHERE id = ?";
 
+/* the same columns without the result (a summary), newest first */
+static const char *const SQL_JOB_LIST =
+    "SELECT id, type, params, status, done, total, elapsed_s, started, error_code, "
+    "error_message, NULL, created, finished, computed, compute_s, rate_s, rowid FROM jobs "
+    "WHERE (?1 IS NULL OR status = ?1) AND (?2 = 0 OR rowid < ?2) ORDER BY rowid DESC LIMIT ?3";
+
 static bool
 valid_job_id(const char *s)
 {
@@ -99,6 +105,77 @@ reply_job(req *r, db *d, const char *id, int status)
     json_t *j = job_json(st);
     sqlite3_reset(st);
     http_reply_json(r, status, j);
+}
+
+/* GET /v1/jobs?status=&limit=&cursor=: job summaries (no matrices),
+ * newest first */
+void
+route_jobs_list(req *r)
+{
+    static const char *const params[] = {"status", "limit", "cursor", NULL};
+    if (http_check_query(r, params) != 0) {
+        return;
+    }
+    apierr e;
+    long limit, before = 0;
+    const char *cursor = http_query(r, "cursor");
+    if (codec_param_int("limit", http_query(r, "limit"), 100, 1, 1000, &limit, &e) != 0 ||
+        (cursor && codec_param_int("cursor", cursor, 0, 1, 1L << 62, &before, &e) != 0)) {
+        http_reply_err(r, &e);
+        return;
+    }
+    const char *status = http_query(r, "status");
+    static const char *const statuses[] = {"queued", "running", "done", "failed", "canceled", NULL};
+    bool known = !status;
+    for (const char *const *k = statuses; status && *k; k++) {
+        known = known || strcmp(status, *k) == 0;
+    }
+    if (!known) {
+        http_error(r, 400, "bad_parameter", "status",
+                   "status must be queued, running, done, failed or canceled, not '%.32s'", status);
+        return;
+    }
+    db *d = db_thread();
+    sqlite3_stmt *st = d ? db_stmt(d, SQL_JOB_LIST) : NULL;
+    if (!st) {
+        http_error(r, 503, "unavailable", "database", "the database cannot be opened; retry later");
+        return;
+    }
+    if (status) {
+        sqlite3_bind_text(st, 1, status, -1, SQLITE_TRANSIENT);
+    }
+    sqlite3_bind_int64(st, 2, before);
+    sqlite3_bind_int64(st, 3, limit + 1); /* one more: is there a next page? */
+    json_t *arr = json_array();
+    long n = 0;
+    sqlite3_int64 last = 0;
+    bool more = false;
+    int rc;
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+        if (n == limit) {
+            more = true;
+            break;
+        }
+        json_array_append_new(arr, job_json(st));
+        last = sqlite3_column_int64(st, 16);
+        n++;
+    }
+    sqlite3_reset(st);
+    if (rc != SQLITE_ROW && rc != SQLITE_DONE) {
+        json_decref(arr);
+        log_msg(LOG_ERROR, "listing jobs: %s", db_errmsg(d));
+        http_error(r, 500, "internal_error", "", "internal error reading the database");
+        return;
+    }
+    json_t *j = json_pack("{s:o,s:I}", "jobs", arr, "count", (json_int_t)n);
+    if (more) {
+        char c[32];
+        snprintf(c, sizeof c, "%lld", (long long)last);
+        json_object_set_new(j, "next_cursor", json_string(c));
+    } else {
+        json_object_set_new(j, "next_cursor", json_null());
+    }
+    http_reply_json(r, 200, j);
 }
 
 void

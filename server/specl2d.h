@@ -363,6 +363,7 @@ void route_shape_spectrum(req *r);
 void route_distance(req *r);
 void route_nearest(req *r);
 void route_map(req *r);
+void route_jobs_list(req *r);
 void route_jobs_post(req *r);
 void route_job_get(req *r);
 void route_job_delete(req *r);

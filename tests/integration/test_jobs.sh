@@ -150,6 +150,22 @@ req GET "/v1/jobs/$J5/mds"
 expect_error 409 job_not_done "mds of a canceled job"
 check "the message says it will not finish" jq -e '.error.message | contains("canceled") and contains("will not finish")' "$T/body"
 
+# the list: summaries, newest first, filter, pages
+req GET /v1/jobs
+is "$STATUS" 200 "list jobs"
+check "newest first: J5, J3, ..., the first job last" jq -e --arg a "$J5" --arg b "$J3" --arg c "$J" \
+    '.jobs[0].id == $a and .jobs[1].id == $b and .jobs[-1].id == $c and .count == (.jobs | length)' "$T/body"
+check "summaries: status and progress, no matrix" jq -e 'all(.jobs[]; has("status") and has("progress") and (has("matrix") | not))' "$T/body"
+req GET "/v1/jobs?status=canceled"
+check "status filter" jq -e --arg a "$J5" --arg b "$J3" '[.jobs[].id] == [$a, $b] and all(.jobs[]; .status == "canceled")' "$T/body"
+req GET "/v1/jobs?limit=1"
+P1=$(jbody '.jobs[0].id')
+CUR=$(jbody .next_cursor)
+req GET "/v1/jobs?limit=1&cursor=$CUR"
+check "the next page holds the next job" jq -e --arg p "$P1" --arg b "$J3" '.jobs[0].id != $p and .jobs[0].id == $b' "$T/body"
+req GET "/v1/jobs?status=sleeping"
+expect_error 400 bad_parameter "unknown status filter"
+
 # a job accepted (202) survives kill -9 at once and resumes after a restart
 req POST /v1/jobs -d "{\"type\":\"matrix\",\"shapes\":$LIST,\"n\":9,\"method\":\"exhaustive\"}"
 J4=$(jbody .id)
