@@ -50,6 +50,10 @@ typedef struct shape {
     double load_s, eigen_s;
 } shape;
 bool file_is_spectrum(const char *path);
+/* a mesh file, or the mesh of a spectrum file (and, when e is not NULL,
+ * its eigen-system; NULL for a mesh file); the caller destroys them */
+sl2_status read_surface_eig(const char *path, const sl2_mesh_opts *mo, sl2_mesh **m, sl2_eigen **e,
+                            sl2_error *err);
 /* need_k > 0: make sure at least need_k eigenpairs beyond lambda_0 exist
  * (computed when loading a mesh file); why names what asks for them in
  * the error ("-n 20"; NULL: "this command") */

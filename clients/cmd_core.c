@@ -42,7 +42,8 @@ cmd_info(int argc, char **argv)
     sl2_error err;
     sl2_error_clear(&err);
     sl2_mesh *m = NULL;
-    if (sl2_mesh_read(path, &mo, &m, &err) != SL2_OK) {
+    sl2_eigen *e = NULL; /* a spectrum file's */
+    if (read_surface_eig(path, &mo, &m, &e, &err) != SL2_OK) {
         return fail(path, &err);
     }
     int genus = sl2_mesh_genus(m);
@@ -66,7 +67,17 @@ cmd_info(int argc, char **argv)
                               "genus", genus >= 0 ? json_integer(genus) : json_null(),
                               "orientable", sl2_mesh_orientable(m),
                               "warnings", w);
+        if (j && e) {
+            json_t *ev = json_array();
+            for (size_t i = 0; i < sl2_eigen_count(e); i++) {
+                json_array_append_new(ev, json_real(sl2_eigen_values(e)[i]));
+            }
+            json_object_set_new(j, "spectrum", json_pack("{s:I, s:o, s:f}", "eigenpairs",
+                                                         (json_int_t)sl2_eigen_count(e), "eigenvalues", ev,
+                                                         "max_residual", sl2_eigen_max_residual(e)));
+        }
         sl2_mesh_destroy(m);
+        sl2_eigen_destroy(e);
         return json_print(j);
     }
     printf("file               %s (%s)\n", path, sl2_mesh_format(m));
@@ -91,7 +102,16 @@ cmd_info(int argc, char **argv)
     for (size_t i = 0; i < sl2_mesh_warning_count(m); i++) {
         printf("  - %s\n", sl2_mesh_warning(m, i));
     }
+    if (e) {
+        size_t cnt = sl2_eigen_count(e);
+        printf("spectrum file      %zu eigenpairs (lambda_0 .. lambda_%zu), max residual %.2e\n", cnt,
+               cnt - 1, sl2_eigen_max_residual(e));
+        for (size_t i = 0; i < cnt; i++) {
+            printf("  lambda_%-3zu %.17g\n", i, sl2_eigen_values(e)[i]);
+        }
+    }
     sl2_mesh_destroy(m);
+    sl2_eigen_destroy(e);
     return 0;
 }
 
@@ -144,7 +164,8 @@ cmd_eigen(int argc, char **argv)
     sl2_error_clear(&err);
     double t0 = now_s();
     sl2_mesh *m = NULL;
-    if (sl2_mesh_read(path, &mo, &m, &err) != SL2_OK) {
+    /* a spectrum file's mesh is solved again (`specl2 info` shows its stored eigenvalues) */
+    if (read_surface_eig(path, &mo, &m, NULL, &err) != SL2_OK) {
         return fail(path, &err);
     }
     double t_read = now_s() - t0;

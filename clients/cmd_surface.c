@@ -251,19 +251,6 @@ to_compact(const sl2_mesh *m, const char *mesh, int64_t in, int32_t *out, const 
     return true;
 }
 
-/* a mesh file or the mesh of a spectrum file (new; caller destroys) */
-static sl2_status
-read_surface(const char *path, const sl2_mesh_opts *mo, sl2_mesh **m, sl2_error *err)
-{
-    if (file_is_spectrum(path)) {
-        sl2_eigen *e = NULL;
-        sl2_status st = sl2_spectrum_read(path, m, &e, err);
-        sl2_eigen_destroy(e);
-        return st;
-    }
-    return sl2_mesh_read(path, mo, m, err);
-}
-
 /* ------------------------------------------------------------ geodesic */
 
 int
@@ -298,7 +285,7 @@ cmd_geodesic(int argc, char **argv)
     sl2_error err;
     sl2_error_clear(&err);
     sl2_mesh *m = NULL;
-    if (read_surface(path, &mo, &m, &err) != SL2_OK) {
+    if (read_surface_eig(path, &mo, &m, NULL, &err) != SL2_OK) {
         return fail(path, &err);
     }
     size_t ns = 0;
@@ -590,7 +577,7 @@ cmd_evaluate_map(int argc, char **argv)
     sl2_error err;
     sl2_error_clear(&err);
     sl2_mesh *m = NULL;
-    if (read_surface(tpath, &mo, &m, &err) != SL2_OK) {
+    if (read_surface_eig(tpath, &mo, &m, NULL, &err) != SL2_OK) {
         map_csv_free(&mc);
         return fail(tpath, &err);
     }
@@ -995,7 +982,7 @@ cmd_segment(int argc, char **argv)
     sl2_error err;
     sl2_error_clear(&err);
     sl2_mesh *m = NULL;
-    if (read_surface(path, &mo, &m, &err) != SL2_OK) {
+    if (read_surface_eig(path, &mo, &m, NULL, &err) != SL2_OK) {
         return fail(path, &err);
     }
     size_t n = sl2_mesh_vertex_count(m);

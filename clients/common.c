@@ -186,6 +186,25 @@ file_is_spectrum(const char *path)
     return sl2_spectrum_sniff(head, r);
 }
 
+sl2_status
+read_surface_eig(const char *path, const sl2_mesh_opts *mo, sl2_mesh **m, sl2_eigen **e, sl2_error *err)
+{
+    if (e) {
+        *e = NULL;
+    }
+    if (file_is_spectrum(path)) {
+        sl2_eigen *ee = NULL;
+        sl2_status st = sl2_spectrum_read(path, m, &ee, err);
+        if (e && st == SL2_OK) {
+            *e = ee;
+        } else {
+            sl2_eigen_destroy(ee);
+        }
+        return st;
+    }
+    return sl2_mesh_read(path, mo, m, err);
+}
+
 /* Load a mesh file or a spectrum file; compute an eigen-system with at
  * least k pairs beyond lambda_0 when need_k > 0. */
 sl2_status

@@ -71,6 +71,13 @@ ok $rc "eigen --json -o exits 0"
 check "eigen: 9 eigenvalues, lambda_0 ~ 0, l=1 and l=2 clusters near 8 pi and 24 pi" \
   jq -e '(.eigenvalues|length) == 9 and (.eigenvalues[0]|fabs) < 1e-8 and ((.eigenvalues[1] - 25.13)|fabs) < 0.5 and ((.eigenvalues[8] - 75.4)|fabs) < 3 and (.timings.total_s >= 0) and .max_residual < 1e-8' <<<"$out"
 check "spectrum file written" test -s "$T/ico.sl2"
+"$SPECL2" info "$T/ico.sl2" --json >"$T/info_sl2.json"
+ok $? "info reads a spectrum file"
+check "info of a spectrum file: its mesh and its stored eigenvalues, bit for bit" \
+  jq -e --argjson e "$out" '.vertices == 162 and .spectrum.eigenpairs == ($e.eigenvalues | length) + ($e.cluster_extra | length) and .spectrum.eigenvalues == ($e.eigenvalues + $e.cluster_extra)' "$T/info_sl2.json"
+"$SPECL2" eigen "$T/ico.sl2" -k 8 --json >"$T/eig_sl2.json"
+check "eigen of a spectrum file solves its mesh again: the same eigenvalues" \
+  jq -e --argjson e "$out" '.eigenvalues == $e.eigenvalues' "$T/eig_sl2.json"
 
 # --- distance: mesh vs its rotated, scaled, translated, permuted copy
 python3 - "$BOB" "$T/bob_moved.off" "$T/perm.txt" <<'PY'
