@@ -5,6 +5,7 @@
  * 1 internal error. See `specl2 help` and README.md.
  */
 #define _GNU_SOURCE
+#include <errno.h>
 #include <getopt.h>
 #include <stdio.h>
 #include <string.h>
@@ -129,6 +130,21 @@ command_help(const char *cmd)
     return 0;
 }
 
+/* A command's results on stdout must all have been written: a full disk
+ * or a closed pipe behind stdout is an error, not exit 0 (status 1). */
+static int
+finish_stdout(int rc)
+{
+    if (fflush(stdout) != 0 || ferror(stdout)) {
+        int e = errno;
+        if (e != EPIPE) {
+            fprintf(stderr, "specl2: writing the results to standard output failed: %s\n", strerror(e));
+        }
+        return rc != 0 ? rc : EXIT_INTERNAL;
+    }
+    return rc;
+}
+
 /* ------------------------------------------------------------ main */
 
 int
@@ -156,7 +172,7 @@ main(int argc, char **argv)
                     return command_help(cmd);
                 }
             }
-            return commands[i].fn(argc, argv);
+            return finish_stdout(commands[i].fn(argc, argv));
         }
     }
     if (strcmp(cmd, "help") == 0 || strcmp(cmd, "--help") == 0 || strcmp(cmd, "-h") == 0) {

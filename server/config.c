@@ -145,6 +145,10 @@ config_set(config *c, const char *name, const char *value, char *msg, size_t msg
     case K_LISTEN:
         return config_parse_listen(c, value, msg, msglen);
     case K_STR:
+        if (strcmp(name, "db") == 0 && value[0] == '\0') {
+            snprintf(msg, msglen, "db must name the database file (default ./specl2.db), not be empty");
+            return -1;
+        }
         if (strlen(value) >= k->strcap) {
             snprintf(msg, msglen, "%s is longer than %zu characters", name, k->strcap - 1);
             return -1;
@@ -174,9 +178,18 @@ config_set(config *c, const char *name, const char *value, char *msg, size_t msg
     default:
         break;
     }
+    /* plain decimal only (strtod would take 0x10, 1e6, inf): a whole
+     * number is digits with an optional sign, a real number also a point
+     * and an exponent */
+    bool whole = k->type != K_DOUBLE;
+    const char *q = value + (value[0] == '-' || value[0] == '+');
+    bool digits = isdigit((unsigned char)*q) != 0;
+    for (; *q && digits; q++) {
+        digits = isdigit((unsigned char)*q) || (!whole && strchr(".eE+-", *q) != NULL);
+    }
     errno = 0;
     double v = strtod(value, &end);
-    if (errno || end == value || *end || !(v >= k->lo && v <= k->hi)) {
+    if (!digits || errno || end == value || *end || !(v >= k->lo && v <= k->hi)) {
         snprintf(msg, msglen, "%s must be a number in [%g, %g], not '%s'", name, k->lo, k->hi,
                  value);
         return -1;
@@ -220,6 +233,9 @@ config_load_file(config *c, const char *path, char *msg, size_t msglen)
     char line[8192];
     int lineno = 0;
     int rc = 0;
+    /* the line each key was set on: a second setting is a mistake (which
+     * one was meant?), not a silent override */
+    int seen[sizeof keys / sizeof keys[0]] = {0};
     while (fgets(line, sizeof line, f)) {
         lineno++;
         size_t len = strlen(line);
@@ -246,6 +262,20 @@ config_load_file(config *c, const char *path, char *msg, size_t msglen)
         *eq = '\0';
         char *k = trim(s);
         char *v = trim(eq + 1);
+        for (size_t i = 0; i < sizeof keys / sizeof keys[0]; i++) {
+            if (strcmp(keys[i].name, k) == 0) {
+                if (seen[i]) {
+                    snprintf(msg, msglen, "%s:%d: %s is set again (first on line %d); keep one", path,
+                             lineno, k, seen[i]);
+                    rc = -1;
+                }
+                seen[i] = lineno;
+                break;
+            }
+        }
+        if (rc != 0) {
+            break;
+        }
         char sub[512];
         if (config_set(c, k, v, sub, sizeof sub) != 0) {
             snprintf(msg, msglen, "%s:%d: %s", path, lineno, sub);

@@ -195,6 +195,30 @@ db_migrate(db *d, char *msg, size_t msglen)
             db_rollback(d);
             continue;
         }
+        if (v == 0) {
+            /* a database without the schema: a new one, or someone else's */
+            sqlite3_stmt *st = NULL;
+            char tables[256] = "";
+            if (sqlite3_prepare_v2(d->h,
+                                   "SELECT name FROM sqlite_master WHERE type = 'table' AND "
+                                   "name NOT LIKE 'sqlite_%' ORDER BY name",
+                                   -1, &st, NULL) == SQLITE_OK) {
+                while (sqlite3_step(st) == SQLITE_ROW) {
+                    size_t l = strlen(tables);
+                    snprintf(tables + l, sizeof tables - l, "%s%s", l ? ", " : "",
+                             (const char *)sqlite3_column_text(st, 0));
+                }
+            }
+            sqlite3_finalize(st);
+            if (tables[0]) {
+                snprintf(msg, msglen,
+                         "it is an SQLite database with other tables (%s) and no specl2 schema, so "
+                         "not specl2's; give specl2d a database of its own (a new file is created)",
+                         tables);
+                db_rollback(d);
+                return -1;
+            }
+        }
         char *em = NULL;
         if (sqlite3_exec(d->h, schema_migrations[i], NULL, NULL, &em) != SQLITE_OK) {
             snprintf(msg, msglen, "migration %s failed: %s", schema_migration_names[i],

@@ -14,6 +14,7 @@
  * runs, close.
  */
 #include <errno.h>
+#include <fcntl.h>
 #include <getopt.h>
 #ifdef __GLIBC__
 #include <malloc.h>
@@ -23,6 +24,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include "specl2d.h"
@@ -128,6 +130,44 @@ cmd_token(int argc, char **argv)
     return rc;
 }
 
+/* An exclusive lock on DB.lock (flock, released when the process ends,
+ * however it ends), holding the pid of the daemon that has it. */
+static int
+lock_database(const char *db_path, char *msg, size_t msglen)
+{
+    char path[4200];
+    snprintf(path, sizeof path, "%s.lock", db_path);
+    int fd = open(path, O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (fd < 0) {
+        snprintf(msg, msglen, "cannot open the lock file %.512s: %s (is the database's directory writable?)",
+                 path, strerror(errno));
+        return -1;
+    }
+    if (flock(fd, LOCK_EX | LOCK_NB) != 0) {
+        int e = errno;
+        char pid[32] = "";
+        ssize_t n = pread(fd, pid, sizeof pid - 1, 0);
+        pid[n > 0 ? n : 0] = '\0';
+        pid[strcspn(pid, "\n")] = '\0';
+        close(fd);
+        if (e == EWOULDBLOCK) {
+            snprintf(msg, msglen,
+                     "the database %.512s is in use by another specl2d%s%s%s; stop it first, or give "
+                     "this one another --db",
+                     db_path, pid[0] ? " (pid " : "", pid, pid[0] ? ")" : "");
+        } else {
+            snprintf(msg, msglen, "cannot lock %.512s: %s", path, strerror(e));
+        }
+        return -1;
+    }
+    char pid[32];
+    int n = snprintf(pid, sizeof pid, "%ld\n", (long)getpid());
+    if (ftruncate(fd, 0) != 0 || pwrite(fd, pid, (size_t)n, 0) != n) {
+        log_msg(LOG_WARN, "cannot write the pid to %s: %s", path, strerror(errno));
+    }
+    return 0; /* fd stays open, and locked, until exit */
+}
+
 static int
 write_port_file(const char *path, int port)
 {
@@ -224,14 +264,29 @@ main(int argc, char **argv)
 #endif
     signal(SIGPIPE, SIG_IGN);
 
+    /* One daemon per database: a second one would put the first one's
+     * running work back in the queue (work_recover) and run it again. */
+    if (lock_database(g_cfg.db_path, msg, sizeof msg) != 0) {
+        fprintf(stderr, "specl2d: %s\n", msg);
+        return 1;
+    }
     db *d = db_open(g_cfg.db_path, g_cfg.busy_timeout_ms, msg, sizeof msg);
     if (!d) {
         fprintf(stderr, "specl2d: %s\n", msg);
         return 1;
     }
+    if (sqlite3_db_readonly(db_sqlite(d), "main") == 1) {
+        fprintf(stderr,
+                "specl2d: %s: the database is read-only for this user; specl2d writes it (uploads, "
+                "eigen-systems, cached distances): check the permissions of the file and of its "
+                "directory (SQLite writes %s-wal and -shm beside it)\n",
+                g_cfg.db_path, g_cfg.db_path);
+        db_close(d);
+        return 1;
+    }
     int version = db_migrate(d, msg, sizeof msg);
     if (version < 0) {
-        fprintf(stderr, "specl2d: %s\n", msg);
+        fprintf(stderr, "specl2d: %s: %s\n", g_cfg.db_path, msg);
         db_close(d);
         return 1;
     }
@@ -257,7 +312,10 @@ main(int argc, char **argv)
     printf("listening on %s:%d\n", g_cfg.listen_addr, http_port());
     fflush(stdout);
     if (g_cfg.port_file[0] && write_port_file(g_cfg.port_file, http_port()) != 0) {
-        log_msg(LOG_ERROR, "cannot write the port file %s: %s", g_cfg.port_file, strerror(errno));
+        /* whoever asked for the file waits for it: fail, do not run unseen */
+        fprintf(stderr, "specl2d: cannot write the port file %s: %s\n", g_cfg.port_file, strerror(errno));
+        http_stop();
+        return 1;
     }
     log_msg(LOG_INFO, "specl2d %s: database %s (schema %d), %d HTTP threads, %d workers, k_max %d",
             SPECL2D_VERSION, g_cfg.db_path, version, g_cfg.http_threads, g_cfg.workers,

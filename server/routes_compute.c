@@ -81,7 +81,6 @@ cache_lookup(db *d, const dist_req *q, dist_out *out)
         hit = true;
     }
     sqlite3_reset(st);
-    metrics_distance_cache(hit);
     return hit;
 }
 
@@ -222,7 +221,9 @@ compute_distance_cut(db *d, const dist_req *q, double cutoff, held_index *h,
                      sl2_progress_fn progress, void *user, dist_out *out, apierr *e)
 {
     double t0 = now_s();
-    if (cache_lookup(d, q, out)) {
+    bool hit = cache_lookup(d, q, out);
+    metrics_distance_cache(hit);
+    if (hit) {
         out->total_s = now_s() - t0;
         return 0;
     }
@@ -519,7 +520,10 @@ route_distance(req *r)
     }
     dist_out out;
     double t0 = now_s();
+    /* a hit is counted here; a miss by the worker, whose own look-up
+     * (another request may have stored it meanwhile) decides */
     if (cache_lookup(d, &p->q, &out)) {
+        metrics_distance_cache(true);
         out.total_s = now_s() - t0;
         http_reply_json(r, 200, distance_json(p, &out));
         return;

@@ -9,6 +9,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include "sl2/store.h"
@@ -168,9 +169,17 @@ sl2_spectrum_write(const char *path, const sl2_mesh *m, const sl2_eigen *e, bool
     if (st != SL2_OK) {
         return st;
     }
-    /* write to a temporary name and rename, so a crash never leaves half a file */
+    /* write to a temporary name and rename, so a crash never leaves half a
+     * file; but a path that exists as anything other than a plain regular
+     * file (a symlink such as /dev/stdout, a device, a FIFO) is written in
+     * place: renaming over it would replace it */
+    struct stat sb;
+    bool special = lstat(path, &sb) == 0 && !S_ISREG(sb.st_mode);
     char tmp[4096];
     snprintf(tmp, sizeof(tmp), "%s.tmp%ld", path, (long)getpid());
+    if (special) {
+        snprintf(tmp, sizeof(tmp), "%s", path);
+    }
     FILE *f = fopen(tmp, "wb");
     if (!f) {
         int e2 = errno;
@@ -186,10 +195,12 @@ sl2_spectrum_write(const char *path, const sl2_mesh *m, const sl2_eigen *e, bool
     sl2i_free(buf);
     if (w != size || close_rc != 0) {
         int e2 = errno;
-        remove(tmp);
+        if (!special) {
+            remove(tmp);
+        }
         return SL2_ERR(err, SL2_EIO, path, "cannot write %s: %s", path, strerror(e2));
     }
-    if (rename(tmp, path) != 0) {
+    if (!special && rename(tmp, path) != 0) {
         int e2 = errno;
         remove(tmp);
         return SL2_ERR(err, SL2_EIO, path, "cannot rename %s to %s: %s", tmp, path, strerror(e2));

@@ -65,6 +65,24 @@ ok $([ $rc = 2 ] && grep -q "cube_quads.off has 8 vertices, so at most 6 eigenfu
 "$SPECL2" segment "$ICO" -o "$T/m.txt" --mu -1 >/dev/null 2>"$T/err"; rc=$?
 ok $([ $rc = 2 ] && grep -q "segment: --mu needs a positive number" "$T/err" && echo 0 || echo 1) "segment --mu -1: the option named: $(cat "$T/err")"
 
+# --- output that cannot be written is an error, and special files stay what they are
+if [ -c /dev/full ]; then
+    "$SPECL2" info "$ICO" --json >/dev/full 2>"$T/err"; rc=$?
+    ok $([ $rc = 1 ] && grep -q "^specl2: writing the results to standard output failed: No space left on device" "$T/err" && echo 0 || echo 1) "results to a full stdout: exit 1 with a message: $(cat "$T/err")"
+fi
+# -o onto a symlink or a FIFO writes through it (a rename used to replace
+# the link itself; -o /dev/stdout replaced the /dev/stdout symlink of the
+# machine with a file). Tried here inside $T, never on /dev.
+: >"$T/target.sl2"
+ln -s "$T/target.sl2" "$T/link.sl2"
+"$SPECL2" eigen "$ICO" -k 3 -o "$T/link.sl2" >/dev/null 2>&1
+ok $([ $? = 0 ] && [ -L "$T/link.sl2" ] && head -c 7 "$T/target.sl2" | grep -q SL2SPEC && echo 0 || echo 1) "eigen -o SYMLINK: written to its target, the link kept"
+mkfifo "$T/fifo"
+timeout 30 head -c 7 "$T/fifo" >"$T/fifo_head" &
+"$SPECL2" eigen "$ICO" -k 3 -o "$T/fifo" >/dev/null 2>&1
+wait
+ok $([ -p "$T/fifo" ] && [ "$(cat "$T/fifo_head")" = SL2SPEC ] && echo 0 || echo 1) "eigen -o FIFO: the spectrum through the pipe, the FIFO kept"
+
 # --- eigen
 out=$("$SPECL2" eigen "$ICO" -k 8 --json -o "$T/ico.sl2"); rc=$?
 ok $rc "eigen --json -o exits 0"

@@ -64,15 +64,17 @@ bail() {
 data() { echo "$SL2_DATA_DIR/$1"; }
 testdata() { echo "$SL2_TEST_DATA/$1"; }
 
-# write_conf KEY=VALUE...: the test configuration (small k_max so tests are fast)
+# write_conf KEY=VALUE...: the test configuration (small k_max so tests are
+# fast); a KEY given replaces its default (specl2d refuses a key set twice)
 write_conf() {
-    {
-        echo "k_max = 20"
-        echo "workers = 2"
-        echo "http_threads = 4"
-        echo "log_level = info"
-        for kv in "$@"; do echo "${kv%%=*} = ${kv#*=}"; done
-    } >"$T/conf"
+    local -A v=([k_max]=20 [workers]=2 [http_threads]=4 [log_level]=info)
+    local order=(k_max workers http_threads log_level) kv k
+    for kv in "$@"; do
+        k=${kv%%=*}
+        [ -n "${v[$k]+x}" ] || order+=("$k")
+        v[$k]=${kv#*=}
+    done
+    for k in "${order[@]}"; do echo "$k = ${v[$k]}"; done >"$T/conf"
 }
 
 # start_daemon: start specl2d on a free port with $T/db and $T/conf

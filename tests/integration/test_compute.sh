@@ -181,6 +181,17 @@ expect_error 400 missing_field "map without target"
 req POST /v1/distance -d "{\"a\":\"$A\",\"b\":\"$B\",\"n\":null,\"n0\":null}"
 is "$(jbody .n)" 20 "distance: n null is the default, 20 (= k_max here)"
 
+# the distance cache counters: one computed distance is one miss, its repeat one hit
+metric() { curl -s "$URL/metrics" | awk -v m="$1" '$1 == m { print $2 }'; }
+M0=$(metric specl2d_distance_cache_misses_total)
+H0=$(metric specl2d_distance_cache_hits_total)
+dist "$A" "$C" 5
+is "$(jbody .cached)" false "a new pair: computed"
+dist "$A" "$C" 5
+is "$(jbody .cached)" true "again: cached"
+is "$(( $(metric specl2d_distance_cache_misses_total) - M0 )),$(( $(metric specl2d_distance_cache_hits_total) - H0 ))" "1,1" \
+    "metrics: one miss for the computed distance (it counted two), one hit for the repeat"
+
 # a shape too small for n: 8 vertices keep k = 6 eigenfunctions beyond lambda_0
 Q=$(up "$(testdata valid/cube_quads.off)" "name=cube&label=sphere")
 check "cube ready" wait_status "$Q" ready 60

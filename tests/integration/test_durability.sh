@@ -23,6 +23,42 @@ req POST /v1/distance -d "{\"a\":\"$A\",\"b\":\"$B\",\"n\":6}"
 is "$(jbody .cached)" true "after restart: distance served from the cache"
 is "$(jbody .distance)" "$D" "after restart: same distance"
 
+# one daemon per database: a second one refuses before it touches anything
+"$SPECL2D" --db "$T/db" --listen 127.0.0.1:0 --config "$T/conf" >"$T/second.out" 2>"$T/second.err"
+is "$?" 1 "a second specl2d on the same database exits 1"
+check "it names the running one's pid" grep -q "the database $T/db is in use by another specl2d (pid $PID)" "$T/second.err"
+req GET /v1/health
+is "$STATUS" 200 "the first one goes on serving"
+# startup refuses what it cannot run on
+sqlite3 "$T/other.db" 'CREATE TABLE foo (x)'
+"$SPECL2D" --db "$T/other.db" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
+is "$?" 1 "someone else's SQLite database: exit 1"
+check "... and it is left alone" test "$(sqlite3 "$T/other.db" "SELECT count(*) FROM sqlite_master")" = 1
+printf 'db =\n' >"$T/empty.conf"
+"$SPECL2D" --config "$T/empty.conf" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
+is "$?" 2 "db = (empty) in the config: exit 2"
+check "... naming the file and line" grep -q "empty.conf:1: db must name the database file" "$T/err"
+"$SPECL2D" --db "$T/pf.db" --listen 127.0.0.1:0 --port-file "$T/no/such/dir/port" >/dev/null 2>"$T/err"
+is "$?" 1 "an unwritable --port-file: exit 1, not a daemon nobody can find"
+check "... saying so" grep -q "cannot write the port file $T/no/such/dir/port" "$T/err"
+# a database this user cannot write; root may write anything, so as root
+# the check runs as nobody (setpriv, util-linux)
+as_user=()
+if [ "$(id -u)" = 0 ]; then
+    as_user=(setpriv --reuid=65534 --regid=65534 --clear-groups)
+fi
+mkdir -p "$T/ro" && cp "$T/db" "$T/ro/s.db" && chmod 755 "$T" && chmod 444 "$T/ro/s.db"
+[ "$(id -u)" = 0 ] && chown 65534 "$T/ro"
+"${as_user[@]}" "$SPECL2D" --db "$T/ro/s.db" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
+is "$?" 1 "a database this user cannot write: exit 1 at startup (not a healthy-looking daemon)"
+check "... saying it is read-only" grep -q "the database is read-only for this user" "$T/err"
+# the directory read-only too: the lock file cannot be made
+rm -f "$T/ro/s.db.lock" && chmod 555 "$T/ro"
+"${as_user[@]}" "$SPECL2D" --db "$T/ro/s.db" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
+is "$?" 1 "a read-only directory: exit 1"
+check "... naming the lock file it needs" grep -q "cannot open the lock file $T/ro/s.db.lock: Permission denied" "$T/err"
+chmod 755 "$T/ro" && chmod 700 "$T"
+
 # kill -9 while an eigen-system is being computed: it is redone after restart
 upload "$(data analytic/icosphere_5120faces.off)" "name=big"
 BIG=$(jbody .id)

@@ -70,6 +70,26 @@ test_config(void)
     snprintf(want, sizeof want, "%s:4: expected 'key = value', got 'queue_size 7'", path);
     tap_str(msg, want, "message names file and line");
     tap_ok(a.workers == 3, "lines before the error applied");
+
+    /* a key set twice is refused, naming both lines */
+    f = fopen(path, "w");
+    fprintf(f, "workers = 2\n# more\nworkers = 3\n");
+    fclose(f);
+    config_defaults(&a);
+    tap_ok(config_load_file(&a, path, msg, sizeof msg) != 0, "a key set twice rejected");
+    snprintf(want, sizeof want, "%s:3: workers is set again (first on line 1); keep one", path);
+    tap_str(msg, want, "duplicate message names both lines");
+    /* numbers are plain decimal */
+    tap_ok(config_set(&a, "http_threads", "0x10", msg, sizeof msg) != 0, "hex rejected");
+    tap_str(msg, "http_threads must be a number in [1, 256], not '0x10'", "hex message");
+    tap_ok(config_set(&a, "queue_size", "1e6", msg, sizeof msg) != 0, "an exponent in a whole number rejected");
+    tap_ok(config_set(&a, "request_timeout_s", "1.5e1", msg, sizeof msg) == 0 && a.request_timeout_s == 15.0,
+           "a real number may have an exponent");
+    tap_ok(config_set(&a, "request_timeout_s", "inf", msg, sizeof msg) != 0, "inf rejected");
+    tap_ok(config_set(&a, "workers", "+3", msg, sizeof msg) == 0 && a.workers == 3, "a sign is fine");
+    tap_ok(config_set(&a, "db", "", msg, sizeof msg) != 0, "empty db rejected");
+    tap_str(msg, "db must name the database file (default ./specl2.db), not be empty", "empty db message");
+    tap_ok(config_set(&a, "port_file", "", msg, sizeof msg) == 0, "empty port_file means none");
 }
 
 static void
@@ -95,6 +115,19 @@ test_db(void)
     sqlite3_finalize(st);
     tap_ok(count_rows(d, "PRAGMA synchronous") == 2, "synchronous = FULL");
     tap_ok(count_rows(d, "PRAGMA foreign_keys") == 1, "foreign keys on");
+    db_close(d);
+
+    /* someone else's SQLite database is refused, not given our tables */
+    snprintf(path, sizeof path, "%s/other.db", tmpdir);
+    d = db_open(path, 1000, msg, sizeof msg);
+    tap_ok(d != NULL, "open a foreign database");
+    sqlite3_exec(db_sqlite(d), "CREATE TABLE foo (x); CREATE TABLE bar (y)", NULL, NULL, NULL);
+    tap_ok(db_migrate(d, msg, sizeof msg) < 0, "a database with other tables and no schema is refused");
+    tap_str(msg,
+            "it is an SQLite database with other tables (bar, foo) and no specl2 schema, so not specl2's; "
+            "give specl2d a database of its own (a new file is created)",
+            "the message names its tables");
+    tap_ok(count_rows(d, "SELECT count(*) FROM sqlite_master WHERE name = 'shapes'") == 0, "no table was added");
     db_close(d);
 
     /* an old database (schema 1, with a shape) upgrades in place */
