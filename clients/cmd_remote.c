@@ -354,6 +354,7 @@ enum {
     OPT_NO_WAIT,
     OPT_NO_PRUNE,
     OPT_CUTOFF,
+    OPT_LARGEST,
 };
 
 typedef struct ropts {
@@ -364,7 +365,7 @@ typedef struct ropts {
     const char *label, *labels_csv, *labels_from, *name, *mesh, *shapes, *out, *mds, *status,
         *cancel;
     int dims;
-    bool wait, no_wait, no_prune;
+    bool wait, no_wait, no_prune, largest;
     double poll;
     bool has_cutoff;
     double cutoff;
@@ -398,6 +399,7 @@ parse_opts(int argc, char **argv, const int *allowed, const char *usage, ropts *
         {"no-wait", no_argument, NULL, OPT_NO_WAIT},
         {"no-prune", no_argument, NULL, OPT_NO_PRUNE},
         {"cutoff", required_argument, NULL, OPT_CUTOFF},
+        {"largest-component", no_argument, NULL, OPT_LARGEST},
         {NULL, 0, NULL, 0},
     };
     memset(o, 0, sizeof(*o));
@@ -489,6 +491,9 @@ parse_opts(int argc, char **argv, const int *allowed, const char *usage, ropts *
         case OPT_NO_PRUNE:
             o->no_prune = true;
             break;
+        case OPT_LARGEST:
+            o->largest = true;
+            break;
         case OPT_MESH:
             o->mesh = optarg;
             break;
@@ -559,7 +564,7 @@ strings_free(char **v, size_t n)
 /* ------------------------------------------------------------ upload */
 
 static const char upload_usage[] = "upload FILE... [--label L | --labels CSV | --labels-from "
-                                   "dir|prefix] [--name N] [--wait] [--json]";
+                                   "dir|prefix] [--name N] [--wait] [--json] [--largest-component]";
 
 /* poll GET /v1/shapes/{id} until every shape is ready or failed; recs[i]
  * gets the final record */
@@ -678,6 +683,9 @@ remote_upload(client *c, int argc, char **argv, const ropts *o)
         query_add(c, q, sizeof(q), "name", names[i]);
         if (labels[i][0]) {
             query_add(c, q, sizeof(q), "label", labels[i]);
+        }
+        if (o->largest) {
+            query_add(c, q, sizeof(q), "largest_component", "true");
         }
         snprintf(path, sizeof(path), "/v1/shapes%s", q);
         reply r;
@@ -845,8 +853,8 @@ remote_distance(client *c, int argc, char **argv, const ropts *o)
 /* ------------------------------------------------------------ nearest */
 
 static const char nearest_usage[] =
-    "nearest (ID | --mesh FILE) [-k 5] [-n 20] [--n0 4 | --exhaustive] [--label L] [--no-prune] "
-    "[--json]";
+    "nearest (ID | --mesh FILE [--largest-component]) [-k 5] [-n 20] [--n0 4 | --exhaustive] [--label L] "
+    "[--no-prune] [--json]";
 
 static int
 remote_nearest(client *c, int argc, char **argv, const ropts *o)
@@ -856,6 +864,9 @@ remote_nearest(client *c, int argc, char **argv, const ropts *o)
         return usage_error(
             "remote nearest needs one shape ID or --mesh FILE; usage: specl2 remote %s",
             nearest_usage);
+    }
+    if (o->largest && !o->mesh) {
+        return usage_error("remote nearest: --largest-component applies to --mesh FILE, not to a stored shape");
     }
     int rc;
     json_t *j = NULL;
@@ -917,6 +928,9 @@ remote_nearest(client *c, int argc, char **argv, const ropts *o)
         }
         if (o->no_prune) {
             query_add(c, q, sizeof(q), "prune", "false");
+        }
+        if (o->largest) {
+            query_add(c, q, sizeof(q), "largest_component", "true");
         }
         snprintf(path, sizeof(path), "/v1/nearest%s", q);
         reply r;
@@ -1455,10 +1469,10 @@ cmd_remote(int argc, char **argv)
         return argc < 2 ? EXIT_BAD_INPUT : 0;
     }
     static const int up_opts[] = {OPT_LABEL, OPT_LABELS, OPT_LABELS_FROM, OPT_NAME,
-                                  OPT_WAIT,  OPT_JSON,   OPT_POLL,        0};
+                                  OPT_WAIT,  OPT_JSON,   OPT_POLL,        OPT_LARGEST, 0};
     static const int dist_opts[] = {'n', OPT_N0, OPT_EXHAUSTIVE, OPT_JSON, OPT_CUTOFF, 0};
     static const int near_opts[] = {
-        'n', 'k', OPT_N0, OPT_EXHAUSTIVE, OPT_LABEL, OPT_MESH, OPT_NO_PRUNE, OPT_JSON, 0};
+        'n', 'k', OPT_N0, OPT_EXHAUSTIVE, OPT_LABEL, OPT_MESH, OPT_NO_PRUNE, OPT_JSON, OPT_LARGEST, 0};
     static const int job_opts[] = {'n',        OPT_N0,     OPT_EXHAUSTIVE, OPT_LABEL, OPT_SHAPES,
                                    'o',        OPT_MDS,    OPT_DIMS,       OPT_JSON,  OPT_POLL,
                                    OPT_STATUS, OPT_CANCEL, OPT_NO_WAIT,    0};

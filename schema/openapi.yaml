@@ -585,8 +585,9 @@ paths:
       description: |
         A JSON body names a stored shape. Any other body is a mesh file (the
         parameters then come from the query string); if it is a stored
-        surface its stored eigen-system is used, else one is computed for
-        the request and not stored.
+        surface its stored eigen-system is used and, as for a stored query,
+        it is left out of its own results ("stored": true); else one is
+        computed for the request and not stored.
 
         Exactness: the results are exactly the k smallest values of the
         ranked quantity among the candidates (ties by id), the same list as
@@ -624,6 +625,7 @@ paths:
         - {name: method, in: query, schema: {type: string}}
         - {name: label, in: query, schema: {type: string}}
         - {name: prune, in: query, schema: {type: boolean, default: true}}
+        - {name: largest_component, in: query, description: 'a mesh body only: keep its largest connected component, as for uploads', schema: {type: string, enum: ['true', 'false'], default: 'false'}}
       requestBody:
         required: true
         content:

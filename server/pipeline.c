@@ -151,6 +151,20 @@ pipeline_k_for(size_t nv)
     return k < 1 ? 1 : (int)k;
 }
 
+void
+pipeline_mesh_advice(sl2_error *err)
+{
+    /* the reader's advice names the CLI's flag; here it is a parameter */
+    const char *flag = "(--largest-component)";
+    char *at = strstr(err->message, flag);
+    if (at) {
+        char tail[sizeof err->message];
+        snprintf(tail, sizeof tail, "%s", at + strlen(flag));
+        snprintf(at, sizeof err->message - (size_t)(at - err->message),
+                 "(send it with ?largest_component=true)%s", tail);
+    }
+}
+
 int
 shape_max_n(db *d, const char *id, long *max_n, long *vertices, char *name, size_t namelen)
 {

@@ -290,6 +290,7 @@ typedef struct params {
     double cutoff; /* distance: sl2_distance's certified cutoff (INFINITY: none) */
     /* nearest by mesh: the body is one (read by the worker) */
     bool mesh_body;
+    bool largest_component; /* of the mesh body */
     sl2_mesh *mesh;
     char mesh_id[65];
     bool csv;
@@ -1383,9 +1384,11 @@ nearest_work(req *r, bool canceled)
         const char *body = http_body(r, &len);
         sl2_mesh_opts mo;
         pipeline_mesh_opts(&mo);
+        mo.largest_component = p->largest_component;
         sl2_error err;
         sl2_error_clear(&err);
         if (sl2_mesh_read_buffer(body, len, "body", &mo, &p->mesh, &err) != SL2_OK) {
+            pipeline_mesh_advice(&err);
             apierr_from_sl2(&e, &err);
             http_reply_err(r, &e);
             return;
@@ -1633,7 +1636,7 @@ void
 route_nearest(req *r)
 {
     static const char *const fields[] = {"shape", "k", "n", "n0", "method", "label", "prune", NULL};
-    static const char *const qp[] = {"k", "n", "n0", "method", "label", "prune", NULL};
+    static const char *const qp[] = {"k", "n", "n0", "method", "label", "prune", "largest_component", NULL};
     if (http_check_query(r, qp) != 0) {
         return;
     }
@@ -1660,6 +1663,11 @@ route_nearest(req *r)
     http_set_state(r, p, params_free);
     json_t *o = NULL;
     if (is_json) {
+        if (http_query(r, "largest_component")) {
+            http_error(r, 400, "bad_parameter", "largest_component",
+                       "largest_component applies to a mesh sent as the body, not to a stored shape");
+            return;
+        }
         if (http_query(r, "k") || http_query(r, "n") || http_query(r, "n0") ||
             http_query(r, "method") || http_query(r, "label") || http_query(r, "prune")) {
             http_error(r, 400, "bad_parameter", "query",
@@ -1696,6 +1704,15 @@ route_nearest(req *r)
         const char *v = http_query(r, "method");
         if (v) {
             json_object_set_new(o, "method", json_string(v));
+        }
+        v = http_query(r, "largest_component");
+        if (v) {
+            if (strcmp(v, "true") != 0 && strcmp(v, "false") != 0) {
+                json_decref(o);
+                http_error(r, 400, "bad_parameter", "largest_component", "largest_component must be true or false");
+                return;
+            }
+            p->largest_component = strcmp(v, "true") == 0;
         }
         v = http_query(r, "prune");
         if (v) {

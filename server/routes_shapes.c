@@ -218,14 +218,7 @@ shapes_post_work(req *r, bool canceled)
     sl2_error err;
     sl2_error_clear(&err);
     if (sl2_mesh_read_buffer(body, len, "body", &mo, &m, &err) != SL2_OK) {
-        /* the reader's advice names the CLI's flag; here it is a parameter */
-        char *flag = strstr(err.message, "(--largest-component)");
-        if (flag) {
-            char tail[sizeof err.message];
-            snprintf(tail, sizeof tail, "%s", flag + strlen("(--largest-component)"));
-            snprintf(flag, sizeof err.message - (size_t)(flag - err.message),
-                     "(upload with ?largest_component=true)%s", tail);
-        }
+        pipeline_mesh_advice(&err);
         apierr e;
         apierr_from_sl2(&e, &err);
         http_reply_err(r, &e);

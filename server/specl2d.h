@@ -218,6 +218,9 @@ int pipeline_mesh_pack(const sl2_mesh *m, void **data, size_t *size);
 sl2_status pipeline_mesh_unpack(const void *data, size_t size, sl2_mesh **out, sl2_error *err);
 /* Mesh reader options from the configuration. */
 void pipeline_mesh_opts(sl2_mesh_opts *o);
+/* A reader's error for a mesh sent over HTTP: the advice names the query
+ * parameter largest_component=true, not the CLI's --largest-component. */
+void pipeline_mesh_advice(sl2_error *err);
 /* Eigen-system k actually used for a mesh of nv vertices: min(k_max, nv-2). */
 int pipeline_k_for(size_t nv);
 /* The largest n a shape supports: its eigenpairs held minus lambda_0 (at

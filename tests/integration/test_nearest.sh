@@ -230,6 +230,23 @@ is "$STATUS" "$st_small" "a face with a bad vertex, large body: the small body's
 check "same message" jq -e --slurpfile s "$T/small_err.json" '.error.message == $s[0].error.message' "$T/body"
 req POST "/v1/nearest?k=2&n=8" --data-binary "@$T/bad_big.off"
 expect_error 422 mesh_invalid "nearest with a large unusable mesh body"
+check "its advice is the query parameter" jq -e '.error.message | contains("?largest_component=true")' "$T/body"
+# new.off plus a stray triangle: largest_component=true queries with new.off
+python3 - "$T/new.off" "$T/new_stray.off" <<'PY'
+import sys
+L = open(sys.argv[1]).read().split('\n')
+nv, nf = (int(t) for t in L[1].split()[:2])
+out = ['OFF', '%d %d 0' % (nv + 3, nf + 1)] + L[2:2 + nv] + ['9 9 9', '10 9 9', '9 10 9'] + \
+      L[2 + nv:2 + nv + nf] + ['3 %d %d %d' % (nv, nv + 1, nv + 2)]
+open(sys.argv[2], 'w').write('\n'.join(out) + '\n')
+PY
+req POST "/v1/nearest?k=3&n=8&largest_component=true" --data-binary "@$T/new_stray.off"
+is "$STATUS" 200 "mesh body with a stray part and largest_component=true: 200"
+check "... the answer of the mesh alone" jq -e --slurpfile f "$T/newp.json" '.results == $f[0].results' "$T/body"
+req POST "/v1/nearest?k=3&n=8" --data-binary "@$T/new_stray.off"
+expect_error 422 mesh_invalid "the same without it"
+req POST "/v1/nearest?largest_component=true" -d "{\"shape\":\"${IDS[0]}\"}"
+expect_error 400 bad_parameter "largest_component with a stored shape"
 
 # Only the folded bounds (nearest_bound_max_n = 0), then only d_m
 # (nearest_fold_bounds = false), each on a ranking nothing has cached yet.

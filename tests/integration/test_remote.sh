@@ -308,6 +308,26 @@ is "$RC" 2 "--status of a malformed id: exit 2"
 run job --shapes "$BOB,$KNIGHT" --label toy --server "$S"
 is "$RC" 2 "--shapes and --label together: exit 2"
 
+# ---------------------------------------------------------------- --largest-component
+python3 - "$FBOB" "$T/bob_stray.off" <<'PY'
+import sys
+L = [l for l in open(sys.argv[1]).read().split('\n') if l.strip() and not l.startswith('#')]
+nv, nf = (int(t) for t in L[1].split()[:2])
+out = ['OFF', '%d %d 0' % (nv + 3, nf + 1)] + L[2:2 + nv] + ['9 9 9', '10 9 9', '9 10 9'] + \
+      L[2 + nv:2 + nv + nf] + ['3 %d %d %d' % (nv, nv + 1, nv + 2)]
+open(sys.argv[2], 'w').write('\n'.join(out) + '\n')
+PY
+run upload "$T/bob_stray.off" --server "$S"
+is "$RC" 2 "upload of a mesh with a stray part: refused (exit 2)"
+check "the advice names the option it can send" grep -q "largest_component=true" "$T/err"
+run upload "$T/bob_stray.off" --largest-component --server "$S"
+is "$RC" 0 "with --largest-component: accepted"
+is "$(cut -d' ' -f1 "$T/out")" "$BOB" "... as bob itself (the largest part)"
+run nearest --mesh "$T/bob_stray.off" --largest-component -k 1 -n 6 --server "$S"
+is "$RC" 0 "remote nearest --mesh with --largest-component"
+run nearest "$BOB" --largest-component --server "$S"
+is "$RC" 2 "--largest-component with a stored shape: usage error"
+
 # ---------------------------------------------------------------- auth
 TOK=$("$SPECL2D" token create --db "$T/db" --scope write)
 upload "$FSPH" "" # curl, no token
@@ -370,7 +390,7 @@ wait "$STUB" 2>/dev/null
 # ---------------------------------------------------------------- help
 "$SPECL2" help >"$T/help"
 check "specl2 help lists the remote commands" \
-    bash -c "grep -q 'remote upload FILE' '$T/help' && grep -q 'remote distance A B' '$T/help' && grep -q 'remote nearest (ID | --mesh FILE)' '$T/help' && grep -q 'remote job (--shapes' '$T/help'"
+    bash -c "grep -q 'remote upload FILE' '$T/help' && grep -q 'remote distance A B' '$T/help' && grep -q 'remote nearest (ID | --mesh FILE' '$T/help' && grep -q 'remote job (--shapes' '$T/help'"
 "$SPECL2" remote >/dev/null 2>&1
 is "$?" 2 "specl2 remote without a subcommand: exit 2"
 run frobnicate

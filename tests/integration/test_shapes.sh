@@ -132,7 +132,7 @@ for dir in "$SL2_TEST_DATA"/invalid/*/; do
     want_where=$(sed -n 2p "$dir/error" | sed 's/\binput\b/body/g')
     # the reader's message, with the daemon's names: the body for the file,
     # its upload parameter for the CLI's --largest-component
-    want_msg=$(sed -n 3p "$dir/error" | sed 's/\binput\b/body/g; s/(--largest-component)/(upload with ?largest_component=true)/')
+    want_msg=$(sed -n 3p "$dir/error" | sed 's/\binput\b/body/g; s/(--largest-component)/(send it with ?largest_component=true)/')
     case "$want_code" in
     bad_format) want_status=400 ;;
     mesh_invalid) want_status=422 ;;
