@@ -270,11 +270,14 @@ job_progress(void *user, double fraction)
 /* The job's progress row: pairs done in this run, and the pairs computed
  * (not from the cache) since the last call with their seconds, added to
  * its totals and folded into its recent rate *rate (the estimate's).
+ * done never goes down: a resumed run walks the pairs from the start again,
+ * taking the earlier runs' from the distance cache, so until it passes
+ * them its own count is below the pairs already known.
  * False once the row is no longer 'running' (canceled or deleted). */
 static bool
 job_counts(db *d, const char *id, size_t done, size_t *computed, double *compute_s, double *rate)
 {
-    sqlite3_stmt *u = db_stmt(d, "UPDATE jobs SET done = ?2, computed = computed + ?3, "
+    sqlite3_stmt *u = db_stmt(d, "UPDATE jobs SET done = max(done, ?2), computed = computed + ?3, "
                                  "compute_s = compute_s + ?4, rate_s = ?5 WHERE id = ?1 AND status = 'running'");
     if (!u) {
         return true;

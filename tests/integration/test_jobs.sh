@@ -178,4 +178,32 @@ req GET "/v1/jobs/$J4"
 check "resumed job has a full matrix" jq -e '(.matrix | length) == 3 and .progress.done == 3' "$T/body"
 req GET "/v1/jobs/$J3"
 is "$(jbody .status)" canceled "canceled job stays canceled after restart"
+
+# progress never goes backwards over a restart: the resumed run walks the
+# pairs from the start (the earlier ones from the cache)
+upload "$(data analytic/icosphere_80faces.off)" "label=set1"
+ids+=("$(jbody .id)")
+check "fourth shape ready" wait_status "${ids[3]}" ready 60
+L4=$(printf '"%s",' "${ids[@]}")
+req POST /v1/jobs -d "{\"type\":\"matrix\",\"shapes\":[${L4%,}],\"n\":12,\"method\":\"exhaustive\"}"
+J6=$(jbody .id)
+d1=0
+for _ in $(seq 1 300); do
+    d1=$(curl -s "$URL/v1/jobs/$J6" | jq -r .progress.done)
+    [ "$d1" -ge 2 ] && break
+    sleep 0.05
+done
+check "the job got 2 or more of its 6 pairs done ($d1)" test "$d1" -ge 2
+stop_daemon
+start_daemon
+low=99
+for _ in $(seq 1 40); do
+    d=$(curl -s "$URL/v1/jobs/$J6" | jq -r .progress.done)
+    [ "$d" -lt "$low" ] && low=$d
+    sleep 0.05
+done
+check "after the restart done stays at or above $d1 (lowest seen: $low)" test "$low" -ge "$d1"
+check "the job finishes" wait_job "$J6" done 120
+req GET "/v1/jobs/$J6"
+check "with 6 of 6 pairs done, computed at most 6" jq -e '.progress.done == 6 and .progress.computed <= 6' "$T/body"
 done_testing
