@@ -39,6 +39,9 @@ config_defaults(config *c)
     c->max_queued_shapes = 10000;
     c->request_timeout_s = 60;
     c->connection_timeout_s = 60;
+    c->max_connections = 4096;
+    c->max_connections_per_ip = 256;
+    c->max_bodies_bytes = (size_t)1024 << 20;
     c->auth_reads = false;
     c->cache_bytes = (size_t)1024 << 20;
     c->distance_threads = 1;
@@ -81,6 +84,9 @@ static const key keys[] = {
     {"max_queued_shapes", K_LONG, F(max_queued_shapes), 1, 1e12, 0},
     {"request_timeout_s", K_DOUBLE, F(request_timeout_s), 0.001, 86400, 0},
     {"connection_timeout_s", K_INT, F(connection_timeout_s), 1, 86400, 0},
+    {"max_connections", K_INT, F(max_connections), 16, 1000000, 0},
+    {"max_connections_per_ip", K_INT, F(max_connections_per_ip), 1, 1000000, 0},
+    {"max_bodies_mb", K_MB, F(max_bodies_bytes), 1, 1e7, 0},
     {"auth_reads", K_BOOL, F(auth_reads), 0, 0, 0},
     {"cache_mb", K_MB, F(cache_bytes), 0, 1e7, 0},
     {"distance_threads", K_INT, F(distance_threads), 0, 256, 0},

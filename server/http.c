@@ -78,6 +78,7 @@ struct req {
     size_t len, cap;
     size_t dropped; /* bytes read and dropped past max_body_bytes */
     bool too_big;
+    bool busy; /* its body would pass max_bodies_mb: 503 */
     char request_id[24];
     double t0, deadline;
     /* reply */
@@ -516,6 +517,33 @@ authorise(req *r)
     return true;
 }
 
+/* Bytes of request bodies held in memory (buffer capacities), over all
+ * requests, against max_bodies_bytes. */
+static atomic_size_t g_body_bytes;
+
+static void
+body_release(req *r)
+{
+    if (r->cap) {
+        atomic_fetch_sub(&g_body_bytes, r->cap);
+    }
+    free(r->body);
+    r->body = NULL;
+    r->len = r->cap = 0;
+}
+
+/* reserve `more` bytes of body buffer; false when past the budget */
+static bool
+body_reserve(size_t more)
+{
+    size_t now = atomic_fetch_add(&g_body_bytes, more) + more;
+    if (now > g_cfg.max_bodies_bytes) {
+        atomic_fetch_sub(&g_body_bytes, more);
+        return false;
+    }
+    return true;
+}
+
 static void
 dispatch(req *r)
 {
@@ -542,6 +570,15 @@ dispatch(req *r)
     if (r->too_big) {
         http_error(r, 413, "payload_too_large", "body",
                    "the request body is over max_body_bytes = %zu bytes", g_cfg.max_body_bytes);
+        return;
+    }
+    if (r->busy) {
+        apierr e;
+        apierr_set(&e, 503, "overloaded", "body",
+                   "the server is receiving other large bodies (max_bodies_mb = %zu in memory at once); "
+                   "retry later",
+                   g_cfg.max_bodies_bytes >> 20);
+        http_reply_err(r, &e);
         return;
     }
     if (!authorise(r)) {
@@ -574,10 +611,28 @@ on_request(void *cls, struct MHD_Connection *conn, const char *url, const char *
                  (unsigned long long)n);
         route_request(r);
         const char *cl = MHD_lookup_connection_value(conn, MHD_HEADER_KIND, "Content-Length");
-        if (cl && strtoull(cl, NULL, 10) > g_cfg.max_body_bytes) {
+        unsigned long long clen = cl ? strtoull(cl, NULL, 10) : 0;
+        if (clen > g_cfg.max_body_bytes) {
             r->too_big = true;
             dispatch(r); /* 413 (or 404/405) without reading the body */
             return queue_reply(r);
+        }
+        if (clen > 0) {
+            /* the whole body's buffer, reserved up front */
+            if (!body_reserve((size_t)clen + 1)) {
+                r->busy = true;
+                dispatch(r); /* 503 without reading the body */
+                return queue_reply(r);
+            }
+            char *b = malloc((size_t)clen + 1);
+            if (!b) {
+                atomic_fetch_sub(&g_body_bytes, (size_t)clen + 1);
+                r->busy = true;
+                dispatch(r);
+                return queue_reply(r);
+            }
+            r->body = b;
+            r->cap = (size_t)clen + 1;
         }
         return MHD_YES;
     }
@@ -599,12 +654,13 @@ on_request(void *cls, struct MHD_Connection *conn, const char *url, const char *
             }
             return MHD_YES;
         }
+        if (r->busy) {
+            return MHD_YES; /* dropped: answered 503 at the end */
+        }
         if (r->len + n > g_cfg.max_body_bytes) {
             r->too_big = true;
             r->dropped = r->len + n;
-            free(r->body);
-            r->body = NULL;
-            r->len = r->cap = 0;
+            body_release(r);
             return MHD_YES;
         }
         if (r->len + n + 1 > r->cap) {
@@ -612,12 +668,16 @@ on_request(void *cls, struct MHD_Connection *conn, const char *url, const char *
             while (cap < r->len + n + 1) {
                 cap *= 2;
             }
+            if (!body_reserve(cap - r->cap)) {
+                r->busy = true;
+                body_release(r);
+                return MHD_YES;
+            }
             char *b = realloc(r->body, cap);
             if (!b) {
-                r->too_big = true;
-                free(r->body);
-                r->body = NULL;
-                r->len = r->cap = 0;
+                atomic_fetch_sub(&g_body_bytes, cap - r->cap);
+                r->busy = true; /* out of memory: the same answer */
+                body_release(r);
                 return MHD_YES;
             }
             r->body = b;
@@ -650,7 +710,7 @@ on_completed(void *cls, struct MHD_Connection *conn, void **con_cls,
         if (r->state && r->state_free) {
             r->state_free(r->state);
         }
-        free(r->body);
+        body_release(r);
         free(r->rbody);
         free(r);
         *con_cls = NULL;
@@ -667,7 +727,27 @@ mhd_log(void *cls, const char *fmt, va_list ap)
     while (n > 0 && (text[n - 1] == '\n' || text[n - 1] == '\r')) {
         text[--n] = '\0';
     }
-    log_msg(LOG_WARN, "libmicrohttpd: %s", text);
+    /* at most one line a second: a flood of connections (each refused or
+     * timed out with a message) must not flood the log */
+    static pthread_mutex_t mu = PTHREAD_MUTEX_INITIALIZER;
+    static double last;
+    static unsigned long quiet;
+    pthread_mutex_lock(&mu);
+    double t = now_s();
+    bool say = t - last >= 1.0;
+    unsigned long q = quiet;
+    if (say) {
+        last = t;
+        quiet = 0;
+    } else {
+        quiet++;
+    }
+    pthread_mutex_unlock(&mu);
+    if (say && q > 0) {
+        log_msg(LOG_WARN, "libmicrohttpd: %s (%lu earlier messages of the last second not logged)", text, q);
+    } else if (say) {
+        log_msg(LOG_WARN, "libmicrohttpd: %s", text);
+    }
 }
 
 int
@@ -693,6 +773,8 @@ http_start(char *msg, size_t msglen)
         MHD_OPTION_SOCK_ADDR, (struct sockaddr *)&sa,
         MHD_OPTION_THREAD_POOL_SIZE, (unsigned)g_cfg.http_threads,
         MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)g_cfg.connection_timeout_s,
+        MHD_OPTION_CONNECTION_LIMIT, (unsigned)g_cfg.max_connections,
+        MHD_OPTION_PER_IP_CONNECTION_LIMIT, (unsigned)g_cfg.max_connections_per_ip,
         MHD_OPTION_CONNECTION_MEMORY_LIMIT, (size_t)(128 * 1024),
         MHD_OPTION_NOTIFY_COMPLETED, on_completed, NULL,
         MHD_OPTION_END);

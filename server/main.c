@@ -25,6 +25,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/file.h>
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include "specl2d.h"
@@ -300,6 +301,23 @@ main(int argc, char **argv)
     sigaddset(&set, SIGTERM);
     pthread_sigmask(SIG_BLOCK, &set, NULL);
 
+    /* connections are file descriptors: take the hard limit, and fit
+     * max_connections into it (with room for the database and the logs) */
+    struct rlimit rl;
+    if (getrlimit(RLIMIT_NOFILE, &rl) == 0) {
+        if (rl.rlim_cur < rl.rlim_max) {
+            rl.rlim_cur = rl.rlim_max;
+            setrlimit(RLIMIT_NOFILE, &rl);
+            getrlimit(RLIMIT_NOFILE, &rl);
+        }
+        if (rl.rlim_cur != RLIM_INFINITY && (rlim_t)g_cfg.max_connections + 256 > rl.rlim_cur) {
+            int fit = rl.rlim_cur > 256 + 16 ? (int)(rl.rlim_cur - 256) : 16;
+            log_msg(LOG_WARN, "max_connections = %d does not fit the open-file limit %llu: using %d "
+                    "(raise the limit, e.g. LimitNOFILE= in the systemd unit)",
+                    g_cfg.max_connections, (unsigned long long)rl.rlim_cur, fit);
+            g_cfg.max_connections = fit;
+        }
+    }
     if (pool_start(g_cfg.workers, g_cfg.queue_size, work_background) != 0) {
         fprintf(stderr, "specl2d: cannot start %d worker threads\n", g_cfg.workers);
         return 1;

@@ -51,11 +51,14 @@ typedef struct config {
     int max_results;          /* largest k of /v1/nearest */
     int max_job_shapes;       /* shapes in one matrix job */
     size_t max_body_bytes;    /* request body */
+    size_t max_bodies_bytes;    /* request bodies held in memory at once */
     size_t max_vertices;      /* vertices of an uploaded mesh */
     size_t max_faces;         /* triangles of an uploaded mesh */
     long max_queued_shapes;   /* shapes waiting for their eigen-system before 503 */
     double request_timeout_s; /* deadline of every request */
     int connection_timeout_s; /* idle connection timeout (MHD) */
+    int max_connections;        /* accepted at once (libmicrohttpd) */
+    int max_connections_per_ip; /* of them from one address */
     bool auth_reads;          /* reads need a token once one exists */
     size_t cache_bytes;       /* in-memory shape cache budget */
     int distance_threads;     /* threads of one sl2_distance call */

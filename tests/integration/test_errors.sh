@@ -92,4 +92,33 @@ check "exposition format" awk '!/^#/ && !(NF == 2 && $2 ~ /^[0-9.e+-]+$/ && $1 ~
 
 check "clean stop on SIGTERM" stop_daemon
 check "port file removed" test ! -e "$T/port"
+
+# bodies in memory at once are bounded (max_bodies_mb); a flood of idle
+# connections is refused past max_connections_per_ip, logged once a second,
+# and gone at once when the client closes them
+write_conf "max_bodies_mb=1" "max_body_bytes=4000000" "max_connections_per_ip=40"
+start_daemon
+python3 -c "print('OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n' + '#' * 1500000)" >"$T/big_comment.off"
+req POST /v1/shapes --data-binary "@$T/big_comment.off"
+expect_error 503 overloaded "a body past max_bodies_mb (under max_body_bytes)"
+check "with Retry-After" test -n "$(header Retry-After)"
+req POST /v1/shapes --data-binary "@$(data classic/bob_small.off)"
+is "$STATUS" 202 "a small body still fits"
+python3 - "$PORT" <<'PY' >"$T/flood.out" 2>&1
+import socket, sys, time
+ss = []
+for i in range(120):
+    s = socket.create_connection(('127.0.0.1', int(sys.argv[1])), timeout=5)
+    s.sendall(b'GET /v1/health HTTP/1.1\r\nHost: x\r\n')
+    ss.append(s)
+time.sleep(1.0)
+for s in ss:
+    s.close()
+PY
+ok $? "120 idle connections opened and closed"
+req GET /v1/health
+is "$STATUS" 200 "the daemon answers at once after the flood"
+check "libmicrohttpd's messages are rate-limited (at most a few lines for 80 refusals)" \
+    test "$(grep -c libmicrohttpd "$T/stderr")" -le 4
+check "clean stop" stop_daemon
 done_testing
