@@ -44,3 +44,17 @@ if specl2d_ready
   )
 endif
 install_data('../etc/specl2d.conf', install_dir: get_option('sysconfdir'))
+prefix = get_option('prefix')
+unit_dir = get_option('systemd_unit_dir')
+if unit_dir == ''
+  unit_dir = prefix / 'lib' / 'systemd' / 'system'
+endif
+doc_dir = prefix / get_option('datadir') / 'doc' / 'specl2'
+unit_conf = configuration_data()
+unit_conf.set('bindir', prefix / get_option('bindir'))
+unit_conf.set('sysconfdir', prefix / get_option('sysconfdir'))
+unit_conf.set('docdir', doc_dir)
+unit_conf.set('unitdir', unit_dir)
+specl2d_unit = configure_file(input: '../etc/specl2d.service.in', output: 'specl2d.service',
+                              configuration: unit_conf, install: true, install_dir: unit_dir)
+install_data('../README.md', install_dir: doc_dir)

@@ -57,6 +57,9 @@ if get_option('server')
            env: it_env, timeout: 900)
     endforeach
     # `specl2 remote` (clients/cmd_remote.c) against the live daemon
+    test('install', bash, args: [files('integration/test_install.sh'), meson.project_build_root()],
+         depends: [specl2d, specl2_cli], protocol: 'tap', suite: ['integration', 'server'],
+         timeout: 120)
     test('remote', bash, args: [files('integration/test_remote.sh')],
          depends: [specl2d, specl2_cli], protocol: 'tap', suite: ['integration', 'cli'],
          env: it_env, timeout: 600)

@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# `meson install` into a scratch DESTDIR: every path the installed systemd
+# unit names exists there (the daemon, its configuration, the README it
+# documents), the configuration loads, and the unit is valid for systemd
+# when systemd-analyze can check it.
+# usage: test_install.sh BUILD_DIR
+set -u
+B=$1
+T=$(mktemp -d)
+trap 'rm -rf "$T"' EXIT
+n=0
+failed=0
+ok() { n=$((n+1)); if [ "$1" = 0 ]; then echo "ok $n - $2"; else echo "not ok $n - $2"; failed=$((failed+1)); fi; }
+
+meson install -C "$B" --destdir "$T" --no-rebuild --quiet >"$T/log" 2>&1
+ok $? "meson install --destdir (log: $(tail -1 "$T/log"))"
+unit=$(find "$T" -name specl2d.service -path '*/systemd/system/*' | head -1)
+ok $([ -n "$unit" ] && echo 0 || echo 1) "the unit is installed under lib/systemd/system (${unit#"$T"})"
+exe=$(sed -n 's/^ExecStart=\([^ ]*\) .*/\1/p' "$unit")
+conf=$(sed -n 's/^ExecStart=.* --config \([^ ]*\).*/\1/p' "$unit")
+doc=$(sed -n 's|^Documentation=file://||p' "$unit")
+ok $([ -x "$T$exe" ] && echo 0 || echo 1) "ExecStart's daemon is installed there: $exe"
+ok $([ -f "$T$conf" ] && echo 0 || echo 1) "its --config file is installed there: $conf"
+ok $([ -f "$T$doc" ] && echo 0 || echo 1) "its Documentation= file is installed there: $doc"
+ok $(grep -q '@[a-z]*@' "$unit" && echo 1 || echo 0) "no placeholder left in the unit"
+ok $(grep -q '^RestartPreventExitStatus=1 2$' "$unit" && echo 0 || echo 1) "a configuration error is not retried forever"
+# the installed configuration is the daemon's defaults and loads
+"$T$exe" --config "$T$conf" --db "$T/x.db" --listen 127.0.0.1:0 --port-file "$T/port" >/dev/null 2>"$T/err" &
+pid=$!
+for _ in $(seq 1 100); do [ -s "$T/port" ] && break; sleep 0.05; done
+ok $([ -s "$T/port" ] && echo 0 || echo 1) "the installed daemon starts with the installed configuration ($(head -1 "$T/err"))"
+kill "$pid" 2>/dev/null; wait "$pid" 2>/dev/null
+if command -v systemd-analyze >/dev/null && systemd-analyze --version >/dev/null 2>&1; then
+    # verify resolves ExecStart= on the real root: point it at the installed binary
+    sed "s|^ExecStart=$exe |ExecStart=$T$exe |" "$unit" >"$T/specl2d.service"
+    systemd-analyze verify "$T/specl2d.service" >"$T/verify" 2>&1
+    rc=$?
+    # a missing User= on this machine is not the unit's fault
+    grep -v -e "specl2d.*user" -e "Failed to resolve user" "$T/verify" | grep -qi "error\|invalid\|unknown" && rc=1 || rc=0
+    ok $rc "systemd-analyze verify: no errors in the unit ($(head -2 "$T/verify" | tr '\n' ' '))"
+fi
+echo "1..$n"
+[ "$failed" -eq 0 ]
