@@ -23,7 +23,7 @@ ok $([ -x "$T$exe" ] && echo 0 || echo 1) "ExecStart's daemon is installed there
 ok $([ -f "$T$conf" ] && echo 0 || echo 1) "its --config file is installed there: $conf"
 ok $([ -f "$T$doc" ] && echo 0 || echo 1) "its Documentation= file is installed there: $doc"
 ok $(grep -q '@[a-z]*@' "$unit" && echo 1 || echo 0) "no placeholder left in the unit"
-ok $(grep -q '^RestartPreventExitStatus=1 2$' "$unit" && echo 0 || echo 1) "a configuration error is not retried forever"
+ok $(grep -q '^RestartPreventExitStatus=2$' "$unit" && echo 0 || echo 1) "a configuration error is not retried forever"
 # the installed configuration is the daemon's defaults and loads
 "$T$exe" --config "$T$conf" --db "$T/x.db" --listen 127.0.0.1:0 --port-file "$T/port" >/dev/null 2>"$T/err" &
 pid=$!
