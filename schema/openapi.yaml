@@ -120,6 +120,10 @@ components:
         solve_s: {type: number}
         created: {type: number, description: unix seconds}
         updated: {type: number}
+        mesh_warnings:
+          type: array
+          items: {type: string}
+          description: 'what the reader reported when it accepted the mesh (boundaries and Neumann conditions, dropped unreferenced vertices, the largest component kept, non-manifold edges, ...); absent for shapes stored before schema 6'
         warnings:
           type: array
           items: {type: string}

@@ -11,6 +11,7 @@ schema_sql = files(
   '../schema/sql/003_job_rate.sql',
   '../schema/sql/004_job_recent_rate.sql',
   '../schema/sql/005_folds.sql',
+  '../schema/sql/006_shape_warnings.sql',
 )
 schema_c = custom_target('schema_sql.c',
   input: ['embed_sql.py'] + schema_sql,

@@ -22,13 +22,13 @@
 static const char *const SQL_SHAPE =
     "SELECT s.id, s.name, s.label, s.format, s.input_vertices, s.vertices, s.faces, s.area, "
     "s.status, s.error_code, s.error_message, s.created, s.updated, e.k, e.count, "
-    "e.max_residual, e.solve_s, e.eigenvalues, s.rowid "
+    "e.max_residual, e.solve_s, e.eigenvalues, s.rowid, s.warnings "
     "FROM shapes s LEFT JOIN eigen e ON e.shape_id = s.id WHERE s.id = ?";
 
 static const char *const SQL_LIST =
     "SELECT s.id, s.name, s.label, s.format, s.input_vertices, s.vertices, s.faces, s.area, "
     "s.status, s.error_code, s.error_message, s.created, s.updated, NULL, NULL, NULL, NULL, "
-    "NULL, s.rowid FROM shapes s "
+    "NULL, s.rowid, s.warnings FROM shapes s "
     "WHERE (?1 IS NULL OR s.label = ?1) AND (?2 IS NULL OR s.status = ?2) AND s.rowid > ?3 "
     "ORDER BY s.rowid LIMIT ?4 OFFSET ?5";
 
@@ -53,6 +53,17 @@ shape_json(sqlite3_stmt *st, bool with_eigenvalues)
                           sqlite3_column_double(st, 11), "updated", sqlite3_column_double(st, 12));
     if (!j) {
         return NULL;
+    }
+    /* the reader's warnings when the mesh was accepted (NULL: stored by
+     * an older specl2d, not known) */
+    if (sqlite3_column_type(st, 19) == SQLITE_TEXT) {
+        json_error_t je;
+        json_t *w = json_loads(col_text(st, 19), 0, &je);
+        if (json_is_array(w)) {
+            json_object_set_new(j, "mesh_warnings", w);
+        } else {
+            json_decref(w);
+        }
     }
     if (strcmp(col_text(st, 8), "failed") == 0) {
         json_object_set_new(j, "error", json_pack("{s:s,s:s}", "code", col_text(st, 9),
@@ -273,13 +284,13 @@ shapes_post_work(req *r, bool canceled)
                 json_array_append_new(dup_warn, json_string(w));
             }
             if (oname && name[0] && strcmp(oname, name) != 0) {
-                snprintf(w, sizeof w, "kept the stored name \"%.256s\", not \"%.256s\" (PATCH /v1/shapes/%s changes it)",
-                         oname, name, id);
+                snprintf(w, sizeof w, "kept the stored name \"%.256s\"%s, not \"%.256s\" (PATCH /v1/shapes/%s changes it)",
+                         oname, oname[0] ? "" : " (none)", name, id);
                 json_array_append_new(dup_warn, json_string(w));
             }
             if (olabel && label[0] && strcmp(olabel, label) != 0) {
-                snprintf(w, sizeof w, "kept the stored label \"%.256s\", not \"%.256s\" (PATCH /v1/shapes/%s changes it)",
-                         olabel, label, id);
+                snprintf(w, sizeof w, "kept the stored label \"%.256s\"%s, not \"%.256s\" (PATCH /v1/shapes/%s changes it)",
+                         olabel, olabel[0] ? "" : " (none)", label, id);
                 json_array_append_new(dup_warn, json_string(w));
             }
         }
@@ -307,11 +318,18 @@ shapes_post_work(req *r, bool canceled)
     }
     int rc = SQLITE_DONE;
     bool inserted = false;
+    size_t nwarn = sl2_mesh_warning_count(m);
+    json_t *warnings = json_array();
+    for (size_t i = 0; i < nwarn && i < 20; i++) {
+        json_t *w = json_string(sl2_mesh_warning(m, i));
+        json_array_append_new(warnings, w ? w : json_string("(warning text is not UTF-8)"));
+    }
+    char *wtext = json_dumps(warnings, JSON_COMPACT);
     if (!exists) {
         st = db_stmt(d,
                      "INSERT INTO shapes (id, name, label, format, input_vertices, vertices, "
-                     "faces, area, mesh, status, created, updated) "
-                     "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'queued', ?, ?) "
+                     "faces, area, mesh, status, created, updated, warnings) "
+                     "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'queued', ?, ?, ?) "
                      "ON CONFLICT (id) DO NOTHING");
         if (!st) {
             rc = SQLITE_ERROR;
@@ -328,18 +346,16 @@ shapes_post_work(req *r, bool canceled)
             sqlite3_bind_blob64(st, 9, blob, blob_size, SQLITE_STATIC);
             sqlite3_bind_double(st, 10, now);
             sqlite3_bind_double(st, 11, now);
+            if (wtext) {
+                sqlite3_bind_text(st, 12, wtext, -1, SQLITE_TRANSIENT);
+            }
             rc = sqlite3_step(st); /* autocommit: durable (synchronous=FULL) when it returns */
             inserted = rc == SQLITE_DONE && sqlite3_changes(db_sqlite(d)) == 1;
             sqlite3_reset(st);
         }
     }
     free(blob);
-    size_t nwarn = sl2_mesh_warning_count(m);
-    json_t *warnings = json_array();
-    for (size_t i = 0; i < nwarn && i < 20; i++) {
-        json_t *w = json_string(sl2_mesh_warning(m, i));
-        json_array_append_new(warnings, w ? w : json_string("(warning text is not UTF-8)"));
-    }
+    free(wtext);
     sl2_mesh_destroy(m);
     if (rc != SQLITE_DONE) {
         json_decref(warnings);

@@ -184,6 +184,16 @@ expect_error 400 bad_parameter "control character in name"
 req POST "/v1/shapes?colour=1" --data-binary "@$ICO"
 expect_error 400 unknown_parameter "unknown upload parameter"
 
+# the reader's warnings are kept with the shape
+upload "$(data classic/hemisphere.off)" "name=hemi"
+HEMI=$(jbody .id)
+W202=$(jbody '.warnings | join("|")')
+check "the upload answer warns about the boundary" grep -q "boundary" <<<"$W202"
+req GET "/v1/shapes/$HEMI"
+is "$(jbody '.mesh_warnings | join("|")')" "$W202" "GET keeps the upload's warnings (mesh_warnings)"
+req GET "/v1/shapes?label="
+check "... and the list has them too" jq -e --arg id "$HEMI" '[.shapes[] | select(.id == $id) | .mesh_warnings | length] == [1]' "$T/body"
+
 # rename / relabel
 req PATCH "/v1/shapes/$C" -d '{"label":"figure"}'
 is "$STATUS" 200 "PATCH label: 200"
