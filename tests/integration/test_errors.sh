@@ -12,7 +12,7 @@ check "port is not 0" test "$PORT" -gt 0
 req GET /v1/health
 is "$STATUS" 200 "health 200"
 is "$(jbody .status)" ok "health status ok"
-is "$(jbody .schema_version)" 5 "schema version 5"
+is "$(jbody .schema_version)" 6 "schema version 6"
 is "$(jbody .k_max)" 20 "k_max from the config"
 is "$(header Content-Type)" application/json "health is JSON"
 check "X-Request-Id present" test -n "$(header X-Request-Id)"
