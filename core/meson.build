@@ -44,6 +44,21 @@ core_deps = [m_dep, thread_dep, zlib_dep, arpack_dep, openblas_dep, lapacke_dep,
 libspecl2 = static_library('specl2', core_sources,
   include_directories: core_inc,
   dependencies: core_deps,
+  install: true,
+)
+
+# the public headers (sl2/alloc_test.h, the tests' allocation-failure hook,
+# stays in the source tree) and a pkg-config file with what a static link
+# needs: `cc prog.c $(pkg-config --cflags --libs --static specl2)`
+install_headers(
+  'include/sl2/sl2.h', 'include/sl2/error.h', 'include/sl2/mesh.h', 'include/sl2/operator.h',
+  'include/sl2/eigen.h', 'include/sl2/store.h', 'include/sl2/embed.h', 'include/sl2/match.h',
+  'include/sl2/surface.h', 'include/sl2/retrieval.h',
+  subdir: 'sl2')
+import('pkgconfig').generate(libspecl2,
+  name: 'specl2',
+  description: 'spectral l2-distance between triangle meshes (Lai, Shi et al.)',
+  version: meson.project_version(),
 )
 
 sl2core_dep = declare_dependency(

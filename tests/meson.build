@@ -59,7 +59,7 @@ if get_option('server')
     # `specl2 remote` (clients/cmd_remote.c) against the live daemon
     test('install', bash, args: [files('integration/test_install.sh'), meson.project_build_root()],
          depends: [specl2d, specl2_cli], protocol: 'tap', suite: ['integration', 'server'],
-         timeout: 120)
+         env: tests_env, timeout: 120)
     test('remote', bash, args: [files('integration/test_remote.sh')],
          depends: [specl2d, specl2_cli], protocol: 'tap', suite: ['integration', 'cli'],
          env: it_env, timeout: 600)

@@ -273,7 +273,13 @@ build_boxes(box_build *b, uint32_t *idx, size_t count)
 sl2_status
 sl2_fold_build(const sl2_embed *em, int n, sl2_fold **out, sl2_error *err)
 {
+    if (!out) {
+        return SL2_ERR(err, SL2_EINVAL, NULL, "sl2_fold_build: NULL output pointer");
+    }
     *out = NULL;
+    if (!em) {
+        return SL2_ERR(err, SL2_EINVAL, NULL, "sl2_fold_build: NULL embedding");
+    }
     int edim = sl2_embed_dim(em);
     size_t nv = sl2_embed_vertex_count(em), nf = sl2_embed_face_count(em);
     if (n < 1 || n > edim) {

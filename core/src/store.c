@@ -27,8 +27,14 @@ sl2_status
 sl2_spectrum_pack(const sl2_mesh *m, const sl2_eigen *e, bool lumped, void **data, size_t *size,
                   sl2_error *err)
 {
+    if (!data || !size) {
+        return SL2_ERR(err, SL2_EINVAL, NULL, "sl2_spectrum_pack: NULL output pointer");
+    }
     *data = NULL;
     *size = 0;
+    if (!m || !e) {
+        return SL2_ERR(err, SL2_EINVAL, NULL, "sl2_spectrum_pack: NULL %s", m ? "eigen-system" : "mesh");
+    }
     size_t nv_in = sl2_mesh_input_vertex_count(m), nf = sl2_mesh_face_count(m);
     size_t n = sl2_eigen_size(e), count = sl2_eigen_count(e);
     if (n != sl2_mesh_vertex_count(m)) {
@@ -86,13 +92,24 @@ sl2_spectrum_unpack(const void *data, size_t size, const char *name, sl2_mesh **
                     sl2_eigen **eout, sl2_error *err)
 {
     const unsigned char *b = data;
+    if (!mout || !eout) {
+        return SL2_ERR(err, SL2_EINVAL, NULL, "sl2_spectrum_unpack: NULL output pointer");
+    }
     *mout = NULL;
     *eout = NULL;
+    if (!data && size > 0) {
+        return SL2_ERR(err, SL2_EINVAL, NULL, "sl2_spectrum_unpack: NULL data of %zu bytes", size);
+    }
     if (!name) {
         name = "<spectrum>";
     }
-    if (!sl2_spectrum_sniff(data, size) || size < HEADER_SIZE) {
+    if (!sl2_spectrum_sniff(data, size)) {
         return SL2_ERR(err, SL2_EFORMAT, name, "%s is not a specl2 spectrum file (bad magic); write one with `specl2 eigen MESH -o FILE`", name);
+    }
+    if (size < HEADER_SIZE) {
+        return SL2_ERR(err, SL2_EFORMAT, name,
+                       "%s is a truncated specl2 spectrum file: %zu bytes, shorter than its %d-byte header; write it again with `specl2 eigen MESH -o FILE`",
+                       name, size, (int)HEADER_SIZE);
     }
     uint32_t version = sl2i_get_le32(b + 8);
     if (version != SL2_SPECTRUM_VERSION) {
@@ -163,6 +180,9 @@ sl2_status
 sl2_spectrum_write(const char *path, const sl2_mesh *m, const sl2_eigen *e, bool lumped,
                    sl2_error *err)
 {
+    if (!path) {
+        return SL2_ERR(err, SL2_EINVAL, NULL, "sl2_spectrum_write: NULL path");
+    }
     void *buf;
     size_t size;
     sl2_status st = sl2_spectrum_pack(m, e, lumped, &buf, &size, err);

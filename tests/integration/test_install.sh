@@ -39,5 +39,41 @@ if command -v systemd-analyze >/dev/null && systemd-analyze --version >/dev/null
     grep -v -e "specl2d.*user" -e "Failed to resolve user" "$T/verify" | grep -qi "error\|invalid\|unknown" && rc=1 || rc=0
     ok $rc "systemd-analyze verify: no errors in the unit ($(head -2 "$T/verify" | tr '\n' ' '))"
 fi
+# the library: headers, libspecl2.a and specl2.pc are installed, and a
+# program that uses only the public headers builds from pkg-config alone
+pc=$(find "$T" -name specl2.pc | head -1)
+ok $([ -n "$pc" ] && [ -f "$(dirname "$pc")/../libspecl2.a" ] && echo 0 || echo 1) "libspecl2.a and specl2.pc are installed (${pc#"$T"})"
+inc=$(find "$T" -path '*/include/sl2/sl2.h' | head -1)
+ok $([ -n "$inc" ] && [ ! -e "$(dirname "$inc")/alloc_test.h" ] && echo 0 || echo 1) "the public headers are installed, the tests' alloc_test.h is not"
+cat >"$T/prog.c" <<'C'
+#include <stdio.h>
+#include <sl2/sl2.h>
+int main(int argc, char **argv) {
+    (void)argc;
+    sl2_error err;
+    sl2_error_clear(&err);
+    sl2_mesh *m = NULL;
+    sl2_operator *op = NULL;
+    sl2_eigen *e = NULL;
+    sl2_eigen_opts eo;
+    sl2_eigen_opts_init(&eo);
+    eo.k = 4;
+    if (sl2_mesh_read(argv[1], NULL, &m, &err) != SL2_OK || sl2_operator_build(m, NULL, &op, &err) != SL2_OK ||
+        sl2_eigen_solve(op, &eo, &e, &err) != SL2_OK) {
+        fprintf(stderr, "%s\n", err.message);
+        return 2;
+    }
+    printf("%zu %.6f\n", sl2_mesh_vertex_count(m), sl2_eigen_values(e)[1]);
+    sl2_eigen_destroy(e);
+    sl2_operator_destroy(op);
+    sl2_mesh_destroy(m);
+    return 0;
+}
+C
+flags=$(PKG_CONFIG_SYSROOT_DIR="$T" PKG_CONFIG_PATH="$(dirname "$pc")" pkg-config --cflags --libs specl2 2>"$T/pc.err")
+cc -std=c11 -Wall -Wextra -pedantic -Werror -o "$T/prog" "$T/prog.c" $flags >"$T/cc.err" 2>&1
+ok $? "a program on the installed headers and library builds with pkg-config's flags ($(head -1 "$T/cc.err"))"
+out=$("$T/prog" "${SL2_TEST_DATA:-$(dirname "$0")/../data}/valid/icosphere_320.off" 2>&1)
+ok $([ "${out%% *}" = 162 ] && echo 0 || echo 1) "and runs: reads a mesh and solves its eigen-system ($out)"
 echo "1..$n"
 [ "$failed" -eq 0 ]

@@ -212,6 +212,11 @@ test_errors(const synth_shape *A, const synth_shape *B)
            "a fold of 13 dimensions from a 12-dimensional embedding is refused");
     tap_str(err.message, "fold dimension 13 is outside 1..12 (the embedding's dimension)",
             "its message");
+    sl2_error_clear(&err);
+    tap_ok(sl2_fold_build(A->emb, 6, NULL, &err) == SL2_EINVAL, "a NULL output pointer is EINVAL, not a crash");
+    sl2_error_clear(&err);
+    f = (sl2_fold *)1;
+    tap_ok(sl2_fold_build(NULL, 6, &f, &err) == SL2_EINVAL && f == NULL, "so is a NULL embedding");
     sl2_fold *a = fold(A->emb, 6), *b = fold(B->emb, 7);
     tap_ok(sl2_fold_bound(a, b, -1, 1, INFINITY) == 0 &&
                sl2_fold_bound(a, NULL, 3, 1, INFINITY) == 0,

@@ -54,6 +54,23 @@ main(void)
     sl2_error_clear(&err);
     sl2_spectrum_unpack(buf, size - 8, "cut.sl2", &m2, &e2, &err);
     tap_str(err.message, "cut.sl2 is truncated or corrupt: its header describes 5 input vertices, 4 triangles and 4 x 3 eigenvectors, which does not match its 400 bytes", "truncation message");
+    sl2_error_clear(&err);
+    sl2_spectrum_unpack(buf, 20, "short.sl2", &m2, &e2, &err);
+    tap_str(err.message, "short.sl2 is a truncated specl2 spectrum file: 20 bytes, shorter than its 48-byte header; write it again with `specl2 eigen MESH -o FILE`",
+            "a file cut inside its header is truncated, not 'bad magic'");
+
+    /* NULL arguments are EINVAL, never a crash */
+    void *pk = NULL;
+    size_t pks = 0;
+    sl2_error_clear(&err);
+    tap_ok(sl2_spectrum_pack(NULL, e, false, &pk, &pks, &err) == SL2_EINVAL && !pk, "pack: NULL mesh");
+    sl2_error_clear(&err);
+    tap_ok(sl2_spectrum_pack(m, e, false, NULL, &pks, &err) == SL2_EINVAL, "pack: NULL output");
+    sl2_error_clear(&err);
+    tap_ok(sl2_spectrum_unpack(NULL, 100, "n", &m2, &e2, &err) == SL2_EINVAL && !m2 && !e2, "unpack: NULL data");
+    sl2_error_clear(&err);
+    tap_ok(sl2_spectrum_write(NULL, m, e, false, &err) == SL2_EINVAL, "write: NULL path");
+    tap_str(err.message, "sl2_spectrum_write: NULL path", "... says so (it wrote '(null).tmpPID')");
 
     /* a lying header: 2^62 vertices */
     unsigned char *lie = malloc(size);

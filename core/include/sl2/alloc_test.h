@@ -5,6 +5,12 @@
 #ifndef SL2_ALLOC_TEST_H
 #define SL2_ALLOC_TEST_H
 #include <stdint.h>
+#ifdef __cplusplus
+extern "C" {
+#endif
 void sl2_test_fail_alloc_after(int64_t n);
 int64_t sl2_test_alloc_count(void);
+#ifdef __cplusplus
+}
+#endif
 #endif

@@ -60,7 +60,9 @@ typedef struct sl2_eigen_opts {
                           * within tol (lambda - sigma) of the pencil's, whatever the gaps */
     int max_restarts;    /* ARPACK maxiter; default 1000 */
     int ncv;             /* Lanczos vectors; 0 = automatic (max(2 nev+1, nev+20) with
-                          * nev = k+1 + max(2, (k+1)/5), the pairs ARPACK is asked for) */
+                          * nev = k+1 + max(2, (k+1)/5), the pairs ARPACK is asked for);
+                          * a value below nev + 2 is raised to it, as ARPACK requires, and
+                          * one that reaches the matrix size n means a dense solve */
     bool complete;       /* verify completeness by inertia and never cut a cluster; default true */
     double cluster_rtol; /* eigenvalues within this relative gap form a cluster; default 1e-6 */
     sl2_progress_fn progress; /* may be NULL */

@@ -5,7 +5,11 @@
  * The caller owns the struct, normally on the stack; it has a fixed size so
  * that reporting an error never allocates. NULL is accepted. The first error
  * recorded wins: later failures (for example cleanup after the root cause)
- * do not overwrite it. On success its contents are unspecified.
+ * do not overwrite it, and no call clears it on entry. So initialise it
+ * before the first call (`sl2_error err = {0};` or sl2_error_clear()) and
+ * clear it again before reusing it after a failure: a struct that still
+ * holds an error (or garbage) keeps it, and the later failure's status is
+ * then only in the return value. On success its contents are unspecified.
  *
  * `message` is one sentence without a trailing newline that names the fact,
  * the place and, where there is one, what to do next. `where` names the

@@ -59,7 +59,7 @@ typedef struct sl2_distance_opts {
     int n;             /* embedding dimension used; default 20; <= dims of both embeddings */
     int n0;            /* FBS band width; default 4; 1 <= n0 <= n */
     sl2_search method; /* default SL2_SEARCH_FBS */
-    int threads;       /* worker threads; 0 = number of online CPUs; default 0 */
+    int threads;       /* worker threads; 0 (or below) = number of online CPUs; default 0 */
     sl2_progress_fn progress; /* may be NULL; return nonzero to cancel */
     void *progress_user;
     /* Certified cutoff; default INFINITY (none); NaN is an error. When
@@ -149,7 +149,8 @@ sl2_status sl2_distance_signed(const sl2_embed *a, const sl2_embed *b, int n, ui
  * vertices of a): triangle[] compact face index of b, bary[3*i..] its
  * barycentric weights (w0,w1,w2 for the face's vertices in order),
  * nearest_vertex[] the compact vertex of b closest to the mapped point in
- * the embedding, dist[] the embedding distance (may be NULL). */
+ * the embedding, dist[] the embedding distance. Any of the four arrays may
+ * be NULL (that output is not written). */
 sl2_status sl2_map(const sl2_embed *a, const sl2_embed *b, int n, uint64_t signs, int threads,
                    int32_t *triangle, double *bary, int32_t *nearest_vertex, double *dist,
                    sl2_error *err);

@@ -40,7 +40,9 @@
  *     The answer is then exactly the top k of the exhaustive ranking of f
  *     (ties: lower index first).
  *     Which bounds are valid (d_n^ex is the exhaustive spectral l2-distance,
- *     a metric by Theorem 2.5; FBS_n >= d_n^ex is the band-wise value):
+ *     which the paper's Theorem 2.5 calls a metric, though its proof does
+ *     not carry over to the computed mean distances: no triangle
+ *     inequality is used; FBS_n >= d_n^ex is the band-wise value):
  *       - d_m^ex <= d_n^ex for m < n (projection shrinks every distance),
  *         and so d_m^ex <= FBS_n too: valid for both rankings;
  *       - the folded bound sl2_fold_bound() at n (sl2/match.h: the mean

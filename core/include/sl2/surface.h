@@ -74,9 +74,11 @@ sl2_status sl2_geodesic_distance_each(const sl2_geodesic *g, size_t k, const int
 
 /* ================================================================ curvature
  * Mean curvature from the cotangent Laplacian of the coordinates: the mean
- * curvature normal is H n = -(1/2) Laplace(x) ~ (1/2) B^-1 A x, and
- *   H_i = -(1/2) (B^-1 A x)_i . n_i
- * with n_i the area-weighted vertex normal, oriented outward for a closed
+ * curvature normal is H n = -(1/2) Laplace(x) ~ (1/2) M^-1 A x, and
+ *   H_i = -(1/2) (M^-1 A x)_i . n_i
+ * with M Meyer et al.'s mixed Voronoi area of vertex i (not the one-third
+ * lumped mass B of the Notation above, which is off by about 15% at
+ * vertices of obtuse triangles), n_i the area-weighted vertex normal, oriented outward for a closed
  * surface (the orientation of positive enclosed volume). Sign convention as
  * FreeSurfer's `curv`: H > 0 where the surface is concave (sulci), H < 0
  * where it is convex (gyri); a sphere of radius r has H = -1/r, a cylinder
