@@ -1079,9 +1079,22 @@ cmd_sulci(int argc, char **argv)
                 return usage_error("sulci: --n0 '%s' must be 1..16", optarg);
             }
             break;
-        case 'm': so.segment.mu = atof(optarg); break;
-        case 'a': so.min_region = atof(optarg); break;
-        case 'v': so.min_overlap = atof(optarg); break;
+        case 'm':
+            if (!parse_real(optarg, 0.0, INFINITY, &so.segment.mu) || !(so.segment.mu > 0.0) ||
+                !isfinite(so.segment.mu)) {
+                return usage_error("sulci: --mu needs a positive number (default 100), not '%s'", optarg);
+            }
+            break;
+        case 'a':
+            if (!parse_real(optarg, 0.0, 1.0, &so.min_region)) {
+                return usage_error("sulci: --min-region needs a fraction of the area in [0, 1], not '%s'", optarg);
+            }
+            break;
+        case 'v':
+            if (!parse_real(optarg, 0.0, 1.0, &so.min_overlap)) {
+                return usage_error("sulci: --min-overlap needs a fraction in [0, 1], not '%s'", optarg);
+            }
+            break;
         case 'P': so.per_vertex = true; break;
         case 't': truth = optarg; break;
         case 'p':

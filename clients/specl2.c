@@ -16,7 +16,9 @@
 /* OpenBLAS's global thread count */
 void openblas_set_num_threads(int num_threads);
 
-static const char usage_text[] =
+/* The usage text in two literals (C99 promises literals of 4095 bytes),
+ * joined by usage_text(). */
+static const char usage_1[] =
     "usage: specl2 COMMAND [OPTIONS]\n"
     "\n"
     "commands:\n"
@@ -31,35 +33,41 @@ static const char usage_text[] =
     "  map A B [-n 30] -o MAP.csv [--both] [--n0 4 | --exhaustive]\n"
     "      direct surface map A -> B (CSV vertex,triangle,w0,w1,w2,nearest_vertex);\n"
     "      --both also writes B -> A to MAP.ba.csv\n"
-    "  geodesic MESH --source V[,V...] [-o DIST.txt] [--t-factor F]\n"
+    "  geodesic MESH --source V[,V...] [-o DIST.txt] [--t-factor F] [--largest-component]\n"
     "      geodesic distance (heat method) from the source vertices, one per vertex\n"
     "  evaluate-map MAP.csv TARGET --truth TRUTH [--symmetry SYM] [--json] [--nearest-vertex]\n"
-    "               [--samples N] [--errors FILE] [--threads T]\n"
+    "               [--samples N] [--errors FILE] [--threads T] [--largest-component]\n"
     "      map error as geodesic distance / sqrt(area) (Kim-Lipman-Funkhouser 2011):\n"
     "      TRUTH = identity | FILE (row i: target vertex of source i) | A.vts:B.vts;\n"
     "      SYM = FILE (target vertex -> its mirror image) | A.vts:B.sym.vts\n"
-    "  export MESH --color SPEC -o OUT.ply [--source SRC]\n"
+    "  export MESH --color SPEC -o OUT.ply [--source SRC] [--largest-component]\n"
     "      PLY with vertex colours; SPEC = eigenfunction:K | labels:FILE | scalar:FILE |\n"
     "      curvature | positions | map:MAP.csv (MESH = the map's target, --source its source)\n"
     "  segment MESH -o MASK.txt [--regions R.txt] [--u U.txt] [--image curvature|FILE] [--mu 100]\n"
     "          [--min-region 0.001] [--json] [--largest-component]\n"
     "      convexified Chan-Vese segmentation of the mean curvature (sulci = 1); --u writes\n"
     "      the relaxed u in [0, 1] (the mask is u >= 1/2)\n"
-    "  sulci --template T --labels T_LABELS.txt TARGET [-n 20] -o LABELS.txt [--truth L.txt]\n"
+    "  sulci --template T --labels T_LABELS.txt TARGET [-n 20] [--n0 4] -o LABELS.txt\n"
+    "        [--truth L.txt] [--per-vertex] [--mu 100] [--min-region 0.001] [--min-overlap 0.1]\n"
+    "        [--threads T] [--json]\n"
     "      template labels of sulcal regions transferred in the optimal embedding\n"
+    ;
+static const char usage_2[] =
     "  matrix FILES... [-n 20] [--n0 4 | --exhaustive] [--method l2|shapedna|shapedna-inv]\n"
     "         [--labels CSV | --labels-from prefix|dir] [-o MATRIX.csv] [--json] [--jobs J]\n"
-    "         [--index-mb M]\n"
+    "         [--index-mb M] [--largest-component]\n"
     "      labelled distance matrix of meshes or spectrum files (CSV name,label,...);\n"
     "      with -o and labels, also the retrieval evaluation; each shape's hierarchy is\n"
     "      built once while they fit in M MB (default 1024; 0: every pair builds its own)\n"
     "  nearest QUERY FILES... [-k 5] [-n 20] [--n0 4 | --exhaustive] [--no-prune] [--json]\n"
-    "          [--threads T]\n"
+    "          [--threads T] [--largest-component]\n"
     "      the exact k nearest FILES to QUERY (pruned by the folded bound; --no-prune: all)\n"
     "  mds MATRIX.csv [--dims 2] [-o mds.csv] [--svg mds.svg] [--title T] [--json] [--labels CSV]\n"
     "      classical MDS coordinates of a matrix; --svg draws a labelled scatter plot\n"
+    "      (--title its title); --labels CSV (rows file,label) replaces the matrix's labels\n"
     "  evaluate MATRIX.csv [--json] [--confusion OUT.csv] [--labels CSV]\n"
-    "      1-NN leave-one-out accuracy, nearest neighbour, first/second tier, mAP\n"
+    "      1-NN leave-one-out accuracy, nearest neighbour, first/second tier, mAP;\n"
+    "      --labels CSV (rows file,label) replaces the matrix's labels\n"
     "  refine-map MAP.csv A B -o OUT.csv [--k0 20] [--k1 80] [--step 5]\n"
     "      ZoomOut spectral refinement of a vertex map A -> B (needs k1 eigenpairs)\n"
     "  remote upload FILE... [--label L | --labels CSV | --labels-from dir|prefix] [--name N]\n"
@@ -100,6 +108,16 @@ static const struct {
     {"remote", cmd_remote},
 };
 
+static const char *
+usage_text(void)
+{
+    static char all[sizeof usage_1 + sizeof usage_2];
+    if (!all[0]) {
+        snprintf(all, sizeof all, "%s%s", usage_1, usage_2);
+    }
+    return all;
+}
+
 /* `specl2 CMD --help`: CMD's lines of usage_text on stdout (a command's
  * lines start with two spaces and its name; its continuation and
  * description lines are indented further). */
@@ -108,7 +126,7 @@ command_help(const char *cmd)
 {
     size_t cl = strlen(cmd);
     bool in = false;
-    for (const char *p = usage_text; *p;) {
+    for (const char *p = usage_text(); *p;) {
         const char *e = strchr(p, '\n');
         size_t len = e ? (size_t)(e - p) : strlen(p);
         bool head = len > 2 && p[0] == ' ' && p[1] == ' ' && p[2] != ' ';
@@ -156,7 +174,7 @@ main(int argc, char **argv)
      * CLI and the daemon; the parallelism lives in specl2's own threads. */
     openblas_set_num_threads(1);
     if (argc < 2) {
-        fputs(usage_text, stderr);
+        fputs(usage_text(), stderr);
         return EXIT_BAD_INPUT;
     }
     const char *cmd = argv[1];
@@ -176,7 +194,7 @@ main(int argc, char **argv)
         }
     }
     if (strcmp(cmd, "help") == 0 || strcmp(cmd, "--help") == 0 || strcmp(cmd, "-h") == 0) {
-        fputs(usage_text, stdout);
+        fputs(usage_text(), stdout);
         return 0;
     }
     if (strcmp(cmd, "--version") == 0 || strcmp(cmd, "version") == 0) {
