@@ -655,7 +655,14 @@ on_request(void *cls, struct MHD_Connection *conn, const char *url, const char *
             return MHD_YES;
         }
         if (r->busy) {
-            return MHD_YES; /* dropped: answered 503 at the end */
+            /* dropped, answered 503 at the end; a body that goes on past
+             * max_body_bytes is answered now (and the connection closed) */
+            r->dropped += n;
+            if (r->dropped > g_cfg.max_body_bytes) {
+                dispatch(r);
+                return queue_reply(r);
+            }
+            return MHD_YES;
         }
         if (r->len + n > g_cfg.max_body_bytes) {
             r->too_big = true;
@@ -670,6 +677,7 @@ on_request(void *cls, struct MHD_Connection *conn, const char *url, const char *
             }
             if (!body_reserve(cap - r->cap)) {
                 r->busy = true;
+                r->dropped = r->len + n;
                 body_release(r);
                 return MHD_YES;
             }

@@ -103,6 +103,8 @@ python3 -c "print('OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n' + '#' * 1500000)"
 req POST /v1/shapes --data-binary "@$T/big_comment.off"
 expect_error 503 overloaded "a body past max_bodies_mb (under max_body_bytes)"
 check "with Retry-After" test -n "$(header Retry-After)"
+req POST /v1/shapes -H "Transfer-Encoding: chunked" --data-binary "@$T/big_comment.off"
+expect_error 503 overloaded "the same body chunked (no Content-Length: found while it is read)"
 req POST /v1/shapes --data-binary "@$(data classic/bob_small.off)"
 is "$STATUS" 202 "a small body still fits"
 python3 - "$PORT" <<'PY' >"$T/flood.out" 2>&1
