@@ -71,6 +71,9 @@ int main(int argc, char **argv) {
 }
 C
 flags=$(PKG_CONFIG_SYSROOT_DIR="$T" PKG_CONFIG_PATH="$(dirname "$pc")" pkg-config --cflags --libs specl2 2>"$T/pc.err")
+# a sanitizer build's library needs the program built with the same sanitizers
+san=$(jq -r '.[] | select(.name == "b_sanitize") | .value' "$B/meson-info/intro-buildoptions.json" 2>/dev/null)
+[ -n "$san" ] && [ "$san" != none ] && flags="-fsanitize=$san $flags"
 cc -std=c11 -Wall -Wextra -pedantic -Werror -o "$T/prog" "$T/prog.c" $flags >"$T/cc.err" 2>&1
 ok $? "a program on the installed headers and library builds with pkg-config's flags ($(head -1 "$T/cc.err"))"
 out=$("$T/prog" "${SL2_TEST_DATA:-$(dirname "$0")/../data}/valid/icosphere_320.off" 2>&1)
