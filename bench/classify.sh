@@ -9,6 +9,9 @@
 # 2. the labelled distance matrix per method (`specl2 matrix`, pairs in parallel),
 #    with the evaluation, the confusion matrix and the wall/cpu time;
 # 3. classical MDS and the labelled scatter plot (`specl2 mds --svg`).
+# Files go to --out (created if missing), by default bench/results: the committed
+# figures are then replaced, so `git diff bench/results` shows what changed; give
+# another --out to keep them.
 # Sets: tosca = ../shared/data/tosca_r5k (76 shapes, label = name without digits);
 #       tosca24 = the first three poses of each of its 8 classes (by pose number);
 #       tosca8 = cat0 cat1 dog0 dog1 horse0 horse5 wolf0 wolf1 of it; tosca5 = cat0 cat1 dog0 dog1 horse0;
@@ -21,7 +24,11 @@ SET=tosca
 METHODS="l2 shapedna shapedna-inv"
 N=20
 N0=4
+case "${1:-}" in -h|--help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;; esac
 while [ $# -gt 0 ]; do
+    case $1 in --build|--out|--set|--methods|-n|--n0)
+        [ $# -ge 2 ] || { echo "bench/classify.sh: $1 needs a value" >&2; exit 2; } ;;
+    esac
     case $1 in
         --build) BUILD=$2; shift 2 ;;
         --out) OUT=$2; shift 2 ;;
@@ -33,6 +40,8 @@ while [ $# -gt 0 ]; do
     esac
 done
 SPECL2=$BUILD/clients/specl2
+[ -x "$SPECL2" ] || { echo "bench/classify.sh: $SPECL2 not found; build first (meson setup build-rel -Dbuildtype=release && ninja -C build-rel, then --build build-rel)" >&2; exit 2; }
+mkdir -p "$OUT"
 DATA=${SL2_DATA_DIR:-$HERE/../shared/data}
 export OPENBLAS_NUM_THREADS=1
 SPEC=${SPEC_DIR:-$BUILD/classify-spec}/$SET

@@ -4,6 +4,9 @@
 # an entry that was not computed. On a complete matrix it agrees with `specl2 evaluate`.
 # per-query retrieval metrics (Shilane) for the queries whose rows are complete
 import sys, csv, math
+def die(msg):  # bad input: one line, exit 2
+    sys.stderr.write(msg + '\n')
+    sys.exit(2)
 def load(path):
     r = list(csv.reader(open(path)))
     names = r[0][2:]
@@ -28,9 +31,20 @@ def metrics(names, rows, queries):
             if x: h += 1; ap += h / (t + 1)
         out.append((q, nn, ft, st, ap / R, cand[0][2]))
     return out
-names, rows = load(sys.argv[1])
+if len(sys.argv) not in (2, 3) or sys.argv[1] in ('-h', '--help'):
+    sys.stderr.write('usage: bench/partial_eval.py MATRIX.csv [Q1,Q2,...]\n')
+    sys.exit(0 if len(sys.argv) > 1 and sys.argv[1] in ('-h', '--help') else 2)
+try:
+    names, rows = load(sys.argv[1])
+except (OSError, ValueError, IndexError) as e:
+    die('partial_eval.py: %s: not a matrix CSV (name,label,<names>): %s' % (sys.argv[1], e))
 qs = sys.argv[2].split(',') if len(sys.argv) > 2 else names
+unknown = [q for q in qs if q not in rows]
+if unknown:
+    die('partial_eval.py: no row named %s in %s' % (', '.join(unknown), sys.argv[1]))
 res = metrics(names, rows, qs)
+if not res:
+    die('partial_eval.py: none of the queries has a complete row and a class of two or more')
 for r in res: print('%-28s NN %.0f FT %.3f ST %.3f AP %.3f  nearest %s' % r)
 n = len(res)
 print('mean over %d queries: NN %.4f FT %.4f ST %.4f mAP %.4f' % (n, sum(r[1] for r in res)/n, sum(r[2] for r in res)/n, sum(r[3] for r in res)/n, sum(r[4] for r in res)/n))

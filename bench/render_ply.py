@@ -3,6 +3,9 @@
 # (for checking `specl2 export` output without a mesh viewer; needs numpy)
 # minimal PLY (specl2 export, binary) -> PNG renderer: orthographic, z-buffer, flat shading
 import sys, struct, zlib, numpy as np
+def die(msg):  # bad input: one line, exit 2
+    sys.stderr.write(msg + '\n')
+    sys.exit(2)
 def read_ply(p):
     b = open(p, 'rb').read()
     h = b.index(b'end_header\n') + 11
@@ -49,9 +52,19 @@ def png(path, img):
     raw = b''.join(b'\x00' + img[y].tobytes() for y in range(H))
     def chunk(t, d): return struct.pack('>I', len(d)) + t + d + struct.pack('>I', zlib.crc32(t + d) & 0xffffffff)
     open(path, 'wb').write(b'\x89PNG\r\n\x1a\n' + chunk(b'IHDR', struct.pack('>IIBBBBB', W, H, 8, 2, 0, 0, 0)) + chunk(b'IDAT', zlib.compress(raw, 6)) + chunk(b'IEND', b''))
+if len(sys.argv) < 3 or sys.argv[1] in ('-h', '--help'):
+    sys.stderr.write('usage: bench/render_ply.py OUT.png PLY,AZIMUTH,ELEVATION [PLY,AZ,EL ...]\n')
+    sys.exit(0 if len(sys.argv) > 1 and sys.argv[1] in ('-h', '--help') else 2)
 out = sys.argv[1]; views = []
 for arg in sys.argv[2:]:
-    p, az, el = arg.split(',')
-    P, C, F = read_ply(p)
-    views.append(render(P, C, F, (float(az), float(el))))
+    try:
+        p, az, el = arg.split(',')
+        az, el = float(az), float(el)
+    except ValueError:
+        die("render_ply.py: '%s' is not PLY,AZIMUTH,ELEVATION (degrees)" % arg)
+    try:
+        P, C, F = read_ply(p)
+    except (OSError, ValueError, IndexError) as e:
+        die('render_ply.py: %s: not a binary PLY of specl2 export (%s)' % (p, e))
+    views.append(render(P, C, F, (az, el)))
 png(out, np.concatenate(views, 1))

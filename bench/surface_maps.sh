@@ -7,7 +7,14 @@
 # SETs: r5k tosca fsavg conte5k conte32k (default: all). One JSON line per
 # (pair, method) goes to OUT_DIR/results.jsonl.
 set -eu
+. "$(dirname "$0")/lib.sh"
+bench_help "$0" "$@"
+if [ $# -lt 3 ]; then
+    echo "usage: bench/surface_maps.sh BUILD_DIR DATA_DIR OUT_DIR [SET...] (see --help)" >&2
+    exit 2
+fi
 B=$1/clients/specl2
+bench_need "$B"
 D=$2
 O=$3
 shift 3
@@ -74,5 +81,8 @@ conte5k)
 conte32k)
     pair conte69_32k_lh_rh conte69_32k/lh.midthickness.off conte69_32k/rh.midthickness.off \
          identity - 2000 40 ;;
+*)
+    echo "surface_maps.sh: unknown set '$set'; the sets are r5k tosca fsavg conte5k conte32k" >&2
+    exit 2 ;;
 esac
 done

@@ -7,7 +7,14 @@
 # vertex-re-ordered gives the same labels. Usage:
 #   bench/surface_sulci.sh BUILD_DIR DATA_DIR OUT_DIR [conte69_32k|conte69_5k]
 set -eu
+. "$(dirname "$0")/lib.sh"
+bench_help "$0" "$@"
+if [ $# -lt 3 ]; then
+    echo "usage: bench/surface_sulci.sh BUILD_DIR DATA_DIR OUT_DIR [conte69_32k|conte69_5k] (see --help)" >&2
+    exit 2
+fi
 B=$1/clients/specl2
+bench_need "$B"
 D=$2
 O=$3
 S=${4:-conte69_32k}

@@ -41,15 +41,15 @@ usage() { sed -n '2,24p' "$0" | sed 's/^# \{0,1\}//'; }
 
 while [ $# -gt 0 ]; do
     case $1 in
-        --server) SERVER=${2:?--server needs a URL}; shift 2 ;;
-        --token) TOKEN=${2:?--token needs a value}; shift 2 ;;
-        -n) N=${2:?-n needs a number}; shift 2 ;;
-        --n0) N0=${2:?--n0 needs a number}; shift 2 ;;
-        --out|-o) OUT=${2:?--out needs a folder}; shift 2 ;;
-        --dims) DIMS=${2:?--dims needs a number}; shift 2 ;;
-        --poll) POLL=${2:?--poll needs seconds}; shift 2 ;;
+        --server) [ $# -ge 2 ] || die "--server needs a URL"; SERVER=$2; shift 2 ;;
+        --token) [ $# -ge 2 ] || die "--token needs a value"; TOKEN=$2; shift 2 ;;
+        -n) [ $# -ge 2 ] || die "-n needs a number"; N=$2; shift 2 ;;
+        --n0) [ $# -ge 2 ] || die "--n0 needs a number"; N0=$2; shift 2 ;;
+        --out|-o) [ $# -ge 2 ] || die "--out needs a folder"; OUT=$2; shift 2 ;;
+        --dims) [ $# -ge 2 ] || die "--dims needs a number"; DIMS=$2; shift 2 ;;
+        --poll) [ $# -ge 2 ] || die "--poll needs seconds"; POLL=$2; shift 2 ;;
         --offline) OFFLINE=1; shift ;;
-        --specl2) SPECL2=${2:?--specl2 needs a path}; shift 2 ;;
+        --specl2) [ $# -ge 2 ] || die "--specl2 needs a path"; SPECL2=$2; shift 2 ;;
         -h|--help) usage; exit 0 ;;
         -*) die "unknown option '$1'; see --help" ;;
         *) [ -z "$INPUT" ] || die "give one DATA_DIR or LIST.csv, not also '$1'"; INPUT=$1; shift ;;

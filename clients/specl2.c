@@ -55,7 +55,7 @@ static const char usage_1[] =
 static const char usage_2[] =
     "  matrix FILES... [-n 20] [--n0 4 | --exhaustive] [--method l2|shapedna|shapedna-inv]\n"
     "         [--labels CSV | --labels-from prefix|dir] [-o MATRIX.csv] [--json] [--jobs J]\n"
-    "         [--index-mb M] [--largest-component]\n"
+    "         [--index-mb M] [--confusion OUT.csv] [--largest-component]\n"
     "      labelled distance matrix of meshes or spectrum files (CSV name,label,...);\n"
     "      with -o and labels, also the retrieval evaluation; each shape's hierarchy is\n"
     "      built once while they fit in M MB (default 1024; 0: every pair builds its own)\n"

@@ -9,13 +9,20 @@
 # PYTHON (default /usr/bin/python3), BACKENDS (default "superlu cholmod").
 set -eu
 here=$(cd "$(dirname "$0")" && pwd)
+. "$here/../lib.sh"
+bench_help "$0" "$@"
 build=${1:-$here/../../build}
+[ -d "$build" ] || { echo "eigen/run.sh: $build is not a build directory; e.g. meson setup build-rel -Dbuildtype=release" >&2; exit 2; }
+for b in ${BACKENDS:-superlu cholmod}; do
+    case $b in superlu|cholmod) ;; *) echo "eigen/run.sh: BACKENDS may name superlu and cholmod, not '$b'" >&2; exit 2 ;; esac
+done
 runs=${RUNS:-3}
 # Debian's python3-scipy (a pyenv python on PATH may lack numpy)
 python=${PYTHON:-/usr/bin/python3}
 k=${K:-30}
 export SL2_DATA_DIR=${SL2_DATA_DIR:-$here/../../../shared/data}
-meson compile -C "$build" bench_eigen >/dev/null
+meson compile -C "$build" bench_eigen >"$build/bench_eigen.compile.log" 2>&1 ||
+    { echo "eigen/run.sh: building bench_eigen in $build failed:" >&2; tail -20 "$build/bench_eigen.compile.log" >&2; exit 1; }
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 get() { echo "$1" | tr ' ' '\n' | sed -n "s/^$2=//p"; }

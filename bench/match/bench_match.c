@@ -87,7 +87,7 @@ load(const char *dir, const char *rel, shape *s)
 {
     char path[4096];
     snprintf(path, sizeof(path), "%s/%s", dir, rel);
-    sl2_error err;
+    sl2_error err = {0};
     if (sl2_mesh_read(path, NULL, &s->mesh, &err) != SL2_OK) {
         die(path, &err);
     }
@@ -182,7 +182,7 @@ main(int argc, char **argv)
         } else if (!strcmp(argv[i], "--nex") && i + 1 < argc) {
             nex = atoi(argv[++i]);
         } else {
-            fprintf(stderr, "usage: bench_match [--pairs 5k,10k,20k,32k,50k] [--runs R] [--threads T] "
+            fprintf(stderr, "usage: bench_match [--pairs 5k,10k,20k,32k,50k,5k-far] [--runs R] [--threads T] "
                             "[--exhaustive-max N] [--scan-sample S] [--n N] [--n0 N0] [--nex NEX]\n");
             return 2;
         }
@@ -190,6 +190,21 @@ main(int argc, char **argv)
     if (runs < 1 || runs > 99 || n < 1 || n > 20 || n0 < 1 || n0 > n || nex < 1 || nex > 20) {
         fprintf(stderr, "bench_match: --runs 1..99, --n 1..20, 1 <= --n0 <= n, --nex 1..20\n");
         return 2;
+    }
+    if (list) {
+        /* every name must be a pair: a typo would silently measure nothing */
+        char copy[256];
+        snprintf(copy, sizeof copy, "%s", list);
+        for (char *tok = strtok(copy, ","); tok; tok = strtok(NULL, ",")) {
+            bool known = false;
+            for (size_t p = 0; p < sizeof(PAIRS) / sizeof(PAIRS[0]); p++) {
+                known = known || strcmp(tok, PAIRS[p].name) == 0;
+            }
+            if (!known) {
+                fprintf(stderr, "bench_match: no pair named '%s'; the pairs are 5k, 10k, 20k, 32k, 50k, 5k-far\n", tok);
+                return 2;
+            }
+        }
     }
     const char *dir = getenv("SL2_DATA_DIR");
     if (!dir) {
@@ -220,7 +235,7 @@ main(int argc, char **argv)
         o.n0 = n0;
         o.threads = threads;
         sl2_distance_result r;
-        sl2_error err;
+        sl2_error err = {0};
         double t[100], tc[100];
         for (int k = 0; k < runs; k++) {
             double c0 = bench_cpu_s();

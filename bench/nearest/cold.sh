@@ -17,10 +17,18 @@
 # A database of an older schema is upgraded by the first start of a newer
 # daemon (and the older one then refuses it): copy it first to compare.
 set -u
+. "$(dirname "$0")/../lib.sh"
+bench_help "$0" "$@"
+if [ $# -lt 4 ]; then
+    echo "usage: bench/nearest/cold.sh SPECL2D DB CONF NAME... (see --help)" >&2
+    exit 2
+fi
 BIN=$1
 DB=$2
 CONF=$3
 shift 3
+bench_need "$BIN"
+[ -f "$DB" ] || { echo "cold.sh: $DB: no such database" >&2; exit 2; }
 K=${K:-5}
 NN=${NN:-20}
 PORT=${PORT:-18181}
@@ -32,7 +40,18 @@ sqlite3 "$DB" "DELETE FROM distances WHERE created > $since" || exit 1
 OPENBLAS_NUM_THREADS=1 "$BIN" --db "$DB" --listen "127.0.0.1:$PORT" --config "$CONF" >/dev/null 2>"$DB.cold-log" &
 PID=$!
 trap 'kill $PID 2>/dev/null; wait $PID 2>/dev/null' EXIT
-for i in $(seq 1 100); do curl -sf "$S/v1/health" >/dev/null && break; sleep 0.1; done
+up=0
+for i in $(seq 1 100); do
+    curl -sf "$S/v1/health" >/dev/null && { up=1; break; }
+    kill -0 "$PID" 2>/dev/null || break
+    sleep 0.1
+done
+if [ "$up" = 0 ]; then
+    echo "cold.sh: specl2d did not start:" >&2
+    sed 's/^/  /' "$DB.cold-log" >&2
+    exit 1
+fi
+missing=0
 find_id() { # find_id NAME: the id of the stored shape named NAME (pages of 1000)
     local page cursor=""
     while :; do
@@ -44,8 +63,9 @@ find_id() { # find_id NAME: the id of the stored shape named NAME (pages of 1000
 }
 for name in "$@"; do
     id=$(find_id "$name")
-    [ -n "$id" ] || { echo "$name: no such shape"; continue; }
+    [ -n "$id" ] || { echo "$name: no such shape" >&2; missing=1; continue; }
     curl -s -d "{\"shape\":\"$id\",\"k\":$K,\"n\":$NN}" "$S/v1/nearest" |
         jq -r --arg n "$name" '"\($n): \(.timings.total_s * 10 | round / 10) s (bounds \(.timings.bounds_s * 10 | round / 10)); calls \([.bound_levels[].calls] | join(", ")); computed \(.computed), cut \(.cut); stored_folds \(.stored_folds // "-"), bounds_ahead \(.bounds_ahead // "-"); top \([.results[].name] | join(" "))"'
 done
 echo "daemon RSS $(awk '/VmRSS/{print $2}' /proc/$PID/status) kB, peak $(awk '/VmHWM/{print $2}' /proc/$PID/status) kB"
+exit $missing

@@ -28,7 +28,10 @@
 # same for the unpruned query and whether the top k agree. Everything runs
 # with OPENBLAS_NUM_THREADS=1; quote CPU times (the machine is shared).
 set -u
+. "$(dirname "$0")/../lib.sh"
+bench_help "$0" "$@"
 B=${1:-build}
+bench_need "$B/server/specl2d"
 N=${2:-1000}
 DATA=${SL2_DATA_DIR:-$(cd "$(dirname "$0")/../.." && pwd)/../shared/data}
 SRC=${3:-$DATA/tosca_r5k}
@@ -57,7 +60,7 @@ EOF
     >"$D/out" 2>"$D/err" &
 PID=$!
 trap 'kill $PID 2>/dev/null; wait $PID 2>/dev/null; [ -n "${KEEP:-}" ] || rm -rf "$D"' EXIT
-for _ in $(seq 1 100); do [ -s "$D/port" ] && break; sleep 0.1; done
+bench_wait_port "$PID" "$D/port" "$D/err"
 S="http://127.0.0.1:$(cat "$D/port")"
 cpu() { awk '{print ($14 + $15) / 100}' /proc/$PID/stat; } # daemon user+system CPU seconds
 echo "# bench/nearest, $(date -u +%FT%TZ), $(nproc) CPUs, load $(cut -d' ' -f1-3 /proc/loadavg)"

@@ -11,7 +11,10 @@
 # optimal signs are cached), as curl's total time.
 set -eu
 HERE=$(cd "$(dirname "$0")/../.." && pwd)
+. "$HERE/bench/lib.sh"
+bench_help "$0" "$@"
 B=${1:-$HERE/build}
+bench_need "$B/server/specl2d"
 RUNS=${2:-3}
 D=${SL2_DATA_DIR:-$HERE/../shared/data}/conte69_32k
 T=$(mktemp -d)
@@ -21,7 +24,13 @@ printf 'distance_threads = 0\nk_max = 30\nlisten = 127.0.0.1:%s\n' "$PORT" >"$T/
 pid=$!
 trap 'kill $pid 2>/dev/null; wait $pid 2>/dev/null; rm -rf "$T"' EXIT
 U=http://127.0.0.1:$PORT
-for _ in $(seq 50); do curl -sf "$U/v1/health" >/dev/null && break; sleep 0.2; done
+up=0
+for _ in $(seq 50); do
+    curl -sf "$U/v1/health" >/dev/null && { up=1; break; }
+    kill -0 "$pid" 2>/dev/null || break
+    sleep 0.2
+done
+[ "$up" = 1 ] || { echo "map32.sh: specl2d did not start:" >&2; sed 's/^/  /' "$T/log" >&2; exit 1; }
 A=$(curl -s --data-binary @"$D/lh.midthickness.off" "$U/v1/shapes?name=lh" | jq -r .id)
 Bb=$(curl -s --data-binary @"$D/rh.midthickness.off" "$U/v1/shapes?name=rh" | jq -r .id)
 for id in $A $Bb; do

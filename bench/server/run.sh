@@ -15,7 +15,10 @@
 #    there, then time POST /v1/nearest (n = 20) cold and warm, and check the
 #    top-k against sorting every /v1/distance.
 set -u
+. "$(dirname "$0")/../lib.sh"
+bench_help "$0" "$@"
 B=${1:-build}
+bench_need "$B/server/specl2d"
 DUR=${2:-10}
 NEAR=${3:-}
 DATA=${SL2_DATA_DIR:-$(cd "$(dirname "$0")/../.." && pwd)/../shared/data}
@@ -24,7 +27,7 @@ printf 'k_max = 20\nworkers = 2\nhttp_threads = 4\nlog_level = warn\n' >"$D/conf
 "$B/server/specl2d" --db "$D/db" --listen 127.0.0.1:0 --port-file "$D/port" --config "$D/conf" >"$D/out" 2>"$D/err" &
 PID=$!
 trap 'kill $PID 2>/dev/null; wait $PID 2>/dev/null; rm -rf "$D"' EXIT
-for _ in $(seq 1 100); do [ -s "$D/port" ] && break; sleep 0.1; done
+bench_wait_port "$PID" "$D/port" "$D/err"
 S="http://127.0.0.1:$(cat "$D/port")"
 rss() { awk '/VmRSS/ {print $2}' /proc/$PID/status; }
 echo "# specl2d bench, $(date -u +%FT%TZ), $(nproc) CPUs, load $(cut -d' ' -f1-3 /proc/loadavg)"

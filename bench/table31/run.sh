@@ -8,8 +8,11 @@
 # usage: [TARGETS="subcortical/x.off ..."] bench/table31/run.sh [BUILD_DIR]   (default: build)
 set -euo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
+. "$here/bench/lib.sh"
+bench_help "$0" "$@"
 build=${1:-$here/build}
 specl2=$build/clients/specl2
+bench_need "$specl2"
 data=${SL2_DATA_DIR:-$here/../shared/data}
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
