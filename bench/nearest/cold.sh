@@ -14,6 +14,10 @@
 # bound calls per level, computed / cut, stored_folds, bounds_ahead and the
 # top k names, then the daemon's resident memory (now and peak). The first
 # run records the time; later runs delete every distance cached after it.
+# Distances cached before that first run (run.sh's own queries, for one)
+# stay: query shapes run.sh did not query, or the answer is warm (a query
+# that computes 0 distances in a second says so). Exit status 2 when a
+# NAME is not stored, 1 when the daemon does not start.
 # A database of an older schema is upgraded by the first start of a newer
 # daemon (and the older one then refuses it): copy it first to compare.
 set -u
