@@ -119,7 +119,7 @@ static inline int
 synth_shape_make(synth_shape *sh, synth_mesh raw, size_t count, int n, const double *lambda_in,
                  const double *phi_in)
 {
-    sl2_error err;
+    sl2_error err = {0};
     memset(sh, 0, sizeof(*sh));
     sh->raw = raw;
     sh->nv = raw.nv;

@@ -25,7 +25,7 @@ heron(const double *p, const double *q, const double *r)
 int
 main(void)
 {
-    sl2_error err;
+    sl2_error err = {0};
     synth_seed(7);
     synth_mesh raw = synth_torus(12, 9, 0.1);
     size_t nv = raw.nv, count = 8;

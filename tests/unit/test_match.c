@@ -330,7 +330,7 @@ check_bvh(const char *what, const double *pts, size_t nv, int stride, int m, con
         scale = fmax(scale, fabs(pts[i]));
     }
     sl2i_bvh *b = NULL;
-    sl2_error err;
+    sl2_error err = {0};
     if (!tap_ok(sl2i_bvh_build(pts, nv, stride, m, faces, nf, scale, &b, &err) == SL2_OK, "%s: build", what)) {
         return;
     }
@@ -412,7 +412,7 @@ check_view(const char *what, const double *pts, size_t nv, int stride, int nb, i
     }
     sl2i_bvh *b = NULL;
     sl2i_bvh_view v;
-    sl2_error err;
+    sl2_error err = {0};
     if (!tap_ok(sl2i_bvh_build(pts, nv, stride, nb, faces, nf, scale, &b, &err) == SL2_OK, "%s: build", what)) {
         return;
     }
@@ -704,7 +704,7 @@ dist_ix(const sl2_embed *a, const sl2_embed *b, int n, int n0, sl2_search method
     o.index_a = ia;
     o.index_b = ib;
     sl2_distance_result r;
-    sl2_error err;
+    sl2_error err = {0};
     if (sl2_distance(a, b, &o, &r, &err) != SL2_OK) {
         tap_diag("sl2_distance (cutoff %.17g) failed: %s", cutoff, err.message);
         memset(&r, 0, sizeof(r));
@@ -749,7 +749,7 @@ test_reference(void)
     int bad = 0;
     for (uint64_t g = 0; g < 32; g++) {
         double ab, ba;
-        sl2_error err;
+        sl2_error err = {0};
         sl2_distance_signed(A.emb, B.emb, n, g, 1, &ab, &ba, &err);
         if (fabs(fmax(ab, ba) - vals[g]) > 1e-12) {
             bad++;
@@ -938,7 +938,7 @@ test_permuted(void)
     tap_ok(e.distance < 1e-8 && e.signs == (planted & 0xff), "re-ordered copy: exhaustive d_8 = %.3g", e.distance);
     int32_t *tri = malloc(nv * sizeof(int32_t)), *nvtx = malloc(nv * sizeof(int32_t));
     double *bary = malloc(3 * nv * sizeof(double)), *dd = malloc(nv * sizeof(double));
-    sl2_error err;
+    sl2_error err = {0};
     tap_ok(sl2_map(A.emb, B.emb, 15, r.signs, 2, tri, bary, nvtx, dd, &err) == SL2_OK, "map runs");
     int badv = 0, badb = 0;
     double maxd = 0;
@@ -998,7 +998,7 @@ test_threads(void)
     size_t nv = A.nv;
     double *d1 = malloc(nv * sizeof(double)), *d3 = malloc(nv * sizeof(double));
     int32_t *t1 = malloc(nv * sizeof(int32_t)), *t3 = malloc(nv * sizeof(int32_t));
-    sl2_error err;
+    sl2_error err = {0};
     sl2_map(A.emb, B.emb, 12, r[0].signs, 1, t1, NULL, NULL, d1, &err);
     sl2_map(A.emb, B.emb, 12, r[0].signs, 3, t3, NULL, NULL, d3, &err);
     tap_ok(memcmp(d1, d3, nv * sizeof(double)) == 0 && memcmp(t1, t3, nv * sizeof(int32_t)) == 0,
@@ -1029,7 +1029,7 @@ points_1d(const double *pts, int np)
         }
     }
     sl2_embed *e = NULL;
-    sl2_error err;
+    sl2_error err = {0};
     if (sl2_embed_from_arrays((size_t)(3 * np), 1, x, (size_t)np, f, NULL, &e, &err) != SL2_OK) {
         tap_diag("embed: %s", err.message);
     }
@@ -1116,7 +1116,7 @@ test_triangle_inequality(void)
 static sl2_eigen *
 solve(const sl2_mesh *m, int k)
 {
-    sl2_error err;
+    sl2_error err = {0};
     sl2_operator *op = NULL;
     sl2_eigen *e = NULL;
     if (sl2_operator_build(m, NULL, &op, &err) != SL2_OK) {
@@ -1139,7 +1139,7 @@ solve(const sl2_mesh *m, int k)
 static void
 test_real_copy(void)
 {
-    sl2_error err;
+    sl2_error err = {0};
     sl2_mesh *m = NULL;
     if (!tap_ok(sl2_mesh_read(tap_data("classic/bob_small.off"), NULL, &m, &err) == SL2_OK, "read bob_small")) {
         return;
@@ -1263,7 +1263,7 @@ test_cutoff(void)
     static const char *const files[] = {"classic/bob_small.off", "classic/decimated-knight.off",
                                         "classic/sphere_small.off"};
     enum { NS = 3 };
-    sl2_error err;
+    sl2_error err = {0};
     sl2_mesh *m[NS] = {NULL};
     sl2_eigen *e[NS] = {NULL};
     sl2_embed *em[NS] = {NULL};

@@ -72,7 +72,7 @@ check_pyramid(const char *label, const char *path, const char *format, bool f32,
               bool indexed)
 {
     sl2i_soup s;
-    sl2_error err;
+    sl2_error err = {0};
     sl2_status st = read_file_soup(path, &s, &err);
     if (!tap_ok(st == SL2_OK, "%s: reads (%s)", label, st ? err.message : "ok")) {
         sl2i_soup_finish(&s);
@@ -579,7 +579,7 @@ check_vtk_strip(bool binary)
     fprintf(f, "\n");
     fclose(f);
     sl2i_soup s;
-    sl2_error err;
+    sl2_error err = {0};
     sl2_status st = read_file_soup(path, &s, &err);
     /* strip 0 1 3 2 4: (0,1,3), (3,1,2) reversed, (3,2,4) */
     static const int64_t wt[9] = {0, 1, 3, 3, 1, 2, 3, 2, 4};
@@ -636,7 +636,7 @@ static void
 compare_gifti_off(const char *gii, const char *off)
 {
     sl2i_soup a, b;
-    sl2_error err;
+    sl2_error err = {0};
     char gpath[1024];
     snprintf(gpath, sizeof gpath, "%s", tap_data(gii));
     sl2_status sa = read_file_soup(gpath, &a, &err);

@@ -91,7 +91,7 @@ test_geodesic_plane(void)
     size_t n = sl2_mesh_vertex_count(m);
     const double *x = sl2_mesh_positions(m);
     sl2_geodesic *g = NULL;
-    sl2_error err;
+    sl2_error err = {0};
     tap_ok(sl2_geodesic_build(m, NULL, &g, &err) == SL2_OK, "plane: solver builds");
     int32_t src = 30 * 61 + 30;
     double *d = malloc(n * sizeof(double));
@@ -132,7 +132,7 @@ test_geodesic_plane(void)
 static void
 test_curvature(void)
 {
-    sl2_error err;
+    sl2_error err = {0};
     for (int r10 = 5; r10 <= 20; r10 += 15) {
         double r = r10 / 10.0;
         sl2_mesh *m = gen_icosphere(4, r);
@@ -461,7 +461,7 @@ test_evaluate(void)
     size_t n = sl2_mesh_vertex_count(m);
     const double *x = sl2_mesh_positions(m);
     sl2_geodesic *g = NULL;
-    sl2_error err;
+    sl2_error err = {0};
     sl2_geodesic_build(m, NULL, &g, &err);
     double area = sl2_mesh_area(m);
     int32_t *truth = malloc(n * sizeof(int32_t)), *map = malloc(n * sizeof(int32_t));
@@ -576,7 +576,7 @@ test_export(void)
     int fd = mkstemps(path, 4);
     tap_ok(fd >= 0, "temp file");
     close(fd);
-    sl2_error err;
+    sl2_error err = {0};
     tap_ok(sl2_ply_write_colored(path, m, rgb, &err) == SL2_OK, "PLY written");
     size_t size;
     char *buf = tap_slurp(path, &size);

@@ -142,7 +142,7 @@ truth_labels(const sl2_mesh *m, const double *sp, const sl2_sulci_opts *so, int3
     double *H = malloc(n * sizeof(double));
     uint8_t *mask = malloc(n);
     int32_t *reg = malloc(n * sizeof(int32_t));
-    sl2_error err;
+    sl2_error err = {0};
     size_t nreg = 0;
     sl2_mean_curvature(m, H, &err);
     sl2_segment_chan_vese(m, H, &so->segment, NULL, mask, NULL, &err);
