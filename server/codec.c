@@ -127,6 +127,21 @@ codec_str(json_t *o, const char *key, const char *def, const char **out, apierr 
 }
 
 int
+codec_param_bool(const char *name, const char *s, bool def, bool *out, apierr *e)
+{
+    if (!s) {
+        *out = def;
+        return 0;
+    }
+    if (strcmp(s, "true") != 0 && strcmp(s, "false") != 0) {
+        apierr_set(e, 400, "bad_parameter", name, "%s must be true or false", name);
+        return -1;
+    }
+    *out = strcmp(s, "true") == 0;
+    return 0;
+}
+
+int
 codec_param_int(const char *name, const char *s, long def, long lo, long hi, long *out,
                 apierr *e)
 {

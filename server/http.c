@@ -758,6 +758,42 @@ mhd_log(void *cls, const char *fmt, va_list ap)
     }
 }
 
+void
+http_reply_page(req *r, db *d, sqlite3_stmt *st, long limit, int rowid_col,
+                json_t *(*row)(sqlite3_stmt *st), const char *key, const char *what)
+{
+    json_t *arr = json_array();
+    long n = 0;
+    sqlite3_int64 last = 0;
+    bool more = false;
+    int rc;
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+        if (n == limit) {
+            more = true;
+            break;
+        }
+        json_array_append_new(arr, row(st));
+        last = sqlite3_column_int64(st, rowid_col);
+        n++;
+    }
+    sqlite3_reset(st);
+    if (rc != SQLITE_ROW && rc != SQLITE_DONE) {
+        json_decref(arr);
+        log_msg(LOG_ERROR, "listing %s: %s", what, db_errmsg(d));
+        http_error(r, 500, "internal_error", "", "internal error reading the database");
+        return;
+    }
+    json_t *j = json_pack("{s:o,s:I}", key, arr, "count", (json_int_t)n);
+    if (more) {
+        char c[32];
+        snprintf(c, sizeof c, "%lld", (long long)last);
+        json_object_set_new(j, "next_cursor", json_string(c));
+    } else {
+        json_object_set_new(j, "next_cursor", json_null());
+    }
+    http_reply_json(r, 200, j);
+}
+
 int
 http_start(char *msg, size_t msglen)
 {

@@ -1705,23 +1705,16 @@ route_nearest(req *r)
         if (v) {
             json_object_set_new(o, "method", json_string(v));
         }
-        v = http_query(r, "largest_component");
-        if (v) {
-            if (strcmp(v, "true") != 0 && strcmp(v, "false") != 0) {
-                json_decref(o);
-                http_error(r, 400, "bad_parameter", "largest_component", "largest_component must be true or false");
-                return;
-            }
-            p->largest_component = strcmp(v, "true") == 0;
+        bool prune;
+        if (codec_param_bool("largest_component", http_query(r, "largest_component"), false,
+                             &p->largest_component, &e) != 0 ||
+            codec_param_bool("prune", http_query(r, "prune"), true, &prune, &e) != 0) {
+            json_decref(o);
+            http_reply_err(r, &e);
+            return;
         }
-        v = http_query(r, "prune");
-        if (v) {
-            if (strcmp(v, "true") != 0 && strcmp(v, "false") != 0) {
-                json_decref(o);
-                http_error(r, 400, "bad_parameter", "prune", "prune must be true or false");
-                return;
-            }
-            json_object_set_new(o, "prune", json_boolean(strcmp(v, "true") == 0));
+        if (http_query(r, "prune")) {
+            json_object_set_new(o, "prune", json_boolean(prune));
         }
         v = http_query(r, "label");
         if (v) {

@@ -146,36 +146,7 @@ route_jobs_list(req *r)
     }
     sqlite3_bind_int64(st, 2, before);
     sqlite3_bind_int64(st, 3, limit + 1); /* one more: is there a next page? */
-    json_t *arr = json_array();
-    long n = 0;
-    sqlite3_int64 last = 0;
-    bool more = false;
-    int rc;
-    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
-        if (n == limit) {
-            more = true;
-            break;
-        }
-        json_array_append_new(arr, job_json(st));
-        last = sqlite3_column_int64(st, 16);
-        n++;
-    }
-    sqlite3_reset(st);
-    if (rc != SQLITE_ROW && rc != SQLITE_DONE) {
-        json_decref(arr);
-        log_msg(LOG_ERROR, "listing jobs: %s", db_errmsg(d));
-        http_error(r, 500, "internal_error", "", "internal error reading the database");
-        return;
-    }
-    json_t *j = json_pack("{s:o,s:I}", "jobs", arr, "count", (json_int_t)n);
-    if (more) {
-        char c[32];
-        snprintf(c, sizeof c, "%lld", (long long)last);
-        json_object_set_new(j, "next_cursor", json_string(c));
-    } else {
-        json_object_set_new(j, "next_cursor", json_null());
-    }
-    http_reply_json(r, 200, j);
+    http_reply_page(r, d, st, limit, 16, job_json, "jobs", "jobs");
 }
 
 void

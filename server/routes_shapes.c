@@ -88,6 +88,13 @@ shape_json(sqlite3_stmt *st, bool with_eigenvalues)
     return j;
 }
 
+/* a list row: the record without the eigenvalues */
+static json_t *
+shape_row(sqlite3_stmt *st)
+{
+    return shape_json(st, false);
+}
+
 /* name/label: up to 256 bytes of UTF-8 without control characters. */
 static bool
 valid_text(const char *s)
@@ -181,9 +188,10 @@ route_shapes_post(req *r)
     if (http_check_query(r, params) != 0 || reject_form(r)) {
         return;
     }
-    const char *lc = http_query(r, "largest_component");
-    if (lc && strcmp(lc, "true") != 0 && strcmp(lc, "false") != 0) {
-        http_error(r, 400, "bad_parameter", "largest_component", "largest_component must be true or false");
+    bool lc;
+    apierr le;
+    if (codec_param_bool("largest_component", http_query(r, "largest_component"), false, &lc, &le) != 0) {
+        http_reply_err(r, &le);
         return;
     }
     const char *name = http_query(r, "name");
@@ -223,8 +231,8 @@ shapes_post_work(req *r, bool canceled)
     const char *body = http_body(r, &len);
     sl2_mesh_opts mo;
     pipeline_mesh_opts(&mo);
-    const char *lc = http_query(r, "largest_component");
-    mo.largest_component = lc && strcmp(lc, "true") == 0;
+    apierr le; /* checked by route_shapes_post */
+    codec_param_bool("largest_component", http_query(r, "largest_component"), false, &mo.largest_component, &le);
     sl2_mesh *m = NULL;
     sl2_error err;
     sl2_error_clear(&err);
@@ -429,36 +437,7 @@ route_shapes_list(req *r)
     sqlite3_bind_int64(st, 3, after);
     sqlite3_bind_int64(st, 4, limit + 1); /* one more: is there a next page? */
     sqlite3_bind_int64(st, 5, offset);
-    json_t *arr = json_array();
-    long n = 0;
-    sqlite3_int64 last = 0;
-    bool more = false;
-    int rc;
-    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
-        if (n == limit) {
-            more = true;
-            break;
-        }
-        json_array_append_new(arr, shape_json(st, false));
-        last = sqlite3_column_int64(st, 18);
-        n++;
-    }
-    sqlite3_reset(st);
-    if (rc != SQLITE_ROW && rc != SQLITE_DONE) {
-        json_decref(arr);
-        log_msg(LOG_ERROR, "listing shapes: %s", db_errmsg(d));
-        http_error(r, 500, "internal_error", "", "internal error reading the database");
-        return;
-    }
-    json_t *j = json_pack("{s:o,s:I}", "shapes", arr, "count", (json_int_t)n);
-    if (more) {
-        char c[32];
-        snprintf(c, sizeof c, "%lld", (long long)last);
-        json_object_set_new(j, "next_cursor", json_string(c));
-    } else {
-        json_object_set_new(j, "next_cursor", json_null());
-    }
-    http_reply_json(r, 200, j);
+    http_reply_page(r, d, st, limit, 18, shape_row, "shapes", "shapes");
 }
 
 static bool

@@ -204,6 +204,8 @@ int codec_str(json_t *o, const char *key, const char *def, const char **out, api
 /* Parse a decimal query parameter in [lo, hi]; def when s is NULL. */
 int codec_param_int(const char *name, const char *s, long def, long lo, long hi, long *out,
                     apierr *e);
+/* query parameter s ("true" or "false"; NULL: def) into *out; 0, or -1 with e set */
+int codec_param_bool(const char *name, const char *s, bool def, bool *out, apierr *e);
 char *codec_dump(json_t *j, size_t *len); /* compact, 17 digits; malloc'd */
 json_t *codec_doubles(const double *v, size_t n);
 bool codec_is_hex_id(const char *s); /* 64 lowercase hex digits */
@@ -340,6 +342,12 @@ void *http_state(const req *r);
 /* replies (exactly one per request) */
 void http_reply(req *r, int status, const char *type, char *body, size_t len); /* takes body */
 void http_reply_json(req *r, int status, json_t *j);                          /* steals j */
+/* A list endpoint's page: step st (bound to fetch limit + 1 rows) into
+ * {key: [row(st)...], "count", "next_cursor"}, the cursor being column
+ * rowid_col of the last row answered when there are more; what names the
+ * list in the log on a database error (500). */
+void http_reply_page(req *r, db *d, sqlite3_stmt *st, long limit, int rowid_col,
+                     json_t *(*row)(sqlite3_stmt *st), const char *key, const char *what);
 void http_reply_err(req *r, const apierr *e);
 void http_error(req *r, int status, const char *code, const char *where, const char *fmt, ...)
     __attribute__((format(printf, 5, 6)));
