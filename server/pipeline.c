@@ -165,7 +165,11 @@ pipeline_mesh_advice(sl2_error *err)
     }
 }
 
-int
+/* The largest n a shape supports: its eigenpairs held minus lambda_0 (at
+ * most SL2_MAX_DIM), or pipeline_k_for(vertices) while it has none yet;
+ * also its vertices and name. An unknown id gives LONG_MAX (others 404).
+ * -1 on a database error. */
+static int
 shape_max_n(db *d, const char *id, long *max_n, long *vertices, char *name, size_t namelen)
 {
     *max_n = LONG_MAX;
@@ -193,6 +197,25 @@ shape_max_n(db *d, const char *id, long *max_n, long *vertices, char *name, size
     }
     sqlite3_reset(st);
     return rc == SQLITE_ROW || rc == SQLITE_DONE ? 0 : -1;
+}
+
+int
+shape_check_n(db *d, const char *id, const char *where, long n, const char *advice, apierr *e)
+{
+    long max_n, nv;
+    char name[128];
+    if (shape_max_n(d, id, &max_n, &nv, name, sizeof name) != 0) {
+        apierr_set(e, 500, "internal_error", "", "internal error reading the database");
+        return -2;
+    }
+    if (max_n < n) {
+        apierr_set(e, 400, "bad_parameter", where,
+                   "n = %ld is more than shape %.64s%s%.100s%s holds: %ld eigenfunctions beyond lambda_0 "
+                   "(a mesh of %ld vertices keeps min(k_max, vertices - 2)); use n <= %ld%s",
+                   n, id, name[0] ? " (" : "", name, name[0] ? ")" : "", max_n, nv, max_n, advice);
+        return -1;
+    }
+    return 0;
 }
 
 sl2_status

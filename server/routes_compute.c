@@ -416,31 +416,12 @@ check_ready(db *d, const char *id, const char *field, apierr *e)
     return ret;
 }
 
-/* 400 when the ready shape id holds fewer eigenfunctions than n (a small
- * mesh: the daemon keeps min(k_max, vertices - 2) beyond lambda_0). */
-static int
-check_n(db *d, const char *id, const char *field, int n, apierr *e)
-{
-    long max_n, nv;
-    char name[128];
-    if (shape_max_n(d, id, &max_n, &nv, name, sizeof name) != 0) {
-        apierr_set(e, 500, "internal_error", "", "internal error reading the database");
-        return -1;
-    }
-    if (max_n < n) {
-        apierr_set(e, 400, "bad_parameter", field,
-                   "n = %d is more than shape %.64s%s%.100s%s holds: %ld eigenfunctions beyond lambda_0 "
-                   "(a mesh of %ld vertices keeps min(k_max, vertices - 2)); use n <= %ld",
-                   n, id, name[0] ? " (" : "", name, name[0] ? ")" : "", max_n, nv, max_n);
-        return -1;
-    }
-    return 0;
-}
-
+/* check_ready, then 400 when the shape holds fewer eigenfunctions than n
+ * (a small mesh: the daemon keeps min(k_max, vertices - 2) beyond lambda_0) */
 static int
 check_ready_n(db *d, const char *id, const char *field, int n, apierr *e)
 {
-    return check_ready(d, id, field, e) != 0 ? -1 : check_n(d, id, field, n, e);
+    return check_ready(d, id, field, e) != 0 || shape_check_n(d, id, field, n, "", e) != 0 ? -1 : 0;
 }
 
 /* ---- POST /v1/distance ---- */

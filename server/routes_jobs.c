@@ -281,16 +281,10 @@ route_jobs_post(req *r)
             json_decref(ids);
             goto bad;
         }
-        long max_n, nv;
-        char name[128];
-        if (shape_max_n(d, sid, &max_n, &nv, name, sizeof name) == 0 && max_n < n) {
-            char where[32];
-            snprintf(where, sizeof where, "shapes[%zu]", i);
-            apierr_set(&e, 400, "bad_parameter", where,
-                       "n = %ld is more than shape %.64s%s%.100s%s holds: %ld eigenfunctions beyond "
-                       "lambda_0 (a mesh of %ld vertices keeps min(k_max, vertices - 2)); use n <= %ld "
-                       "or leave the shape out",
-                       n, sid, name[0] ? " (" : "", name, name[0] ? ")" : "", max_n, nv, max_n);
+        char where[32];
+        snprintf(where, sizeof where, "shapes[%zu]", i);
+        /* a database error here is left to the job's run, as before */
+        if (shape_check_n(d, sid, where, n, " or leave the shape out", &e) == -1) {
             json_decref(ids);
             goto bad;
         }

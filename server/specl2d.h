@@ -228,11 +228,10 @@ void pipeline_mesh_opts(sl2_mesh_opts *o);
 void pipeline_mesh_advice(sl2_error *err);
 /* Eigen-system k actually used for a mesh of nv vertices: min(k_max, nv-2). */
 int pipeline_k_for(size_t nv);
-/* The largest n a shape supports: its eigenpairs held minus lambda_0 (at
- * most SL2_MAX_DIM), or pipeline_k_for(vertices) while it has none yet;
- * also its vertices and name. An unknown id gives LONG_MAX (others 404).
- * -1 on a database error. */
-int shape_max_n(db *d, const char *id, long *max_n, long *vertices, char *name, size_t namelen);
+/* 0 when the shape id supports n; -1 with a 400 in e (at where, naming the
+ * shape, what it holds and "use n <= N" followed by advice) when it holds
+ * fewer eigenfunctions; -2 with a 500 on a database error. */
+int shape_check_n(db *d, const char *id, const char *where, long n, const char *advice, apierr *e);
 /* Compute the eigen-system and pack the spectrum blob (free()).
  * progress may be NULL. */
 sl2_status pipeline_eigen(const sl2_mesh *m, sl2_progress_fn progress, void *user, void **blob,
