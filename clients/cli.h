@@ -50,6 +50,12 @@ typedef struct shape {
     double load_s, eigen_s;
 } shape;
 bool file_is_spectrum(const char *path);
+/* Whether path (a mesh of nv vertices, or a spectrum file holding `held`)
+ * can give need eigenpairs beyond lambda_0; if not, SL2_EINVAL in err with
+ * a message naming path, what it holds and why (the option that asks,
+ * "-n 20"), and advice (NULL: the largest value that would do). */
+bool eigen_capacity_ok(const char *path, size_t nv, const sl2_eigen *held, int need, const char *why,
+                       const char *advice, sl2_error *err);
 /* a mesh file, or the mesh of a spectrum file (and, when e is not NULL,
  * its eigen-system; NULL for a mesh file); the caller destroys them */
 sl2_status read_surface_eig(const char *path, const sl2_mesh_opts *mo, sl2_mesh **m, sl2_eigen **e,

@@ -670,29 +670,21 @@ load_one(matrix_job *j, mshape *s)
     sl2_error err;
     sl2_error_clear(&err);
     int need = j->n;
+    char why[32];
+    snprintf(why, sizeof(why), "-n %d", need);
     sl2_status st;
     if (file_is_spectrum(s->path)) {
         st = sl2_spectrum_read(s->path, &s->mesh, &s->eigen, &err);
-        if (st == SL2_OK && (int)sl2_eigen_count(s->eigen) - 1 < need) {
+        if (st == SL2_OK && !eigen_capacity_ok(s->path, 0, s->eigen, need, why, NULL, &err)) {
             st = SL2_EINVAL;
-            err.code = st;
-            snprintf(err.message, sizeof(err.message),
-                     "holds %zu eigenpairs beyond lambda_0 but -n %d needs %d; recompute it with `specl2 eigen MESH -k %d -o FILE`",
-                     sl2_eigen_count(s->eigen) - 1, need, need, need);
         }
     } else {
         st = sl2_mesh_read(s->path, &j->mo, &s->mesh, &err);
         sl2_operator *op = NULL;
-        size_t nv = st == SL2_OK ? sl2_mesh_vertex_count(s->mesh) : 0;
-        if (st == SL2_OK && (size_t)need + 2 > nv) {
-            /* the solver would say "k = ...": name the option */
+        /* the solver would say "k = ...": name the option */
+        if (st == SL2_OK && !eigen_capacity_ok(s->path, sl2_mesh_vertex_count(s->mesh), NULL, need, why,
+                                               "use a smaller -n, or leave the file out", &err)) {
             st = SL2_EINVAL;
-            sl2_error_clear(&err);
-            err.code = st;
-            snprintf(err.message, sizeof(err.message),
-                     "has %zu vertices, so at most %zu eigenfunctions beyond lambda_0 (vertices - 2), but -n %d "
-                     "needs %d; use -n %zu or less, or leave the file out",
-                     nv, nv >= 2 ? nv - 2 : 0, need, need, nv >= 2 ? nv - 2 : 0);
         }
         if (st == SL2_OK) {
             st = sl2_operator_build(s->mesh, NULL, &op, &err);

@@ -186,6 +186,32 @@ file_is_spectrum(const char *path)
     return sl2_spectrum_sniff(head, r);
 }
 
+bool
+eigen_capacity_ok(const char *path, size_t nv, const sl2_eigen *held, int need, const char *why,
+                  const char *advice, sl2_error *err)
+{
+    size_t have = held ? sl2_eigen_count(held) - 1 : (nv >= 2 ? nv - 2 : 0);
+    if ((size_t)need <= have) {
+        return true;
+    }
+    char dflt[64];
+    snprintf(dflt, sizeof(dflt), "use a value of at most %zu", have);
+    sl2_error_clear(err);
+    err->code = SL2_EINVAL;
+    snprintf(err->where, sizeof(err->where), "%s", path);
+    if (held) {
+        snprintf(err->message, sizeof(err->message),
+                 "%s holds %zu eigenpairs beyond lambda_0 but %s needs %d; recompute it with `specl2 eigen MESH -k %d -o FILE`",
+                 path, have, why, need, need);
+    } else {
+        snprintf(err->message, sizeof(err->message),
+                 "%s has %zu vertices, so at most %zu eigenfunctions beyond lambda_0 (vertices - 2), "
+                 "but %s needs %d; %s",
+                 path, nv, have, why, need, advice ? advice : dflt);
+    }
+    return false;
+}
+
 sl2_status
 read_surface_eig(const char *path, const sl2_mesh_opts *mo, sl2_mesh **m, sl2_eigen **e, sl2_error *err)
 {
@@ -225,13 +251,7 @@ shape_load(shape *s, const char *path, const sl2_mesh_opts *mo, int need_k, cons
         if (st != SL2_OK) {
             return st;
         }
-        if ((int)sl2_eigen_count(s->eigen) - 1 < need_k) {
-            sl2_error_clear(err);
-            err->code = SL2_EINVAL;
-            snprintf(err->where, sizeof(err->where), "%s", path);
-            snprintf(err->message, sizeof(err->message),
-                     "%s holds %zu eigenpairs beyond lambda_0 but %s needs %d; recompute it with `specl2 eigen MESH -k %d -o FILE`",
-                     path, sl2_eigen_count(s->eigen) - 1, why, need_k, need_k);
+        if (!eigen_capacity_ok(path, 0, s->eigen, need_k, why, NULL, err)) {
             return SL2_EINVAL;
         }
         return SL2_OK;
@@ -241,17 +261,8 @@ shape_load(shape *s, const char *path, const sl2_mesh_opts *mo, int need_k, cons
     if (st != SL2_OK || need_k <= 0) {
         return st;
     }
-    size_t nv = sl2_mesh_vertex_count(s->mesh);
-    if ((size_t)need_k + 2 > nv) {
-        /* the solver would say "k = ...": name the option that asked */
-        size_t most = nv >= 2 ? nv - 2 : 0;
-        sl2_error_clear(err);
-        err->code = SL2_EINVAL;
-        snprintf(err->where, sizeof(err->where), "%s", path);
-        snprintf(err->message, sizeof(err->message),
-                 "%s has %zu vertices, so at most %zu eigenfunctions beyond lambda_0 (vertices - 2), "
-                 "but %s needs %d; use a value of at most %zu",
-                 path, nv, most, why, need_k, most);
+    /* the solver would say "k = ...": name the option that asked */
+    if (!eigen_capacity_ok(path, sl2_mesh_vertex_count(s->mesh), NULL, need_k, why, NULL, err)) {
         return SL2_EINVAL;
     }
     double t1 = now_s();

@@ -170,6 +170,8 @@ check "nearest with QUERY among the FILES: left out (counted), the same answer" 
     jq -e --slurpfile a "$T/nn" '.left_out == 1 and .candidates == $a[0].candidates and .results == $a[0].results' "$T/nns"
 "$SPECL2" nearest "$T/egg/e1.off" "$T/egg/../egg/e1.off" -k 1 >/dev/null 2>"$T/err"; rc=$?
 ok $([ $rc = 2 ] && grep -q 'every candidate FILE is QUERY itself' "$T/err" && echo 0 || echo 1) "nearest whose only candidate is QUERY (another path to it): exit 2"
+"$SPECL2" matrix "$T/egg/e1.off" "$TDATA/valid/cube_quads.off" -n 8 >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && grep -q "cube_quads.off has 8 vertices, so at most 6 eigenfunctions beyond lambda_0 (vertices - 2), but -n 8 needs 8; use a smaller -n, or leave the file out" "$T/err" && echo 0 || echo 1) "matrix with a mesh too small for -n: one message naming it: $(cat "$T/err")"
 "$SPECL2" nearest "$T/egg/e1.off" -k 2 >/dev/null 2>"$T/err"; rc=$?
 ok $([ $rc = 2 ] && grep -q '^specl2: nearest needs a QUERY and at least one candidate' "$T/err" && echo 0 || echo 1) "nearest without candidates: exit 2"
 "$SPECL2" nearest "$T/egg/e1.off" "$T/egg/e2.off" -k 0 >/dev/null 2>"$T/err"; rc=$?
