@@ -142,6 +142,51 @@ dots_blocks(const double *q, const double *g, int k0, int k1, dots3 *a)
 SL2_INLINE double pt_finish(const double *q, const double *g, const double *gm, int m, double thr2, double d0,
                             double d1, double rr, double *os, double *ot);
 
+/* A triangle is thin when det <= THIN * a c (det = a c - b^2 = a c sin^2
+ * of the angle at p0). Cramer's rule on the normal equations then loses
+ * about ac / det of the digits of the interior point: the numerators
+ * c d0 - b d1 and a d1 - b d0 cancel, and the point moves by that relative
+ * error times the triangle's size, which is also the error of the
+ * distance of a query on or near the triangle. Real embeddings have many
+ * such triangles (tosca_r5k cat0 at m = 4: 17% below det/ac = 1e-4, 0.4%
+ * below 1e-8, so 1e-8 of the size is lost there, where the searches
+ * assume the tolerance 1e-11). Below THIN (at most 2e-13 of the size
+ * lost above it), the interior point comes from thin_interior(). */
+#define THIN 1e-3
+
+/* The interior stationary point of a thin triangle, stably: h = the part
+ * of e1 orthogonal to e0, by two Gram-Schmidt passes with fma (so that
+ * h = e1 - beta e0 holds to one rounding per coordinate, in the plane,
+ * however small h is), then t = (r.h)/(h.h) and s = (d0 - t b)/a from
+ * the first normal equation. An error of t moves the point along h only
+ * (s compensates), by about m eps |r|: the distance of a query on the
+ * triangle comes out at rounding level. False when h vanishes. */
+SL2_INLINE bool
+thin_interior(const double *q, const double *g, int m, double a, double b, double d0, double *os, double *ot)
+{
+    const double beta = b / a;
+    double he = 0.0;
+    for (int k = 0; k < m; k++) {
+        const double *x = g + GP(k);
+        he += fma(-beta, x[4], x[8]) * x[4];
+    }
+    const double gamma = he / a;
+    double hh = 0.0, rh = 0.0;
+    for (int k = 0; k < m; k++) {
+        const double *x = g + GP(k);
+        double h = fma(-gamma, x[4], fma(-beta, x[4], x[8]));
+        hh += h * h;
+        rh += (q[k] - x[0]) * h;
+    }
+    if (!(hh > 0.0)) {
+        return false;
+    }
+    double t = rh / hh;
+    *ot = t;
+    *os = (d0 - t * b) / a;
+    return true;
+}
+
 /* pt_slot from block sums over [0, m & ~3): the remaining coordinates. */
 SL2_INLINE double
 pt_from(const double *q, const double *g, const double *gm, int m, double thr2, const dots3 *a, double *os,
@@ -200,23 +245,27 @@ pt_finish(const double *q, const double *g, const double *gm, int m, double thr2
     }
     double cs[4], ct[4], cf[4];
     int nc = 0;
-    if (det > 0.0) {
+    if (det > THIN * a * c) {
         double s = (c * d0 - b * d1) * idet;
         double t = (a * d1 - b * d0) * idet;
         if (s >= 0.0 && t >= 0.0 && s + t <= 1.0) {
+            /* the global minimum of the quadratic lies in the triangle */
             double f = rr - 2.0 * s * d0 - 2.0 * t * d1 + s * s * a + 2.0 * s * t * b + t * t * c;
-            if (det > 1e-10 * a * c) {
-                /* the global minimum of the quadratic lies in the triangle */
-                if (f - err > thr2) {
-                    return INFINITY;
-                }
-                *os = s;
-                *ot = t;
-                return resid2(q, g, m, s, t);
+            if (f - err > thr2) {
+                return INFINITY;
             }
+            *os = s;
+            *ot = t;
+            return resid2(q, g, m, s, t);
+        }
+    } else if (a > 0.0 && c > 0.0) {
+        /* thin: the interior point, if inside, is one candidate among
+         * the edges' (which are accurate: each a 1-D projection) */
+        double s, t;
+        if (thin_interior(q, g, m, a, b, d0, &s, &t) && s >= 0.0 && t >= 0.0 && s + t <= 1.0) {
             cs[nc] = s;
             ct[nc] = t;
-            cf[nc++] = f;
+            cf[nc++] = rr - 2.0 * s * d0 - 2.0 * t * d1 + s * s * a + 2.0 * s * t * b + t * t * c;
         }
     }
     /* edge p0 p1 (t = 0) */

@@ -258,6 +258,238 @@ test_point_triangle(void)
     tap_ok(bad == 0, "interior, on-surface, vertex and vertex-region cases exact");
 }
 
+/* ------------------------------------------------------- thin triangles
+ *
+ * An embedded triangle is often thin in its first m coordinates (tosca
+ * cat0 at m = 4: 17% have a c - b^2 < 1e-4 a c, 0.4% below 1e-8), and the
+ * searches assume every computed distance is within their tolerance
+ * (1e-11 of the scale) of the true one: otherwise a prefix's value in m
+ * dimensions can exceed its completion's in n, and the branch-and-bound
+ * prunes the winner. The reference: the same candidates (the interior
+ * stationary point, each edge's clamped projection) in extended
+ * precision, each evaluated from its explicit residual. */
+#if defined(__SIZEOF_FLOAT128__)
+typedef __float128 xreal;
+#else
+typedef long double xreal;
+#endif
+
+static xreal
+xtri_f(const double *q, const double *p0, const double *p1, const double *p2, int m, xreal s, xreal t)
+{
+    xreal f = 0;
+    for (int k = 0; k < m; k++) {
+        xreal r = (xreal)q[k] - p0[k] - s * ((xreal)p1[k] - p0[k]) - t * ((xreal)p2[k] - p0[k]);
+        f += r * r;
+    }
+    return f;
+}
+
+static xreal
+xclamp01(xreal x)
+{
+    return x < 0 ? 0 : (x > 1 ? 1 : x);
+}
+
+static double
+xpoint_triangle(const double *q, const double *p0, const double *p1, const double *p2, int m)
+{
+    xreal a = 0, b = 0, c = 0, d0 = 0, d1 = 0, d12 = 0, e12 = 0;
+    for (int k = 0; k < m; k++) {
+        xreal e0 = (xreal)p1[k] - p0[k], e1 = (xreal)p2[k] - p0[k], r = (xreal)q[k] - p0[k];
+        xreal e = (xreal)p2[k] - p1[k], r1 = (xreal)q[k] - p1[k];
+        a += e0 * e0;
+        b += e0 * e1;
+        c += e1 * e1;
+        d0 += r * e0;
+        d1 += r * e1;
+        d12 += r1 * e;
+        e12 += e * e;
+    }
+    xreal best = xtri_f(q, p0, p1, p2, m, 0, 0);
+    xreal det = a * c - b * b;
+    if (det > 0) {
+        xreal s = (c * d0 - b * d1) / det, t = (a * d1 - b * d0) / det;
+        if (s >= 0 && t >= 0 && s + t <= 1) {
+            xreal f = xtri_f(q, p0, p1, p2, m, s, t);
+            best = f < best ? f : best;
+        }
+    }
+    xreal cand[3][2] = {{a > 0 ? xclamp01(d0 / a) : 0, 0}, {0, c > 0 ? xclamp01(d1 / c) : 0}, {0, 0}};
+    xreal u = e12 > 0 ? xclamp01(d12 / e12) : 0;
+    cand[2][0] = 1 - u;
+    cand[2][1] = u;
+    for (int i = 0; i < 3; i++) {
+        xreal f = xtri_f(q, p0, p1, p2, m, cand[i][0], cand[i][1]);
+        best = f < best ? f : best;
+    }
+    return (double)best;
+}
+
+static void
+test_thin_triangles(void)
+{
+    const double widths[] = {1e-2, 1e-3, 1e-5, 1e-7, 1e-9};
+    int bad = 0, total = 0;
+    double worst = 0.0;
+    for (int m = 4; m <= 20; m += 16) {
+        for (size_t wi = 0; wi < sizeof(widths) / sizeof(widths[0]); wi++) {
+            for (int trial = 0; trial < 150; trial++) {
+                /* a needle of length ~2 along u, its apex w off the long
+                 * edge along v (u, v orthonormal); the apex takes each
+                 * of the three slots in turn */
+                double c0[64], u[64], v[64], tri[3][64], q[64];
+                rand_vec(c0, m, 1.0);
+                rand_vec(u, m, 1.0);
+                rand_vec(v, m, 1.0);
+                double uu = 0.0, uv = 0.0, vv = 0.0;
+                for (int k = 0; k < m; k++) {
+                    uu += u[k] * u[k];
+                }
+                for (int k = 0; k < m; k++) {
+                    u[k] /= sqrt(uu);
+                    uv += u[k] * v[k];
+                }
+                for (int k = 0; k < m; k++) {
+                    v[k] -= uv * u[k];
+                    vv += v[k] * v[k];
+                }
+                for (int k = 0; k < m; k++) {
+                    v[k] /= sqrt(vv);
+                }
+                double apex = 0.2 + 0.6 * synth_unif();
+                int ai = trial % 3;
+                for (int k = 0; k < m; k++) {
+                    tri[ai][k] = c0[k] + 2.0 * apex * u[k] + widths[wi] * v[k];
+                    tri[(ai + 1) % 3][k] = c0[k];
+                    tri[(ai + 2) % 3][k] = c0[k] + 2.0 * u[k];
+                }
+                /* a point of the triangle, then a small offset (none for
+                 * a third of the queries: on the triangle) */
+                double bs = synth_unif(), bt = synth_unif();
+                if (bs + bt > 1.0) {
+                    bs = 1.0 - bs;
+                    bt = 1.0 - bt;
+                }
+                double off = trial % 3 == 0 ? 0.0 : (trial % 3 == 1 ? 1e-9 : 1e-4);
+                double dir[64];
+                rand_vec(dir, m, off);
+                for (int k = 0; k < m; k++) {
+                    q[k] = tri[0][k] + bs * (tri[1][k] - tri[0][k]) + bt * (tri[2][k] - tri[0][k]) + dir[k];
+                }
+                double s, t;
+                double f = sl2i_point_triangle(q, tri[0], tri[1], tri[2], m, &s, &t);
+                double fx = xpoint_triangle(q, tri[0], tri[1], tri[2], m);
+                double err = fabs(sqrt(f) - sqrt(fx));
+                double fb = tri_f(q, tri[0], tri[1], tri[2], m, s, t);
+                total++;
+                worst = err > worst ? err : worst;
+                if (!(err <= 1e-13) || !(s >= 0 && t >= 0 && s + t <= 1 + 1e-15) || fabs(fb - f) > 1e-13 * (1 + f)) {
+                    if (bad++ < 5) {
+                        tap_diag("m=%d w=%g apex slot %d offset %g: distance %.17g, extended precision %.17g", m,
+                                 widths[wi], ai, off, sqrt(f), sqrt(fx));
+                    }
+                }
+            }
+        }
+    }
+    tap_ok(bad == 0, "thin triangles (width 1e-2 .. 1e-9 of the length): point-triangle within 1e-13 of an "
+                     "extended-precision reference on %d queries on and near them (worst %.3g)",
+           total, worst);
+}
+
+/* A sliver in the first 4 coordinates that is fat in the 5th, and a
+ * query surface that lies on it: d_5 is ~1e-16 at signs 0, and the
+ * branch-and-bound must not prune signs 0 by its 4-dimensional value
+ * (inflated to ~1e-7 by an inaccurate interior point before the thin
+ * path). Exhaustive search must equal the brute force over all 32 sign
+ * vectors, and a cutoff above the true value must not be reported as
+ * exceeded (a certified bound). */
+static void
+test_sliver_search(void)
+{
+    int bad = 0, badcut = 0;
+    const int n = 5, trials = 200;
+    for (int tr = 0; tr < trials; tr++) {
+        double R[3][3];
+        for (int i = 0; i < 3; i++) {
+            rand_vec(R[i], 3, 1.0);
+            for (int j = 0; j < i; j++) {
+                double d = R[i][0] * R[j][0] + R[i][1] * R[j][1] + R[i][2] * R[j][2];
+                for (int k = 0; k < 3; k++) {
+                    R[i][k] -= d * R[j][k];
+                }
+            }
+            double nn = sqrt(R[i][0] * R[i][0] + R[i][1] * R[i][1] + R[i][2] * R[i][2]);
+            for (int k = 0; k < 3; k++) {
+                R[i][k] /= nn;
+            }
+        }
+        const double w = tr % 2 ? 1e-5 : 1e-7;
+        const double loc[3][3] = {{0, 0, 0}, {1, 0, 0}, {0.5, w, 0}};
+        double B[3 * 5], A[4 * 5];
+        for (int v = 0; v < 3; v++) {
+            for (int k = 0; k < 3; k++) {
+                B[v * 5 + k] = loc[v][0] * R[0][k] + loc[v][1] * R[1][k] + loc[v][2] * R[2][k];
+            }
+            B[v * 5 + 3] = 1e-8 * synth_sym();
+            B[v * 5 + 4] = v == 2 ? 0.5 : 0.0;
+        }
+        memcpy(A, B, sizeof(B));
+        double s = 0.2 + 0.25 * synth_unif(), t = 0.2 + 0.25 * synth_unif();
+        for (int k = 0; k < 5; k++) {
+            A[15 + k] = B[k] + s * (B[5 + k] - B[k]) + t * (B[10 + k] - B[k]);
+        }
+        const int32_t fb[3] = {0, 1, 2}, fa[9] = {0, 1, 3, 1, 2, 3, 2, 0, 3};
+        const double wa[4] = {0.01, 0.01, 0.01, 0.97}, wb[3] = {1, 1, 1};
+        sl2_embed *ea = NULL, *eb = NULL;
+        sl2_error err;
+        sl2_error_clear(&err);
+        if (sl2_embed_from_arrays(4, 5, A, 3, fa, wa, &ea, &err) != SL2_OK ||
+            sl2_embed_from_arrays(3, 5, B, 1, fb, wb, &eb, &err) != SL2_OK) {
+            tap_ok(false, "sliver embeddings: %s", err.message);
+            sl2_embed_destroy(ea);
+            return;
+        }
+        double best = INFINITY;
+        uint64_t bg = 0;
+        for (uint64_t g = 0; g < 32; g++) {
+            double ab, ba;
+            sl2_distance_signed(ea, eb, n, g, 1, &ab, &ba, &err);
+            if (fmax(ab, ba) < best) {
+                best = fmax(ab, ba);
+                bg = g;
+            }
+        }
+        sl2_distance_opts o;
+        sl2_distance_opts_init(&o);
+        o.n = n;
+        o.n0 = 4;
+        o.method = SL2_SEARCH_EXHAUSTIVE;
+        o.threads = 1;
+        sl2_distance_result r;
+        sl2_status st = sl2_distance(ea, eb, &o, &r, &err);
+        if (st != SL2_OK || r.signs != bg || r.distance != best) {
+            if (bad++ < 3) {
+                tap_diag("trial %d: brute force d_5 = %.3g at signs %llx, exhaustive %.3g at %llx", tr, best,
+                         (unsigned long long)bg, r.distance, (unsigned long long)r.signs);
+            }
+        }
+        o.cutoff = 1e-9;
+        st = sl2_distance(ea, eb, &o, &r, &err);
+        if (st != SL2_OK || (best <= 1e-9 && r.above_cutoff)) {
+            badcut++;
+        }
+        sl2_embed_destroy(ea);
+        sl2_embed_destroy(eb);
+    }
+    tap_ok(bad == 0, "a sliver whose distance 0 shows only in the last coordinate: exhaustive d_5 equals the "
+                     "brute force over all 32 sign vectors in %d of %d trials",
+           trials - bad, trials);
+    tap_ok(badcut == 0, "and a cutoff of 1e-9 above the true ~1e-16 is never reported as exceeded (%d of %d)",
+           badcut, trials);
+}
+
 /* ------------------------------------------------------ BVH vs brute force */
 
 static void
@@ -1587,6 +1819,8 @@ main(void)
 {
     synth_seed(1);
     test_point_triangle();
+    test_thin_triangles();
+    test_sliver_search();
     test_bvh();
     test_reference();
     test_fbs_reference();
