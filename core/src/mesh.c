@@ -28,6 +28,7 @@ struct sl2_mesh {
     size_t *input_index;  /* nv: compact -> input */
     int64_t *compact;     /* nv_in: input -> compact or -1 */
     size_t *tri_input;    /* nf: triangle number in the (fan-triangulated) input */
+    size_t nt_in;         /* triangles in the fan-triangulated input (>= nf) */
     double area;
     size_t components, edges, boundary_edges, boundary_loops, nonmanifold_edges;
     int genus;
@@ -567,6 +568,7 @@ sl2i_mesh_build(const sl2i_soup *s, const sl2_mesh_opts *opts, sl2_mesh **out, s
     }
     m->nv_in = nv;
     m->nf_in = s->nfaces;
+    m->nt_in = s->nt;
     m->components = ncomp;
     m->format = s->format ? s->format : "arrays";
     m->compact = sl2i_malloc_array(nv ? nv : 1, sizeof(int64_t));
@@ -907,6 +909,36 @@ sl2_mesh_compact_index(const sl2_mesh *m, size_t i)
 }
 
 size_t sl2_mesh_triangle_input_index(const sl2_mesh *m, size_t t) { return m->tri_input[t]; }
+size_t sl2i_mesh_input_triangle_count(const sl2_mesh *m) { return m->nt_in; }
+
+sl2_status
+sl2i_mesh_set_input_numbering(sl2_mesh *m, size_t nf_in, size_t nt_in, const uint64_t *tri_input,
+                              const char *format, const char *name, sl2_error *err)
+{
+    /* the kept triangles in input order: strictly increasing, below nt_in */
+    if (nt_in < m->nf || nf_in > nt_in || (nt_in > 0 && nf_in == 0)) {
+        return SL2_ERR(err, SL2_EFORMAT, name,
+                       "%s is corrupt: it keeps %zu triangles of an input of %zu triangles in %zu faces", name,
+                       m->nf, nt_in, nf_in);
+    }
+    for (size_t t = 0; t < m->nf; t++) {
+        if (tri_input[t] >= nt_in || (t > 0 && tri_input[t] <= tri_input[t - 1])) {
+            return SL2_ERR(err, SL2_EFORMAT, name,
+                           "%s is corrupt: triangle %zu has input number %llu (the input numbers must increase "
+                           "and stay below %zu)",
+                           name, t, (unsigned long long)tri_input[t], nt_in);
+        }
+    }
+    for (size_t t = 0; t < m->nf; t++) {
+        m->tri_input[t] = (size_t)tri_input[t];
+    }
+    m->nf_in = nf_in;
+    m->nt_in = nt_in;
+    if (format) {
+        m->format = format;
+    }
+    return SL2_OK;
+}
 double sl2_mesh_area(const sl2_mesh *m) { return m->area; }
 size_t sl2_mesh_components(const sl2_mesh *m) { return m->components; }
 size_t sl2_mesh_boundary_edges(const sl2_mesh *m) { return m->boundary_edges; }

@@ -56,4 +56,15 @@ sl2_status sl2i_read_any(const char *data, size_t size, const char *name, sl2i_s
 sl2_status sl2i_mesh_build(const sl2i_soup *s, const sl2_mesh_opts *opts, sl2_mesh **out,
                            sl2_error *err);
 
+/* Triangles of the mesh's fan-triangulated input (face_count() plus those
+ * dropped with the other components). */
+size_t sl2i_mesh_input_triangle_count(const sl2_mesh *m);
+/* Give a mesh rebuilt from stored arrays (a spectrum file) the numbering of
+ * its original input: nf_in input faces, nt_in input triangles, and each
+ * kept triangle's input number (strictly increasing, below nt_in: else
+ * SL2_EFORMAT naming `name`). format: the mesh's format name (static), or
+ * NULL to keep it. */
+sl2_status sl2i_mesh_set_input_numbering(sl2_mesh *m, size_t nf_in, size_t nt_in, const uint64_t *tri_input,
+                                         const char *format, const char *name, sl2_error *err);
+
 #endif

@@ -3,9 +3,13 @@
  * The stored mesh is the kept part of the input: every input vertex slot
  * (dropped ones as 0,0,0, which nothing references) and the kept triangles
  * in input numbering. Rebuilding it gives the same compact numbering,
- * because compact order is input order of the referenced vertices. */
+ * because compact order is input order of the referenced vertices; and
+ * (version 2) each kept triangle's number in the input, so that maps to a
+ * surface read from a spectrum file name triangles as its source file
+ * does even when other components were dropped. */
 #define _POSIX_C_SOURCE 200809L
 #include <errno.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -13,9 +17,11 @@
 #include <unistd.h>
 
 #include "sl2/store.h"
+#include "mesh_int.h"
 #include "util.h"
 
-#define HEADER_SIZE 48
+#define HEADER_V1 48 /* version 1: no input triangle numbers */
+#define HEADER_SIZE 64
 
 bool
 sl2_spectrum_sniff(const void *data, size_t size)
@@ -42,18 +48,21 @@ sl2_spectrum_pack(const sl2_mesh *m, const sl2_eigen *e, bool lumped, void **dat
                        "the eigen-system has %zu rows but the mesh has %zu vertices", n,
                        sl2_mesh_vertex_count(m));
     }
-    size_t total = HEADER_SIZE + 8 * (3 * nv_in + 3 * nf + 2 * count) + 8 * n * count;
+    size_t total = HEADER_SIZE + 8 * (3 * nv_in + 4 * nf + 2 * count) + 8 * n * count;
+    size_t nt_in = sl2i_mesh_input_triangle_count(m);
     unsigned char *buf = sl2i_calloc(1, total);
     if (!buf) {
         return SL2_ENOMEM_ERR(err, "the spectrum buffer");
     }
     memcpy(buf, SL2_SPECTRUM_MAGIC, 8);
     sl2i_put_le32(buf + 8, SL2_SPECTRUM_VERSION);
-    sl2i_put_le32(buf + 12, lumped ? 1u : 0u);
+    sl2i_put_le32(buf + 12, (lumped ? 1u : 0u) | (nf < nt_in ? 2u : 0u));
     sl2i_put_le64(buf + 16, nv_in);
     sl2i_put_le64(buf + 24, nf);
     sl2i_put_le64(buf + 32, n);
     sl2i_put_le64(buf + 40, count);
+    sl2i_put_le64(buf + 48, nt_in);
+    sl2i_put_le64(buf + 56, sl2_mesh_input_face_count(m));
     unsigned char *p = buf + HEADER_SIZE;
     const double *pos = sl2_mesh_positions(m);
     /* input slots: kept vertices at their input index, others zero */
@@ -67,6 +76,10 @@ sl2_spectrum_pack(const sl2_mesh *m, const sl2_eigen *e, bool lumped, void **dat
     const int32_t *f = sl2_mesh_faces(m);
     for (size_t t = 0; t < 3 * nf; t++) {
         sl2i_put_le64(p, (uint64_t)sl2_mesh_input_index(m, (size_t)f[t]));
+        p += 8;
+    }
+    for (size_t t = 0; t < nf; t++) {
+        sl2i_put_le64(p, (uint64_t)sl2_mesh_triangle_input_index(m, t));
         p += 8;
     }
     const double *lam = sl2_eigen_values(e), *res = sl2_eigen_residuals(e), *phi = sl2_eigen_vectors(e);
@@ -106,21 +119,23 @@ sl2_spectrum_unpack(const void *data, size_t size, const char *name, sl2_mesh **
     if (!sl2_spectrum_sniff(data, size)) {
         return SL2_ERR(err, SL2_EFORMAT, name, "%s is not a specl2 spectrum file (bad magic); write one with `specl2 eigen MESH -o FILE`", name);
     }
-    if (size < HEADER_SIZE) {
+    uint32_t version = size >= 12 ? sl2i_get_le32(b + 8) : 0;
+    size_t hsize = version == 1 ? HEADER_V1 : HEADER_SIZE;
+    if (size < hsize) {
         return SL2_ERR(err, SL2_EFORMAT, name,
                        "%s is a truncated specl2 spectrum file: %zu bytes, shorter than its %d-byte header; write it again with `specl2 eigen MESH -o FILE`",
-                       name, size, (int)HEADER_SIZE);
+                       name, size, (int)hsize);
     }
-    uint32_t version = sl2i_get_le32(b + 8);
-    if (version != SL2_SPECTRUM_VERSION) {
-        return SL2_ERR(err, SL2_EFORMAT, name, "%s has spectrum format version %u but this specl2 reads version %u; recompute it with `specl2 eigen`", name, version, SL2_SPECTRUM_VERSION);
+    if (version != 1 && version != SL2_SPECTRUM_VERSION) {
+        return SL2_ERR(err, SL2_EFORMAT, name, "%s has spectrum format version %u but this specl2 reads versions 1 and %u; recompute it with `specl2 eigen`", name, version, SL2_SPECTRUM_VERSION);
     }
     uint64_t nv_in = sl2i_get_le64(b + 16), nf = sl2i_get_le64(b + 24), n = sl2i_get_le64(b + 32), count = sl2i_get_le64(b + 40);
+    uint64_t nt_in = version == 1 ? nf : sl2i_get_le64(b + 48), nf_in = version == 1 ? nf : sl2i_get_le64(b + 56);
     /* every count is bounded by the bytes present before any multiplication can overflow */
-    uint64_t avail = (size - HEADER_SIZE) / 8;
-    if (nv_in > avail / 3 || nf > avail / 3 || count > avail || n > avail ||
+    uint64_t avail = (size - hsize) / 8, tri_words = version == 1 ? 3 : 4;
+    if (nv_in > avail / 3 || nf > avail / 4 || count > avail || n > avail ||
         (count && n > avail / count) ||
-        3 * nv_in + 3 * nf + 2 * count + n * count != avail || (size - HEADER_SIZE) % 8) {
+        3 * nv_in + tri_words * nf + 2 * count + n * count != avail || (size - hsize) % 8) {
         return SL2_ERR(err, SL2_EFORMAT, name,
                        "%s is truncated or corrupt: its header describes %llu input vertices, %llu triangles and %llu x %llu eigenvectors, which does not match its %zu bytes",
                        name, (unsigned long long)nv_in, (unsigned long long)nf,
@@ -132,16 +147,25 @@ sl2_spectrum_unpack(const void *data, size_t size, const char *name, sl2_mesh **
     double *lam = sl2i_malloc_array(count, sizeof(double));
     double *res = sl2i_malloc_array(count, sizeof(double));
     double *phi = sl2i_malloc_array(n * count, sizeof(double));
-    if (!xyz || !tri || !lam || !res || !phi) {
+    uint64_t *tin = sl2i_malloc_array(nf ? nf : 1, sizeof(uint64_t));
+    if (!xyz || !tri || !lam || !res || !phi || !tin) {
         st = SL2_ENOMEM_ERR(err, "a spectrum");
         goto done;
     }
-    const unsigned char *p = b + HEADER_SIZE;
+    const unsigned char *p = b + hsize;
     for (uint64_t i = 0; i < 3 * nv_in; i++, p += 8) {
         xyz[i] = sl2i_get_lef64(p);
     }
     for (uint64_t i = 0; i < 3 * nf; i++, p += 8) {
         tri[i] = (int64_t)sl2i_get_le64(p);
+    }
+    for (uint64_t i = 0; i < nf; i++) {
+        if (version == 1) {
+            tin[i] = i;
+        } else {
+            tin[i] = sl2i_get_le64(p);
+            p += 8;
+        }
     }
     for (uint64_t i = 0; i < count; i++, p += 8) {
         lam[i] = sl2i_get_lef64(p);
@@ -160,6 +184,18 @@ sl2_spectrum_unpack(const void *data, size_t size, const char *name, sl2_mesh **
         st = SL2_ERR(err, SL2_EFORMAT, name, "%s is corrupt: its mesh has %zu vertices but its eigenvectors %llu rows", name, sl2_mesh_vertex_count(*mout), (unsigned long long)n);
         goto done;
     }
+    if ((st = sl2i_mesh_set_input_numbering(*mout, (size_t)nf_in, (size_t)nt_in, tin, "spectrum", name, err)) !=
+        SL2_OK) {
+        goto done;
+    }
+    for (uint64_t i = 0; i < n * count; i++) {
+        if (!isfinite(phi[i])) {
+            st = SL2_ERR(err, SL2_EFORMAT, name,
+                         "%s is corrupt: eigenvector %llu is not finite at vertex %llu; recompute it with `specl2 eigen`",
+                         name, (unsigned long long)(i / n), (unsigned long long)(i % n));
+            goto done;
+        }
+    }
     st = sl2_eigen_from_arrays(n, count, lam, phi, res, eout, err);
 done:
     if (st != SL2_OK) {
@@ -173,6 +209,7 @@ done:
     sl2i_free(lam);
     sl2i_free(res);
     sl2i_free(phi);
+    sl2i_free(tin);
     return st;
 }
 
