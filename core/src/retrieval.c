@@ -288,7 +288,8 @@ sl2_shapedna_distance(const double *a, const double *b, int m, sl2_shapedna_weig
 /* ------------------------------------------------------------ k-nearest */
 
 /* Tolerance for "a computed value is below its bound": bounds computed by a
- * different code path (d_m, pivots) may differ from the truth by rounding. */
+ * different code path (d_m, pivots) may differ from the truth by rounding,
+ * up to BOUND_RTOL times the larger of 1 and the value. */
 #define BOUND_RTOL 1e-9
 
 /* (d, i) < (e, j) lexicographically */
@@ -328,9 +329,13 @@ sl2_knn_pruned(size_t count, const double *lower, size_t k, sl2_knn_exact_fn exa
     for (size_t t = 0; t < count; t++) {
         double lb = order[t].d;
         size_t x = order[t].i;
-        /* Every later candidate y has (lb_y, y) >= (lb, x) and f(y) >= lb_y,
-         * so once the k-th best is strictly before (lb, x) none can enter. */
-        if (found == k && before(value[k - 1], index[k - 1], lb, x)) {
+        /* Every later candidate y has lb_y >= lb and f(y) >= lb_y less the
+         * rounding a valid bound may carry (the allowance the check below
+         * enforces), so once lb exceeds the k-th best by more than that,
+         * none can enter. (Stopping at lb > the k-th best, without the
+         * allowance, returned a wrong top k for bounds the check accepts:
+         * values 0.1 + 3e-10 and 0.1, bounds 0 and 0.1 + 5e-10.) */
+        if (found == k && lb > value[k - 1] + BOUND_RTOL * fmax(1.0, fabs(value[k - 1]))) {
             break;
         }
         double v = NAN;

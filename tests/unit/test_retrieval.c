@@ -479,6 +479,17 @@ test_knn_edges(void)
     tap_ok(sl2_knn_pruned(6, lb, 9, exact_table, (void *)vals, idx, val, &res, &err) == SL2_OK &&
                res.found == 6 && res.computed == 6 && idx[5] == 5,
            "k > count returns every candidate in order");
+    /* a bound above its value by less than the rounding allowance (1e-9)
+     * is valid, and must not stop the search: candidate 1 (0.1, bound
+     * 0.1 + 5e-10) beats candidate 0 (0.1 + 3e-10) */
+    {
+        const double v2[2] = {0.1 + 3e-10, 0.1}, lb2[2] = {0, 0.1 + 5e-10};
+        sl2_error_clear(&err);
+        sl2_status st2 = sl2_knn_pruned(2, lb2, 1, exact_table, (void *)v2, idx, val, &res, &err);
+        tap_ok(st2 == SL2_OK && idx[0] == 1 && res.computed == 2,
+               "a bound within the rounding allowance above the k-th value does not stop the search (top %zu, %zu computed)",
+               idx[0], res.computed);
+    }
     /* an invalid bound (above the exact value) is detected */
     const double badlb[6] = {0, 0, 9, 0, 0, 0};
     sl2_error_clear(&err);

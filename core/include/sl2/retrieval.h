@@ -60,9 +60,11 @@
  *         pivot bounds are NOT proven valid for d_n^ex or FBS_n: use them
  *         only where an approximate answer is acceptable (the daemon does
  *         not use them); sl2_knn_pivot_bounds() only does the arithmetic.
- *     A computed value below its lower bound (beyond rounding, 1e-9
- *     relative) proves the bound invalid: the search then fails with
- *     SL2_EINVAL instead of returning a possibly wrong answer.
+ *     A bound may exceed the exact value by rounding, up to 1e-9 times
+ *     the larger of 1 and the value: the searches stop only once a bound
+ *     exceeds the k-th best value by more than that, and a computed value
+ *     below its bound by more proves the bound invalid: the search then
+ *     fails with SL2_EINVAL instead of returning a possibly wrong answer.
  *
  * Thread safety: every function is reentrant and starts no threads.
  * Matrices are row-major N x N doubles.
@@ -168,7 +170,7 @@ sl2_status sl2_knn_pruned(size_t count, const double *lower, size_t k, sl2_knn_e
  * level == levels returns f(q, x) itself. The search repeatedly takes the
  * candidate with the smallest current bound (ties: lower index) and
  * computes its next level; it stops when that bound exceeds the k-th best
- * exact value beyond rounding (1e-9 relative), so no remaining candidate
+ * exact value beyond rounding (see above), so no remaining candidate
  * can enter the top k. The answer is exactly the top k of f (ties: lower
  * index), the same as sl2_knn_pruned() with every bound precomputed.
  * lower: count initial bounds (NULL: none); start: count next levels
