@@ -20,7 +20,9 @@ info:
     --scope read|write|admin`), uploads, deletes and jobs need
     `Authorization: Bearer TOKEN` with scope write or admin; reads stay open
     unless `auth_reads = yes` (then read, write or admin). /v1/health is
-    always open.
+    always open. The token is checked when the headers are in, before the
+    body is read: a request without one gets 401/403 (not `100 Continue`)
+    and need not send its body.
   license:
     name: MIT
 servers:

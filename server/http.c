@@ -4,13 +4,15 @@
  * epoll on Linux; config http_threads threads) and MHD_ALLOW_SUSPEND_RESUME.
  *
  * The access handler is entered several times per request (MHD's contract):
- *  1. first call (*con_cls == NULL): allocate the request, match the route;
- *     a Content-Length over max_body_bytes is answered 413 at once;
+ *  1. first call (*con_cls == NULL): allocate the request, match the route,
+ *     authorise; an unknown route (404/405), a missing token (401/403) and
+ *     a Content-Length over max_body_bytes (413) are answered at once,
+ *     before any body byte is accepted (so no "100 Continue");
  *  2. upload calls: append the raw body (no post processor: a mesh sent by
  *     `curl --data-binary` arrives as application/x-www-form-urlencoded and
  *     is still just bytes); past the limit (a chunked body has no
  *     Content-Length) the rest is read and dropped, and the answer is 413;
- *  3. final call (*upload_data_size == 0): authorise, run the handler, queue
+ *  3. final call (*upload_data_size == 0): run the handler, queue
  *     the reply.
  * A handler that needs numerics calls http_defer(): the connection is
  * suspended while the pool lock is held, the task is queued, and the worker
@@ -545,12 +547,24 @@ body_reserve(size_t more)
 }
 
 static void
-dispatch(req *r)
+reply_too_big(req *r)
+{
+    http_error(r, 413, "payload_too_large", "body",
+               "the request body is over max_body_bytes = %zu bytes", g_cfg.max_body_bytes);
+}
+
+/* The answers that need no body byte, given at the first call (headers in):
+ * an unknown path (404) or method (405), a missing or insufficient token
+ * (401/403), a declared body over max_body_bytes (413). Answering before
+ * the body means no "100 Continue" and no upload: a client without a token
+ * hears 401 before it sends 256 MB. true when answered. */
+static bool
+answer_before_body(req *r)
 {
     if (r->route == -1) {
         http_error(r, 404, "not_found", r->path, "no such endpoint: %s %.200s (see schema/openapi.yaml)",
                    r->method, r->path);
-        return;
+        return true;
     }
     if (r->route == -2) {
         char allow[96] = "";
@@ -565,11 +579,25 @@ dispatch(req *r)
         http_add_header(r, "Allow", allow);
         http_error(r, 405, "method_not_allowed", r->method, "%s is not allowed on %.200s; use %s",
                    r->method, r->path, allow);
-        return;
+        return true;
+    }
+    if (!authorise(r)) {
+        return true;
     }
     if (r->too_big) {
-        http_error(r, 413, "payload_too_large", "body",
-                   "the request body is over max_body_bytes = %zu bytes", g_cfg.max_body_bytes);
+        reply_too_big(r);
+        return true;
+    }
+    return false;
+}
+
+/* The final call (the body is in), or a body found past a limit while it
+ * is read: 413, 503, or the route's handler. */
+static void
+dispatch(req *r)
+{
+    if (r->too_big) {
+        reply_too_big(r);
         return;
     }
     if (r->busy) {
@@ -579,9 +607,6 @@ dispatch(req *r)
                    "retry later",
                    g_cfg.max_bodies_bytes >> 20);
         http_reply_err(r, &e);
-        return;
-    }
-    if (!authorise(r)) {
         return;
     }
     g_routes[r->route].fn(r);
@@ -612,10 +637,9 @@ on_request(void *cls, struct MHD_Connection *conn, const char *url, const char *
         route_request(r);
         const char *cl = MHD_lookup_connection_value(conn, MHD_HEADER_KIND, "Content-Length");
         unsigned long long clen = cl ? strtoull(cl, NULL, 10) : 0;
-        if (clen > g_cfg.max_body_bytes) {
-            r->too_big = true;
-            dispatch(r); /* 413 (or 404/405) without reading the body */
-            return queue_reply(r);
+        r->too_big = clen > g_cfg.max_body_bytes;
+        if (answer_before_body(r)) {
+            return queue_reply(r); /* without reading the body */
         }
         if (clen > 0) {
             /* the whole body's buffer, reserved up front */

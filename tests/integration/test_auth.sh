@@ -35,6 +35,26 @@ expect_error 403 forbidden "read token cannot upload"
 upload "$(data classic/bob_small.off)" "" -H "Authorization: Bearer $W"
 is "$STATUS" 202 "write token uploads"
 B=$(jbody .id)
+# the token is checked when the headers arrive, before any body byte: no
+# "100 Continue" and nothing uploaded, so a client without a token does not
+# send its whole body to hear 401
+head -c 3000000 /dev/zero >"$T/zeros"
+UP=$(curl -s -m 20 -o "$T/body" -D "$T/hdrs" -H 'Expect: 100-continue' -w '%{http_code} %{size_upload}' \
+    --data-binary "@$T/zeros" "$URL/v1/shapes")
+STATUS=${UP% *}
+expect_error 401 unauthorized "Expect: 100-continue without a token"
+is "${UP#* }" 0 "... and curl uploaded no body byte"
+check "... and heard no 100 Continue" bash -c "! grep -qi '^HTTP/1.1 100' '$T/hdrs'"
+upload "$(data classic/bob_small.off)" "" -H "Authorization: Bearer $R"
+expect_error 403 forbidden "403 before the body too"
+# a declared 256 MB body that never comes: the 401 comes at once
+python3 - "$PORT" >"$T/raw" <<'PY2'
+import socket, sys
+s = socket.create_connection(('127.0.0.1', int(sys.argv[1])), timeout=5)
+s.sendall(b'POST /v1/shapes HTTP/1.1\r\nHost: x\r\nContent-Length: 268435455\r\n\r\n')
+print(s.recv(4096).decode('latin-1').split('\r\n')[0])
+PY2
+is "$(cat "$T/raw")" "HTTP/1.1 401 Unauthorized" "a declared body that is not sent: 401 when the headers are in"
 req DELETE "/v1/shapes/$B"
 expect_error 401 unauthorized "delete without a token"
 req DELETE "/v1/shapes/$B" -H "Authorization: Bearer $R"
