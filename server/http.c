@@ -78,6 +78,7 @@ struct req {
     char args[MAX_ARGS][160];
     char *body;
     size_t len, cap;
+    size_t declared; /* Content-Length (0: none or chunked) */
     size_t dropped; /* bytes read and dropped past max_body_bytes */
     bool too_big;
     bool busy; /* its body would pass max_bodies_mb: 503 */
@@ -519,8 +520,9 @@ authorise(req *r)
     return true;
 }
 
-/* Bytes of request bodies held in memory (buffer capacities), over all
- * requests, against max_bodies_bytes. */
+/* Bytes of request bodies held in memory (buffer capacities, grown as the
+ * bytes arrive: at most twice what a request has sent, or its
+ * Content-Length + 1), over all requests, against max_bodies_bytes. */
 static atomic_size_t g_body_bytes;
 
 static void
@@ -641,22 +643,15 @@ on_request(void *cls, struct MHD_Connection *conn, const char *url, const char *
         if (answer_before_body(r)) {
             return queue_reply(r); /* without reading the body */
         }
-        if (clen > 0) {
-            /* the whole body's buffer, reserved up front */
-            if (!body_reserve((size_t)clen + 1)) {
-                r->busy = true;
-                dispatch(r); /* 503 without reading the body */
-                return queue_reply(r);
-            }
-            char *b = malloc((size_t)clen + 1);
-            if (!b) {
-                atomic_fetch_sub(&g_body_bytes, (size_t)clen + 1);
-                r->busy = true;
-                dispatch(r);
-                return queue_reply(r);
-            }
-            r->body = b;
-            r->cap = (size_t)clen + 1;
+        /* The budget is reserved as the bytes arrive, not for the declared
+         * length: a connection that declares a body and sends nothing (or
+         * stalls) holds only what it sent, until connection_timeout_s
+         * closes it. A declared body that could never fit is 503 at once. */
+        r->declared = (size_t)clen;
+        if (clen > 0 && (size_t)clen + 1 > g_cfg.max_bodies_bytes) {
+            r->busy = true;
+            dispatch(r); /* 503 without reading the body */
+            return queue_reply(r);
         }
         return MHD_YES;
     }
@@ -698,6 +693,9 @@ on_request(void *cls, struct MHD_Connection *conn, const char *url, const char *
             size_t cap = r->cap ? r->cap : 4096;
             while (cap < r->len + n + 1) {
                 cap *= 2;
+            }
+            if (r->declared >= r->len + n && cap > r->declared + 1) {
+                cap = r->declared + 1; /* all it can need (MHD stops at Content-Length) */
             }
             if (!body_reserve(cap - r->cap)) {
                 r->busy = true;

@@ -107,6 +107,28 @@ req POST /v1/shapes -H "Transfer-Encoding: chunked" --data-binary "@$T/big_comme
 expect_error 503 overloaded "the same body chunked (no Content-Length: found while it is read)"
 req POST /v1/shapes --data-binary "@$(data classic/bob_small.off)"
 is "$STATUS" 202 "a small body still fits"
+# the budget is taken as body bytes arrive, not for a declared length:
+# connections that declare 900 kB each (under max_bodies_mb = 1) and send
+# nothing do not make other bodies wait
+python3 - "$PORT" "$T/held" <<'PY' &
+import socket, sys, time
+ss = []
+for i in range(4):
+    s = socket.create_connection(('127.0.0.1', int(sys.argv[1])), timeout=5)
+    s.sendall(b'POST /v1/shapes HTTP/1.1\r\nHost: x\r\nContent-Length: 900000\r\n\r\n')
+    ss.append(s)
+open(sys.argv[2], 'w').write('held\n')
+time.sleep(4)
+PY
+HELD=$!
+for i in $(seq 1 100); do [ -s "$T/held" ] && break; sleep 0.05; done
+sleep 0.3
+req POST /v1/shapes --data-binary "@$(data classic/bunny_small.off)"
+is "$STATUS" 202 "4 header-only connections declaring 900 kB: a small upload still fits"
+req POST /v1/distance -d '{"b":"00"}'
+expect_error 400 missing_field "... and a small JSON body is read and answered"
+kill "$HELD" 2>/dev/null
+wait "$HELD" 2>/dev/null
 python3 - "$PORT" <<'PY' >"$T/flood.out" 2>&1
 import socket, sys, time
 ss = []
