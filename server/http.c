@@ -19,7 +19,8 @@
  * that runs it replies and resumes the connection; MHD then enters the
  * handler once more and the reply is queued (step 3 again, req->resumed).
  * A suspended connection cannot see its client go away, which is why every
- * request carries a deadline (config request_timeout_s) that the worker's
+ * request carries a deadline (config request_timeout_s, from the end of its
+ * body) that the worker's
  * progress callback enforces. The NOTIFY_COMPLETED callback frees the request
  * whatever the outcome.
  *
@@ -630,7 +631,6 @@ on_request(void *cls, struct MHD_Connection *conn, const char *url, const char *
         *con_cls = r;
         r->conn = conn;
         r->t0 = now_s();
-        r->deadline = r->t0 + g_cfg.request_timeout_s;
         snprintf(r->method, sizeof r->method, "%s", method);
         snprintf(r->path, sizeof r->path, "%s", url);
         uint64_t n = atomic_fetch_add(&g_req_counter, 1) + 1;
@@ -721,6 +721,9 @@ on_request(void *cls, struct MHD_Connection *conn, const char *url, const char *
     if (r->resumed) {
         return queue_reply(r);
     }
+    /* the deadline starts when the request is in: a slow upload is bounded
+     * by connection_timeout_s between its bytes, not by request_timeout_s */
+    r->deadline = now_s() + g_cfg.request_timeout_s;
     dispatch(r);
     if (r->pending) {
         return MHD_YES; /* suspended; the worker replies and resumes */

@@ -146,4 +146,32 @@ is "$STATUS" 200 "the daemon answers at once after the flood"
 check "libmicrohttpd's messages are rate-limited (at most a few lines for 80 refusals)" \
     test "$(grep -c libmicrohttpd "$T/stderr")" -le 4
 check "clean stop" stop_daemon
+
+# request_timeout_s starts when the body is in: a mesh body to /v1/nearest
+# sent in two parts 2 s apart (under connection_timeout_s, over the 1 s
+# deadline) is answered, not 504
+write_conf "request_timeout_s=1" "connection_timeout_s=10"
+start_daemon
+upload "$(data analytic/icosphere_80faces.off)"
+A=$(jbody .id)
+wait_status "$A" ready 30
+ok $? "a shape to search"
+python3 - "$PORT" "$(data analytic/icosphere_80faces.off)" >"$T/slow" <<'PY'
+import socket, sys, time
+body = open(sys.argv[2], 'rb').read()
+s = socket.create_connection(('127.0.0.1', int(sys.argv[1])), timeout=20)
+s.sendall(b'POST /v1/nearest?k=1&n=4 HTTP/1.1\r\nHost: x\r\nConnection: close\r\n'
+          b'Content-Length: %d\r\n\r\n' % len(body) + body[:len(body) // 2])
+time.sleep(2)
+s.sendall(body[len(body) // 2:])
+out = b''
+while True:
+    d = s.recv(65536)
+    if not d:
+        break
+    out += d
+print(out.split(b'\r\n')[0].decode('latin-1'))
+PY
+is "$(cat "$T/slow")" "HTTP/1.1 200 OK" "a body sent in two parts 2 s apart, deadline 1 s: 200"
+check "clean stop" stop_daemon
 done_testing
