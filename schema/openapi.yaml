@@ -16,6 +16,11 @@ info:
     memory, stopping; with `Retry-After`), 504 (deadline passed), 500 only
     for bugs (details in the server log under the request id).
 
+    URLs are routed from their raw bytes: `%00` (a NUL byte) in the path
+    is 400 `bad_request`, in a query parameter 400 `bad_parameter` naming
+    it; `%2F` is part of a path segment, never a separator (so
+    `/v1/shapes%2FID` is 404); other escapes are decoded.
+
     Authentication: once a token exists (`specl2d token create --db FILE
     --scope read|write|admin`), uploads, deletes and jobs need
     `Authorization: Bearer TOKEN` with scope write or admin; reads stay open

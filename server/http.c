@@ -4,10 +4,11 @@
  * epoll on Linux; config http_threads threads) and MHD_ALLOW_SUSPEND_RESUME.
  *
  * The access handler is entered several times per request (MHD's contract):
- *  1. first call (*con_cls == NULL): allocate the request, match the route,
- *     authorise; an unknown route (404/405), a missing token (401/403) and
- *     a Content-Length over max_body_bytes (413) are answered at once,
- *     before any body byte is accepted (so no "100 Continue");
+ *  1. first call (!req->started; on_uri made the req from the raw URI):
+ *     match the route, authorise; a bad path (400), an unknown route
+ *     (404/405), a missing token (401/403), a query parameter holding %00
+ *     (400) and a Content-Length over max_body_bytes (413) are answered at
+ *     once, before any body byte is accepted (so no "100 Continue");
  *  2. upload calls: append the raw body (no post processor: a mesh sent by
  *     `curl --data-binary` arrives as application/x-www-form-urlencoded and
  *     is still just bytes); past the limit (a chunked body has no
@@ -75,7 +76,9 @@ struct req {
     struct MHD_Connection *conn;
     int route;                 /* index in g_routes, -1 none, -2 path known but not method */
     char method[16];
-    char path[1024];
+    char path[1024];   /* decoded, except %2F (see path_decode) */
+    bool nul_in_path;  /* the raw path held %00 */
+    bool started;      /* the access handler's first call is done */
     char args[MAX_ARGS][160];
     char *body;
     size_t len, cap;
@@ -549,6 +552,81 @@ body_reserve(size_t more)
     return true;
 }
 
+static int
+hexval(char c)
+{
+    return c >= '0' && c <= '9' ? c - '0'
+         : c >= 'a' && c <= 'f' ? c - 'a' + 10
+         : c >= 'A' && c <= 'F' ? c - 'A' + 10
+                                : -1;
+}
+
+/* The request path from the raw URI (up to '?'), percent-decoded except
+ * that %2F stays as it is: an encoded slash is part of a segment, never a
+ * separator (libmicrohttpd decodes it, so /v1/shapes%2FID would route as
+ * /v1/shapes/ID). %00 sets nul_in_path (libmicrohttpd's decoded path is a
+ * C string cut at the NUL: DELETE /v1/shapes/ID%00junk deleted ID). */
+static void
+path_decode(req *r, const char *raw)
+{
+    size_t o = 0;
+    for (size_t i = 0; raw[i] && raw[i] != '?' && o + 1 < sizeof r->path; i++) {
+        int hi, lo;
+        if (raw[i] == '%' && (hi = hexval(raw[i + 1])) >= 0 && (lo = hexval(raw[i + 2])) >= 0 &&
+            hi * 16 + lo != '/') {
+            if (hi == 0 && lo == 0) {
+                r->nul_in_path = true;
+            }
+            r->path[o++] = (char)(hi * 16 + lo);
+            i += 2;
+        } else {
+            r->path[o++] = raw[i];
+        }
+    }
+    r->path[o] = '\0';
+}
+
+/* Called by libmicrohttpd with the raw URI, before it decodes it: the req
+ * is made here so that the path is routed from the raw bytes. */
+static void *
+on_uri(void *cls, const char *uri, struct MHD_Connection *conn)
+{
+    (void)cls;
+    req *r = calloc(1, sizeof *r);
+    if (r) {
+        r->conn = conn;
+        path_decode(r, uri);
+    }
+    return r;
+}
+
+static enum MHD_Result
+nul_iter(void *cls, enum MHD_ValueKind kind, const char *key, size_t key_size, const char *value,
+         size_t value_size)
+{
+    (void)kind;
+    if (strlen(key) != key_size || (value && strlen(value) != value_size)) {
+        *(const char **)cls = key;
+        return MHD_NO;
+    }
+    return MHD_YES;
+}
+
+/* A query parameter holding %00: libmicrohttpd's value is a C string cut at
+ * it (?name=%00x stored an empty name). true when answered 400. */
+static bool
+query_nul(req *r)
+{
+    const char *bad = NULL;
+    MHD_get_connection_values_n(r->conn, MHD_GET_ARGUMENT_KIND, nul_iter, &bad);
+    if (bad) {
+        http_error(r, 400, "bad_parameter", bad,
+                   "query parameter '%.64s' holds %%00 (a NUL byte); no parameter takes one", bad);
+        return true;
+    }
+    return false;
+}
+
 static void
 reply_too_big(req *r)
 {
@@ -564,6 +642,12 @@ reply_too_big(req *r)
 static bool
 answer_before_body(req *r)
 {
+    if (r->nul_in_path) {
+        http_error(r, 400, "bad_request", "path",
+                   "the path holds %%00 (a NUL byte), which no URL of this API has; "
+                   "percent-encode ids and names correctly");
+        return true;
+    }
     if (r->route == -1) {
         http_error(r, 404, "not_found", r->path, "no such endpoint: %s %.200s (see schema/openapi.yaml)",
                    r->method, r->path);
@@ -584,7 +668,7 @@ answer_before_body(req *r)
                    r->method, r->path, allow);
         return true;
     }
-    if (!authorise(r)) {
+    if (!authorise(r) || query_nul(r)) {
         return true;
     }
     if (r->too_big) {
@@ -622,17 +706,15 @@ on_request(void *cls, struct MHD_Connection *conn, const char *url, const char *
 {
     (void)cls;
     (void)version;
+    (void)url; /* decoded by libmicrohttpd; r->path is ours (on_uri) */
     req *r = *con_cls;
     if (!r) {
-        r = calloc(1, sizeof *r);
-        if (!r) {
-            return MHD_NO;
-        }
-        *con_cls = r;
-        r->conn = conn;
+        return MHD_NO; /* on_uri found no memory */
+    }
+    if (!r->started) {
+        r->started = true;
         r->t0 = now_s();
         snprintf(r->method, sizeof r->method, "%s", method);
-        snprintf(r->path, sizeof r->path, "%s", url);
         uint64_t n = atomic_fetch_add(&g_req_counter, 1) + 1;
         snprintf(r->request_id, sizeof r->request_id, "%08x%08llx", g_req_prefix,
                  (unsigned long long)n);
@@ -846,6 +928,7 @@ http_start(char *msg, size_t msglen)
         MHD_OPTION_PER_IP_CONNECTION_LIMIT, (unsigned)g_cfg.max_connections_per_ip,
         MHD_OPTION_CONNECTION_MEMORY_LIMIT, (size_t)(128 * 1024),
         MHD_OPTION_NOTIFY_COMPLETED, on_completed, NULL,
+        MHD_OPTION_URI_LOG_CALLBACK, on_uri, NULL,
         MHD_OPTION_END);
     if (!g_daemon) {
         snprintf(msg, msglen, "cannot listen on %s:%d (in use? permission?)", g_cfg.listen_addr,
