@@ -16,6 +16,10 @@ info:
     memory, stopping; with `Retry-After`), 504 (deadline passed), 500 only
     for bugs (details in the server log under the request id).
 
+    HEAD works wherever GET does (the same status and headers, no body).
+    OPTIONS of a known path answers 204 with `Allow` (no token needed);
+    the `Allow` of a 405 lists the same methods, HEAD and OPTIONS included.
+
     URLs are routed from their raw bytes: `%00` (a NUL byte) in the path
     is 400 `bad_request`, in a query parameter 400 `bad_parameter` naming
     it; `%2F` is part of a path segment, never a separator (so

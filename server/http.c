@@ -74,7 +74,7 @@ const int g_route_count = (int)(sizeof g_routes / sizeof g_routes[0]);
 
 struct req {
     struct MHD_Connection *conn;
-    int route;                 /* index in g_routes, -1 none, -2 path known but not method */
+    int route; /* index in g_routes; -1 no such path, -2 known path but not method, -3 OPTIONS */
     char method[16];
     char path[1024];   /* decoded, except %2F (see path_decode) */
     bool nul_in_path;  /* the raw path held %00 */
@@ -143,21 +143,41 @@ match(const char *pattern, const char *path, char args[MAX_ARGS][160])
     return *p == '\0' && *s == '\0';
 }
 
+/* HEAD is routed as GET (libmicrohttpd sends the headers of the GET answer,
+ * Content-Length included, without its body); OPTIONS of a known path is -3. */
 static void
 route_request(req *r)
 {
     bool path_known = false;
+    const char *m = strcmp(r->method, "HEAD") == 0 ? "GET" : r->method;
     for (int i = 0; i < g_route_count; i++) {
         if (match(g_routes[i].pattern, r->path, NULL)) {
             path_known = true;
-            if (strcmp(g_routes[i].method, r->method) == 0) {
+            if (strcmp(g_routes[i].method, m) == 0) {
                 match(g_routes[i].pattern, r->path, r->args);
                 r->route = i;
                 return;
             }
         }
     }
-    r->route = path_known ? -2 : -1;
+    r->route = !path_known ? -1 : strcmp(r->method, "OPTIONS") == 0 ? -3 : -2;
+}
+
+/* The Allow header of a known path: its routes' methods, HEAD beside GET,
+ * and OPTIONS. */
+static void
+add_allow(req *r, char allow[128])
+{
+    allow[0] = '\0';
+    for (int i = 0; i < g_route_count; i++) {
+        if (match(g_routes[i].pattern, r->path, NULL)) {
+            bool get = strcmp(g_routes[i].method, "GET") == 0;
+            snprintf(allow + strlen(allow), 128 - strlen(allow), "%s%s",
+                     g_routes[i].method, get ? ", HEAD, " : ", ");
+        }
+    }
+    strncat(allow, "OPTIONS", 128 - strlen(allow) - 1);
+    http_add_header(r, "Allow", allow);
 }
 
 /* ---- accessors ---- */
@@ -396,7 +416,9 @@ queue_reply(req *r)
         return MHD_NO;
     }
     r->rbody = NULL; /* MHD frees it */
-    MHD_add_response_header(resp, "Content-Type", r->rtype);
+    if (r->status != 204) {
+        MHD_add_response_header(resp, "Content-Type", r->rtype);
+    }
     MHD_add_response_header(resp, "X-Request-Id", r->request_id);
     for (int i = 0; i < r->nheaders; i++) {
         MHD_add_response_header(resp, r->hname[i], r->hval[i]);
@@ -653,17 +675,14 @@ answer_before_body(req *r)
                    r->method, r->path);
         return true;
     }
+    char allow[128];
+    if (r->route == -3) {
+        add_allow(r, allow); /* OPTIONS: open, like the 405 that says the same */
+        http_reply(r, 204, NULL, NULL, 0);
+        return true;
+    }
     if (r->route == -2) {
-        char allow[96] = "";
-        for (int i = 0; i < g_route_count; i++) {
-            if (match(g_routes[i].pattern, r->path, NULL)) {
-                if (allow[0]) {
-                    strncat(allow, ", ", sizeof allow - strlen(allow) - 1);
-                }
-                strncat(allow, g_routes[i].method, sizeof allow - strlen(allow) - 1);
-            }
-        }
-        http_add_header(r, "Allow", allow);
+        add_allow(r, allow);
         http_error(r, 405, "method_not_allowed", r->method, "%s is not allowed on %.200s; use %s",
                    r->method, r->path, allow);
         return true;

@@ -80,6 +80,10 @@ req GET /v1/shapes
 expect_error 401 unauthorized "auth_reads: list needs a token"
 req GET /v1/shapes -H "Authorization: Bearer $R"
 is "$STATUS" 200 "auth_reads: read token reads"
+is "$(curl -s -m 10 -I -o /dev/null -w '%{http_code}' "$URL/v1/shapes")" 401 "auth_reads: HEAD needs a token as GET does"
+is "$(curl -s -m 10 -I -o /dev/null -w '%{http_code}' -H "Authorization: Bearer $R" "$URL/v1/shapes")" 200 \
+    "auth_reads: HEAD with a read token"
+is "$(curl -s -m 10 -X OPTIONS -o /dev/null -w '%{http_code}' "$URL/v1/shapes")" 204 "auth_reads: OPTIONS is open"
 req GET /v1/shapes -H "Authorization: Bearer $W"
 is "$STATUS" 200 "auth_reads: write token reads too"
 req POST /v1/distance -d "{\"a\":\"$A\",\"b\":\"$A\",\"n\":4}"

@@ -23,10 +23,38 @@ req GET /v1/shapes/
 expect_error 404 not_found "trailing slash"
 req PUT /v1/shapes
 expect_error 405 method_not_allowed "PUT /v1/shapes"
-is "$(header Allow)" "POST, GET" "Allow lists the methods"
+is "$(header Allow)" "POST, GET, HEAD, OPTIONS" "Allow lists the methods, HEAD and OPTIONS"
 req POST /v1/health
 expect_error 405 method_not_allowed "POST /v1/health"
-is "$(header Allow)" "GET" "Allow: GET"
+is "$(header Allow)" "GET, HEAD, OPTIONS" "Allow: GET, HEAD, OPTIONS"
+# HEAD wherever GET works: GET's status and headers, no body
+head_req() { # head_req PATH: HEAD; sets STATUS and $T/hdrs
+    STATUS=$(curl -s -m 10 -I -o /dev/null -D "$T/hdrs" -w '%{http_code}' "$URL$1")
+}
+req GET /v1/health
+GLEN=$(header Content-Length)
+head_req /v1/health
+is "$STATUS" 200 "HEAD /v1/health: 200"
+is "$(header Content-Length)" "$GLEN" "... with GET's Content-Length"
+is "$(header Content-Type)" application/json "... and Content-Type"
+BYTES=$(curl -s -m 10 -I "$URL/v1/health" -w '%{size_download}' -o /dev/null)
+is "$BYTES" 0 "... and no body"
+head_req /v1/shapes
+is "$STATUS" 200 "HEAD /v1/shapes: 200"
+head_req /metrics
+is "$STATUS" 200 "HEAD /metrics: 200"
+head_req /v1/shapes/0000000000000000000000000000000000000000000000000000000000000000
+is "$STATUS" 404 "HEAD of an unknown shape: 404, as GET"
+head_req /v1/distance
+is "$STATUS" 405 "HEAD of a POST-only path: 405"
+is "$(header Allow)" "POST, OPTIONS" "... Allow: POST, OPTIONS"
+# OPTIONS: 204 and Allow, no body
+STATUS=$(curl -s -m 10 -X OPTIONS -o "$T/body" -D "$T/hdrs" -w '%{http_code}' "$URL/v1/shapes/0123")
+is "$STATUS" 204 "OPTIONS /v1/shapes/ID: 204"
+is "$(header Allow)" "GET, HEAD, DELETE, PATCH, OPTIONS" "... Allow: GET, HEAD, DELETE, PATCH, OPTIONS"
+is "$(wc -c <"$T/body")" 0 "... no body"
+req OPTIONS /v1/nope
+expect_error 404 not_found "OPTIONS of an unknown path: 404"
 req PATCH /v1/jobs/0123456789abcdef0123456789abcdef
 expect_error 405 method_not_allowed "PATCH a job"
 
@@ -81,10 +109,10 @@ expect_error 404 not_found "malformed job id"
 req GET /metrics
 is "$STATUS" 200 "metrics 200"
 check "metrics content type is Prometheus text" grep -q "^text/plain; version=0.0.4" <<<"$(header Content-Type)"
-check "requests counted by route and status" grep -q '^specl2d_requests_total{route="/v1/health",method="GET",status="200"} 2$' "$T/body"
+check "requests counted by route and status (HEADs with their GET)" grep -q '^specl2d_requests_total{route="/v1/health",method="GET",status="200"} 5$' "$T/body"
 check "405s counted as method_not_allowed, not unmatched" grep -q '^specl2d_requests_total{route="method_not_allowed",method="any",status="405"} [1-9]' "$T/body"
 check "404s of unknown paths counted as unmatched" grep -q '^specl2d_requests_total{route="unmatched",method="any",status="404"} [1-9]' "$T/body"
-check "latency histogram" grep -q '^specl2d_request_duration_seconds_bucket{route="/v1/health",method="GET",le="+Inf"} 2$' "$T/body"
+check "latency histogram" grep -q '^specl2d_request_duration_seconds_bucket{route="/v1/health",method="GET",le="+Inf"} 5$' "$T/body"
 check "queue depth" grep -q '^specl2d_queue_depth 0$' "$T/body"
 check "shapes stored" grep -q '^specl2d_shapes{status="ready"} 0$' "$T/body"
 check "distance cache counter" grep -q '^specl2d_distance_cache_hits_total 0$' "$T/body"

@@ -165,7 +165,7 @@ req POST "/v1/sulci?n=3" -d '{}'
 expect_error 400 unknown_parameter "a query parameter"
 req GET /v1/sulci
 expect_error 405 method_not_allowed "GET /v1/sulci"
-is "$(header Allow)" POST "  Allow: POST"
+is "$(header Allow)" "POST, OPTIONS" "  Allow: POST, OPTIONS"
 
 # shapes still computing or queued: 409 naming them (and the field). Each
 # request follows the upload of a fresh 10,242-vertex surface at once (its
