@@ -20,6 +20,11 @@ info:
     OPTIONS of a known path answers 204 with `Allow` (no token needed);
     the `Allow` of a 405 lists the same methods, HEAD and OPTIONS included.
 
+    An integer in a JSON body past 64 bits is checked by its field like
+    any other value (400 `bad_parameter` naming the field and its range;
+    a number field such as `cutoff` takes it as a number), not refused as
+    bad JSON.
+
     URLs are routed from their raw bytes: `%00` (a NUL byte) in the path
     is 400 `bad_request`, in a query parameter 400 `bad_parameter` naming
     it; `%2F` is part of a path segment, never a separator (so
@@ -158,7 +163,7 @@ components:
         n: {type: integer, minimum: 1, maximum: 64, default: 20, description: 'embedding dimension, <= k_max and max_n'}
         n0: {type: integer, minimum: 1, default: 4, description: 'FBS band width, <= n (exhaustive: n)'}
         method: {type: string, enum: [fbs, exhaustive], default: fbs}
-        cutoff: {type: number, nullable: true, default: null, description: 'decide against this value: a result <= cutoff is the same answer as without it; one proven above it ends the search early and answers `above_cutoff: true` with `distance` a certified lower bound (> cutoff) and `signs`, `ab`, `ba` null; such a bound is never cached. A cached value is answered as it is.'}
+        cutoff: {type: number, nullable: true, default: null, minimum: 0, description: 'a distance, so >= 0 (a negative one is 400 bad_parameter); decide against this value: a result <= cutoff is the same answer as without it; one proven above it ends the search early and answers `above_cutoff: true` with `distance` a certified lower bound (> cutoff) and `signs`, `ab`, `ba` null; such a bound is never cached. A cached value is answered as it is.'}
     Distance:
       type: object
       required: [a, b, n, n0, method, distance, signs, ab, ba, cached, timings]

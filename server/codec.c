@@ -13,6 +13,52 @@
 
 #include "specl2d.h"
 
+/* jansson refuses an integer past 64 bits ("too big integer"), which made
+ * {"n": 9223372036854775808} a bad_json without a field name. Each such
+ * integer is given again as a real (its digits + "e0") so that the field's
+ * own check answers: codec_int() with the field and its range, codec_real()
+ * with its value. NULL when the body has another error (then the first
+ * error, at its true position, is the one reported). */
+static json_t *
+parse_big_ints(const char *body, size_t len)
+{
+    char *text = malloc(len + 1);
+    if (!text) {
+        return NULL;
+    }
+    memcpy(text, body, len);
+    json_t *j = NULL;
+    json_error_t je;
+    for (int i = 0; i < 64; i++) {
+        j = json_loadb(text, len, JSON_REJECT_DUPLICATES, &je);
+        if (j || json_error_code(&je) != json_error_numeric_overflow) {
+            break;
+        }
+        /* je.position is the end of the number; an integer's digits follow
+         * nothing but an optional '-' */
+        size_t end = (size_t)je.position, b = end;
+        while (b > 0 && text[b - 1] >= '0' && text[b - 1] <= '9') {
+            b--;
+        }
+        if (b > 0 && text[b - 1] == '-') {
+            b--;
+        }
+        if (end > len || b == end || (b > 0 && strchr(".eE+", text[b - 1]))) {
+            break; /* a real that overflows a double: left to bad_json */
+        }
+        char *t = realloc(text, len + 3);
+        if (!t) {
+            break;
+        }
+        text = t;
+        memmove(text + end + 2, text + end, len - end);
+        memcpy(text + end, "e0", 2);
+        len += 2;
+    }
+    free(text);
+    return j;
+}
+
 json_t *
 codec_parse_object(const char *body, size_t len, const char *const *allowed, apierr *e)
 {
@@ -26,6 +72,9 @@ codec_parse_object(const char *body, size_t len, const char *const *allowed, api
     }
     json_error_t je;
     json_t *j = json_loadb(body ? body : "", len, JSON_REJECT_DUPLICATES, &je);
+    if (!j && json_error_code(&je) == json_error_numeric_overflow) {
+        j = parse_big_ints(body, len);
+    }
     if (!j) {
         char where[64];
         snprintf(where, sizeof where, "body: line %d column %d", je.line, je.column);
@@ -72,6 +121,13 @@ codec_int(json_t *o, const char *key, long def, long lo, long hi, long *out, api
         *out = def;
         return 0;
     }
+    double big = json_is_real(v) ? json_real_value(v) : 0;
+    if (fabs(big) >= 0x1p63 && big == floor(big)) {
+        /* an integer past 64 bits (parse_big_ints) */
+        apierr_set(e, 400, "bad_parameter", key, "%s = %.*g is out of range [%ld, %ld]", key,
+                   fabs(big) < 1e21 ? 21 : 3, big, lo, hi);
+        return -1;
+    }
     if (!json_is_integer(v)) {
         apierr_set(e, 400, "bad_parameter", key, "%s must be an integer in [%ld, %ld]", key, lo,
                    hi);
@@ -100,6 +156,9 @@ codec_real(json_t *o, const char *key, double def, double lo, bool lo_open, doub
     if (!json_is_number(v) || !(lo_open ? x > lo : x >= lo) || !(x <= hi)) {
         if (lo == -INFINITY && hi == INFINITY) {
             apierr_set(e, 400, "bad_parameter", key, "%s must be a number or null", key);
+        } else if (hi == INFINITY) {
+            apierr_set(e, 400, "bad_parameter", key, "%s must be a number %s %g, not %s", key,
+                       lo_open ? ">" : ">=", lo, json_is_number(v) ? "less" : "a non-number");
         } else {
             apierr_set(e, 400, "bad_parameter", key, "%s must be a number in %s%g, %g]%s", key,
                        lo_open ? "(" : "[", lo, hi, json_is_number(v) ? "" : ", not a non-number");

@@ -481,8 +481,9 @@ route_distance(req *r)
     params *p = calloc(1, sizeof *p);
     if (!o || !p || parse_id(o, "a", p->a, true, &e) != 0 || parse_id(o, "b", p->b, true, &e) != 0 ||
         parse_nm(o, 20, p, &e) != 0 ||
-        /* "cutoff": none when absent (JSON has no NaN or infinity) */
-        codec_real(o, "cutoff", INFINITY, -INFINITY, false, INFINITY, &p->cutoff, &e) != 0) {
+        /* "cutoff": none when absent (JSON has no NaN or infinity); a
+         * distance, so not negative */
+        codec_real(o, "cutoff", INFINITY, 0, false, INFINITY, &p->cutoff, &e) != 0) {
         if (o && !p) {
             apierr_set(&e, 503, "out_of_memory", "", "out of memory; retry later");
         }

@@ -94,6 +94,23 @@ dist "$C" "$D" 8 "\"cutoff\":$DCD"
 check "cutoff = the value: the cached value itself, above_cutoff false" jq -e --slurpfile f "$T/cd.json" '.above_cutoff == false and .distance == $f[0].distance and .signs == $f[0].signs and .cached == true' "$T/body"
 dist "$C" "$D" 8 "\"cutoff\":\"high\""
 expect_error 400 bad_parameter "cutoff as a string"
+dist "$C" "$D" 8 '"cutoff":-1'
+expect_error 400 bad_parameter "a negative cutoff"
+is "$(jbody .error.message)" "cutoff must be a number >= 0, not less" "... says what it must be"
+dist "$C" "$D" 8 '"cutoff":18446744073709551616'
+is "$STATUS" 200 "cutoff past 64-bit integers: a number like any other (200)"
+check "... and the exact value, below it" jq -e --slurpfile f "$T/cd.json" '.above_cutoff == false and .distance == $f[0].distance' "$T/body"
+# integers past 64 bits: the field and its range, not jansson's bad_json
+dist "$A" "$B" 9223372036854775808
+expect_error 400 bad_parameter "n = 2^63"
+is "$(jbody .error.where)" n "... where: n"
+is "$(jbody .error.message)" "n = 9223372036854775808 is out of range [1, 20]" "... with its range"
+dist "$A" "$B" 4 '"n0":-99999999999999999999'
+expect_error 400 bad_parameter "n0 = -1e20"
+is "$(jbody .error.message)" "n0 = -100000000000000000000 is out of range [1, 4]" "... names n0 and its range"
+dist "$A" "$B" 99999999999999999999 '"n0":'
+expect_error 400 bad_json "a big integer in a body that is not JSON: bad_json"
+check "... at the place of the first error" grep -q "too big integer" <<<"$(jbody .error.message)"
 dist "$C" "$D" 8 "\"cutoff\":$HALF"
 check "cutoff below a cached value: the exact cached value" jq -e --slurpfile f "$T/cd.json" '.distance == $f[0].distance and .above_cutoff == false and .cached == true' "$T/body"
 
