@@ -99,11 +99,18 @@ components:
                 unknown_field, unknown_parameter, missing_field,
                 bad_parameter, empty_body, bad_format, unauthorized,
                 forbidden, not_found, method_not_allowed, shape_not_ready,
-                shape_failed, job_finished, payload_too_large,
-                limit_exceeded, job_too_large, unsupported_media_type,
-                mesh_invalid, numerical_failure, no_convergence,
+                shape_failed, job_finished, job_not_done, too_few_shapes,
+                unlabelled, payload_too_large, limit_exceeded,
+                job_too_large, unsupported_media_type, mesh_invalid,
+                numerical_failure, no_convergence, invalid_argument,
                 overloaded, out_of_memory, unavailable, shutting_down,
-                deadline_exceeded, internal_error
+                deadline_exceeded, internal_error. The library's own codes
+                pass through as they are (server/errors.c): invalid_argument
+                (400), bad_format (400), mesh_invalid (422), limit_exceeded
+                (413), numerical_failure (422), no_convergence (422),
+                out_of_memory (503); its io_error and internal_error are
+                answered 500 internal_error and its canceled 504
+                deadline_exceeded.
             message: {type: string, description: one sentence for a person}
             where: {type: string, description: 'the place: "body:12", "face 7", a field or parameter; "" if none'}
             request_id: {type: string}
@@ -160,9 +167,9 @@ components:
       properties:
         a: {type: string, description: shape id}
         b: {type: string, description: shape id; the signs apply to its eigenfunctions}
-        n: {type: integer, minimum: 1, maximum: 64, default: 20, description: 'embedding dimension, <= k_max and max_n'}
-        n0: {type: integer, minimum: 1, default: 4, description: 'FBS band width, <= n (exhaustive: n)'}
-        method: {type: string, enum: [fbs, exhaustive], default: fbs}
+        n: {type: integer, minimum: 1, maximum: 64, default: 20, description: 'embedding dimension, 1 <= n <= min(k_max, max_n) and the eigenpairs both shapes hold; method exhaustive needs n <= 16'}
+        n0: {type: integer, minimum: 1, maximum: 16, default: 4, description: 'FBS band width, 1 <= n0 <= min(n, 16); with method exhaustive it is checked, then ignored (the band is all n)'}
+        method: {type: string, enum: [fbs, exhaustive], default: fbs, description: 'exhaustive tries all 2^n sign vectors: n <= 16'}
         cutoff: {type: number, nullable: true, default: null, minimum: 0, description: 'a distance, so >= 0 (a negative one is 400 bad_parameter); decide against this value: a result <= cutoff is the same answer as without it; one proven above it ends the search early and answers `above_cutoff: true` with `distance` a certified lower bound (> cutoff) and `signs`, `ab`, `ba` null; such a bound is never cached. A cached value is answered as it is.'}
     Distance:
       type: object
@@ -194,9 +201,9 @@ components:
       additionalProperties: false
       properties:
         shape: {type: string}
-        k: {type: integer, minimum: 1, default: 5}
-        n: {type: integer, default: 20}
-        n0: {type: integer, default: 4}
+        k: {type: integer, minimum: 1, default: 5, description: 'results, 1 <= k <= max_results (configuration, default 100)'}
+        n: {type: integer, minimum: 1, maximum: 64, default: 20, description: 'as in DistanceRequest: <= min(k_max, max_n); exhaustive: <= 16'}
+        n0: {type: integer, minimum: 1, maximum: 16, default: 4, description: 'as in DistanceRequest: <= min(n, 16); ignored (after the check) with method exhaustive'}
         method: {type: string, enum: [fbs, exhaustive], default: fbs}
         label: {type: string, description: only shapes with this label}
         prune:
@@ -258,8 +265,8 @@ components:
       properties:
         source: {type: string}
         target: {type: string}
-        n: {type: integer, default: 30}
-        n0: {type: integer, default: 4}
+        n: {type: integer, minimum: 1, maximum: 64, default: 30, description: 'as in DistanceRequest: <= min(k_max, max_n) and both shapes'' eigenpairs; exhaustive: <= 16'}
+        n0: {type: integer, minimum: 1, maximum: 16, default: 4, description: 'as in DistanceRequest: <= min(n, 16); ignored (after the check) with method exhaustive'}
         method: {type: string, enum: [fbs, exhaustive], default: fbs}
     Map:
       type: object
@@ -367,8 +374,8 @@ components:
         type: {type: string, enum: [matrix]}
         shapes: {type: array, items: {type: string}, minItems: 2}
         label: {type: string}
-        n: {type: integer, default: 20}
-        n0: {type: integer, default: 4}
+        n: {type: integer, minimum: 1, maximum: 64, default: 20, description: 'as in DistanceRequest: <= min(k_max, max_n); exhaustive: <= 16'}
+        n0: {type: integer, minimum: 1, maximum: 16, default: 4, description: 'as in DistanceRequest: <= min(n, 16); ignored (after the check) with method exhaustive'}
         method: {type: string, enum: [fbs, exhaustive], default: fbs}
     Job:
       type: object
@@ -486,7 +493,7 @@ paths:
                 type: object
                 properties:
                   shapes: {type: array, items: {$ref: '#/components/schemas/Shape'}}
-                  count: {type: integer}
+                  count: {type: integer, description: 'items on this page (not the total: follow next_cursor for more)'}
                   next_cursor: {type: string, nullable: true}
         default: {$ref: '#/components/responses/Error'}
   /v1/shapes/{id}:
@@ -639,9 +646,9 @@ paths:
         retry continues where it stopped (for whole collections, a matrix
         job is the better tool).
       parameters:
-        - {name: k, in: query, schema: {type: integer}}
-        - {name: n, in: query, schema: {type: integer}}
-        - {name: n0, in: query, schema: {type: integer}}
+        - {name: k, in: query, description: 'as in NearestRequest (1 <= k <= max_results)', schema: {type: integer, minimum: 1}}
+        - {name: n, in: query, description: as in NearestRequest, schema: {type: integer, minimum: 1, maximum: 64}}
+        - {name: n0, in: query, description: as in NearestRequest, schema: {type: integer, minimum: 1, maximum: 16}}
         - {name: method, in: query, schema: {type: string}}
         - {name: label, in: query, schema: {type: string}}
         - {name: prune, in: query, schema: {type: boolean, default: true}}
@@ -701,7 +708,8 @@ paths:
         default: {$ref: '#/components/responses/Error'}
     get:
       tags: [jobs]
-      summary: list jobs, newest first (summaries without ids and matrix)
+      summary: list jobs, newest first (summaries without the result's ids and matrix)
+      description: Each job as GET /v1/jobs/{id} gives it but without the result (no `ids`, no `matrix`); its `params` are included, with `params.shapes`, the shape ids the job covers.
       parameters:
         - {name: status, in: query, schema: {type: string, enum: [queued, running, done, failed, canceled]}}
         - {name: limit, in: query, schema: {type: integer, minimum: 1, maximum: 1000, default: 100}}
@@ -715,7 +723,7 @@ paths:
                 type: object
                 properties:
                   jobs: {type: array, items: {$ref: '#/components/schemas/Job'}}
-                  count: {type: integer}
+                  count: {type: integer, description: 'items on this page (not the total: follow next_cursor for more)'}
                   next_cursor: {type: string, nullable: true}
         default: {$ref: '#/components/responses/Error'}
   /v1/jobs/{id}:

@@ -2,6 +2,7 @@
 """schema/openapi.yaml: valid YAML with the OpenAPI 3 structure, every
 $ref resolves, every operation answers with responses, and the documented
 paths and methods are exactly the daemon's route table (server/http.c)."""
+import glob
 import re
 import sys
 
@@ -86,5 +87,17 @@ ok(routes == documented, 'documented operations = route table' +
 
 err = doc['components']['schemas']['Error']['properties']['error']
 ok(sorted(err['required']) == ['code', 'message', 'request_id', 'where'], 'error envelope fields')
+# every code the daemon answers is in Error.code's list: the literals of
+# server/*.c and the library's codes that apierr_from_sl2() passes through
+codes = set()
+for f in glob.glob(root + '/server/*.c'):
+    codes |= set(re.findall(r'(?:http_error|apierr_set)\([^,;]+,\s*\d+,\s*"([a-z_]+)"', open(f).read()))
+core = open(root + '/core/src/util.c').read()
+core = core[core.index('sl2_status_name'):]
+core = core[:core.index('}')]
+codes |= set(re.findall(r'return "([a-z_]+)"', core)) - {'ok', 'unknown', 'io_error', 'canceled'}
+listed = set(re.findall(r'[a-z_]+', err['properties']['code']['description']))
+ok(len(codes) > 20 and codes <= listed, 'every error code the daemon answers is documented (%d)' % len(codes) +
+   ('' if codes <= listed else ': missing %s' % sorted(codes - listed)))
 print('1..%d' % n)
 sys.exit(1 if failed else 0)
