@@ -50,6 +50,7 @@ usage(FILE *f)
             "  --listen ADDR:PORT address to listen on (default 127.0.0.1:8080; port 0 = any free)\n"
             "  --config FILE      settings file (see etc/specl2d.conf)\n"
             "  --port-file FILE   write the port listened on to FILE once listening\n"
+            "  -h, --help         print this help\n"
             "  --version          print the version\n");
 }
 
@@ -207,7 +208,7 @@ main(int argc, char **argv)
     /* pass 1: the config file, so that options override it */
     int c;
     opterr = 0;
-    while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
+    while ((c = getopt_long(argc, argv, "h", opts, NULL)) != -1) {
         if (c == 'c' && config_load_file(&g_cfg, optarg, msg, sizeof msg) != 0) {
             fprintf(stderr, "specl2d: %s\n", msg);
             return 2;
@@ -215,7 +216,7 @@ main(int argc, char **argv)
     }
     optind = 1;
     opterr = 1;
-    while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
+    while ((c = getopt_long(argc, argv, "h", opts, NULL)) != -1) {
         switch (c) {
         case 'd':
             if (config_set(&g_cfg, "db", optarg, msg, sizeof msg) != 0) {

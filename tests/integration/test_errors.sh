@@ -3,6 +3,14 @@
 # 413, 415, 400 (malformed JSON, duplicate keys, unknown fields and query
 # parameters), each in the one error envelope with the request id.
 . "$(dirname "$0")/lib.sh"
+for h in -h --help; do
+    "$SPECL2D" $h >"$T/usage" 2>&1
+    is "$?" 0 "specl2d $h: exit 0"
+    check "specl2d $h: prints the usage" grep -q "^usage: specl2d" "$T/usage"
+done
+"$SPECL2D" -x >/dev/null 2>&1
+is "$?" 2 "specl2d -x: usage error, exit 2"
+
 write_conf "max_body_bytes=200000"
 start_daemon
 
