@@ -25,6 +25,10 @@ info:
     a number field such as `cutoff` takes it as a number), not refused as
     bad JSON.
 
+    A query parameter an endpoint does not take is 400 `unknown_parameter`
+    (except on /v1/health and /metrics, which ignore them all); one given
+    twice (`k=2&k=3`) is 400 `bad_parameter` naming it.
+
     URLs are routed from their raw bytes: `%00` (a NUL byte) in the path
     is 400 `bad_request`, in a query parameter 400 `bad_parameter` naming
     it; `%2F` is part of a path segment, never a separator (so
@@ -410,6 +414,7 @@ paths:
     get:
       tags: [operations]
       summary: liveness, schema version, shape counts, queue depth
+      description: Query parameters are ignored (probes add cache-busting ones).
       responses:
         '200':
           description: ok
@@ -438,7 +443,7 @@ paths:
     get:
       tags: [operations]
       summary: Prometheus text exposition
-      description: requests by route, method and status; latency histograms; queue depth; cache hits; shapes stored by status; shapes with a stored fold (specl2d_folds_stored{n}); eigen-system counters
+      description: query parameters are ignored (scrapers may add cache-busting ones); requests by route, method and status; latency histograms; queue depth; cache hits; shapes stored by status; shapes with a stored fold (specl2d_folds_stored{n}); eigen-system counters
       responses:
         '200':
           description: ok

@@ -225,9 +225,14 @@ http_deadline(const req *r)
     return r->deadline;
 }
 
+#define MAX_QUERY 32 /* parameters compared for repeats (no endpoint takes 10) */
+
 struct qcheck {
     const char *const *allowed;
     const char *bad;
+    const char *repeated;
+    const char *seen[MAX_QUERY];
+    int nseen;
 };
 
 static enum MHD_Result
@@ -236,6 +241,15 @@ query_iter(void *cls, enum MHD_ValueKind kind, const char *key, const char *valu
     (void)kind;
     (void)value;
     struct qcheck *q = cls;
+    for (int i = 0; i < q->nseen; i++) {
+        if (strcmp(q->seen[i], key) == 0) {
+            q->repeated = key; /* libmicrohttpd would give the first one */
+            return MHD_NO;
+        }
+    }
+    if (q->nseen < MAX_QUERY) {
+        q->seen[q->nseen++] = key;
+    }
     for (const char *const *a = q->allowed; *a; a++) {
         if (strcmp(*a, key) == 0) {
             return MHD_YES;
@@ -248,8 +262,13 @@ query_iter(void *cls, enum MHD_ValueKind kind, const char *key, const char *valu
 int
 http_check_query(req *r, const char *const *allowed)
 {
-    struct qcheck q = {allowed, NULL};
+    struct qcheck q = {allowed, NULL, NULL, {NULL}, 0};
     MHD_get_connection_values(r->conn, MHD_GET_ARGUMENT_KIND, query_iter, &q);
+    if (q.repeated) {
+        http_error(r, 400, "bad_parameter", q.repeated,
+                   "query parameter '%.64s' is given more than once; give it once", q.repeated);
+        return -1;
+    }
     if (q.bad) {
         char list[256] = "";
         for (const char *const *a = allowed; *a; a++) {

@@ -1,18 +1,15 @@
-/* server/routes_misc.c: GET /v1/health and GET /metrics. */
+/* server/routes_misc.c: GET /v1/health and GET /metrics. Both ignore query
+ * parameters: probes and scrapers add cache-busting ones (?_=123). */
 #include <stdlib.h>
 #include <string.h>
 
 #include "specl2d.h"
 
-static const char *const no_params[] = {NULL};
 static double g_started;
 
 void
 route_health(req *r)
 {
-    if (http_check_query(r, no_params) != 0) {
-        return;
-    }
     if (g_started == 0) {
         g_started = now_s();
     }
@@ -38,9 +35,6 @@ route_health(req *r)
 void
 route_metrics(req *r)
 {
-    if (http_check_query(r, no_params) != 0) {
-        return;
-    }
     size_t len = 0;
     char *text = metrics_render(db_thread(), &len);
     if (!text) {
