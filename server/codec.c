@@ -78,7 +78,14 @@ codec_parse_object(const char *body, size_t len, const char *const *allowed, api
     if (!j) {
         char where[64];
         snprintf(where, sizeof where, "body: line %d column %d", je.line, je.column);
-        apierr_set(e, 400, "bad_json", where, "the body is not valid JSON: %s", je.text);
+        if (json_error_code(&je) == json_error_null_character) {
+            /* jansson's text names its flag JSON_ALLOW_NUL */
+            apierr_set(e, 400, "bad_json", where,
+                       "a string in the body holds \\u0000 (a NUL byte), which no field takes; "
+                       "remove it");
+        } else {
+            apierr_set(e, 400, "bad_json", where, "the body is not valid JSON: %s", je.text);
+        }
         return NULL;
     }
     if (!json_is_object(j)) {

@@ -77,6 +77,10 @@ is "$STATUS" 200 "daemon fine after 413s"
 req POST /v1/distance -d '{"a": '
 expect_error 400 bad_json "truncated JSON"
 check "JSON error names line and column" grep -q "line 1 column" <<<"$(jbody .error.where)"
+req POST /v1/distance -d '{"a":"x\u0000y","b":"y"}'
+expect_error 400 bad_json "a NUL escape in a JSON string"
+is "$(jbody .error.message)" 'a string in the body holds \u0000 (a NUL byte), which no field takes; remove it' \
+    "... said in user terms (not jansson's JSON_ALLOW_NUL)"
 req POST /v1/distance -d '{"a":"x","a":"y"}'
 expect_error 400 bad_json "duplicate keys"
 req POST /v1/distance -d '{"a":"x","b":"y","nn":3}'
