@@ -65,6 +65,9 @@ sl2_status read_surface_eig(const char *path, const sl2_mesh_opts *mo, sl2_mesh 
  * the error ("-n 20"; NULL: "this command") */
 sl2_status shape_load(shape *s, const char *path, const sl2_mesh_opts *mo, int need_k, const char *why,
                       bool lumped, sl2_error *err);
+/* shape_load()'s second half, for a shape loaded with need_k = 0: the
+ * same eigen-system check or computation */
+sl2_status shape_solve(shape *s, int need_k, const char *why, bool lumped, sl2_error *err);
 void shape_finish(shape *s);
 
 /* commands */

@@ -323,15 +323,23 @@ cmd_geodesic(int argc, char **argv)
     return rc;
 }
 
-/* ------------------------------------------------------------ evaluate-map */
+/* ------------------------------------------------------------ map CSV */
 
+/* A map CSV as `specl2 map` writes it: a header, then a row per input
+ * vertex of the source, `vertex,triangle,w0,w1,w2,nearest_vertex`, or
+ * `vertex,,,,,` for a vertex the map could not place (no face of the
+ * source uses it). Vertices and triangles are numbered as in the files. */
 typedef struct {
-    size_t n_src_in;   /* source input vertices (rows of the map) */
-    int64_t *vertex;   /* per row: source input vertex */
-    int64_t *tri;      /* target input triangle, -1 if none */
-    double *w;         /* 3 per row */
-    int64_t *nearest;  /* target input vertex, -1 if none */
     size_t rows;
+    int64_t *vertex;  /* per row: source input vertex */
+    int64_t *tri;     /* target input triangle, -1 if none */
+    double *w;        /* 3 per row */
+    int64_t *nearest; /* target input vertex, -1 if none */
+    size_t *line;     /* the row's line in the file */
+    /* filled by map_csv_check(): compact vertices and triangles, -1 none */
+    int32_t *csrc;    /* source vertex (when the source mesh is known) */
+    int32_t *ctri;    /* target triangle */
+    int32_t *cnear;   /* target vertex */
 } map_csv;
 
 static void
@@ -341,9 +349,99 @@ map_csv_free(map_csv *mc)
     free(mc->tri);
     free(mc->w);
     free(mc->nearest);
+    free(mc->line);
+    free(mc->csrc);
+    free(mc->ctri);
+    free(mc->cnear);
     memset(mc, 0, sizeof(*mc));
 }
 
+/* the whole of s as a number >= 0 (a vertex or triangle number) */
+static bool
+parse_index(const char *s, int64_t *out)
+{
+    char *end;
+    errno = 0;
+    long long v = strtoll(s, &end, 10);
+    if (errno || end == s || *end || v < 0 || !(*s >= '0' && *s <= '9')) {
+        return false;
+    }
+    *out = v;
+    return true;
+}
+
+/* Tolerances of a barycentric weight: sl2_map writes each in [0, 1] and
+ * their sum 1 to a few ulps (-5.6e-17 and a sum off by 2.2e-16 seen on
+ * fsaverage5 white -> pial). */
+#define MAP_W_TOL 1e-9
+#define MAP_SUM_TOL 1e-6
+
+/* One data row (NUL-terminated, no newline) into row r; prints the error. */
+static bool
+map_csv_row(const char *path, size_t lineno, char *line, map_csv *mc, size_t r)
+{
+    static const char *names[6] = {"vertex", "triangle", "w0", "w1", "w2", "nearest_vertex"};
+    char *f[6];
+    int nf = 0;
+    for (char *p = line;; p++) {
+        if (nf < 6) {
+            f[nf] = p;
+        }
+        nf++;
+        p += strcspn(p, ",");
+        if (!*p) {
+            break;
+        }
+        *p = 0;
+    }
+    if (nf != 6) {
+        fprintf(stderr, "specl2: %s:%zu: %d fields; a map row has 6: vertex,triangle,w0,w1,w2,nearest_vertex\n",
+                path, lineno, nf);
+        return false;
+    }
+    if (!parse_index(f[0], &mc->vertex[r])) {
+        fprintf(stderr, "specl2: %s:%zu: source vertex '%.40s' is not a vertex number (an integer >= 0)\n",
+                path, lineno, f[0]);
+        return false;
+    }
+    mc->line[r] = lineno;
+    if (!*f[1] && !*f[2] && !*f[3] && !*f[4] && !*f[5]) {
+        mc->tri[r] = mc->nearest[r] = -1; /* a source vertex the map could not place */
+        mc->w[3 * r] = mc->w[3 * r + 1] = mc->w[3 * r + 2] = 0;
+        return true;
+    }
+    if (!parse_index(f[1], &mc->tri[r]) || !parse_index(f[5], &mc->nearest[r])) {
+        int bad = parse_index(f[1], &mc->tri[r]) ? 5 : 1;
+        fprintf(stderr, "specl2: %s:%zu: %s '%.40s' is not a %s number (an integer >= 0)\n", path, lineno,
+                names[bad], f[bad], bad == 1 ? "triangle" : "vertex");
+        return false;
+    }
+    double *w = mc->w + 3 * r;
+    for (int k = 0; k < 3; k++) {
+        char *end;
+        w[k] = strtod(f[2 + k], &end);
+        if (end == f[2 + k] || *end || !isfinite(w[k])) {
+            fprintf(stderr, "specl2: %s:%zu: %s '%.40s' is not a finite number\n", path, lineno,
+                    names[2 + k], f[2 + k]);
+            return false;
+        }
+    }
+    double sum = w[0] + w[1] + w[2];
+    if (!(w[0] >= -MAP_W_TOL && w[0] <= 1 + MAP_W_TOL && w[1] >= -MAP_W_TOL && w[1] <= 1 + MAP_W_TOL &&
+          w[2] >= -MAP_W_TOL && w[2] <= 1 + MAP_W_TOL) ||
+        fabs(sum - 1) > MAP_SUM_TOL) {
+        fprintf(stderr,
+                "specl2: %s:%zu: weights %.17g, %.17g, %.17g are not barycentric (each in [0, 1], "
+                "summing to 1)\n",
+                path, lineno, w[0], w[1], w[2]);
+        return false;
+    }
+    return true;
+}
+
+/* Read a map CSV, checking each row on its own (six fields, numbers >= 0,
+ * barycentric weights); map_csv_check() then checks it against the meshes.
+ * Prints the error ("specl2: MAP.csv:LINE: ...") and returns false. */
 static bool
 read_map_csv(const char *path, map_csv *mc)
 {
@@ -353,70 +451,55 @@ read_map_csv(const char *path, map_csv *mc)
         fprintf(stderr, "specl2: %s: cannot open: %s\n", path, strerror(errno));
         return false;
     }
-    char line[1024];
-    if (!fgets(line, sizeof(line), f) ||
-        strncmp(line, "vertex,triangle,w0,w1,w2,nearest_vertex", 39) != 0) {
+    char *line = NULL;
+    size_t lcap = 0;
+    ssize_t len = getline(&line, &lcap, f);
+    if (len < 0 || strncmp(line, "vertex,triangle,w0,w1,w2,nearest_vertex", 39) != 0) {
         fprintf(stderr,
                 "specl2: %s:1: not a map (expected the header vertex,triangle,w0,w1,w2,nearest_vertex "
                 "written by `specl2 map`)\n",
                 path);
+        free(line);
         fclose(f);
         return false;
     }
-    size_t cap = 4096, lineno = 1;
-    mc->vertex = malloc(cap * sizeof(int64_t));
-    mc->tri = malloc(cap * sizeof(int64_t));
-    mc->w = malloc(3 * cap * sizeof(double));
-    mc->nearest = malloc(cap * sizeof(int64_t));
-    bool ok = mc->vertex && mc->tri && mc->w && mc->nearest;
-    while (ok && fgets(line, sizeof(line), f)) {
+    size_t cap = 0, lineno = 1;
+    bool ok = true;
+    while (ok && (len = getline(&line, &lcap, f)) >= 0) {
         lineno++;
-        if (line[0] == '\n' || line[0] == '\r') {
+        while (len > 0 && (line[len - 1] == '\n' || line[len - 1] == '\r')) {
+            line[--len] = 0;
+        }
+        if (len == 0) {
             continue;
         }
         if (mc->rows == cap) {
-            cap *= 2;
-            mc->vertex = realloc(mc->vertex, cap * sizeof(int64_t));
-            mc->tri = realloc(mc->tri, cap * sizeof(int64_t));
-            mc->w = realloc(mc->w, 3 * cap * sizeof(double));
-            mc->nearest = realloc(mc->nearest, cap * sizeof(int64_t));
-            if (!mc->vertex || !mc->tri || !mc->w || !mc->nearest) {
+            cap = cap ? 2 * cap : 4096;
+            int64_t *v = realloc(mc->vertex, cap * sizeof(int64_t));
+            mc->vertex = v ? v : mc->vertex;
+            int64_t *t = realloc(mc->tri, cap * sizeof(int64_t));
+            mc->tri = t ? t : mc->tri;
+            double *w = realloc(mc->w, 3 * cap * sizeof(double));
+            mc->w = w ? w : mc->w;
+            int64_t *nv = realloc(mc->nearest, cap * sizeof(int64_t));
+            mc->nearest = nv ? nv : mc->nearest;
+            size_t *l = realloc(mc->line, cap * sizeof(size_t));
+            mc->line = l ? l : mc->line;
+            if (!v || !t || !w || !nv || !l) {
+                fprintf(stderr, "specl2: out of memory reading %s\n", path);
                 ok = false;
                 break;
             }
         }
-        size_t r = mc->rows;
-        long long v, t, nv;
-        double a, b, cc;
-        if (sscanf(line, "%lld,%lld,%lf,%lf,%lf,%lld", &v, &t, &a, &b, &cc, &nv) == 6) {
-            mc->vertex[r] = v;
-            mc->tri[r] = t;
-            mc->w[3 * r] = a;
-            mc->w[3 * r + 1] = b;
-            mc->w[3 * r + 2] = cc;
-            mc->nearest[r] = nv;
-        } else if (sscanf(line, "%lld,", &v) == 1 && strstr(line, ",,,,,")) {
-            mc->vertex[r] = v; /* a source vertex the map could not place */
-            mc->tri[r] = -1;
-            mc->nearest[r] = -1;
-            mc->w[3 * r] = mc->w[3 * r + 1] = mc->w[3 * r + 2] = 0;
-        } else {
-            fprintf(stderr, "specl2: %s:%zu: expected vertex,triangle,w0,w1,w2,nearest_vertex\n", path,
-                    lineno);
-            ok = false;
-            break;
-        }
-        if (mc->vertex[r] < 0) {
-            fprintf(stderr, "specl2: %s:%zu: negative source vertex\n", path, lineno);
-            ok = false;
-            break;
-        }
-        if ((size_t)mc->vertex[r] + 1 > mc->n_src_in) {
-            mc->n_src_in = (size_t)mc->vertex[r] + 1;
-        }
-        mc->rows++;
+        ok = map_csv_row(path, lineno, line, mc, mc->rows);
+        mc->rows += ok;
     }
+    free(line);
     fclose(f);
+    if (ok && mc->rows == 0) {
+        fprintf(stderr, "specl2: %s: a map header but no rows\n", path);
+        ok = false;
+    }
     if (!ok) {
         map_csv_free(mc);
     }
@@ -444,6 +527,79 @@ triangle_inverse(const sl2_mesh *m, size_t *n_in)
     }
     *n_in = mx;
     return inv;
+}
+
+/* Check a map read by read_map_csv() against its target dst (dst_path)
+ * and, when src is not NULL, its source: every source vertex has one row
+ * (numbered below the source's vertex count, or below the row count when
+ * the source is not known), a row places exactly the vertices on the
+ * source's surface, and triangles and nearest vertices are on the target's
+ * surface. Fills mc->ctri, mc->cnear (and mc->csrc with src). Prints the
+ * error and returns false. */
+static bool
+map_csv_check(const char *path, map_csv *mc, const sl2_mesh *src, const char *src_path,
+              const sl2_mesh *dst, const char *dst_path)
+{
+    size_t rows = mc->rows, nsrc = src ? sl2_mesh_input_vertex_count(src) : rows;
+    size_t ndst = sl2_mesh_input_vertex_count(dst), ntri = 0;
+    size_t *first = calloc(nsrc ? nsrc : 1, sizeof(size_t)); /* line of the vertex's row */
+    int64_t *tinv = triangle_inverse(dst, &ntri);
+    mc->csrc = malloc(rows * sizeof(int32_t));
+    mc->ctri = malloc(rows * sizeof(int32_t));
+    mc->cnear = malloc(rows * sizeof(int32_t));
+    bool ok = first && tinv && mc->csrc && mc->ctri && mc->cnear;
+    if (!ok) {
+        fprintf(stderr, "specl2: out of memory checking %s\n", path);
+    }
+    for (size_t r = 0; ok && r < rows; r++) {
+        int64_t v = mc->vertex[r], t = mc->tri[r], nv = mc->nearest[r];
+        size_t ln = mc->line[r];
+        ok = false;
+        if ((uint64_t)v >= nsrc) {
+            if (src) {
+                fprintf(stderr, "specl2: %s:%zu: source vertex %lld is out of range: %s has %zu vertices\n",
+                        path, ln, (long long)v, src_path, nsrc);
+            } else {
+                fprintf(stderr,
+                        "specl2: %s:%zu: source vertex %lld is out of range: the map has %zu rows, one "
+                        "per source vertex, numbered 0..%zu\n",
+                        path, ln, (long long)v, rows, rows - 1);
+            }
+        } else if (first[v]) {
+            fprintf(stderr, "specl2: %s:%zu: a second row for source vertex %lld (the first is line %zu)\n",
+                    path, ln, (long long)v, first[v]);
+        } else if (src && (sl2_mesh_compact_index(src, (size_t)v) < 0) != (t < 0)) {
+            fprintf(stderr,
+                    t < 0 ? "specl2: %s:%zu: source vertex %lld has no image, but it is on the surface of %s\n"
+                          : "specl2: %s:%zu: source vertex %lld has an image, but it is not on the surface "
+                            "of %s (no face uses it, or it was in a dropped component)\n",
+                    path, ln, (long long)v, src_path);
+        } else if (t >= 0 && ((uint64_t)t >= ntri || tinv[t] < 0)) {
+            fprintf(stderr, "specl2: %s:%zu: triangle %lld is not a triangle of %s (%s)\n", path, ln,
+                    (long long)t, dst_path,
+                    (uint64_t)t >= ntri ? "out of range" : "it was dropped with its component");
+        } else if (t >= 0 && ((uint64_t)nv >= ndst || sl2_mesh_compact_index(dst, (size_t)nv) < 0)) {
+            fprintf(stderr, "specl2: %s:%zu: nearest vertex %lld is not on the surface of %s (%s)\n", path,
+                    ln, (long long)nv, dst_path,
+                    (uint64_t)nv >= ndst ? "out of range" : "no face uses it, or it was in a dropped component");
+        } else {
+            ok = true;
+            first[v] = ln;
+            mc->csrc[r] = src ? (int32_t)sl2_mesh_compact_index(src, (size_t)v) : -1;
+            mc->ctri[r] = t >= 0 ? (int32_t)tinv[t] : -1;
+            mc->cnear[r] = t >= 0 ? (int32_t)sl2_mesh_compact_index(dst, (size_t)nv) : -1;
+        }
+    }
+    if (ok && src && rows != nsrc) {
+        fprintf(stderr,
+                "specl2: %s has %zu rows but %s has %zu vertices (a map has a row per source vertex: "
+                "is %s a map from another mesh?)\n",
+                path, rows, src_path, nsrc, path);
+        ok = false;
+    }
+    free(first);
+    free(tinv);
+    return ok;
 }
 
 /* Truth per source input vertex (target input vertex, -1 unknown), n_src
@@ -570,21 +726,27 @@ cmd_evaluate_map(int argc, char **argv)
         return usage_error("%s needs MAP.csv TARGET --truth TRUTH", "evaluate-map");
     }
     const char *map_path = argv[optind], *tpath = argv[optind + 1];
-    map_csv mc;
-    if (!read_map_csv(map_path, &mc)) {
-        return EXIT_BAD_INPUT;
-    }
     sl2_error err;
     sl2_error_clear(&err);
     sl2_mesh *m = NULL;
     if (read_surface_eig(tpath, &mo, &m, NULL, &err) != SL2_OK) {
-        map_csv_free(&mc);
         return fail(tpath, &err);
     }
+    map_csv mc;
+    if (!read_map_csv(map_path, &mc)) {
+        sl2_mesh_destroy(m);
+        return EXIT_BAD_INPUT;
+    }
     int rc = 0;
-    size_t ns = mc.n_src_in, rows = mc.rows;
-    int64_t *truth_in = read_truth(truth_spec, ns), *sym_in = NULL, *selfsym = NULL;
+    /* complete (map_csv_check): the rows are the source's vertices */
+    size_t ns = mc.rows, rows = mc.rows;
+    int64_t *truth_in = NULL, *sym_in = NULL, *selfsym = NULL;
     size_t nself = 0;
+    if (!map_csv_check(map_path, &mc, NULL, NULL, m, tpath)) {
+        rc = EXIT_BAD_INPUT;
+        goto out0;
+    }
+    truth_in = read_truth(truth_spec, ns);
     if (!truth_in) {
         rc = EXIT_BAD_INPUT;
         goto out0;
@@ -607,15 +769,13 @@ cmd_evaluate_map(int argc, char **argv)
             goto out0;
         }
     }
-    size_t ntri_in = 0;
-    int64_t *tinv = triangle_inverse(m, &ntri_in);
     int32_t *mapped = malloc((rows ? rows : 1) * sizeof(int32_t));
     int32_t *mtri = malloc((rows ? rows : 1) * sizeof(int32_t));
     double *bary = malloc(3 * (rows ? rows : 1) * sizeof(double));
     int32_t *tr = malloc((rows ? rows : 1) * sizeof(int32_t));
     int32_t *st = malloc((rows ? rows : 1) * sizeof(int32_t));
     double *e = malloc((rows ? rows : 1) * sizeof(double)), *es = malloc((rows ? rows : 1) * sizeof(double));
-    if (!tinv || !mapped || !mtri || !bary || !tr || !st || !e || !es) {
+    if (!mapped || !mtri || !bary || !tr || !st || !e || !es) {
         fprintf(stderr, "specl2: out of memory\n");
         rc = EXIT_INTERNAL;
         goto out1;
@@ -642,26 +802,14 @@ cmd_evaluate_map(int argc, char **argv)
             continue;
         }
         used++;
-        char w1[600], w2[600];
-        snprintf(w1, sizeof(w1), "%s: the row for vertex %lld maps to vertex", map_path, (long long)s);
+        char w2[600];
         snprintf(w2, sizeof(w2), "--truth: the true vertex of source vertex %lld is", (long long)s);
-        if (!to_compact(m, tpath, mc.nearest[r], &mapped[r], w1) || !to_compact(m, tpath, tv, &tr[r], w2)) {
+        if (!to_compact(m, tpath, tv, &tr[r], w2)) {
             rc = EXIT_BAD_INPUT;
             goto out1;
         }
-        if (mc.tri[r] < 0 || (size_t)mc.tri[r] >= ntri_in || tinv[mc.tri[r]] < 0) {
-            fprintf(stderr, "specl2: %s: row for vertex %lld names triangle %lld, not a triangle of %s\n",
-                    map_path, (long long)s, (long long)mc.tri[r], tpath);
-            rc = EXIT_BAD_INPUT;
-            goto out1;
-        }
-        if (!isfinite(mc.w[3 * r]) || !isfinite(mc.w[3 * r + 1]) || !isfinite(mc.w[3 * r + 2])) {
-            fprintf(stderr, "specl2: %s: row for vertex %lld has non-finite barycentric weights\n",
-                    map_path, (long long)s);
-            rc = EXIT_BAD_INPUT;
-            goto out1;
-        }
-        mtri[r] = (int32_t)tinv[mc.tri[r]];
+        mapped[r] = mc.cnear[r];
+        mtri[r] = mc.ctri[r];
         memcpy(bary + 3 * r, mc.w + 3 * r, 3 * sizeof(double));
         int64_t sv = -1;
         if (sym_in) {
@@ -749,7 +897,6 @@ cmd_evaluate_map(int argc, char **argv)
         }
     }
 out1:
-    free(tinv);
     free(mapped);
     free(mtri);
     free(bary);
@@ -861,25 +1008,22 @@ cmd_export(int argc, char **argv)
                 rc = fail(src_path, &err);
             } else {
                 size_t ns = sl2_mesh_vertex_count(src);
-                uint8_t *srgb = malloc(3 * ns), *rrgb = malloc(3 * (mc.rows ? mc.rows : 1));
-                int32_t *near = malloc((mc.rows ? mc.rows : 1) * sizeof(int32_t));
-                sl2_color_positions(ns, sl2_mesh_positions(src), srgb);
+                uint8_t *srgb = malloc(3 * ns), *rrgb = malloc(3 * mc.rows);
+                int32_t *near = malloc(mc.rows * sizeof(int32_t));
+                if (!srgb || !rrgb || !near) {
+                    fprintf(stderr, "specl2: out of memory\n");
+                    rc = EXIT_INTERNAL;
+                } else if (!map_csv_check(arg, &mc, src, src_path, s.mesh, path)) {
+                    rc = EXIT_BAD_INPUT;
+                } else {
+                    sl2_color_positions(ns, sl2_mesh_positions(src), srgb);
+                }
                 size_t k = 0;
                 for (size_t r = 0; rc == 0 && r < mc.rows; r++) {
-                    int32_t sc, tc;
-                    if (mc.nearest[r] < 0) {
-                        continue;
+                    if (mc.cnear[r] >= 0) {
+                        memcpy(rrgb + 3 * k, srgb + 3 * (size_t)mc.csrc[r], 3);
+                        near[k++] = mc.cnear[r];
                     }
-                    char w1[600], w2[600];
-                    snprintf(w1, sizeof(w1), "%s row %zu: source vertex", arg, r + 1);
-                    snprintf(w2, sizeof(w2), "%s row %zu: nearest target vertex", arg, r + 1);
-                    if (!to_compact(src, src_path, mc.vertex[r], &sc, w1) ||
-                        !to_compact(s.mesh, path, mc.nearest[r], &tc, w2)) {
-                        rc = EXIT_BAD_INPUT;
-                        break;
-                    }
-                    memcpy(rrgb + 3 * k, srgb + 3 * (size_t)sc, 3);
-                    near[k++] = tc;
                 }
                 if (rc == 0 && sl2_color_map_target(s.mesh, k, near, rrgb, rgb, &err) != SL2_OK) {
                     rc = fail(arg, &err);
@@ -1288,11 +1432,24 @@ cmd_refine_map(int argc, char **argv)
     double t0 = now_s();
     char why[32];
     snprintf(why, sizeof(why), "--k1 %d", k1);
-    if (shape_load(&sa, apath, NULL, k1 - 1, why, false, &err) != SL2_OK) {
+    /* the map is checked against the meshes before their eigen-systems are computed */
+    if (shape_load(&sa, apath, NULL, 0, why, false, &err) != SL2_OK) {
         rc = fail(apath, &err);
         goto done;
     }
-    if (shape_load(&sb, bpath, NULL, k1 - 1, why, false, &err) != SL2_OK) {
+    if (shape_load(&sb, bpath, NULL, 0, why, false, &err) != SL2_OK) {
+        rc = fail(bpath, &err);
+        goto done;
+    }
+    if (!map_csv_check(mpath, &mc, sa.mesh, apath, sb.mesh, bpath)) {
+        rc = EXIT_BAD_INPUT;
+        goto done;
+    }
+    if (shape_solve(&sa, k1 - 1, why, false, &err) != SL2_OK) {
+        rc = fail(apath, &err);
+        goto done;
+    }
+    if (shape_solve(&sb, k1 - 1, why, false, &err) != SL2_OK) {
         rc = fail(bpath, &err);
         goto done;
     }
@@ -1310,25 +1467,8 @@ cmd_refine_map(int argc, char **argv)
         T[a] = -1;
     }
     for (size_t r = 0; r < mc.rows; r++) {
-        int32_t ca, cb;
-        if (mc.nearest[r] < 0) {
-            continue;
-        }
-        char w1[600], w2[600];
-        snprintf(w1, sizeof(w1), "%s row %zu: source vertex", mpath, r + 1);
-        snprintf(w2, sizeof(w2), "%s row %zu: nearest target vertex", mpath, r + 1);
-        if (!to_compact(sa.mesh, apath, mc.vertex[r], &ca, w1) || !to_compact(sb.mesh, bpath, mc.nearest[r], &cb, w2)) {
-            rc = EXIT_BAD_INPUT;
-            goto done;
-        }
-        T[ca] = cb;
-    }
-    for (size_t a = 0; a < na; a++) {
-        if (T[a] < 0) {
-            fprintf(stderr, "specl2: %s has no row for vertex %zu of %s; refine needs a complete map\n",
-                    mpath, sl2_mesh_input_index(sa.mesh, a), apath);
-            rc = EXIT_BAD_INPUT;
-            goto done;
+        if (mc.csrc[r] >= 0) {
+            T[mc.csrc[r]] = mc.cnear[r];
         }
     }
     sl2_vertex_areas(sa.mesh, wa, &err);

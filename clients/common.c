@@ -237,9 +237,6 @@ sl2_status
 shape_load(shape *s, const char *path, const sl2_mesh_opts *mo, int need_k, const char *why, bool lumped,
            sl2_error *err)
 {
-    if (!why) {
-        why = "this command";
-    }
     memset(s, 0, sizeof(*s));
     s->path = path;
     double t0 = now_s();
@@ -247,22 +244,31 @@ shape_load(shape *s, const char *path, const sl2_mesh_opts *mo, int need_k, cons
     if (file_is_spectrum(path)) {
         s->from_spectrum = true;
         st = sl2_spectrum_read(path, &s->mesh, &s->eigen, err);
-        s->load_s = now_s() - t0;
-        if (st != SL2_OK) {
-            return st;
-        }
-        if (!eigen_capacity_ok(path, 0, s->eigen, need_k, why, NULL, err)) {
-            return SL2_EINVAL;
-        }
-        return SL2_OK;
+    } else {
+        st = sl2_mesh_read(path, mo, &s->mesh, err);
     }
-    st = sl2_mesh_read(path, mo, &s->mesh, err);
     s->load_s = now_s() - t0;
-    if (st != SL2_OK || need_k <= 0) {
+    if (st != SL2_OK) {
         return st;
     }
+    return shape_solve(s, need_k, why, lumped, err);
+}
+
+sl2_status
+shape_solve(shape *s, int need_k, const char *why, bool lumped, sl2_error *err)
+{
+    if (!why) {
+        why = "this command";
+    }
+    if (s->eigen) {
+        /* a spectrum file's, or solved before */
+        return eigen_capacity_ok(s->path, 0, s->eigen, need_k, why, NULL, err) ? SL2_OK : SL2_EINVAL;
+    }
+    if (need_k <= 0) {
+        return SL2_OK;
+    }
     /* the solver would say "k = ...": name the option that asked */
-    if (!eigen_capacity_ok(path, sl2_mesh_vertex_count(s->mesh), NULL, need_k, why, NULL, err)) {
+    if (!eigen_capacity_ok(s->path, sl2_mesh_vertex_count(s->mesh), NULL, need_k, why, NULL, err)) {
         return SL2_EINVAL;
     }
     double t1 = now_s();
@@ -270,7 +276,7 @@ shape_load(shape *s, const char *path, const sl2_mesh_opts *mo, int need_k, cons
     sl2_operator_opts_init(&oo);
     oo.lumped_mass = lumped;
     sl2_operator *op = NULL;
-    st = sl2_operator_build(s->mesh, &oo, &op, err);
+    sl2_status st = sl2_operator_build(s->mesh, &oo, &op, err);
     if (st != SL2_OK) {
         return st;
     }
@@ -278,7 +284,7 @@ shape_load(shape *s, const char *path, const sl2_mesh_opts *mo, int need_k, cons
     sl2_eigen_opts_init(&eo);
     eo.k = need_k;
     char what[512];
-    snprintf(what, sizeof(what), "eigen-system of %s", path);
+    snprintf(what, sizeof(what), "eigen-system of %s", s->path);
     progress_state ps = {what, -1, isatty(2) != 0};
     eo.progress = progress_cb;
     eo.progress_user = &ps;
@@ -288,4 +294,3 @@ shape_load(shape *s, const char *path, const sl2_mesh_opts *mo, int need_k, cons
     s->eigen_s = now_s() - t1;
     return st;
 }
-

@@ -77,6 +77,40 @@ printf 'a,b\n' > "$T/bad.csv"
 good=1; [ $rc = 2 ] && grep -q "not a map" "$T/err" && good=0
 ok $good "not a map CSV exits 2: $(cat "$T/err")"
 
+# map CSVs are checked row by row, then against the meshes (exit 2, one line naming MAP.csv:LINE)
+map_err() { # EXPECTED-MESSAGE DESCRIPTION COMMAND...
+  local want=$1 what=$2; shift 2
+  "$@" >/dev/null 2>"$T/err"; local rc=$?
+  ok $([ $rc = 2 ] && [ "$(cat "$T/err")" = "$want" ] && echo 0 || echo 1) "$what: $(cat "$T/err")"
+}
+row2() { { head -1 "$T/m.csv"; echo "$1"; tail -n +3 "$T/m.csv"; } > "$T/bad.csv"; }
+for v in 9223372036854775807 4611686018427387904 99999999999; do
+  row2 "$v,1,0.5,0.25,0.25,1"
+  map_err "specl2: $T/bad.csv:2: source vertex $v is out of range: the map has 250 rows, one per source vertex, numbered 0..249" \
+    "evaluate-map: source vertex $v refused" "$SPECL2" evaluate-map "$T/bad.csv" "$T/bob_perm.off" --truth identity
+done
+# row 2 replaced | the message after "specl2: bad.csv:" | what
+while IFS='|' read -r row want what; do
+  row2 "$row"
+  map_err "specl2: $T/bad.csv:$want" "$what refused" \
+    "$SPECL2" evaluate-map "$T/bad.csv" "$T/bob_perm.off" --truth identity
+done <<EOF2
+0,1,5,-4,0,1|2: weights 5, -4, 0 are not barycentric (each in [0, 1], summing to 1)|weights 5,-4,0
+0,1,0.5,nan,0.5,1|2: w1 'nan' is not a finite number|a NaN weight
+0,-3,0.5,0.25,0.25,1|2: triangle '-3' is not a triangle number (an integer >= 0)|a negative triangle
+0,500,0.5,0.25,0.25,1|2: triangle 500 is not a triangle of $T/bob_perm.off (out of range)|a triangle beyond the target
+1,1,0.5,0.25,0.25,1|3: a second row for source vertex 1 (the first is line 2)|a duplicate row
+0,1,0.5,0.25|2: 4 fields; a map row has 6: vertex,triangle,w0,w1,w2,nearest_vertex|a short row
+EOF2
+head -201 "$T/m.csv" > "$T/short.csv"   # 200 rows: a map of another mesh
+map_err "specl2: $T/short.csv has 200 rows but $BOB has 250 vertices (a map has a row per source vertex: is $T/short.csv a map from another mesh?)" \
+  "export: a map with too few rows for --source refused" \
+  "$SPECL2" export "$T/bob_perm.off" --color "map:$T/short.csv" --source "$BOB" -o "$T/o.ply"
+row2 "0,1,0.5,0.25,0.25,1"; echo "250,1,0.5,0.25,0.25,1" >> "$T/bad.csv"
+map_err "specl2: $T/bad.csv:252: source vertex 250 is out of range: $BOB has 250 vertices" \
+  "refine-map: a vertex beyond the source refused (before any eigen-system)" \
+  "$SPECL2" refine-map "$T/bad.csv" "$BOB" "$T/bob_perm.off" -o "$T/z.csv"
+
 # --- refine-map keeps a correct map correct
 "$SPECL2" refine-map "$T/m.csv" "$BOB" "$T/bob_perm.off" --k0 8 --k1 20 --step 4 -o "$T/z.csv" 2>/dev/null; rc=$?
 ok $rc "refine-map exits 0"
