@@ -20,8 +20,44 @@
 
 /* ------------------------------------------------------------ small files */
 
-/* Whitespace-separated numbers ('#' starts a comment to the end of line).
- * *vals new (free()). Prints the error and returns false on failure. */
+/* What the first bytes of a file that should hold text numbers say it is
+ * instead ("gzip-compressed data", ...; *advice: what to do, "" or " (...)"),
+ * or NULL for text. */
+static const char *
+not_text(const unsigned char *b, size_t n, const char **advice)
+{
+    *advice = "";
+    if (n >= 2 && b[0] == 0x1f && b[1] == 0x8b) {
+        *advice = " (decompress it first)";
+        return "gzip-compressed data";
+    }
+    if (sl2_spectrum_sniff(b, n)) {
+        return "a specl2 spectrum file";
+    }
+    if (n >= 5 && memcmp(b, "<?xml", 5) == 0) {
+        if (memmem(b, n, "GIFTI", 5)) {
+            *advice = " (write the GIfTI file's values out as text)";
+            return "a GIfTI (XML) file";
+        }
+        return "an XML file";
+    }
+    if (n >= 4 && (memcmp(b, "ply\n", 4) == 0 || memcmp(b, "ply\r", 4) == 0)) {
+        return "a PLY mesh";
+    }
+    if (n >= 3 && memcmp(b, "OFF", 3) == 0) {
+        return "an OFF mesh";
+    }
+    for (size_t i = 0; i < n; i++) {
+        if (b[i] == 0 || (b[i] < 0x20 && !strchr("\t\n\v\f\r", b[i])) || b[i] == 0x7f) {
+            return "binary data";
+        }
+    }
+    return NULL;
+}
+
+/* Whitespace-separated numbers ('#' starts a comment to the end of line),
+ * lines of any length. *vals new (free()). Prints the error and returns
+ * false on failure. */
 static bool
 read_numbers(const char *path, double **vals, size_t *count)
 {
@@ -30,12 +66,23 @@ read_numbers(const char *path, double **vals, size_t *count)
         fprintf(stderr, "specl2: %s: cannot open: %s\n", path, strerror(errno));
         return false;
     }
+    unsigned char head[4096];
+    size_t nh = fread(head, 1, sizeof(head), f);
+    const char *advice, *what = not_text(head, nh, &advice);
+    if (what) {
+        fprintf(stderr, "specl2: %s: this is %s; per-vertex values are read as text, one number per "
+                        "vertex and line%s\n",
+                path, what, advice);
+        fclose(f);
+        return false;
+    }
+    rewind(f);
     size_t n = 0, cap = 1024;
     double *v = malloc(cap * sizeof(double));
-    char line[4096];
-    size_t lineno = 0;
+    char *line = NULL;
+    size_t lcap = 0, lineno = 0;
     bool ok = v != NULL;
-    while (ok && fgets(line, sizeof(line), f)) {
+    while (ok && getline(&line, &lcap, f) >= 0) {
         lineno++;
         char *hash = strchr(line, '#');
         if (hash) {
@@ -43,17 +90,16 @@ read_numbers(const char *path, double **vals, size_t *count)
         }
         char *p = line;
         for (;;) {
-            while (*p == ' ' || *p == '\t' || *p == '\r' || *p == '\n' || *p == ',') {
-                p++;
-            }
+            p += strspn(p, " \t\r\n,");
             if (!*p) {
                 break;
             }
             char *end;
-            errno = 0;
             double x = strtod(p, &end);
-            if (end == p) {
-                fprintf(stderr, "specl2: %s:%zu: '%.20s' is not a number\n", path, lineno, p);
+            if (end == p || (*end && !strchr(" \t\r\n,", *end))) {
+                int tl = (int)strcspn(p, " \t\r\n,");
+                fprintf(stderr, "specl2: %s:%zu: '%.*s%s' is not a number\n", path, lineno,
+                        tl > 40 ? 40 : tl, p, tl > 40 ? "..." : "");
                 ok = false;
                 break;
             }
@@ -70,8 +116,12 @@ read_numbers(const char *path, double **vals, size_t *count)
             p = end;
         }
     }
+    free(line);
     fclose(f);
-    if (!ok) {
+    if (!ok || !v) {
+        if (!v || n == cap) {
+            fprintf(stderr, "specl2: out of memory reading %s\n", path);
+        }
         free(v);
         return false;
     }
@@ -231,20 +281,23 @@ write_vertex_labels(const char *path, const sl2_mesh *m, const int32_t *v)
     return close_out(f, path);
 }
 
-/* input vertex -> compact, with a message when dropped/out of range; mesh:
- * its file (for the message) */
+/* input vertex -> compact, with a message when dropped or out of range:
+ * "specl2: PRE IN POST is out of range: MESH has N vertices" or "... is
+ * not on the surface of MESH (...)"; mesh: its file */
 static bool
-to_compact(const sl2_mesh *m, const char *mesh, int64_t in, int32_t *out, const char *what)
+to_compact(const sl2_mesh *m, const char *mesh, int64_t in, int32_t *out, const char *pre, const char *post)
 {
     if (in < 0 || (size_t)in >= sl2_mesh_input_vertex_count(m)) {
-        fprintf(stderr, "specl2: %s %lld is out of range; %s has %zu vertices\n", what, (long long)in, mesh,
-                sl2_mesh_input_vertex_count(m));
+        fprintf(stderr, "specl2: %s %lld%s is out of range: %s has %zu vertices\n", pre, (long long)in, post,
+                mesh, sl2_mesh_input_vertex_count(m));
         return false;
     }
     int64_t c = sl2_mesh_compact_index(m, (size_t)in);
     if (c < 0) {
-        fprintf(stderr, "specl2: %s %lld is not part of the surface (unused or dropped)\n", what,
-                (long long)in);
+        fprintf(stderr,
+                "specl2: %s %lld%s is not on the surface of %s (no face uses it, or it was in a dropped "
+                "component)\n",
+                pre, (long long)in, post, mesh);
         return false;
     }
     *out = (int32_t)c;
@@ -298,7 +351,7 @@ cmd_geodesic(int argc, char **argv)
             return usage_error("geodesic: --source '%s' must be up to 256 comma-separated vertex numbers",
                                src_arg);
         }
-        if (!to_compact(m, path, v, &src[ns], "--source vertex")) {
+        if (!to_compact(m, path, v, &src[ns], "--source vertex", "")) {
             sl2_mesh_destroy(m);
             return EXIT_BAD_INPUT;
         }
@@ -803,8 +856,9 @@ cmd_evaluate_map(int argc, char **argv)
         }
         used++;
         char w2[600];
-        snprintf(w2, sizeof(w2), "--truth: the true vertex of source vertex %lld is", (long long)s);
-        if (!to_compact(m, tpath, tv, &tr[r], w2)) {
+        snprintf(w2, sizeof(w2), "--truth %s: source vertex %lld corresponds to target vertex", truth_spec,
+                 (long long)s);
+        if (!to_compact(m, tpath, tv, &tr[r], w2, ", which")) {
             rc = EXIT_BAD_INPUT;
             goto out1;
         }
@@ -818,8 +872,9 @@ cmd_evaluate_map(int argc, char **argv)
             sv = (tv < (int64_t)nself) ? selfsym[tv] : -1;
         }
         char w3[600];
-        snprintf(w3, sizeof(w3), "--symmetry: the mirrored true vertex of source vertex %lld is", (long long)s);
-        if (sv >= 0 && !to_compact(m, tpath, sv, &st[r], w3)) {
+        snprintf(w3, sizeof(w3), "--symmetry %s: the mirror image of source vertex %lld's true vertex is",
+                 sym_spec, (long long)s);
+        if (sv >= 0 && !to_compact(m, tpath, sv, &st[r], w3, ", which")) {
             rc = EXIT_BAD_INPUT;
             goto out1;
         }
@@ -947,6 +1002,12 @@ cmd_export(int argc, char **argv)
     arg = arg ? arg + 1 : "";
     int K = 0;
     bool is_eig = strncmp(spec, "eigenfunction", kind_len) == 0 && kind_len == 13;
+    bool is_file = (kind_len == 6 && (strncmp(spec, "labels", 6) == 0 || strncmp(spec, "scalar", 6) == 0)) ||
+                   (kind_len == 3 && strncmp(spec, "map", 3) == 0);
+    if (is_file && !*arg) {
+        return usage_error("export: --color %.*s: needs a file name (%.*s:FILE)", (int)kind_len, spec,
+                           (int)kind_len, spec);
+    }
     if (is_eig && !parse_int(arg, 0, 10000, &K)) {
         return usage_error("export: eigenfunction:K needs a number K, not '%s'", arg);
     }
@@ -1098,7 +1159,12 @@ cmd_segment(int argc, char **argv)
     while ((c = getopt_long(argc, argv, ":o:", opts, NULL)) != -1) {
         switch (c) {
         case 'o': out = optarg; break;
-        case 'i': image = optarg; break;
+        case 'i':
+            if (!*optarg) {
+                return usage_error("segment: --image needs curvature or a file name, not an empty string%s", "");
+            }
+            image = optarg;
+            break;
         case 'm':
             if (!parse_real(optarg, 0.0, INFINITY, &so.mu) || !(so.mu > 0.0) || !isfinite(so.mu)) {
                 return usage_error("segment: --mu needs a positive number (the smallest feature kept "

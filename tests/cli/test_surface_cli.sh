@@ -132,6 +132,39 @@ ok $(yes_if [ $rc = 2 ]) "missing labels file exits 2"
 "$SPECL2" export "$ICO" --color bogus -o "$T/o.ply" 2>/dev/null; rc=$?
 ok $(yes_if [ $rc = 2 ]) "unknown colour spec exits 2"
 
+# --- per-vertex text files: any line length; what a file that is not text seems to be
+/usr/bin/python3 -c "
+import math
+open('$T/one.txt','w').write(' '.join('%.17g' % math.sin(0.1 * i + 1e-9) for i in range(642)) + '\n')"
+"$SPECL2" export "$ICO" --color "scalar:$T/one.txt" -o "$T/o.ply" 2>"$T/err"; rc=$?
+ok $([ $rc = 0 ] && [ "$(wc -c <"$T/one.txt")" -gt 8192 ] && echo 0 || echo 1) \
+   "a one-line file of 642 values ($(wc -c <"$T/one.txt") bytes) reads as 642 values: $(cat "$T/err")"
+printf '0.5\nabc\n' > "$T/abc.txt"
+map_err "specl2: $T/abc.txt:2: 'abc' is not a number" "a word in a per-vertex file: the token alone, one line" \
+  "$SPECL2" segment "$ICO" --image "$T/abc.txt" -o "$T/mask.txt"
+gzip -c "$T/d.txt" > "$T/d.txt.gz"
+map_err "specl2: $T/d.txt.gz: this is gzip-compressed data; per-vertex values are read as text, one number per vertex and line (decompress it first)" \
+  "a gzip file as --image" "$SPECL2" segment "$ICO" --image "$T/d.txt.gz" -o "$T/mask.txt"
+printf '<?xml version="1.0" encoding="UTF-8"?>\n<!DOCTYPE GIFTI SYSTEM "gifti.dtd">\n<GIFTI Version="1.0">\n' > "$T/x.gii"
+map_err "specl2: $T/x.gii: this is a GIfTI (XML) file; per-vertex values are read as text, one number per vertex and line (write the GIfTI file's values out as text)" \
+  "a GIfTI file as labels:" "$SPECL2" export "$ICO" --color "labels:$T/x.gii" -o "$T/o.ply"
+printf 'OFF\0\1\2' > "$T/x.bin"
+map_err "specl2: $T/x.bin: this is an OFF mesh; per-vertex values are read as text, one number per vertex and line" \
+  "a mesh as scalar:" "$SPECL2" export "$ICO" --color "scalar:$T/x.bin" -o "$T/o.ply"
+map_err "specl2: export: --color labels: needs a file name (labels:FILE); see \`specl2 help\`" \
+  "--color labels: with no file" "$SPECL2" export "$ICO" --color "labels:" -o "$T/o.ply"
+# a true vertex that no face uses: bob plus one unused vertex as the target
+/usr/bin/python3 - "$BOB" "$T/bob_extra.off" <<'PY'
+import sys
+L = open(sys.argv[1]).read().split("\n")
+nv, nf = int(L[1].split()[0]), int(L[1].split()[1])
+open(sys.argv[2], "w").write("\n".join(["OFF", "%d %d 0" % (nv + 1, nf)] + L[2:2 + nv] + ["9 9 9"] + L[2 + nv:2 + nv + nf]) + "\n")
+PY
+"$SPECL2" map "$BOB" "$T/bob_extra.off" -n 12 -o "$T/me.csv" 2>/dev/null
+{ echo 250; seq 1 249; } > "$T/tr.txt"
+map_err "specl2: --truth $T/tr.txt: source vertex 0 corresponds to target vertex 250, which is not on the surface of $T/bob_extra.off (no face uses it, or it was in a dropped component)" \
+  "evaluate-map: a true vertex off the surface" "$SPECL2" evaluate-map "$T/me.csv" "$T/bob_extra.off" --truth "$T/tr.txt"
+
 # --- segment + sulci (bob onto its re-ordered copy: identical labels)
 "$SPECL2" segment "$BOB" --mu 20 -o "$T/mask.txt" --regions "$T/reg.txt" 2>/dev/null; rc=$?
 ok $rc "segment exits 0"
