@@ -28,6 +28,13 @@ bool parse_int(const char *s, int lo, int hi, int *out);
 /* the whole of s as a number in [lo, hi] (not NaN, not out of double's
  * range: strtod's ERANGE); lo, hi may be infinite */
 bool parse_real(const char *s, double lo, double hi, double *out);
+/* Whether path ("-": stdout) can be written, asked before the work that
+ * fills it: 0, or the errno creating it would meet (EISDIR for a
+ * directory; a new file is tried beside it and removed) */
+int output_errno(const char *path);
+/* the same, printing "specl2: PATH: cannot create: REASON" (the CSV and
+ * text writers' message); NULL path: nothing to write, true */
+bool output_ok(const char *path);
 /* print j (and release it) to stdout; returns exit status */
 int json_print(json_t *j);
 double now_s(void);

@@ -160,6 +160,12 @@ cmd_eigen(int argc, char **argv)
         return usage_error("%s needs -k K (the number of eigenpairs beyond lambda_0)", "eigen");
     }
     const char *path = argv[optind];
+    int oe = out ? output_errno(out) : 0;
+    if (oe) {
+        /* sl2_spectrum_write's message, before the solve rather than after */
+        fprintf(stderr, "specl2: %s: cannot create %s: %s\n", out, out, strerror(oe));
+        return EXIT_BAD_INPUT;
+    }
     sl2_error err;
     sl2_error_clear(&err);
     double t0 = now_s();
@@ -541,18 +547,12 @@ cmd_map(int argc, char **argv)
     if (a.cutoff < INFINITY) {
         return usage_error("%s: --cutoff belongs to `specl2 distance` (a map needs the optimal signs)", "map");
     }
-    pair_run r;
-    if ((rc = pair_run_start(argv + optind, &a, &r)) != 0) {
-        return rc;
-    }
-    const sl2_distance_result res = r.res;
-    const shape sa = r.sa, sb = r.sb;
-    rc = write_map(a.out, &sa, &sb, r.ea, r.eb, a.n, res.signs, a.threads);
-    if (rc == 0 && a.both) {
-        char *ba = malloc(strlen(a.out) + 8);
+    char *ba = NULL; /* --both: the B -> A file */
+    if (a.both) {
+        ba = malloc(strlen(a.out) + 8);
         if (!ba) {
-            rc = EXIT_INTERNAL;
-            goto done;
+            fprintf(stderr, "specl2: out of memory\n");
+            return EXIT_INTERNAL;
         }
         const char *dot = strrchr(a.out, '.');
         if (dot && strcmp(dot, ".csv") == 0) {
@@ -560,15 +560,28 @@ cmd_map(int argc, char **argv)
         } else {
             sprintf(ba, "%s.ba.csv", a.out);
         }
+    }
+    if (!output_ok(a.out) || !output_ok(ba)) {
+        free(ba);
+        return EXIT_BAD_INPUT; /* before the search, not after */
+    }
+    pair_run r;
+    if ((rc = pair_run_start(argv + optind, &a, &r)) != 0) {
+        free(ba);
+        return rc;
+    }
+    const sl2_distance_result res = r.res;
+    const shape sa = r.sa, sb = r.sb;
+    rc = write_map(a.out, &sa, &sb, r.ea, r.eb, a.n, res.signs, a.threads);
+    if (rc == 0 && ba) {
         rc = write_map(ba, &sb, &sa, r.eb, r.ea, a.n, res.signs, a.threads);
         if (rc == 0) {
             fprintf(stderr, "specl2: wrote %s and %s (d_%d = %.6g)\n", a.out, ba, a.n, res.distance);
         }
-        free(ba);
     } else if (rc == 0 && strcmp(a.out, "-") != 0) {
         fprintf(stderr, "specl2: wrote %s (d_%d = %.6g)\n", a.out, a.n, res.distance);
     }
-done:
+    free(ba);
     pair_run_finish(&r);
     return rc;
 }

@@ -972,6 +972,9 @@ cmd_matrix(int argc, char **argv)
     if (labels_csv && labels_from) {
         return usage_error("%s: --labels and --labels-from exclude each other", "matrix");
     }
+    if (!output_ok(out) || !output_ok(confusion)) {
+        return EXIT_BAD_INPUT; /* before the pairs, not after */
+    }
     jobs = cpu_threads(jobs);
     j.index_budget = (size_t)index_mb << 20;
     size_t n = (size_t)(argc - optind);

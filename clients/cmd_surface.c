@@ -334,6 +334,9 @@ cmd_geodesic(int argc, char **argv)
     if (optind + 1 != argc || !src_arg) {
         return usage_error("%s needs MESH and --source V[,V...]", "geodesic");
     }
+    if (!output_ok(out)) {
+        return EXIT_BAD_INPUT;
+    }
     const char *path = argv[optind];
     sl2_error err;
     sl2_error_clear(&err);
@@ -778,6 +781,9 @@ cmd_evaluate_map(int argc, char **argv)
     if (optind + 2 != argc || !truth_spec) {
         return usage_error("%s needs MAP.csv TARGET --truth TRUTH", "evaluate-map");
     }
+    if (!output_ok(errors_out)) {
+        return EXIT_BAD_INPUT;
+    }
     const char *map_path = argv[optind], *tpath = argv[optind + 1];
     sl2_error err;
     sl2_error_clear(&err);
@@ -996,6 +1002,12 @@ cmd_export(int argc, char **argv)
     if (optind + 1 != argc || !out) {
         return usage_error("%s needs MESH -o OUT.ply", "export");
     }
+    int oe = output_errno(out);
+    if (oe) {
+        /* sl2_ply_write_colored's message, before the colours rather than after */
+        fprintf(stderr, "specl2: %s: cannot create %s: %s; check the directory\n", out, out, strerror(oe));
+        return EXIT_BAD_INPUT;
+    }
     const char *path = argv[optind];
     const char *arg = strchr(spec, ':');
     size_t kind_len = arg ? (size_t)(arg - spec) : strlen(spec);
@@ -1188,6 +1200,9 @@ cmd_segment(int argc, char **argv)
         return usage_error("%s needs MESH and at least one output: -o MASK.txt, --regions R.txt or --u U.txt",
                            "segment");
     }
+    if (!output_ok(out) || !output_ok(regions) || !output_ok(uout)) {
+        return EXIT_BAD_INPUT;
+    }
     const char *path = argv[optind];
     sl2_error err;
     sl2_error_clear(&err);
@@ -1318,6 +1333,9 @@ cmd_sulci(int argc, char **argv)
     }
     if (optind + 1 != argc || !tpath || !lpath || !out) {
         return usage_error("%s needs --template T --labels T_LABELS.txt TARGET -o LABELS.txt", "sulci");
+    }
+    if (!output_ok(out)) {
+        return EXIT_BAD_INPUT;
     }
     const char *gpath = argv[optind];
     sl2_error err;
@@ -1481,6 +1499,9 @@ cmd_refine_map(int argc, char **argv)
     }
     if (k0 > k1) {
         return usage_error("refine-map: --k0 must not exceed --k1%s", "");
+    }
+    if (!output_ok(out)) {
+        return EXIT_BAD_INPUT;
     }
     const char *mpath = argv[optind], *apath = argv[optind + 1], *bpath = argv[optind + 2];
     map_csv mc;

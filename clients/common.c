@@ -7,6 +7,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -110,6 +111,49 @@ parse_real(const char *s, double lo, double hi, double *out)
     }
     *out = v;
     return true;
+}
+
+int
+output_errno(const char *path)
+{
+    if (strcmp(path, "-") == 0) {
+        return 0;
+    }
+    struct stat sb;
+    if (stat(path, &sb) == 0) {
+        if (S_ISDIR(sb.st_mode)) {
+            return EISDIR;
+        }
+        return access(path, W_OK) == 0 ? 0 : errno;
+    }
+    if (errno != ENOENT) {
+        return errno;
+    }
+    /* a new file: make one beside it (a directory that is missing, read-only
+     * or not ours fails here as it would later) */
+    const char *slash = strrchr(path, '/');
+    char probe[4200];
+    int len = snprintf(probe, sizeof(probe), "%.*s.specl2-XXXXXX", slash ? (int)(slash - path + 1) : 0, path);
+    if (len < 0 || (size_t)len >= sizeof(probe)) {
+        return ENAMETOOLONG;
+    }
+    int fd = mkstemp(probe);
+    if (fd < 0) {
+        return errno;
+    }
+    close(fd);
+    unlink(probe);
+    return 0;
+}
+
+bool
+output_ok(const char *path)
+{
+    int e = path ? output_errno(path) : 0;
+    if (e) {
+        fprintf(stderr, "specl2: %s: cannot create: %s\n", path, strerror(e));
+    }
+    return e == 0;
 }
 
 int

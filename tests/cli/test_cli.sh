@@ -70,6 +70,21 @@ if [ -c /dev/full ]; then
     "$SPECL2" info "$ICO" --json >/dev/full 2>"$T/err"; rc=$?
     ok $([ $rc = 1 ] && grep -q "^specl2: writing the results to standard output failed: No space left on device" "$T/err" && echo 0 || echo 1) "results to a full stdout: exit 1 with a message: $(cat "$T/err")"
 fi
+# an output that cannot be created is refused before the work, with the writer's own message
+# (the second mesh does not exist: the output is checked first)
+want_err() { # EXPECTED DESCRIPTION COMMAND...
+  local want=$1 what=$2; shift 2
+  "$@" >/dev/null 2>"$T/err"; local rc=$?
+  ok $([ $rc = 2 ] && [ "$(cat "$T/err")" = "$want" ] && echo 0 || echo 1) "$what: $(cat "$T/err")"
+}
+want_err "specl2: $T/no/m.csv: cannot create: No such file or directory" "map -o in a missing folder, before loading" \
+  "$SPECL2" map "$ICO" "$T/missing.off" -n 6 -o "$T/no/m.csv"
+mkdir "$T/m2.ba.csv"
+want_err "specl2: $T/m2.ba.csv: cannot create: Is a directory" "map --both: the B -> A file too" \
+  "$SPECL2" map "$ICO" "$T/missing.off" -n 6 -o "$T/m2.csv" --both
+want_err "specl2: $T/no/e.sl2: cannot create $T/no/e.sl2: No such file or directory" "eigen -o in a missing folder, before the solve" \
+  "$SPECL2" eigen "$T/missing.off" -k 3 -o "$T/no/e.sl2"
+want_err "specl2: $T: cannot create $T: Is a directory" "eigen -o DIRECTORY" "$SPECL2" eigen "$ICO" -k 3 -o "$T"
 # -o onto a symlink or a FIFO writes through it (a rename used to replace
 # the link itself; -o /dev/stdout replaced the /dev/stdout symlink of the
 # machine with a file). Tried here inside $T, never on /dev.

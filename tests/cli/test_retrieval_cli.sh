@@ -24,6 +24,10 @@ ell cigar c1 1 1.3 4.0
 ell cigar c2 1 1.35 4.1
 
 # ---- matrix
+"$SPECL2" matrix "$ICO" "$T/missing.off" -n 6 -o "$T/no/m.csv" >/dev/null 2>"$T/err"; rc=$?
+check "matrix -o in a missing folder: refused before any shape is loaded: $(cat "$T/err")" \
+    test $rc = 2 -a "$(cat "$T/err")" = "specl2: $T/no/m.csv: cannot create: No such file or directory"
+# ---- matrix
 "$SPECL2" matrix "$T"/egg/e1.off "$T"/egg/e2.off "$T"/cigar/c1.off "$T"/cigar/c2.off -n 6 --n0 3 \
     --labels-from dir -o "$T/m.csv" >"$T/out" 2>"$T/err"
 ok $? "matrix -o exits 0"

@@ -132,6 +132,9 @@ ok $(yes_if [ $rc = 2 ]) "missing labels file exits 2"
 "$SPECL2" export "$ICO" --color bogus -o "$T/o.ply" 2>/dev/null; rc=$?
 ok $(yes_if [ $rc = 2 ]) "unknown colour spec exits 2"
 
+map_err "specl2: $T/no/o.ply: cannot create $T/no/o.ply: No such file or directory; check the directory" \
+  "export -o in a missing folder: refused before the colours" "$SPECL2" export "$ICO" --color "labels:$T/nonexistent" -o "$T/no/o.ply"
+
 # --- per-vertex text files: any line length; what a file that is not text seems to be
 /usr/bin/python3 -c "
 import math
