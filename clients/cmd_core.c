@@ -160,6 +160,10 @@ cmd_eigen(int argc, char **argv)
         return usage_error("%s needs -k K (the number of eigenpairs beyond lambda_0)", "eigen");
     }
     const char *path = argv[optind];
+    if (out && strcmp(out, "-") == 0) {
+        return usage_error("eigen: -o - would mix the binary spectrum file with the report on standard "
+                           "output; give a file name%s", "");
+    }
     int oe = out ? output_errno(out) : 0;
     if (oe) {
         /* sl2_spectrum_write's message, before the solve rather than after */
@@ -546,6 +550,10 @@ cmd_map(int argc, char **argv)
     }
     if (a.cutoff < INFINITY) {
         return usage_error("%s: --cutoff belongs to `specl2 distance` (a map needs the optimal signs)", "map");
+    }
+    if (a.both && strcmp(a.out, "-") == 0) {
+        return usage_error("map: --both writes B -> A to a second file beside MAP.csv; with -o - (standard "
+                           "output) there is none: give -o MAP.csv%s", "");
     }
     char *ba = NULL; /* --both: the B -> A file */
     if (a.both) {

@@ -1113,7 +1113,17 @@ cmd_export(int argc, char **argv)
                          "curvature, positions, map:MAP.csv)",
                          spec);
     }
-    if (rc == 0 && sl2_ply_write_colored(out, s.mesh, rgb, &err) != SL2_OK) {
+    if (rc == 0 && strcmp(out, "-") == 0) {
+        /* standard output: the same bytes */
+        void *ply = NULL;
+        size_t size = 0;
+        if (sl2_ply_pack_colored(s.mesh, rgb, &ply, &size, &err) != SL2_OK) {
+            rc = fail(NULL, &err);
+        } else if (fwrite(ply, 1, size, stdout) != size) {
+            rc = close_out(stdout, NULL);
+        }
+        free(ply);
+    } else if (rc == 0 && sl2_ply_write_colored(out, s.mesh, rgb, &err) != SL2_OK) {
         rc = fail(out, &err);
     }
     free(rgb);

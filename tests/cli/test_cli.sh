@@ -85,6 +85,13 @@ want_err "specl2: $T/m2.ba.csv: cannot create: Is a directory" "map --both: the 
 want_err "specl2: $T/no/e.sl2: cannot create $T/no/e.sl2: No such file or directory" "eigen -o in a missing folder, before the solve" \
   "$SPECL2" eigen "$T/missing.off" -k 3 -o "$T/no/e.sl2"
 want_err "specl2: $T: cannot create $T: Is a directory" "eigen -o DIRECTORY" "$SPECL2" eigen "$ICO" -k 3 -o "$T"
+# -o -: standard output, or refused where it cannot be (no file named '-' appears)
+want_err "specl2: eigen: -o - would mix the binary spectrum file with the report on standard output; give a file name; see \`specl2 help\`" \
+  "eigen -o - refused" "$SPECL2" eigen "$ICO" -k 3 -o -
+want_err "specl2: map: --both writes B -> A to a second file beside MAP.csv; with -o - (standard output) there is none: give -o MAP.csv; see \`specl2 help\`" \
+  "map -o - --both refused" "$SPECL2" map "$ICO" "$ICO" -n 6 -o - --both
+(S=$(realpath "$SPECL2"); cd "$T" && "$S" map "$ICO" "$ICO" -n 6 -o - 2>/dev/null >"$T/stdout.csv"); rc=$?
+ok $([ $rc = 0 ] && [ "$(head -1 "$T/stdout.csv")" = "vertex,triangle,w0,w1,w2,nearest_vertex" ] && [ "$(wc -l <"$T/stdout.csv")" = 163 ] && [ ! -e "$T/-" ] && echo 0 || echo 1) "map -o -: the CSV on stdout, no file '-'"
 # -o onto a symlink or a FIFO writes through it (a rename used to replace
 # the link itself; -o /dev/stdout replaced the /dev/stdout symlink of the
 # machine with a file). Tried here inside $T, never on /dev.

@@ -127,6 +127,9 @@ for spec in curvature positions eigenfunction:3 "scalar:$T/d.txt"; do
 done
 "$SPECL2" export "$T/bob_perm.off" --color "map:$T/m.csv" --source "$BOB" -o "$T/o.ply"; rc=$?
 ok $rc "export --color map:MAP.csv --source SRC"
+(S=$(realpath "$SPECL2"); cd "$T" && "$S" export "$ICO" --color curvature -o - >"$T/stdout.ply"); rc=$?
+"$SPECL2" export "$ICO" --color curvature -o "$T/o.ply"
+ok $([ $rc = 0 ] && cmp -s "$T/stdout.ply" "$T/o.ply" && [ ! -e "$T/-" ] && echo 0 || echo 1) "export -o -: the same PLY on stdout, no file '-'"
 "$SPECL2" export "$ICO" --color "labels:$T/nonexistent" -o "$T/o.ply" 2>/dev/null; rc=$?
 ok $(yes_if [ $rc = 2 ]) "missing labels file exits 2"
 "$SPECL2" export "$ICO" --color bogus -o "$T/o.ply" 2>/dev/null; rc=$?
