@@ -148,8 +148,23 @@ cmd_eigen(int argc, char **argv)
         case 'j': json = true; break;
         case 'l': lumped = true; break;
         case 'L': mo.largest_component = true; break;
-        case 's': eo.sigma = strtod(optarg, NULL); break;
-        case 't': eo.tol = strtod(optarg, NULL); break;
+        case 's':
+            /* far from the spectrum the shifted factor loses digits: -1e4 gives residuals
+             * ~1e-7 on a 642-vertex sphere, -1e8 3e-2, -1e12 wrong eigenvalues; 1e300 an
+             * ARPACK internal error */
+            if (!parse_real(optarg, -1e4, 1e4, &eo.sigma)) {
+                return usage_error("eigen: --sigma needs a shift between -1e4 and 1e4 (default -0.01, below "
+                                   "the spectrum), not '%s'",
+                                   optarg);
+            }
+            break;
+        case 't':
+            if (!parse_real(optarg, 0.0, 1e-3, &eo.tol)) {
+                return usage_error("eigen: --tol needs ARPACK's relative tolerance between 0 (machine "
+                                   "precision) and 1e-3 (default 1e-9), not '%s'",
+                                   optarg);
+            }
+            break;
         default: return option_error("eigen", c, argv);
         }
     }
@@ -550,6 +565,9 @@ cmd_map(int argc, char **argv)
     }
     if (a.cutoff < INFINITY) {
         return usage_error("%s: --cutoff belongs to `specl2 distance` (a map needs the optimal signs)", "map");
+    }
+    if (a.json) {
+        return usage_error("%s: --json belongs to `specl2 distance` (a map is a CSV; d_n is on stderr)", "map");
     }
     if (a.both && strcmp(a.out, "-") == 0) {
         return usage_error("map: --both writes B -> A to a second file beside MAP.csv; with -o - (standard "

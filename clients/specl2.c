@@ -25,12 +25,16 @@ static const char usage_1[] =
     "  info MESH [--json] [--largest-component]\n"
     "      vertices, faces, area, components, boundary edges, genus, warnings (of a\n"
     "      spectrum file also its stored eigenvalues)\n"
-    "  eigen MESH -k K [--json] [-o FILE] [--lumped] [--largest-component]\n"
+    "  eigen MESH -k K [--json] [-o FILE] [--lumped] [--largest-component] [--sigma -0.01]\n"
+    "        [--tol 1e-9]\n"
     "      the K+1 smallest Laplace-Beltrami eigenpairs of the unit-area surface;\n"
-    "      -o writes a spectrum file that distance/map read back (a file name, not -)\n"
+    "      -o writes a spectrum file that distance/map read back (a file name, not -);\n"
+    "      --sigma: the shift, -1e4..1e4; --tol: ARPACK's tolerance, 0 (machine) .. 1e-3\n"
     "  distance A B [-n 20] [--n0 4 | --exhaustive] [--json] [--threads T] [--cutoff T]\n"
+    "           [--largest-component]\n"
     "      spectral l2-distance d_n; A, B are meshes or spectrum files\n"
-    "  map A B [-n 30] -o MAP.csv [--both] [--n0 4 | --exhaustive]\n"
+    "  map A B [-n 30] -o MAP.csv [--both] [--n0 4 | --exhaustive] [--threads T]\n"
+    "      [--largest-component]\n"
     "      direct surface map A -> B (CSV vertex,triangle,w0,w1,w2,nearest_vertex);\n"
     "      --both also writes B -> A to MAP.ba.csv; -o - writes A -> B to standard\n"
     "      output (not with --both)\n"
@@ -57,6 +61,7 @@ static const char usage_1[] =
 static const char usage_2[] =
     "  matrix FILES... [-n 20] [--n0 4 | --exhaustive] [--method l2|shapedna|shapedna-inv]\n"
     "         [--labels CSV | --labels-from prefix|dir] [-o MATRIX.csv] [--json] [--jobs J]\n"
+    "         [--threads J (= --jobs)]\n"
     "         [--index-mb M] [--confusion OUT.csv] [--largest-component]\n"
     "      labelled distance matrix of meshes or spectrum files (CSV name,label,...);\n"
     "      with -o and labels, also the retrieval evaluation; each shape's hierarchy is\n"
@@ -196,6 +201,15 @@ main(int argc, char **argv)
         }
     }
     if (strcmp(cmd, "help") == 0 || strcmp(cmd, "--help") == 0 || strcmp(cmd, "-h") == 0) {
+        if (argc >= 2) {
+            /* `specl2 help map`: map's lines, as `specl2 map --help` */
+            for (size_t i = 0; i < sizeof(commands) / sizeof(commands[0]); i++) {
+                if (strcmp(argv[1], commands[i].name) == 0) {
+                    return command_help(argv[1]);
+                }
+            }
+            return usage_error("help: unknown command '%s'", argv[1]);
+        }
         fputs(usage_text(), stdout);
         return 0;
     }

@@ -13,6 +13,12 @@ n=0
 failed=0
 ok() { n=$((n+1)); if [ "$1" = 0 ]; then echo "ok $n - $2"; else echo "not ok $n - $2"; failed=$((failed+1)); fi; }
 check() { local d=$1; shift; "$@" >/dev/null 2>&1; ok $? "$d"; }
+# exit 2 and exactly the one line EXPECTED on stderr
+want_err() { # EXPECTED DESCRIPTION COMMAND...
+  local want=$1 what=$2; shift 2
+  "$@" >/dev/null 2>"$T/err"; local rc=$?
+  ok $([ $rc = 2 ] && [ "$(cat "$T/err")" = "$want" ] && echo 0 || echo 1) "$what: $(cat "$T/err")"
+}
 
 ICO=$TDATA/valid/icosphere_320.off
 BOB=$DATA/classic/bob_small.off
@@ -46,6 +52,18 @@ ok $([ $rc = 2 ] && [ "$(wc -l <"$T/err")" = 1 ] && echo 0 || echo 1) "k larger 
 # --- options: per-command help on stdout (exit 0); one line naming a bad option (exit 2)
 "$SPECL2" distance --help >"$T/out" 2>"$T/err"; rc=$?
 ok $([ $rc = 0 ] && head -1 "$T/out" | grep -q '^usage: specl2 distance A B' && [ ! -s "$T/err" ] && echo 0 || echo 1) "distance --help: usage on stdout, exit 0"
+"$SPECL2" help map >"$T/out" 2>"$T/err"; rc=$?
+ok $([ $rc = 0 ] && head -1 "$T/out" | grep -q '^usage: specl2 map A B' && ! grep -q '^usage: specl2 info' "$T/out" && grep -q -- '--largest-component' "$T/out" && echo 0 || echo 1) "help map: map's lines only, --largest-component among them"
+"$SPECL2" distance --help | grep -q -- '--largest-component'
+ok $? "distance --help names --largest-component"
+want_err "specl2: map: --json belongs to \`specl2 distance\` (a map is a CSV; d_n is on stderr); see \`specl2 help\`" \
+  "map --json refused" "$SPECL2" map "$ICO" "$ICO" -n 6 -o "$T/m.csv" --json
+for bad in "--tol abc" "--tol -1" "--tol 0.5" "--sigma 1e300" "--sigma nan" "--sigma x"; do
+  "$SPECL2" eigen "$ICO" -k 3 $bad >/dev/null 2>"$T/err"; rc=$?
+  ok $([ $rc = 2 ] && [ "$(wc -l <"$T/err")" = 1 ] && grep -q "^specl2: eigen: ${bad%% *} needs" "$T/err" && echo 0 || echo 1) "eigen $bad: exit 2, one line: $(cat "$T/err")"
+done
+out=$("$SPECL2" eigen "$ICO" -k 3 --sigma -1 --tol 1e-12 --json); rc=$?
+ok $([ $rc = 0 ] && jq -e '.max_residual < 1e-8' <<<"$out" >/dev/null && echo 0 || echo 1) "eigen --sigma -1 --tol 1e-12 solves"
 "$SPECL2" remote nearest -h >"$T/out" 2>/dev/null; rc=$?
 ok $([ $rc = 0 ] && grep -q '^usage: specl2 remote nearest' "$T/out" && ! grep -q '^usage: specl2 info' "$T/out" && echo 0 || echo 1) "remote -h: the remote lines only"
 "$SPECL2" distance "$ICO" "$BOB" --frobnicate >/dev/null 2>"$T/err"; rc=$?
@@ -72,11 +90,6 @@ if [ -c /dev/full ]; then
 fi
 # an output that cannot be created is refused before the work, with the writer's own message
 # (the second mesh does not exist: the output is checked first)
-want_err() { # EXPECTED DESCRIPTION COMMAND...
-  local want=$1 what=$2; shift 2
-  "$@" >/dev/null 2>"$T/err"; local rc=$?
-  ok $([ $rc = 2 ] && [ "$(cat "$T/err")" = "$want" ] && echo 0 || echo 1) "$what: $(cat "$T/err")"
-}
 want_err "specl2: $T/no/m.csv: cannot create: No such file or directory" "map -o in a missing folder, before loading" \
   "$SPECL2" map "$ICO" "$T/missing.off" -n 6 -o "$T/no/m.csv"
 mkdir "$T/m2.ba.csv"
