@@ -229,6 +229,12 @@ cmd_eigen(int argc, char **argv)
     size_t count = sl2_eigen_count(e);
     size_t shown = (size_t)k + 1 <= count ? (size_t)k + 1 : count;
     double total = now_s() - t0;
+    /* What certifies that no eigenpair is missing: the inertia count below
+     * tau, or (no inertia check ran: sl2_eigen_inertia_count() is -1) a
+     * dense solve that computed every eigenpair of the pencil */
+    int64_t below = sl2_eigen_inertia_count(e);
+    size_t nv = sl2_eigen_size(e);
+    const char *completeness = below >= 0 ? "inertia" : count == nv ? "dense" : "unchecked";
     if (json) {
         json_t *ev = json_array(), *rs = json_array(), *extra = json_array();
         for (size_t i = 0; i < count; i++) {
@@ -244,8 +250,10 @@ cmd_eigen(int argc, char **argv)
             "factor_s", tm.factor_s, "arpack_s", tm.arpack_s, "verify_s", tm.verify_s,
             "total_s", total);
         json_object_set_new(j, "inertia",
-                            json_pack("{s:f, s:I}", "tau", sl2_eigen_inertia_tau(e),
-                                      "below_tau", (json_int_t)sl2_eigen_inertia_count(e)));
+                            below >= 0 ? json_pack("{s:f, s:I}", "tau", sl2_eigen_inertia_tau(e),
+                                                   "below_tau", (json_int_t)below)
+                                       : json_null());
+        json_object_set_new(j, "completeness", json_string(completeness));
         if (out) {
             json_object_set_new(j, "output", json_string(out));
         }
@@ -260,8 +268,15 @@ cmd_eigen(int argc, char **argv)
         printf("%6zu %-24.17g %.2e%s\n", i, lam[i], res[i],
                i >= shown ? "  (completes the cluster at k)" : "");
     }
-    printf("# verified: %lld eigenvalues below tau = %.10g\n",
-           (long long)sl2_eigen_inertia_count(e), sl2_eigen_inertia_tau(e));
+    if (below >= 0) {
+        printf("# verified: %lld eigenvalues below tau = %.10g\n", (long long)below, sl2_eigen_inertia_tau(e));
+    } else if (count == nv) {
+        printf("# complete: all %zu eigenpairs of the %zu x %zu pencil, computed by a dense solver "
+               "(LAPACK dsygvd); no inertia check is needed\n",
+               count, nv, nv);
+    } else {
+        printf("# not verified: no inertia check ran\n");
+    }
     printf("# time: read %.3f s, assemble %.3f s, factor %.3f s, arpack %.3f s, verify %.3f s, total %.3f s\n",
            t_read, t_assemble, tm.factor_s, tm.arpack_s, tm.verify_s, total);
     if (out) {

@@ -132,6 +132,15 @@ check "info of a spectrum file: its mesh and its stored eigenvalues, bit for bit
 check "eigen of a spectrum file solves its mesh again: the same eigenvalues" \
   jq -e --argjson e "$out" '.eigenvalues == $e.eigenvalues' "$T/eig_sl2.json"
 
+# a mesh too small for ARPACK: all eigenpairs by the dense solver, which certifies completeness
+printf 'OFF\n4 4 0\n1 1 1\n1 -1 -1\n-1 1 -1\n-1 -1 1\n3 0 1 2\n3 0 3 1\n3 0 2 3\n3 1 3 2\n' > "$T/rtet.off"
+out=$("$SPECL2" eigen "$T/rtet.off" -k 1 --json)
+check "eigen of a tetrahedron (dense): inertia null, completeness dense, all 4 pairs" \
+  jq -e '.inertia == null and .completeness == "dense" and (.eigenvalues + .cluster_extra | length) == 4' <<<"$out"
+"$SPECL2" eigen "$T/rtet.off" -k 1 >"$T/out"
+ok $(grep -qx '# complete: all 4 eigenpairs of the 4 x 4 pencil, computed by a dense solver (LAPACK dsygvd); no inertia check is needed' "$T/out" && ! grep -q -- '-1 eigenvalues' "$T/out" && echo 0 || echo 1) "eigen text: what certifies the dense result: $(grep '^# [cv]' "$T/out")"
+check "eigen of a larger mesh: completeness by inertia" jq -e '.completeness == "inertia" and .inertia.below_tau >= 9' <<<"$("$SPECL2" eigen "$ICO" -k 8 --json)"
+
 # --- distance: mesh vs its rotated, scaled, translated, permuted copy
 python3 - "$BOB" "$T/bob_moved.off" "$T/perm.txt" <<'PY'
 import sys, math, random
