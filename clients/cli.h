@@ -35,6 +35,11 @@ int output_errno(const char *path);
 /* the same, printing "specl2: PATH: cannot create: REASON" (the CSV and
  * text writers' message); NULL path: nothing to write, true */
 bool output_ok(const char *path);
+/* --n0 against -n: an --n0 the user set above n is refused (2, one line
+ * naming cmd); the default (4) is lowered to n; returns 0 */
+int n0_check(const char *cmd, int *n0, bool n0_set, int n);
+/* a sign vector as JSON: [+1/-1 for eigenfunctions 1..n] (new) */
+json_t *signs_json(uint64_t signs, int n);
 /* print j (and release it) to stdout; returns exit status */
 int json_print(json_t *j);
 double now_s(void);

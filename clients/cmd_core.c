@@ -356,12 +356,8 @@ parse_pair_args(int argc, char **argv, const char *cmd, pair_args *a, int defaul
     if (n0_set && a->exhaustive) {
         return usage_error("%s: --n0 and --exhaustive exclude each other", cmd);
     }
-    if (n0_set && a->n0 > a->n) {
-        return usage_error("%s: --n0 %d is wider than the embedding, -n %d; use --n0 <= %d", cmd, a->n0,
-                           a->n, a->n);
-    }
-    if (a->n0 > a->n) {
-        a->n0 = a->n; /* the default 4, for n < 4 */
+    if (n0_check(cmd, &a->n0, n0_set, a->n) != 0) {
+        return EXIT_BAD_INPUT;
     }
     if (a->exhaustive && a->n > 30) {
         return usage_error("%s: --exhaustive tries 2^n sign vectors; use n <= 30 or the band-wise search",
@@ -459,10 +455,7 @@ cmd_distance(int argc, char **argv)
     const shape sa = r.sa, sb = r.sb;
     if (a.json) {
         /* above the cutoff only a lower bound is known: no signs, ab, ba */
-        json_t *signs = res.above_cutoff ? json_null() : json_array();
-        for (int i = 0; !res.above_cutoff && i < a.n; i++) {
-            json_array_append_new(signs, json_integer((res.signs >> i) & 1 ? -1 : 1));
-        }
+        json_t *signs = res.above_cutoff ? json_null() : signs_json(res.signs, a.n);
         json_t *j = json_pack(
             "{s:f, s:o, s:o, s:o, s:i, s:i, s:s, s:I, s:I, s:{s:f, s:f, s:f, s:f, s:f}}",
             "distance", res.distance, "signs", signs, "ab",

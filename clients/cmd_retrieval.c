@@ -858,14 +858,7 @@ search_check(const char *cmd, matrix_job *j, bool n0_set)
     if (j->exhaustive && j->n > 30) {
         return usage_error("%s: --exhaustive tries 2^n sign vectors; use n <= 30", cmd);
     }
-    if (n0_set && j->n0 > j->n) {
-        return usage_error("%s: --n0 %d is wider than the embedding, -n %d; use --n0 <= %d", cmd, j->n0,
-                           j->n, j->n);
-    }
-    if (j->n0 > j->n) {
-        j->n0 = j->n; /* the default 4, for n < 4 */
-    }
-    return 0;
+    return n0_check(cmd, &j->n0, n0_set, j->n);
 }
 
 static int

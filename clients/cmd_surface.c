@@ -1295,7 +1295,7 @@ cmd_sulci(int argc, char **argv)
         {NULL, 0, NULL, 0},
     };
     const char *tpath = NULL, *lpath = NULL, *out = NULL, *truth = NULL;
-    bool json = false;
+    bool json = false, n0_set = false;
     sl2_sulci_opts so;
     sl2_sulci_opts_init(&so);
     int c;
@@ -1313,6 +1313,7 @@ cmd_sulci(int argc, char **argv)
             if (!parse_int(optarg, 1, 16, &so.n0)) {
                 return usage_error("sulci: --n0 '%s' must be 1..16", optarg);
             }
+            n0_set = true;
             break;
         case 'm':
             if (!parse_real(optarg, 0.0, INFINITY, &so.segment.mu) || !(so.segment.mu > 0.0) ||
@@ -1343,6 +1344,9 @@ cmd_sulci(int argc, char **argv)
     }
     if (optind + 1 != argc || !tpath || !lpath || !out) {
         return usage_error("%s needs --template T --labels T_LABELS.txt TARGET -o LABELS.txt", "sulci");
+    }
+    if (n0_check("sulci", &so.n0, n0_set, so.n) != 0) {
+        return EXIT_BAD_INPUT;
     }
     if (!output_ok(out)) {
         return EXIT_BAD_INPUT;
@@ -1429,9 +1433,9 @@ cmd_sulci(int argc, char **argv)
         free(area);
     }
     if (json) {
-        json_t *j = json_pack("{s:s, s:s, s:i, s:f, s:I, s:I, s:I, s:f, s:f, s:f, s:f}", "template",
+        json_t *j = json_pack("{s:s, s:s, s:i, s:f, s:o, s:I, s:I, s:f, s:f, s:f, s:f}", "template",
                               tpath, "target", gpath, "n", so.n, "distance", res.distance,
-                              "signs", (json_int_t)res.signs, "regions", (json_int_t)res.regions,
+                              "signs", signs_json(res.signs, so.n), "regions", (json_int_t)res.regions,
                               "labelled", (json_int_t)res.labelled, "eigen_s", eig_s,
                               "search_s", res.search_s, "map_s", res.map_s, "segment_s",
                               res.segment_s);

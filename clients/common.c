@@ -157,6 +157,28 @@ output_ok(const char *path)
 }
 
 int
+n0_check(const char *cmd, int *n0, bool n0_set, int n)
+{
+    if (n0_set && *n0 > n) {
+        return usage_error("%s: --n0 %d is wider than the embedding, -n %d; use --n0 <= %d", cmd, *n0, n, n);
+    }
+    if (*n0 > n) {
+        *n0 = n; /* the default 4, for n < 4 */
+    }
+    return 0;
+}
+
+json_t *
+signs_json(uint64_t signs, int n)
+{
+    json_t *a = json_array();
+    for (int i = 0; a && i < n; i++) {
+        json_array_append_new(a, json_integer((signs >> i) & 1 ? -1 : 1));
+    }
+    return a;
+}
+
+int
 json_print(json_t *j)
 {
     char *s = json_dumps(j, JSON_INDENT(2) | JSON_REAL_PRECISION(17) | JSON_PRESERVE_ORDER);

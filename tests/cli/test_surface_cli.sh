@@ -185,5 +185,10 @@ out=$("$SPECL2" sulci --template "$BOB" --labels "$T/reg.txt" "$T/bob_perm.off" 
       -o "$T/sul.txt" --truth "$T/reg_perm.txt" --json 2>/dev/null); rc=$?
 ok $rc "sulci exits 0"
 ok $(yes_if jq -e '.mean_dice == 1' <<<"$out") "sulci on a re-ordered copy: Dice 1 ($(jq -c '{mean_dice,regions}' <<<"$out"))"
+ok $(yes_if jq -e '(.signs | length) == 12 and all(.signs[]; . == 1 or . == -1)' <<<"$out") \
+   "sulci --json signs: +1/-1 per eigenfunction, as distance --json: $(jq -c .signs <<<"$out")"
+map_err "specl2: sulci: --n0 4 is wider than the embedding, -n 3; use --n0 <= 3; see \`specl2 help\`" \
+  "sulci --n0 > -n refused, as by distance" \
+  "$SPECL2" sulci --template "$BOB" --labels "$T/reg.txt" "$T/bob_perm.off" -n 3 --n0 4 -o "$T/sul.txt"
 echo "1..$n"
 [ $failed = 0 ]
