@@ -47,13 +47,15 @@ cmd_info(int argc, char **argv)
         return fail(path, &err);
     }
     int genus = sl2_mesh_genus(m);
+    /* a spectrum file's mesh is built from arrays: name the file's kind */
+    const char *format = e ? "spectrum" : sl2_mesh_format(m);
     if (json) {
         json_t *w = json_array();
         for (size_t i = 0; i < sl2_mesh_warning_count(m); i++) {
             json_array_append_new(w, json_string(sl2_mesh_warning(m, i)));
         }
         json_t *j = json_pack("{s:s, s:s, s:I, s:I, s:I, s:I, s:f, s:I, s:I, s:I, s:I, s:I, s:o, s:b, s:o}",
-                              "file", path, "format", sl2_mesh_format(m),
+                              "file", path, "format", format,
                               "vertices", (json_int_t)sl2_mesh_vertex_count(m),
                               "input_vertices", (json_int_t)sl2_mesh_input_vertex_count(m),
                               "faces", (json_int_t)sl2_mesh_face_count(m),
@@ -80,7 +82,7 @@ cmd_info(int argc, char **argv)
         sl2_eigen_destroy(e);
         return json_print(j);
     }
-    printf("file               %s (%s)\n", path, sl2_mesh_format(m));
+    printf("file               %s (%s)\n", path, format);
     printf("vertices           %zu (%zu in the file)\n", sl2_mesh_vertex_count(m),
            sl2_mesh_input_vertex_count(m));
     printf("faces              %zu triangles (%zu faces in the file)\n", sl2_mesh_face_count(m),

@@ -126,8 +126,8 @@ check "eigen: 9 eigenvalues, lambda_0 ~ 0, l=1 and l=2 clusters near 8 pi and 24
 check "spectrum file written" test -s "$T/ico.sl2"
 "$SPECL2" info "$T/ico.sl2" --json >"$T/info_sl2.json"
 ok $? "info reads a spectrum file"
-check "info of a spectrum file: its mesh and its stored eigenvalues, bit for bit" \
-  jq -e --argjson e "$out" '.vertices == 162 and .spectrum.eigenpairs == ($e.eigenvalues | length) + ($e.cluster_extra | length) and .spectrum.eigenvalues == ($e.eigenvalues + $e.cluster_extra)' "$T/info_sl2.json"
+check "info of a spectrum file: format spectrum, its mesh and its stored eigenvalues, bit for bit" \
+  jq -e --argjson e "$out" '.format == "spectrum" and .vertices == 162 and .spectrum.eigenpairs == ($e.eigenvalues | length) + ($e.cluster_extra | length) and .spectrum.eigenvalues == ($e.eigenvalues + $e.cluster_extra)' "$T/info_sl2.json"
 "$SPECL2" eigen "$T/ico.sl2" -k 8 --json >"$T/eig_sl2.json"
 check "eigen of a spectrum file solves its mesh again: the same eigenvalues" \
   jq -e --argjson e "$out" '.eigenvalues == $e.eigenvalues' "$T/eig_sl2.json"

@@ -170,6 +170,12 @@ PY
 { echo 250; seq 1 249; } > "$T/tr.txt"
 map_err "specl2: --truth $T/tr.txt: source vertex 0 corresponds to target vertex 250, which is not on the surface of $T/bob_extra.off (no face uses it, or it was in a dropped component)" \
   "evaluate-map: a true vertex off the surface" "$SPECL2" evaluate-map "$T/me.csv" "$T/bob_extra.off" --truth "$T/tr.txt"
+"$SPECL2" evaluate-map "$T/me.csv" "$T/bob_extra.off" --truth identity --samples 50 --errors "$T/err.csv" >/dev/null; rc=$?
+ok $([ $rc = 0 ] && [ "$(head -1 "$T/err.csv")" = "vertex,error" ] && [ "$(tail -n +2 "$T/err.csv" | wc -l)" = 50 ] && echo 0 || echo 1) \
+   "--errors: header vertex,error and a row per sampled vertex ($(($(wc -l <"$T/err.csv") - 1)) rows)"
+"$SPECL2" segment "$T/bob_extra.off" --mu 20 --u "$T/u.txt" -o "$T/mask.txt" 2>/dev/null
+ok $([ "$(sed -n 251p "$T/u.txt")" = nan ] && [ "$(sed -n 251p "$T/mask.txt")" = 0 ] && [ "$(wc -l <"$T/u.txt")" = 251 ] && echo 0 || echo 1) \
+   "segment --u: nan (and mask 0) for the vertex no face uses"
 
 # --- segment + sulci (bob onto its re-ordered copy: identical labels)
 "$SPECL2" segment "$BOB" --mu 20 -o "$T/mask.txt" --regions "$T/reg.txt" 2>/dev/null; rc=$?
