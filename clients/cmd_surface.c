@@ -326,7 +326,14 @@ cmd_geodesic(int argc, char **argv)
         switch (c) {
         case 's': src_arg = optarg; break;
         case 'o': out = optarg; break;
-        case 't': go.t_factor = atof(optarg); break;
+        case 't':
+            /* 1e-6..1e6 give the same distances to 1% on a 642-vertex sphere; 1e300 gave 0 everywhere */
+            if (!parse_real(optarg, 1e-6, 1e6, &go.t_factor)) {
+                return usage_error("geodesic: --t-factor needs a number between 1e-6 and 1e6 (the heat time "
+                                   "in squared mean edge lengths; default 1), not '%s'",
+                                   optarg);
+            }
+            break;
         case 'L': mo.largest_component = true; break;
         default: return option_error("geodesic", c, argv);
         }

@@ -25,6 +25,11 @@ ok $(yes_if [ "$(sed -n 6p "$T/d.txt")" = 0 ]) "distance 0 at the source (line 6
 "$SPECL2" geodesic "$ICO" --source 642 >/dev/null 2>"$T/err"; rc=$?
 good=1; [ $rc = 2 ] && grep -q "out of range" "$T/err" && good=0
 ok $good "source out of range exits 2: $(cat "$T/err")"
+for f in abc 0 1e300; do
+  "$SPECL2" geodesic "$ICO" --source 5 --t-factor $f >/dev/null 2>"$T/err"; rc=$?
+  ok $([ $rc = 2 ] && [ "$(cat "$T/err")" = "specl2: geodesic: --t-factor needs a number between 1e-6 and 1e6 (the heat time in squared mean edge lengths; default 1), not '$f'; see \`specl2 help\`" ] && echo 0 || echo 1) \
+     "geodesic --t-factor $f refused: $(cat "$T/err")"
+done
 
 # --- a map with known truth: bob onto a re-ordered copy of itself
 /usr/bin/python3 - "$BOB" "$T/bob_perm.off" "$T/perm.txt" <<'PY'
