@@ -965,6 +965,15 @@ cmd_matrix(int argc, char **argv)
     if (labels_csv && labels_from) {
         return usage_error("%s: --labels and --labels-from exclude each other", "matrix");
     }
+    /* the confusion matrix comes from the evaluation, which needs labels and -o or --json */
+    if (confusion && !labels_csv && !labels_from) {
+        return usage_error("matrix: --confusion needs labels to evaluate against (--labels CSV or "
+                           "--labels-from prefix|dir)%s", "");
+    }
+    if (confusion && !out && !json) {
+        return usage_error("matrix: --confusion comes with the evaluation, which needs -o MATRIX.csv or "
+                           "--json%s", "");
+    }
     if (!output_ok(out) || !output_ok(confusion)) {
         return EXIT_BAD_INPUT; /* before the pairs, not after */
     }

@@ -27,6 +27,12 @@ ell cigar c2 1 1.35 4.1
 "$SPECL2" matrix "$ICO" "$T/missing.off" -n 6 -o "$T/no/m.csv" >/dev/null 2>"$T/err"; rc=$?
 check "matrix -o in a missing folder: refused before any shape is loaded: $(cat "$T/err")" \
     test $rc = 2 -a "$(cat "$T/err")" = "specl2: $T/no/m.csv: cannot create: No such file or directory"
+"$SPECL2" matrix "$ICO" "$ICO" -n 6 -o "$T/m0.csv" --confusion "$T/c0.csv" >/dev/null 2>"$T/err"; rc=$?
+check "matrix --confusion without labels refused (no evaluation would write it): $(cat "$T/err")" \
+    test $rc = 2 -a "$(cat "$T/err")" = "specl2: matrix: --confusion needs labels to evaluate against (--labels CSV or --labels-from prefix|dir); see \`specl2 help\`"
+"$SPECL2" matrix "$ICO" "$ICO" -n 6 --labels-from dir --confusion "$T/c0.csv" >/dev/null 2>"$T/err"; rc=$?
+check "matrix --confusion without -o or --json refused: $(cat "$T/err")" \
+    test $rc = 2 -a "$(cat "$T/err")" = "specl2: matrix: --confusion comes with the evaluation, which needs -o MATRIX.csv or --json; see \`specl2 help\`"
 # ---- matrix
 "$SPECL2" matrix "$T"/egg/e1.off "$T"/egg/e2.off "$T"/cigar/c1.off "$T"/cigar/c2.off -n 6 --n0 3 \
     --labels-from dir -o "$T/m.csv" >"$T/out" 2>"$T/err"
