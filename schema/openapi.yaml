@@ -460,6 +460,7 @@ paths:
         - {name: name, in: query, schema: {type: string, maxLength: 256}}
         - {name: label, in: query, schema: {type: string, maxLength: 256}}
         - {name: largest_component, in: query, description: 'keep the largest connected component (by vertices) of a mesh with several, instead of answering 422; the shape is that component', schema: {type: string, enum: ['true', 'false'], default: 'false'}}
+        - {name: drop_degenerate, in: query, description: 'drop the faces with a repeated vertex or zero area and the repeats of an earlier face, with a warning, instead of answering 422; the other triangles keep their input numbers', schema: {type: string, enum: ['true', 'false'], default: 'false'}}
       requestBody:
         required: true
         description: the mesh file itself, whatever the Content-Type (curl --data-binary sends application/x-www-form-urlencoded)
@@ -658,6 +659,7 @@ paths:
         - {name: label, in: query, schema: {type: string}}
         - {name: prune, in: query, schema: {type: boolean, default: true}}
         - {name: largest_component, in: query, description: 'a mesh body only: keep its largest connected component, as for uploads', schema: {type: string, enum: ['true', 'false'], default: 'false'}}
+        - {name: drop_degenerate, in: query, description: 'a mesh body only: drop its degenerate and repeated faces, as for uploads', schema: {type: string, enum: ['true', 'false'], default: 'false'}}
       requestBody:
         required: true
         content:

@@ -35,6 +35,7 @@ pipeline_mesh_opts(sl2_mesh_opts *o)
     o->max_vertices = g_cfg.max_vertices;
     o->max_faces = g_cfg.max_faces;
     o->largest_component = false;
+    o->drop_degenerate = false;
 }
 
 void
@@ -155,13 +156,15 @@ void
 pipeline_mesh_advice(sl2_error *err)
 {
     /* the reader's advice names the CLI's flag; here it is a parameter */
-    const char *flag = "(--largest-component)";
-    char *at = strstr(err->message, flag);
-    if (at) {
-        char tail[sizeof err->message];
-        snprintf(tail, sizeof tail, "%s", at + strlen(flag));
-        snprintf(at, sizeof err->message - (size_t)(at - err->message),
-                 "(send it with ?largest_component=true)%s", tail);
+    static const char *const flags[][2] = {{"(--largest-component)", "(send it with ?largest_component=true)"},
+                                           {"(--drop-degenerate)", "(send it with ?drop_degenerate=true)"}};
+    for (size_t i = 0; i < sizeof flags / sizeof flags[0]; i++) {
+        char *at = strstr(err->message, flags[i][0]);
+        if (at) {
+            char tail[sizeof err->message];
+            snprintf(tail, sizeof tail, "%s", at + strlen(flags[i][0]));
+            snprintf(at, sizeof err->message - (size_t)(at - err->message), "%s%s", flags[i][1], tail);
+        }
     }
 }
 

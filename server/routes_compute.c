@@ -291,6 +291,7 @@ typedef struct params {
     /* nearest by mesh: the body is one (read by the worker) */
     bool mesh_body;
     bool largest_component; /* of the mesh body */
+    bool drop_degenerate;   /* of the mesh body */
     sl2_mesh *mesh;
     char mesh_id[65];
     bool csv;
@@ -1367,6 +1368,7 @@ nearest_work(req *r, bool canceled)
         sl2_mesh_opts mo;
         pipeline_mesh_opts(&mo);
         mo.largest_component = p->largest_component;
+        mo.drop_degenerate = p->drop_degenerate;
         sl2_error err;
         sl2_error_clear(&err);
         if (sl2_mesh_read_buffer(body, len, "body", &mo, &p->mesh, &err) != SL2_OK) {
@@ -1618,7 +1620,7 @@ void
 route_nearest(req *r)
 {
     static const char *const fields[] = {"shape", "k", "n", "n0", "method", "label", "prune", NULL};
-    static const char *const qp[] = {"k", "n", "n0", "method", "label", "prune", "largest_component", NULL};
+    static const char *const qp[] = {"k", "n", "n0", "method", "label", "prune", "largest_component", "drop_degenerate", NULL};
     if (http_check_query(r, qp) != 0) {
         return;
     }
@@ -1645,10 +1647,13 @@ route_nearest(req *r)
     http_set_state(r, p, params_free);
     json_t *o = NULL;
     if (is_json) {
-        if (http_query(r, "largest_component")) {
-            http_error(r, 400, "bad_parameter", "largest_component",
-                       "largest_component applies to a mesh sent as the body, not to a stored shape");
-            return;
+        static const char *const mesh_only[] = {"largest_component", "drop_degenerate"};
+        for (int i = 0; i < 2; i++) {
+            if (http_query(r, mesh_only[i])) {
+                http_error(r, 400, "bad_parameter", mesh_only[i],
+                           "%s applies to a mesh sent as the body, not to a stored shape", mesh_only[i]);
+                return;
+            }
         }
         if (http_query(r, "k") || http_query(r, "n") || http_query(r, "n0") ||
             http_query(r, "method") || http_query(r, "label") || http_query(r, "prune")) {
@@ -1690,6 +1695,8 @@ route_nearest(req *r)
         bool prune;
         if (codec_param_bool("largest_component", http_query(r, "largest_component"), false,
                              &p->largest_component, &e) != 0 ||
+            codec_param_bool("drop_degenerate", http_query(r, "drop_degenerate"), false, &p->drop_degenerate,
+                             &e) != 0 ||
             codec_param_bool("prune", http_query(r, "prune"), true, &prune, &e) != 0) {
             json_decref(o);
             http_reply_err(r, &e);

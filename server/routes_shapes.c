@@ -184,13 +184,14 @@ static void shapes_post_work(req *r, bool canceled);
 void
 route_shapes_post(req *r)
 {
-    static const char *const params[] = {"name", "label", "largest_component", NULL};
+    static const char *const params[] = {"name", "label", "largest_component", "drop_degenerate", NULL};
     if (http_check_query(r, params) != 0 || reject_form(r)) {
         return;
     }
-    bool lc;
+    bool lc, dd;
     apierr le;
-    if (codec_param_bool("largest_component", http_query(r, "largest_component"), false, &lc, &le) != 0) {
+    if (codec_param_bool("largest_component", http_query(r, "largest_component"), false, &lc, &le) != 0 ||
+        codec_param_bool("drop_degenerate", http_query(r, "drop_degenerate"), false, &dd, &le) != 0) {
         http_reply_err(r, &le);
         return;
     }
@@ -233,6 +234,7 @@ shapes_post_work(req *r, bool canceled)
     pipeline_mesh_opts(&mo);
     apierr le; /* checked by route_shapes_post */
     codec_param_bool("largest_component", http_query(r, "largest_component"), false, &mo.largest_component, &le);
+    codec_param_bool("drop_degenerate", http_query(r, "drop_degenerate"), false, &mo.drop_degenerate, &le);
     sl2_mesh *m = NULL;
     sl2_error err;
     sl2_error_clear(&err);
@@ -276,7 +278,13 @@ shapes_post_work(req *r, bool canceled)
         sqlite3_bind_text(st, 1, id, -1, SQLITE_TRANSIENT);
         exists = sqlite3_step(st) == SQLITE_ROW;
         if (exists) {
+            /* this file's own warnings first (what the reader dropped or
+             * tolerated in it), then how it differs from the record */
             dup_warn = json_array();
+            for (size_t i = 0; i < sl2_mesh_warning_count(m) && i < 20; i++) {
+                json_t *mw = json_string(sl2_mesh_warning(m, i));
+                json_array_append_new(dup_warn, mw ? mw : json_string("(warning text is not UTF-8)"));
+            }
             const void *old = sqlite3_column_blob(st, 0);
             size_t old_size = (size_t)sqlite3_column_bytes(st, 0);
             const char *oname = (const char *)sqlite3_column_text(st, 1);

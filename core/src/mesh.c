@@ -359,8 +359,144 @@ plural(size_t n, const char *one, const char *many)
     return n == 1 ? one : many;
 }
 
+static sl2_status mesh_build(const sl2i_soup *s, const sl2_mesh_opts *opts, sl2_mesh **out, sl2_error *err);
+
+/* keys[t]: triangle t's vertices in increasing order, then all sorted, so
+ * that repeated triangles (the same three vertices in any order) are
+ * adjacent. */
+static void
+sorted_tri_keys(const sl2i_soup *s, tri_key *keys)
+{
+    for (size_t t = 0; t < s->nt; t++) {
+        int64_t a = s->tri[3 * t], b = s->tri[3 * t + 1], c = s->tri[3 * t + 2], x;
+        if (a > b) { x = a; a = b; b = x; }
+        if (b > c) { x = b; b = c; c = x; }
+        if (a > b) { x = a; a = b; b = x; }
+        keys[t].v[0] = a;
+        keys[t].v[1] = b;
+        keys[t].v[2] = c;
+        keys[t].t = t;
+    }
+    if (!sort_tri_keys(keys, s->nt, s->nv)) {
+        qsort(keys, s->nt, sizeof(*keys), cmp_tri_key);
+    }
+}
+
+/* Whether triangle t of s (indices already checked) has a repeated vertex
+ * or zero area, by the tests mesh_build() fails on. */
+static bool
+tri_degenerate(const sl2i_soup *s, size_t t)
+{
+    const int64_t *v = s->tri + 3 * t;
+    if (v[0] == v[1] || v[0] == v[2] || v[1] == v[2]) {
+        return true;
+    }
+    double scale2;
+    double a2 = tri_area2(s->xyz + 3 * v[0], s->xyz + 3 * v[1], s->xyz + 3 * v[2], &scale2);
+    return !(a2 > 1e-14 * sqrt(scale2));
+}
+
+/* opts->drop_degenerate: the soup without its degenerate triangles and
+ * without repeats of an earlier triangle (same three vertices in any
+ * order), built as usual; the kept triangles keep their input numbers,
+ * and a warning counts what was dropped. Indices out of range stay
+ * errors (mesh_build reports them, on the whole soup). */
 sl2_status
 sl2i_mesh_build(const sl2i_soup *s, const sl2_mesh_opts *opts, sl2_mesh **out, sl2_error *err)
+{
+    if (!opts || !opts->drop_degenerate) {
+        return mesh_build(s, opts, out, err);
+    }
+    *out = NULL;
+    sl2_mesh_opts o = *opts;
+    o.drop_degenerate = false;
+    for (size_t t = 0; t < 3 * s->nt; t++) {
+        if (s->tri[t] < 0 || (uint64_t)s->tri[t] >= s->nv) {
+            return mesh_build(s, &o, out, err); /* its message names the face */
+        }
+    }
+    size_t nt = s->nt;
+    tri_key *keys = sl2i_malloc_array(nt ? nt : 1, sizeof(*keys));
+    bool *drop = sl2i_calloc(nt ? nt : 1, sizeof(bool));
+    size_t *orig = sl2i_malloc_array(nt ? nt : 1, sizeof(size_t));
+    int64_t *tri = sl2i_malloc_array(3 * (nt ? nt : 1), sizeof(int64_t));
+    size_t *face = sl2i_malloc_array(nt ? nt : 1, sizeof(size_t));
+    sl2_status st = SL2_OK;
+    if (!keys || !drop || !orig || !tri || !face) {
+        st = SL2_ENOMEM_ERR(err, "the faces to keep");
+        goto done;
+    }
+    size_t ndeg = 0, ndup = 0, first = SIZE_MAX;
+    for (size_t t = 0; t < nt; t++) {
+        if (tri_degenerate(s, t)) {
+            drop[t] = true;
+            ndeg++;
+            first = first < s->tri_face[t] ? first : s->tri_face[t];
+        }
+    }
+    sorted_tri_keys(s, keys);
+    /* within a run of equal keys, the lowest triangle number stays */
+    for (size_t i = 0, j; i < nt; i = j) {
+        size_t low = keys[i].t;
+        for (j = i + 1; j < nt && memcmp(keys[j].v, keys[i].v, sizeof(keys[i].v)) == 0; j++) {
+            low = keys[j].t < low ? keys[j].t : low;
+        }
+        for (size_t q = i; q < j; q++) {
+            size_t t = keys[q].t;
+            if (t != low && !drop[t]) {
+                drop[t] = true;
+                ndup++;
+                first = first < s->tri_face[t] ? first : s->tri_face[t];
+            }
+        }
+    }
+    sl2i_soup f = *s;
+    size_t kept = 0;
+    for (size_t t = 0; t < nt; t++) {
+        if (!drop[t]) {
+            memcpy(tri + 3 * kept, s->tri + 3 * t, 3 * sizeof(int64_t));
+            face[kept] = s->tri_face[t];
+            orig[kept++] = t;
+        }
+    }
+    f.tri = tri;
+    f.tri_face = face;
+    f.nt = kept;
+    if ((st = mesh_build(&f, &o, out, err)) != SL2_OK) {
+        goto done;
+    }
+    sl2_mesh *m = *out;
+    for (size_t t = 0; t < m->nf; t++) {
+        m->tri_input[t] = orig[m->tri_input[t]];
+    }
+    m->nt_in = s->nt;
+    if (ndeg + ndup > 0) {
+        /* first among the warnings: it explains the others (components,
+         * boundaries a dropped face leaves) */
+        size_t nw = m->nwarnings;
+        st = add_warning(m, err, "dropped %zu %s (first: face %zu): %zu with a repeated vertex or zero area, %zu repeating an earlier face",
+                         ndeg + ndup, plural(ndeg + ndup, "face", "faces"), first, ndeg, ndup);
+        if (st == SL2_OK && nw > 0) {
+            char *w = m->warnings[nw];
+            memmove(m->warnings + 1, m->warnings, nw * sizeof(char *));
+            m->warnings[0] = w;
+        }
+        if (st != SL2_OK) {
+            sl2_mesh_destroy(m);
+            *out = NULL;
+        }
+    }
+done:
+    sl2i_free(keys);
+    sl2i_free(drop);
+    sl2i_free(orig);
+    sl2i_free(tri);
+    sl2i_free(face);
+    return st;
+}
+
+static sl2_status
+mesh_build(const sl2i_soup *s, const sl2_mesh_opts *opts, sl2_mesh **out, sl2_error *err)
 {
     sl2_mesh_opts defaults;
     if (!opts) {
@@ -426,7 +562,7 @@ sl2i_mesh_build(const sl2i_soup *s, const sl2_mesh_opts *opts, sl2_mesh **out, s
             int64_t r = (v[0] == v[1] || v[0] == v[2]) ? v[0] : v[1];
             snprintf(where, sizeof(where), "face %zu", f);
             return SL2_ERR(err, SL2_EMESH, where,
-                           "face %zu uses vertex %" PRId64 " twice; a face needs 3 distinct vertices", f, r);
+                           "face %zu uses vertex %" PRId64 " twice; a face needs 3 distinct vertices: remove it, or drop such faces (--drop-degenerate)", f, r);
         }
     }
     for (size_t t = 0; t < nt; t++) {
@@ -440,7 +576,7 @@ sl2i_mesh_build(const sl2i_soup *s, const sl2_mesh_opts *opts, sl2_mesh **out, s
             snprintf(where, sizeof(where), "face %zu", f);
             return SL2_ERR(err, SL2_EMESH, where,
                            "face %zu has zero area (vertices %" PRId64 ", %" PRId64 ", %" PRId64
-                           " are collinear or coincide); remove it or fix the coordinates",
+                           " are collinear or coincide); remove it or fix the coordinates, or drop such faces (--drop-degenerate)",
                            f, v[0], v[1], v[2]);
         }
     }
@@ -451,19 +587,7 @@ sl2i_mesh_build(const sl2i_soup *s, const sl2_mesh_opts *opts, sl2_mesh **out, s
         st = SL2_ENOMEM_ERR(err, "face keys");
         goto fail;
     }
-    for (size_t t = 0; t < nt; t++) {
-        int64_t a = s->tri[3 * t], b = s->tri[3 * t + 1], c = s->tri[3 * t + 2], x;
-        if (a > b) { x = a; a = b; b = x; }
-        if (b > c) { x = b; b = c; c = x; }
-        if (a > b) { x = a; a = b; b = x; }
-        keys[t].v[0] = a;
-        keys[t].v[1] = b;
-        keys[t].v[2] = c;
-        keys[t].t = t;
-    }
-    if (!sort_tri_keys(keys, nt, nv)) {
-        qsort(keys, nt, sizeof(*keys), cmp_tri_key);
-    }
+    sorted_tri_keys(s, keys);
     {
         /* report the duplicate with the smallest later face number */
         size_t best = SIZE_MAX, first = 0;
@@ -484,7 +608,7 @@ sl2i_mesh_build(const sl2i_soup *s, const sl2_mesh_opts *opts, sl2_mesh **out, s
             snprintf(where, sizeof(where), "face %zu", s->tri_face[best]);
             st = SL2_ERR(err, SL2_EMESH, where,
                          "face %zu repeats face %zu (vertices %" PRId64 ", %" PRId64 ", %" PRId64
-                         "); remove the duplicate",
+                         "); remove the duplicate, or drop repeats (--drop-degenerate)",
                          s->tri_face[best], s->tri_face[first], v[0], v[1], v[2]);
             goto fail;
         }
@@ -837,6 +961,7 @@ sl2_mesh_opts_init(sl2_mesh_opts *opts)
     opts->max_vertices = SL2_DEFAULT_MAX_VERTICES;
     opts->max_faces = SL2_DEFAULT_MAX_FACES;
     opts->largest_component = false;
+    opts->drop_degenerate = false;
 }
 
 sl2_status

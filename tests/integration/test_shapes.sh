@@ -131,8 +131,10 @@ for dir in "$SL2_TEST_DATA"/invalid/*/; do
     want_code=$(sed -n 1p "$dir/error")
     want_where=$(sed -n 2p "$dir/error" | sed 's/\binput\b/body/g')
     # the reader's message, with the daemon's names: the body for the file,
-    # its upload parameter for the CLI's --largest-component
-    want_msg=$(sed -n 3p "$dir/error" | sed 's/\binput\b/body/g; s/(--largest-component)/(send it with ?largest_component=true)/')
+    # its upload parameters for the CLI's --largest-component and
+    # --drop-degenerate
+    want_msg=$(sed -n 3p "$dir/error" | sed 's/\binput\b/body/g; s/(--largest-component)/(send it with ?largest_component=true)/;
+        s/(--drop-degenerate)/(send it with ?drop_degenerate=true)/')
     case "$want_code" in
     bad_format) want_status=400 ;;
     mesh_invalid) want_status=422 ;;
@@ -175,6 +177,32 @@ is "$STATUS" 200 "largest_component=true: the sphere, already stored"
 is "$(jbody .id)" "$A" "the largest component is the icosphere (same id)"
 upload "$T/ico_stray.off" "largest_component=yes"
 expect_error 400 bad_parameter "largest_component must be true or false"
+# the icosphere with a zero-area face (a fourth vertex on an edge's line)
+# and a repeat of its first face: drop_degenerate=true keeps the sphere
+python3 - "$ICO" "$T/ico_degen.off" <<'PY'
+import sys
+L = open(sys.argv[1]).read().split('\n')
+nv, nf = map(int, L[1].split()[:2])
+a, b, c = map(int, L[2 + nv].split()[1:4])
+pa = list(map(float, L[2 + a].split())); pb = list(map(float, L[2 + b].split()))
+mid = ' '.join(repr(2 * x - y) for x, y in zip(pb, pa))  # on the line a-b, beyond b
+out = ['OFF', '%d %d 0' % (nv + 1, nf + 2)] + L[2:2 + nv] + [mid] + L[2 + nv:2 + nv + nf] + \
+      ['3 %d %d %d' % (a, b, nv), '3 %d %d %d' % (c, a, b)]
+open(sys.argv[2], 'w').write('\n'.join(out) + '\n')
+PY
+upload "$T/ico_degen.off"
+expect_error 422 mesh_invalid "a zero-area face"
+check "the advice is the upload parameter" \
+    jq -e '.error.message | contains("(send it with ?drop_degenerate=true)") and (contains("--drop-degenerate") | not)' "$T/body"
+upload "$T/ico_degen.off" "drop_degenerate=true"
+is "$STATUS" 200 "drop_degenerate=true: the sphere, already stored"
+is "$(jbody .id)" "$A" "what is left is the icosphere (same id)"
+check "the answer warns what was dropped" \
+    jq -e '.warnings | any(contains("dropped 2 faces") and contains("1 with a repeated vertex or zero area, 1 repeating an earlier face"))' "$T/body"
+upload "$T/ico_degen.off" "drop_degenerate=1"
+expect_error 400 bad_parameter "drop_degenerate must be true or false"
+req POST "/v1/nearest?drop_degenerate=true" -d '{"shape":"'"$A"'"}'
+expect_error 400 bad_parameter "drop_degenerate with a stored shape"
 upload "$(data classic/decimated-knight.off)"
 is "$STATUS" 202 "502 vertices under max_vertices = 2000"
 upload "$(data classic/spot.off)"

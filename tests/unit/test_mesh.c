@@ -73,15 +73,54 @@ main(void)
     int64_t neg[] = {0, 2, 1, 0, -3, 3, 0, 3, 2, 1, 2, 3};
     expect_error(4, tet_v, 4, neg, SL2_EMESH, "face 1", "face 1 uses vertex -3; vertex indices start at 0", "negative index");
     int64_t rep[] = {0, 2, 1, 0, 1, 3, 0, 3, 3, 1, 2, 3};
-    expect_error(4, tet_v, 4, rep, SL2_EMESH, "face 2", "face 2 uses vertex 3 twice; a face needs 3 distinct vertices", "repeated vertex");
+    expect_error(4, tet_v, 4, rep, SL2_EMESH, "face 2", "face 2 uses vertex 3 twice; a face needs 3 distinct vertices: remove it, or drop such faces (--drop-degenerate)", "repeated vertex");
     double flat[] = {0, 0, 0, 1, 0, 0, 2, 0, 0, 0, 0, 1};
     int64_t ff[] = {0, 3, 1, 0, 1, 2, 1, 3, 2};
-    expect_error(4, flat, 3, ff, SL2_EMESH, "face 1", "face 1 has zero area (vertices 0, 1, 2 are collinear or coincide); remove it or fix the coordinates", "zero area");
+    expect_error(4, flat, 3, ff, SL2_EMESH, "face 1", "face 1 has zero area (vertices 0, 1, 2 are collinear or coincide); remove it or fix the coordinates, or drop such faces (--drop-degenerate)", "zero area");
     int64_t dup[] = {0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3, 3, 1, 0};
-    expect_error(4, tet_v, 5, dup, SL2_EMESH, "face 4", "face 4 repeats face 1 (vertices 3, 1, 0); remove the duplicate", "duplicate face");
+    expect_error(4, tet_v, 5, dup, SL2_EMESH, "face 4", "face 4 repeats face 1 (vertices 3, 1, 0); remove the duplicate, or drop repeats (--drop-degenerate)", "duplicate face");
     expect_error(4, tet_v, 0, tet_f, SL2_EMESH, "", "the mesh has no faces (4 vertices); specl2 needs a triangulated surface, not a point cloud", "no faces");
     double nanv[] = {0, 0, 0, 1, 0, 0, 0, NAN, 0, 0, 0, 1};
     expect_error(4, nanv, 4, tet_f, SL2_EMESH, "vertex 2", "vertex 2 has a non-finite coordinate (0, nan, 0); fix or remove it", "non-finite");
+
+    /* drop_degenerate: the tetrahedron's four faces with, before and
+     * between them, a face with a repeated vertex (input face 0), a
+     * zero-area face (face 2: vertices 0, 1 and a fifth vertex on their
+     * line) and a repeat of face 1 in another order (face 5) */
+    {
+        const double dv[] = {0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 2, 0, 0};
+        const int64_t df[] = {1, 1, 2, 0, 2, 1, 0, 1, 4, 0, 1, 3, 0, 3, 2, 2, 0, 1, 1, 2, 3};
+        sl2_mesh_opts o;
+        sl2_mesh_opts_init(&o);
+        tap_ok(!o.drop_degenerate, "drop_degenerate is off by default");
+        sl2_error_clear(&err);
+        tap_ok(sl2_mesh_from_arrays(5, dv, 7, df, &o, &m, &err) == SL2_EMESH && !m, "without it: an error");
+        tap_str(err.message, "face 0 uses vertex 1 twice; a face needs 3 distinct vertices: remove it, or drop such faces (--drop-degenerate)",
+                "... naming the first bad face and the option");
+        o.drop_degenerate = true;
+        sl2_error_clear(&err);
+        tap_ok(sl2_mesh_from_arrays(5, dv, 7, df, &o, &m, &err) == SL2_OK, "with it: the mesh builds");
+        tap_ok(m && sl2_mesh_face_count(m) == 4 && sl2_mesh_vertex_count(m) == 4 && sl2_mesh_genus(m) == 0,
+               "the closed tetrahedron is left (4 faces, 4 vertices, genus 0)");
+        bool nums = m && sl2_mesh_triangle_input_index(m, 0) == 1 && sl2_mesh_triangle_input_index(m, 1) == 3 &&
+                    sl2_mesh_triangle_input_index(m, 2) == 4 && sl2_mesh_triangle_input_index(m, 3) == 6;
+        tap_ok(nums, "its triangles keep their input numbers 1, 3, 4, 6");
+        tap_ok(m && sl2_mesh_input_face_count(m) == 7, "the input's 7 faces are known");
+        tap_str(m && sl2_mesh_warning_count(m) > 0 ? sl2_mesh_warning(m, 0) : "",
+                "dropped 3 faces (first: face 0): 2 with a repeated vertex or zero area, 1 repeating an earlier face",
+                "the first warning counts what was dropped");
+        sl2_mesh_destroy(m);
+        m = NULL;
+        /* out-of-range indices stay errors */
+        const int64_t oor[] = {0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 1043};
+        sl2_error_clear(&err);
+        tap_ok(sl2_mesh_from_arrays(4, tet_v, 4, oor, &o, &m, &err) == SL2_EMESH && !m, "an index out of range is still an error");
+        tap_str(err.message, "face 3 uses vertex 1043 but the mesh has 4 vertices", "... with its message");
+        /* nothing left */
+        const int64_t all[] = {0, 0, 1, 1, 2, 2};
+        sl2_error_clear(&err);
+        tap_ok(sl2_mesh_from_arrays(4, tet_v, 2, all, &o, &m, &err) == SL2_EMESH && !m, "every face degenerate: an error");
+    }
 
     /* two components: error, or keep the largest */
     double two_v[3 * 12];

@@ -44,6 +44,8 @@ typedef struct sl2_mesh_opts {
     size_t max_vertices;    /* input vertices allowed; default SL2_DEFAULT_MAX_VERTICES */
     size_t max_faces;       /* triangles allowed after fan triangulation; default SL2_DEFAULT_MAX_FACES */
     bool largest_component; /* keep the largest component instead of failing; default false */
+    bool drop_degenerate;   /* drop faces with a repeated vertex or zero area, and repeats of an
+                               earlier face, with a warning, instead of failing; default false */
 } sl2_mesh_opts;
 
 /* 5 million vertices is ~4 GB of eigen-system at k = 100; beyond that a
