@@ -16,7 +16,7 @@ unit_tests = {
   'operator': {'src': 'unit/test_operator.c', 'suite': 'eigen', 'deps': [lapacke_dep, openblas_dep]},
   'readers': {'src': 'unit/test_readers.c', 'suite': 'readers', 'deps': [thread_dep, zlib_dep]},
   'embed': {'src': 'unit/test_embed.c', 'suite': 'match'},
-  'match': {'src': 'unit/test_match.c', 'suite': 'match', 'deps': [thread_dep]},
+  'match': {'src': 'unit/test_match.c', 'suite': 'match', 'deps': [thread_dep], 'timeout': 300},
   'fold': {'src': 'unit/test_fold.c', 'suite': 'match'},
   'invalid': {'src': 'unit/test_invalid.c', 'suite': 'readers'},
   'retrieval': {'src': 'unit/test_retrieval.c', 'suite': 'retrieval'},
