@@ -22,6 +22,7 @@ cmd_info(int argc, char **argv)
     static const struct option opts[] = {
         {"json", no_argument, NULL, 'j'},
         {"largest-component", no_argument, NULL, 'L'},
+        {"drop-degenerate", no_argument, NULL, 'G'},
         {NULL, 0, NULL, 0},
     };
     bool json = false;
@@ -32,6 +33,7 @@ cmd_info(int argc, char **argv)
         switch (c) {
         case 'j': json = true; break;
         case 'L': mo.largest_component = true; break;
+        case 'G': mo.drop_degenerate = true; break;
         default: return option_error("info", c, argv);
         }
     }
@@ -127,6 +129,7 @@ cmd_eigen(int argc, char **argv)
         {"output", required_argument, NULL, 'o'},
         {"lumped", no_argument, NULL, 'l'},
         {"largest-component", no_argument, NULL, 'L'},
+        {"drop-degenerate", no_argument, NULL, 'G'},
         {"sigma", required_argument, NULL, 's'},
         {"tol", required_argument, NULL, 't'},
         {NULL, 0, NULL, 0},
@@ -150,6 +153,7 @@ cmd_eigen(int argc, char **argv)
         case 'j': json = true; break;
         case 'l': lumped = true; break;
         case 'L': mo.largest_component = true; break;
+        case 'G': mo.drop_degenerate = true; break;
         case 's':
             /* far from the spectrum the shifted factor loses digits: -1e4 gives residuals
              * ~1e-7 on a 642-vertex sphere, -1e8 3e-2, -1e12 wrong eigenvalues; 1e300 an
@@ -310,6 +314,7 @@ parse_pair_args(int argc, char **argv, const char *cmd, pair_args *a, int defaul
         {"output", required_argument, NULL, 'o'},
         {"both", no_argument, NULL, 'B'},
         {"largest-component", no_argument, NULL, 'L'},
+        {"drop-degenerate", no_argument, NULL, 'G'},
         {"cutoff", required_argument, NULL, 'C'},
         {NULL, 0, NULL, 0},
     };
@@ -343,6 +348,7 @@ parse_pair_args(int argc, char **argv, const char *cmd, pair_args *a, int defaul
         case 'o': a->out = optarg; break;
         case 'B': a->both = true; break;
         case 'L': a->mo.largest_component = true; break;
+        case 'G': a->mo.drop_degenerate = true; break;
         case 'C':
             if (!parse_real(optarg, -INFINITY, INFINITY, &a->cutoff)) {
                 return usage_error("--cutoff needs a number (the distance to decide against), not '%s'",

@@ -355,6 +355,7 @@ enum {
     OPT_NO_PRUNE,
     OPT_CUTOFF,
     OPT_LARGEST,
+    OPT_DROP,
 };
 
 typedef struct ropts {
@@ -365,7 +366,7 @@ typedef struct ropts {
     const char *label, *labels_csv, *labels_from, *name, *mesh, *shapes, *out, *mds, *status,
         *cancel;
     int dims;
-    bool wait, no_wait, no_prune, largest;
+    bool wait, no_wait, no_prune, largest, drop;
     double poll;
     bool has_cutoff;
     double cutoff;
@@ -400,6 +401,7 @@ parse_opts(int argc, char **argv, const int *allowed, const char *usage, ropts *
         {"no-prune", no_argument, NULL, OPT_NO_PRUNE},
         {"cutoff", required_argument, NULL, OPT_CUTOFF},
         {"largest-component", no_argument, NULL, OPT_LARGEST},
+        {"drop-degenerate", no_argument, NULL, OPT_DROP},
         {NULL, 0, NULL, 0},
     };
     memset(o, 0, sizeof(*o));
@@ -494,6 +496,9 @@ parse_opts(int argc, char **argv, const int *allowed, const char *usage, ropts *
         case OPT_LARGEST:
             o->largest = true;
             break;
+        case OPT_DROP:
+            o->drop = true;
+            break;
         case OPT_MESH:
             o->mesh = optarg;
             break;
@@ -564,7 +569,7 @@ strings_free(char **v, size_t n)
 /* ------------------------------------------------------------ upload */
 
 static const char upload_usage[] = "upload FILE... [--label L | --labels CSV | --labels-from "
-                                   "dir|prefix] [--name N] [--wait] [--json] [--largest-component]";
+                                   "dir|prefix] [--name N] [--wait] [--json] [--largest-component] [--drop-degenerate]";
 
 /* poll GET /v1/shapes/{id} until every shape is ready or failed; recs[i]
  * gets the final record */
@@ -686,6 +691,9 @@ remote_upload(client *c, int argc, char **argv, const ropts *o)
         }
         if (o->largest) {
             query_add(c, q, sizeof(q), "largest_component", "true");
+        }
+        if (o->drop) {
+            query_add(c, q, sizeof(q), "drop_degenerate", "true");
         }
         snprintf(path, sizeof(path), "/v1/shapes%s", q);
         reply r;
@@ -853,7 +861,7 @@ remote_distance(client *c, int argc, char **argv, const ropts *o)
 /* ------------------------------------------------------------ nearest */
 
 static const char nearest_usage[] =
-    "nearest (ID | --mesh FILE [--largest-component]) [-k 5] [-n 20] [--n0 4 | --exhaustive] [--label L] "
+    "nearest (ID | --mesh FILE [--largest-component] [--drop-degenerate]) [-k 5] [-n 20] [--n0 4 | --exhaustive] [--label L] "
     "[--no-prune] [--json]";
 
 static int
@@ -865,8 +873,9 @@ remote_nearest(client *c, int argc, char **argv, const ropts *o)
             "remote nearest needs one shape ID or --mesh FILE; usage: specl2 remote %s",
             nearest_usage);
     }
-    if (o->largest && !o->mesh) {
-        return usage_error("remote nearest: --largest-component applies to --mesh FILE, not to a stored shape");
+    if ((o->largest || o->drop) && !o->mesh) {
+        return usage_error(o->largest ? "remote nearest: --largest-component applies to --mesh FILE, not to a stored shape"
+                                      : "remote nearest: --drop-degenerate applies to --mesh FILE, not to a stored shape");
     }
     int rc;
     json_t *j = NULL;
@@ -931,6 +940,9 @@ remote_nearest(client *c, int argc, char **argv, const ropts *o)
         }
         if (o->largest) {
             query_add(c, q, sizeof(q), "largest_component", "true");
+        }
+        if (o->drop) {
+            query_add(c, q, sizeof(q), "drop_degenerate", "true");
         }
         snprintf(path, sizeof(path), "/v1/nearest%s", q);
         reply r;
@@ -1469,10 +1481,10 @@ cmd_remote(int argc, char **argv)
         return argc < 2 ? EXIT_BAD_INPUT : 0;
     }
     static const int up_opts[] = {OPT_LABEL, OPT_LABELS, OPT_LABELS_FROM, OPT_NAME,
-                                  OPT_WAIT,  OPT_JSON,   OPT_POLL,        OPT_LARGEST, 0};
+                                  OPT_WAIT,  OPT_JSON,   OPT_POLL,        OPT_LARGEST, OPT_DROP, 0};
     static const int dist_opts[] = {'n', OPT_N0, OPT_EXHAUSTIVE, OPT_JSON, OPT_CUTOFF, 0};
     static const int near_opts[] = {
-        'n', 'k', OPT_N0, OPT_EXHAUSTIVE, OPT_LABEL, OPT_MESH, OPT_NO_PRUNE, OPT_JSON, OPT_LARGEST, 0};
+        'n', 'k', OPT_N0, OPT_EXHAUSTIVE, OPT_LABEL, OPT_MESH, OPT_NO_PRUNE, OPT_JSON, OPT_LARGEST, OPT_DROP, 0};
     static const int job_opts[] = {'n',        OPT_N0,     OPT_EXHAUSTIVE, OPT_LABEL, OPT_SHAPES,
                                    'o',        OPT_MDS,    OPT_DIMS,       OPT_JSON,  OPT_POLL,
                                    OPT_STATUS, OPT_CANCEL, OPT_NO_WAIT,    0};

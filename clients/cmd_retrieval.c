@@ -901,6 +901,7 @@ cmd_matrix(int argc, char **argv)
         {"jobs", required_argument, NULL, 'J'},
         {"threads", required_argument, NULL, 'J'},
         {"largest-component", no_argument, NULL, 'L'},
+        {"drop-degenerate", no_argument, NULL, 'G'},
         {"confusion", required_argument, NULL, 'c'},
         {"index-mb", required_argument, NULL, 'I'},
         {NULL, 0, NULL, 0},
@@ -946,6 +947,7 @@ cmd_matrix(int argc, char **argv)
             }
             break;
         case 'L': j.mo.largest_component = true; break;
+        case 'G': j.mo.drop_degenerate = true; break;
         case 'c': confusion = optarg; break;
         case 'I':
             if (!parse_int(optarg, 0, 1 << 20, &index_mb)) {
@@ -1237,6 +1239,7 @@ cmd_nearest(int argc, char **argv)
         {"json", no_argument, NULL, 'j'},
         {"threads", required_argument, NULL, 'T'},
         {"largest-component", no_argument, NULL, 'L'},
+        {"drop-degenerate", no_argument, NULL, 'G'},
         {NULL, 0, NULL, 0},
     };
     matrix_job j;
@@ -1265,6 +1268,7 @@ cmd_nearest(int argc, char **argv)
             }
             break;
         case 'L': j.mo.largest_component = true; break;
+        case 'G': j.mo.drop_degenerate = true; break;
         default: return option_error("nearest", c, argv);
         }
     }

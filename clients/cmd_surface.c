@@ -314,6 +314,7 @@ cmd_geodesic(int argc, char **argv)
         {"output", required_argument, NULL, 'o'},
         {"t-factor", required_argument, NULL, 't'},
         {"largest-component", no_argument, NULL, 'L'},
+        {"drop-degenerate", no_argument, NULL, 'G'},
         {NULL, 0, NULL, 0},
     };
     const char *src_arg = NULL, *out = NULL;
@@ -335,6 +336,7 @@ cmd_geodesic(int argc, char **argv)
             }
             break;
         case 'L': mo.largest_component = true; break;
+        case 'G': mo.drop_degenerate = true; break;
         default: return option_error("geodesic", c, argv);
         }
     }
@@ -756,6 +758,7 @@ cmd_evaluate_map(int argc, char **argv)
         {"threads", required_argument, NULL, 'p'},
         {"errors", required_argument, NULL, 'e'},
         {"largest-component", no_argument, NULL, 'L'},
+        {"drop-degenerate", no_argument, NULL, 'G'},
         {NULL, 0, NULL, 0},
     };
     const char *truth_spec = NULL, *sym_spec = NULL, *errors_out = NULL;
@@ -772,6 +775,7 @@ cmd_evaluate_map(int argc, char **argv)
         case 'n': nearest = true; break;
         case 'e': errors_out = optarg; break;
         case 'L': mo.largest_component = true; break;
+        case 'G': mo.drop_degenerate = true; break;
         case 'N':
             if (!parse_int(optarg, 1, 100000000, &samples)) {
                 return usage_error("evaluate-map: --samples '%s' must be a positive integer", optarg);
@@ -991,6 +995,7 @@ cmd_export(int argc, char **argv)
         {"output", required_argument, NULL, 'o'},
         {"source", required_argument, NULL, 's'},
         {"largest-component", no_argument, NULL, 'L'},
+        {"drop-degenerate", no_argument, NULL, 'G'},
         {NULL, 0, NULL, 0},
     };
     const char *spec = "positions", *out = NULL, *src_path = NULL;
@@ -1003,6 +1008,7 @@ cmd_export(int argc, char **argv)
         case 'o': out = optarg; break;
         case 's': src_path = optarg; break;
         case 'L': mo.largest_component = true; break;
+        case 'G': mo.drop_degenerate = true; break;
         default: return option_error("export", c, argv);
         }
     }
@@ -1175,6 +1181,7 @@ cmd_segment(int argc, char **argv)
         {"u", required_argument, NULL, 'u'},
         {"json", no_argument, NULL, 'j'},
         {"largest-component", no_argument, NULL, 'L'},
+        {"drop-degenerate", no_argument, NULL, 'G'},
         {NULL, 0, NULL, 0},
     };
     const char *out = NULL, *image = "curvature", *regions = NULL, *uout = NULL;
@@ -1210,6 +1217,7 @@ cmd_segment(int argc, char **argv)
         case 'u': uout = optarg; break;
         case 'j': json = true; break;
         case 'L': mo.largest_component = true; break;
+        case 'G': mo.drop_degenerate = true; break;
         default: return option_error("segment", c, argv);
         }
     }

@@ -209,5 +209,44 @@ wrong=$(tail -n +2 "$T/map.csv" | cut -d, -f6 | paste -d' ' - "$T/perm.txt" | aw
 ok $([ "$wrong" = 0 ] && echo 0 || echo 1) "map recovers the vertex permutation ($wrong wrong)"
 ok $([ -s "$T/map.ba.csv" ] && echo 0 || echo 1) "--both writes MAP.ba.csv"
 
+# --- --drop-degenerate: the icosphere with a zero-area face (face 0: a
+# vertex on an edge's line) and, as face 1, its first face again (so its
+# own first face, now face 2, is the repeat that goes)
+python3 - "$ICO" "$T/ico_degen.off" "$T/ab" <<'PY'
+import sys
+L = open(sys.argv[1]).read().split('\n')
+nv, nf = map(int, L[1].split()[:2])
+a, b, c = map(int, L[2 + nv].split()[1:4])
+pa = list(map(float, L[2 + a].split())); pb = list(map(float, L[2 + b].split()))
+far = ' '.join(repr(2 * x - y) for x, y in zip(pb, pa))
+out = ['OFF', '%d %d 0' % (nv + 1, nf + 2)] + L[2:2 + nv] + [far] + \
+      ['3 %d %d %d' % (a, b, nv), '3 %d %d %d' % (c, a, b)] + L[2 + nv:2 + nv + nf]
+open(sys.argv[2], 'w').write('\n'.join(out) + '\n')
+open(sys.argv[3], 'w').write('%d, %d, %d' % (a, b, nv))
+PY
+want_err "specl2: $T/ico_degen.off: face 0 has zero area (vertices $(cat "$T/ab") are collinear or coincide); remove it or fix the coordinates, or drop such faces (--drop-degenerate)" \
+  "a zero-area face is an error naming the option" "$SPECL2" info "$T/ico_degen.off"
+out=$("$SPECL2" info "$T/ico_degen.off" --drop-degenerate --json); rc=$?
+ok $rc "info --drop-degenerate exits 0"
+check "... the icosphere is left, with a warning naming what was dropped" \
+  jq -e '.faces == 320 and .vertices == 162 and .genus == 0 and (.warnings[0] == "dropped 2 faces (first: face 0): 1 with a repeated vertex or zero area, 1 repeating an earlier face")' <<<"$out"
+"$SPECL2" eigen "$T/ico_degen.off" --drop-degenerate -k 8 -o "$T/degen.sl2" >/dev/null 2>&1
+ok $? "eigen --drop-degenerate writes a spectrum file"
+# the surface mapped to itself: every vertex lands on itself, so the face
+# a row names, read in the input file by its number, must hold the vertex
+# (a spectrum file numbered the kept triangles 0, 1, 2, ..., 2 off here)
+"$SPECL2" map "$T/degen.sl2" "$T/degen.sl2" -n 6 -o "$T/m_sl2.csv" 2>/dev/null
+ok $? "map the spectrum file to itself"
+bad=$(python3 - "$T/ico_degen.off" "$T/m_sl2.csv" <<'PY'
+import csv, sys
+L = open(sys.argv[1]).read().split('\n')
+nv, nf = map(int, L[1].split()[:2])
+faces = [set(map(int, L[2 + nv + f].split()[1:4])) for f in range(nf)]
+rows = list(csv.DictReader(open(sys.argv[2])))
+print(sum(1 for r in rows if r['triangle'] and (int(r['triangle']) in (0, 2) or int(r['vertex']) not in faces[int(r['triangle'])])))
+PY
+)
+ok $([ "$bad" = 0 ] && echo 0 || echo 1) "every row names, by its input number, a kept face holding its vertex ($bad wrong)"
+
 echo "1..$n"
 [ $failed = 0 ]

@@ -317,16 +317,30 @@ out = ['OFF', '%d %d 0' % (nv + 3, nf + 1)] + L[2:2 + nv] + ['9 9 9', '10 9 9', 
       L[2 + nv:2 + nv + nf] + ['3 %d %d %d' % (nv, nv + 1, nv + 2)]
 open(sys.argv[2], 'w').write('\n'.join(out) + '\n')
 PY
-run upload "$T/bob_stray.off" --server "$S"
-is "$RC" 2 "upload of a mesh with a stray part: refused (exit 2)"
-check "the advice names the option it can send" grep -q "largest_component=true" "$T/err"
-run upload "$T/bob_stray.off" --largest-component --server "$S"
-is "$RC" 0 "with --largest-component: accepted"
-is "$(cut -d' ' -f1 "$T/out")" "$BOB" "... as bob itself (the largest part)"
-run nearest --mesh "$T/bob_stray.off" --largest-component -k 1 -n 6 --server "$S"
-is "$RC" 0 "remote nearest --mesh with --largest-component"
-run nearest "$BOB" --largest-component --server "$S"
-is "$RC" 2 "--largest-component with a stored shape: usage error"
+# mesh_option FILE OPTION PARAMETER WHAT: refused without the option (the
+# advice its parameter), accepted with it as bob, for uploads and nearest
+mesh_option() {
+    run upload "$1" --server "$S"
+    is "$RC" 2 "upload of a mesh with $4: refused (exit 2)"
+    check "the advice names the parameter it can send" grep -q "$3=true" "$T/err"
+    run upload "$1" "$2" --server "$S"
+    is "$RC" 0 "with $2: accepted"
+    is "$(cut -d' ' -f1 "$T/out")" "$BOB" "... as bob itself"
+    run nearest --mesh "$1" "$2" -k 1 -n 6 --server "$S"
+    is "$RC" 0 "remote nearest --mesh with $2"
+    run nearest "$BOB" "$2" --server "$S"
+    is "$RC" 2 "$2 with a stored shape: usage error"
+}
+mesh_option "$T/bob_stray.off" --largest-component largest_component "a stray part"
+# bob with a repeat of its first face in front: --drop-degenerate
+python3 - "$FBOB" "$T/bob_rep.off" <<'PY'
+import sys
+L = [l for l in open(sys.argv[1]).read().split('\n') if l.strip() and not l.startswith('#')]
+nv, nf = (int(t) for t in L[1].split()[:2])
+out = ['OFF', '%d %d 0' % (nv, nf + 1)] + L[2:2 + nv] + [L[2 + nv]] + L[2 + nv:2 + nv + nf]
+open(sys.argv[2], 'w').write('\n'.join(out) + '\n')
+PY
+mesh_option "$T/bob_rep.off" --drop-degenerate drop_degenerate "a repeated face"
 
 # ---------------------------------------------------------------- auth
 TOK=$("$SPECL2D" token create --db "$T/db" --scope write)
