@@ -161,30 +161,51 @@ SL2_INLINE double pt_finish(const double *q, const double *g, const double *gm, 
  * the first normal equation. An error of t moves the point along h only
  * (s compensates), by about m eps |r|: the distance of a query on the
  * triangle comes out at rounding level. False when h vanishes. */
+#define THIN_INTERIOR(name, attr)                                                                          \
+    attr static bool name(const double *q, const double *g, int m, double a, double b, double d0, double *os, \
+                          double *ot)                                                                          \
+    {                                                                                                          \
+        const double beta = b / a;                                                                             \
+        double he = 0.0;                                                                                       \
+        for (int k = 0; k < m; k++) {                                                                          \
+            const double *x = g + GP(k);                                                                       \
+            he += fma(-beta, x[4], x[8]) * x[4];                                                               \
+        }                                                                                                      \
+        const double gamma = he / a;                                                                           \
+        double hh = 0.0, rh = 0.0;                                                                             \
+        for (int k = 0; k < m; k++) {                                                                          \
+            const double *x = g + GP(k);                                                                       \
+            double h = fma(-gamma, x[4], fma(-beta, x[4], x[8]));                                              \
+            hh += h * h;                                                                                       \
+            rh += (q[k] - x[0]) * h;                                                                           \
+        }                                                                                                      \
+        if (!(hh > 0.0)) {                                                                                     \
+            return false;                                                                                      \
+        }                                                                                                      \
+        double t = rh / hh;                                                                                    \
+        *ot = t;                                                                                               \
+        *os = (d0 - t * b) / a;                                                                                \
+        return true;                                                                                           \
+    }
+
+/* fma is correctly rounded however it is computed, so both give the same
+ * bits; the second is the instruction where the CPU has it (libm's fma
+ * is a call per coordinate, measured 4-6% of a cross-class pair's time).
+ * C11 mode contracts nothing else into an FMA. */
+THIN_INTERIOR(thin_interior_lib, )
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+THIN_INTERIOR(thin_interior_fma, __attribute__((target("fma"))))
+#endif
+
 SL2_INLINE bool
 thin_interior(const double *q, const double *g, int m, double a, double b, double d0, double *os, double *ot)
 {
-    const double beta = b / a;
-    double he = 0.0;
-    for (int k = 0; k < m; k++) {
-        const double *x = g + GP(k);
-        he += fma(-beta, x[4], x[8]) * x[4];
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+    if (__builtin_cpu_supports("fma")) {
+        return thin_interior_fma(q, g, m, a, b, d0, os, ot);
     }
-    const double gamma = he / a;
-    double hh = 0.0, rh = 0.0;
-    for (int k = 0; k < m; k++) {
-        const double *x = g + GP(k);
-        double h = fma(-gamma, x[4], fma(-beta, x[4], x[8]));
-        hh += h * h;
-        rh += (q[k] - x[0]) * h;
-    }
-    if (!(hh > 0.0)) {
-        return false;
-    }
-    double t = rh / hh;
-    *ot = t;
-    *os = (d0 - t * b) / a;
-    return true;
+#endif
+    return thin_interior_lib(q, g, m, a, b, d0, os, ot);
 }
 
 /* pt_slot from block sums over [0, m & ~3): the remaining coordinates. */
@@ -260,9 +281,25 @@ pt_finish(const double *q, const double *g, const double *gm, int m, double thr2
         }
     } else if (a > 0.0 && c > 0.0) {
         /* thin: the interior point, if inside, is one candidate among
-         * the edges' (which are accurate: each a 1-D projection) */
-        double s, t;
-        if (thin_interior(q, g, m, a, b, d0, &s, &t) && s >= 0.0 && t >= 0.0 && s + t <= 1.0) {
+         * the edges' (which are accurate: each a 1-D projection). Cramer's
+         * point moves off the true one by at most mv ~ 4 (m + 3) eps |r|
+         * max(a, c)^2 / det (the numerators' rounding over det), which
+         * lifts the distance d by at most mv^2 / (2 d): where that stays
+         * at rounding level of the problem's size (a query far from the
+         * plane, the common case), Cramer's point is kept; else (a query
+         * near a thin triangle) thin_interior() computes it */
+        double s = 0.0, t = 0.0;
+        bool have = false;
+        if (det > 0.0) {
+            s = (c * d0 - b * d1) * idet;
+            t = (a * d1 - b * d0) * idet;
+            double amax = a > c ? a : c;
+            double mv = 4.0 * (double)(m + 3) * DBL_EPSILON * sqrt(rr) * amax * amax * idet;
+            double f = rr - 2.0 * s * d0 - 2.0 * t * d1 + s * s * a + 2.0 * s * t * b + t * t * c - err;
+            have = fabs(s) <= 2.0 && fabs(t) <= 2.0 && f > 4.0 * mv * mv &&
+                   mv * mv <= 16.0 * DBL_EPSILON * sqrt(f * (rr + a + c));
+        }
+        if ((have || thin_interior(q, g, m, a, b, d0, &s, &t)) && s >= 0.0 && t >= 0.0 && s + t <= 1.0) {
             cs[nc] = s;
             ct[nc] = t;
             cf[nc++] = rr - 2.0 * s * d0 - 2.0 * t * d1 + s * s * a + 2.0 * s * t * b + t * t * c;

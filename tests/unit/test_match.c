@@ -364,14 +364,14 @@ test_thin_triangles(void)
                     tri[(ai + 1) % 3][k] = c0[k];
                     tri[(ai + 2) % 3][k] = c0[k] + 2.0 * u[k];
                 }
-                /* a point of the triangle, then a small offset (none for
-                 * a third of the queries: on the triangle) */
+                /* a point of the triangle, then an offset: none (on the
+                 * triangle), 1e-9, 1e-4, 0.01 or 0.5 of the length */
                 double bs = synth_unif(), bt = synth_unif();
                 if (bs + bt > 1.0) {
                     bs = 1.0 - bs;
                     bt = 1.0 - bt;
                 }
-                double off = trial % 3 == 0 ? 0.0 : (trial % 3 == 1 ? 1e-9 : 1e-4);
+                double off = trial % 5 == 0 ? 0.0 : (trial % 5 == 1 ? 1e-9 : (trial % 5 == 2 ? 1e-4 : (trial % 5 == 3 ? 0.01 : 0.5)));
                 double dir[64];
                 rand_vec(dir, m, off);
                 for (int k = 0; k < m; k++) {
@@ -394,7 +394,7 @@ test_thin_triangles(void)
         }
     }
     tap_ok(bad == 0, "thin triangles (width 1e-2 .. 1e-9 of the length): point-triangle within 1e-13 of an "
-                     "extended-precision reference on %d queries on and near them (worst %.3g)",
+                     "extended-precision reference on %d queries on, near and far from them (worst %.3g)",
            total, worst);
 }
 
