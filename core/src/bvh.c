@@ -151,7 +151,9 @@ SL2_INLINE double pt_finish(const double *q, const double *g, const double *gm, 
  * such triangles (tosca_r5k cat0 at m = 4: 17% below det/ac = 1e-4, 0.4%
  * below 1e-8, so 1e-8 of the size is lost there, where the searches
  * assume the tolerance 1e-11). Below THIN (at most 2e-13 of the size
- * lost above it), the interior point comes from thin_interior(). */
+ * lost above it), the interior point comes from thin_interior(), unless
+ * the query is far enough from the plane that Cramer's error cannot show
+ * (pt_finish). */
 #define THIN 1e-3
 
 /* The interior stationary point of a thin triangle, stably: h = the part
@@ -190,8 +192,7 @@ SL2_INLINE double pt_finish(const double *q, const double *g, const double *gm, 
 
 /* fma is correctly rounded however it is computed, so both give the same
  * bits; the second is the instruction where the CPU has it (libm's fma
- * is a call per coordinate, measured 4-6% of a cross-class pair's time).
- * C11 mode contracts nothing else into an FMA. */
+ * is a call per coordinate). C11 mode contracts nothing else into an FMA. */
 THIN_INTERIOR(thin_interior_lib, )
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
 THIN_INTERIOR(thin_interior_fma, __attribute__((target("fma"))))
