@@ -49,8 +49,7 @@ cmd_info(int argc, char **argv)
         return fail(path, &err);
     }
     int genus = sl2_mesh_genus(m);
-    /* a spectrum file's mesh is built from arrays: name the file's kind */
-    const char *format = e ? "spectrum" : sl2_mesh_format(m);
+    const char *format = sl2_mesh_format(m); /* "spectrum" for a spectrum file */
     if (json) {
         json_t *w = json_array();
         for (size_t i = 0; i < sl2_mesh_warning_count(m); i++) {

@@ -475,8 +475,9 @@ map_csv_row(const char *path, size_t lineno, char *line, map_csv *mc, size_t r)
         mc->w[3 * r] = mc->w[3 * r + 1] = mc->w[3 * r + 2] = 0;
         return true;
     }
-    if (!parse_index(f[1], &mc->tri[r]) || !parse_index(f[5], &mc->nearest[r])) {
-        int bad = parse_index(f[1], &mc->tri[r]) ? 5 : 1;
+    bool tri_ok = parse_index(f[1], &mc->tri[r]);
+    if (!tri_ok || !parse_index(f[5], &mc->nearest[r])) {
+        int bad = tri_ok ? 5 : 1;
         fprintf(stderr, "specl2: %s:%zu: %s '%.40s' is not a %s number (an integer >= 0)\n", path, lineno,
                 names[bad], f[bad], bad == 1 ? "triangle" : "vertex");
         return false;

@@ -220,6 +220,19 @@ route_shapes_post(req *r)
     }
 }
 
+/* The reader's warnings of m (at most 20), as stored with the shape and
+ * answered to its upload */
+static json_t *
+mesh_warnings_json(const sl2_mesh *m)
+{
+    json_t *a = json_array();
+    for (size_t i = 0; a && i < sl2_mesh_warning_count(m) && i < 20; i++) {
+        json_t *w = json_string(sl2_mesh_warning(m, i));
+        json_array_append_new(a, w ? w : json_string("(warning text is not UTF-8)"));
+    }
+    return a;
+}
+
 static void
 shapes_post_work(req *r, bool canceled)
 {
@@ -280,11 +293,7 @@ shapes_post_work(req *r, bool canceled)
         if (exists) {
             /* this file's own warnings first (what the reader dropped or
              * tolerated in it), then how it differs from the record */
-            dup_warn = json_array();
-            for (size_t i = 0; i < sl2_mesh_warning_count(m) && i < 20; i++) {
-                json_t *mw = json_string(sl2_mesh_warning(m, i));
-                json_array_append_new(dup_warn, mw ? mw : json_string("(warning text is not UTF-8)"));
-            }
+            dup_warn = mesh_warnings_json(m);
             const void *old = sqlite3_column_blob(st, 0);
             size_t old_size = (size_t)sqlite3_column_bytes(st, 0);
             const char *oname = (const char *)sqlite3_column_text(st, 1);
@@ -334,12 +343,7 @@ shapes_post_work(req *r, bool canceled)
     }
     int rc = SQLITE_DONE;
     bool inserted = false;
-    size_t nwarn = sl2_mesh_warning_count(m);
-    json_t *warnings = json_array();
-    for (size_t i = 0; i < nwarn && i < 20; i++) {
-        json_t *w = json_string(sl2_mesh_warning(m, i));
-        json_array_append_new(warnings, w ? w : json_string("(warning text is not UTF-8)"));
-    }
+    json_t *warnings = mesh_warnings_json(m);
     char *wtext = json_dumps(warnings, JSON_COMPACT);
     if (!exists) {
         st = db_stmt(d,
