@@ -1379,8 +1379,10 @@ nearest_work(req *r, bool canceled)
         }
         if ((long)sl2_mesh_vertex_count(p->mesh) - 2 < p->q.n) {
             http_error(r, 400, "bad_parameter", "n",
-                       "the query mesh has %zu vertices, too few for n = %d eigenfunctions",
-                       sl2_mesh_vertex_count(p->mesh), p->q.n);
+                       "the query mesh has %zu vertices, too few for n = %d eigenfunctions; "
+                       "use n <= %ld (vertices - 2)",
+                       sl2_mesh_vertex_count(p->mesh), p->q.n,
+                       (long)sl2_mesh_vertex_count(p->mesh) - 2);
             return;
         }
         pipeline_mesh_id(p->mesh, p->mesh_id);

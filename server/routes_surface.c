@@ -214,7 +214,9 @@ body_dims(json_t *o, long def_n, bool with_method, const bundle *x, const char *
     long n = def_n;
     if (jn && !json_is_null(jn)) {
         if (!json_is_integer(jn) || json_integer_value(jn) < 1) {
-            apierr_set(e, 400, "bad_parameter", "n", "n must be a positive integer");
+            apierr_set(e, 400, "bad_parameter", "n",
+                       "n must be an integer from 1 to %ld (min of k_max = %d and max_n = %d)",
+                       nmax, g_cfg.k_max, g_cfg.max_n);
             return -1;
         }
         n = json_integer_value(jn) > nmax + 1 ? nmax + 1 : (long)json_integer_value(jn);

@@ -231,6 +231,10 @@ check "same message" jq -e --slurpfile s "$T/small_err.json" '.error.message == 
 req POST "/v1/nearest?k=2&n=8" --data-binary "@$T/bad_big.off"
 expect_error 422 mesh_invalid "nearest with a large unusable mesh body"
 check "its advice is the query parameter" jq -e '.error.message | contains("?largest_component=true")' "$T/body"
+# a mesh body too small for n: the message gives the usable maximum
+req POST "/v1/nearest?k=2&n=8" --data-binary "@$(testdata valid/cube_quads.off)"
+expect_error 400 bad_parameter "nearest with a mesh body of 8 vertices and n = 8"
+check "  it names the largest usable n" jq -e '.error.message | contains("has 8 vertices, too few for n = 8") and contains("use n <= 6")' "$T/body"
 # new.off plus a stray triangle: largest_component=true queries with new.off
 python3 - "$T/new.off" "$T/new_stray.off" <<'PY'
 import sys

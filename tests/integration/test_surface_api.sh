@@ -140,6 +140,7 @@ expect_error 400 bad_parameter "n beyond the target's eigenpairs"
 check "  the message names the target and its $KQ eigenpairs" jq -e --arg k "target shape holds $KQ eigenpairs" '.error.message | contains($k)' "$T/body"
 sulci "$A" "$P" '"n":0'
 expect_error 400 bad_parameter "n = 0"
+check "  it gives the range" jq -e '.error.message | test("from 1 to [0-9]+")' "$T/body"
 sulci "$A" "$P" '"n":8,"n0":9'
 expect_error 400 bad_parameter "n0 > n"
 sulci "$A" "$P" '"mu":0'
