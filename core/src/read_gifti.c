@@ -45,6 +45,7 @@ typedef struct xml_check {
     bool in_da;      /* inside a DataArray (depth 2) */
     int data_in_da;  /* Data elements in the current DataArray */
     long n_da, declared;
+    long external;       /* first DataArray naming an external file, or -1 */
     const char *problem; /* first structural problem, static text */
     size_t line;
 } xml_check;
@@ -79,6 +80,17 @@ xml_start(void *ud, const XML_Char *el, const XML_Char **attr)
         c->in_da = true;
         c->data_in_da = 0;
         c->n_da++;
+        /* libgiftiio reads a named external file while it parses, before
+         * any check of ours, whatever the Encoding says (up to Dim0 x Dim1
+         * values of it: /dev/zero would fill gigabytes), so such a file
+         * must never reach it */
+        for (int i = 0; attr[i] && attr[i + 1]; i += 2) {
+            if (strcmp(attr[i], "ExternalFileName") == 0 &&
+                attr[i + 1][strspn(attr[i + 1], " \t\r\n")] != '\0' && c->external < 0) {
+                c->external = c->n_da - 1;
+                c->line = (size_t)XML_GetCurrentLineNumber(c->p);
+            }
+        }
     } else if (strcmp(el, "Data") == 0) {
         if (!c->in_da || c->depth != 3) {
             c->problem = "a Data element is outside a DataArray";
@@ -108,6 +120,7 @@ check_xml(const char *data, size_t size, const char *name, sl2_error *err)
     xml_check c;
     memset(&c, 0, sizeof c);
     c.declared = -1;
+    c.external = -1;
     c.p = XML_ParserCreate(NULL);
     if (!c.p) {
         return SL2_ENOMEM_ERR(err, "the XML parser");
@@ -135,6 +148,14 @@ check_xml(const char *data, size_t size, const char *name, sl2_error *err)
         sl2i_where_line(where, sizeof where, name, c.line);
         return SL2_ERR(err, SL2_EFORMAT, where, "%s:%zu: not a valid GIfTI file: %s", name,
                        c.line, c.problem);
+    }
+    if (c.external >= 0) {
+        sl2i_where_line(where, sizeof where, name, c.line);
+        return SL2_ERR(err, SL2_EFORMAT, where,
+                       "%s:%zu: data array %ld refers to an external data file "
+                       "(ExternalFileName), which specl2 does not read; embed the data "
+                       "(Base64Binary or GZipBase64Binary)",
+                       name, c.line, c.external);
     }
     if (c.declared >= 0 && c.declared != c.n_da) {
         return SL2_ERR(err, SL2_EFORMAT, name,

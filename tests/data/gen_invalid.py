@@ -115,6 +115,10 @@ T = ('NIFTI_INTENT_TRIANGLE', 'NIFTI_TYPE_INT32', 4, 3, '0 2 1 0 1 3 1 2 3 0 3 2
 good = gii(P, T)
 case('gifti_not_wellformed', good[:len(good) // 2])
 case('gifti_external', good.replace('Encoding="ASCII"', 'Encoding="ExternalFileBinary"').replace('ExternalFileName=""', 'ExternalFileName="/etc/passwd"'))
+# (found by fuzzing: libgiftiio reads a named external file while it parses,
+# whatever the Encoding, before any check; from /dev/zero that was 600 MB)
+case('gifti_external_ascii', good.replace('Dim0="4" Dim1="3" Encoding="ASCII" Endian="LittleEndian" ExternalFileName=""',
+                                          'Dim0="50000000" Dim1="3" Encoding="ASCII" Endian="LittleEndian" ExternalFileName="/dev/zero"', 1))
 case('gifti_no_pointset', gii(('NIFTI_INTENT_SHAPE', 'NIFTI_TYPE_FLOAT32', 4, 1, '1 2 3 4')))
 case('gifti_lying_dims', gii(('NIFTI_INTENT_POINTSET', 'NIFTI_TYPE_FLOAT32', 2000000000, 3, '0 0 0'), T))
 case('gifti_no_triangles', gii(P))
