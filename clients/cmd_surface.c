@@ -20,6 +20,21 @@
 
 /* ------------------------------------------------------------ small files */
 
+/* Per-vertex files in GIfTI (XML, perhaps gzip-compressed) go to the core's
+ * reader; text files are read here. */
+static bool
+gifti_or_gzip(const unsigned char *b, size_t n)
+{
+    if (n >= 2 && b[0] == 0x1f && b[1] == 0x8b) {
+        return true;
+    }
+    size_t i = n >= 3 && memcmp(b, "\xef\xbb\xbf", 3) == 0 ? 3 : 0;
+    while (i < n && strchr(" \t\r\n", b[i])) {
+        i++;
+    }
+    return n - i >= 5 && (memcmp(b + i, "<?xml", 5) == 0 || memcmp(b + i, "<GIFT", 5) == 0);
+}
+
 /* What the first bytes of a file that should hold text numbers say it is
  * instead ("gzip-compressed data", ...; *advice: what to do, "" or " (...)"),
  * or NULL for text. */
@@ -27,19 +42,8 @@ static const char *
 not_text(const unsigned char *b, size_t n, const char **advice)
 {
     *advice = "";
-    if (n >= 2 && b[0] == 0x1f && b[1] == 0x8b) {
-        *advice = " (decompress it first)";
-        return "gzip-compressed data";
-    }
     if (sl2_spectrum_sniff(b, n)) {
         return "a specl2 spectrum file";
-    }
-    if (n >= 5 && memcmp(b, "<?xml", 5) == 0) {
-        if (memmem(b, n, "GIFTI", 5)) {
-            *advice = " (write the GIfTI file's values out as text)";
-            return "a GIfTI (XML) file";
-        }
-        return "an XML file";
     }
     if (n >= 4 && (memcmp(b, "ply\n", 4) == 0 || memcmp(b, "ply\r", 4) == 0)) {
         return "a PLY mesh";
@@ -68,6 +72,16 @@ read_numbers(const char *path, double **vals, size_t *count)
     }
     unsigned char head[4096];
     size_t nh = fread(head, 1, sizeof(head), f);
+    if (gifti_or_gzip(head, nh)) {
+        fclose(f);
+        sl2_error err;
+        sl2_error_clear(&err);
+        if (sl2_vertex_data_read(path, 0, vals, count, &err) != SL2_OK) {
+            fprintf(stderr, "specl2: %s\n", err.message);
+            return false;
+        }
+        return true;
+    }
     const char *advice, *what = not_text(head, nh, &advice);
     if (what) {
         fprintf(stderr, "specl2: %s: this is %s; per-vertex values are read as text, one number per "

@@ -93,6 +93,8 @@ static const char usage_2[] =
     "      1 when it fails (5xx) or cannot be reached\n"
     "  help\n"
     "\n"
+    "per-vertex input files (labels:, scalar:, --image, --labels, --truth, ...): text, one\n"
+    "value per vertex, or GIfTI data (.shape.gii, .func.gii, .label.gii, gzipped or not)\n"
     "exit status: 0 ok, 2 bad input, 1 internal error\n";
 
 /* The command table: add a command here and declare it in cli.h. */

@@ -46,6 +46,10 @@ sl2_status sl2i_read_obj(const char *data, size_t size, const char *name, sl2i_s
 sl2_status sl2i_read_ply(const char *data, size_t size, const char *name, sl2i_soup *s, sl2_error *err);
 sl2_status sl2i_read_stl(const char *data, size_t size, const char *name, sl2i_soup *s, sl2_error *err);
 sl2_status sl2i_read_gifti(const char *data, size_t size, const char *name, sl2i_soup *s, sl2_error *err);
+/* The first data array of one value per vertex in a GIfTI file, as doubles
+ * (sl2_vertex_data_read_buffer without the gzip and sniffing steps). */
+sl2_status sl2i_read_gifti_values(const char *data, size_t size, const char *name, size_t max_values,
+                                  double **values, size_t *count, sl2_error *err);
 sl2_status sl2i_read_freesurfer(const char *data, size_t size, const char *name, sl2i_soup *s, sl2_error *err);
 sl2_status sl2i_read_vtk(const char *data, size_t size, const char *name, sl2i_soup *s, sl2_error *err);
 

@@ -756,18 +756,13 @@ sl2_mesh_read_buffer(const void *data, size_t size, const char *name, const sl2_
     return read_buffer(data ? data : "", size, name, opts, out, err);
 }
 
-sl2_status
-sl2_mesh_read(const char *path, const sl2_mesh_opts *opts, sl2_mesh **out, sl2_error *err)
+/* The whole of path in a new NUL-terminated buffer (sl2i_free), at most
+ * limit bytes; `what` names the limit in messages ("a mesh within the
+ * vertex and face limits"). */
+static sl2_status
+slurp(const char *path, size_t limit, const char *what, char **out, size_t *out_size,
+      sl2_error *err)
 {
-    sl2_mesh_opts def;
-    if (!out || !path) {
-        return SL2_ERR(err, SL2_EINVAL, NULL, "sl2_mesh_read needs a path and an output pointer");
-    }
-    *out = NULL;
-    if (!opts) {
-        sl2_mesh_opts_init(&def);
-        opts = &def;
-    }
     int fd = open(path, O_RDONLY | O_CLOEXEC);
     if (fd < 0) {
         int e = errno;
@@ -787,14 +782,13 @@ sl2_mesh_read(const char *path, const sl2_mesh_opts *opts, sl2_mesh **out, sl2_e
         }
         return st;
     }
-    size_t limit = byte_limit(opts);
     bool regular = S_ISREG(sb.st_mode);
     if (regular && (uint64_t)sb.st_size > (uint64_t)limit) {
         close(fd);
         return SL2_ERR(err, SL2_ELIMIT, path,
-                       "%s is %lld bytes, more than a mesh within the vertex and face limits "
-                       "needs (%zu bytes); raise the limits if it is real",
-                       path, (long long)sb.st_size, limit);
+                       "%s is %lld bytes, more than %s needs (%zu bytes); raise the limits if "
+                       "it is real",
+                       path, (long long)sb.st_size, what, limit);
     }
     /* Regular files: one read of the known size. Pipes and devices
      * (/dev/stdin, <(zcat ...)): grow until end of file, up to the limit. */
@@ -814,9 +808,9 @@ sl2_mesh_read(const char *path, const sl2_mesh_opts *opts, sl2_mesh **out, sl2_e
                 close(fd);
                 sl2i_free(buf);
                 return SL2_ERR(err, SL2_ELIMIT, path,
-                               "%s holds more than %zu bytes, more than a mesh within the vertex "
-                               "and face limits needs; raise the limits if it is real",
-                               path, limit);
+                               "%s holds more than %zu bytes, more than %s needs; raise the "
+                               "limits if it is real",
+                               path, limit, what);
             }
             size_t ncap = cap > limit / 2 ? limit : 2 * cap;
             char *nb = sl2i_realloc(buf, ncap + 1);
@@ -849,7 +843,110 @@ sl2_mesh_read(const char *path, const sl2_mesh_opts *opts, sl2_mesh **out, sl2_e
     }
     close(fd);
     buf[got] = '\0';
-    sl2_status st = read_buffer(buf, got, path, opts, out, err);
+    *out = buf;
+    *out_size = got;
+    return SL2_OK;
+}
+
+sl2_status
+sl2_mesh_read(const char *path, const sl2_mesh_opts *opts, sl2_mesh **out, sl2_error *err)
+{
+    sl2_mesh_opts def;
+    if (!out || !path) {
+        return SL2_ERR(err, SL2_EINVAL, NULL, "sl2_mesh_read needs a path and an output pointer");
+    }
+    *out = NULL;
+    if (!opts) {
+        sl2_mesh_opts_init(&def);
+        opts = &def;
+    }
+    char *buf;
+    size_t got;
+    sl2_status st = slurp(path, byte_limit(opts), "a mesh within the vertex and face limits",
+                          &buf, &got, err);
+    if (st != SL2_OK) {
+        return st;
+    }
+    st = read_buffer(buf, got, path, opts, out, err);
+    sl2i_free(buf);
+    return st;
+}
+
+/* ------------------------------------------------- per-vertex data */
+
+sl2_status
+sl2_vertex_data_read_buffer(const void *data, size_t size, const char *name, size_t max_values,
+                            double **values, size_t *count, sl2_error *err)
+{
+    if (!values || !count || (!data && size > 0)) {
+        return SL2_ERR(err, SL2_EINVAL, NULL,
+                       "sl2_vertex_data_read_buffer needs a buffer and output pointers");
+    }
+    *values = NULL;
+    *count = 0;
+    if (!name) {
+        name = "<buffer>";
+    }
+    sl2_mesh_opts lim;
+    sl2_mesh_opts_init(&lim);
+    if (max_values > 0) {
+        lim.max_vertices = max_values;
+        lim.max_faces = 0;
+    }
+    const char *d = data ? data : "";
+    char *plain = NULL;
+    size_t plain_size = 0;
+    sl2_status st;
+    if (is_gzip(d, size)) {
+        if ((st = gunzip(d, size, name, byte_limit(&lim), &plain, &plain_size, err)) != SL2_OK) {
+            return st;
+        }
+        d = plain;
+        size = plain_size;
+    }
+    size_t skip = 0;
+    if (size >= 3 && memcmp(d, "\xef\xbb\xbf", 3) == 0) {
+        skip = 3; /* UTF-8 byte order mark */
+    }
+    while (skip < size && strchr(" \t\r\n", d[skip])) {
+        skip++;
+    }
+    if (size - skip < 5 || (memcmp(d + skip, "<?xml", 5) != 0 && memcmp(d + skip, "<GIFT", 5) != 0)) {
+        bool gz = plain != NULL;
+        sl2i_free(plain);
+        return SL2_ERR(err, SL2_EFORMAT, name, "%s: %s", name,
+                       gz ? "gzip-compressed data that is not GIfTI (a compressed text file? "
+                            "decompress it first)"
+                          : "not a GIfTI file (.shape.gii, .func.gii, .label.gii)");
+    }
+    st = sl2i_read_gifti_values(d, size, name, lim.max_vertices, values, count, err);
+    sl2i_free(plain);
+    return st;
+}
+
+sl2_status
+sl2_vertex_data_read(const char *path, size_t max_values, double **values, size_t *count,
+                     sl2_error *err)
+{
+    if (!path || !values || !count) {
+        return SL2_ERR(err, SL2_EINVAL, NULL, "sl2_vertex_data_read needs a path and output pointers");
+    }
+    *values = NULL;
+    *count = 0;
+    sl2_mesh_opts lim;
+    sl2_mesh_opts_init(&lim);
+    if (max_values > 0) {
+        lim.max_vertices = max_values;
+        lim.max_faces = 0;
+    }
+    char *buf;
+    size_t got;
+    sl2_status st = slurp(path, byte_limit(&lim), "per-vertex data within the vertex limit", &buf,
+                          &got, err);
+    if (st != SL2_OK) {
+        return st;
+    }
+    st = sl2_vertex_data_read_buffer(buf, got, path, lim.max_vertices, values, count, err);
     sl2i_free(buf);
     return st;
 }

@@ -276,8 +276,8 @@ check_shape(const giiDataArray *da, const char *name, sl2_error *err)
  * against the bytes of the file (a lying header is a broken file), then
  * against the limits. */
 static sl2_status
-check_sizes(const gifti_image *g, size_t file_size, const sl2i_soup *s, const char *name,
-            sl2_error *err)
+check_sizes(const gifti_image *g, size_t file_size, size_t max_vertices, size_t max_faces,
+            const char *name, sl2_error *err)
 {
     uint64_t total = 0;
     for (int i = 0; i < g->numDA; i++) {
@@ -320,15 +320,15 @@ check_sizes(const gifti_image *g, size_t file_size, const sl2i_soup *s, const ch
         if (!da || da->num_dim < 1 || da->dims[0] < 0) {
             continue;
         }
-        if (da->intent == NIFTI_INTENT_POINTSET && (size_t)da->dims[0] > s->opts->max_vertices) {
+        if (da->intent == NIFTI_INTENT_POINTSET && (size_t)da->dims[0] > max_vertices) {
             return SL2_ERR(err, SL2_ELIMIT, name,
                            "%s: header claims %d vertices, more than the limit of %zu", name,
-                           da->dims[0], s->opts->max_vertices);
+                           da->dims[0], max_vertices);
         }
-        if (da->intent == NIFTI_INTENT_TRIANGLE && (size_t)da->dims[0] > s->opts->max_faces) {
+        if (da->intent == NIFTI_INTENT_TRIANGLE && (size_t)da->dims[0] > max_faces) {
             return SL2_ERR(err, SL2_ELIMIT, name,
                            "%s: header claims %d faces, more than the limit of %zu", name,
-                           da->dims[0], s->opts->max_faces);
+                           da->dims[0], max_faces);
         }
     }
     return SL2_OK;
@@ -395,14 +395,17 @@ fill_soup(gifti_image *g, const char *name, sl2i_soup *s, sl2_error *err)
     return SL2_OK;
 }
 
-sl2_status
-sl2i_read_gifti(const char *data, size_t size, const char *name, sl2i_soup *s, sl2_error *err)
+/* The steps every GIfTI read shares, under gifti_lock: the pre-checks,
+ * libgiftiio's metadata pass, check_sizes, then the data pass. On success
+ * *g is the image with its data (gifti_free_image) and *path the temporary
+ * file (unlinked by gifti_close). */
+static sl2_status
+gifti_open(const char *data, size_t size, const char *name, size_t max_vertices,
+           size_t max_faces, char *path, size_t pathsize, gifti_image **g, sl2_error *err)
 {
-    char path[4096];
     sl2_status st;
-    gifti_image *g = NULL;
-
-    s->format = "gifti";
+    *g = NULL;
+    path[0] = '\0';
     /* Cheap pre-check, before libgiftiio might open a file named in the XML. */
     if (memmem(data, size, "ExternalFileBinary", 18)) {
         return SL2_ERR(err, SL2_EFORMAT, name,
@@ -410,37 +413,144 @@ sl2i_read_gifti(const char *data, size_t size, const char *name, sl2i_soup *s, s
                        "(ExternalFileBinary), which specl2 does not read; embed the data", name);
     }
     if ((st = check_xml(data, size, name, err)) != SL2_OK ||
-        (st = write_temp(data, size, path, sizeof path, err)) != SL2_OK) {
+        (st = write_temp(data, size, path, pathsize, err)) != SL2_OK) {
+        path[0] = '\0';
         return st;
     }
+    gifti_image *m = gifti_read_image(path, 0);
+    if (!m) {
+        return SL2_ERR(err, SL2_EFORMAT, name,
+                       "%s: libgiftiio could not parse the file as GIfTI XML", name);
+    }
+    st = check_sizes(m, size, max_vertices, max_faces, name, err);
+    gifti_free_image(m);
+    if (st != SL2_OK) {
+        return st;
+    }
+    *g = gifti_read_image(path, 1);
+    if (!*g) {
+        return SL2_ERR(err, SL2_EFORMAT, name,
+                       "%s: libgiftiio could not decode the GIfTI data arrays", name);
+    }
+    return SL2_OK;
+}
+
+static void
+gifti_close(gifti_image *g, const char *path)
+{
+    if (g) {
+        gifti_free_image(g);
+    }
+    if (path[0]) {
+        unlink(path);
+    }
+}
+
+sl2_status
+sl2i_read_gifti(const char *data, size_t size, const char *name, sl2i_soup *s, sl2_error *err)
+{
+    char path[4096];
+    gifti_image *g = NULL;
+    s->format = "gifti";
     pthread_mutex_lock(&gifti_lock);
     int old_verb = gifti_get_verb(), old_gxml = gxml_get_verb();
     gifti_set_verb(0);
     gxml_set_verb(0);
-    g = gifti_read_image(path, 0);
-    if (!g) {
-        st = SL2_ERR(err, SL2_EFORMAT, name,
-                     "%s: libgiftiio could not parse the file as GIfTI XML", name);
-        goto done;
+    sl2_status st = gifti_open(data, size, name, s->opts->max_vertices, s->opts->max_faces, path,
+                               sizeof path, &g, err);
+    if (st == SL2_OK) {
+        st = fill_soup(g, name, s, err);
     }
-    if ((st = check_sizes(g, size, s, name, err)) != SL2_OK) {
-        goto done;
-    }
-    gifti_free_image(g);
-    g = gifti_read_image(path, 1);
-    if (!g) {
-        st = SL2_ERR(err, SL2_EFORMAT, name,
-                     "%s: libgiftiio could not decode the GIfTI data arrays", name);
-        goto done;
-    }
-    st = fill_soup(g, name, s, err);
-done:
-    if (g) {
-        gifti_free_image(g);
-    }
+    gifti_close(g, path);
     gifti_set_verb(old_verb);
     gxml_set_verb(old_gxml);
     pthread_mutex_unlock(&gifti_lock);
-    unlink(path);
+    return st;
+}
+
+/* ------------------------------------------------- per-vertex data */
+
+/* A data array of one value per vertex: 1-D, or n x 1 / 1 x n. */
+static bool
+is_vector(const giiDataArray *da)
+{
+    if (da->intent == NIFTI_INTENT_POINTSET || da->intent == NIFTI_INTENT_TRIANGLE ||
+        da->num_dim < 1 || da->num_dim > 2 || da->dims[0] < 0) {
+        return false;
+    }
+    return da->num_dim == 1 || da->dims[0] == 1 || da->dims[1] == 1;
+}
+
+sl2_status
+sl2i_read_gifti_values(const char *data, size_t size, const char *name, size_t max_values,
+                       double **values, size_t *count, sl2_error *err)
+{
+    char path[4096];
+    gifti_image *g = NULL;
+    double *v = NULL;
+    pthread_mutex_lock(&gifti_lock);
+    int old_verb = gifti_get_verb(), old_gxml = gxml_get_verb();
+    gifti_set_verb(0);
+    gxml_set_verb(0);
+    /* a surface's arrays are checked against the same limit */
+    sl2_status st = gifti_open(data, size, name, max_values, 2 * max_values, path, sizeof path,
+                               &g, err);
+    if (st != SL2_OK) {
+        goto done;
+    }
+    const giiDataArray *da = NULL;
+    for (int i = 0; i < g->numDA && !da; i++) {
+        if (g->darray[i] && is_vector(g->darray[i])) {
+            da = g->darray[i];
+        }
+    }
+    if (!da) {
+        bool surface = gifti_find_DA(g, NIFTI_INTENT_POINTSET, 0) != NULL;
+        st = SL2_ERR(err, SL2_EFORMAT, name,
+                     surface ? "%s: this GIfTI file is a surface (NIFTI_INTENT_POINTSET), not "
+                               "per-vertex data; give the matching .shape.gii, .func.gii or "
+                               ".label.gii"
+                             : "%s: the GIfTI file has no data array of one value per vertex "
+                               "(a 1-D array or n x 1)",
+                     name);
+        goto done;
+    }
+    long long n = da->nvals;
+    if (n < 0 || (uint64_t)n > (uint64_t)max_values) {
+        st = SL2_ERR(err, SL2_ELIMIT, name, "%s: the data array holds %lld values, more than the "
+                     "limit of %zu vertices", name, n, max_values);
+        goto done;
+    }
+    if (n > 0 && !da->data) {
+        st = SL2_ERR(err, SL2_EFORMAT, name, "%s: a GIfTI data array has no data", name);
+        goto done;
+    }
+    v = sl2i_malloc_array(n > 0 ? (size_t)n : 1, sizeof(double));
+    if (!v) {
+        st = SL2_ENOMEM_ERR(err, "the per-vertex values");
+        goto done;
+    }
+    for (long long i = 0; i < n; i++) {
+        int64_t k;
+        if (get_double(da, i, &v[i])) {
+            continue;
+        }
+        if (!get_int(da, i, &k)) {
+            st = SL2_ERR(err, SL2_EFORMAT, name,
+                         "%s: per-vertex data must be a float or integer type, found type "
+                         "code %d", name, da->datatype);
+            goto done;
+        }
+        v[i] = (double)k;
+    }
+    *values = v;
+    *count = (size_t)n;
+    v = NULL;
+done:
+    sl2i_free(v);
+    gifti_close(g, path);
+    gifti_set_verb(old_verb);
+    gxml_set_verb(old_gxml);
+    pthread_mutex_unlock(&gifti_lock);
     return st;
 }

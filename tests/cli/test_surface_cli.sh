@@ -154,11 +154,76 @@ printf '0.5\nabc\n' > "$T/abc.txt"
 map_err "specl2: $T/abc.txt:2: 'abc' is not a number" "a word in a per-vertex file: the token alone, one line" \
   "$SPECL2" segment "$ICO" --image "$T/abc.txt" -o "$T/mask.txt"
 gzip -c "$T/d.txt" > "$T/d.txt.gz"
-map_err "specl2: $T/d.txt.gz: this is gzip-compressed data; per-vertex values are read as text, one number per vertex and line (decompress it first)" \
-  "a gzip file as --image" "$SPECL2" segment "$ICO" --image "$T/d.txt.gz" -o "$T/mask.txt"
+map_err "specl2: $T/d.txt.gz: gzip-compressed data that is not GIfTI (a compressed text file? decompress it first)" \
+  "a gzip text file as --image" "$SPECL2" segment "$ICO" --image "$T/d.txt.gz" -o "$T/mask.txt"
 printf '<?xml version="1.0" encoding="UTF-8"?>\n<!DOCTYPE GIFTI SYSTEM "gifti.dtd">\n<GIFTI Version="1.0">\n' > "$T/x.gii"
-map_err "specl2: $T/x.gii: this is a GIfTI (XML) file; per-vertex values are read as text, one number per vertex and line (write the GIfTI file's values out as text)" \
-  "a GIfTI file as labels:" "$SPECL2" export "$ICO" --color "labels:$T/x.gii" -o "$T/o.ply"
+map_err "specl2: $T/x.gii:4: the GIfTI XML is not well-formed (no element found)" \
+  "a truncated GIfTI file as labels:" "$SPECL2" export "$ICO" --color "labels:$T/x.gii" -o "$T/o.ply"
+map_err "specl2: $SL2_TEST_DATA/valid/icosphere_80.gii: this GIfTI file is a surface (NIFTI_INTENT_POINTSET), not per-vertex data; give the matching .shape.gii, .func.gii or .label.gii" \
+  "a GIfTI surface as scalar:" "$SPECL2" export "$ICO" --color "scalar:$SL2_TEST_DATA/valid/icosphere_80.gii" -o "$T/o.ply"
+
+# --- per-vertex GIfTI files (.shape.gii, .func.gii, .label.gii; gzip or not)
+# read as the same numbers as the text files: the PLYs are byte for byte equal
+/usr/bin/python3 - "$T" <<'PY'
+import base64, gzip, math, struct, sys, zlib
+T = sys.argv[1]
+n = 642
+def gii(arrays):
+    x = '<?xml version="1.0" encoding="UTF-8"?>\n<!DOCTYPE GIFTI SYSTEM "http://www.nitrc.org/frs/download.php/115/gifti.dtd">\n'
+    x += '<GIFTI Version="1.0" NumberOfDataArrays="%d">\n' % len(arrays)
+    for intent, dtype, dims, enc, data in arrays:
+        d = ' '.join('Dim%d="%d"' % (i, k) for i, k in enumerate(dims))
+        x += ('<DataArray Intent="%s" DataType="%s" ArrayIndexingOrder="RowMajorOrder" Dimensionality="%d" %s '
+              'Encoding="%s" Endian="LittleEndian" ExternalFileName="" ExternalFileOffset="">\n<Data>%s</Data>\n</DataArray>\n'
+              % (intent, dtype, len(dims), d, enc, data))
+    return x + '</GIFTI>\n'
+vals = [math.sin(0.1 * i + 1e-9) for i in range(n)]
+open(T + '/one.shape.gii', 'w').write(gii([('NIFTI_INTENT_SHAPE', 'NIFTI_TYPE_FLOAT64', [n], 'Base64Binary',
+                                           base64.b64encode(struct.pack('<%dd' % n, *vals)).decode())]))
+f32 = [struct.unpack('<f', struct.pack('<f', v))[0] for v in vals]
+open(T + '/f32.txt', 'w').write('\n'.join('%.17g' % v for v in f32) + '\n')
+# a float32 ASCII array after a 2-D one that is not per-vertex, the whole file gzipped
+other = ('NIFTI_INTENT_VECTOR', 'NIFTI_TYPE_FLOAT32', [n, 3], 'ASCII', ' '.join('0' for _ in range(3 * n)))
+open(T + '/f32.func.gii.gz', 'wb').write(gzip.compress(gii([other, ('NIFTI_INTENT_NONE', 'NIFTI_TYPE_FLOAT32', [n], 'ASCII',
+                                                                    ' '.join('%.9g' % v for v in f32))]).encode(), mtime=0))
+lab = [(i * 7) % 5 for i in range(n)]
+open(T + '/lab.txt', 'w').write('\n'.join(str(k) for k in lab) + '\n')
+open(T + '/lab.label.gii', 'w').write(gii([('NIFTI_INTENT_LABEL', 'NIFTI_TYPE_INT32', [n], 'GZipBase64Binary',
+                                           base64.b64encode(zlib.compress(struct.pack('<%di' % n, *lab))).decode())]))
+open(T + '/short.shape.gii', 'w').write(gii([('NIFTI_INTENT_SHAPE', 'NIFTI_TYPE_FLOAT32', [10], 'ASCII', ' '.join('1' for _ in range(10)))]))
+open(T + '/mat.func.gii', 'w').write(gii([other]))
+PY
+same_ply() { # DESCRIPTION SPEC-A SPEC-B
+  "$SPECL2" export "$ICO" --color "$2" -o "$T/pa.ply" 2>"$T/err" &&
+    "$SPECL2" export "$ICO" --color "$3" -o "$T/pb.ply" 2>>"$T/err"
+  ok $([ $? = 0 ] && cmp -s "$T/pa.ply" "$T/pb.ply" && echo 0 || echo 1) "$1: $(cat "$T/err")"
+}
+same_ply "a float64 .shape.gii reads as its text values" "scalar:$T/one.txt" "scalar:$T/one.shape.gii"
+same_ply "a gzipped float32 ASCII .func.gii, its vector after an n x 3 array, reads as its values" "scalar:$T/f32.txt" "scalar:$T/f32.func.gii.gz"
+same_ply "an int32 .label.gii (GZipBase64Binary) reads as its text labels" "labels:$T/lab.txt" "labels:$T/lab.label.gii"
+"$SPECL2" export "$ICO" --color "scalar:$T/one.txt" -o "$T/pc.ply" 2>/dev/null
+ok $(cmp -s "$T/pa.ply" "$T/pc.ply" && echo 1 || echo 0) "  (the label and scalar PLYs differ, so the comparison can fail)"
+"$SPECL2" export "$ICO" --color "scalar:$T/short.shape.gii" -o "$T/o.ply" 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && grep -q "10 values" "$T/err" && grep -q "642" "$T/err" && echo 0 || echo 1) \
+  "a .shape.gii of 10 values for 642 vertices: exit 2, both counts named: $(cat "$T/err")"
+# a real FreeSurfer map (nilearn's fsaverage5 lh.sulc, GZipBase64Binary float32, the whole
+# file gzipped) against an independent decode of it with Python's standard library
+G=$DATA/originals/gifti
+/usr/bin/python3 - "$G/sulc_left.gii.gz" "$T/sulc.txt" <<'PY'
+import base64, gzip, struct, sys, zlib
+import xml.etree.ElementTree as ET
+da = ET.fromstring(gzip.decompress(open(sys.argv[1], 'rb').read())).find('DataArray')
+assert da.get('Encoding') == 'GZipBase64Binary' and da.get('DataType') == 'NIFTI_TYPE_FLOAT32'
+n = int(da.get('Dim0'))
+v = struct.unpack('<%df' % n, zlib.decompress(base64.b64decode(da.find('Data').text)))
+open(sys.argv[2], 'w').write('\n'.join('%.17g' % x for x in v) + '\n')
+PY
+"$SPECL2" export "$G/pial_left.gii.gz" --color "scalar:$T/sulc.txt" -o "$T/pa.ply" 2>"$T/err" &&
+  "$SPECL2" export "$G/pial_left.gii.gz" --color "scalar:$G/sulc_left.gii.gz" -o "$T/pb.ply" 2>>"$T/err"
+ok $([ $? = 0 ] && [ "$(wc -l <"$T/sulc.txt")" = 10242 ] && cmp -s "$T/pa.ply" "$T/pb.ply" && echo 0 || echo 1) \
+  "fsaverage5 sulc_left.gii.gz on pial_left.gii.gz: the PLY of its 10,242 values as decoded by Python: $(cat "$T/err")"
+map_err "specl2: $T/mat.func.gii: the GIfTI file has no data array of one value per vertex (a 1-D array or n x 1)" \
+  "a GIfTI file with only an n x 3 array" "$SPECL2" export "$ICO" --color "scalar:$T/mat.func.gii" -o "$T/o.ply"
 printf 'OFF\0\1\2' > "$T/x.bin"
 map_err "specl2: $T/x.bin: this is an OFF mesh; per-vertex values are read as text, one number per vertex and line" \
   "a mesh as scalar:" "$SPECL2" export "$ICO" --color "scalar:$T/x.bin" -o "$T/o.ply"

@@ -9,8 +9,8 @@
  *   ninja -C build-fuzz tests/fuzz/fuzz_read
  *   build-fuzz/tests/fuzz/fuzz_read -max_total_time=300 CORPUS tests/data/valid tests/data/invalid
  * The first input byte picks the parser (0-1: mesh, 2: spectrum, 3: packed
- * fold; a seed file without that byte is read as a mesh), so one corpus
- * serves all three. Every input must end in SL2_OK or a reported error:
+ * fold, 4: per-vertex GIfTI data; a seed file without that byte is read as
+ * a mesh), so one corpus serves all four. Every input must end in SL2_OK or a reported error:
  * never a crash, a sanitizer report, an allocation past the limits below
  * (libFuzzer's -rss_limit_mb), or an error without a message. */
 #include <math.h>
@@ -38,9 +38,9 @@ LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
     sl2_error err;
     sl2_error_clear(&err);
-    unsigned kind = size > 0 && data[0] < 4 ? data[0] : 0;
-    const uint8_t *body = size > 0 && data[0] < 4 ? data + 1 : data;
-    size_t n = size > 0 && data[0] < 4 ? size - 1 : size;
+    unsigned kind = size > 0 && data[0] < 5 ? data[0] : 0;
+    const uint8_t *body = size > 0 && data[0] < 5 ? data + 1 : data;
+    size_t n = size > 0 && data[0] < 5 ? size - 1 : size;
     if (kind <= 1) {
         sl2_mesh_opts o;
         sl2_mesh_opts_init(&o);
@@ -64,6 +64,15 @@ LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         check(st, &err);
         sl2_mesh_destroy(m);
         sl2_eigen_destroy(e);
+    } else if (kind == 4) {
+        double *v = NULL;
+        size_t count = 0;
+        sl2_status st = sl2_vertex_data_read_buffer(body, n, "<fuzz>", 200000, &v, &count, &err);
+        check(st, &err);
+        if (st == SL2_OK ? count > 200000 : v != NULL) {
+            abort();
+        }
+        free(v);
     } else {
         sl2_fold *f = NULL;
         sl2_status st = sl2_fold_unpack(body, n, &f, &err);

@@ -7,6 +7,7 @@
  */
 #define _GNU_SOURCE
 #include <dirent.h>
+#include <errno.h>
 #include <pthread.h>
 #include <math.h>
 #include <stdio.h>
@@ -1069,6 +1070,56 @@ main(void)
                    "pial_left.gii.gz: 10242 vertices, 20480 faces");
         }
         sl2_mesh_destroy(m);
+    }
+
+    /* Per-vertex GIfTI data (sl2_vertex_data_read*) */
+    {
+        double *v = NULL;
+        size_t n = 0;
+        sl2_error err;
+        sl2_error_clear(&err);
+        sl2_status st = sl2_vertex_data_read(tap_data("originals/gifti/thick_left.gii.gz"), 0, &v, &n, &err);
+        /* Python's gzip/base64/zlib/struct decode of the file: min -0.0027941903099417686
+         * (resampling leaves a few slightly negative), max 4.655208587646484, no NaN */
+        double lo = INFINITY, hi = -INFINITY;
+        for (size_t i = 0; st == SL2_OK && i < n; i++) {
+            lo = v[i] < lo ? v[i] : lo;
+            hi = v[i] > hi ? v[i] : hi;
+        }
+        tap_ok(st == SL2_OK && n == 10242 && lo == -0.0027941903099417686 && hi == 4.655208587646484,
+               "fsaverage5 thick_left.gii.gz: 10242 thicknesses, min %.17g and max %.17g as Python "
+               "decodes them (%s)", lo, hi, err.message);
+        free(v);
+        v = NULL;
+        static const char lab[] =
+            "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<GIFTI Version=\"1.0\" NumberOfDataArrays=\"1\">\n"
+            "<LabelTable><Label Key=\"0\" Red=\"0\" Green=\"0\" Blue=\"0\" Alpha=\"0\">unknown</Label>"
+            "<Label Key=\"7\" Red=\"1\" Green=\"0\" Blue=\"0\" Alpha=\"1\">sulcus</Label></LabelTable>\n"
+            "<DataArray Intent=\"NIFTI_INTENT_LABEL\" DataType=\"NIFTI_TYPE_UINT8\" ArrayIndexingOrder=\"RowMajorOrder\" "
+            "Dimensionality=\"1\" Dim0=\"4\" Encoding=\"ASCII\" Endian=\"LittleEndian\" ExternalFileName=\"\" "
+            "ExternalFileOffset=\"\">\n<Data>0 7 7 0</Data>\n</DataArray>\n</GIFTI>\n";
+        sl2_error_clear(&err);
+        st = sl2_vertex_data_read_buffer(lab, sizeof lab - 1, "lab.label.gii", 0, &v, &n, &err);
+        tap_ok(st == SL2_OK && n == 4 && v[0] == 0 && v[1] == 7 && v[2] == 7 && v[3] == 0,
+               "a uint8 ASCII .label.gii gives its keys 0 7 7 0 (%s)", err.message);
+        free(v);
+        v = NULL;
+        sl2_error_clear(&err);
+        st = sl2_vertex_data_read_buffer(lab, sizeof lab - 1, "lab.label.gii", 3, &v, &n, &err);
+        tap_ok(st == SL2_ELIMIT && v == NULL, "4 values over max_values = 3: limit_exceeded");
+        tap_str(err.message, "lab.label.gii: the data array holds 4 values, more than the limit of 3 vertices",
+                "  its message");
+        sl2_error_clear(&err);
+        st = sl2_vertex_data_read_buffer("0.5\n1.5\n", 8, "v.txt", 0, &v, &n, &err);
+        tap_ok(st == SL2_EFORMAT && v == NULL, "a text file: bad_format");
+        tap_str(err.message, "v.txt: not a GIfTI file (.shape.gii, .func.gii, .label.gii)", "  its message");
+        sl2_error_clear(&err);
+        st = sl2_vertex_data_read(tap_data("originals/gifti/pial_left.gii.gz"), 0, &v, &n, &err);
+        tap_ok(st == SL2_EFORMAT && strstr(err.message, "is a surface (NIFTI_INTENT_POINTSET), not per-vertex data"),
+               "a GIfTI surface is refused as per-vertex data (%s)", err.message);
+        sl2_error_clear(&err);
+        st = sl2_vertex_data_read(tmp("nonexistent.gii"), 0, &v, &n, &err);
+        tap_ok(st == SL2_EIO && err.detail == ENOENT, "a missing file: io_error, ENOENT (%s)", err.message);
     }
 
     check_valid_folder();
