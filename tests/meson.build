@@ -49,6 +49,11 @@ if get_option('server')
         it_env.set('SPECL2', get_variable(cli_var).full_path())
       endif
     endforeach
+    # real answers of the daemon against schema/openapi.yaml (python3-jsonschema)
+    test('server_openapi_live', find_program('python3'),
+         args: [files('server/test_openapi_live.py'), meson.project_source_root()],
+         depends: specl2d, protocol: 'tap', suite: ['integration', 'server'], env: it_env,
+         timeout: 300)
     bash = find_program('bash')
     foreach t : ['errors', 'shapes', 'compute', 'jobs', 'auth', 'durability', 'concurrency',
                'nearest', 'surface_api']
