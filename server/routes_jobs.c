@@ -154,7 +154,7 @@ route_jobs_post(req *r)
 {
     static const char *const fields[] = {"type", "shapes", "label", "n", "n0", "method", NULL};
     static const char *const qp[] = {NULL};
-    if (http_check_query(r, qp) != 0) {
+    if (http_check_query(r, qp) != 0 || !http_json_body_ok(r)) {
         return;
     }
     size_t len;

@@ -294,6 +294,11 @@ try:
     check('DELETE', '/v1/jobs/' + J, want=409)
     check('GET', '/v1/jobs/' + JZ, want=404)
     check('POST', '/v1/jobs', {'type': 'matrix', 'label': 'nolabel'}, want=400)
+    # a form or another media type is 415, as on every JSON endpoint
+    check('POST', '/v1/jobs', {'type': 'matrix', 'shapes': [A, B], 'n': 6},
+          {'Content-Type': 'multipart/form-data; boundary=x'}, want=415)
+    check('POST', '/v1/jobs', {'type': 'matrix', 'shapes': [A, B], 'n': 6}, {'Content-Type': 'application/xml'},
+          want=415)
     # routing
     check('PUT', '/v1/shapes', want=405)
     check('DELETE', '/v1/health', want=405)
