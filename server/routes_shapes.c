@@ -669,9 +669,17 @@ route_shape_spectrum(req *r)
         snprintf(status, sizeof status, "%s", col_text(st, 0));
         sqlite3_reset(st);
         apierr e;
-        apierr_set(&e, 409, "shape_not_ready", id, "shape %.64s is %s; it has no spectrum yet", id,
-                   status);
-        e.retry_after = strcmp(status, "failed") == 0 ? 0 : g_cfg.retry_after_s;
+        if (strcmp(status, "failed") == 0) {
+            /* as cache_get() answers for /eigen: retrying cannot help */
+            apierr_set(&e, 409, "shape_failed", id,
+                       "shape %.64s has no spectrum: its eigen-system failed (GET /v1/shapes/%.64s "
+                       "gives the error)",
+                       id, id);
+        } else {
+            apierr_set(&e, 409, "shape_not_ready", id, "shape %.64s is %s; it has no spectrum yet",
+                       id, status);
+            e.retry_after = g_cfg.retry_after_s;
+        }
         http_reply_err(r, &e);
         return;
     }

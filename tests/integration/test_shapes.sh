@@ -273,4 +273,28 @@ expect_error 404 not_found "eigen of a deleted shape"
 upload "$(data classic/bob_small.off)"
 is "$STATUS" 202 "upload again after delete: 202"
 is "$(jbody .id)" "$C" "same id again"
+
+# a shape whose eigen-system failed: every route that needs it answers 409
+# shape_failed without Retry-After (retrying cannot help). No mesh of the
+# test data fails to solve, so the record is set failed in the database
+# while the daemon is stopped (its cache starts empty).
+wait_status "$A" ready || bail "shape $A is not ready"
+stop_daemon
+python3 - "$T/db" "$A" <<'PY'
+import sqlite3, sys
+c = sqlite3.connect(sys.argv[1])
+c.execute('PRAGMA foreign_keys=ON')
+c.execute('DELETE FROM eigen WHERE shape_id = ?', (sys.argv[2],))
+c.execute("UPDATE shapes SET status = 'failed', error_code = 'no_convergence', "
+          "error_message = 'eigensolver did not converge' WHERE id = ?", (sys.argv[2],))
+c.commit()
+PY
+start_daemon
+req GET "/v1/shapes/$A"
+is "$(jbody '.status + " " + .error.code')" "failed no_convergence" "a failed shape: status failed, its error"
+for p in eigen spectrum; do
+    req GET "/v1/shapes/$A/$p"
+    expect_error 409 shape_failed "$p of a failed shape"
+    is "$(header Retry-After)" "" "... without Retry-After"
+done
 done_testing
