@@ -194,11 +194,13 @@ else
             code=000
         echo "${code:-000}"
     }
-    api_fail() { # what status
-        local msg
+    api_fail() { # what status: the envelope's code and message; a 4xx (refused) exits 2
+        local msg code
         msg=$(jq -r '.error.message // empty' "$RESP" 2>/dev/null)
+        code=$(jq -r '.error.code // empty' "$RESP" 2>/dev/null)
         [ "$2" = 000 ] && msg="cannot reach $SERVER: $(head -1 "$OUT/.curl_err") (start specl2d, or use --offline)"
-        EXIT=1 die "$1: HTTP $2${msg:+: $msg}"
+        case $2 in 4??) EXIT=2 ;; *) EXIT=1 ;; esac
+        die "$1: HTTP $2${code:+ $code}${msg:+: $msg}"
     }
     code=$(api GET /v1/health)
     [ "$code" = 200 ] || api_fail "health check" "$code"

@@ -189,6 +189,14 @@ bash "$CLASSIFY" --server "http://127.0.0.1:1" --out "$T/x" "$T/data" >/dev/null
 ok $([ $? = 1 ] && grep -q "cannot reach" "$T/err" && echo 0 || echo 1) "an unreachable server exits 1: $(head -1 "$T/err")"
 bash "$CLASSIFY" --server "$URL" -n zero "$T/data" >/dev/null 2>"$T/err"
 ok $([ $? = 2 ] && echo 0 || echo 1) "-n zero exits 2"
+# a request the server refuses (4xx) is bad input: exit 2, its code and message
+bash "$CLASSIFY" --server "$URL" -n 500 --out "$T/x" "$T/data" >/dev/null 2>"$T/err"
+ok $([ $? = 2 ] && grep -q "starting the matrix job: HTTP 400 bad_parameter: n = 500 is out of range" "$T/err" &&
+     echo 0 || echo 1) "n above k_max: the server's 400 exits 2 naming its code: $(tail -1 "$T/err")"
+mkdir -p "$T/baddata/x" && cp "$ICO" "$T/baddata/x/" && echo "not a mesh" >"$T/baddata/x/junk.off"
+bash "$CLASSIFY" --server "$URL" --out "$T/x" "$T/baddata" >/dev/null 2>"$T/err"
+ok $([ $? = 2 ] && grep -q "upload of .*junk.off: HTTP 400 bad_format: " "$T/err" && echo 0 || echo 1) \
+    "a file that is not a mesh: the upload's 400 exits 2: $(tail -1 "$T/err")"
 # a CSV list works like the folder (labels from the list)
 { echo "file,label"; for f in $FILES; do echo "$f,$(basename "$(dirname "$f")")"; done; } >"$T/list.csv"
 bash "$CLASSIFY" --server "$URL" -n 8 --n0 4 --poll 0.2 --out "$T/out_csv" "$T/list.csv" >"$T/csv.stdout" 2>/dev/null
