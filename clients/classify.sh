@@ -56,9 +56,13 @@ while [ $# -gt 0 ]; do
     esac
 done
 [ -n "$INPUT" ] || { usage >&2; exit 2; }
-case $N in ''|*[!0-9]*) die "-n must be a positive integer, not '$N'" ;; esac
-case $N0 in ''|*[!0-9]*) die "--n0 must be a positive integer, not '$N0'" ;; esac
-case $DIMS in ''|*[!0-9]*) die "--dims must be a positive integer, not '$DIMS'" ;; esac
+posint() { # OPTION VALUE: decimal digits, not all zeros
+    case $2 in ''|*[!0-9]*) die "$1 must be a positive integer, not '$2'" ;; esac
+    case $2 in *[1-9]*) ;; *) die "$1 must be a positive integer, not '$2'" ;; esac
+}
+posint -n "$N"
+posint --n0 "$N0"
+posint --dims "$DIMS"
 command -v jq >/dev/null || die "jq is needed (apt-get install jq)"
 SERVER=${SERVER%/}
 TTY=0

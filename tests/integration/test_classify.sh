@@ -189,6 +189,11 @@ bash "$CLASSIFY" --server "http://127.0.0.1:1" --out "$T/x" "$T/data" >/dev/null
 ok $([ $? = 1 ] && grep -q "cannot reach" "$T/err" && echo 0 || echo 1) "an unreachable server exits 1: $(head -1 "$T/err")"
 bash "$CLASSIFY" --server "$URL" -n zero "$T/data" >/dev/null 2>"$T/err"
 ok $([ $? = 2 ] && echo 0 || echo 1) "-n zero exits 2"
+for opt in -n --n0 --dims; do
+    bash "$CLASSIFY" --server "http://127.0.0.1:1" $opt 0 --out "$T/x" "$T/data" >/dev/null 2>"$T/err"
+    ok $([ $? = 2 ] && grep -qx "classify.sh: $opt must be a positive integer, not '0'" "$T/err" && echo 0 || echo 1) \
+        "$opt 0 exits 2 before any request: $(head -1 "$T/err")"
+done
 # a request the server refuses (4xx) is bad input: exit 2, its code and message
 bash "$CLASSIFY" --server "$URL" -n 500 --out "$T/x" "$T/data" >/dev/null 2>"$T/err"
 ok $([ $? = 2 ] && grep -q "starting the matrix job: HTTP 400 bad_parameter: n = 500 is out of range" "$T/err" &&
