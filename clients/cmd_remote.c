@@ -17,8 +17,8 @@
  * the request, so the server's defaults apply and its answer reports them.
  *
  * Errors: the daemon's envelope {"error":{"code","message","where",
- * "request_id"}} becomes one line `specl2: remote: MESSAGE (HTTP S, request
- * ID)`; exit status 2 for a 4xx (the request was refused: bad input), 1 for
+ * "request_id"}} becomes one line `specl2: remote: MESSAGE (HTTP S CODE,
+ * request ID)`; exit status 2 for a 4xx (the request was refused: bad input), 1 for
  * a 5xx, an unreachable server or a failed job (as the rest of the CLI:
  * 2 bad input, 1 internal error).
  *
@@ -214,15 +214,18 @@ api_error(const reply *r, const char *method, const char *path, const char *cont
 {
     json_error_t je;
     json_t *j = json_loadb(r->body, r->len, 0, &je);
-    const char *msg = NULL, *rid = NULL;
+    const char *msg = NULL, *rid = NULL, *code = NULL;
     json_t *e = json_object_get(j, "error");
     if (json_is_object(e)) {
         msg = json_string_value(json_object_get(e, "message"));
         rid = json_string_value(json_object_get(e, "request_id"));
+        code = json_string_value(json_object_get(e, "code"));
     }
     if (msg) {
-        fprintf(stderr, "specl2: remote: %s%s%s (HTTP %ld, request %s)\n", context ? context : "",
-                context ? ": " : "", msg, r->status, rid && *rid ? rid : "?");
+        /* the code too: it is the stable part a script can test */
+        fprintf(stderr, "specl2: remote: %s%s%s (HTTP %ld%s%s, request %s)\n",
+                context ? context : "", context ? ": " : "", msg, r->status, code ? " " : "",
+                code ? code : "", rid && *rid ? rid : "?");
     } else {
         fprintf(stderr,
                 "specl2: remote: %s%s%s %s answered HTTP %ld without the specl2d error envelope "

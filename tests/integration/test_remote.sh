@@ -89,9 +89,9 @@ upload "$BAD"
 WANT=$(jbody .error.message)
 run upload "$BAD" --server "$S"
 is "$RC" 2 "upload of a non-mesh: exit 2"
-RID=$(sed -n 's/.*(HTTP 400, request \([0-9a-f]*\))$/\1/p' "$T/err")
-is "$(cat "$T/err")" "specl2: remote: $BAD: $WANT (HTTP 400, request $RID)" \
-    "stderr: one line 'specl2: remote: FILE: <the server's message> (HTTP 400, request ID)'"
+RID=$(sed -n 's/.*(HTTP 400 bad_format, request \([0-9a-f]*\))$/\1/p' "$T/err")
+is "$(cat "$T/err")" "specl2: remote: $BAD: $WANT (HTTP 400 bad_format, request $RID)" \
+    "stderr: one line 'specl2: remote: FILE: <the server's message> (HTTP 400 CODE, request ID)'"
 check "the request id is the server's (hex)" test "${#RID}" -ge 8
 # a refused file does not stop the others
 run upload "$BAD" "$FSPH" --server "$S"
@@ -140,11 +140,11 @@ req POST /v1/distance -d "{\"a\":\"$BOB\",\"b\":\"$KNIGHT\",\"n\":30}"
 WANT=$(jbody .error.message)
 run distance "$BOB" "$KNIGHT" -n 30 --server "$S"
 is "$RC" 2 "n > k_max: exit 2"
-check "n > k_max: the server's message, HTTP 400" grep -qF "specl2: remote: $WANT (HTTP 400, request " "$T/err"
+check "n > k_max: the server's message, HTTP 400" grep -qF "specl2: remote: $WANT (HTTP 400 bad_parameter, request " "$T/err"
 NOID=ffffffffffffffffffffffffffffffffffffffffffffffffffffffffffffffff
 run distance "$BOB" "$NOID" --server "$S"
 is "$RC" 2 "unknown shape: exit 2"
-check "unknown shape: the server's 404 message" grep -qF "specl2: remote: no shape with id $NOID (HTTP 404, request " "$T/err"
+check "unknown shape: the server's 404 message" grep -qF "specl2: remote: no shape with id $NOID (HTTP 404 not_found, request " "$T/err"
 run distance "$BOB" "$FKNIGHT" --server "$S"
 is "$RC" 2 "a file instead of an id: exit 2"
 check "a file instead of an id: says to upload it" grep -q "is a file, but the server knows shapes by id" "$T/err"
@@ -188,7 +188,7 @@ check "--mesh of a stored surface: the same answer as by id" \
         [.results[] | [.id, .distance]] == [$a[0].results[] | [.id, .distance]]' "$T/out"
 run nearest --mesh "$BAD" --server "$S"
 is "$RC" 2 "nearest --mesh of a non-mesh: exit 2"
-check "nearest --mesh: names the file and the server's message" grep -q "^specl2: remote: $BAD: .*(HTTP 400, request " "$T/err"
+check "nearest --mesh: names the file and the server's message" grep -q "^specl2: remote: $BAD: .*(HTTP 400 bad_format, request " "$T/err"
 run nearest "$BOB" --mesh "$FBOB" --server "$S"
 is "$RC" 2 "both an ID and --mesh: exit 2"
 
@@ -280,7 +280,7 @@ req DELETE "/v1/jobs/$JOB"
 WANT=$(jbody .error.message)
 run job --cancel "$JOB" --server "$S"
 is "$RC" 2 "--cancel of a finished job: exit 2"
-check "--cancel of a finished job: the server's 409 message" grep -qF "specl2: remote: $WANT (HTTP 409, request " "$T/err"
+check "--cancel of a finished job: the server's 409 message" grep -qF "specl2: remote: $WANT (HTTP 409 job_finished, request " "$T/err"
 # a job that cannot have finished: it waits for a large shape still computing
 upload "$(data analytic/icosphere_20480faces.off)" "name=big"
 BIG=$(jbody .id)
@@ -297,10 +297,10 @@ run job --status "$J2" --server "$S"
 check "--status of a canceled job" grep -q "^job $J2 canceled:" "$T/out"
 run job --status 0123456789abcdef0123456789abcdef --server "$S"
 is "$RC" 2 "--status of an unknown job: exit 2"
-check "unknown job: the server's 404 message" grep -qF "specl2: remote: no job with id 0123456789abcdef0123456789abcdef (HTTP 404" "$T/err"
+check "unknown job: the server's 404 message" grep -qF "specl2: remote: no job with id 0123456789abcdef0123456789abcdef (HTTP 404 not_found, request " "$T/err"
 run job --shapes "$BOB,$NOID" --server "$S"
 is "$RC" 2 "job with an unknown shape: exit 2"
-check "the server's message names the shape" grep -qF "no shape with id $NOID (HTTP 404" "$T/err"
+check "the server's message names the shape" grep -qF "no shape with id $NOID (HTTP 404 not_found" "$T/err"
 run job --label nothing --server "$S"
 is "$RC" 2 "job of an empty label: exit 2"
 run job --status nothex --server "$S"
@@ -349,7 +349,7 @@ WANT=$(jbody .error.message)
 is "$STATUS" 401 "with a token stored, an upload without one is 401"
 run upload "$FSPH" --server "$S"
 is "$RC" 2 "remote upload without a token: exit 2"
-check "the server's 401 message" grep -qF "specl2: remote: $FSPH: $WANT (HTTP 401, request " "$T/err"
+check "the server's 401 message" grep -qF "specl2: remote: $FSPH: $WANT (HTTP 401 unauthorized, request " "$T/err"
 run upload "$FSPH" --token "$TOK" --server "$S"
 is "$RC" 0 "--token T: accepted"
 SPECL2_TOKEN=$TOK "$SPECL2" remote job --shapes "$BOB,$KNIGHT" -n 8 --server "$S" >/dev/null 2>"$T/err"
@@ -394,7 +394,7 @@ for _ in $(seq 100); do [ -s "$T/stub_port" ] && break; sleep 0.05; done
 SS=http://127.0.0.1:$(cat "$T/stub_port")
 run distance "$BOB" "$KNIGHT" --server "$SS"
 is "$RC" 1 "a 503 answer: exit 1"
-is "$(cat "$T/err")" "specl2: remote: the queue is full; retry later (HTTP 503, request stub0001)" "the 503 envelope, one line"
+is "$(cat "$T/err")" "specl2: remote: the queue is full; retry later (HTTP 503 overloaded, request stub0001)" "the 503 envelope, one line"
 run job --status 0123456789abcdef0123456789abcdef --server "$SS/html"
 is "$RC" 1 "a 502 without the envelope: exit 1"
 check "says the answer has no specl2d envelope" grep -q "answered HTTP 502 without the specl2d error envelope" "$T/err"
