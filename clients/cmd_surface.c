@@ -10,6 +10,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 #include <unistd.h>
 
 #include <jansson.h>
@@ -260,10 +261,48 @@ close_out(FILE *f, const char *path)
     return 0;
 }
 
+/* An output named *.gii (any case) is written as GIfTI, anything else
+ * (and "-") as text. */
+static bool
+gifti_name(const char *path)
+{
+    size_t n = path ? strlen(path) : 0;
+    return n > 4 && strcasecmp(path + n - 4, ".gii") == 0;
+}
+
+/* per compact vertex -> one value per input vertex (dropped: nan or 0) in
+ * a GIfTI file */
+static int
+write_vertex_gifti(const char *path, const sl2_mesh *m, const double *sv, const int32_t *lv)
+{
+    size_t nin = sl2_mesh_input_vertex_count(m);
+    double *v = malloc((nin > 0 ? nin : 1) * sizeof *v);
+    if (!v) {
+        fprintf(stderr, "specl2: out of memory writing %s\n", path);
+        return EXIT_INTERNAL;
+    }
+    for (size_t i = 0; i < nin; i++) {
+        int64_t c = sl2_mesh_compact_index(m, i);
+        v[i] = lv ? (c < 0 ? 0.0 : (double)lv[c]) : (c < 0 ? NAN : sv[c]);
+    }
+    sl2_error err;
+    sl2_error_clear(&err);
+    sl2_status st = sl2_vertex_data_write(path, v, nin, lv != NULL, &err);
+    free(v);
+    if (st != SL2_OK) {
+        fprintf(stderr, "specl2: %s\n", err.message);
+        return st == SL2_ENOMEM ? EXIT_INTERNAL : EXIT_BAD_INPUT;
+    }
+    return 0;
+}
+
 /* scalars per compact vertex -> one line per input vertex */
 static int
 write_vertex_scalars(const char *path, const sl2_mesh *m, const double *v)
 {
+    if (gifti_name(path)) {
+        return write_vertex_gifti(path, m, v, NULL);
+    }
     FILE *f = open_out(path);
     if (!f) {
         return EXIT_BAD_INPUT;
@@ -283,6 +322,9 @@ write_vertex_scalars(const char *path, const sl2_mesh *m, const double *v)
 static int
 write_vertex_labels(const char *path, const sl2_mesh *m, const int32_t *v)
 {
+    if (gifti_name(path)) {
+        return write_vertex_gifti(path, m, NULL, v);
+    }
     FILE *f = open_out(path);
     if (!f) {
         return EXIT_BAD_INPUT;

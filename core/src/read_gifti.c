@@ -20,6 +20,7 @@
 #include "read_int.h"
 
 #include <errno.h>
+#include <math.h>
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -549,6 +550,128 @@ sl2i_read_gifti_values(const char *data, size_t size, const char *name, size_t m
 done:
     sl2i_free(v);
     gifti_close(g, path);
+    gifti_set_verb(old_verb);
+    gxml_set_verb(old_gxml);
+    pthread_mutex_unlock(&gifti_lock);
+    return st;
+}
+
+/* ------------------------------------------------- writing */
+
+static int
+cmp_i32(const void *a, const void *b)
+{
+    int32_t x = *(const int32_t *)a, y = *(const int32_t *)b;
+    return (x > y) - (x < y);
+}
+
+/* The label table of a .label.gii: every key in v, 0 named "unlabelled"
+ * and transparent, the others "label K" in well-spread hues. */
+static sl2_status
+label_table(gifti_image *g, const int32_t *v, size_t n, sl2_error *err)
+{
+    int32_t *k = sl2i_malloc_array(n > 0 ? n : 1, sizeof *k);
+    if (!k) {
+        return SL2_ENOMEM_ERR(err, "the label table");
+    }
+    memcpy(k, v, n * sizeof *k);
+    qsort(k, n, sizeof *k, cmp_i32);
+    size_t nk = 0;
+    for (size_t i = 0; i < n; i++) {
+        if (nk == 0 || k[i] != k[nk - 1]) {
+            k[nk++] = k[i];
+        }
+    }
+    giiLabelTable *t = &g->labeltable;
+    /* gifti_free_image frees these with free() */
+    t->key = malloc((nk > 0 ? nk : 1) * sizeof(int));
+    t->label = calloc(nk > 0 ? nk : 1, sizeof(char *));
+    t->rgba = malloc((nk > 0 ? nk : 1) * 4 * sizeof(float));
+    t->length = (int)nk;
+    bool ok = t->key && t->label && t->rgba;
+    for (size_t i = 0; ok && i < nk; i++) {
+        char name[32];
+        if (k[i] == 0) {
+            snprintf(name, sizeof name, "unlabelled");
+        } else {
+            snprintf(name, sizeof name, "label %ld", (long)k[i]);
+        }
+        t->key[i] = k[i];
+        t->label[i] = strdup(name);
+        ok = t->label[i] != NULL;
+        /* hue by the golden angle, full saturation and value */
+        double h = fmod(0.61803398874989485 * (double)i, 1.0) * 6.0, f = h - floor(h);
+        float rgb[6][3] = {{1, (float)f, 0}, {(float)(1 - f), 1, 0}, {0, 1, (float)f},
+                           {0, (float)(1 - f), 1}, {(float)f, 0, 1}, {1, 0, (float)(1 - f)}};
+        const float *c = rgb[(int)h % 6];
+        for (int j = 0; j < 3; j++) {
+            t->rgba[4 * i + (size_t)j] = k[i] == 0 ? 0.0f : c[j];
+        }
+        t->rgba[4 * i + 3] = k[i] == 0 ? 0.0f : 1.0f;
+    }
+    sl2i_free(k);
+    return ok ? SL2_OK : SL2_ENOMEM_ERR(err, "the label table");
+}
+
+sl2_status
+sl2_vertex_data_write(const char *path, const double *values, size_t count, bool labels,
+                      sl2_error *err)
+{
+    if (!path || (!values && count > 0)) {
+        return SL2_ERR(err, SL2_EINVAL, NULL, "sl2_vertex_data_write needs a path and the values");
+    }
+    if (count > (size_t)INT32_MAX) {
+        return SL2_ERR(err, SL2_ELIMIT, path, "%zu values are more than a GIfTI array holds",
+                       count);
+    }
+    for (size_t i = 0; labels && i < count; i++) {
+        if (!(values[i] == floor(values[i]) && fabs(values[i]) <= 2147483647.0)) {
+            return SL2_ERR(err, SL2_EINVAL, path,
+                           "label %zu is %g, not an integer; write labels as integers", i,
+                           values[i]);
+        }
+    }
+    sl2_status st = SL2_OK;
+    int dims[1] = {(int)count};
+    pthread_mutex_lock(&gifti_lock);
+    int old_verb = gifti_get_verb(), old_gxml = gxml_get_verb();
+    gifti_set_verb(0);
+    gxml_set_verb(0);
+    gifti_image *g = gifti_create_image(1, labels ? NIFTI_INTENT_LABEL : NIFTI_INTENT_SHAPE,
+                                        labels ? NIFTI_TYPE_INT32 : NIFTI_TYPE_FLOAT32, 1, dims,
+                                        1);
+    if (!g || g->numDA != 1 || !g->darray[0] || (count > 0 && !g->darray[0]->data)) {
+        st = SL2_ENOMEM_ERR(err, "the GIfTI image");
+        goto done;
+    }
+    giiDataArray *da = g->darray[0];
+    da->encoding = GIFTI_ENCODING_B64GZ;
+    da->endian = gifti_get_this_endian();
+    da->ind_ord = GIFTI_IND_ORD_ROW_MAJOR;
+    for (size_t i = 0; i < count; i++) {
+        if (labels) {
+            ((int32_t *)da->data)[i] = (int32_t)values[i];
+        } else {
+            ((float *)da->data)[i] = (float)values[i];
+        }
+    }
+    if (labels && (st = label_table(g, da->data, count, err)) != SL2_OK) {
+        goto done;
+    }
+    gifti_add_to_meta(&g->meta, "Generator", "specl2", 1);
+    errno = 0;
+    if (gifti_write_image(g, path, 1) != 0) {
+        int e = errno;
+        st = SL2_ERR(err, SL2_EIO, path, "cannot write %s%s%s", path, e ? ": " : "",
+                     e ? strerror(e) : "");
+        if (err) {
+            err->detail = e;
+        }
+    }
+done:
+    if (g) {
+        gifti_free_image(g);
+    }
     gifti_set_verb(old_verb);
     gxml_set_verb(old_gxml);
     pthread_mutex_unlock(&gifti_lock);

@@ -224,6 +224,45 @@ ok $([ $? = 0 ] && [ "$(wc -l <"$T/sulc.txt")" = 10242 ] && cmp -s "$T/pa.ply" "
   "fsaverage5 sulc_left.gii.gz on pial_left.gii.gz: the PLY of its 10,242 values as decoded by Python: $(cat "$T/err")"
 map_err "specl2: $T/mat.func.gii: the GIfTI file has no data array of one value per vertex (a 1-D array or n x 1)" \
   "a GIfTI file with only an n x 3 array" "$SPECL2" export "$ICO" --color "scalar:$T/mat.func.gii" -o "$T/o.ply"
+# outputs named *.gii are GIfTI: geodesic -> float32 .shape.gii, segment -> int32 .label.gii
+# with a label table; a vertex no face uses is nan / 0 as in the text outputs
+/usr/bin/python3 - "$ICO" "$T/ico_extra.off" <<'PY'
+import sys
+L = open(sys.argv[1]).read().split("\n")
+nv, nf = int(L[1].split()[0]), int(L[1].split()[1])
+open(sys.argv[2], "w").write("\n".join(["OFF", "%d %d 0" % (nv + 1, nf)] + L[2:2 + nv] + ["9 9 9"] + L[2 + nv:2 + nv + nf]) + "\n")
+PY
+"$SPECL2" geodesic "$T/ico_extra.off" --source 5 -o "$T/gd.txt" 2>/dev/null &&
+  "$SPECL2" geodesic "$T/ico_extra.off" --source 5 -o "$T/gd.shape.gii" 2>/dev/null &&
+  "$SPECL2" segment "$T/ico_extra.off" -o "$T/sg.txt" 2>/dev/null &&
+  "$SPECL2" segment "$T/ico_extra.off" -o "$T/sg.LABEL.GII" 2>/dev/null; rc=$?
+ok $rc "geodesic -o X.shape.gii and segment -o X.LABEL.GII exit 0"
+/usr/bin/python3 - "$T" <<'PY'; ok $? "the GIfTI outputs, decoded by Python, hold the text outputs' values"
+import base64, math, struct, sys, zlib
+import xml.etree.ElementTree as ET
+T = sys.argv[1]
+def arr(path, fmt):
+    g = ET.parse(path).getroot()
+    da = g.find('DataArray')
+    assert da.get('Encoding') == 'GZipBase64Binary' and da.get('Dimensionality') == '1', da.attrib
+    n = int(da.get('Dim0'))
+    return g, da, struct.unpack('<%d%s' % (n, fmt), zlib.decompress(base64.b64decode(da.find('Data').text)))
+g, da, v = arr(T + '/gd.shape.gii', 'f')
+t = [float(x) for x in open(T + '/gd.txt')]
+assert da.get('Intent') == 'NIFTI_INTENT_SHAPE' and da.get('DataType') == 'NIFTI_TYPE_FLOAT32'
+assert len(v) == len(t) == 643 and math.isnan(v[642]) and math.isnan(t[642])
+bad = [i for i in range(642) if not abs(v[i] - t[i]) <= 1e-6 * abs(t[i]) + 1e-30]
+assert not bad, bad[:5]
+g, da, v = arr(T + '/sg.LABEL.GII', 'i')
+t = [int(x) for x in open(T + '/sg.txt')]
+assert da.get('Intent') == 'NIFTI_INTENT_LABEL' and da.get('DataType') == 'NIFTI_TYPE_INT32'
+assert list(v) == t and len(t) == 643 and t[642] == 0 and 0 < sum(t) < 642, (sum(t), t[642])
+keys = sorted(int(l.get('Key')) for l in g.find('LabelTable'))
+assert keys == sorted(set(t)), (keys, sorted(set(t)))
+PY
+"$SPECL2" export "$T/ico_extra.off" --color "labels:$T/sg.txt" -o "$T/pa.ply" 2>/dev/null &&
+  "$SPECL2" export "$T/ico_extra.off" --color "labels:$T/sg.LABEL.GII" -o "$T/pb.ply" 2>/dev/null
+ok $([ $? = 0 ] && cmp -s "$T/pa.ply" "$T/pb.ply" && echo 0 || echo 1) "a written .label.gii reads back as its labels"
 printf 'OFF\0\1\2' > "$T/x.bin"
 map_err "specl2: $T/x.bin: this is an OFF mesh; per-vertex values are read as text, one number per vertex and line" \
   "a mesh as scalar:" "$SPECL2" export "$ICO" --color "scalar:$T/x.bin" -o "$T/o.ply"

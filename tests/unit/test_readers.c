@@ -1120,6 +1120,29 @@ main(void)
         sl2_error_clear(&err);
         st = sl2_vertex_data_read(tmp("nonexistent.gii"), 0, &v, &n, &err);
         tap_ok(st == SL2_EIO && err.detail == ENOENT, "a missing file: io_error, ENOENT (%s)", err.message);
+        /* writing: labels and scalars round trip through the reader */
+        const double lw[5] = {0, 3, -2, 3, 2147483647.0}, sw[3] = {0.25, -1e-3, NAN};
+        sl2_error_clear(&err);
+        st = sl2_vertex_data_write(tmp("w.label.gii"), lw, 5, true, &err);
+        if (tap_ok(st == SL2_OK, "write 5 labels (%s)", err.message)) {
+            st = sl2_vertex_data_read(tmp("w.label.gii"), 0, &v, &n, &err);
+            tap_ok(st == SL2_OK && n == 5 && memcmp(v, lw, sizeof lw) == 0, "  they read back (%s)", err.message);
+            free(v);
+            v = NULL;
+        }
+        st = sl2_vertex_data_write(tmp("w.shape.gii"), sw, 3, false, &err);
+        if (tap_ok(st == SL2_OK, "write 3 scalars (%s)", err.message)) {
+            st = sl2_vertex_data_read(tmp("w.shape.gii"), 0, &v, &n, &err);
+            tap_ok(st == SL2_OK && n == 3 && v[0] == 0.25 && v[1] == (double)(float)-1e-3 && isnan(v[2]),
+                   "  they read back as float32 values, nan kept (%s)", err.message);
+            free(v);
+            v = NULL;
+        }
+        const double frac[2] = {1, 2.5};
+        sl2_error_clear(&err);
+        st = sl2_vertex_data_write(tmp("f.label.gii"), frac, 2, true, &err);
+        tap_ok(st == SL2_EINVAL && access(tmp("f.label.gii"), F_OK) != 0, "a fractional label: invalid_argument, no file");
+        tap_str(err.message, "label 1 is 2.5, not an integer; write labels as integers", "  its message");
     }
 
     check_valid_folder();

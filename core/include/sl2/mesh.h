@@ -84,6 +84,15 @@ sl2_status sl2_vertex_data_read_buffer(const void *data, size_t size, const char
                                        size_t max_values, double **values, size_t *count,
                                        sl2_error *err);
 
+/* Write count per-vertex values as a GIfTI file (GZipBase64Binary, one
+ * data array): scalars as NIFTI_INTENT_SHAPE float32 (a .shape.gii or
+ * .func.gii), or, with labels, integers as NIFTI_INTENT_LABEL int32 with a
+ * label table of the keys present (a .label.gii; 0 is "unlabelled").
+ * Errors: SL2_EINVAL (a label that is not an integer), SL2_EIO (err->detail
+ * = errno when known), SL2_ELIMIT, SL2_ENOMEM. */
+sl2_status sl2_vertex_data_write(const char *path, const double *values, size_t count,
+                                 bool labels, sl2_error *err);
+
 /* Build and validate a mesh from arrays: nv vertices (xyz, 3*nv doubles) and
  * nf triangles (tri, 3*nf indices into the nv vertices; int64 so that
  * negative or huge values from callers can be reported, not truncated). */
