@@ -835,8 +835,14 @@ remote_distance(client *c, int argc, char **argv, const ropts *o)
     json_t *signs = json_object_get(j, "signs");
     int n = (int)json_integer_value(json_object_get(j, "n"));
     if (json_is_true(json_object_get(j, "above_cutoff"))) {
-        printf("d_%d(%s, %s) > %.17g: certified lower bound %.17g (the search stopped at --cutoff)\n", n,
-               a, b, o->cutoff, jnum(j, "distance"));
+        /* the cutoff as the user wrote it (0.1, not 0.10000000000000001) */
+        int prec = 1;
+        char cbuf[32];
+        do {
+            snprintf(cbuf, sizeof cbuf, "%.*g", prec, o->cutoff);
+        } while (strtod(cbuf, NULL) != o->cutoff && ++prec <= 17);
+        printf("d_%d(%s, %s) > %s: certified lower bound %.17g (the search stopped at --cutoff)\n", n,
+               a, b, cbuf, jnum(j, "distance"));
         printf("search: %.3f s on the server\n", jnum(json_object_get(j, "timings"), "total_s"));
         json_decref(j);
         return 0;
@@ -1444,8 +1450,9 @@ remote_job(client *c, int argc, char **argv, const ropts *o)
         return rc;
     }
     json_t *p = json_object_get(j, "progress");
-    fprintf(stderr, "specl2: remote: job %s started: %lld pairs\n", jstr(j, "id"),
-            (long long)json_integer_value(json_object_get(p, "total")));
+    long long total = (long long)json_integer_value(json_object_get(p, "total"));
+    fprintf(stderr, "specl2: remote: job %s started: %lld pair%s\n", jstr(j, "id"), total,
+            total == 1 ? "" : "s");
     if (o->no_wait) {
         if (o->json) {
             return json_print(j);

@@ -129,7 +129,7 @@ check "--n0 2 goes to the server" grep -q 'band-wise (FBS), n0 = 2' "$T/out"
 # --cutoff: far below the value (n = 5, not cached): a lower bound, said so
 run distance "$BOB" "$KNIGHT" -n 5 --cutoff 0.000001 --server "$S"
 is "$RC" 0 "--cutoff: exit 0"
-check "--cutoff below the value: prints > cutoff and a certified lower bound" grep -q '^d_5(.*) > 9.9999999999999995e-07: certified lower bound' "$T/out"
+check "--cutoff below the value: prints > cutoff and a certified lower bound" grep -q '^d_5(.*) > 1e-06: certified lower bound' "$T/out"
 run distance "$BOB" "$KNIGHT" -n 5 --cutoff 0.000001 --json --server "$S"
 check "--cutoff --json: the server's above_cutoff record" jq -e '.above_cutoff == true and .signs == null and .distance > .cutoff' "$T/out"
 run distance "$BOB" "$KNIGHT" -n 5 --cutoff nan --server "$S"
@@ -235,6 +235,7 @@ run job --shapes "$BOB,$KNIGHT" -n 8 --json --poll 0.2 --server "$S"
 check "--json: the job record with ids, matrix, names and labels" \
     jq -e --arg a "$BOB" '.status == "done" and .ids[0] == $a and (.matrix | length) == 2 and
         .names == ["bob_small", "decimated-knight"] and .labels == ["toy", "toy"]' "$T/out"
+check "  a job of 2 shapes says 1 pair" grep -q 'started: 1 pair$' "$T/err"
 
 # on a terminal (script(1) gives it one, 100 columns): a bar rewritten in place
 script -qc "stty cols 100; '$SPECL2' remote job --shapes '$ALL' -n 7 --poll 0.1 --server '$S' -o '$T/mt.csv'" \
