@@ -47,9 +47,79 @@ typedef struct xml_check {
     int data_in_da;  /* Data elements in the current DataArray */
     long n_da, declared;
     long external;       /* first DataArray naming an external file, or -1 */
-    const char *problem; /* first structural problem, static text */
+    const char *problem; /* first structural problem: static text or msg */
+    char msg[160];
     size_t line;
 } xml_check;
+
+static const char *
+attr_get(const XML_Char **attr, const char *name)
+{
+    for (int i = 0; attr[i] && attr[i + 1]; i += 2) {
+        if (strcmp(attr[i], name) == 0) {
+            return attr[i + 1];
+        }
+    }
+    return NULL;
+}
+
+static bool
+one_of(const char *v, const char *const *set)
+{
+    for (; *set; set++) {
+        if (strcmp(v, *set) == 0) {
+            return true;
+        }
+    }
+    return false;
+}
+
+/* The DataArray attributes libgiftiio needs to lay out the data, checked
+ * here so that a file it would complain about on stderr (and then half
+ * read) gets one message with the line instead. NULL if they are fine,
+ * else c->msg. */
+static const char *
+da_attrs_problem(xml_check *c, const XML_Char **attr)
+{
+    static const char *const enc[] = {"ASCII", "Base64Binary", "GZipBase64Binary",
+                                      "ExternalFileBinary", NULL};
+    static const char *const endian[] = {"LittleEndian", "BigEndian", NULL};
+    static const char *const order[] = {"RowMajorOrder", "ColumnMajorOrder", NULL};
+    long da = c->n_da - 1;
+    const char *v = attr_get(attr, "Dimensionality");
+    char *end;
+    long nd = v ? strtol(v, &end, 10) : 0;
+    if (!v || *end != '\0' || nd < 1 || nd > 6) {
+        snprintf(c->msg, sizeof c->msg, "DataArray %ld needs Dimensionality from 1 to 6, not %s%.20s%s",
+                 da, v ? "\"" : "", v ? v : "none", v ? "\"" : "");
+        return c->msg;
+    }
+    for (long d = 0; d < nd; d++) {
+        char name[8];
+        snprintf(name, sizeof name, "Dim%ld", d);
+        v = attr_get(attr, name);
+        long k = v ? strtol(v, &end, 10) : 0;
+        if (!v || *end != '\0' || k < 1 || k > INT32_MAX) {
+            snprintf(c->msg, sizeof c->msg,
+                     "DataArray %ld has Dimensionality %ld, so %s must be a positive count, not "
+                     "%s%.20s%s", da, nd, name, v ? "\"" : "", v ? v : "none", v ? "\"" : "");
+            return c->msg;
+        }
+    }
+    const char *const *sets[3] = {enc, endian, order};
+    const char *names[3] = {"Encoding", "Endian", "ArrayIndexingOrder"};
+    const char *want[3] = {"ASCII, Base64Binary or GZipBase64Binary", "LittleEndian or BigEndian",
+                           "RowMajorOrder or ColumnMajorOrder"};
+    for (int i = 0; i < 3; i++) {
+        v = attr_get(attr, names[i]);
+        if (!v || !one_of(v, sets[i])) {
+            snprintf(c->msg, sizeof c->msg, "DataArray %ld needs %s %s, not %s%.30s%s", da,
+                     names[i], want[i], v ? "\"" : "", v ? v : "none", v ? "\"" : "");
+            return c->msg;
+        }
+    }
+    return NULL;
+}
 
 static void XMLCALL
 xml_start(void *ud, const XML_Char *el, const XML_Char **attr)
@@ -73,6 +143,8 @@ xml_start(void *ud, const XML_Char *el, const XML_Char **attr)
         }
         if (bad) {
             c->problem = "NumberOfDataArrays is not a count";
+        } else if (c->declared < 0 && !c->problem) {
+            c->problem = "the GIFTI element has no NumberOfDataArrays";
         }
     } else if (strcmp(el, "DataArray") == 0) {
         if (c->depth != 2) {
@@ -81,6 +153,9 @@ xml_start(void *ud, const XML_Char *el, const XML_Char **attr)
         c->in_da = true;
         c->data_in_da = 0;
         c->n_da++;
+        if (!c->problem) {
+            c->problem = da_attrs_problem(c, attr);
+        }
         /* libgiftiio reads a named external file while it parses, before
          * any check of ours, whatever the Encoding says (up to Dim0 x Dim1
          * values of it: /dev/zero would fill gigabytes), so such a file

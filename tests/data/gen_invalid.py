@@ -119,6 +119,10 @@ case('gifti_external', good.replace('Encoding="ASCII"', 'Encoding="ExternalFileB
 # whatever the Encoding, before any check; from /dev/zero that was 600 MB)
 case('gifti_external_ascii', good.replace('Dim0="4" Dim1="3" Encoding="ASCII" Endian="LittleEndian" ExternalFileName=""',
                                           'Dim0="50000000" Dim1="3" Encoding="ASCII" Endian="LittleEndian" ExternalFileName="/dev/zero"', 1))
+# (found by fuzzing: on such attributes libgiftiio prints to stderr, then half reads the file)
+case('gifti_bad_encoding', good.replace('Encoding="ASCII"', 'Encoding="Hex"', 1))
+case('gifti_missing_dim', good.replace(' Dim1="3"', '', 1))
+case('gifti_no_count', good.replace(' NumberOfDataArrays="2"', ''))
 case('gifti_no_pointset', gii(('NIFTI_INTENT_SHAPE', 'NIFTI_TYPE_FLOAT32', 4, 1, '1 2 3 4')))
 case('gifti_lying_dims', gii(('NIFTI_INTENT_POINTSET', 'NIFTI_TYPE_FLOAT32', 2000000000, 3, '0 0 0'), T))
 case('gifti_no_triangles', gii(P))
