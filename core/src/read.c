@@ -887,12 +887,12 @@ sl2_vertex_data_read_buffer(const void *data, size_t size, const char *name, siz
     if (!name) {
         name = "<buffer>";
     }
-    sl2_mesh_opts lim;
+    sl2_mesh_opts lim; /* byte_limit() of max_values vertices and no faces */
     sl2_mesh_opts_init(&lim);
     if (max_values > 0) {
         lim.max_vertices = max_values;
-        lim.max_faces = 0;
     }
+    lim.max_faces = 0;
     const char *d = data ? data : "";
     char *plain = NULL;
     size_t plain_size = 0;
@@ -933,12 +933,12 @@ sl2_vertex_data_read(const char *path, size_t max_values, double **values, size_
     }
     *values = NULL;
     *count = 0;
-    sl2_mesh_opts lim;
+    sl2_mesh_opts lim; /* byte_limit() of max_values vertices and no faces */
     sl2_mesh_opts_init(&lim);
     if (max_values > 0) {
         lim.max_vertices = max_values;
-        lim.max_faces = 0;
     }
+    lim.max_faces = 0;
     char *buf;
     size_t got;
     sl2_status st = slurp(path, byte_limit(&lim), "per-vertex data within the vertex limit", &buf,

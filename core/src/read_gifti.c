@@ -569,8 +569,9 @@ sl2i_read_gifti_values(const char *data, size_t size, const char *name, size_t m
     gifti_set_verb(0);
     gxml_set_verb(0);
     /* a surface's arrays are checked against the same limit */
-    sl2_status st = gifti_open(data, size, name, max_values, 2 * max_values, path, sizeof path,
-                               &g, err);
+    size_t max_faces = max_values > SIZE_MAX / 2 ? SIZE_MAX : 2 * max_values;
+    sl2_status st = gifti_open(data, size, name, max_values, max_faces, path, sizeof path, &g,
+                               err);
     if (st != SL2_OK) {
         goto done;
     }
