@@ -11,6 +11,13 @@
  *    resumed after a restart skips the pairs it already did. A job whose
  *    shapes are still computing goes back to 'queued' for a few seconds.
  * Eigen-systems go first: jobs wait for them anyway.
+ *
+ * A write that does not go through (the disk full, the database locked by
+ * another process past busy_timeout_ms) pauses all of it for STORE_PAUSE_S
+ * (store_trouble): a claim whose commit failed took nothing, and retrying
+ * at once would solve the same shape again and again; a shape or job left
+ * 'computing' or 'running' because even putting it back failed goes back
+ * to the queue before anything else is claimed, not at the next start.
  */
 #include <math.h>
 #include <pthread.h>
@@ -19,6 +26,76 @@
 #include <unistd.h>
 
 #include "specl2d.h"
+
+/* ---- storage trouble ---- */
+
+#define STORE_PAUSE_S 5.0
+#define MAX_REQUEUE 64
+
+static const char *const SQL_REQUEUE_SHAPE =
+    "UPDATE shapes SET status = 'queued' WHERE id = ?1 AND status = 'computing'";
+static const char *const SQL_REQUEUE_JOB =
+    "UPDATE jobs SET status = 'queued', started = NULL WHERE id = ?1 AND status = 'running'";
+
+static struct {
+    pthread_mutex_t mu;
+    double pause_until; /* now_s(); no background work before it */
+    struct {
+        const char *sql; /* SQL_REQUEUE_SHAPE or SQL_REQUEUE_JOB */
+        char id[65];
+    } requeue[MAX_REQUEUE];
+    int nrequeue;
+} g_trouble = {.mu = PTHREAD_MUTEX_INITIALIZER};
+
+/* A write failed (what, of shape or job id; NULL: none) with the
+ * connection's error: pause the background work, and with requeue_sql
+ * remember that id is still marked as being worked on, to put it back to
+ * the queue once writes go through. */
+static void
+store_trouble(db *d, const char *what, const char *id, const char *requeue_sql)
+{
+    log_msg(LOG_ERROR,
+            "%s%s%s: cannot write the database %s: %s; eigen-systems and jobs pause for %.0f s, "
+            "then retry (free space on its file system, or end what holds it locked)",
+            what, id ? " " : "", id ? id : "", g_cfg.db_path, db_errmsg(d), STORE_PAUSE_S);
+    pthread_mutex_lock(&g_trouble.mu);
+    g_trouble.pause_until = now_s() + STORE_PAUSE_S;
+    if (requeue_sql && g_trouble.nrequeue < MAX_REQUEUE) {
+        g_trouble.requeue[g_trouble.nrequeue].sql = requeue_sql;
+        snprintf(g_trouble.requeue[g_trouble.nrequeue].id, sizeof g_trouble.requeue[0].id, "%s", id);
+        g_trouble.nrequeue++;
+    } else if (requeue_sql) {
+        log_msg(LOG_WARN, "%s stays marked as being worked on until the next start", id);
+    }
+    pthread_mutex_unlock(&g_trouble.mu);
+}
+
+/* False while paused, or while what store_trouble() remembered cannot be
+ * put back to the queue yet. */
+static bool
+store_ok(db *d)
+{
+    pthread_mutex_lock(&g_trouble.mu);
+    bool ok = now_s() >= g_trouble.pause_until;
+    while (ok && g_trouble.nrequeue > 0) {
+        int i = g_trouble.nrequeue - 1;
+        sqlite3_stmt *st = db_stmt(d, g_trouble.requeue[i].sql);
+        if (st) {
+            sqlite3_bind_text(st, 1, g_trouble.requeue[i].id, -1, SQLITE_STATIC);
+            ok = sqlite3_step(st) == SQLITE_DONE;
+            sqlite3_reset(st);
+        }
+        if (!st || !ok) {
+            ok = false;
+            g_trouble.pause_until = now_s() + STORE_PAUSE_S;
+            break;
+        }
+        log_msg(LOG_INFO, "%s: back in the queue", g_trouble.requeue[i].id);
+        g_trouble.nrequeue--;
+    }
+    pthread_mutex_unlock(&g_trouble.mu);
+    return ok;
+}
 
 /* ---- eigen-systems ---- */
 
@@ -35,14 +112,14 @@ stop_progress(void *user, double fraction)
     return pool_stopping() ? 1 : 0;
 }
 
-static void
+static bool
 shape_set_status(db *d, const char *id, const char *status, const char *code, const char *msg)
 {
     sqlite3_stmt *st = db_stmt(d, "UPDATE shapes SET status = ?2, error_code = ?3, "
                                   "error_message = ?4, updated = ?5 WHERE id = ?1 "
                                   "AND status = 'computing'");
     if (!st) {
-        return;
+        return false;
     }
     sqlite3_bind_text(st, 1, id, -1, SQLITE_STATIC);
     sqlite3_bind_text(st, 2, status, -1, SQLITE_STATIC);
@@ -51,10 +128,12 @@ shape_set_status(db *d, const char *id, const char *status, const char *code, co
         sqlite3_bind_text(st, 4, msg, -1, SQLITE_STATIC);
     }
     sqlite3_bind_double(st, 5, wall_s());
-    if (sqlite3_step(st) != SQLITE_DONE) {
+    bool ok = sqlite3_step(st) == SQLITE_DONE;
+    if (!ok) {
         log_msg(LOG_ERROR, "shape %s: cannot set status %s: %s", id, status, db_errmsg(d));
     }
     sqlite3_reset(st);
+    return ok;
 }
 
 static bool
@@ -80,8 +159,15 @@ run_one_eigen(db *d)
     if (mblob) {
         memcpy(mblob, sqlite3_column_blob(st, 1), mlen);
     }
-    /* finish the UPDATE statement so the write transaction ends */
-    while (sqlite3_step(st) == SQLITE_ROW) {
+    /* finish the UPDATE statement so the write transaction ends; when its
+     * commit fails (a full disk), the shape was not claimed */
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+    }
+    if (rc != SQLITE_DONE) {
+        store_trouble(d, "claiming a shape", NULL, NULL);
+        sqlite3_reset(st);
+        free(mblob);
+        return false;
     }
     sqlite3_reset(st);
     if (!mblob) {
@@ -125,7 +211,10 @@ run_one_eigen(db *d)
     if (s != SL2_OK) {
         log_msg(LOG_WARN, "eigen-system of %s failed: %s: %s", id, sl2_status_name(s), err.message);
         metrics_eigen_done(false, now_s() - t0);
-        shape_set_status(d, id, "failed", sl2_status_name(s), err.message);
+        if (!shape_set_status(d, id, "failed", sl2_status_name(s), err.message)) {
+            store_trouble(d, "recording the failed eigen-system of", id, SQL_REQUEUE_SHAPE);
+            return false;
+        }
         return true;
     }
     size_t count = sl2_eigen_count(e);
@@ -191,7 +280,11 @@ run_one_eigen(db *d)
     }
     if (ok && changed == 1) {
         ok = db_commit(d) == SQLITE_OK;
-    } else {
+    }
+    /* not stored for want of a write (not because the shape is gone: the
+     * foreign key, or no row to set ready) */
+    bool trouble = !ok && sqlite3_errcode(db_sqlite(d)) != SQLITE_CONSTRAINT;
+    if (!(ok && changed == 1)) {
         db_rollback(d); /* deleted meanwhile, or an error */
     }
     free(blob);
@@ -204,8 +297,10 @@ run_one_eigen(db *d)
             folds_backfill_kick();
         }
         pool_kick(); /* jobs may be waiting for it */
-    } else if (!ok) {
-        shape_set_status(d, id, "queued", NULL, NULL);
+    } else if (trouble) {
+        bool queued = shape_set_status(d, id, "queued", NULL, NULL);
+        store_trouble(d, "storing the eigen-system of", id, queued ? NULL : SQL_REQUEUE_SHAPE);
+        return false;
     }
     return true;
 }
@@ -327,7 +422,8 @@ job_finish(db *d, const char *id, const char *status, const char *code, const ch
     }
     sqlite3_bind_double(st, 8, not_before);
     if (sqlite3_step(st) != SQLITE_DONE) {
-        log_msg(LOG_ERROR, "job %s: cannot record status %s: %s", id, status, db_errmsg(d));
+        /* else it would stay 'running' until the next start */
+        store_trouble(d, "recording the status of job", id, SQL_REQUEUE_JOB);
     }
     sqlite3_reset(st);
 }
@@ -440,7 +536,11 @@ run_one_job(db *d)
         return false;
     }
     sqlite3_bind_double(st, 1, now);
-    if (sqlite3_step(st) != SQLITE_ROW) {
+    int rc = sqlite3_step(st);
+    if (rc != SQLITE_ROW) {
+        if (rc != SQLITE_DONE) {
+            store_trouble(d, "claiming a job", NULL, NULL);
+        }
         sqlite3_reset(st);
         return false;
     }
@@ -449,9 +549,14 @@ run_one_job(db *d)
     json_error_t je;
     json_t *params = json_loads((const char *)sqlite3_column_text(st, 1), 0, &je);
     double rate = sqlite3_column_type(st, 2) == SQLITE_NULL ? -1.0 : sqlite3_column_double(st, 2);
-    while (sqlite3_step(st) == SQLITE_ROW) {
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
     }
     sqlite3_reset(st);
+    if (rc != SQLITE_DONE) { /* the claim's commit failed: not claimed */
+        store_trouble(d, "claiming a job", NULL, NULL);
+        json_decref(params);
+        return false;
+    }
     double t0 = now_s();
     json_t *ids = json_object_get(params, "shapes");
     dist_req q = {0};
@@ -549,7 +654,7 @@ bool
 work_background(void)
 {
     db *d = db_thread();
-    if (!d || pool_stopping()) {
+    if (!d || pool_stopping() || !store_ok(d)) {
         return false;
     }
     if (run_one_eigen(d)) {

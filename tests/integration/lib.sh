@@ -77,11 +77,11 @@ write_conf() {
     for k in "${order[@]}"; do echo "$k = ${v[$k]}"; done >"$T/conf"
 }
 
-# start_daemon: start specl2d on a free port with $T/db and $T/conf
+# start_daemon: start specl2d on a free port with $T/db (or $DB) and $T/conf
 start_daemon() {
     [ -f "$T/conf" ] || write_conf
     rm -f "$T/port"
-    "$SPECL2D" --db "$T/db" --listen 127.0.0.1:0 --port-file "$T/port" --config "$T/conf" \
+    "$SPECL2D" --db "${DB:-$T/db}" --listen 127.0.0.1:0 --port-file "$T/port" --config "$T/conf" \
         >"$T/stdout" 2>>"$T/stderr" &
     PID=$!
     local i

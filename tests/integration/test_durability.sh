@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Durability: a clean restart keeps shapes, eigen-systems and the distance
 # cache; kill -9 in the middle of an ingest loses no upload that was
-# answered 2xx, queued eigen work resumes, PRAGMA integrity_check stays ok.
+# answered 2xx, queued eigen work resumes, PRAGMA integrity_check stays ok;
+# a write that fails (the database locked, the disk full) pauses the
+# background work instead of looping on it, and it resumes without a restart.
 . "$(dirname "$0")/lib.sh"
 write_conf
 start_daemon
@@ -112,4 +114,65 @@ is "$(jbody '.shapes | length')" 21 "21 shapes stored (3 + 18)"
 check "stop" stop_daemon
 is "$(sqlite3 "$T/db" 'PRAGMA integrity_check')" ok "PRAGMA integrity_check ok"
 is "$(sqlite3 "$T/db" 'PRAGMA journal_mode')" wal "still WAL"
+
+# storage trouble: a write that fails (the database locked by another
+# process past busy_timeout_ms; the disk full) does not leave the shape
+# 'computing' until a restart, nor make the workers solve it again in a loop
+write_conf "k_max=60" "busy_timeout_ms=200"
+start_daemon
+upload "$(data conte69_32k/lh.midthickness.off)" "name=locked"
+L=$(jbody .id)
+check "a shape computing" wait_status "$L" computing 30
+# hold the write lock until the daemon has failed to store (and to put back)
+python3 - "$T/db" "$T/stderr" <<'PY'
+import sqlite3, sys, time
+c = sqlite3.connect(sys.argv[1], isolation_level=None)
+c.execute('BEGIN EXCLUSIVE')
+n0 = open(sys.argv[2]).read().count('database is locked')
+for _ in range(600):
+    if open(sys.argv[2]).read().count('database is locked') > n0:
+        break
+    time.sleep(0.1)
+time.sleep(0.5)
+c.execute('ROLLBACK')
+PY
+check "a shape whose eigen-system could not be stored (database locked) ends ready without a restart" wait_status "$L" ready 60
+check "... the log names the database and says what happens" grep -q "cannot write the database $T/db: database is locked; eigen-systems and jobs pause for 5 s, then retry" "$T/stderr"
+check "stop" stop_daemon
+
+# the disk full (a 4 MB tmpfs; needs root to mount it)
+mkdir -p "$T/small"
+if [ "$(id -u)" = 0 ] && mount -t tmpfs -o size=4m specl2d_test "$T/small" 2>/dev/null; then
+    trap '[ -n "$PID" ] && kill -9 "$PID" 2>/dev/null && wait "$PID"; umount "$T/small" 2>/dev/null; cleanup' EXIT
+    DB=$T/small/db
+    write_conf
+    start_daemon
+    upload "$(data classic/bob_small.off)"
+    check "a first shape on the small disk" wait_status "$(jbody .id)" ready 30
+    # leave about 300 kB: room for the next upload, not for what comes after
+    avail=$(df -k --output=avail "$T/small" | tail -1)
+    head -c $(((avail - 300) * 1024)) /dev/zero >"$T/small/filler" 2>/dev/null
+    upload "$(data analytic/icosphere_5120faces.off)" "name=full"
+    is "$STATUS" 202 "an upload that fits is accepted"
+    F=$(jbody .id)
+    sleep 1
+    read -r u0 s0 < <(awk '{print $14, $15}' "/proc/$PID/stat")
+    sleep 4
+    read -r u1 s1 < <(awk '{print $14, $15}' "/proc/$PID/stat")
+    cpu=$((u1 + s1 - u0 - s0))
+    ok $([ "$cpu" -lt 100 ] && echo 0 || echo 1) "disk full: the workers wait, not solve again in a loop ($cpu ticks of CPU in 4 s)"
+    check "... the log says the database cannot be written and what to do" grep -q "cannot write the database $DB: database or disk is full; .* (free space on its file system" "$T/stderr"
+    started=$(grep -c "eigen-system of $F: started" "$T/stderr")
+    ok $([ "$started" -le 3 ] && echo 0 || echo 1) "... solved $started times in 5 s"
+    req GET "/v1/shapes/$F"
+    check "... the shape waits, queued (or computing, if putting it back failed too)" grep -qx "queued\|computing" <<<"$(jbody .status)"
+    rm -f "$T/small/filler"
+    check "space freed: its eigen-system is stored without a restart" wait_status "$F" ready 30
+    check "stop" stop_daemon
+    is "$(sqlite3 "$DB" 'PRAGMA integrity_check')" ok "PRAGMA integrity_check ok after the full disk"
+    umount "$T/small"
+    unset DB
+else
+    echo "ok $((NTEST += 1)) # skip the disk-full case needs root to mount a small tmpfs"
+fi
 done_testing
