@@ -58,9 +58,21 @@ db_open(const char *path, int busy_ms, char *msg, size_t msglen)
     for (size_t i = 0; i < sizeof pragmas / sizeof pragmas[0]; i++) {
         char *em = NULL;
         rc = sqlite3_exec(d->h, pragmas[i], NULL, NULL, &em);
-        if (rc != SQLITE_OK) {
+        if (rc == SQLITE_NOTADB) {
+            snprintf(msg, msglen,
+                     "%s is not an SQLite database (or it is damaged); give specl2d a database "
+                     "file of its own (--db or db =; a new file is created), or move this one away",
+                     path);
+        } else if (rc == SQLITE_BUSY) {
+            snprintf(msg, msglen,
+                     "database %s is locked by another process (waited busy_timeout_ms = %d ms); "
+                     "end what holds it (an sqlite3 shell in a transaction?) and start again",
+                     path, busy_ms);
+        } else if (rc != SQLITE_OK) {
             snprintf(msg, msglen, "database %s: %s failed: %s", path, pragmas[i],
                      em ? em : sqlite3_errstr(rc));
+        }
+        if (rc != SQLITE_OK) {
             sqlite3_free(em);
             sqlite3_close(d->h);
             free(d);
@@ -173,7 +185,13 @@ db_migrate(db *d, char *msg, size_t msglen)
 {
     for (int i = 0; i < schema_migration_count; i++) {
         int target = i + 1;
-        if (db_begin(d) != SQLITE_OK) {
+        int rc = sqlite3_exec(d->h, "BEGIN IMMEDIATE", NULL, NULL, NULL);
+        if (rc == SQLITE_BUSY) {
+            snprintf(msg, msglen,
+                     "the database is locked by another process (waited busy_timeout_ms); end what "
+                     "holds it (an sqlite3 shell in a transaction?) and start again");
+            return -1;
+        } else if (rc != SQLITE_OK) {
             snprintf(msg, msglen, "cannot start a migration transaction: %s", db_errmsg(d));
             return -1;
         }

@@ -36,6 +36,29 @@ sqlite3 "$T/other.db" 'CREATE TABLE foo (x)'
 "$SPECL2D" --db "$T/other.db" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
 is "$?" 1 "someone else's SQLite database: exit 1"
 check "... and it is left alone" test "$(sqlite3 "$T/other.db" "SELECT count(*) FROM sqlite_master")" = 1
+# a file that is not SQLite, and a database another process holds locked
+printf 'not a database, but text that someone gave as --db by mistake\n' >"$T/text.db"
+"$SPECL2D" --db "$T/text.db" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
+is "$?" 1 "a file that is not SQLite: exit 1"
+is "$(cat "$T/err")" "specl2d: $T/text.db is not an SQLite database (or it is damaged); give specl2d a database file of its own (--db or db =; a new file is created), or move this one away" \
+    "... one line naming it and what to do"
+"$SPECL2D" token create --db "$T/held.db" --scope read >/dev/null 2>&1
+printf 'busy_timeout_ms = 200\n' >"$T/busy.conf"
+python3 - "$T/held.db" "$T/held" <<'PY' &
+import sqlite3, sys, time
+c = sqlite3.connect(sys.argv[1], isolation_level=None)
+c.execute('BEGIN EXCLUSIVE')
+open(sys.argv[2], 'w').write('held\n')
+time.sleep(3)
+PY
+HOLDER=$!
+for i in $(seq 1 100); do [ -s "$T/held" ] && break; sleep 0.05; done
+"$SPECL2D" --db "$T/held.db" --config "$T/busy.conf" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
+is "$?" 1 "a database another process holds locked: exit 1"
+is "$(cat "$T/err")" "specl2d: $T/held.db: the database is locked by another process (waited busy_timeout_ms); end what holds it (an sqlite3 shell in a transaction?) and start again" \
+    "... one line saying so and what to do"
+kill "$HOLDER" 2>/dev/null
+wait "$HOLDER" 2>/dev/null
 printf 'db =\n' >"$T/empty.conf"
 "$SPECL2D" --config "$T/empty.conf" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
 is "$?" 2 "db = (empty) in the config: exit 2"
