@@ -141,8 +141,10 @@ lock_database(const char *db_path, char *msg, size_t msglen)
     snprintf(path, sizeof path, "%s.lock", db_path);
     int fd = open(path, O_RDWR | O_CREAT | O_CLOEXEC, 0644);
     if (fd < 0) {
-        snprintf(msg, msglen, "cannot open the lock file %.512s: %s (is the database's directory writable?)",
-                 path, strerror(errno));
+        snprintf(msg, msglen, "cannot open the lock file %.512s: %s (%s)", path, strerror(errno),
+                 errno == ENOENT ? "the database's directory does not exist: create it, or give "
+                                   "another --db"
+                                 : "is the database's directory writable?");
         return -1;
     }
     if (flock(fd, LOCK_EX | LOCK_NB) != 0) {

@@ -82,6 +82,9 @@ rm -f "$T/ro/s.db.lock" && chmod 555 "$T/ro"
 "${as_user[@]}" "$SPECL2D" --db "$T/ro/s.db" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
 is "$?" 1 "a read-only directory: exit 1"
 check "... naming the lock file it needs" grep -q "cannot open the lock file $T/ro/s.db.lock: Permission denied" "$T/err"
+"$SPECL2D" --db "$T/no/such/dir/s.db" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
+is "$?" 1 "a database in a directory that does not exist: exit 1"
+check "... saying so, not asking whether it is writable" grep -q "cannot open the lock file $T/no/such/dir/s.db.lock: No such file or directory (the database's directory does not exist: create it, or give another --db)" "$T/err"
 chmod 755 "$T/ro" && chmod 700 "$T"
 
 # kill -9 while an eigen-system is being computed: it is redone after restart
