@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # `meson install` into a scratch DESTDIR: every path the installed systemd
 # unit names exists there (the daemon, its configuration, the README it
-# documents), the configuration loads, and the unit is valid for systemd
-# when systemd-analyze can check it.
+# documents), the configuration loads and the daemon answers, the CLI runs,
+# and the unit is valid for systemd when systemd-analyze can check it.
 # usage: test_install.sh BUILD_DIR
 set -u
 B=$1
@@ -29,7 +29,14 @@ ok $(grep -q '^RestartPreventExitStatus=2$' "$unit" && echo 0 || echo 1) "a conf
 pid=$!
 for _ in $(seq 1 100); do [ -s "$T/port" ] && break; sleep 0.05; done
 ok $([ -s "$T/port" ] && echo 0 || echo 1) "the installed daemon starts with the installed configuration ($(head -1 "$T/err"))"
+health=$(curl -s -m 10 "http://127.0.0.1:$(cat "$T/port" 2>/dev/null)/v1/health" | jq -r .status 2>/dev/null)
+ok $([ "$health" = ok ] && echo 0 || echo 1) "... and answers GET /v1/health ($health)"
 kill "$pid" 2>/dev/null; wait "$pid" 2>/dev/null
+# the CLI is installed beside the daemon and runs from there
+mesh=${SL2_TEST_DATA:-$(dirname "$0")/../data}/valid/icosphere_320.off
+cli=$(dirname "$T$exe")/specl2
+out=$("$cli" info "$mesh" --json 2>&1 | jq -r .vertices 2>/dev/null)
+ok $([ -x "$cli" ] && [ "$out" = 162 ] && echo 0 || echo 1) "the installed specl2 runs: info of a mesh (${cli#"$T"}: $out vertices)"
 if command -v systemd-analyze >/dev/null && systemd-analyze --version >/dev/null 2>&1; then
     # verify resolves ExecStart= on the real root: point it at the installed binary
     sed "s|^ExecStart=$exe |ExecStart=$T$exe |" "$unit" >"$T/specl2d.service"
