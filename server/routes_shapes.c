@@ -381,10 +381,28 @@ shapes_post_work(req *r, bool canceled)
         json_decref(warnings);
         json_decref(dup_warn);
         log_msg(LOG_ERROR, "storing shape %s: %s", id, db_errmsg(d));
-        if (rc == SQLITE_BUSY || rc == SQLITE_FULL) {
+        /* storage trouble is the server's state, not a bug: 503, saying which */
+        const char *why = NULL;
+        switch (rc & 0xff) {
+        case SQLITE_BUSY:
+        case SQLITE_LOCKED:
+            why = "the database is locked by another process or too busy; retry later";
+            break;
+        case SQLITE_FULL:
+            why = "the disk that holds the database is full; retry once the server's operator "
+                  "has freed space";
+            break;
+        case SQLITE_READONLY:
+            why = "the database cannot be written (read-only); retry once the server's operator "
+                  "has made it writable";
+            break;
+        case SQLITE_IOERR:
+            why = "the database could not be written (an I/O error on the server); retry later";
+            break;
+        }
+        if (why) {
             apierr e;
-            apierr_set(&e, 503, "unavailable", "database",
-                       "the database is busy or full; the shape was not stored, retry later");
+            apierr_set(&e, 503, "unavailable", "database", "the shape was not stored: %s", why);
             http_reply_err(r, &e);
         } else {
             http_error(r, 500, "internal_error", "", "internal error storing the shape");

@@ -171,7 +171,7 @@ mkdir -p "$T/small"
 if [ "$(id -u)" = 0 ] && mount -t tmpfs -o size=4m specl2d_test "$T/small" 2>/dev/null; then
     trap '[ -n "$PID" ] && kill -9 "$PID" 2>/dev/null && wait "$PID"; umount "$T/small" 2>/dev/null; cleanup' EXIT
     DB=$T/small/db
-    write_conf
+    write_conf retry_after_s=3
     start_daemon
     upload "$(data classic/bob_small.off)"
     check "a first shape on the small disk" wait_status "$(jbody .id)" ready 30
@@ -192,7 +192,13 @@ if [ "$(id -u)" = 0 ] && mount -t tmpfs -o size=4m specl2d_test "$T/small" 2>/de
     ok $([ "$started" -le 3 ] && echo 0 || echo 1) "... solved $started times in 5 s"
     req GET "/v1/shapes/$F"
     check "... the shape waits, queued (or computing, if putting it back failed too)" grep -qx "queued\|computing" <<<"$(jbody .status)"
-    rm -f "$T/small/filler"
+    # no space at all: an upload is refused with 503, saying why
+    head -c $(((avail + 1024) * 1024)) /dev/zero >"$T/small/filler2" 2>/dev/null
+    upload "$(data conte69_32k/lh.midthickness.off)" "name=nospace" # a 2.3 MB row: more than the WAL's free pages
+    expect_error 503 unavailable "an upload to a full disk"
+    check "... the message says the disk is full" jq -e '.error.message | contains("the disk that holds the database is full")' "$T/body"
+    is "$(header Retry-After)" 3 "... with Retry-After (retry_after_s)"
+    rm -f "$T/small/filler" "$T/small/filler2"
     check "space freed: its eigen-system is stored without a restart" wait_status "$F" ready 30
     check "stop" stop_daemon
     is "$(sqlite3 "$DB" 'PRAGMA integrity_check')" ok "PRAGMA integrity_check ok after the full disk"
