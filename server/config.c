@@ -196,8 +196,8 @@ config_set(config *c, const char *name, const char *value, char *msg, size_t msg
     errno = 0;
     double v = strtod(value, &end);
     if (!digits || errno || end == value || *end || !(v >= k->lo && v <= k->hi)) {
-        snprintf(msg, msglen, "%s must be a number in [%g, %g], not '%s'", name, k->lo, k->hi,
-                 value);
+        snprintf(msg, msglen, "%s must be a %snumber in [%g, %g], not '%s'", name,
+                 whole ? "whole " : "", k->lo, k->hi, value);
         return -1;
     }
     if (k->type != K_DOUBLE && v != (double)(long long)v) {

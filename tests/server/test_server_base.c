@@ -46,8 +46,9 @@ test_config(void)
     tap_ok(a.k_max == 100, "default k_max 100");
     tap_ok(config_set(&a, "k_max", "20", msg, sizeof msg) == 0 && a.k_max == 20, "k_max = 20");
     tap_ok(config_set(&a, "k_max", "1", msg, sizeof msg) != 0, "k_max = 1 rejected");
-    tap_str(msg, "k_max must be a number in [2, 1000], not '1'", "range message");
+    tap_str(msg, "k_max must be a whole number in [2, 1000], not '1'", "range message");
     tap_ok(config_set(&a, "workers", "2.5", msg, sizeof msg) != 0, "fractional workers rejected");
+    tap_str(msg, "workers must be a whole number in [1, 256], not '2.5'", "  it says a whole number");
     tap_ok(config_set(&a, "no_such", "1", msg, sizeof msg) != 0, "unknown key rejected");
     tap_str(msg, "unknown setting 'no_such' (see etc/specl2d.conf for the list)", "unknown key message");
     tap_ok(config_set(&a, "auth_reads", "yes", msg, sizeof msg) == 0 && a.auth_reads, "bool yes");
@@ -81,7 +82,7 @@ test_config(void)
     tap_str(msg, want, "duplicate message names both lines");
     /* numbers are plain decimal */
     tap_ok(config_set(&a, "http_threads", "0x10", msg, sizeof msg) != 0, "hex rejected");
-    tap_str(msg, "http_threads must be a number in [1, 256], not '0x10'", "hex message");
+    tap_str(msg, "http_threads must be a whole number in [1, 256], not '0x10'", "hex message");
     tap_ok(config_set(&a, "queue_size", "1e6", msg, sizeof msg) != 0, "an exponent in a whole number rejected");
     tap_ok(config_set(&a, "request_timeout_s", "1.5e1", msg, sizeof msg) == 0 && a.request_timeout_s == 15.0,
            "a real number may have an exponent");
