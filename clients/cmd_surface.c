@@ -232,6 +232,18 @@ read_vertex_labels(const char *path, const sl2_mesh *m)
     return c;
 }
 
+/* whether some label is positive (0 = none) */
+static bool
+any_label(const int32_t *lab, size_t n)
+{
+    for (size_t i = 0; i < n; i++) {
+        if (lab[i] > 0) {
+            return true;
+        }
+    }
+    return false;
+}
+
 static FILE *
 open_out(const char *path)
 {
@@ -1449,6 +1461,18 @@ cmd_sulci(int argc, char **argv)
         goto done;
     }
     if (truth && !(tru = read_vertex_labels(truth, sg.mesh))) {
+        rc = EXIT_BAD_INPUT;
+        goto done;
+    }
+    if (!any_label(tl, sl2_mesh_vertex_count(st.mesh))) {
+        fprintf(stderr, "specl2: %s: every label is 0, so the template has no region to transfer; "
+                        "label its sulci 1, 2, ... (0 = none)\n", lpath);
+        rc = EXIT_BAD_INPUT;
+        goto done;
+    }
+    if (tru && !any_label(tru, sl2_mesh_vertex_count(sg.mesh))) {
+        fprintf(stderr, "specl2: --truth %s: every label is 0, so there is no region to compare; "
+                        "the truth labels the target's sulci 1, 2, ... (0 = none)\n", truth);
         rc = EXIT_BAD_INPUT;
         goto done;
     }

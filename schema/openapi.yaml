@@ -316,7 +316,8 @@ components:
           description: |
             one non-negative integer per vertex of the template, in the
             uploaded file's vertex order (0 = no label); the length must be
-            the template's input_vertices (400 naming both counts otherwise)
+            the template's input_vertices (400 naming both counts otherwise),
+            with at least one label > 0 (all 0 is 400: no region to transfer)
           items: {type: integer, minimum: 0, maximum: 2147483647}
         target: {type: string, description: shape id to label}
         n: {type: integer, minimum: 1, default: 20, description: 'embedding dimension, <= k_max, max_n and both shapes'' eigenpairs'}

@@ -404,6 +404,16 @@ route_sulci(req *r)
         http_reply_err(r, &e);
         return;
     }
+    size_t nt = sl2_mesh_vertex_count(bundle_mesh(s->a)), i = 0;
+    while (i < nt && s->labels[i] == 0) {
+        i++;
+    }
+    if (i == nt) {
+        http_error(r, 400, "bad_parameter", "labels",
+                   "every label is 0, so the template has no region to transfer; label its "
+                   "sulci 1, 2, ... (0 = none)");
+        return;
+    }
     s->text = http_accepts(r, "text/plain");
     http_defer(r, sulci_work);
 }

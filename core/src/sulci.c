@@ -158,12 +158,19 @@ sl2_sulci_identify(const sl2_mesh *tmpl, const sl2_embed *tmpl_embed, const int3
                        sl2_embed_vertex_count(tmpl_embed), nm, sl2_embed_vertex_count(target_embed),
                        nt);
     }
+    bool any = false;
     for (size_t j = 0; j < nm; j++) {
         if (tlabel[j] < 0) {
             return SL2_ERR(err, SL2_EINVAL, NULL,
                            "template label %ld of vertex %zu is negative; use 0 for none",
                            (long)tlabel[j], sl2_mesh_input_index(tmpl, j));
         }
+        any = any || tlabel[j] > 0;
+    }
+    if (!any) {
+        return SL2_ERR(err, SL2_EINVAL, "labels",
+                       "every template label is 0, so there is no template region to transfer; "
+                       "label the template's sulci 1, 2, ... (0 = none)");
     }
     sl2_sulci_result r;
     memset(&r, 0, sizeof(r));

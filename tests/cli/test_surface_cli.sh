@@ -305,5 +305,13 @@ ok $(yes_if jq -e '(.signs | length) == 12 and all(.signs[]; . == 1 or . == -1)'
 map_err "specl2: sulci: --n0 4 is wider than the embedding, -n 3; use --n0 <= 3; see \`specl2 help\`" \
   "sulci --n0 > -n refused, as by distance" \
   "$SPECL2" sulci --template "$BOB" --labels "$T/reg.txt" "$T/bob_perm.off" -n 3 --n0 4 -o "$T/sul.txt"
+# a template without any labelled region, a truth without any label: refused, not all-0 output
+sed 's/.*/0/' "$T/reg.txt" > "$T/zeros.txt"
+map_err "specl2: $T/zeros.txt: every label is 0, so the template has no region to transfer; label its sulci 1, 2, ... (0 = none)" \
+  "sulci: a template without any labelled region refused" \
+  "$SPECL2" sulci --template "$BOB" --labels "$T/zeros.txt" "$T/bob_perm.off" -n 12 --mu 20 -o "$T/sul.txt"
+map_err "specl2: --truth $T/zeros.txt: every label is 0, so there is no region to compare; the truth labels the target's sulci 1, 2, ... (0 = none)" \
+  "sulci: a --truth without any label refused" \
+  "$SPECL2" sulci --template "$BOB" --labels "$T/reg.txt" "$T/bob_perm.off" -n 12 --mu 20 -o "$T/sul.txt" --truth "$T/zeros.txt"
 echo "1..$n"
 [ $failed = 0 ]

@@ -118,6 +118,11 @@ is "$(jbody .error.where)" "labels[7]" "  where = labels[7]"
 BADL=$(jq -c '.[0] = 4294967296' <<<"$LABELS")
 req POST /v1/sulci -d "{\"template\":\"$A\",\"labels\":$BADL,\"target\":\"$P\"}"
 expect_error 400 bad_parameter "a label over int32"
+ZERO=$(jq -c 'map(0)' <<<"$LABELS")
+req POST /v1/sulci -d "{\"template\":\"$A\",\"labels\":$ZERO,\"target\":\"$P\"}"
+expect_error 400 bad_parameter "labels all 0: no template region to transfer"
+is "$(jbody .error.where)" labels "  where = labels"
+check "  the message says so" jq -e '.error.message | test("every label is 0")' "$T/body"
 req POST /v1/sulci -d "{\"template\":\"$A\",\"labels\":\"1 2 3\",\"target\":\"$P\"}"
 expect_error 400 bad_parameter "labels not an array"
 req POST /v1/sulci -d "{\"template\":\"$A\",\"target\":\"$P\"}"

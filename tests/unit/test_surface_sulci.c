@@ -344,6 +344,12 @@ main(void)
     sl2_error_clear(&err);
     tap_ok(sl2_sulci_identify(tm, et, tl, cp, ec, &so, out, &r, &err) == SL2_EINVAL,
            "negative template label: EINVAL (%s)", err.message);
+    /* a template without any labelled region: nothing to transfer */
+    memset(tl, 0, nt * sizeof(int32_t));
+    sl2_error_clear(&err);
+    tap_ok(sl2_sulci_identify(tm, et, tl, cp, ec, &so, out, &r, &err) == SL2_EINVAL &&
+               strcmp(err.where, "labels") == 0 && strstr(err.message, "every template label is 0"),
+           "template labels all 0: EINVAL at labels (%s)", err.message);
     free(out);
     free(want);
     free(oc);

@@ -179,7 +179,8 @@ typedef struct sl2_sulci_result {
 /* tmpl/tmpl_embed: template mesh and its embedding (dimension >= n),
  * tlabel per template vertex (0 = none); target likewise. out: per target
  * vertex. res may be NULL. Errors: those of sl2_distance, sl2_map and
- * sl2_segment_chan_vese; SL2_EINVAL when sizes disagree. */
+ * sl2_segment_chan_vese; SL2_EINVAL when sizes disagree, a template label
+ * is negative or none is positive (no region to transfer). */
 sl2_status sl2_sulci_identify(const sl2_mesh *tmpl, const sl2_embed *tmpl_embed,
                               const int32_t *tlabel, const sl2_mesh *target,
                               const sl2_embed *target_embed, const sl2_sulci_opts *opts,
