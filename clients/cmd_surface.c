@@ -175,9 +175,10 @@ read_ints(const char *path, int64_t **out, size_t *count, bool one_based)
     return true;
 }
 
-/* A per-input-vertex file of scalars -> compact array (new). */
+/* A per-input-vertex file of scalars for the mesh read from mesh_path ->
+ * compact array (new). */
 static double *
-read_vertex_scalars(const char *path, const sl2_mesh *m)
+read_vertex_scalars(const char *path, const sl2_mesh *m, const char *mesh_path)
 {
     double *v;
     size_t n;
@@ -186,7 +187,9 @@ read_vertex_scalars(const char *path, const sl2_mesh *m)
     }
     size_t nin = sl2_mesh_input_vertex_count(m), nc = sl2_mesh_vertex_count(m);
     if (n != nin) {
-        fprintf(stderr, "specl2: %s has %zu values but the mesh has %zu vertices\n", path, n, nin);
+        fprintf(stderr, "specl2: %s has %zu values but %s has %zu vertices (one per vertex in file "
+                        "order: is %s for another mesh?)\n",
+                path, n, mesh_path, nin, path);
         free(v);
         return NULL;
     }
@@ -203,7 +206,7 @@ read_vertex_scalars(const char *path, const sl2_mesh *m)
 }
 
 static int32_t *
-read_vertex_labels(const char *path, const sl2_mesh *m)
+read_vertex_labels(const char *path, const sl2_mesh *m, const char *mesh_path)
 {
     int64_t *v;
     size_t n;
@@ -212,7 +215,9 @@ read_vertex_labels(const char *path, const sl2_mesh *m)
     }
     size_t nin = sl2_mesh_input_vertex_count(m), nc = sl2_mesh_vertex_count(m);
     if (n != nin) {
-        fprintf(stderr, "specl2: %s has %zu labels but the mesh has %zu vertices\n", path, n, nin);
+        fprintf(stderr, "specl2: %s has %zu labels but %s has %zu vertices (one per vertex in file "
+                        "order: is %s for another mesh?)\n",
+                path, n, mesh_path, nin, path);
         free(v);
         return NULL;
     }
@@ -1125,7 +1130,7 @@ cmd_export(int argc, char **argv)
     if (is_eig) {
         sl2_color_scalar(n, sl2_eigen_vectors(s.eigen) + (size_t)K * n, rgb);
     } else if (strncmp(spec, "labels", kind_len) == 0 && kind_len == 6) {
-        int32_t *lab = read_vertex_labels(arg, s.mesh);
+        int32_t *lab = read_vertex_labels(arg, s.mesh, path);
         if (!lab) {
             rc = EXIT_BAD_INPUT;
         } else {
@@ -1133,7 +1138,7 @@ cmd_export(int argc, char **argv)
         }
         free(lab);
     } else if (strncmp(spec, "scalar", kind_len) == 0 && kind_len == 6) {
-        double *v = read_vertex_scalars(arg, s.mesh);
+        double *v = read_vertex_scalars(arg, s.mesh, path);
         if (!v) {
             rc = EXIT_BAD_INPUT;
         } else {
@@ -1235,7 +1240,7 @@ load_image(const char *spec, const sl2_mesh *m, const char *path)
         }
         return H;
     }
-    return read_vertex_scalars(spec, m);
+    return read_vertex_scalars(spec, m, path);
 }
 
 int
@@ -1455,12 +1460,12 @@ cmd_sulci(int argc, char **argv)
         goto done;
     }
     double eig_s = now_s() - t0;
-    tl = read_vertex_labels(lpath, st.mesh);
+    tl = read_vertex_labels(lpath, st.mesh, tpath);
     if (!tl) {
         rc = EXIT_BAD_INPUT;
         goto done;
     }
-    if (truth && !(tru = read_vertex_labels(truth, sg.mesh))) {
+    if (truth && !(tru = read_vertex_labels(truth, sg.mesh, gpath))) {
         rc = EXIT_BAD_INPUT;
         goto done;
     }

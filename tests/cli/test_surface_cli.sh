@@ -305,6 +305,14 @@ ok $(yes_if jq -e '(.signs | length) == 12 and all(.signs[]; . == 1 or . == -1)'
 map_err "specl2: sulci: --n0 4 is wider than the embedding, -n 3; use --n0 <= 3; see \`specl2 help\`" \
   "sulci --n0 > -n refused, as by distance" \
   "$SPECL2" sulci --template "$BOB" --labels "$T/reg.txt" "$T/bob_perm.off" -n 3 --n0 4 -o "$T/sul.txt"
+# a label file of another mesh: both files named (sulci has two meshes)
+map_err "specl2: $T/reg.txt has 250 labels but $ICO has 642 vertices (one per vertex in file order: is $T/reg.txt for another mesh?)" \
+  "sulci: --labels of another mesh names the template" \
+  "$SPECL2" sulci --template "$ICO" --labels "$T/reg.txt" "$T/bob_perm.off" -n 12 --mu 20 -o "$T/sul.txt"
+seq 251 | sed 's/.*/1/' > "$T/ones251.txt"
+map_err "specl2: $T/ones251.txt has 251 labels but $T/bob_perm.off has 250 vertices (one per vertex in file order: is $T/ones251.txt for another mesh?)" \
+  "sulci: a --truth of another mesh names the target" \
+  "$SPECL2" sulci --template "$BOB" --labels "$T/reg.txt" "$T/bob_perm.off" -n 12 --mu 20 -o "$T/sul.txt" --truth "$T/ones251.txt"
 # a template without any labelled region, a truth without any label: refused, not all-0 output
 sed 's/.*/0/' "$T/reg.txt" > "$T/zeros.txt"
 map_err "specl2: $T/zeros.txt: every label is 0, so the template has no region to transfer; label its sulci 1, 2, ... (0 = none)" \
