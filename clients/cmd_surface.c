@@ -1451,15 +1451,16 @@ cmd_sulci(int argc, char **argv)
     double t0 = now_s();
     char why[32];
     snprintf(why, sizeof(why), "-n %d", so.n);
-    if (shape_load(&st, tpath, NULL, so.n, why, false, &err) != SL2_OK) {
+    /* the meshes, then their label files, then the eigen-solves: a file
+     * for another mesh is told at once, not after minutes of solving */
+    if (shape_load(&st, tpath, NULL, 0, why, false, &err) != SL2_OK) {
         rc = fail(tpath, &err);
         goto done;
     }
-    if (shape_load(&sg, gpath, NULL, so.n, why, false, &err) != SL2_OK) {
+    if (shape_load(&sg, gpath, NULL, 0, why, false, &err) != SL2_OK) {
         rc = fail(gpath, &err);
         goto done;
     }
-    double eig_s = now_s() - t0;
     tl = read_vertex_labels(lpath, st.mesh, tpath);
     if (!tl) {
         rc = EXIT_BAD_INPUT;
@@ -1481,6 +1482,15 @@ cmd_sulci(int argc, char **argv)
         rc = EXIT_BAD_INPUT;
         goto done;
     }
+    if (shape_solve(&st, so.n, why, false, &err) != SL2_OK) {
+        rc = fail(tpath, &err);
+        goto done;
+    }
+    if (shape_solve(&sg, so.n, why, false, &err) != SL2_OK) {
+        rc = fail(gpath, &err);
+        goto done;
+    }
+    double eig_s = now_s() - t0;
     size_t n = sl2_mesh_vertex_count(sg.mesh);
     lab = malloc(n * sizeof(int32_t));
     sl2_sulci_result res;

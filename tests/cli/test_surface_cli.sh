@@ -309,6 +309,10 @@ map_err "specl2: sulci: --n0 4 is wider than the embedding, -n 3; use --n0 <= 3;
 map_err "specl2: $T/reg.txt has 250 labels but $ICO has 642 vertices (one per vertex in file order: is $T/reg.txt for another mesh?)" \
   "sulci: --labels of another mesh names the template" \
   "$SPECL2" sulci --template "$ICO" --labels "$T/reg.txt" "$T/bob_perm.off" -n 12 --mu 20 -o "$T/sul.txt"
+# ... checked before any eigen-solve: on the 12-vertex icosahedron -n 20 would be refused by the solve
+map_err "specl2: $T/reg.txt has 250 labels but $DATA/analytic/lapy_icosahedron.off has 12 vertices (one per vertex in file order: is $T/reg.txt for another mesh?)" \
+  "sulci: the label file is checked before the eigen-solves" \
+  "$SPECL2" sulci --template "$DATA/analytic/lapy_icosahedron.off" --labels "$T/reg.txt" "$T/bob_perm.off" -n 20 -o "$T/sul.txt"
 seq 251 | sed 's/.*/1/' > "$T/ones251.txt"
 map_err "specl2: $T/ones251.txt has 251 labels but $T/bob_perm.off has 250 vertices (one per vertex in file order: is $T/ones251.txt for another mesh?)" \
   "sulci: a --truth of another mesh names the target" \
