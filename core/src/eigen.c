@@ -772,6 +772,14 @@ run_arpack(solver *S, int nev, int ncv, uint64_t seed, double sigma, sl2_error *
     if (sl2i_mul_overflow(n, (size_t)ncv, &nv)) {
         return SL2_ERR(err, SL2_ELIMIT, NULL, "%zu vertices x %d Lanczos vectors is not representable", n, ncv);
     }
+    if (nv > sl2i_memory_cap() / sizeof(double)) {
+        /* the n x ncv basis alone is more than this process can hold: a k
+         * too large for the mesh, not a passing shortage (SL2_ENOMEM) */
+        return SL2_ERR(err, SL2_ELIMIT, NULL,
+                       "k = %d on %zu vertices needs %.1f GB for ARPACK's %d Lanczos vectors, more "
+                       "than this machine can allocate; choose a smaller k",
+                       o->k, n, (double)nv * sizeof(double) / 1e9, ncv);
+    }
     a_int lworkl = ncv * (ncv + 8);
     double *v = sl2i_malloc_array(nv, sizeof(double));
     double *workd = sl2i_malloc_array(3 * n, sizeof(double));

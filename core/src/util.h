@@ -92,4 +92,10 @@ static inline double sl2i_get_lef64(const unsigned char *p)
 /* Monotonic wall clock in seconds. */
 double sl2i_now(void);
 
+/* The most memory this process can hold, in bytes: the physical memory,
+ * or the address-space limit (RLIMIT_AS) when that is lower; SIZE_MAX when
+ * unknown. A single allocation above it cannot succeed (or would thrash),
+ * so a request that needs one is refused up front as too large. */
+size_t sl2i_memory_cap(void);
+
 #endif
