@@ -37,7 +37,7 @@ gifti_or_gzip(const unsigned char *b, size_t n)
 }
 
 /* What the first bytes of a file that should hold text numbers say it is
- * instead ("gzip-compressed data", ...; *advice: what to do, "" or " (...)"),
+ * instead ("gzip-compressed data", ...; *advice: what to do, "" or "; ..."),
  * or NULL for text. */
 static const char *
 not_text(const unsigned char *b, size_t n, const char **advice)
@@ -51,6 +51,13 @@ not_text(const unsigned char *b, size_t n, const char **advice)
     }
     if (n >= 3 && memcmp(b, "OFF", 3) == 0) {
         return "an OFF mesh";
+    }
+    if (n >= 3 && memcmp(b, "\xff\xff\xfe", 3) == 0) {
+        return "a FreeSurfer surface";
+    }
+    if (n >= 3 && memcmp(b, "\xff\xff\xff", 3) == 0) {
+        *advice = "; convert it to GIfTI: mris_convert -c lh.sulc lh.white lh.sulc.shape.gii";
+        return "a FreeSurfer curvature-format file";
     }
     for (size_t i = 0; i < n; i++) {
         if (b[i] == 0 || (b[i] < 0x20 && !strchr("\t\n\v\f\r", b[i])) || b[i] == 0x7f) {
@@ -85,8 +92,8 @@ read_numbers(const char *path, double **vals, size_t *count)
     }
     const char *advice, *what = not_text(head, nh, &advice);
     if (what) {
-        fprintf(stderr, "specl2: %s: this is %s; per-vertex values are read as text, one number per "
-                        "vertex and line%s\n",
+        fprintf(stderr, "specl2: %s: this is %s; per-vertex values are read from text (one number "
+                        "per vertex) or GIfTI data files (.shape.gii, .func.gii, .label.gii)%s\n",
                 path, what, advice);
         fclose(f);
         return false;

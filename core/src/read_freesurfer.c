@@ -8,7 +8,10 @@
  *   int32     3 nf vertex indices (0-based)
  *   ...       optional tags (volume geometry), ignored
  *
- * Quadrangle surfaces (magics 0xFFFFFD, 0xFFFFFF) are rejected with a hint.
+ * Quadrangle surfaces (magics 0xFFFFFD, 0xFFFFFF) are rejected with a hint;
+ * so are FreeSurfer curvature-format files (lh.curv, lh.sulc, lh.thickness:
+ * magic 0xFFFFFF, then int32 nv, nf, values per vertex, then float32 values),
+ * which share the quadrangle magic but hold per-vertex data, not a surface.
  */
 #include "read_int.h"
 
@@ -23,6 +26,15 @@ sl2i_read_freesurfer(const char *data, size_t size, const char *name, sl2i_soup 
     sl2_status st;
 
     s->format = "freesurfer";
+    if (size >= 15 && b[0] == 0xFF && b[1] == 0xFF && b[2] == 0xFF) {
+        uint32_t nv = sl2i_get_u32(b + 3, true), vpv = sl2i_get_u32(b + 11, true);
+        if (vpv >= 1 && vpv <= 16 && nv > 0 && (size - 15) / 4 / vpv == nv) {
+            return SL2_ERR(err, SL2_EFORMAT, name,
+                           "%s: this is a FreeSurfer curvature-format file (a value per vertex "
+                           "for %u vertices, like lh.curv or lh.sulc), not a surface; give the "
+                           "surface (lh.white, lh.pial, ...) here", name, nv);
+        }
+    }
     if (size < 3 || b[0] != 0xFF || b[1] != 0xFF || b[2] != 0xFE) {
         sl2i_where_byte(where, sizeof where, name, 0);
         return SL2_ERR(err, SL2_EFORMAT, where,

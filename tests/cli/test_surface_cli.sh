@@ -264,8 +264,20 @@ PY
   "$SPECL2" export "$T/ico_extra.off" --color "labels:$T/sg.LABEL.GII" -o "$T/pb.ply" 2>/dev/null
 ok $([ $? = 0 ] && cmp -s "$T/pa.ply" "$T/pb.ply" && echo 0 || echo 1) "a written .label.gii reads back as its labels"
 printf 'OFF\0\1\2' > "$T/x.bin"
-map_err "specl2: $T/x.bin: this is an OFF mesh; per-vertex values are read as text, one number per vertex and line" \
+map_err "specl2: $T/x.bin: this is an OFF mesh; per-vertex values are read from text (one number per vertex) or GIfTI data files (.shape.gii, .func.gii, .label.gii)" \
   "a mesh as scalar:" "$SPECL2" export "$ICO" --color "scalar:$T/x.bin" -o "$T/o.ply"
+# FreeSurfer binaries: a curvature-format file (lh.sulc) where a surface goes and the reverse
+/usr/bin/python3 - "$T/lh.sulc" <<'PY'
+import struct, sys
+n = 642
+open(sys.argv[1], 'wb').write(b'\xff\xff\xff' + struct.pack('>iii', n, 1280, 1) + struct.pack('>%df' % n, *[0.5] * n))
+PY
+map_err "specl2: $T/lh.sulc: this is a FreeSurfer curvature-format file (a value per vertex for 642 vertices, like lh.curv or lh.sulc), not a surface; give the surface (lh.white, lh.pial, ...) here" \
+  "a FreeSurfer curv file as the mesh" "$SPECL2" segment "$T/lh.sulc" -o "$T/mask.txt"
+map_err "specl2: $T/lh.sulc: this is a FreeSurfer curvature-format file; per-vertex values are read from text (one number per vertex) or GIfTI data files (.shape.gii, .func.gii, .label.gii); convert it to GIfTI: mris_convert -c lh.sulc lh.white lh.sulc.shape.gii" \
+  "a FreeSurfer curv file as --image" "$SPECL2" segment "$ICO" --image "$T/lh.sulc" -o "$T/mask.txt"
+map_err "specl2: $SL2_TEST_DATA/valid/lh.icosphere_80: this is a FreeSurfer surface; per-vertex values are read from text (one number per vertex) or GIfTI data files (.shape.gii, .func.gii, .label.gii)" \
+  "a FreeSurfer surface as labels:" "$SPECL2" export "$ICO" --color "labels:$SL2_TEST_DATA/valid/lh.icosphere_80" -o "$T/o.ply"
 map_err "specl2: export: --color labels: needs a file name (labels:FILE); see \`specl2 help\`" \
   "--color labels: with no file" "$SPECL2" export "$ICO" --color "labels:" -o "$T/o.ply"
 # a true vertex that no face uses: bob plus one unused vertex as the target
