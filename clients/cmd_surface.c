@@ -1247,7 +1247,18 @@ load_image(const char *spec, const sl2_mesh *m, const char *path)
         }
         return H;
     }
-    return read_vertex_scalars(spec, m, path);
+    double *I = read_vertex_scalars(spec, m, path);
+    for (size_t i = 0; I && i < n; i++) {
+        if (!isfinite(I[i])) {
+            /* the core would say so too, but name the mesh rather than this file */
+            fprintf(stderr, "specl2: %s: the value of vertex %zu is %g; the image needs a finite "
+                            "value at every vertex of %s\n",
+                    spec, sl2_mesh_input_index(m, i), I[i], path);
+            free(I);
+            I = NULL;
+        }
+    }
+    return I;
 }
 
 int
