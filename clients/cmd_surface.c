@@ -80,6 +80,12 @@ read_numbers(const char *path, double **vals, size_t *count)
     }
     unsigned char head[4096];
     size_t nh = fread(head, 1, sizeof(head), f);
+    if (ferror(f)) {
+        /* a directory opens, then reads EISDIR */
+        fprintf(stderr, "specl2: %s: cannot read: %s\n", path, strerror(errno));
+        fclose(f);
+        return false;
+    }
     if (gifti_or_gzip(head, nh)) {
         fclose(f);
         sl2_error err;

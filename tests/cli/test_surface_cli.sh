@@ -156,6 +156,9 @@ map_err "specl2: $T/abc.txt:2: 'abc' is not a number" "a word in a per-vertex fi
 { seq 7 | sed 's/.*/0.5/'; echo nan; seq 634 | sed 's/.*/0.5/'; } > "$T/nan.txt"
 map_err "specl2: $T/nan.txt: the value of vertex 7 is nan; the image needs a finite value at every vertex of $ICO" \
   "a NaN in --image: the image file named, not the mesh" "$SPECL2" segment "$ICO" --image "$T/nan.txt" -o "$T/mask.txt"
+mkdir -p "$T/adir"
+map_err "specl2: $T/adir: cannot read: Is a directory" "a directory as --image" \
+  "$SPECL2" segment "$ICO" --image "$T/adir" -o "$T/mask.txt"
 gzip -c "$T/d.txt" > "$T/d.txt.gz"
 map_err "specl2: $T/d.txt.gz: gzip-compressed data that is not GIfTI (a compressed text file? decompress it first)" \
   "a gzip text file as --image" "$SPECL2" segment "$ICO" --image "$T/d.txt.gz" -o "$T/mask.txt"
