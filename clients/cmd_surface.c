@@ -21,12 +21,16 @@
 
 /* ------------------------------------------------------------ small files */
 
-/* Per-vertex files in GIfTI (XML, perhaps gzip-compressed) go to the core's
- * reader; text files are read here. */
+/* Per-vertex files in GIfTI (XML) or FreeSurfer's curvature format, gzip-
+ * compressed or not, go to the core's reader (sl2_vertex_data_read); text
+ * files are read here. */
 static bool
-gifti_or_gzip(const unsigned char *b, size_t n)
+core_vertex_file(const unsigned char *b, size_t n)
 {
     if (n >= 2 && b[0] == 0x1f && b[1] == 0x8b) {
+        return true;
+    }
+    if (n >= 3 && memcmp(b, "\xff\xff\xff", 3) == 0) {
         return true;
     }
     size_t i = n >= 3 && memcmp(b, "\xef\xbb\xbf", 3) == 0 ? 3 : 0;
@@ -37,12 +41,10 @@ gifti_or_gzip(const unsigned char *b, size_t n)
 }
 
 /* What the first bytes of a file that should hold text numbers say it is
- * instead ("gzip-compressed data", ...; *advice: what to do, "" or "; ..."),
- * or NULL for text. */
+ * instead ("an OFF mesh", ...), or NULL for text. */
 static const char *
-not_text(const unsigned char *b, size_t n, const char **advice)
+not_text(const unsigned char *b, size_t n)
 {
-    *advice = "";
     if (sl2_spectrum_sniff(b, n)) {
         return "a specl2 spectrum file";
     }
@@ -54,10 +56,6 @@ not_text(const unsigned char *b, size_t n, const char **advice)
     }
     if (n >= 3 && memcmp(b, "\xff\xff\xfe", 3) == 0) {
         return "a FreeSurfer surface";
-    }
-    if (n >= 3 && memcmp(b, "\xff\xff\xff", 3) == 0) {
-        *advice = "; convert it to GIfTI: mris_convert -c lh.sulc lh.white lh.sulc.shape.gii";
-        return "a FreeSurfer curvature-format file";
     }
     for (size_t i = 0; i < n; i++) {
         if (b[i] == 0 || (b[i] < 0x20 && !strchr("\t\n\v\f\r", b[i])) || b[i] == 0x7f) {
@@ -86,7 +84,7 @@ read_numbers(const char *path, double **vals, size_t *count)
         fclose(f);
         return false;
     }
-    if (gifti_or_gzip(head, nh)) {
+    if (core_vertex_file(head, nh)) {
         fclose(f);
         sl2_error err;
         sl2_error_clear(&err);
@@ -96,11 +94,12 @@ read_numbers(const char *path, double **vals, size_t *count)
         }
         return true;
     }
-    const char *advice, *what = not_text(head, nh, &advice);
+    const char *what = not_text(head, nh);
     if (what) {
         fprintf(stderr, "specl2: %s: this is %s; per-vertex values are read from text (one number "
-                        "per vertex) or GIfTI data files (.shape.gii, .func.gii, .label.gii)%s\n",
-                path, what, advice);
+                        "per vertex), GIfTI data files (.shape.gii, .func.gii, .label.gii) or "
+                        "FreeSurfer curvature-format files (lh.sulc)\n",
+                path, what);
         fclose(f);
         return false;
     }

@@ -94,7 +94,8 @@ static const char usage_2[] =
     "  help\n"
     "\n"
     "per-vertex input files (labels:, scalar:, --image, --labels, --truth, ...): text, one\n"
-    "value per vertex, or GIfTI data (.shape.gii, .func.gii, .label.gii, gzipped or not);\n"
+    "value per vertex, GIfTI data (.shape.gii, .func.gii, .label.gii) or FreeSurfer\n"
+    "curvature-format files (lh.sulc, lh.thickness), gzipped or not;\n"
     "per-vertex outputs (geodesic, segment, sulci -o) are GIfTI when named *.gii, else text\n"
     "exit status: 0 ok, 2 bad input, 1 internal error\n";
 

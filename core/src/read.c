@@ -874,6 +874,51 @@ sl2_mesh_read(const char *path, const sl2_mesh_opts *opts, sl2_mesh **out, sl2_e
 
 /* ------------------------------------------------- per-vertex data */
 
+/* A FreeSurfer curvature-format file (lh.curv, lh.sulc, lh.thickness, ...):
+ * magic 0xFFFFFF, then big-endian int32 vertex count, face count and values
+ * per vertex (1), then the float32 values. */
+static sl2_status
+read_curv(const char *data, size_t size, const char *name, size_t max_values, double **values,
+          size_t *count, sl2_error *err)
+{
+    const unsigned char *b = (const unsigned char *)data;
+    if (size < 15) {
+        return SL2_ERR(err, SL2_EFORMAT, name,
+                       "%s: the FreeSurfer curvature-format header is cut short (%zu of 15 bytes)",
+                       name, size);
+    }
+    uint32_t nv = sl2i_get_u32(b + 3, true), vpv = sl2i_get_u32(b + 11, true);
+    if (vpv != 1) {
+        return SL2_ERR(err, SL2_EFORMAT, name,
+                       "%s: a FreeSurfer curvature-format file with %u values per vertex; specl2 "
+                       "reads files of one value per vertex (lh.curv, lh.sulc, lh.thickness)",
+                       name, vpv);
+    }
+    if ((uint64_t)nv > (uint64_t)max_values) {
+        return SL2_ERR(err, SL2_ELIMIT, name,
+                       "%s: header claims %u vertices, more than the limit of %zu", name, nv,
+                       max_values);
+    }
+    if ((size - 15) / 4 < nv) {
+        return SL2_ERR(err, SL2_EFORMAT, name,
+                       "%s: header claims %u vertices but the file holds only %zu values", name,
+                       nv, (size - 15) / 4);
+    }
+    double *v = sl2i_malloc_array(nv > 0 ? nv : 1, sizeof(double));
+    if (!v) {
+        return SL2_ENOMEM_ERR(err, "the per-vertex values");
+    }
+    for (uint32_t i = 0; i < nv; i++) {
+        uint32_t u = sl2i_get_u32(b + 15 + 4 * (size_t)i, true);
+        float f;
+        memcpy(&f, &u, sizeof f);
+        v[i] = f;
+    }
+    *values = v;
+    *count = nv;
+    return SL2_OK;
+}
+
 sl2_status
 sl2_vertex_data_read_buffer(const void *data, size_t size, const char *name, size_t max_values,
                             double **values, size_t *count, sl2_error *err)
@@ -904,6 +949,11 @@ sl2_vertex_data_read_buffer(const void *data, size_t size, const char *name, siz
         d = plain;
         size = plain_size;
     }
+    if (size >= 3 && memcmp(d, "\xff\xff\xff", 3) == 0) {
+        st = read_curv(d, size, name, lim.max_vertices, values, count, err);
+        sl2i_free(plain);
+        return st;
+    }
     size_t skip = 0;
     if (size >= 3 && memcmp(d, "\xef\xbb\xbf", 3) == 0) {
         skip = 3; /* UTF-8 byte order mark */
@@ -917,7 +967,7 @@ sl2_vertex_data_read_buffer(const void *data, size_t size, const char *name, siz
         return SL2_ERR(err, SL2_EFORMAT, name, "%s: %s", name,
                        gz ? "gzip-compressed data that is not GIfTI (a compressed text file? "
                             "decompress it first)"
-                          : "not a GIfTI file (.shape.gii, .func.gii, .label.gii)");
+                          : "neither a GIfTI nor a FreeSurfer curvature-format file");
     }
     st = sl2i_read_gifti_values(d, size, name, lim.max_vertices, values, count, err);
     sl2i_free(plain);

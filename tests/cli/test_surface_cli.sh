@@ -270,19 +270,32 @@ PY
   "$SPECL2" export "$T/ico_extra.off" --color "labels:$T/sg.LABEL.GII" -o "$T/pb.ply" 2>/dev/null
 ok $([ $? = 0 ] && cmp -s "$T/pa.ply" "$T/pb.ply" && echo 0 || echo 1) "a written .label.gii reads back as its labels"
 printf 'OFF\0\1\2' > "$T/x.bin"
-map_err "specl2: $T/x.bin: this is an OFF mesh; per-vertex values are read from text (one number per vertex) or GIfTI data files (.shape.gii, .func.gii, .label.gii)" \
+map_err "specl2: $T/x.bin: this is an OFF mesh; per-vertex values are read from text (one number per vertex), GIfTI data files (.shape.gii, .func.gii, .label.gii) or FreeSurfer curvature-format files (lh.sulc)" \
   "a mesh as scalar:" "$SPECL2" export "$ICO" --color "scalar:$T/x.bin" -o "$T/o.ply"
-# FreeSurfer binaries: a curvature-format file (lh.sulc) where a surface goes and the reverse
-/usr/bin/python3 - "$T/lh.sulc" <<'PY'
-import struct, sys
+# FreeSurfer binaries: a curvature-format file (lh.sulc) where a surface goes, and as
+# per-vertex input (read as its float32 values, gzipped or not), against its text values
+/usr/bin/python3 - "$T/lh.sulc" "$T/sulc_fs.txt" <<'PY'
+import math, struct, sys
 n = 642
-open(sys.argv[1], 'wb').write(b'\xff\xff\xff' + struct.pack('>iii', n, 1280, 1) + struct.pack('>%df' % n, *[0.5] * n))
+v = [struct.unpack('>f', struct.pack('>f', math.cos(0.05 * i)))[0] for i in range(n)]
+open(sys.argv[1], 'wb').write(b'\xff\xff\xff' + struct.pack('>iii', n, 1280, 1) + struct.pack('>%df' % n, *v))
+open(sys.argv[2], 'w').write('\n'.join('%.17g' % x for x in v) + '\n')
 PY
 map_err "specl2: $T/lh.sulc: this is a FreeSurfer curvature-format file (a value per vertex for 642 vertices, like lh.curv or lh.sulc), not a surface; give the surface (lh.white, lh.pial, ...) here" \
   "a FreeSurfer curv file as the mesh" "$SPECL2" segment "$T/lh.sulc" -o "$T/mask.txt"
-map_err "specl2: $T/lh.sulc: this is a FreeSurfer curvature-format file; per-vertex values are read from text (one number per vertex) or GIfTI data files (.shape.gii, .func.gii, .label.gii); convert it to GIfTI: mris_convert -c lh.sulc lh.white lh.sulc.shape.gii" \
-  "a FreeSurfer curv file as --image" "$SPECL2" segment "$ICO" --image "$T/lh.sulc" -o "$T/mask.txt"
-map_err "specl2: $SL2_TEST_DATA/valid/lh.icosphere_80: this is a FreeSurfer surface; per-vertex values are read from text (one number per vertex) or GIfTI data files (.shape.gii, .func.gii, .label.gii)" \
+gzip -c "$T/lh.sulc" > "$T/lh.sulc.gz"
+same_ply "a FreeSurfer curvature-format file (lh.sulc) reads as its values" "scalar:$T/sulc_fs.txt" "scalar:$T/lh.sulc"
+same_ply "  and gzipped" "scalar:$T/sulc_fs.txt" "scalar:$T/lh.sulc.gz"
+"$SPECL2" segment "$ICO" --image "$T/lh.sulc" -o "$T/m1.txt" 2>/dev/null && "$SPECL2" segment "$ICO" --image "$T/sulc_fs.txt" -o "$T/m2.txt" 2>/dev/null
+ok $([ $? = 0 ] && cmp -s "$T/m1.txt" "$T/m2.txt" && echo 0 || echo 1) "segment --image lh.sulc: the mask of its text values"
+head -c 100 "$T/lh.sulc" > "$T/lh.sulc.cut"
+map_err "specl2: $T/lh.sulc.cut: header claims 642 vertices but the file holds only 21 values" \
+  "a cut FreeSurfer curvature file" "$SPECL2" export "$ICO" --color "scalar:$T/lh.sulc.cut" -o "$T/o.ply"
+/usr/bin/python3 -c "
+import struct; open('$T/lh.multi', 'wb').write(b'\xff\xff\xff' + struct.pack('>iii', 642, 1280, 3) + bytes(4 * 3 * 642))"
+map_err "specl2: $T/lh.multi: a FreeSurfer curvature-format file with 3 values per vertex; specl2 reads files of one value per vertex (lh.curv, lh.sulc, lh.thickness)" \
+  "a FreeSurfer curvature file of 3 values per vertex" "$SPECL2" export "$ICO" --color "scalar:$T/lh.multi" -o "$T/o.ply"
+map_err "specl2: $SL2_TEST_DATA/valid/lh.icosphere_80: this is a FreeSurfer surface; per-vertex values are read from text (one number per vertex), GIfTI data files (.shape.gii, .func.gii, .label.gii) or FreeSurfer curvature-format files (lh.sulc)" \
   "a FreeSurfer surface as labels:" "$SPECL2" export "$ICO" --color "labels:$SL2_TEST_DATA/valid/lh.icosphere_80" -o "$T/o.ply"
 map_err "specl2: export: --color labels: needs a file name (labels:FILE); see \`specl2 help\`" \
   "--color labels: with no file" "$SPECL2" export "$ICO" --color "labels:" -o "$T/o.ply"

@@ -1112,7 +1112,7 @@ main(void)
         sl2_error_clear(&err);
         st = sl2_vertex_data_read_buffer("0.5\n1.5\n", 8, "v.txt", 0, &v, &n, &err);
         tap_ok(st == SL2_EFORMAT && v == NULL, "a text file: bad_format");
-        tap_str(err.message, "v.txt: not a GIfTI file (.shape.gii, .func.gii, .label.gii)", "  its message");
+        tap_str(err.message, "v.txt: neither a GIfTI nor a FreeSurfer curvature-format file", "  its message");
         sl2_error_clear(&err);
         st = sl2_vertex_data_read(tap_data("originals/gifti/pial_left.gii.gz"), 0, &v, &n, &err);
         tap_ok(st == SL2_EFORMAT && strstr(err.message, "is a surface (NIFTI_INTENT_POINTSET), not per-vertex data"),

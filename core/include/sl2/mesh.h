@@ -69,15 +69,17 @@ sl2_status sl2_mesh_read(const char *path, const sl2_mesh_opts *opts, sl2_mesh *
 sl2_status sl2_mesh_read_buffer(const void *data, size_t size, const char *name,
                                 const sl2_mesh_opts *opts, sl2_mesh **out, sl2_error *err);
 
-/* Per-vertex data from a GIfTI file (.shape.gii, .func.gii, .label.gii,
- * gzip-compressed or not; the content decides, not the name): the first
- * data array that holds one value per vertex (1-D, or n x 1), of any float
- * or integer type, as doubles, in the file's vertex order. Label files give
- * their label keys. *values is new (free() it), *count its length; checking
+/* Per-vertex data from a GIfTI file (.shape.gii, .func.gii, .label.gii) or
+ * a FreeSurfer curvature-format file (lh.curv, lh.sulc, lh.thickness),
+ * gzip-compressed or not; the content decides, not the name. GIfTI: the
+ * first data array that holds one value per vertex (1-D, or n x 1), of any
+ * float or integer type; label files give their label keys. FreeSurfer: its
+ * float32 values. As doubles, in the file's vertex order. *values is new (free() it), *count its length; checking
  * the count against a mesh is the caller's. max_values: at most this many
  * values (0: SL2_DEFAULT_MAX_VERTICES). Errors: SL2_EIO (cannot read path),
- * SL2_EFORMAT (not GIfTI, a surface rather than data, no such array,
- * external data files), SL2_ELIMIT, SL2_ENOMEM. */
+ * SL2_EFORMAT (neither format, a surface rather than data, no such array,
+ * external data files, a header that claims more than the file holds),
+ * SL2_ELIMIT, SL2_ENOMEM. */
 sl2_status sl2_vertex_data_read(const char *path, size_t max_values, double **values,
                                 size_t *count, sl2_error *err);
 sl2_status sl2_vertex_data_read_buffer(const void *data, size_t size, const char *name,
