@@ -50,8 +50,13 @@ ok $([ $rc = 2 ] && grep -q "needs -k K" "$T/err" && echo 0 || echo 1) "eigen wi
 ok $([ $rc = 2 ] && [ "$(wc -l <"$T/err")" = 1 ] && echo 0 || echo 1) "k larger than the mesh allows exits 2 with one line: $(cat "$T/err")"
 # a k whose ARPACK basis the process cannot hold (here under a 500 MB address-space limit: 10,242
 # vertices x 7,203 Lanczos vectors = 0.6 GB) is bad input, one line, not an internal error
+# (an AddressSanitizer build cannot start under that limit: it reserves terabytes of shadow)
+if bash -c 'ulimit -v 500000 && exec "$0" --version' "$SPECL2" >/dev/null 2>&1; then
 want_err "specl2: $DATA/analytic/icosphere_20480faces.off: k = 3000 on 10242 vertices needs 0.6 GB for ARPACK's 7203 Lanczos vectors, more than this machine can allocate; choose a smaller k" \
   "eigen with a k too large to allocate" bash -c 'ulimit -v 500000 && exec "$0" "$@"' "$SPECL2" eigen "$DATA/analytic/icosphere_20480faces.off" -k 3000
+else
+  n=$((n+1)); echo "ok $n # skip eigen with a k too large to allocate: this build of specl2 cannot start under ulimit -v 500000 (AddressSanitizer?)"
+fi
 
 # --- options: per-command help on stdout (exit 0); one line naming a bad option (exit 2)
 "$SPECL2" distance --help >"$T/out" 2>"$T/err"; rc=$?
