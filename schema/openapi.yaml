@@ -424,7 +424,7 @@ paths:
               schema:
                 type: object
                 properties:
-                  status: {type: string, enum: [ok]}
+                  status: {type: string, enum: [ok, degraded], description: 'degraded while writes to the database fail (see storage); reads are still answered'}
                   version: {type: string}
                   schema_version: {type: integer}
                   shapes: {type: object}
@@ -439,6 +439,15 @@ paths:
                     properties:
                       n: {type: integer}
                       stored: {type: integer}
+                  storage:
+                    type: object
+                    description: 'writes_ok is false for a few seconds after a write to the database failed (the disk full, the database locked by another process past busy_timeout_ms, read-only, an I/O error) and while a shape or job waits to be put back to the queue; error names the last failure'
+                    required: [writes_ok]
+                    additionalProperties: false
+                    properties:
+                      writes_ok: {type: boolean}
+                      error: {type: string}
+                      seconds_ago: {type: number}
         '503': {$ref: '#/components/responses/Error'}
   /metrics:
     get:

@@ -381,6 +381,11 @@ shapes_post_work(req *r, bool canceled)
         json_decref(warnings);
         json_decref(dup_warn);
         log_msg(LOG_ERROR, "storing shape %s: %s", id, db_errmsg(d));
+        if ((rc & 0xff) != SQLITE_CONSTRAINT) {
+            char w[96];
+            snprintf(w, sizeof w, "storing the upload %s", id);
+            work_store_failed(w, db_errmsg(d));
+        }
         /* storage trouble is the server's state, not a bug: 503, saying which */
         const char *why = NULL;
         switch (rc & 0xff) {

@@ -402,6 +402,14 @@ void work_recover(db *d);
 void work_cancel_job(const char *id);
 /* count shapes per status (for health/metrics); -1 on error */
 int work_shape_counts(db *d, long counts[4]);
+/* A write to the database failed (what: "storing shape ID", error: SQLite's
+ * message): background work pauses a few seconds, and GET /v1/health says
+ * so. */
+void work_store_failed(const char *what, const char *error);
+/* True while writes are in trouble (paused after a failure, or a shape or
+ * job waits to be put back to the queue): *error the last failure, *at its
+ * wall time. */
+bool work_storage_state(char *error, size_t len, double *at);
 
 /* distance with the SQLite cache (routes_compute.c, used by jobs too).
  * On success fills res and *cached. */

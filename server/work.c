@@ -45,7 +45,32 @@ static struct {
         char id[65];
     } requeue[MAX_REQUEUE];
     int nrequeue;
+    char last_error[256]; /* the last failed write, for GET /v1/health */
+    double last_at;       /* wall_s() of it */
 } g_trouble = {.mu = PTHREAD_MUTEX_INITIALIZER};
+
+void
+work_store_failed(const char *what, const char *error)
+{
+    pthread_mutex_lock(&g_trouble.mu);
+    g_trouble.pause_until = now_s() + STORE_PAUSE_S;
+    snprintf(g_trouble.last_error, sizeof g_trouble.last_error, "%s: %s", what, error);
+    g_trouble.last_at = wall_s();
+    pthread_mutex_unlock(&g_trouble.mu);
+}
+
+bool
+work_storage_state(char *error, size_t len, double *at)
+{
+    pthread_mutex_lock(&g_trouble.mu);
+    bool trouble = now_s() < g_trouble.pause_until || g_trouble.nrequeue > 0;
+    if (trouble) {
+        snprintf(error, len, "%s", g_trouble.last_error);
+        *at = g_trouble.last_at;
+    }
+    pthread_mutex_unlock(&g_trouble.mu);
+    return trouble;
+}
 
 /* A write failed (what, of shape or job id; NULL: none) with the
  * connection's error: pause the background work, and with requeue_sql
@@ -58,8 +83,10 @@ store_trouble(db *d, const char *what, const char *id, const char *requeue_sql)
             "%s%s%s: cannot write the database %s: %s; eigen-systems and jobs pause for %.0f s, "
             "then retry (free space on its file system, or end what holds it locked)",
             what, id ? " " : "", id ? id : "", g_cfg.db_path, db_errmsg(d), STORE_PAUSE_S);
+    char w[160];
+    snprintf(w, sizeof w, "%s%s%s", what, id ? " " : "", id ? id : "");
+    work_store_failed(w, db_errmsg(d));
     pthread_mutex_lock(&g_trouble.mu);
-    g_trouble.pause_until = now_s() + STORE_PAUSE_S;
     if (requeue_sql && g_trouble.nrequeue < MAX_REQUEUE) {
         g_trouble.requeue[g_trouble.nrequeue].sql = requeue_sql;
         snprintf(g_trouble.requeue[g_trouble.nrequeue].id, sizeof g_trouble.requeue[0].id, "%s", id);

@@ -162,7 +162,13 @@ for _ in range(600):
 time.sleep(0.5)
 c.execute('ROLLBACK')
 PY
+req GET /v1/health
+check "GET /v1/health right after: degraded, writes_ok false, the error named" \
+    jq -e '.status == "degraded" and .storage.writes_ok == false and (.storage.error | contains("database is locked")) and .storage.seconds_ago >= 0' "$T/body"
 check "a shape whose eigen-system could not be stored (database locked) ends ready without a restart" wait_status "$L" ready 60
+sleep 5
+req GET /v1/health
+check "... and the health is ok again" jq -e '.status == "ok" and .storage == {"writes_ok": true}' "$T/body"
 check "... the log names the database and says what happens" grep -q "cannot write the database $T/db: database is locked; eigen-systems and jobs pause for 5 s, then retry" "$T/stderr"
 check "stop" stop_daemon
 
@@ -198,6 +204,8 @@ if [ "$(id -u)" = 0 ] && mount -t tmpfs -o size=4m specl2d_test "$T/small" 2>/de
     expect_error 503 unavailable "an upload to a full disk"
     check "... the message says the disk is full" jq -e '.error.message | contains("the disk that holds the database is full")' "$T/body"
     is "$(header Retry-After)" 3 "... with Retry-After (retry_after_s)"
+    req GET /v1/health
+    check "... GET /v1/health: degraded, the full disk named" jq -e '.status == "degraded" and .storage.writes_ok == false and (.storage.error | contains("full"))' "$T/body"
     rm -f "$T/small/filler" "$T/small/filler2"
     check "space freed: its eigen-system is stored without a restart" wait_status "$F" ready 30
     check "stop" stop_daemon
