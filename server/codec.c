@@ -6,6 +6,7 @@
  * out with JSON_REAL_PRECISION(17), enough digits to round-trip a double:
  * the daemon's distances are bit-identical to the CLI's.
  */
+#include <ctype.h>
 #include <errno.h>
 #include <math.h>
 #include <stdlib.h>
@@ -218,9 +219,17 @@ codec_param_int(const char *name, const char *s, long def, long lo, long hi, lon
     char *end;
     errno = 0;
     long v = strtol(s, &end, 10);
-    if (errno || end == s || *end) {
+    /* strtol also takes leading spaces ("%201"): digits with an optional sign only */
+    bool plain = isdigit((unsigned char)s[0]) ||
+                 ((s[0] == '-' || s[0] == '+') && isdigit((unsigned char)s[1]));
+    if (!plain || end == s || *end) {
         apierr_set(e, 400, "bad_parameter", name, "query parameter %s must be an integer, not '%.32s'",
                    name, s);
+        return -1;
+    }
+    if (errno == ERANGE) {
+        apierr_set(e, 400, "bad_parameter", name,
+                   "query parameter %s = %.32s is out of range [%ld, %ld]", name, s, lo, hi);
         return -1;
     }
     if (v < lo || v > hi) {
