@@ -549,6 +549,7 @@ paths:
     delete:
       tags: [shapes]
       summary: delete a shape with its eigen-system and cached distances
+      description: 'A matrix job that still needs the shape fails with code not_found, naming the pair (finished jobs keep their matrices).'
       security: [{bearer: []}, {}]
       responses:
         '200':
