@@ -299,6 +299,21 @@ gifti_name(const char *path)
     return n > 4 && strcasecmp(path + n - 4, ".gii") == 0;
 }
 
+/* output_ok() for a per-vertex output; *.gii.gz is refused (a GIfTI file
+ * keeps its arrays compressed inside and is not gzipped as a whole: the
+ * viewers would not read it, and text under that name would mislead) */
+static bool
+vertex_output_ok(const char *path)
+{
+    size_t n = path ? strlen(path) : 0;
+    if (n > 7 && strcasecmp(path + n - 7, ".gii.gz") == 0) {
+        fprintf(stderr, "specl2: %s: GIfTI outputs are written uncompressed (their data arrays are "
+                        "compressed inside); name it %.*s\n", path, (int)(n - 3), path);
+        return false;
+    }
+    return output_ok(path);
+}
+
 /* per compact vertex -> one value per input vertex (dropped: nan or 0) in
  * a GIfTI file */
 static int
@@ -428,7 +443,7 @@ cmd_geodesic(int argc, char **argv)
     if (optind + 1 != argc || !src_arg) {
         return usage_error("%s needs MESH and --source V[,V...]", "geodesic");
     }
-    if (!output_ok(out)) {
+    if (!vertex_output_ok(out)) {
         return EXIT_BAD_INPUT;
     }
     const char *path = argv[optind];
@@ -1322,7 +1337,7 @@ cmd_segment(int argc, char **argv)
         return usage_error("%s needs MESH and at least one output: -o MASK.txt, --regions R.txt or --u U.txt",
                            "segment");
     }
-    if (!output_ok(out) || !output_ok(regions) || !output_ok(uout)) {
+    if (!vertex_output_ok(out) || !vertex_output_ok(regions) || !vertex_output_ok(uout)) {
         return EXIT_BAD_INPUT;
     }
     const char *path = argv[optind];
@@ -1460,7 +1475,7 @@ cmd_sulci(int argc, char **argv)
     if (n0_check("sulci", &so.n0, n0_set, so.n) != 0) {
         return EXIT_BAD_INPUT;
     }
-    if (!output_ok(out)) {
+    if (!vertex_output_ok(out)) {
         return EXIT_BAD_INPUT;
     }
     const char *gpath = argv[optind];
