@@ -626,7 +626,13 @@ route_shape_export(req *r)
         return;
     }
     apierr e;
-    if (load_shape(d, id, "id", &s->b, &e) != 0) {
+    /* the path's id: where is the id, as on the other /v1/shapes/{id} routes */
+    if (!codec_is_hex_id(id)) {
+        http_error(r, 404, "not_found", id,
+                   "no shape with id '%.80s' (ids are 64 lowercase hex digits)", id);
+        return;
+    }
+    if (cache_get(d, id, &s->b, &e) != 0) {
         http_reply_err(r, &e);
         return;
     }

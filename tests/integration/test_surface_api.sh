@@ -355,8 +355,10 @@ req GET "/v1/shapes/$A/export?colour=curvature"
 expect_error 400 unknown_parameter "an unknown query parameter"
 export_get "ffffffffffffffffffffffffffffffffffffffffffffffffffffffffffffffff"
 expect_error 404 not_found "export of an unknown shape"
+is "$(jbody .error.where)" ffffffffffffffffffffffffffffffffffffffffffffffffffffffffffffffff "  where is the id, as on GET /v1/shapes/{id}"
 export_get "nothex"
 expect_error 404 not_found "export of a malformed id"
+is "$(jbody .error.where)" nothex "  where is the id"
 export_post "$A" '{"labels":[]}'
 expect_error 400 missing_field "POST without color"
 export_post "$A" '{"color":"labels","labels":[1,2]}'
