@@ -498,7 +498,7 @@ paths:
         - {name: label, in: query, schema: {type: string}}
         - {name: status, in: query, schema: {$ref: '#/components/schemas/ShapeStatus'}}
         - {name: limit, in: query, schema: {type: integer, minimum: 1, maximum: 1000, default: 100}}
-        - {name: offset, in: query, schema: {type: integer, minimum: 0, default: 0}}
+        - {name: offset, in: query, description: 'shapes to skip, counted from the cursor when one is given (oldest first; a cursor page stays put when earlier shapes are deleted, an offset moves)', schema: {type: integer, minimum: 0, default: 0}}
         - {name: cursor, in: query, description: next_cursor of the previous page, schema: {type: string}}
       responses:
         '200':
