@@ -45,6 +45,7 @@ static struct {
         char id[65];
     } requeue[MAX_REQUEUE];
     int nrequeue;
+    bool requeuing;       /* a worker is putting requeue[] back (without mu held) */
     char last_error[256]; /* the last failed write, for GET /v1/health */
     double last_at;       /* wall_s() of it */
 } g_trouble = {.mu = PTHREAD_MUTEX_INITIALIZER};
@@ -77,15 +78,18 @@ work_storage_state(char *error, size_t len, double *at)
  * remember that id is still marked as being worked on, to put it back to
  * the queue once writes go through. */
 static void
-store_trouble(db *d, const char *what, const char *id, const char *requeue_sql)
+store_trouble(db *d, const char *what, const char *id, const char *requeue_sql, const char *error)
 {
+    if (!error) {
+        error = db_errmsg(d); /* the failed call was the connection's last */
+    }
     log_msg(LOG_ERROR,
             "%s%s%s: cannot write the database %s: %s; eigen-systems and jobs pause for %.0f s, "
             "then retry (free space on its file system, or end what holds it locked)",
-            what, id ? " " : "", id ? id : "", g_cfg.db_path, db_errmsg(d), STORE_PAUSE_S);
+            what, id ? " " : "", id ? id : "", g_cfg.db_path, error, STORE_PAUSE_S);
     char w[160];
     snprintf(w, sizeof w, "%s%s%s", what, id ? " " : "", id ? id : "");
-    work_store_failed(w, db_errmsg(d));
+    work_store_failed(w, error);
     pthread_mutex_lock(&g_trouble.mu);
     if (requeue_sql && g_trouble.nrequeue < MAX_REQUEUE) {
         g_trouble.requeue[g_trouble.nrequeue].sql = requeue_sql;
@@ -98,27 +102,52 @@ store_trouble(db *d, const char *what, const char *id, const char *requeue_sql)
 }
 
 /* False while paused, or while what store_trouble() remembered cannot be
- * put back to the queue yet. */
+ * put back to the queue yet (or another worker is putting it back). The
+ * SQLite calls run without g_trouble.mu held: one may wait busy_timeout_ms
+ * for a lock, and GET /v1/health and uploads take the mutex. */
 static bool
 store_ok(db *d)
 {
+    struct {
+        const char *sql;
+        char id[65];
+    } todo[MAX_REQUEUE];
     pthread_mutex_lock(&g_trouble.mu);
-    bool ok = now_s() >= g_trouble.pause_until;
-    while (ok && g_trouble.nrequeue > 0) {
-        int i = g_trouble.nrequeue - 1;
-        sqlite3_stmt *st = db_stmt(d, g_trouble.requeue[i].sql);
+    bool ok = now_s() >= g_trouble.pause_until && !g_trouble.requeuing;
+    int n = ok ? g_trouble.nrequeue : 0;
+    for (int i = 0; i < n; i++) {
+        todo[i].sql = g_trouble.requeue[i].sql;
+        memcpy(todo[i].id, g_trouble.requeue[i].id, sizeof todo[i].id);
+    }
+    g_trouble.requeuing = n > 0;
+    pthread_mutex_unlock(&g_trouble.mu);
+    if (n == 0) {
+        return ok;
+    }
+    int done = 0; /* todo[0 .. done) are back in the queue */
+    while (done < n) {
+        sqlite3_stmt *st = db_stmt(d, todo[done].sql);
+        bool put = false;
         if (st) {
-            sqlite3_bind_text(st, 1, g_trouble.requeue[i].id, -1, SQLITE_STATIC);
-            ok = sqlite3_step(st) == SQLITE_DONE;
+            sqlite3_bind_text(st, 1, todo[done].id, -1, SQLITE_STATIC);
+            put = sqlite3_step(st) == SQLITE_DONE;
             sqlite3_reset(st);
         }
-        if (!st || !ok) {
-            ok = false;
-            g_trouble.pause_until = now_s() + STORE_PAUSE_S;
+        if (!put) {
             break;
         }
-        log_msg(LOG_INFO, "%s: back in the queue", g_trouble.requeue[i].id);
-        g_trouble.nrequeue--;
+        log_msg(LOG_INFO, "%s: back in the queue", todo[done].id);
+        done++;
+    }
+    pthread_mutex_lock(&g_trouble.mu);
+    /* entries added meanwhile follow the n copied; drop the first done */
+    memmove(g_trouble.requeue, g_trouble.requeue + done,
+            (size_t)(g_trouble.nrequeue - done) * sizeof g_trouble.requeue[0]);
+    g_trouble.nrequeue -= done;
+    g_trouble.requeuing = false;
+    ok = done == n;
+    if (!ok) {
+        g_trouble.pause_until = now_s() + STORE_PAUSE_S;
     }
     pthread_mutex_unlock(&g_trouble.mu);
     return ok;
@@ -191,7 +220,7 @@ run_one_eigen(db *d)
     while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
     }
     if (rc != SQLITE_DONE) {
-        store_trouble(d, "claiming a shape", NULL, NULL);
+        store_trouble(d, "claiming a shape", NULL, NULL, NULL);
         sqlite3_reset(st);
         free(mblob);
         return false;
@@ -239,7 +268,7 @@ run_one_eigen(db *d)
         log_msg(LOG_WARN, "eigen-system of %s failed: %s: %s", id, sl2_status_name(s), err.message);
         metrics_eigen_done(false, now_s() - t0);
         if (!shape_set_status(d, id, "failed", sl2_status_name(s), err.message)) {
-            store_trouble(d, "recording the failed eigen-system of", id, SQL_REQUEUE_SHAPE);
+            store_trouble(d, "recording the failed eigen-system of", id, SQL_REQUEUE_SHAPE, NULL);
             return false;
         }
         return true;
@@ -311,6 +340,10 @@ run_one_eigen(db *d)
     /* not stored for want of a write (not because the shape is gone: the
      * foreign key, or no row to set ready) */
     bool trouble = !ok && sqlite3_errcode(db_sqlite(d)) != SQLITE_CONSTRAINT;
+    char why[256] = ""; /* before the rollback and the requeue overwrite it */
+    if (trouble) {
+        snprintf(why, sizeof why, "%s", db_errmsg(d));
+    }
     if (!(ok && changed == 1)) {
         db_rollback(d); /* deleted meanwhile, or an error */
     }
@@ -326,7 +359,7 @@ run_one_eigen(db *d)
         pool_kick(); /* jobs may be waiting for it */
     } else if (trouble) {
         bool queued = shape_set_status(d, id, "queued", NULL, NULL);
-        store_trouble(d, "storing the eigen-system of", id, queued ? NULL : SQL_REQUEUE_SHAPE);
+        store_trouble(d, "storing the eigen-system of", id, queued ? NULL : SQL_REQUEUE_SHAPE, why);
         return false;
     }
     return true;
@@ -450,7 +483,7 @@ job_finish(db *d, const char *id, const char *status, const char *code, const ch
     sqlite3_bind_double(st, 8, not_before);
     if (sqlite3_step(st) != SQLITE_DONE) {
         /* else it would stay 'running' until the next start */
-        store_trouble(d, "recording the status of job", id, SQL_REQUEUE_JOB);
+        store_trouble(d, "recording the status of job", id, SQL_REQUEUE_JOB, NULL);
     }
     sqlite3_reset(st);
 }
@@ -566,7 +599,7 @@ run_one_job(db *d)
     int rc = sqlite3_step(st);
     if (rc != SQLITE_ROW) {
         if (rc != SQLITE_DONE) {
-            store_trouble(d, "claiming a job", NULL, NULL);
+            store_trouble(d, "claiming a job", NULL, NULL, NULL);
         }
         sqlite3_reset(st);
         return false;
@@ -580,7 +613,7 @@ run_one_job(db *d)
     }
     sqlite3_reset(st);
     if (rc != SQLITE_DONE) { /* the claim's commit failed: not claimed */
-        store_trouble(d, "claiming a job", NULL, NULL);
+        store_trouble(d, "claiming a job", NULL, NULL, NULL);
         json_decref(params);
         return false;
     }
