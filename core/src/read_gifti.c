@@ -28,6 +28,7 @@
 #include <unistd.h>
 
 #include <expat.h>
+#include <zlib.h>
 #include <gifti_io.h>
 
 static pthread_mutex_t gifti_lock = PTHREAD_MUTEX_INITIALIZER;
@@ -48,9 +49,203 @@ typedef struct xml_check {
     long n_da, declared;
     long external;       /* first DataArray naming an external file, or -1 */
     const char *problem; /* first structural problem: static text or msg */
-    char msg[160];
+    char msg[200];
     size_t line;
+    /* the current DataArray's data, counted as it streams by (libgiftiio
+     * leaves a short array's missing values 0 and says nothing) */
+    int enc;            /* 0 ASCII, 1 Base64Binary, 2 GZipBase64Binary, 3 external */
+    int nbyper;         /* bytes per value; 0: unknown type (not counted) */
+    uint64_t want;      /* values the dimensions declare */
+    bool in_data;       /* inside its Data element */
+    bool in_tok;        /* ASCII: inside a token */
+    uint64_t got;       /* ASCII: tokens; Base64: decoded bytes */
+    uint32_t bits;      /* Base64: pending bits */
+    int nbits, pad;
+    bool z_on;          /* GZipBase64Binary: z is initialised */
+    z_stream z;
+    uint64_t zout;      /* inflated bytes */
+    bool z_end, z_bad;
+    size_t file_size;
 } xml_check;
+
+static int
+type_size(const char *t)
+{
+    static const struct {
+        const char *name;
+        int size;
+    } types[] = {{"NIFTI_TYPE_UINT8", 1},   {"NIFTI_TYPE_INT8", 1},      {"NIFTI_TYPE_INT16", 2},
+                 {"NIFTI_TYPE_UINT16", 2},  {"NIFTI_TYPE_INT32", 4},     {"NIFTI_TYPE_UINT32", 4},
+                 {"NIFTI_TYPE_FLOAT32", 4}, {"NIFTI_TYPE_INT64", 8},     {"NIFTI_TYPE_UINT64", 8},
+                 {"NIFTI_TYPE_FLOAT64", 8}, {"NIFTI_TYPE_RGB24", 3},     {"NIFTI_TYPE_RGBA32", 4},
+                 {"NIFTI_TYPE_COMPLEX64", 8}, {"NIFTI_TYPE_COMPLEX128", 16}};
+    for (size_t i = 0; t && i < sizeof types / sizeof types[0]; i++) {
+        if (strcmp(t, types[i].name) == 0) {
+            return types[i].size;
+        }
+    }
+    return 0;
+}
+
+/* Inflate n decoded bytes of a GZipBase64Binary array, counting the output. */
+static void
+z_feed(xml_check *c, const unsigned char *in, size_t n)
+{
+    unsigned char out[16384];
+    c->z.next_in = (unsigned char *)in;
+    c->z.avail_in = (uInt)n;
+    while (!c->z_bad && (c->z.avail_in > 0 || c->z.avail_out == 0)) {
+        if (c->z_end) {
+            c->z_bad = c->z.avail_in > 0; /* bytes after the end of the stream */
+            break;
+        }
+        c->z.next_out = out;
+        c->z.avail_out = sizeof out;
+        int r = inflate(&c->z, Z_NO_FLUSH);
+        c->zout += sizeof out - c->z.avail_out;
+        if (r == Z_STREAM_END) {
+            c->z_end = true;
+        } else if (r != Z_OK) {
+            c->z_bad = r != Z_BUF_ERROR || c->z.avail_in > 0;
+            break;
+        }
+        if (c->zout > c->want * (uint64_t)c->nbyper) {
+            break; /* already more than declared: no need to inflate the rest */
+        }
+    }
+}
+
+static int
+b64_value(int ch)
+{
+    if (ch >= 'A' && ch <= 'Z') {
+        return ch - 'A';
+    }
+    if (ch >= 'a' && ch <= 'z') {
+        return ch - 'a' + 26;
+    }
+    if (ch >= '0' && ch <= '9') {
+        return ch - '0' + 52;
+    }
+    return ch == '+' ? 62 : ch == '/' ? 63 : -1;
+}
+
+static void XMLCALL
+xml_text(void *ud, const XML_Char *s, int len)
+{
+    xml_check *c = ud;
+    if (!c->in_data || c->problem || c->enc == 3 || (c->enc > 0 && c->nbyper == 0)) {
+        return;
+    }
+    if (c->enc == 0) {
+        for (int i = 0; i < len; i++) {
+            bool space = strchr(" \t\r\n", s[i]) != NULL;
+            if (!space && !strchr("0123456789+-.eEnNaAiIfFtTyY", s[i])) {
+                /* libgiftiio would read such a token as 0 */
+                snprintf(c->msg, sizeof c->msg,
+                         "DataArray %ld's ASCII data holds '%c', which is not part of a number",
+                         c->n_da - 1, s[i] > 32 && s[i] < 127 ? s[i] : '?');
+                c->problem = c->msg;
+                c->line = (size_t)XML_GetCurrentLineNumber(c->p);
+                return;
+            }
+            if (!space && !c->in_tok) {
+                c->got++;
+            }
+            c->in_tok = !space;
+        }
+        return;
+    }
+    unsigned char buf[768];
+    size_t nb = 0;
+    for (int i = 0; i < len && !c->problem; i++) {
+        int ch = (unsigned char)s[i];
+        if (strchr(" \t\r\n", ch)) {
+            continue;
+        }
+        if (ch == '=') {
+            c->pad++;
+            continue;
+        }
+        int v = b64_value(ch);
+        if (v < 0 || c->pad > 0) {
+            snprintf(c->msg, sizeof c->msg, "DataArray %ld's Base64 data holds '%c', which is not "
+                     "Base64", c->n_da - 1, ch > 32 && ch < 127 ? ch : '?');
+            c->problem = c->msg;
+            c->line = (size_t)XML_GetCurrentLineNumber(c->p);
+            return;
+        }
+        c->bits = (c->bits << 6) | (uint32_t)v;
+        c->nbits += 6;
+        if (c->nbits >= 8) {
+            c->nbits -= 8;
+            buf[nb++] = (unsigned char)(c->bits >> c->nbits);
+            c->got++;
+            if (nb == sizeof buf) {
+                if (c->enc == 2) {
+                    z_feed(c, buf, nb);
+                }
+                nb = 0;
+            }
+        }
+    }
+    if (nb > 0 && c->enc == 2) {
+        z_feed(c, buf, nb);
+    }
+}
+
+/* At the end of a DataArray: its data hold as many values as declared. */
+static void
+check_count(xml_check *c)
+{
+    long da = c->n_da - 1;
+    uint64_t bytes = c->want * (uint64_t)c->nbyper, have;
+    /* external files are refused, and a size the file cannot hold gets
+     * check_sizes()'s message ("header claims N vertices but ...") */
+    if (c->problem || c->enc == 3 || c->nbyper == 0 || c->external == da ||
+        bytes > (uint64_t)c->file_size * MAX_EXPANSION + 4096) {
+        return;
+    }
+    if (c->enc == 0) {
+        have = c->got;
+        if (have == c->want) {
+            return;
+        }
+        snprintf(c->msg, sizeof c->msg,
+                 "DataArray %ld holds %llu ASCII values but its dimensions declare %llu", da,
+                 (unsigned long long)have, (unsigned long long)c->want);
+    } else if (c->enc == 1) {
+        if (c->got == bytes) {
+            return;
+        }
+        snprintf(c->msg, sizeof c->msg,
+                 "DataArray %ld's Base64 data decode to %llu bytes but its dimensions declare "
+                 "%llu values of %d bytes (%llu)", da, (unsigned long long)c->got,
+                 (unsigned long long)c->want, c->nbyper, (unsigned long long)bytes);
+    } else {
+        if (!c->z_on || c->z_bad) {
+            snprintf(c->msg, sizeof c->msg,
+                     "DataArray %ld's GZipBase64Binary data are not valid zlib data", da);
+        } else if (c->zout > bytes) {
+            snprintf(c->msg, sizeof c->msg,
+                     "DataArray %ld's data inflate to more than its dimensions declare (%llu "
+                     "values of %d bytes)", da, (unsigned long long)c->want, c->nbyper);
+        } else if (!c->z_end) {
+            snprintf(c->msg, sizeof c->msg,
+                     "DataArray %ld's GZipBase64Binary data end before their zlib stream does",
+                     da);
+        } else if (c->zout != bytes) {
+            snprintf(c->msg, sizeof c->msg,
+                     "DataArray %ld's data inflate to %llu bytes but its dimensions declare %llu "
+                     "values of %d bytes (%llu)", da, (unsigned long long)c->zout,
+                     (unsigned long long)c->want, c->nbyper, (unsigned long long)bytes);
+        } else {
+            return;
+        }
+    }
+    c->problem = c->msg;
+    c->line = (size_t)XML_GetCurrentLineNumber(c->p);
+}
 
 static const char *
 attr_get(const XML_Char **attr, const char *name)
@@ -94,6 +289,7 @@ da_attrs_problem(xml_check *c, const XML_Char **attr)
                  da, v ? "\"" : "", v ? v : "none", v ? "\"" : "");
         return c->msg;
     }
+    uint64_t prod = 1;
     for (long d = 0; d < nd; d++) {
         char name[8];
         snprintf(name, sizeof name, "Dim%ld", d);
@@ -105,7 +301,15 @@ da_attrs_problem(xml_check *c, const XML_Char **attr)
                      "%s%.20s%s", da, nd, name, v ? "\"" : "", v ? v : "none", v ? "\"" : "");
             return c->msg;
         }
+        prod *= (uint64_t)k;
+        if (prod > ((uint64_t)1 << 40)) { /* 2^40 values: far past any limit, and no overflow */
+            snprintf(c->msg, sizeof c->msg,
+                     "DataArray %ld's dimensions multiply to more than 2^40 values", da);
+            return c->msg;
+        }
     }
+    c->want = prod;
+    c->nbyper = type_size(attr_get(attr, "DataType"));
     const char *const *sets[3] = {enc, endian, order};
     const char *names[3] = {"Encoding", "Endian", "ArrayIndexingOrder"};
     const char *want[3] = {"ASCII, Base64Binary or GZipBase64Binary", "LittleEndian or BigEndian",
@@ -118,6 +322,9 @@ da_attrs_problem(xml_check *c, const XML_Char **attr)
             return c->msg;
         }
     }
+    v = attr_get(attr, "Encoding");
+    c->enc = strcmp(v, "ASCII") == 0 ? 0 : strcmp(v, "Base64Binary") == 0 ? 1
+             : strcmp(v, "GZipBase64Binary") == 0 ? 2 : 3;
     return NULL;
 }
 
@@ -172,6 +379,12 @@ xml_start(void *ud, const XML_Char *el, const XML_Char **attr)
             c->problem = "a Data element is outside a DataArray";
         } else if (++c->data_in_da > 1) {
             c->problem = "a DataArray has more than one Data element";
+        } else {
+            c->in_data = true;
+            if (c->enc == 2 && c->nbyper > 0) {
+                memset(&c->z, 0, sizeof c->z);
+                c->z_on = inflateInit(&c->z) == Z_OK;
+            }
         }
     }
     if (c->problem) {
@@ -183,8 +396,19 @@ static void XMLCALL
 xml_end(void *ud, const XML_Char *el)
 {
     xml_check *c = ud;
-    if (c->depth == 2 && strcmp(el, "DataArray") == 0) {
+    if (c->depth == 3 && c->in_data && strcmp(el, "Data") == 0) {
+        c->in_data = false;
+    } else if (c->depth == 2 && strcmp(el, "DataArray") == 0) {
+        check_count(c);
+        if (c->z_on) {
+            inflateEnd(&c->z);
+            c->z_on = false;
+        }
         c->in_da = false;
+        c->got = c->zout = 0;
+        c->bits = 0;
+        c->nbits = c->pad = 0;
+        c->in_tok = c->z_end = c->z_bad = false;
     }
     c->depth--;
 }
@@ -197,12 +421,14 @@ check_xml(const char *data, size_t size, const char *name, sl2_error *err)
     memset(&c, 0, sizeof c);
     c.declared = -1;
     c.external = -1;
+    c.file_size = size;
     c.p = XML_ParserCreate(NULL);
     if (!c.p) {
         return SL2_ENOMEM_ERR(err, "the XML parser");
     }
     XML_SetUserData(c.p, &c);
     XML_SetElementHandler(c.p, xml_start, xml_end);
+    XML_SetCharacterDataHandler(c.p, xml_text);
     sl2_status st = SL2_OK;
     size_t off = 0;
     do {
@@ -217,6 +443,9 @@ check_xml(const char *data, size_t size, const char *name, sl2_error *err)
         off += chunk;
     } while (off < size && !c.problem);
     XML_ParserFree(c.p);
+    if (c.z_on) {
+        inflateEnd(&c.z); /* the parse stopped inside a GZipBase64Binary array */
+    }
     if (st != SL2_OK) {
         return st;
     }
@@ -355,6 +584,10 @@ static sl2_status
 check_sizes(const gifti_image *g, size_t file_size, size_t max_vertices, size_t max_faces,
             const char *name, sl2_error *err)
 {
+    /* any array: at most three values per allowed vertex or face (an n x 3
+     * array), checked before libgiftiio allocates for it */
+    size_t big = max_vertices > max_faces ? max_vertices : max_faces;
+    uint64_t max_vals = big > SIZE_MAX / 3 ? UINT64_MAX : 3 * (uint64_t)big;
     uint64_t total = 0;
     for (int i = 0; i < g->numDA; i++) {
         const giiDataArray *da = g->darray[i];
@@ -405,6 +638,12 @@ check_sizes(const gifti_image *g, size_t file_size, size_t max_vertices, size_t 
             return SL2_ERR(err, SL2_ELIMIT, name,
                            "%s: header claims %d faces, more than the limit of %zu", name,
                            da->dims[0], max_faces);
+        }
+        if ((uint64_t)da->nvals > max_vals) {
+            return SL2_ERR(err, SL2_ELIMIT, name,
+                           "%s: data array %d holds %lld values, more than the limit of %llu (three "
+                           "per allowed vertex or face)", name, i, (long long)da->nvals,
+                           (unsigned long long)max_vals);
         }
     }
     return SL2_OK;

@@ -123,6 +123,17 @@ case('gifti_external_ascii', good.replace('Dim0="4" Dim1="3" Encoding="ASCII" En
 case('gifti_bad_encoding', good.replace('Encoding="ASCII"', 'Encoding="Hex"', 1))
 case('gifti_missing_dim', good.replace(' Dim1="3"', '', 1))
 case('gifti_no_count', good.replace(' NumberOfDataArrays="2"', ''))
+# (found by review: libgiftiio reads a short array's missing values as 0, without a word)
+case('gifti_short_ascii', good.replace('Dim0="4" Dim1="3" Encoding="ASCII"', 'Dim0="5" Dim1="3" Encoding="ASCII"', 1))
+case('gifti_bad_token', good.replace('0 0 0 1 0 0', '0 0 0 1 x 0', 1))
+import base64 as _b64, zlib as _zlib
+_pts = struct.pack('<12f', 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1)
+def _enc(kind, raw):
+    return good.replace('Encoding="ASCII" Endian="LittleEndian" ExternalFileName="" ExternalFileOffset="">\n<Data>0 0 0 1 0 0 0 1 0 0 0 1</Data>',
+                        'Encoding="%s" Endian="LittleEndian" ExternalFileName="" ExternalFileOffset="">\n<Data>%s</Data>' % (kind, _b64.b64encode(raw).decode()), 1)
+case('gifti_short_base64', _enc('Base64Binary', _pts[:40]))
+case('gifti_short_gzip', _enc('GZipBase64Binary', _zlib.compress(_pts[:40])))
+case('gifti_dims_overflow', good.replace('Dimensionality="2" Dim0="4" Dim1="3"', 'Dimensionality="4" Dim0="65536" Dim1="65536" Dim2="65536" Dim3="65536"', 1))
 case('gifti_no_pointset', gii(('NIFTI_INTENT_SHAPE', 'NIFTI_TYPE_FLOAT32', 4, 1, '1 2 3 4')))
 case('gifti_lying_dims', gii(('NIFTI_INTENT_POINTSET', 'NIFTI_TYPE_FLOAT32', 2000000000, 3, '0 0 0'), T))
 case('gifti_no_triangles', gii(P))

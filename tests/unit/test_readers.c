@@ -1109,6 +1109,18 @@ main(void)
         tap_ok(st == SL2_ELIMIT && v == NULL, "4 values over max_values = 3: limit_exceeded");
         tap_str(err.message, "lab.label.gii: the data array holds 4 values, more than the limit of 3 vertices",
                 "  its message");
+        /* an array far over the limit is refused from its header, before libgiftiio
+         * decodes it (the message of check_sizes, not of the vector's count) */
+        static const char big[] =
+            "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<GIFTI Version=\"1.0\" NumberOfDataArrays=\"1\">\n"
+            "<DataArray Intent=\"NIFTI_INTENT_SHAPE\" DataType=\"NIFTI_TYPE_FLOAT32\" ArrayIndexingOrder=\"RowMajorOrder\" "
+            "Dimensionality=\"1\" Dim0=\"20\" Encoding=\"ASCII\" Endian=\"LittleEndian\" ExternalFileName=\"\" "
+            "ExternalFileOffset=\"\">\n<Data>1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20</Data>\n</DataArray>\n</GIFTI>\n";
+        sl2_error_clear(&err);
+        st = sl2_vertex_data_read_buffer(big, sizeof big - 1, "big.shape.gii", 3, &v, &n, &err);
+        tap_ok(st == SL2_ELIMIT && v == NULL, "20 values with max_values = 3: limit_exceeded from the header");
+        tap_str(err.message, "big.shape.gii: data array 0 holds 20 values, more than the limit of 18 (three per "
+                "allowed vertex or face)", "  its message");
         sl2_error_clear(&err);
         st = sl2_vertex_data_read_buffer("0.5\n1.5\n", 8, "v.txt", 0, &v, &n, &err);
         tap_ok(st == SL2_EFORMAT && v == NULL, "a text file: bad_format");
