@@ -928,6 +928,73 @@ label_table(gifti_image *g, const int32_t *v, size_t n, sl2_error *err)
     return ok ? SL2_OK : SL2_ENOMEM_ERR(err, "the label table");
 }
 
+static sl2_status
+io_error(sl2_error *err, const char *path, const char *what, int e)
+{
+    sl2_status st = SL2_ERR(err, SL2_EIO, path, "cannot write %s%s%s%s", path, what,
+                            e ? ": " : "", e ? strerror(e) : "");
+    if (err) {
+        err->detail = e;
+    }
+    return st;
+}
+
+/* gifti_write_image notices neither a failed write nor a failed close, and
+ * writes in place: so the image goes to a private temporary file first, is
+ * checked to be whole (it ends with the GIFTI end tag), and only then is
+ * copied to path with every write and the close checked. */
+static sl2_status
+write_checked(gifti_image *g, const char *path, sl2_error *err)
+{
+    char tpath[4096];
+    sl2_status st = write_temp("", 0, tpath, sizeof tpath, err);
+    if (st != SL2_OK) {
+        return st;
+    }
+    FILE *t = NULL, *f = NULL;
+    char *buf = NULL;
+    errno = 0;
+    if (gifti_write_image(g, tpath, 1) != 0) {
+        st = io_error(err, path, " (libgiftiio)", errno);
+        goto done;
+    }
+    t = fopen(tpath, "rb");
+    long n = -1;
+    if (t && fseek(t, 0, SEEK_END) == 0) {
+        n = ftell(t);
+    }
+    buf = n > 0 ? sl2i_malloc((size_t)n) : NULL;
+    if (!buf || fseek(t, 0, SEEK_SET) != 0 || fread(buf, 1, (size_t)n, t) != (size_t)n ||
+        n < 9 || !memmem(buf + (n > 32 ? n - 32 : 0), (size_t)(n > 32 ? 32 : n), "</GIFTI>", 8)) {
+        st = buf || n <= 0 ? io_error(err, path, " (the temporary copy is incomplete; is "
+                                      "TMPDIR full?)", 0)
+                           : SL2_ENOMEM_ERR(err, "the GIfTI file");
+        goto done;
+    }
+    f = fopen(path, "wb");
+    if (!f) {
+        st = io_error(err, path, "", errno);
+        goto done;
+    }
+    errno = 0;
+    bool ok = fwrite(buf, 1, (size_t)n, f) == (size_t)n;
+    ok = fflush(f) == 0 && ok;
+    int e = errno;
+    ok = fclose(f) == 0 && ok;
+    e = e ? e : errno;
+    f = NULL;
+    if (!ok) {
+        st = io_error(err, path, "", e);
+    }
+done:
+    if (t) {
+        fclose(t);
+    }
+    sl2i_free(buf);
+    unlink(tpath);
+    return st;
+}
+
 sl2_status
 sl2_vertex_data_write(const char *path, const double *values, size_t count, bool labels,
                       sl2_error *err)
@@ -974,15 +1041,7 @@ sl2_vertex_data_write(const char *path, const double *values, size_t count, bool
         goto done;
     }
     gifti_add_to_meta(&g->meta, "Generator", "specl2", 1);
-    errno = 0;
-    if (gifti_write_image(g, path, 1) != 0) {
-        int e = errno;
-        st = SL2_ERR(err, SL2_EIO, path, "cannot write %s%s%s", path, e ? ": " : "",
-                     e ? strerror(e) : "");
-        if (err) {
-            err->detail = e;
-        }
-    }
+    st = write_checked(g, path, err);
 done:
     if (g) {
         gifti_free_image(g);

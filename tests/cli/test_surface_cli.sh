@@ -269,6 +269,9 @@ PY
 "$SPECL2" export "$T/ico_extra.off" --color "labels:$T/sg.txt" -o "$T/pa.ply" 2>/dev/null &&
   "$SPECL2" export "$T/ico_extra.off" --color "labels:$T/sg.LABEL.GII" -o "$T/pb.ply" 2>/dev/null
 ok $([ $? = 0 ] && cmp -s "$T/pa.ply" "$T/pb.ply" && echo 0 || echo 1) "a written .label.gii reads back as its labels"
+ln -s /dev/full "$T/full.shape.gii"
+map_err "specl2: cannot write $T/full.shape.gii: No space left on device" \
+  "geodesic -o X.shape.gii on a full disk (/dev/full): exit 2, said" "$SPECL2" geodesic "$ICO" --source 5 -o "$T/full.shape.gii"
 map_err "specl2: $T/g.shape.gii.gz: GIfTI outputs are written uncompressed (their data arrays are compressed inside); name it $T/g.shape.gii" \
   "geodesic -o X.gii.gz: refused before the work, with the name to use" "$SPECL2" geodesic "$ICO" --source 5 -o "$T/g.shape.gii.gz"
 printf 'OFF\0\1\2' > "$T/x.bin"

@@ -91,7 +91,8 @@ sl2_status sl2_vertex_data_read_buffer(const void *data, size_t size, const char
  * .func.gii), or, with labels, integers as NIFTI_INTENT_LABEL int32 with a
  * label table of the keys present (a .label.gii; 0 is "unlabelled").
  * Errors: SL2_EINVAL (a label that is not an integer), SL2_EIO (err->detail
- * = errno when known), SL2_ELIMIT, SL2_ENOMEM. */
+ * = errno when known; the file is written whole or the error says so), SL2_ELIMIT,
+ * SL2_ENOMEM. */
 sl2_status sl2_vertex_data_write(const char *path, const double *values, size_t count,
                                  bool labels, sl2_error *err);
 
