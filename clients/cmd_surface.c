@@ -71,39 +71,69 @@ not_text(const unsigned char *b, size_t n)
 static bool
 read_numbers(const char *path, double **vals, size_t *count)
 {
-    FILE *f = fopen(path, "r");
-    if (!f) {
+    /* the whole file at once, so that a pipe (<(zcat ...), /dev/stdin) is
+     * read once: sniffed, then parsed from memory */
+    FILE *in = fopen(path, "rb");
+    if (!in) {
         fprintf(stderr, "specl2: %s: cannot open: %s\n", path, strerror(errno));
         return false;
     }
-    unsigned char head[4096];
-    size_t nh = fread(head, 1, sizeof(head), f);
-    if (ferror(f)) {
+    size_t nh = 0, hcap = 65536;
+    unsigned char *data = malloc(hcap + 1);
+    while (data) {
+        nh += fread(data + nh, 1, hcap - nh, in);
+        if (nh < hcap || ferror(in)) {
+            break;
+        }
+        unsigned char *nd = hcap > ((size_t)1 << 32) ? NULL : realloc(data, 2 * hcap + 1);
+        if (!nd) {
+            free(data);
+            data = NULL;
+            break;
+        }
+        data = nd;
+        hcap *= 2;
+    }
+    if (!data || ferror(in)) {
         /* a directory opens, then reads EISDIR */
-        fprintf(stderr, "specl2: %s: cannot read: %s\n", path, strerror(errno));
-        fclose(f);
+        if (data) {
+            fprintf(stderr, "specl2: %s: cannot read: %s\n", path, strerror(errno));
+        } else {
+            fprintf(stderr, "specl2: out of memory reading %s (at most 4 GB)\n", path);
+        }
+        fclose(in);
+        free(data);
         return false;
     }
-    if (core_vertex_file(head, nh)) {
-        fclose(f);
+    fclose(in);
+    data[nh] = '\0';
+    if (core_vertex_file(data, nh)) {
         sl2_error err;
         sl2_error_clear(&err);
-        if (sl2_vertex_data_read(path, 0, vals, count, &err) != SL2_OK) {
+        sl2_status st = sl2_vertex_data_read_buffer(data, nh, path, 0, vals, count, &err);
+        free(data);
+        if (st != SL2_OK) {
             fprintf(stderr, "specl2: %s\n", err.message);
             return false;
         }
         return true;
     }
-    const char *what = not_text(head, nh);
+    const char *what = not_text(data, nh < 4096 ? nh : 4096);
     if (what) {
         fprintf(stderr, "specl2: %s: this is %s; per-vertex values are read from text (one number "
                         "per vertex), GIfTI data files (.shape.gii, .func.gii, .label.gii) or "
                         "FreeSurfer curvature-format files (lh.sulc)\n",
                 path, what);
-        fclose(f);
+        free(data);
         return false;
     }
-    rewind(f);
+    /* fmemopen of an empty buffer fails on older glibc: a one-byte newline */
+    FILE *f = nh > 0 ? fmemopen(data, nh, "r") : fmemopen((char[]){"\n"}, 1, "r");
+    if (!f) {
+        fprintf(stderr, "specl2: %s: cannot read: %s\n", path, strerror(errno));
+        free(data);
+        return false;
+    }
     size_t n = 0, cap = 1024;
     double *v = malloc(cap * sizeof(double));
     char *line = NULL;
@@ -145,6 +175,7 @@ read_numbers(const char *path, double **vals, size_t *count)
     }
     free(line);
     fclose(f);
+    free(data);
     if (!ok || !v) {
         if (!v || n == cap) {
             fprintf(stderr, "specl2: out of memory reading %s\n", path);
@@ -249,7 +280,8 @@ read_vertex_labels(const char *path, const sl2_mesh *m, const char *mesh_path)
     return c;
 }
 
-/* whether some label is positive (0 = none) */
+/* whether some label is positive (0 = none; read_vertex_labels refuses
+ * negative ones) */
 static bool
 any_label(const int32_t *lab, size_t n)
 {

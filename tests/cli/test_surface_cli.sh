@@ -361,5 +361,15 @@ map_err "specl2: $T/zeros.txt: every label is 0, so the template has no region t
 map_err "specl2: --truth $T/zeros.txt: every label is 0, so there is no region to compare; the truth labels the target's sulci 1, 2, ... (0 = none)" \
   "sulci: a --truth without any label refused" \
   "$SPECL2" sulci --template "$BOB" --labels "$T/reg.txt" "$T/bob_perm.off" -n 12 --mu 20 -o "$T/sul.txt" --truth "$T/zeros.txt"
+sed 's/.*/-1/' "$T/reg.txt" > "$T/minus.txt"
+map_err "specl2: $T/minus.txt: label -1 of vertex 0 is negative or too large" \
+  "sulci: a template of negative labels: the negative label named, not 'every label is 0'" \
+  "$SPECL2" sulci --template "$BOB" --labels "$T/minus.txt" "$T/bob_perm.off" -n 12 --mu 20 -o "$T/sul.txt"
+# per-vertex inputs from a pipe (read once: sniffed, then parsed from memory)
+"$SPECL2" export "$ICO" --color "scalar:$T/one.txt" -o "$T/pa.ply" 2>/dev/null &&
+  "$SPECL2" export "$ICO" --color "scalar:/dev/stdin" -o "$T/pb.ply" <"$T/one.txt" 2>/dev/null &&
+  "$SPECL2" export "$ICO" --color "scalar:/dev/stdin" -o "$T/pc.ply" < <(cat "$T/one.shape.gii") 2>/dev/null
+ok $([ $? = 0 ] && cmp -s "$T/pa.ply" "$T/pb.ply" && cmp -s "$T/pa.ply" "$T/pc.ply" && echo 0 || echo 1) \
+  "a text file and a .shape.gii through a pipe read as from the file"
 echo "1..$n"
 [ $failed = 0 ]
