@@ -92,6 +92,9 @@ static void
 z_feed(xml_check *c, const unsigned char *in, size_t n)
 {
     unsigned char out[16384];
+    if (c->zout > c->want * (uint64_t)c->nbyper) {
+        return; /* already more than declared (check_count says so) */
+    }
     c->z.next_in = (unsigned char *)in;
     c->z.avail_in = (uInt)n;
     while (!c->z_bad && (c->z.avail_in > 0 || c->z.avail_out == 0)) {
