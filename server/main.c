@@ -267,6 +267,10 @@ main(int argc, char **argv)
     mallopt(M_ARENA_MAX, 1);
 #endif
     signal(SIGPIPE, SIG_IGN);
+    /* a file-size limit (ulimit -f, LimitFSIZE=) makes a write fail with
+     * EFBIG, which SQLite reports and the storage-trouble path handles,
+     * instead of killing the daemon */
+    signal(SIGXFSZ, SIG_IGN);
 
     /* One daemon per database: a second one would put the first one's
      * running work back in the queue (work_recover) and run it again. */

@@ -172,6 +172,24 @@ check "... and the health is ok again" jq -e '.status == "ok" and .storage == {"
 check "... the log names the database and says what happens" grep -q "cannot write the database $T/db: database is locked; eigen-systems and jobs pause for 5 s, then retry" "$T/stderr"
 check "stop" stop_daemon
 
+# a file-size limit (ulimit -f; any user may lower the soft limit and raise it again): the
+# write fails with EFBIG, the daemon answers 503 and goes on, instead of dying of SIGXFSZ
+DB=$T/fsize.db
+write_conf
+ulimit -S -f 1024 # 1 MB: the schema and small shapes fit, a 2.3 MB row does not
+start_daemon
+ulimit -S -f unlimited
+upload "$(data classic/bob_small.off)" "name=small"
+is "$STATUS" 202 "under a 1 MB file-size limit a small upload is stored"
+upload "$(data conte69_32k/lh.midthickness.off)" "name=big"
+expect_error 503 unavailable "an upload past the file-size limit"
+check "... the message says the database could not be written" jq -e '.error.message | contains("the shape was not stored")' "$T/body"
+ok $(kill -0 "$PID" 2>/dev/null && echo 0 || echo 1) "... and the daemon is still running (SIGXFSZ ignored)"
+req GET /v1/health
+check "... GET /v1/health: degraded" jq -e '.status == "degraded" and .storage.writes_ok == false' "$T/body"
+check "stop" stop_daemon
+unset DB
+
 # the disk full (a 4 MB tmpfs; needs root to mount it)
 mkdir -p "$T/small"
 if [ "$(id -u)" = 0 ] && mount -t tmpfs -o size=4m specl2d_test "$T/small" 2>/dev/null; then
