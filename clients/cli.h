@@ -35,6 +35,13 @@ int output_errno(const char *path);
 /* the same, printing "specl2: PATH: cannot create: REASON" (the CSV and
  * text writers' message); NULL path: nothing to write, true */
 bool output_ok(const char *path);
+/* The rest of stream f in a new NUL-terminated buffer (free()), *size its
+ * length, at most 4 GB; NULL with errno set (ENOMEM, or the read error: a
+ * directory opens, then reads EISDIR). Pipes work: the stream is read once. */
+char *slurp_stream(FILE *f, size_t *size);
+/* slurp_stream of path ("-": standard input); NULL with errno when it
+ * cannot be opened or read. */
+char *slurp(const char *path, size_t *size);
 /* --n0 against -n: an --n0 the user set above n is refused (2, one line
  * naming cmd); the default (4) is lowered to n; returns 0 */
 int n0_check(const char *cmd, int *n0, bool n0_set, int n);

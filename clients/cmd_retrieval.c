@@ -142,39 +142,6 @@ csv_record(const char **p, char ***fields, int *cap)
     return n;
 }
 
-static char *
-slurp(const char *path, size_t *size)
-{
-    FILE *f = strcmp(path, "-") == 0 ? stdin : fopen(path, "rb");
-    if (!f) {
-        return NULL;
-    }
-    size_t cap = 1 << 16, len = 0;
-    char *buf = malloc(cap + 1);
-    while (buf) {
-        size_t r = fread(buf + len, 1, cap - len, f);
-        len += r;
-        if (len < cap) {
-            break;
-        }
-        cap *= 2;
-        char *nb = realloc(buf, cap + 1);
-        if (!nb) {
-            free(buf);
-            buf = NULL;
-        }
-        buf = nb;
-    }
-    if (f != stdin) {
-        fclose(f);
-    }
-    if (buf) {
-        buf[len] = '\0';
-        *size = len;
-    }
-    return buf;
-}
-
 /* ------------------------------------------------------------ labelled matrices */
 
 typedef struct lmatrix {

@@ -21,25 +21,6 @@
 
 /* ------------------------------------------------------------ small files */
 
-/* Per-vertex files in GIfTI (XML) or FreeSurfer's curvature format, gzip-
- * compressed or not, go to the core's reader (sl2_vertex_data_read); text
- * files are read here. */
-static bool
-core_vertex_file(const unsigned char *b, size_t n)
-{
-    if (n >= 2 && b[0] == 0x1f && b[1] == 0x8b) {
-        return true;
-    }
-    if (n >= 3 && memcmp(b, "\xff\xff\xff", 3) == 0) {
-        return true;
-    }
-    size_t i = n >= 3 && memcmp(b, "\xef\xbb\xbf", 3) == 0 ? 3 : 0;
-    while (i < n && strchr(" \t\r\n", b[i])) {
-        i++;
-    }
-    return n - i >= 5 && (memcmp(b + i, "<?xml", 5) == 0 || memcmp(b + i, "<GIFT", 5) == 0);
-}
-
 /* What the first bytes of a file that should hold text numbers say it is
  * instead ("an OFF mesh", ...), or NULL for text. */
 static const char *
@@ -78,36 +59,19 @@ read_numbers(const char *path, double **vals, size_t *count)
         fprintf(stderr, "specl2: %s: cannot open: %s\n", path, strerror(errno));
         return false;
     }
-    size_t nh = 0, hcap = 65536;
-    unsigned char *data = malloc(hcap + 1);
-    while (data) {
-        nh += fread(data + nh, 1, hcap - nh, in);
-        if (nh < hcap || ferror(in)) {
-            break;
-        }
-        unsigned char *nd = hcap > ((size_t)1 << 32) ? NULL : realloc(data, 2 * hcap + 1);
-        if (!nd) {
-            free(data);
-            data = NULL;
-            break;
-        }
-        data = nd;
-        hcap *= 2;
-    }
-    if (!data || ferror(in)) {
-        /* a directory opens, then reads EISDIR */
-        if (data) {
-            fprintf(stderr, "specl2: %s: cannot read: %s\n", path, strerror(errno));
-        } else {
+    size_t nh = 0;
+    unsigned char *data = (unsigned char *)slurp_stream(in, &nh);
+    if (!data) {
+        if (errno == ENOMEM) {
             fprintf(stderr, "specl2: out of memory reading %s (at most 4 GB)\n", path);
+        } else {
+            fprintf(stderr, "specl2: %s: cannot read: %s\n", path, strerror(errno));
         }
         fclose(in);
-        free(data);
         return false;
     }
     fclose(in);
-    data[nh] = '\0';
-    if (core_vertex_file(data, nh)) {
+    if (sl2_vertex_data_sniff(data, nh)) { /* GIfTI, FreeSurfer, gzip: the core reads them */
         sl2_error err;
         sl2_error_clear(&err);
         sl2_status st = sl2_vertex_data_read_buffer(data, nh, path, 0, vals, count, &err);

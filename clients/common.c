@@ -146,6 +146,52 @@ output_errno(const char *path)
     return 0;
 }
 
+char *
+slurp_stream(FILE *f, size_t *size)
+{
+    size_t cap = 1 << 16, len = 0;
+    char *buf = malloc(cap + 1);
+    while (buf) {
+        len += fread(buf + len, 1, cap - len, f);
+        if (len < cap || ferror(f)) {
+            break;
+        }
+        char *nb = cap > ((size_t)1 << 32) ? NULL : realloc(buf, 2 * cap + 1);
+        if (!nb) {
+            free(buf);
+            buf = NULL;
+            break;
+        }
+        buf = nb;
+        cap *= 2;
+    }
+    if (!buf || ferror(f)) {
+        int e = buf ? (errno ? errno : EIO) : ENOMEM;
+        free(buf);
+        errno = e;
+        return NULL;
+    }
+    buf[len] = '\0';
+    *size = len;
+    return buf;
+}
+
+char *
+slurp(const char *path, size_t *size)
+{
+    FILE *f = strcmp(path, "-") == 0 ? stdin : fopen(path, "rb");
+    if (!f) {
+        return NULL;
+    }
+    char *buf = slurp_stream(f, size);
+    if (f != stdin) {
+        int e = errno;
+        fclose(f);
+        errno = e;
+    }
+    return buf;
+}
+
 bool
 output_ok(const char *path)
 {

@@ -919,6 +919,26 @@ read_curv(const char *data, size_t size, const char *name, size_t max_values, do
     return SL2_OK;
 }
 
+/* Whether bytes start like XML (after a UTF-8 byte order mark and white
+ * space) with a declaration or a GIFTI element. */
+static bool
+looks_xml(const char *d, size_t size)
+{
+    size_t i = size >= 3 && memcmp(d, "\xef\xbb\xbf", 3) == 0 ? 3 : 0;
+    while (i < size && d[i] != '\0' && strchr(" \t\r\n", d[i])) {
+        i++;
+    }
+    return size - i >= 5 && (memcmp(d + i, "<?xml", 5) == 0 || memcmp(d + i, "<GIFT", 5) == 0);
+}
+
+bool
+sl2_vertex_data_sniff(const void *data, size_t size)
+{
+    const char *d = data;
+    return d && (is_gzip(d, size) || (size >= 3 && memcmp(d, "\xff\xff\xff", 3) == 0) ||
+                 looks_xml(d, size));
+}
+
 sl2_status
 sl2_vertex_data_read_buffer(const void *data, size_t size, const char *name, size_t max_values,
                             double **values, size_t *count, sl2_error *err)
@@ -954,14 +974,7 @@ sl2_vertex_data_read_buffer(const void *data, size_t size, const char *name, siz
         sl2i_free(plain);
         return st;
     }
-    size_t skip = 0;
-    if (size >= 3 && memcmp(d, "\xef\xbb\xbf", 3) == 0) {
-        skip = 3; /* UTF-8 byte order mark */
-    }
-    while (skip < size && strchr(" \t\r\n", d[skip])) {
-        skip++;
-    }
-    if (size - skip < 5 || (memcmp(d + skip, "<?xml", 5) != 0 && memcmp(d + skip, "<GIFT", 5) != 0)) {
+    if (!looks_xml(d, size)) {
         bool gz = plain != NULL;
         sl2i_free(plain);
         return SL2_ERR(err, SL2_EFORMAT, name, "%s: %s", name,

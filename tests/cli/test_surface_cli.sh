@@ -83,6 +83,14 @@ good=1; [ $rc = 2 ] && grep -q "not a map" "$T/err" && good=0
 ok $good "not a map CSV exits 2: $(cat "$T/err")"
 
 # map CSVs are checked row by row, then against the meshes (exit 2, one line naming MAP.csv:LINE)
+with_unused_vertex() { # IN.off OUT.off: IN (an OFF of triangles) plus a vertex no face uses
+  /usr/bin/python3 - "$1" "$2" <<'PY'
+import sys
+L = open(sys.argv[1]).read().split("\n")
+nv, nf = int(L[1].split()[0]), int(L[1].split()[1])
+open(sys.argv[2], "w").write("\n".join(["OFF", "%d %d 0" % (nv + 1, nf)] + L[2:2 + nv] + ["9 9 9"] + L[2 + nv:2 + nv + nf]) + "\n")
+PY
+}
 map_err() { # EXPECTED-MESSAGE DESCRIPTION COMMAND...
   local want=$1 what=$2; shift 2
   "$@" >/dev/null 2>"$T/err"; local rc=$?
@@ -232,12 +240,7 @@ map_err "specl2: $T/mat.func.gii: the GIfTI file has no data array of one value 
   "a GIfTI file with only an n x 3 array" "$SPECL2" export "$ICO" --color "scalar:$T/mat.func.gii" -o "$T/o.ply"
 # outputs named *.gii are GIfTI: geodesic -> float32 .shape.gii, segment -> int32 .label.gii
 # with a label table; a vertex no face uses is nan / 0 as in the text outputs
-/usr/bin/python3 - "$ICO" "$T/ico_extra.off" <<'PY'
-import sys
-L = open(sys.argv[1]).read().split("\n")
-nv, nf = int(L[1].split()[0]), int(L[1].split()[1])
-open(sys.argv[2], "w").write("\n".join(["OFF", "%d %d 0" % (nv + 1, nf)] + L[2:2 + nv] + ["9 9 9"] + L[2 + nv:2 + nv + nf]) + "\n")
-PY
+with_unused_vertex "$ICO" "$T/ico_extra.off"
 "$SPECL2" geodesic "$T/ico_extra.off" --source 5 -o "$T/gd.txt" 2>/dev/null &&
   "$SPECL2" geodesic "$T/ico_extra.off" --source 5 -o "$T/gd.shape.gii" 2>/dev/null &&
   "$SPECL2" segment "$T/ico_extra.off" -o "$T/sg.txt" 2>/dev/null &&
@@ -305,12 +308,7 @@ map_err "specl2: $SL2_TEST_DATA/valid/lh.icosphere_80: this is a FreeSurfer surf
 map_err "specl2: export: --color labels: needs a file name (labels:FILE); see \`specl2 help\`" \
   "--color labels: with no file" "$SPECL2" export "$ICO" --color "labels:" -o "$T/o.ply"
 # a true vertex that no face uses: bob plus one unused vertex as the target
-/usr/bin/python3 - "$BOB" "$T/bob_extra.off" <<'PY'
-import sys
-L = open(sys.argv[1]).read().split("\n")
-nv, nf = int(L[1].split()[0]), int(L[1].split()[1])
-open(sys.argv[2], "w").write("\n".join(["OFF", "%d %d 0" % (nv + 1, nf)] + L[2:2 + nv] + ["9 9 9"] + L[2 + nv:2 + nv + nf]) + "\n")
-PY
+with_unused_vertex "$BOB" "$T/bob_extra.off"
 "$SPECL2" map "$BOB" "$T/bob_extra.off" -n 12 -o "$T/me.csv" 2>/dev/null
 { echo 250; seq 1 249; } > "$T/tr.txt"
 map_err "specl2: --truth $T/tr.txt: source vertex 0 corresponds to target vertex 250, which is not on the surface of $T/bob_extra.off (no face uses it, or it was in a dropped component)" \

@@ -85,6 +85,11 @@ sl2_status sl2_vertex_data_read(const char *path, size_t max_values, double **va
 sl2_status sl2_vertex_data_read_buffer(const void *data, size_t size, const char *name,
                                        size_t max_values, double **values, size_t *count,
                                        sl2_error *err);
+/* Whether the first bytes of a file (any number; a few hundred suffice) are
+ * ones sl2_vertex_data_read takes for its own: gzip, XML (GIfTI) or the
+ * FreeSurfer curvature magic. A caller that also reads text files sends
+ * these here and parses the rest itself. */
+bool sl2_vertex_data_sniff(const void *data, size_t size);
 
 /* Write count per-vertex values as a GIfTI file (GZipBase64Binary, one
  * data array): scalars as NIFTI_INTENT_SHAPE float32 (a .shape.gii or
