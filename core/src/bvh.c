@@ -1391,10 +1391,131 @@ sl2i_bvh_lower_m(const sl2i_bvh *b, const sl2i_bvh_view *v, const double *q, int
  * can still improve in it, and each query is tested only where its own
  * bound allows. */
 
-/* The bounds of node nd for the queries in mask; shared: row 0 of q. */
+/* ------------------------------------------- group query, 4 queries wide
+ *
+ * When the band is one whole block (m a multiple of 4, st = m - 4, as in
+ * FBS with n0 = 4), the band's arithmetic of up to four of the group's
+ * queries runs in the lanes of one vector, coordinate by coordinate: lane
+ * l of every step below performs, on query l's numbers, exactly the
+ * operations of the single query's kernels (dots_blocks + hsum4, box_blocks,
+ * slab_blocks + slab_from) in their order, so each query still gets its own
+ * bits; only the horizontal sums become vertical ones. The alive queries
+ * of a node are packed four at a time (the padding lanes repeat the pack's
+ * first query and are ignored). Point-triangle tests that survive the
+ * triangle's first reject finish query by query in pt_finish. */
+typedef struct qpack {
+    int n;      /* queries in the pack, 1..4 */
+    int k[4];   /* their indices; padding repeats k[0] */
+    v4d Q[4];   /* Q[i]: band coordinate st + i of the pack's queries */
+} qpack;
+
+SL2_INLINE v4d
+bc4(double x)
+{
+    v4d r = {x, x, x, x};
+    return r;
+}
+
+/* max(a, c, 0) per lane, as box_d2 forms it */
+SL2_INLINE v4d
+max3z(v4d a, v4d c)
+{
+    const v4d zero = {0.0, 0.0, 0.0, 0.0};
+    v4l ac = a > c;
+    v4d e = (v4d)(((v4l)a & ac) | ((v4l)c & ~ac));
+    return (v4d)((v4l)e & (e > zero));
+}
+
+SL2_INLINE int
+make_packs(uint32_t mask, const double *q, size_t qs, int st, qpack *p)
+{
+    int np = 0;
+    while (mask) {
+        qpack *pk = &p[np++];
+        pk->n = 0;
+        while (mask && pk->n < 4) {
+            pk->k[pk->n++] = __builtin_ctz(mask);
+            mask &= mask - 1;
+        }
+        for (int j = pk->n; j < 4; j++) {
+            pk->k[j] = pk->k[0];
+        }
+        const double *r0 = q + (size_t)pk->k[0] * qs + st, *r1 = q + (size_t)pk->k[1] * qs + st;
+        const double *r2 = q + (size_t)pk->k[2] * qs + st, *r3 = q + (size_t)pk->k[3] * qs + st;
+        for (int i = 0; i < 4; i++) {
+            v4d x = {r0[i], r1[i], r2[i], r3[i]};
+            pk->Q[i] = x;
+        }
+    }
+    return np;
+}
+
+/* pt_from's d0, d1, rr for the pack's queries at slot geometry g: a0 the
+ * shared block sums over [0, st), then the band block as dots_blocks adds
+ * it, then hsum4's order */
+SL2_INLINE void
+pack_dots(const qpack *pk, const double *g, int st, const dots3 *a0, v4d *d0, v4d *d1, v4d *rr)
+{
+    const double *x = g + 3 * (size_t)st;
+    v4d v0[4], v1[4], vr[4];
+    for (int i = 0; i < 4; i++) {
+        v4d r = pk->Q[i] - bc4(x[i]);
+        v0[i] = bc4(a0->v0[i]) + bc4(x[4 + i]) * r;
+        v1[i] = bc4(a0->v1[i]) + bc4(x[8 + i]) * r;
+        vr[i] = bc4(a0->vr[i]) + r * r;
+    }
+    *d0 = (v0[0] + v0[1]) + (v0[2] + v0[3]);
+    *d1 = (v1[0] + v1[1]) + (v1[2] + v1[3]);
+    *rr = (vr[0] + vr[1]) + (vr[2] + vr[3]);
+}
+
+/* box_d2 of the pack's queries from the shared part d0 (over [0, st)) */
+SL2_INLINE v4d
+pack_box(const qpack *pk, const double *box, int st, double d0)
+{
+    const double *bx = box + 2 * (size_t)st;
+    v4d e2[4];
+    for (int i = 0; i < 4; i++) {
+        v4d e = max3z(bc4(bx[i]) - pk->Q[i], pk->Q[i] - bc4(bx[4 + i]));
+        e2[i] = e * e;
+    }
+    return bc4(d0) + ((e2[0] + e2[1]) + (e2[2] + e2[3]));
+}
+
+/* slab_from of the pack's queries from the shared block sums vc0, x0 */
+SL2_INLINE void
+pack_slab(const qpack *pk, const double *sl, int m, int st, v4d vc0, v4d x0, double *out)
+{
+    const double *c = sl + st, *w = sl + m + SL2I_SLAB_AXES * (size_t)st;
+    const double *ext = sl + (SL2I_SLAB_AXES + 1) * (size_t)m;
+    v4d r[4], vc[4], x[4], e2[4], xx[4];
+    for (int i = 0; i < 4; i++) {
+        r[i] = pk->Q[i] - bc4(c[i]);
+        vc[i] = bc4(vc0[i]) + r[i] * r[i];
+    }
+    for (int a = 0; a < 4; a++) {
+        x[a] = bc4(x0[a]) + ((r[0] * bc4(w[a]) + r[1] * bc4(w[4 + a])) + (r[2] * bc4(w[8 + a]) + r[3] * bc4(w[12 + a])));
+        v4d e = max3z(bc4(ext[a]) - x[a], x[a] - bc4(ext[SL2I_SLAB_AXES + a]));
+        e2[a] = e * e;
+        xx[a] = x[a] * x[a];
+    }
+    v4d dc2 = (vc[0] + vc[1]) + (vc[2] + vc[3]);
+    v4d d2 = (e2[0] + e2[1]) + (e2[2] + e2[3]);
+    v4d rp2 = dc2 - 8.0 * (double)(m + 4 + SL2I_SLAB_AXES) * DBL_EPSILON * dc2 - ((xx[0] + xx[1]) + (xx[2] + xx[3]));
+    const double th = ext[2 * SL2I_SLAB_AXES];
+    for (int l = 0; l < 4; l++) {
+        double dn = rp2[l] > 0.0 ? sqrt(rp2[l]) - th : 0.0;
+        dn = dn > 0.0 ? dn : 0.0;
+        out[l] = d2[l] + dn * dn;
+    }
+}
+
+/* The bounds of node nd for the queries in mask; shared: row 0 of q. With
+ * np > 0 the queries come packed in pk[0..np) (the same queries as mask)
+ * and their band is one whole block. */
 SL2_INLINE void
 group_bound(const sl2i_bvh *b, const sl2i_bvh_view *v, int32_t nd, int st, const double *q, size_t qs,
-            uint32_t mask, double maxthr, double *d)
+            uint32_t mask, const qpack *pk, int np, double maxthr, double *d)
 {
     const int m = v->m, m4 = m & ~3;
     const double *sl = node_slab(v, nd);
@@ -1402,7 +1523,14 @@ group_bound(const sl2i_bvh *b, const sl2i_bvh_view *v, int32_t nd, int st, const
     if (sl) {
         v4d vc0 = zero, x0 = zero;
         slab_blocks(q, sl, sl + m, 0, st, &vc0, &x0);
-        for (uint32_t mm = mask; mm; mm &= mm - 1) {
+        for (int p = 0; p < np; p++) {
+            double out[4];
+            pack_slab(&pk[p], sl, m, st, vc0, x0, out);
+            for (int l = 0; l < pk[p].n; l++) {
+                d[pk[p].k[l]] = out[l];
+            }
+        }
+        for (uint32_t mm = np ? 0 : mask; mm; mm &= mm - 1) {
             int k = __builtin_ctz(mm);
             const double *qk = q + (size_t)k * qs;
             v4d vc = vc0, x = x0;
@@ -1424,12 +1552,44 @@ group_bound(const sl2i_bvh *b, const sl2i_bvh_view *v, int32_t nd, int st, const
             return;
         }
     }
-    for (uint32_t mm = mask; mm; mm &= mm - 1) {
+    for (int p = 0; p < np; p++) {
+        v4d r = pack_box(&pk[p], box, st, d0);
+        for (int l = 0; l < pk[p].n; l++) {
+            d[pk[p].k[l]] = r[l];
+        }
+    }
+    for (uint32_t mm = np ? 0 : mask; mm; mm &= mm - 1) {
         int k = __builtin_ctz(mm);
         const double *qk = q + (size_t)k * qs;
         double dk = d0;
         box_blocks(box, qk, st, m4, &dk);
         d[k] = box_tail(box, qk, m4, m, dk);
+    }
+}
+
+/* pt_slot of query k (row k of q) at slot geometry g from the shared
+ * blocks a0 over [0, st) */
+SL2_INLINE double
+group_pt(const double *q, size_t qs, int k, const double *g, const double *gm, int st, int m, const dots3 *a0,
+         double thr2, double *s, double *t)
+{
+    const double *qk = q + (size_t)k * qs;
+    dots3 a = *a0;
+    dots_blocks(qk, g, st, m & ~3, &a);
+    return pt_from(qk, g, gm, m, thr2, &a, s, t);
+}
+
+/* query k's value d at face f (s, t): kept when better, as in sl2i_bvh_nearest_m */
+SL2_INLINE void
+group_take(const sl2i_bvh *b, int k, int32_t f, double d, double s, double t, double *best2, int32_t *bestf,
+           double *bs, double *bt, double *thr)
+{
+    if (d < best2[k] || (d == best2[k] && (bestf[k] < 0 || f < bestf[k]))) {
+        best2[k] = d;
+        bestf[k] = f;
+        bs[k] = s;
+        bt[k] = t;
+        thr[k] = prune_thr(d, b->tol);
     }
 }
 
@@ -1447,6 +1607,10 @@ sl2i_bvh_nearest_group(const sl2i_bvh *b, const sl2i_bvh_view *v, int st, int K,
     const double *gram = v->gram;
     const size_t gs = b->gstride;
     const v4d zero = {0.0, 0.0, 0.0, 0.0};
+    /* the band is one whole block: its arithmetic four queries wide */
+    const bool wide = m4 == m && st == m - 4;
+    const double kerr = 6.0 * (double)(m + 8) * DBL_EPSILON;
+    qpack pk[SL2I_GROUP_MAX / 4];
     double best2[SL2I_GROUP_MAX], thr[SL2I_GROUP_MAX], bs[SL2I_GROUP_MAX], bt[SL2I_GROUP_MAX];
     int32_t bestf[SL2I_GROUP_MAX];
     uint64_t nvis = 0;
@@ -1462,11 +1626,8 @@ sl2i_bvh_nearest_group(const sl2i_bvh *b, const sl2i_bvh_view *v, int st, int K,
         dots3 a0 = {zero, zero, zero};
         dots_blocks(q, g, 0, st, &a0);
         for (int k = 0; k < K; k++) {
-            const double *qk = q + (size_t)k * qs;
-            dots3 a = a0;
-            dots_blocks(qk, g, st, m4, &a);
             double s = 0.0, t = 0.0;
-            double f = pt_from(qk, g, gm, m, best2[k], &a, &s, &t);
+            double f = group_pt(q, qs, k, g, gm, st, m, &a0, best2[k], &s, &t);
             nvis++;
             if (f <= best2[k]) {
                 best2[k] = f;
@@ -1486,7 +1647,7 @@ sl2i_bvh_nearest_group(const sl2i_bvh *b, const sl2i_bvh_view *v, int st, int K,
     double sd[STACK_MAX][SL2I_GROUP_MAX]; /* bounds when pushed; re-tested on pop */
     int sp = 0;
     double dc[2][SL2I_GROUP_MAX];
-    group_bound(b, v, 0, st, q, qs, all, maxthr, dc[0]);
+    group_bound(b, v, 0, st, q, qs, all, pk, wide ? make_packs(all, q, qs, st, pk) : 0, maxthr, dc[0]);
     uint32_t m0 = 0;
     for (int k = 0; k < K; k++) {
         m0 |= dc[0][k] <= thr[k] ? 1u << k : 0u;
@@ -1509,6 +1670,7 @@ sl2i_bvh_nearest_group(const sl2i_bvh *b, const sl2i_bvh_view *v, int st, int K,
         int32_t nd = stack[sp];
         int32_t first = b->node[2 * nd], count = b->node[2 * nd + 1];
         if (count > 0) {
+            int np = wide ? make_packs(mask, q, qs, st, pk) : 0;
             for (int32_t i = first; i < first + count; i++) {
                 int32_t f = b->face[i];
                 if (f == hint) {
@@ -1517,20 +1679,35 @@ sl2i_bvh_nearest_group(const sl2i_bvh *b, const sl2i_bvh_view *v, int st, int K,
                 const double *g = b->geo + (size_t)i * gs, *gm = gram + SL2I_GRAM * (size_t)i;
                 dots3 a0 = {zero, zero, zero};
                 dots_blocks(q, g, 0, st, &a0);
-                for (uint32_t mm = mask; mm; mm &= mm - 1) {
-                    int k = __builtin_ctz(mm);
-                    const double *qk = q + (size_t)k * qs;
-                    dots3 a = a0;
-                    dots_blocks(qk, g, st, m4, &a);
-                    double s = 0.0, t = 0.0;
-                    double d = pt_from(qk, g, gm, m, best2[k], &a, &s, &t);
-                    nvis++;
-                    if (d < best2[k] || (d == best2[k] && (bestf[k] < 0 || f < bestf[k]))) {
-                        best2[k] = d;
-                        bestf[k] = f;
-                        bs[k] = s;
-                        bt[k] = t;
-                        thr[k] = prune_thr(d, b->tol);
+                if (!wide) {
+                    for (uint32_t mm = mask; mm; mm &= mm - 1) {
+                        int k = __builtin_ctz(mm);
+                        double s = 0.0, t = 0.0;
+                        double d = group_pt(q, qs, k, g, gm, st, m, &a0, best2[k], &s, &t);
+                        nvis++;
+                        group_take(b, k, f, d, s, t, best2, bestf, bs, bt, thr);
+                    }
+                    continue;
+                }
+                /* pt_finish's first reject, four queries at once (the same
+                 * arithmetic, so it rejects exactly where pt_finish would);
+                 * the rest finish one by one */
+                const double ga = gm[0], gc = gm[2];
+                for (int p = 0; p < np; p++) {
+                    v4d d0, d1, rr;
+                    pack_dots(&pk[p], g, st, &a0, &d0, &d1, &rr);
+                    const int *kk = pk[p].k;
+                    v4d t2 = {best2[kk[0]], best2[kk[1]], best2[kk[2]], best2[kk[3]]};
+                    v4d err = kerr * ((rr + ga) + gc) + DBL_MIN;
+                    v4l rej = rr - 2.0 * max3z(d0, d1) - 2.0 * err > t2;
+                    nvis += (uint64_t)pk[p].n;
+                    for (int l = 0; l < pk[p].n; l++) {
+                        if (!rej[l]) {
+                            int k = kk[l];
+                            double s = 0.0, t = 0.0;
+                            double d = pt_finish(q + (size_t)k * qs, g, gm, m, best2[k], d0[l], d1[l], rr[l], &s, &t);
+                            group_take(b, k, f, d, s, t, best2, bestf, bs, bt, thr);
+                        }
                     }
                 }
             }
@@ -1543,8 +1720,9 @@ sl2i_bvh_nearest_group(const sl2i_bvh *b, const sl2i_bvh_view *v, int st, int K,
         }
         uint32_t cm[2] = {0, 0};
         double cmin[2] = {INFINITY, INFINITY};
+        int np = wide ? make_packs(mask, q, qs, st, pk) : 0;
         for (int c = 0; c < 2; c++) {
-            group_bound(b, v, first + c, st, q, qs, mask, maxthr, dc[c]);
+            group_bound(b, v, first + c, st, q, qs, mask, pk, np, maxthr, dc[c]);
             for (uint32_t mm = mask; mm; mm &= mm - 1) {
                 int k = __builtin_ctz(mm);
                 if (dc[c][k] <= thr[k]) {
