@@ -36,6 +36,18 @@ static pthread_mutex_t gifti_lock = PTHREAD_MUTEX_INITIALIZER;
 /* base64+zlib can expand a file by about 1000:1 (deflate's limit is 1032:1). */
 #define MAX_EXPANSION 1100
 
+/* FreeSurfer (mris_convert) writes per-vertex data as n x 1 arrays, whose
+ * trailing dimension of 1 libgiftiio reports on stderr ("** num_dim
+ * violation"), whatever its verbosity, though it reads them. The copy it
+ * reads says Dimensionality 1 instead (the same values, in the same
+ * order): the offsets of the digits to rewrite, and the digits. */
+#define GIFTI_PATCH_MAX 64
+typedef struct gifti_patch {
+    int n;
+    size_t at[GIFTI_PATCH_MAX];
+    char digit[GIFTI_PATCH_MAX];
+} gifti_patch;
+
 /* Structure first, with expat (which libgiftiio uses too): well-formed XML,
  * a GIFTI root, DataArray elements directly under it, each with at most one
  * Data element, as many as NumberOfDataArrays says. Broken files get a clear
@@ -66,6 +78,7 @@ typedef struct xml_check {
     uint64_t zout;      /* inflated bytes */
     bool z_end, z_bad;
     size_t file_size;
+    gifti_patch *patch; /* where libgiftiio must be given a smaller Dimensionality */
 } xml_check;
 
 static int
@@ -272,6 +285,63 @@ one_of(const char *v, const char *const *set)
     return false;
 }
 
+/* Record, for the DataArray start tag being parsed, where the last digit
+ * of its Dimensionality value is in the input (found in the tag's own
+ * bytes; a value written with character references is left alone). */
+static bool
+xml_space(char ch)
+{
+    return ch == ' ' || ch == '\t' || ch == '\r' || ch == '\n';
+}
+
+static void
+patch_dims(xml_check *c, char digit)
+{
+    gifti_patch *pt = c->patch;
+    int off = 0, size = 0, len = XML_GetCurrentByteCount(c->p);
+    const char *buf = pt && pt->n < GIFTI_PATCH_MAX ? XML_GetInputContext(c->p, &off, &size) : NULL;
+    if (!buf || len <= 0 || off < 0 || off + len > size) {
+        return;
+    }
+    const char *tag = buf + off;
+    static const char key[] = "Dimensionality";
+    const int kl = (int)sizeof key - 1;
+    char inq = 0; /* inside another attribute's value, quoted thus */
+    for (int i = 1; i + kl < len; i++) {
+        if (inq || tag[i] == '"' || tag[i] == '\'') {
+            inq = !inq ? tag[i] : (tag[i] == inq ? 0 : inq);
+            continue;
+        }
+        if (memcmp(tag + i, key, (size_t)kl) != 0 || !xml_space(tag[i - 1])) {
+            continue;
+        }
+        int j = i + kl;
+        while (j < len && xml_space(tag[j])) {
+            j++;
+        }
+        if (j >= len || tag[j] != '=') {
+            return;
+        }
+        for (j++; j < len && xml_space(tag[j]); j++) {
+        }
+        if (j >= len || (tag[j] != '"' && tag[j] != '\'')) {
+            return;
+        }
+        int e = j + 1;
+        for (; e < len && tag[e] != tag[j]; e++) {
+            if (!xml_space(tag[e]) && (tag[e] < '0' || tag[e] > '9')) {
+                return; /* a character reference: left alone */
+            }
+        }
+        if (e >= len || tag[e - 1] < '0' || tag[e - 1] > '9') {
+            return;
+        }
+        pt->at[pt->n] = (size_t)XML_GetCurrentByteIndex(c->p) + (size_t)(e - 1);
+        pt->digit[pt->n++] = digit;
+        return;
+    }
+}
+
 /* The DataArray attributes libgiftiio needs to lay out the data, checked
  * here so that a file it would complain about on stderr (and then half
  * read) gets one message with the line instead. NULL if they are fine,
@@ -312,6 +382,18 @@ da_attrs_problem(xml_check *c, const XML_Char **attr)
         }
     }
     c->want = prod;
+    long keep = nd;
+    while (keep > 1) {
+        char name[8];
+        snprintf(name, sizeof name, "Dim%ld", keep - 1);
+        if (strtol(attr_get(attr, name), NULL, 10) != 1) {
+            break;
+        }
+        keep--;
+    }
+    if (keep < nd) {
+        patch_dims(c, (char)('0' + keep));
+    }
     c->nbyper = type_size(attr_get(attr, "DataType"));
     const char *const *sets[3] = {enc, endian, order};
     const char *names[3] = {"Encoding", "Endian", "ArrayIndexingOrder"};
@@ -417,11 +499,12 @@ xml_end(void *ud, const XML_Char *el)
 }
 
 static sl2_status
-check_xml(const char *data, size_t size, const char *name, sl2_error *err)
+check_xml(const char *data, size_t size, const char *name, gifti_patch *patch, sl2_error *err)
 {
     char where[SL2_ERROR_WHERE_LEN];
     xml_check c;
     memset(&c, 0, sizeof c);
+    c.patch = patch;
     c.declared = -1;
     c.external = -1;
     c.file_size = size;
@@ -473,8 +556,11 @@ check_xml(const char *data, size_t size, const char *name, sl2_error *err)
     return SL2_OK;
 }
 
+/* The temporary file libgiftiio reads: data, with patch's digits (NULL:
+ * none) in place. */
 static sl2_status
-write_temp(const char *data, size_t size, char *path, size_t pathsize, sl2_error *err)
+write_temp(const char *data, size_t size, const gifti_patch *patch, char *path, size_t pathsize,
+           sl2_error *err)
 {
     const char *dir = getenv("TMPDIR");
     if (!dir || !*dir) {
@@ -493,8 +579,24 @@ write_temp(const char *data, size_t size, char *path, size_t pathsize, sl2_error
         return st;
     }
     size_t done = 0;
+    int np = 0;
     while (done < size) {
-        ssize_t w = write(fd, data + done, size - done);
+        /* up to the next patched digit, then the digit (offsets in
+         * document order) */
+        const char *src = data + done;
+        size_t len = size - done;
+        while (patch && np < patch->n && patch->at[np] < done) {
+            np++; /* never: the offsets increase */
+        }
+        if (patch && np < patch->n && patch->at[np] < size) {
+            if (patch->at[np] == done) {
+                src = &patch->digit[np];
+                len = 1;
+            } else {
+                len = patch->at[np] - done;
+            }
+        }
+        ssize_t w = write(fd, src, len);
         if (w < 0 && errno == EINTR) {
             continue;
         }
@@ -509,6 +611,7 @@ write_temp(const char *data, size_t size, char *path, size_t pathsize, sl2_error
             }
             return st;
         }
+        np += src != data + done;
         done += (size_t)w;
     }
     if (close(fd) != 0) {
@@ -730,8 +833,9 @@ gifti_open(const char *data, size_t size, const char *name, size_t max_vertices,
                        "%s: the GIfTI file keeps its data in external files "
                        "(ExternalFileBinary), which specl2 does not read; embed the data", name);
     }
-    if ((st = check_xml(data, size, name, err)) != SL2_OK ||
-        (st = write_temp(data, size, path, pathsize, err)) != SL2_OK) {
+    gifti_patch patch = {0};
+    if ((st = check_xml(data, size, name, &patch, err)) != SL2_OK ||
+        (st = write_temp(data, size, &patch, path, pathsize, err)) != SL2_OK) {
         path[0] = '\0';
         return st;
     }
@@ -950,7 +1054,7 @@ static sl2_status
 write_checked(gifti_image *g, const char *path, sl2_error *err)
 {
     char tpath[4096];
-    sl2_status st = write_temp("", 0, tpath, sizeof tpath, err);
+    sl2_status st = write_temp("", 0, NULL, tpath, sizeof tpath, err);
     if (st != SL2_OK) {
         return st;
     }

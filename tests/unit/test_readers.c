@@ -1121,6 +1121,50 @@ main(void)
         tap_ok(st == SL2_ELIMIT && v == NULL, "20 values with max_values = 3: limit_exceeded from the header");
         tap_str(err.message, "big.shape.gii: data array 0 holds 20 values, more than the limit of 18 (three per "
                 "allowed vertex or face)", "  its message");
+        /* FreeSurfer's mris_convert writes n x 1 arrays, which libgiftiio reads
+         * but reports on stderr ("** num_dim violation") at any verbosity: the
+         * copy it reads says Dimensionality 1, so nothing is printed (stderr
+         * captured), and the values are the same */
+        {
+            static const char *const dims[] = {
+                "Dimensionality=\"2\" Dim0=\"4\" Dim1=\"1\"",
+                "Dimensionality = '3' Dim0=\"4\" Dim1=\"1\" Dim2=\"1\"",
+                "Dim0=\"1\" Dim1=\"4\" Dimensionality=\"02\"",
+                "Dimensionality=\"3\" Dim0=\"2\" Dim1=\"2\" Dim2=\"1\"",
+            };
+            for (int f = 0; f < 4; f++) {
+                char doc[1024];
+                int len = snprintf(doc, sizeof doc,
+                                   "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<GIFTI Version=\"1.0\" "
+                                   "NumberOfDataArrays=\"1\">\n<DataArray Intent=\"NIFTI_INTENT_SHAPE\" "
+                                   "DataType=\"NIFTI_TYPE_FLOAT32\" ArrayIndexingOrder=\"RowMajorOrder\" %s "
+                                   "Encoding=\"ASCII\" Endian=\"LittleEndian\" ExternalFileName=\"\" "
+                                   "ExternalFileOffset=\"\">\n<Data>0.5 -1 2 8</Data>\n</DataArray>\n</GIFTI>\n",
+                                   dims[f]);
+                fflush(stderr);
+                int saved = dup(2);
+                FILE *cap = fopen(tmp("stderr.txt"), "w+");
+                dup2(fileno(cap), 2);
+                sl2_error_clear(&err);
+                st = sl2_vertex_data_read_buffer(doc, (size_t)len, "fs.shape.gii", 0, &v, &n, &err);
+                fflush(stderr);
+                dup2(saved, 2);
+                close(saved);
+                fseek(cap, 0, SEEK_END);
+                long said = ftell(cap);
+                fclose(cap);
+                if (f < 3) {
+                    tap_ok(st == SL2_OK && n == 4 && v[0] == 0.5 && v[1] == -1 && v[2] == 2 && v[3] == 8,
+                           "%s: the 4 values (%s)", dims[f], err.message);
+                } else {
+                    tap_ok(st == SL2_EFORMAT && strstr(err.message, "no data array of one value per vertex"),
+                           "%s: a 2 x 2 array, refused (%s)", dims[f], err.message);
+                }
+                tap_ok(said == 0, "  and libgiftiio printed nothing (%ld bytes on stderr)", said);
+                free(v);
+                v = NULL;
+            }
+        }
         sl2_error_clear(&err);
         st = sl2_vertex_data_read_buffer("0.5\n1.5\n", 8, "v.txt", 0, &v, &n, &err);
         tap_ok(st == SL2_EFORMAT && v == NULL, "a text file: bad_format");
