@@ -50,13 +50,37 @@ usage(FILE *f)
             "  --listen ADDR:PORT address to listen on (default 127.0.0.1:8080; port 0 = any free)\n"
             "  --config FILE      settings file (see etc/specl2d.conf)\n"
             "  --port-file FILE   write the port listened on to FILE once listening\n"
-            "  -h, --help         print this help\n"
+            "  -h, --help         print this help (specl2d token --help: the token commands)\n"
             "  --version          print the version\n");
+}
+
+static void
+token_help(void)
+{
+    printf("usage: " TOKEN_USAGE
+           "\n"
+           "  create   make a token, print it once (the database keeps only its SHA-256 hash)\n"
+           "           and store it; once any token exists, uploads, deletes and jobs need\n"
+           "           'Authorization: Bearer TOKEN', and reads too with auth_reads = yes\n"
+           "  --scope  read: the reads; write: reads, uploads, deletes and jobs; admin: all\n"
+           "           of that (scopes are ordered admin > write > read; no request needs\n"
+           "           more than write today)\n"
+           "  list     every token's ID, scope and creation time (never the token)\n"
+           "  revoke   delete a token, named by its ID (the 16 hex digits after sl2_ in the\n"
+           "           token) or by the token itself; a running daemon refuses it at once,\n"
+           "           and with no token left the daemon is open again\n"
+           "  --db     the daemon's database (create makes it if it does not exist)\n");
 }
 
 static int
 cmd_token(int argc, char **argv)
 {
+    for (int i = 2; i < argc; i++) {
+        if (strcmp(argv[i], "-h") == 0 || strcmp(argv[i], "--help") == 0) {
+            token_help();
+            return 0;
+        }
+    }
     const char *sub = argc >= 3 ? argv[2] : "";
     bool create = strcmp(sub, "create") == 0, list = strcmp(sub, "list") == 0,
          revoke = strcmp(sub, "revoke") == 0;

@@ -119,4 +119,11 @@ is "$STATUS" 200 "no tokens left: open again (auth_reads or not)"
 "$SPECL2D" token list --db "$T/nonexistent.db" 2>/dev/null
 is "$?" 2 "token list of a missing database: exit 2 (not created)"
 check "... and not created" test ! -e "$T/nonexistent.db"
+"$SPECL2D" token --help >"$T/help" 2>"$T/err"
+is "$?" 0 "token --help: exit 0"
+check "... the help on stdout names every subcommand and the scopes" \
+    bash -c "grep -q '^  create ' '$T/help' && grep -q '^  list ' '$T/help' && grep -q '^  revoke ' '$T/help' && grep -q 'admin > write > read' '$T/help' && test ! -s '$T/err'"
+"$SPECL2D" token create --db "$T/help.db" --scope write -h >/dev/null 2>&1
+is "$?" 0 "token create ... -h: the same help, exit 0"
+check "... and no database made for it" test ! -e "$T/help.db"
 done_testing
