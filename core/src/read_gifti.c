@@ -285,15 +285,16 @@ one_of(const char *v, const char *const *set)
     return false;
 }
 
-/* Record, for the DataArray start tag being parsed, where the last digit
- * of its Dimensionality value is in the input (found in the tag's own
- * bytes; a value written with character references is left alone). */
 static bool
 xml_space(char ch)
 {
     return ch == ' ' || ch == '\t' || ch == '\r' || ch == '\n';
 }
 
+/* Record, for the DataArray start tag being parsed, where the last digit
+ * of its Dimensionality value is in the input, to be replaced by digit
+ * (found in the tag's own bytes, outside the other attributes' values; a
+ * value written with a character reference is left alone). */
 static void
 patch_dims(xml_check *c, char digit)
 {

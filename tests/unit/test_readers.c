@@ -1129,7 +1129,7 @@ main(void)
             static const char *const dims[] = {
                 "Dimensionality=\"2\" Dim0=\"4\" Dim1=\"1\"",
                 "Dimensionality = '3' Dim0=\"4\" Dim1=\"1\" Dim2=\"1\"",
-                "Dim0=\"1\" Dim1=\"4\" Dimensionality=\"02\"",
+                "Dim0=\"4\" Dim1=\"1\" Dimensionality=\"02\"",
                 "Dimensionality=\"3\" Dim0=\"2\" Dim1=\"2\" Dim2=\"1\"",
             };
             for (int f = 0; f < 4; f++) {
