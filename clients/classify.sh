@@ -21,6 +21,8 @@
 # scatter plot, a colour per class), confusion.csv (rows true class, columns
 # predicted), evaluation.json; prints accuracy (1-nearest-neighbour
 # leave-one-out), nearest-neighbor, first-tier, second-tier and mAP.
+# Progress: a status line on a terminal; otherwise (a batch log) a line per 10%
+# of the job and at least one a minute (CLASSIFY_PROGRESS_S seconds).
 # Needs bash, curl and jq. Exit status: 0 ok, 2 bad input, 1 server or job failure.
 set -u
 set -o pipefail
@@ -32,6 +34,7 @@ N0=4
 OUT=./classify-out
 DIMS=2
 POLL=1
+PROGRESS_S=${CLASSIFY_PROGRESS_S:-60} # not on a terminal: a progress line at least this often
 OFFLINE=0
 SPECL2=${SPECL2:-specl2}
 INPUT=""
@@ -280,6 +283,7 @@ else
     }
     trap cancel_job INT TERM
     T2=$(date +%s)
+    last_line=$T2
     while :; do
         code=$(api GET "/v1/jobs/$JOB")
         [ "$code" = 200 ] || api_fail "status of job $JOB" "$code"
@@ -295,9 +299,15 @@ else
         [ "$total" -gt 0 ] && pct=$((100 * done / total))
         line="classify.sh: job $JOB $st: $done/$total pairs ($pct%), $(fmt_s $(( $(date +%s) - T2 ))) elapsed, $lefts left"
         if [ $TTY = 1 ]; then status_line "$line"; else
-            # not a terminal: one line per 10% step
+            # not a terminal (a batch log): a line per 10% step, and at least one
+            # a minute (PROGRESS_S) while a step takes longer
             step=$((pct / 10))
-            if [ "${last_step:-x}" != "$step" ]; then echo "$line" >&2; last_step=$step; fi
+            now=$(date +%s)
+            if [ "${last_step:-x}" != "$step" ] || [ $((now - last_line)) -ge "$PROGRESS_S" ]; then
+                echo "$line" >&2
+                last_step=$step
+                last_line=$now
+            fi
         fi
         sleep "$POLL"
     done

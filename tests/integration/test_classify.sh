@@ -218,5 +218,70 @@ check "the stored label is the folder's again" \
     bash -c "curl -s '$URL/v1/shapes/$E1' | jq -e '.label != \"wrong\"'"
 check "the evaluation is the first run's (accuracy 1)" grep -qx 'accuracy: 1' "$T/re.stdout"
 
+# in a batch log (stderr not a terminal), a progress line per 10% step and at least
+# one every CLASSIFY_PROGRESS_S seconds: under a clock that moves 100 s per reading,
+# every poll that finds the job running prints one (a new n: the pairs are computed)
+mkdir -p "$T/clock"
+cat >"$T/clock/date" <<'EOS'
+#!/bin/sh
+if [ "$1" = +%s ]; then
+    n=$(cat "$CLOCK_FILE" 2>/dev/null || echo 0); n=$((n + 1)); echo "$n" >"$CLOCK_FILE"
+    echo $((1700000000 + 100 * n))
+else
+    exec /bin/date "$@"
+fi
+EOS
+chmod +x "$T/clock/date"
+# a job long enough for many polls: the 9 shapes from a sphere of 642 vertices
+# (the 320-face one split once)
+python3 - "$ICO" "$T/big" <<'EOP' || bail "cannot make the 642-vertex shapes"
+import math, os, sys
+w = open(sys.argv[1]).read().split()
+nv, nf = int(w[1]), int(w[2])
+V = [[float(x) for x in w[4 + 3 * i:7 + 3 * i]] for i in range(nv)]
+o = 4 + 3 * nv
+F = [[int(x) for x in w[o + 4 * i + 1:o + 4 * i + 4]] for i in range(nf)]
+for _ in range(1):
+    mid, G = {}, []
+    def m(a, b):
+        k = (min(a, b), max(a, b))
+        if k not in mid:
+            p = [(V[a][j] + V[b][j]) / 2 for j in range(3)]
+            r = math.sqrt(sum(x * x for x in p))
+            V.append([x / r for x in p])
+            mid[k] = len(V) - 1
+        return mid[k]
+    for a, b, c in F:
+        ab, bc, ca = m(a, b), m(b, c), m(c, a)
+        G += [[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]
+    F = G
+for label, name, ax, ay, az, t in [("egg", "e1", 1, 1.4, 2.0, 0), ("egg", "e2", 1, 1.42, 2.0, 0.7),
+                                   ("egg", "e3", 1.02, 1.4, 2.03, 2.1), ("cigar", "c1", 1, 1.3, 4.0, 0),
+                                   ("cigar", "c2", 1, 1.32, 4.1, 1.3), ("cigar", "c3", 1.01, 1.3, 3.95, -0.4),
+                                   ("lens", "l1", 1, 2.5, 3.5, 0), ("lens", "l2", 1, 2.55, 3.5, 0.9),
+                                   ("lens", "l3", 1.02, 2.5, 3.55, 2.6)]:
+    d = os.path.join(sys.argv[2], label)
+    os.makedirs(d, exist_ok=True)
+    with open(os.path.join(d, name + ".off"), "w") as f:
+        f.write("OFF\n%d %d 0\n" % (len(V), len(F)))
+        for x, y, z in V:
+            x, y, z = x * ax, y * ay, z * az
+            f.write("%.12g %.12g %.12g\n" % (math.cos(t) * x - math.sin(t) * y, math.sin(t) * x + math.cos(t) * y, z))
+        for a, b, c in F:
+            f.write("3 %d %d %d\n" % (a, b, c))
+EOP
+jobs_get() { curl -s "$URL/metrics" | awk '/^specl2d_requests_total\{route="\/v1\/jobs\/\*",method="GET",status="200"\}/ { s += $2 } END { print s + 0 }'; }
+before=$(jobs_get)
+CLOCK_FILE=$T/clock/n PATH="$T/clock:$PATH" bash "$CLASSIFY" --server "$URL" -n 12 --n0 3 --poll 0 \
+    --out "$T/out_clock" "$T/big" >/dev/null 2>"$T/clock.stderr"
+ok $? "classify.sh under the fast clock exits 0"
+polls=$(( $(jobs_get) - before ))
+lines=$(grep -c ' running: ' "$T/clock.stderr")
+ok $([ "$lines" -eq $((polls - 1)) ] && echo 0 || echo 1) \
+    "a progress line for every poll of the running job ($lines lines, $polls polls, the last one done)"
+# more lines than 10% steps, so the minute rule (not the step rule) printed them
+steps=$(grep ' running: ' "$T/clock.stderr" | sed 's/.*pairs (\([0-9]*\)%).*/\1/' | awk '{ print int($1 / 10) }' | sort -u | wc -l)
+ok $([ "$lines" -gt "$steps" ] && echo 0 || echo 1) "... more of them ($lines) than the 10% steps they fall in ($steps)"
+
 echo "1..$n"
 [ "$failed" -eq 0 ]
