@@ -60,9 +60,10 @@ token_help(void)
     printf("usage: " TOKEN_USAGE
            "\n"
            "  create   make a token, print it once (the database keeps only its SHA-256 hash)\n"
-           "           and store it; once any token exists, uploads, deletes and jobs need\n"
-           "           'Authorization: Bearer TOKEN', and reads too with auth_reads = yes\n"
-           "  --scope  read: the reads; write: reads, uploads, deletes and jobs; admin: all\n"
+           "           and store it; once any token exists, uploads, renames and relabels\n"
+           "           (PATCH), deletes and jobs need 'Authorization: Bearer TOKEN', and\n"
+           "           reads too with auth_reads = yes\n"
+           "  --scope  read: the reads; write: reads and all of the above; admin: all\n"
            "           of that (scopes are ordered admin > write > read; no request needs\n"
            "           more than write today)\n"
            "  list     every token's ID, scope and creation time (never the token)\n"
@@ -76,7 +77,9 @@ static int
 cmd_token(int argc, char **argv)
 {
     for (int i = 2; i < argc; i++) {
-        if (strcmp(argv[i], "-h") == 0 || strcmp(argv[i], "--help") == 0) {
+        if (strcmp(argv[i], "--db") == 0 || strcmp(argv[i], "--scope") == 0) {
+            i++; /* its value, whatever it reads (--db -h is a file named -h) */
+        } else if (strcmp(argv[i], "-h") == 0 || strcmp(argv[i], "--help") == 0) {
             token_help();
             return 0;
         }

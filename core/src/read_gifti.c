@@ -41,12 +41,19 @@ static pthread_mutex_t gifti_lock = PTHREAD_MUTEX_INITIALIZER;
  * violation"), whatever its verbosity, though it reads them. The copy it
  * reads says Dimensionality 1 instead (the same values, in the same
  * order): the offsets of the digits to rewrite, and the digits. */
-#define GIFTI_PATCH_MAX 64
 typedef struct gifti_patch {
-    int n;
-    size_t at[GIFTI_PATCH_MAX];
-    char digit[GIFTI_PATCH_MAX];
+    size_t n, cap;
+    size_t *at;  /* in document order */
+    char *digit;
 } gifti_patch;
+
+static void
+patch_free(gifti_patch *pt)
+{
+    free(pt->at);
+    free(pt->digit);
+    memset(pt, 0, sizeof *pt);
+}
 
 /* Structure first, with expat (which libgiftiio uses too): well-formed XML,
  * a GIFTI root, DataArray elements directly under it, each with at most one
@@ -300,9 +307,25 @@ patch_dims(xml_check *c, char digit)
 {
     gifti_patch *pt = c->patch;
     int off = 0, size = 0, len = XML_GetCurrentByteCount(c->p);
-    const char *buf = pt && pt->n < GIFTI_PATCH_MAX ? XML_GetInputContext(c->p, &off, &size) : NULL;
+    const char *buf = pt ? XML_GetInputContext(c->p, &off, &size) : NULL;
     if (!buf || len <= 0 || off < 0 || off + len > size) {
         return;
+    }
+    if (pt->n == pt->cap) {
+        /* out of memory: this array is not patched (libgiftiio then
+         * prints its warning, and reads it all the same) */
+        size_t cap = pt->cap ? 2 * pt->cap : 16;
+        size_t *at = realloc(pt->at, cap * sizeof *at);
+        if (!at) {
+            return;
+        }
+        pt->at = at;
+        char *dg = realloc(pt->digit, cap);
+        if (!dg) {
+            return;
+        }
+        pt->digit = dg;
+        pt->cap = cap;
     }
     const char *tag = buf + off;
     static const char key[] = "Dimensionality";
@@ -321,7 +344,7 @@ patch_dims(xml_check *c, char digit)
             j++;
         }
         if (j >= len || tag[j] != '=') {
-            return;
+            continue; /* a longer name (DimensionalityNote=...) */
         }
         for (j++; j < len && xml_space(tag[j]); j++) {
         }
@@ -579,8 +602,7 @@ write_temp(const char *data, size_t size, const gifti_patch *patch, char *path, 
         }
         return st;
     }
-    size_t done = 0;
-    int np = 0;
+    size_t done = 0, np = 0;
     while (done < size) {
         /* up to the next patched digit, then the digit (offsets in
          * document order) */
@@ -658,6 +680,20 @@ get_int(const giiDataArray *da, long long i, int64_t *out)
     }
 }
 
+/* The array's dimensions without its trailing 1s (at least 1): an n x 1
+ * array is a vector and n x 3 x 1 is n x 3, whether or not the copy
+ * libgiftiio parsed was patched (see gifti_patch); the values and their
+ * order are the same. */
+static int
+eff_dims(const giiDataArray *da)
+{
+    int nd = da->num_dim;
+    while (nd > 1 && nd <= GIFTI_DARRAY_DIM_LEN && da->dims[nd - 1] == 1) {
+        nd--;
+    }
+    return nd;
+}
+
 /* Index of element (row r, column c) of an n x 3 array. */
 static long long
 at(const giiDataArray *da, long long r, int c)
@@ -674,12 +710,11 @@ intent_name(int intent)
 static sl2_status
 check_shape(const giiDataArray *da, const char *name, sl2_error *err)
 {
-    if (da->num_dim != 2 || da->dims[1] != 3 || da->dims[0] < 0 ||
-        da->nvals != 3 * (long long)da->dims[0]) {
+    int nd = eff_dims(da);
+    if (nd != 2 || da->dims[1] != 3 || da->dims[0] < 0 || da->nvals != 3 * (long long)da->dims[0]) {
         return SL2_ERR(err, SL2_EFORMAT, name,
                        "%s: the %s array must be n x 3, found %d dimensions (%d x %d)", name,
-                       intent_name(da->intent), da->num_dim, da->dims[0],
-                       da->num_dim > 1 ? da->dims[1] : 1);
+                       intent_name(da->intent), nd, da->dims[0], nd > 1 ? da->dims[1] : 1);
     }
     return SL2_OK;
 }
@@ -837,9 +872,11 @@ gifti_open(const char *data, size_t size, const char *name, size_t max_vertices,
     gifti_patch patch = {0};
     if ((st = check_xml(data, size, name, &patch, err)) != SL2_OK ||
         (st = write_temp(data, size, &patch, path, pathsize, err)) != SL2_OK) {
+        patch_free(&patch);
         path[0] = '\0';
         return st;
     }
+    patch_free(&patch);
     gifti_image *m = gifti_read_image(path, 0);
     if (!m) {
         return SL2_ERR(err, SL2_EFORMAT, name,
@@ -898,10 +935,10 @@ static bool
 is_vector(const giiDataArray *da)
 {
     if (da->intent == NIFTI_INTENT_POINTSET || da->intent == NIFTI_INTENT_TRIANGLE ||
-        da->num_dim < 1 || da->num_dim > 2 || da->dims[0] < 0) {
+        da->num_dim < 1 || eff_dims(da) > 2 || da->dims[0] < 0) {
         return false;
     }
-    return da->num_dim == 1 || da->dims[0] == 1 || da->dims[1] == 1;
+    return eff_dims(da) == 1 || da->dims[0] == 1;
 }
 
 sl2_status

@@ -126,4 +126,8 @@ check "... the help on stdout names every subcommand and the scopes" \
 "$SPECL2D" token create --db "$T/help.db" --scope write -h >/dev/null 2>&1
 is "$?" 0 "token create ... -h: the same help, exit 0"
 check "... and no database made for it" test ! -e "$T/help.db"
+(cd "$T" && "$SPECL2D" token list --db -h >/dev/null 2>"$T/err")
+is "$?" 2 "token list --db -h: -h is the database's name, not a help request"
+check "... which does not exist" grep -q -- "-h: no such database" "$T/err"
+check "the help names PATCH among the requests a write token allows" grep -q '(PATCH)' "$T/help"
 done_testing

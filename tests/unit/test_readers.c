@@ -1124,43 +1124,60 @@ main(void)
         /* FreeSurfer's mris_convert writes n x 1 arrays, which libgiftiio reads
          * but reports on stderr ("** num_dim violation") at any verbosity: the
          * copy it reads says Dimensionality 1, so nothing is printed (stderr
-         * captured), and the values are the same */
+         * captured), and the values are the same. Whether an array is read
+         * does not depend on the patch: one written with a character
+         * reference (not patched: the warning is printed) is read too. */
         {
-            static const char *const dims[] = {
-                "Dimensionality=\"2\" Dim0=\"4\" Dim1=\"1\"",
-                "Dimensionality = '3' Dim0=\"4\" Dim1=\"1\" Dim2=\"1\"",
-                "Dim0=\"4\" Dim1=\"1\" Dimensionality=\"02\"",
-                "Dimensionality=\"3\" Dim0=\"2\" Dim1=\"2\" Dim2=\"1\"",
+            static const struct {
+                const char *dims;
+                int arrays;
+                bool read, silent;
+            } fs[] = {
+                {"Dimensionality=\"2\" Dim0=\"4\" Dim1=\"1\"", 1, true, true},
+                {"Dimensionality = '3' Dim0=\"4\" Dim1=\"1\" Dim2=\"1\"", 1, true, true},
+                {"Dim0=\"4\" Dim1=\"1\" Dimensionality=\"02\"", 1, true, true},
+                {"DimensionalityNote=\"\" Dimensionality=\"2\" Dim0=\"4\" Dim1=\"1\"", 1, true, true},
+                {"Note=\"a Dimensionality='3'\" Dimensionality=\"2\" Dim0=\"4\" Dim1=\"1\"", 1, true, true},
+                {"Dimensionality=\"2\" Dim0=\"4\" Dim1=\"1\"", 70, true, true},
+                {"Dimensionality=\"&#51;\" Dim0=\"4\" Dim1=\"1\" Dim2=\"1\"", 1, true, false},
+                {"Dimensionality=\"3\" Dim0=\"2\" Dim1=\"2\" Dim2=\"1\"", 1, false, true},
             };
-            for (int f = 0; f < 4; f++) {
-                char doc[1024];
-                int len = snprintf(doc, sizeof doc,
-                                   "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<GIFTI Version=\"1.0\" "
-                                   "NumberOfDataArrays=\"1\">\n<DataArray Intent=\"NIFTI_INTENT_SHAPE\" "
-                                   "DataType=\"NIFTI_TYPE_FLOAT32\" ArrayIndexingOrder=\"RowMajorOrder\" %s "
-                                   "Encoding=\"ASCII\" Endian=\"LittleEndian\" ExternalFileName=\"\" "
-                                   "ExternalFileOffset=\"\">\n<Data>0.5 -1 2 8</Data>\n</DataArray>\n</GIFTI>\n",
-                                   dims[f]);
+            for (size_t f = 0; f < sizeof fs / sizeof fs[0]; f++) {
+                size_t cap = 512 + (size_t)fs[f].arrays * 512, len = 0;
+                char *doc = malloc(cap);
+                len += (size_t)snprintf(doc, cap, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<GIFTI Version=\"1.0\" "
+                                        "NumberOfDataArrays=\"%d\">\n", fs[f].arrays);
+                for (int k = 0; k < fs[f].arrays; k++) {
+                    len += (size_t)snprintf(doc + len, cap - len,
+                                            "<DataArray Intent=\"NIFTI_INTENT_SHAPE\" DataType=\"NIFTI_TYPE_FLOAT32\" "
+                                            "ArrayIndexingOrder=\"RowMajorOrder\" %s Encoding=\"ASCII\" "
+                                            "Endian=\"LittleEndian\" ExternalFileName=\"\" ExternalFileOffset=\"\">\n"
+                                            "<Data>0.5 -1 2 8</Data>\n</DataArray>\n", fs[f].dims);
+                }
+                len += (size_t)snprintf(doc + len, cap - len, "</GIFTI>\n");
                 fflush(stderr);
                 int saved = dup(2);
-                FILE *cap = fopen(tmp("stderr.txt"), "w+");
-                dup2(fileno(cap), 2);
+                FILE *capf = fopen(tmp("stderr.txt"), "w+");
+                dup2(fileno(capf), 2);
                 sl2_error_clear(&err);
-                st = sl2_vertex_data_read_buffer(doc, (size_t)len, "fs.shape.gii", 0, &v, &n, &err);
+                st = sl2_vertex_data_read_buffer(doc, len, "fs.shape.gii", 0, &v, &n, &err);
                 fflush(stderr);
                 dup2(saved, 2);
                 close(saved);
-                fseek(cap, 0, SEEK_END);
-                long said = ftell(cap);
-                fclose(cap);
-                if (f < 3) {
+                fseek(capf, 0, SEEK_END);
+                long said = ftell(capf);
+                fclose(capf);
+                free(doc);
+                if (fs[f].read) {
                     tap_ok(st == SL2_OK && n == 4 && v[0] == 0.5 && v[1] == -1 && v[2] == 2 && v[3] == 8,
-                           "%s: the 4 values (%s)", dims[f], err.message);
+                           "%s (%d arrays): the 4 values (%s)", fs[f].dims, fs[f].arrays, err.message);
                 } else {
                     tap_ok(st == SL2_EFORMAT && strstr(err.message, "no data array of one value per vertex"),
-                           "%s: a 2 x 2 array, refused (%s)", dims[f], err.message);
+                           "%s: a 2 x 2 array, refused (%s)", fs[f].dims, err.message);
                 }
-                tap_ok(said == 0, "  and libgiftiio printed nothing (%ld bytes on stderr)", said);
+                if (fs[f].silent) {
+                    tap_ok(said == 0, "  and libgiftiio printed nothing (%ld bytes on stderr)", said);
+                }
                 free(v);
                 v = NULL;
             }
