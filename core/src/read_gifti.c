@@ -522,6 +522,26 @@ xml_end(void *ud, const XML_Char *el)
     c->depth--;
 }
 
+/* An entity declared in the file's DTD: GIfTI files have none (their
+ * DOCTYPE names an external DTD, which expat does not read), and an
+ * element built from one escapes the checks above (libgiftiio then finds
+ * no data arrays and says so on stderr) */
+static void XMLCALL
+xml_entity(void *ud, const XML_Char *entity, int parameter, const XML_Char *value, int value_length,
+           const XML_Char *base, const XML_Char *system_id, const XML_Char *public_id,
+           const XML_Char *notation)
+{
+    (void)parameter, (void)value, (void)value_length, (void)base, (void)system_id, (void)public_id,
+        (void)notation;
+    xml_check *c = ud;
+    if (!c->problem) {
+        snprintf(c->msg, sizeof c->msg, "it declares an XML entity (%.40s), which GIfTI files do not use",
+                 entity);
+        c->problem = c->msg;
+        c->line = (size_t)XML_GetCurrentLineNumber(c->p);
+    }
+}
+
 static sl2_status
 check_xml(const char *data, size_t size, const char *name, gifti_patch *patch, sl2_error *err)
 {
@@ -539,6 +559,7 @@ check_xml(const char *data, size_t size, const char *name, gifti_patch *patch, s
     XML_SetUserData(c.p, &c);
     XML_SetElementHandler(c.p, xml_start, xml_end);
     XML_SetCharacterDataHandler(c.p, xml_text);
+    XML_SetEntityDeclHandler(c.p, xml_entity);
     sl2_status st = SL2_OK;
     size_t off = 0;
     do {
