@@ -35,10 +35,10 @@ info:
     `/v1/shapes%2FID` is 404); other escapes are decoded.
 
     Authentication: once a token exists (`specl2d token create --db FILE
-    --scope read|write|admin`), uploads, renames and relabels (PATCH), deletes and jobs need
-    `Authorization: Bearer TOKEN` with scope write or admin; reads stay open
-    unless `auth_reads = yes` (then read, write or admin). /v1/health is
-    always open. The token is checked when the headers are in, before the
+    --scope read|write|admin`), uploads, renames and relabels (PATCH),
+    deletes and jobs need `Authorization: Bearer TOKEN` with scope write or
+    admin; reads stay open unless `auth_reads = yes` (then read, write or
+    admin). /v1/health is always open. The token is checked when the headers are in, before the
     body is read: a request without one gets 401/403 (not `100 Continue`)
     and need not send its body.
   license:
