@@ -834,13 +834,15 @@ remote_distance(client *c, int argc, char **argv, const ropts *o)
     }
     json_t *signs = json_object_get(j, "signs");
     int n = (int)json_integer_value(json_object_get(j, "n"));
+    /* the cutoff as the user wrote it (0.1, not 0.10000000000000001) */
+    int prec = 1;
+    char cbuf[32] = "";
     if (json_is_true(json_object_get(j, "above_cutoff"))) {
-        /* the cutoff as the user wrote it (0.1, not 0.10000000000000001) */
-        int prec = 1;
-        char cbuf[32];
         do {
             snprintf(cbuf, sizeof cbuf, "%.*g", prec, o->cutoff);
         } while (strtod(cbuf, NULL) != o->cutoff && ++prec <= 17);
+    }
+    if (cbuf[0] && json_is_null(signs)) {
         printf("d_%d(%s, %s) > %s: certified lower bound %.17g (the search stopped at --cutoff)\n", n,
                a, b, cbuf, jnum(j, "distance"));
         printf("search: %.3f s on the server\n", jnum(json_object_get(j, "timings"), "total_s"));
@@ -848,6 +850,9 @@ remote_distance(client *c, int argc, char **argv, const ropts *o)
         return 0;
     }
     printf("d_%d(%s, %s) = %.17g\n", n, a, b, jnum(j, "distance"));
+    if (cbuf[0]) {
+        printf("above --cutoff %s (the server's cached exact value)\n", cbuf);
+    }
     printf("ab = %.17g  ba = %.17g\n", jnum(j, "ab"), jnum(j, "ba"));
     printf("signs of %s (eigenfunctions 1..%d): ", b, n);
     for (size_t i = 0; i < json_array_size(signs); i++) {

@@ -86,7 +86,7 @@ static const char usage_2[] =
     "                 [--no-prune] [--json]\n"
     "  remote job (--shapes ID,ID,...|@FILE | --label L) [-n 20] [--n0 4 | --exhaustive]\n"
     "             [-o MATRIX.csv] [--mds mds.csv [--dims 2]] [--json] [--poll S] [--no-wait]\n"
-    "  remote job --status ID [-o MATRIX.csv] [--mds mds.csv] | remote job --cancel ID\n"
+    "  remote job --status ID [-o MATRIX.csv] [--mds mds.csv] [--json] | remote job --cancel ID\n"
     "      client of the specl2d daemon (ids: 64 hex digits from upload); every remote\n"
     "      command takes --server URL (default $SPECL2_SERVER, else http://127.0.0.1:8080)\n"
     "      and --token T (default $SPECL2_TOKEN); exit 2 when the server refuses (4xx),\n"

@@ -174,7 +174,7 @@ components:
         n: {type: integer, minimum: 1, maximum: 64, default: 20, description: 'embedding dimension, 1 <= n <= min(k_max, max_n) and the eigenpairs both shapes hold; method exhaustive needs n <= 16'}
         n0: {type: integer, minimum: 1, maximum: 16, default: 4, description: 'FBS band width, 1 <= n0 <= min(n, 16); with method exhaustive it is checked, then ignored (the band is all n)'}
         method: {type: string, enum: [fbs, exhaustive], default: fbs, description: 'exhaustive tries all 2^n sign vectors: n <= 16'}
-        cutoff: {type: number, nullable: true, default: null, minimum: 0, description: 'a distance, so >= 0 (a negative one is 400 bad_parameter); decide against this value: a result <= cutoff is the same answer as without it; one proven above it ends the search early and answers `above_cutoff: true` with `distance` a certified lower bound (> cutoff) and `signs`, `ab`, `ba` null; such a bound is never cached. A cached value is answered as it is.'}
+        cutoff: {type: number, nullable: true, default: null, minimum: 0, description: 'a distance, so >= 0 (a negative one is 400 bad_parameter); decide against this value: a result <= cutoff is the same answer as without it; one proven above it ends the search early and answers `above_cutoff: true` with `distance` a certified lower bound (> cutoff) and `signs`, `ab`, `ba` null; such a bound is never cached. A cached value is answered exact, with its signs, `ab` and `ba`, and `above_cutoff: true` when it exceeds the cutoff.'}
     Distance:
       type: object
       required: [a, b, n, n0, method, distance, signs, ab, ba, cached, timings]
@@ -190,7 +190,7 @@ components:
         ba: {type: number, nullable: true}
         cached: {type: boolean}
         cutoff: {type: number, description: 'the request''s cutoff (only when one was given)'}
-        above_cutoff: {type: boolean, description: 'only when a cutoff was given: true when the search stopped there (distance is then a lower bound)'}
+        above_cutoff: {type: boolean, description: 'only when a cutoff was given: true when the result exceeds it: the search stopped there (distance is then a lower bound, signs/ab/ba null), or a cached exact value is above it'}
         sign_vectors: {type: integer}
         timings:
           type: object

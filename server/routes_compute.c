@@ -442,8 +442,10 @@ distance_json(const params *p, const dist_out *o)
                           o->load_s, "build_s", o->res.build_s, "search_s", o->res.search_s,
                           "total_s", o->total_s);
     if (j && p->cutoff < INFINITY) {
+        /* a cached value is exact: above the cutoff it says so too (with
+         * its signs, ab and ba, which are known) */
         json_object_set_new(j, "cutoff", json_real(p->cutoff));
-        json_object_set_new(j, "above_cutoff", json_boolean(above));
+        json_object_set_new(j, "above_cutoff", json_boolean(above || o->res.distance > p->cutoff));
     }
     return j;
 }

@@ -112,7 +112,7 @@ dist "$A" "$B" 99999999999999999999 '"n0":'
 expect_error 400 bad_json "a big integer in a body that is not JSON: bad_json"
 check "... at the place of the first error" grep -q "too big integer" <<<"$(jbody .error.message)"
 dist "$C" "$D" 8 "\"cutoff\":$HALF"
-check "cutoff below a cached value: the exact cached value" jq -e --slurpfile f "$T/cd.json" '.distance == $f[0].distance and .above_cutoff == false and .cached == true' "$T/body"
+check "cutoff below a cached value: the exact cached value, above_cutoff true, with its signs" jq -e --slurpfile f "$T/cd.json" '.distance == $f[0].distance and .above_cutoff == true and .cached == true and .signs == $f[0].signs and .ab == $f[0].ab' "$T/body"
 
 # a shape still computing: 409 with Retry-After
 BIG=$(data analytic/icosphere_20480faces.off)

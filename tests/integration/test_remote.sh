@@ -132,6 +132,10 @@ is "$RC" 0 "--cutoff: exit 0"
 check "--cutoff below the value: prints > cutoff and a certified lower bound" grep -q '^d_5(.*) > 1e-06: certified lower bound' "$T/out"
 run distance "$BOB" "$KNIGHT" -n 5 --cutoff 0.000001 --json --server "$S"
 check "--cutoff --json: the server's above_cutoff record" jq -e '.above_cutoff == true and .signs == null and .distance > .cutoff' "$T/out"
+# a cached value (n = 6 above) under a cutoff below it: exact, and said to be above it
+run distance "$BOB" "$KNIGHT" -n 6 --exhaustive --cutoff 0.000001 --server "$S"
+check "--cutoff below a cached value: the exact value, then 'above --cutoff'" \
+    bash -c "grep -q '^d_6(.*) = ' '$T/out' && grep -q '^above --cutoff 1e-06 (the server.s cached exact value)' '$T/out' && grep -q '^signs of ' '$T/out'"
 run distance "$BOB" "$KNIGHT" -n 5 --cutoff nan --server "$S"
 is "$RC" 2 "--cutoff nan: exit 2"
 
