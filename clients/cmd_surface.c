@@ -1187,7 +1187,8 @@ cmd_export(int argc, char **argv)
         } else if (!read_map_csv(arg, &mc)) {
             rc = EXIT_BAD_INPUT;
         } else {
-            if (sl2_mesh_read(src_path, &mo, &src, &err) != SL2_OK) {
+            /* a mesh file or a spectrum file (its mesh), as MESH may be */
+            if (read_surface_eig(src_path, &mo, &src, NULL, &err) != SL2_OK) {
                 rc = fail(src_path, &err);
             } else {
                 size_t ns = sl2_mesh_vertex_count(src);

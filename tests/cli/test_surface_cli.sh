@@ -140,6 +140,11 @@ for spec in curvature positions eigenfunction:3 "scalar:$T/d.txt"; do
 done
 "$SPECL2" export "$T/bob_perm.off" --color "map:$T/m.csv" --source "$BOB" -o "$T/o.ply"; rc=$?
 ok $rc "export --color map:MAP.csv --source SRC"
+cp "$T/o.ply" "$T/o_mesh.ply"
+"$SPECL2" eigen "$BOB" -k 3 -o "$T/bob_src.sl2" >/dev/null
+"$SPECL2" export "$T/bob_perm.off" --color "map:$T/m.csv" --source "$T/bob_src.sl2" -o "$T/o.ply"; rc=$?
+ok $([ $rc = 0 ] && cmp -s "$T/o.ply" "$T/o_mesh.ply" && echo 0 || echo 1) \
+    "export --source a spectrum file: the same PLY as with its mesh file"
 (S=$(realpath "$SPECL2"); cd "$T" && "$S" export "$ICO" --color curvature -o - >"$T/stdout.ply"); rc=$?
 "$SPECL2" export "$ICO" --color curvature -o "$T/o.ply"
 ok $([ $rc = 0 ] && cmp -s "$T/stdout.ply" "$T/o.ply" && [ ! -e "$T/-" ] && echo 0 || echo 1) "export -o -: the same PLY on stdout, no file '-'"
