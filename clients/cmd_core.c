@@ -479,7 +479,9 @@ cmd_distance(int argc, char **argv)
         }
         if (j && a.cutoff < INFINITY) {
             json_object_set_new(j, "cutoff", json_real(a.cutoff));
-            json_object_set_new(j, "above_cutoff", json_boolean(res.above_cutoff));
+            /* as the daemon says it: the result exceeds the cutoff (an exact value just
+             * above it, within the proof's margin, is computed in full) */
+            json_object_set_new(j, "above_cutoff", json_boolean(res.above_cutoff || res.distance > a.cutoff));
         }
         rc = json_print(j);
     } else if (res.above_cutoff) {

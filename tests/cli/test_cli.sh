@@ -202,6 +202,11 @@ hi=$("$SPECL2" distance "$T/bob.sl2" "$T/sph.sl2" -n 12 --json --cutoff "$above"
 check "--cutoff above the value: same distance, signs, ab, ba" jq -e --argjson f "$full" '.distance == $f.distance and .signs == $f.signs and .ab == $f.ab and .ba == $f.ba and .above_cutoff == false' <<<"$hi"
 lo=$("$SPECL2" distance "$T/bob.sl2" "$T/sph.sl2" -n 12 --json --cutoff "$below")
 check "--cutoff below the value: above_cutoff, bound in (cutoff, value], no signs ($(jq -c '[.distance, .cutoff]' <<<"$lo"))" jq -e --argjson f "$full" '.above_cutoff == true and .distance > .cutoff and .distance <= $f.distance and .signs == null and .ab == null' <<<"$lo"
+# a cutoff 1e-15 below the value (inside the proof's margin): whether proven or computed
+# in full, the answer says it is above the cutoff
+tight=$(jq -r '.distance * (1 - 1e-15)' <<<"$full")
+ti=$("$SPECL2" distance "$T/bob.sl2" "$T/sph.sl2" -n 12 --json --cutoff "$tight")
+check "--cutoff just below the value: above_cutoff true ($(jq -c '[.distance, .cutoff, .above_cutoff]' <<<"$ti"))" jq -e '.above_cutoff == true and .distance > .cutoff' <<<"$ti"
 "$SPECL2" distance "$T/bob.sl2" "$T/sph.sl2" -n 12 --cutoff "$below" >"$T/out"
 ok $(grep -q "^d_12(.*) > .*: certified lower bound" "$T/out" && echo 0 || echo 1) "--cutoff text answer says > cutoff"
 "$SPECL2" distance "$T/bob.sl2" "$T/sph.sl2" --cutoff nan 2>"$T/err"; rc=$?
