@@ -851,7 +851,10 @@ remote_distance(client *c, int argc, char **argv, const ropts *o)
     }
     printf("d_%d(%s, %s) = %.17g\n", n, a, b, jnum(j, "distance"));
     if (cbuf[0]) {
-        printf("above --cutoff %s (the server's cached exact value)\n", cbuf);
+        /* an exact value above the cutoff: cached, or just above it (within
+         * the proof's margin, so computed in full) */
+        printf("above --cutoff %s (%s)\n", cbuf,
+               json_is_true(json_object_get(j, "cached")) ? "the server's cached exact value" : "an exact value");
     }
     printf("ab = %.17g  ba = %.17g\n", jnum(j, "ab"), jnum(j, "ba"));
     printf("signs of %s (eigenfunctions 1..%d): ", b, n);
