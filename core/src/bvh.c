@@ -58,6 +58,16 @@ hsum4(v4d x)
     return (x[0] + x[1]) + (x[2] + x[3]);
 }
 
+/* max(a, c, 0) per lane, branch-free (the per-lane branches mispredict) */
+SL2_INLINE v4d
+max3z(v4d a, v4d c)
+{
+    const v4d zero = {0.0, 0.0, 0.0, 0.0};
+    v4l ac = a > c;
+    v4d e = (v4d)(((v4l)a & ac) | ((v4l)c & ~ac));
+    return (v4d)((v4l)e & (e > zero));
+}
+
 /* x.y over m contiguous coordinates, in the lanes and order of the
  * kernels below. */
 SL2_INLINE double
@@ -141,6 +151,17 @@ dots_blocks(const double *q, const double *g, int k0, int k1, dots3 *a)
 
 SL2_INLINE double pt_finish(const double *q, const double *g, const double *gm, int m, double thr2, double d0,
                             double d1, double rr, double *os, double *ot);
+
+/* pt_finish's rounding bound and first reject, written once for its scalar
+ * use and for the group query's four lanes (sl2i_bvh_nearest_group), which
+ * must reject exactly where pt_finish does. |f_computed - f| <= err for
+ * every candidate: the terms of f are bounded by (|r| + |e0| + |e1|)^2 <=
+ * 3 (rr + a + c), and the dot products carry at most m roundings each.
+ * Every candidate has f = rr - 2 (s d0 + t d1) + |s e0 + t e1|^2 with
+ * s, t >= 0, s + t <= 1, so f >= rr - 2 max(d0, d1, 0): most far triangles
+ * end there (dmax = max(d0, d1, 0)), before any candidate. */
+#define PT_ERR(m, rr, a, c) (6.0 * (double)((m) + 8) * DBL_EPSILON * ((rr) + (a) + (c)) + DBL_MIN)
+#define PT_FAR(rr, dmax, err, thr2) ((rr) - 2.0 * (dmax) - 2.0 * (err) > (thr2))
 
 /* A triangle is thin when det <= THIN * a c (det = a c - b^2 = a c sin^2
  * of the angle at p0). Cramer's rule on the normal equations then loses
@@ -253,16 +274,10 @@ pt_finish(const double *q, const double *g, const double *gm, int m, double thr2
 {
     const double a = gm[0], b = gm[1], c = gm[2], det = gm[3];
     const double ia = gm[5], ic = gm[6], ie12 = gm[7], idet = gm[8];
-    /* |f_computed - f| <= err for every candidate: the terms of f are
-     * bounded by (|r| + |e0| + |e1|)^2 <= 3 (rr + a + c), and the dot
-     * products carry at most m roundings each. */
-    const double err = 6.0 * (double)(m + 8) * DBL_EPSILON * (rr + a + c) + DBL_MIN;
-    /* every candidate has f = rr - 2 (s d0 + t d1) + |s e0 + t e1|^2 with
-     * s, t >= 0, s + t <= 1, so f >= rr - 2 max(d0, d1, 0): most far
-     * triangles end here, before any candidate */
+    const double err = PT_ERR(m, rr, a, c);
     double dmax = d0 > d1 ? d0 : d1;
     dmax = dmax > 0.0 ? dmax : 0.0;
-    if (rr - 2.0 * dmax - 2.0 * err > thr2) {
+    if (PT_FAR(rr, dmax, err, thr2)) {
         return INFINITY;
     }
     double cs[4], ct[4], cf[4];
@@ -1060,17 +1075,12 @@ box_tail(const double *box, const double *q, int k0, int m, double d)
 SL2_INLINE double
 box_d2(const double *box, const double *q, int m, double limit)
 {
-    const v4d zero = {0.0, 0.0, 0.0, 0.0};
     double d = 0.0;
     int k = 0;
     for (; k + 4 <= m; k += 4) {
         const double *bx = box + 2 * k;
         v4d qq = ld4(q + k);
-        v4d a = ld4(bx) - qq, c = qq - ld4(bx + 4);
-        /* e = max(a, c, 0) per lane, branch-free */
-        v4l ac = a > c;
-        v4d e = (v4d)(((v4l)a & ac) | ((v4l)c & ~ac));
-        e = (v4d)((v4l)e & (e > zero));
+        v4d e = max3z(ld4(bx) - qq, qq - ld4(bx + 4));
         d += hsum4(e * e);
         if (d > limit) {
             return d;
@@ -1084,14 +1094,10 @@ box_d2(const double *box, const double *q, int m, double limit)
 SL2_INLINE void
 box_blocks(const double *box, const double *q, int k0, int k1, double *d)
 {
-    const v4d zero = {0.0, 0.0, 0.0, 0.0};
     for (int k = k0; k + 4 <= k1; k += 4) {
         const double *bx = box + 2 * k;
         v4d qq = ld4(q + k);
-        v4d a = ld4(bx) - qq, c = qq - ld4(bx + 4);
-        v4l ac = a > c;
-        v4d e = (v4d)(((v4l)a & ac) | ((v4l)c & ~ac));
-        e = (v4d)((v4l)e & (e > zero));
+        v4d e = max3z(ld4(bx) - qq, qq - ld4(bx + 4));
         *d += hsum4(e * e);
     }
 }
@@ -1116,7 +1122,6 @@ slab_from(const double *q, const double *sl, int m, v4d vc, v4d x)
 {
     const double *c = sl, *u = sl + m;
     const double *ext = sl + (SL2I_SLAB_AXES + 1) * (size_t)m;
-    const v4d zero = {0.0, 0.0, 0.0, 0.0};
     double dc2 = hsum4(vc);
     for (int k = m & ~3; k < m; k++) {
         double r = q[k] - c[k];
@@ -1126,10 +1131,7 @@ slab_from(const double *q, const double *sl, int m, v4d vc, v4d x)
     /* outside the extents along the axes (max(lo - x, x - hi, 0),
      * branch-free as in box_d2), and the part of r off the axes
      * beyond the thickness */
-    v4d a = ld4(ext) - x, e = x - ld4(ext + SL2I_SLAB_AXES);
-    v4l ae = a > e;
-    e = (v4d)(((v4l)a & ae) | ((v4l)e & ~ae));
-    e = (v4d)((v4l)e & (e > zero));
+    v4d e = max3z(ld4(ext) - x, x - ld4(ext + SL2I_SLAB_AXES));
     double d2 = hsum4(e * e);
     double rp2 = dc2 - 8.0 * (double)(m + 4 + SL2I_SLAB_AXES) * DBL_EPSILON * dc2 - hsum4(x * x);
     double dn = rp2 > 0.0 ? sqrt(rp2) - ext[2 * SL2I_SLAB_AXES] : 0.0;
@@ -1416,16 +1418,6 @@ bc4(double x)
     return r;
 }
 
-/* max(a, c, 0) per lane, as box_d2 forms it */
-SL2_INLINE v4d
-max3z(v4d a, v4d c)
-{
-    const v4d zero = {0.0, 0.0, 0.0, 0.0};
-    v4l ac = a > c;
-    v4d e = (v4d)(((v4l)a & ac) | ((v4l)c & ~ac));
-    return (v4d)((v4l)e & (e > zero));
-}
-
 SL2_INLINE int
 make_packs(uint32_t mask, const double *q, size_t qs, int st, qpack *p)
 {
@@ -1494,7 +1486,8 @@ pack_slab(const qpack *pk, const double *sl, int m, int st, v4d vc0, v4d x0, dou
         vc[i] = bc4(vc0[i]) + r[i] * r[i];
     }
     for (int a = 0; a < 4; a++) {
-        x[a] = bc4(x0[a]) + ((r[0] * bc4(w[a]) + r[1] * bc4(w[4 + a])) + (r[2] * bc4(w[8 + a]) + r[3] * bc4(w[12 + a])));
+        x[a] = bc4(x0[a]) +
+               ((r[0] * bc4(w[a]) + r[1] * bc4(w[4 + a])) + (r[2] * bc4(w[8 + a]) + r[3] * bc4(w[12 + a])));
         v4d e = max3z(bc4(ext[a]) - x[a], x[a] - bc4(ext[SL2I_SLAB_AXES + a]));
         e2[a] = e * e;
         xx[a] = x[a] * x[a];
@@ -1609,7 +1602,6 @@ sl2i_bvh_nearest_group(const sl2i_bvh *b, const sl2i_bvh_view *v, int st, int K,
     const v4d zero = {0.0, 0.0, 0.0, 0.0};
     /* the band is one whole block: its arithmetic four queries wide */
     const bool wide = m4 == m && st == m - 4;
-    const double kerr = 6.0 * (double)(m + 8) * DBL_EPSILON;
     qpack pk[SL2I_GROUP_MAX / 4];
     double best2[SL2I_GROUP_MAX], thr[SL2I_GROUP_MAX], bs[SL2I_GROUP_MAX], bt[SL2I_GROUP_MAX];
     int32_t bestf[SL2I_GROUP_MAX];
@@ -1692,14 +1684,13 @@ sl2i_bvh_nearest_group(const sl2i_bvh *b, const sl2i_bvh_view *v, int st, int K,
                 /* pt_finish's first reject, four queries at once (the same
                  * arithmetic, so it rejects exactly where pt_finish would);
                  * the rest finish one by one */
-                const double ga = gm[0], gc = gm[2];
                 for (int p = 0; p < np; p++) {
                     v4d d0, d1, rr;
                     pack_dots(&pk[p], g, st, &a0, &d0, &d1, &rr);
                     const int *kk = pk[p].k;
                     v4d t2 = {best2[kk[0]], best2[kk[1]], best2[kk[2]], best2[kk[3]]};
-                    v4d err = kerr * ((rr + ga) + gc) + DBL_MIN;
-                    v4l rej = rr - 2.0 * max3z(d0, d1) - 2.0 * err > t2;
+                    v4d err = PT_ERR(m, rr, gm[0], gm[2]);
+                    v4l rej = PT_FAR(rr, max3z(d0, d1), err, t2);
                     nvis += (uint64_t)pk[p].n;
                     for (int l = 0; l < pk[p].n; l++) {
                         if (!rej[l]) {

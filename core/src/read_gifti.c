@@ -33,6 +33,30 @@
 
 static pthread_mutex_t gifti_lock = PTHREAD_MUTEX_INITIALIZER;
 
+/* libgiftiio's verbosity is process-wide: every use takes gifti_lock and
+ * runs quiet, and gives both back as it found them. */
+typedef struct gifti_quiet {
+    int verb, gxml;
+} gifti_quiet;
+
+static gifti_quiet
+gifti_enter(void)
+{
+    pthread_mutex_lock(&gifti_lock);
+    gifti_quiet q = {gifti_get_verb(), gxml_get_verb()};
+    gifti_set_verb(0);
+    gxml_set_verb(0);
+    return q;
+}
+
+static void
+gifti_leave(gifti_quiet q)
+{
+    gifti_set_verb(q.verb);
+    gxml_set_verb(q.gxml);
+    pthread_mutex_unlock(&gifti_lock);
+}
+
 /* base64+zlib can expand a file by about 1000:1 (deflate's limit is 1032:1). */
 #define MAX_EXPANSION 1100
 
@@ -153,6 +177,12 @@ b64_value(int ch)
     return ch == '+' ? 62 : ch == '/' ? 63 : -1;
 }
 
+static bool
+xml_space(char ch)
+{
+    return ch == ' ' || ch == '\t' || ch == '\r' || ch == '\n';
+}
+
 static void XMLCALL
 xml_text(void *ud, const XML_Char *s, int len)
 {
@@ -162,7 +192,7 @@ xml_text(void *ud, const XML_Char *s, int len)
     }
     if (c->enc == 0) {
         for (int i = 0; i < len; i++) {
-            bool space = strchr(" \t\r\n", s[i]) != NULL;
+            bool space = xml_space(s[i]);
             if (!space && !strchr("0123456789+-.eEnNaAiIfFtTyY", s[i])) {
                 /* libgiftiio would read such a token as 0 */
                 snprintf(c->msg, sizeof c->msg,
@@ -183,7 +213,7 @@ xml_text(void *ud, const XML_Char *s, int len)
     size_t nb = 0;
     for (int i = 0; i < len && !c->problem; i++) {
         int ch = (unsigned char)s[i];
-        if (strchr(" \t\r\n", ch)) {
+        if (xml_space((char)ch)) {
             continue;
         }
         if (ch == '=') {
@@ -292,12 +322,6 @@ one_of(const char *v, const char *const *set)
     return false;
 }
 
-static bool
-xml_space(char ch)
-{
-    return ch == ' ' || ch == '\t' || ch == '\r' || ch == '\n';
-}
-
 /* Record, for the DataArray start tag being parsed, where the last digit
  * of its Dimensionality value is in the input, to be replaced by digit
  * (found in the tag's own bytes, outside the other attributes' values; a
@@ -387,6 +411,7 @@ da_attrs_problem(xml_check *c, const XML_Char **attr)
         return c->msg;
     }
     uint64_t prod = 1;
+    long dims[6];
     for (long d = 0; d < nd; d++) {
         char name[8];
         snprintf(name, sizeof name, "Dim%ld", d);
@@ -398,6 +423,7 @@ da_attrs_problem(xml_check *c, const XML_Char **attr)
                      "%s%.20s%s", da, nd, name, v ? "\"" : "", v ? v : "none", v ? "\"" : "");
             return c->msg;
         }
+        dims[d] = k;
         prod *= (uint64_t)k;
         if (prod > ((uint64_t)1 << 40)) { /* 2^40 values: far past any limit, and no overflow */
             snprintf(c->msg, sizeof c->msg,
@@ -407,12 +433,7 @@ da_attrs_problem(xml_check *c, const XML_Char **attr)
     }
     c->want = prod;
     long keep = nd;
-    while (keep > 1) {
-        char name[8];
-        snprintf(name, sizeof name, "Dim%ld", keep - 1);
-        if (strtol(attr_get(attr, name), NULL, 10) != 1) {
-            break;
-        }
+    while (keep > 1 && dims[keep - 1] == 1) {
         keep--;
     }
     if (keep < nd) {
@@ -933,19 +954,14 @@ sl2i_read_gifti(const char *data, size_t size, const char *name, sl2i_soup *s, s
     char path[4096];
     gifti_image *g = NULL;
     s->format = "gifti";
-    pthread_mutex_lock(&gifti_lock);
-    int old_verb = gifti_get_verb(), old_gxml = gxml_get_verb();
-    gifti_set_verb(0);
-    gxml_set_verb(0);
+    gifti_quiet quiet = gifti_enter();
     sl2_status st = gifti_open(data, size, name, s->opts->max_vertices, s->opts->max_faces, path,
                                sizeof path, &g, err);
     if (st == SL2_OK) {
         st = fill_soup(g, name, s, err);
     }
     gifti_close(g, path);
-    gifti_set_verb(old_verb);
-    gxml_set_verb(old_gxml);
-    pthread_mutex_unlock(&gifti_lock);
+    gifti_leave(quiet);
     return st;
 }
 
@@ -969,10 +985,7 @@ sl2i_read_gifti_values(const char *data, size_t size, const char *name, size_t m
     char path[4096];
     gifti_image *g = NULL;
     double *v = NULL;
-    pthread_mutex_lock(&gifti_lock);
-    int old_verb = gifti_get_verb(), old_gxml = gxml_get_verb();
-    gifti_set_verb(0);
-    gxml_set_verb(0);
+    gifti_quiet quiet = gifti_enter();
     /* a surface's arrays are checked against the same limit */
     size_t max_faces = max_values > SIZE_MAX / 2 ? SIZE_MAX : 2 * max_values;
     sl2_status st = gifti_open(data, size, name, max_values, max_faces, path, sizeof path, &g,
@@ -1031,9 +1044,7 @@ sl2i_read_gifti_values(const char *data, size_t size, const char *name, size_t m
 done:
     sl2i_free(v);
     gifti_close(g, path);
-    gifti_set_verb(old_verb);
-    gxml_set_verb(old_gxml);
-    pthread_mutex_unlock(&gifti_lock);
+    gifti_leave(quiet);
     return st;
 }
 
@@ -1181,10 +1192,7 @@ sl2_vertex_data_write(const char *path, const double *values, size_t count, bool
     }
     sl2_status st = SL2_OK;
     int dims[1] = {(int)count};
-    pthread_mutex_lock(&gifti_lock);
-    int old_verb = gifti_get_verb(), old_gxml = gxml_get_verb();
-    gifti_set_verb(0);
-    gxml_set_verb(0);
+    gifti_quiet quiet = gifti_enter();
     gifti_image *g = gifti_create_image(1, labels ? NIFTI_INTENT_LABEL : NIFTI_INTENT_SHAPE,
                                         labels ? NIFTI_TYPE_INT32 : NIFTI_TYPE_FLOAT32, 1, dims,
                                         1);
@@ -1212,8 +1220,6 @@ done:
     if (g) {
         gifti_free_image(g);
     }
-    gifti_set_verb(old_verb);
-    gxml_set_verb(old_gxml);
-    pthread_mutex_unlock(&gifti_lock);
+    gifti_leave(quiet);
     return st;
 }
