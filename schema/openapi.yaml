@@ -29,6 +29,14 @@ info:
     (except on /v1/health and /metrics, which ignore them all); one given
     twice (`k=2&k=3`) is 400 `bad_parameter` naming it.
 
+    Answers are JSON unless `Accept` asks for the one other type an
+    endpoint offers (text/csv of /v1/map, text/plain of /v1/sulci,
+    application/octet-stream of /v1/shapes/{id}/eigen): by its own range or
+    its major type's wildcard, with a q-value above JSON's (`*/*` counts
+    for JSON), or equal to it when the type is named itself. So
+    `text/csv;q=0, application/json` is JSON, `text/csv, application/json`
+    is CSV, and `*/*` alone is JSON.
+
     URLs are routed from their raw bytes: `%00` (a NUL byte) in the path
     is 400 `bad_request`, in a query parameter 400 `bad_parameter` naming
     it; `%2F` is part of a path segment, never a separator (so

@@ -11,6 +11,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 
 #include "specl2d.h"
 
@@ -271,4 +272,91 @@ codec_is_hex_id(const char *s)
         }
     }
     return i == 64;
+}
+
+/* One element of an Accept list at *p: its media range (without
+ * parameters, spaces trimmed) into range/rn and its q (1 when absent or
+ * unreadable, clamped to [0, 1]); *p moves past the element. */
+static void
+accept_next(const char **p, const char **range, size_t *rn, double *q)
+{
+    const char *s = *p;
+    while (*s == ' ' || *s == '\t' || *s == ',') {
+        s++;
+    }
+    const char *e = s;
+    while (*e && *e != ',' && *e != ';') {
+        e++;
+    }
+    const char *re = e;
+    while (re > s && (re[-1] == ' ' || re[-1] == '\t')) {
+        re--;
+    }
+    *range = s;
+    *rn = (size_t)(re - s);
+    *q = 1.0;
+    while (*e == ';') {
+        e++;
+        while (*e == ' ' || *e == '\t') {
+            e++;
+        }
+        if ((e[0] == 'q' || e[0] == 'Q') && e[1] == '=') {
+            char *end;
+            double v = strtod(e + 2, &end);
+            if (end != e + 2 && isfinite(v)) {
+                *q = v < 0.0 ? 0.0 : v > 1.0 ? 1.0 : v;
+            }
+        }
+        while (*e && *e != ',' && *e != ';') {
+            e++;
+        }
+    }
+    *p = e;
+}
+
+/* q of `type` under accept, from its most specific matching range: its
+ * own (*spec_out 3), else its major type's wildcard (2), else (any_ok)
+ * the any-type one (1); -1 (and 0) when none matches */
+static double
+accept_q(const char *accept, const char *type, bool any_ok, int *spec_out)
+{
+    const char *slash = strchr(type, '/');
+    size_t major = slash ? (size_t)(slash - type) : strlen(type);
+    size_t tn = strlen(type);
+    int best = 0;
+    double q = -1.0;
+    for (const char *p = accept; *p;) {
+        const char *r;
+        size_t rn;
+        double v;
+        accept_next(&p, &r, &rn, &v);
+        int spec = 0;
+        if (rn == tn && strncasecmp(r, type, tn) == 0) {
+            spec = 3;
+        } else if (rn == major + 2 && strncasecmp(r, type, major) == 0 && r[major] == '/' &&
+                   r[major + 1] == '*') {
+            spec = 2;
+        } else if (any_ok && rn == 3 && strncmp(r, "*/*", 3) == 0) {
+            spec = 1;
+        }
+        if (spec > best) {
+            best = spec;
+            q = v;
+        }
+    }
+    *spec_out = best;
+    return q;
+}
+
+bool
+codec_accept_prefers(const char *accept, const char *type)
+{
+    if (!accept) {
+        return false;
+    }
+    int st, sj;
+    double qt = accept_q(accept, type, false, &st);
+    double qj = accept_q(accept, "application/json", true, &sj);
+    /* a tie goes to the type only when it is named itself */
+    return qt > 0.0 && (qt > qj || (qt == qj && st == 3));
 }

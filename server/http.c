@@ -288,21 +288,7 @@ http_check_query(req *r, const char *const *allowed)
 bool
 http_accepts(const req *r, const char *type)
 {
-    const char *a = http_header(r, "Accept");
-    if (!a) {
-        return false;
-    }
-    size_t n = strlen(type);
-    for (const char *p = a; *p; p++) {
-        if (strncasecmp(p, type, n) == 0) {
-            char after = p[n];
-            if ((p == a || p[-1] == ' ' || p[-1] == ',') &&
-                (after == '\0' || after == ',' || after == ';' || after == ' ')) {
-                return true;
-            }
-        }
-    }
-    return false;
+    return codec_accept_prefers(http_header(r, "Accept"), type);
 }
 
 void

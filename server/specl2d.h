@@ -209,6 +209,17 @@ int codec_param_bool(const char *name, const char *s, bool def, bool *out, apier
 char *codec_dump(json_t *j, size_t *len); /* compact, 17 digits; malloc'd */
 json_t *codec_doubles(const double *v, size_t n);
 bool codec_is_hex_id(const char *s); /* 64 lowercase hex digits */
+/* Content negotiation between an endpoint's JSON default and one other
+ * media type: true when the Accept header value asks for `type` (its own
+ * range or its major type's wildcard, with q > 0) more than for
+ * application/json (whose most specific range may be the any-type
+ * wildcard; no range: not acceptable), or as much when `type` is named
+ * itself. So "text/csv;q=0, application/json" and "application/json,
+ * text/csv;q=0.5" are JSON; "text/csv, application/json" and the text
+ * wildcard alone are CSV; the application wildcard alone, and the any-type
+ * one (a browser's, curl's), are JSON. NULL accept: false. RFC 9110,
+ * 12.5.1. */
+bool codec_accept_prefers(const char *accept, const char *type);
 
 /* ----------------------------------------------------------- pipeline.c */
 
@@ -327,6 +338,7 @@ const char *http_request_id(const req *r);
 double http_deadline(const req *r);
 /* Reject query parameters not listed (NULL-terminated). 0 ok, -1 replied. */
 int http_check_query(req *r, const char *const *allowed);
+/* codec_accept_prefers on the request's Accept header */
 bool http_accepts(const req *r, const char *type);
 /* Content-Type of the body, without parameters, lowercase ("" if none). */
 void http_content_type(const req *r, char *out, size_t outlen);

@@ -190,6 +190,15 @@ ok = len(rows) == len(j['vertex']) and all(
 sys.exit(0 if ok else 1)
 PY
 ok $? "CSV and JSON maps agree to the last bit"
+# content negotiation with q-values (codec_accept_prefers has the full table)
+req POST /v1/map -H "Accept: text/csv;q=0, application/json" -d "{\"source\":\"$B\",\"target\":\"$A\",\"n\":8}"
+is "$(header Content-Type)" application/json "Accept text/csv;q=0: JSON"
+cmp -s "$T/body" "$T/map.json"
+ok $? "the same JSON map"
+req POST /v1/map -H "Accept: text/*" -d "{\"source\":\"$B\",\"target\":\"$A\",\"n\":8}"
+is "$(header Content-Type)" text/csv "Accept text/*: CSV"
+req POST /v1/map -H "Accept: */*" -d "{\"source\":\"$B\",\"target\":\"$A\",\"n\":8}"
+is "$(header Content-Type)" application/json "Accept */*: JSON"
 req POST /v1/map -d "{\"source\":\"$B\",\"target\":\"$A\"}"
 expect_error 400 bad_parameter "map default n = 30 > k_max = 20"
 check "the message says n was the default and what to pass" jq -e '.error.message | contains("n defaults to 30") and contains("pass \"n\" <= 20")' "$T/body"

@@ -256,6 +256,53 @@ test_errors_codec(void)
 /* The job estimate's rate: the batch mean at first, then an exponentially
  * weighted mean that forgets a slow history within a few times
  * JOB_RATE_PAIRS pairs, whatever the batch sizes. */
+/* Accept negotiation against JSON, one case per rule of
+ * codec_accept_prefers; the old substring test failed the q = 0 and
+ * ordering cases (CSV for "text/csv;q=0") and the wildcard one. */
+static void
+test_accept(void)
+{
+    static const struct {
+        const char *accept, *type;
+        bool want;
+    } cases[] = {
+        {NULL, "text/csv", false},
+        {"", "text/csv", false},
+        {"text/csv", "text/csv", true},
+        {"TEXT/CSV", "text/csv", true},
+        {"  text/csv ; charset=utf-8", "text/csv", true},
+        {"text/csv;q=0", "text/csv", false},
+        {"text/csv; q=0.0, application/json", "text/csv", false},
+        {"text/csv;q=0, application/json", "text/csv", false},
+        {"application/json, text/csv;q=0.5", "text/csv", false},
+        {"application/json;q=0.4, text/csv;q=0.5", "text/csv", true},
+        {"text/csv, application/json", "text/csv", true},
+        {"application/json, text/csv", "text/csv", true},
+        {"text/*", "text/csv", true},
+        {"text/*;q=0.2, application/json", "text/csv", false},
+        {"text/*, text/csv;q=0", "text/csv", false},
+        {"*/*", "text/csv", false},
+        {"*/*;q=0.1, text/csv", "text/csv", true},
+        {"text/html,application/xhtml+xml,application/xml;q=0.9,*/*;q=0.8", "text/csv", false},
+        {"text/csvx", "text/csv", false},
+        {"xtext/csv", "text/csv", false},
+        {"text/plain", "text/csv", false},
+        {"text/plain", "text/plain", true},
+        {"application/octet-stream", "application/octet-stream", true},
+        {"application/*", "application/octet-stream", false},
+        {"application/*, application/json;q=0.5", "application/octet-stream", true},
+        {"application/octet-stream;q=0.9, application/*", "application/octet-stream", false},
+        {"text/csv;q=abc", "text/csv", true},
+        {"text/csv;q=5, application/json;q=1", "text/csv", true},
+        {",,text/csv,,", "text/csv", true},
+    };
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        bool got = codec_accept_prefers(cases[i].accept, cases[i].type);
+        tap_ok(got == cases[i].want, "Accept: %s -> %s %s", cases[i].accept ? cases[i].accept : "(none)",
+               cases[i].type, cases[i].want ? "chosen" : "not chosen (JSON)");
+    }
+}
+
 static void
 test_job_rate(void)
 {
@@ -291,6 +338,7 @@ main(void)
     test_db();
     test_tokens();
     test_errors_codec();
+    test_accept();
     test_job_rate();
     char cmd[300];
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", tmpdir);
