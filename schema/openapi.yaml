@@ -20,6 +20,9 @@ info:
     OPTIONS of a known path answers 204 with `Allow` (no token needed);
     the `Allow` of a 405 lists the same methods, HEAD and OPTIONS included.
 
+    An integer field takes any JSON number with an integral value (10,
+    10.0 or 1e1), and a fraction is 400 `bad_parameter`.
+
     An integer in a JSON body past 64 bits is checked by its field like
     any other value (400 `bad_parameter` naming the field and its range;
     a number field such as `cutoff` takes it as a number), not refused as
@@ -31,11 +34,11 @@ info:
 
     Answers are JSON unless `Accept` asks for the one other type an
     endpoint offers (text/csv of /v1/map, text/plain of /v1/sulci,
-    application/octet-stream of /v1/shapes/{id}/eigen): by its own range or
-    its major type's wildcard, with a q-value above JSON's (`*/*` counts
-    for JSON), or equal to it when the type is named itself. So
-    `text/csv;q=0, application/json` is JSON, `text/csv, application/json`
-    is CSV, and `*/*` alone is JSON.
+    application/octet-stream of /v1/shapes/{id}/eigen) more than for JSON:
+    by its own range or its major type's wildcard, with a q-value above
+    JSON's (whose range may be `*/*`); a tie is JSON's. So `text/csv` and
+    `text/*` are CSV, while `text/csv;q=0, application/json`,
+    `text/csv, application/json` and `*/*` are JSON.
 
     URLs are routed from their raw bytes: `%00` (a NUL byte) in the path
     is 400 `bad_request`, in a query parameter 400 `bad_parameter` naming

@@ -61,6 +61,42 @@ parse_big_ints(const char *body, size_t len)
     return j;
 }
 
+/* JSON has one number type, and many serialisers write an integer as
+ * 10.0 or 1e1 (Python's json.dumps of a float, JavaScript's of some
+ * computed values): every real with an integral value that fits in 64
+ * bits becomes that integer, in objects and arrays at any depth, so each
+ * integer field (and what a job stores of its body) takes it as one. */
+static void
+integral_reals(json_t *j)
+{
+    if (json_is_object(j)) {
+        const char *k;
+        json_t *v;
+        json_object_foreach(j, k, v) {
+            if (json_is_real(v)) {
+                double x = json_real_value(v);
+                if (x == floor(x) && fabs(x) < 0x1p63) {
+                    json_object_set_new(j, k, json_integer((json_int_t)x));
+                }
+            } else {
+                integral_reals(v);
+            }
+        }
+    } else if (json_is_array(j)) {
+        for (size_t i = 0; i < json_array_size(j); i++) {
+            json_t *v = json_array_get(j, i);
+            if (json_is_real(v)) {
+                double x = json_real_value(v);
+                if (x == floor(x) && fabs(x) < 0x1p63) {
+                    json_array_set_new(j, i, json_integer((json_int_t)x));
+                }
+            } else {
+                integral_reals(v);
+            }
+        }
+    }
+}
+
 json_t *
 codec_parse_object(const char *body, size_t len, const char *const *allowed, apierr *e)
 {
@@ -95,6 +131,7 @@ codec_parse_object(const char *body, size_t len, const char *const *allowed, api
         json_decref(j);
         return NULL;
     }
+    integral_reals(j);
     const char *k;
     json_t *v;
     json_object_foreach(j, k, v) {
@@ -357,6 +394,8 @@ codec_accept_prefers(const char *accept, const char *type)
     int st, sj;
     double qt = accept_q(accept, type, false, &st);
     double qj = accept_q(accept, "application/json", true, &sj);
-    /* a tie goes to the type only when it is named itself */
-    return qt > 0.0 && (qt > qj || (qt == qj && st == 3));
+    (void)st;
+    /* a tie is JSON's, the default: "application/json, text/plain, * / *"
+     * (axios's default) asks for JSON */
+    return qt > 0.0 && qt > qj;
 }

@@ -213,12 +213,12 @@ bool codec_is_hex_id(const char *s); /* 64 lowercase hex digits */
  * media type: true when the Accept header value asks for `type` (its own
  * range or its major type's wildcard, with q > 0) more than for
  * application/json (whose most specific range may be the any-type
- * wildcard; no range: not acceptable), or as much when `type` is named
- * itself. So "text/csv;q=0, application/json" and "application/json,
- * text/csv;q=0.5" are JSON; "text/csv, application/json" and the text
- * wildcard alone are CSV; the application wildcard alone, and the any-type
- * one (a browser's, curl's), are JSON. NULL accept: false. RFC 9110,
- * 12.5.1. */
+ * wildcard; no range: not acceptable); a tie is JSON's. So "text/csv" and
+ * the text wildcard alone are CSV; "text/csv;q=0, application/json",
+ * "text/csv, application/json" (axios sends "application/json,
+ * text/plain" and the any-type wildcard), the application wildcard
+ * alone and the any-type one alone (a browser's, curl's) are JSON. NULL
+ * accept: false. RFC 9110, 12.5.1. */
 bool codec_accept_prefers(const char *accept, const char *type);
 
 /* ----------------------------------------------------------- pipeline.c */

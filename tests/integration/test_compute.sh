@@ -204,6 +204,13 @@ expect_error 400 bad_parameter "map default n = 30 > k_max = 20"
 check "the message says n was the default and what to pass" jq -e '.error.message | contains("n defaults to 30") and contains("pass \"n\" <= 20")' "$T/body"
 req POST /v1/map -d "{\"source\":\"$B\"}"
 expect_error 400 missing_field "map without target"
+# integers written as reals (Python's json.dumps of a float): the same request
+req POST /v1/distance -d "{\"a\":\"$A\",\"b\":\"$B\",\"n\":8,\"n0\":4}"
+D_INT=$(jbody .distance)
+req POST /v1/distance -d "{\"a\":\"$A\",\"b\":\"$B\",\"n\":8.0,\"n0\":4e0}"
+is "$STATUS $(jbody .distance) $(jbody .n)" "200 $D_INT 8" "n 8.0 and n0 4e0 are 8 and 4"
+req POST /v1/distance -d "{\"a\":\"$A\",\"b\":\"$B\",\"n\":8.5}"
+expect_error 400 bad_parameter "n 8.5 is no integer"
 req POST /v1/distance -d "{\"a\":\"$A\",\"b\":\"$B\",\"n\":null,\"n0\":null}"
 is "$(jbody .n)" 20 "distance: n null is the default, 20 (= k_max here)"
 

@@ -244,6 +244,28 @@ test_errors_codec(void)
     tap_ok(codec_int(o, "n", 20, 1, 5, &v, &e) != 0 && strcmp(e.where, "n") == 0, "out of range");
     tap_ok(codec_int(o, "a", 20, 1, 64, &v, &e) == 0 && v == 20, "default when absent");
     json_decref(o);
+    /* integers written as reals, at any depth; fractions stay reals */
+    static const char *const some[] = {"n", "k", "x", "labels", "c", NULL};
+    const char *body = "{\"n\": 10.0, \"k\": 1e1, \"x\": 2.5, \"labels\": [2.0, -0.0, 3, 1.5], "
+                       "\"c\": {\"d\": [4e0]}}";
+    o = codec_parse_object(body, strlen(body), some, &e);
+    tap_ok(o && codec_int(o, "n", 20, 1, 64, &v, &e) == 0 && v == 10, "n 10.0 is the integer 10");
+    tap_ok(o && codec_int(o, "k", 20, 1, 64, &v, &e) == 0 && v == 10, "k 1e1 is the integer 10");
+    tap_ok(o && codec_int(o, "x", 20, 1, 64, &v, &e) != 0 && strcmp(e.message, "x must be an integer in [1, 64]") == 0,
+           "x 2.5 is no integer: %s", o ? e.message : "");
+    json_t *lab = o ? json_object_get(o, "labels") : NULL;
+    tap_ok(lab && json_is_integer(json_array_get(lab, 0)) && json_integer_value(json_array_get(lab, 0)) == 2 &&
+               json_is_integer(json_array_get(lab, 1)) && json_integer_value(json_array_get(lab, 1)) == 0 &&
+               json_is_integer(json_array_get(lab, 2)) && json_is_real(json_array_get(lab, 3)),
+           "array members: 2.0 and -0.0 integers, 1.5 a real");
+    json_t *cd = o ? json_array_get(json_object_get(json_object_get(o, "c"), "d"), 0) : NULL;
+    tap_ok(cd && json_is_integer(cd) && json_integer_value(cd) == 4, "nested 4e0 is the integer 4");
+    json_decref(o);
+    body = "{\"n\": 1e19}";
+    o = codec_parse_object(body, strlen(body), some, &e);
+    tap_ok(o && codec_int(o, "n", 20, 1, 64, &v, &e) != 0 && strstr(e.message, "out of range [1, 64]"),
+           "n 1e19 (past 64 bits): out of range: %s", o ? e.message : "");
+    json_decref(o);
     json_t *arr = codec_doubles((double[]){0.1, 1.0 / 3.0}, 2);
     s = codec_dump(arr, NULL);
     tap_str(s, "[0.10000000000000001,0.33333333333333331]", "17 significant digits");
@@ -253,12 +275,10 @@ test_errors_codec(void)
     tap_ok(!codec_is_hex_id("0123456789ABCDEF0123456789abcdef0123456789abcdef0123456789abcdef"), "uppercase refused");
 }
 
-/* The job estimate's rate: the batch mean at first, then an exponentially
- * weighted mean that forgets a slow history within a few times
- * JOB_RATE_PAIRS pairs, whatever the batch sizes. */
 /* Accept negotiation against JSON, one case per rule of
- * codec_accept_prefers; the old substring test failed the q = 0 and
- * ordering cases (CSV for "text/csv;q=0") and the wildcard one. */
+ * codec_accept_prefers; the old substring test failed the q = 0, tie and
+ * ordering cases (CSV for "text/csv;q=0", text for axios's default) and
+ * the wildcard one. */
 static void
 test_accept(void)
 {
@@ -276,13 +296,16 @@ test_accept(void)
         {"text/csv;q=0, application/json", "text/csv", false},
         {"application/json, text/csv;q=0.5", "text/csv", false},
         {"application/json;q=0.4, text/csv;q=0.5", "text/csv", true},
-        {"text/csv, application/json", "text/csv", true},
-        {"application/json, text/csv", "text/csv", true},
+        {"text/csv, application/json", "text/csv", false},
+        {"application/json, text/csv", "text/csv", false},
+        {"application/json, text/plain, */*", "text/plain", false},
+        {"text/plain, application/json;q=0.9", "text/plain", true},
         {"text/*", "text/csv", true},
         {"text/*;q=0.2, application/json", "text/csv", false},
         {"text/*, text/csv;q=0", "text/csv", false},
         {"*/*", "text/csv", false},
         {"*/*;q=0.1, text/csv", "text/csv", true},
+        {"text/csv, */*", "text/csv", false},
         {"text/html,application/xhtml+xml,application/xml;q=0.9,*/*;q=0.8", "text/csv", false},
         {"text/csvx", "text/csv", false},
         {"xtext/csv", "text/csv", false},
@@ -291,9 +314,10 @@ test_accept(void)
         {"application/octet-stream", "application/octet-stream", true},
         {"application/*", "application/octet-stream", false},
         {"application/*, application/json;q=0.5", "application/octet-stream", true},
+        {"application/octet-stream, application/json;q=0.5", "application/octet-stream", true},
         {"application/octet-stream;q=0.9, application/*", "application/octet-stream", false},
         {"text/csv;q=abc", "text/csv", true},
-        {"text/csv;q=5, application/json;q=1", "text/csv", true},
+        {"text/csv;q=5, application/json;q=0.9", "text/csv", true},
         {",,text/csv,,", "text/csv", true},
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
@@ -303,6 +327,9 @@ test_accept(void)
     }
 }
 
+/* The job estimate's rate: the batch mean at first, then an exponentially
+ * weighted mean that forgets a slow history within a few times
+ * JOB_RATE_PAIRS pairs, whatever the batch sizes. */
 static void
 test_job_rate(void)
 {
