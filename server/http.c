@@ -86,6 +86,7 @@ struct req {
     size_t dropped; /* bytes read and dropped past max_body_bytes */
     bool too_big;
     bool busy; /* its body would pass max_bodies_mb: 503 */
+    bool early; /* answered at the first call, queued at the final one */
     char request_id[24];
     double t0, deadline;
     /* reply */
@@ -747,6 +748,14 @@ on_request(void *cls, struct MHD_Connection *conn, const char *url, const char *
         unsigned long long clen = cl ? strtoull(cl, NULL, 10) : 0;
         r->too_big = clen > g_cfg.max_body_bytes;
         if (answer_before_body(r)) {
+            /* Without a body, the answer waits for the final call: queued
+             * at this one, libmicrohttpd closes the connection (it has not
+             * seen the request end), and a pooled client reconnects after
+             * each 404, 405, 401/403 or OPTIONS preflight. */
+            if (clen == 0 && !MHD_lookup_connection_value(conn, MHD_HEADER_KIND, "Transfer-Encoding")) {
+                r->early = true;
+                return MHD_YES;
+            }
             return queue_reply(r); /* without reading the body */
         }
         /* The budget is reserved as the bytes arrive, not for the declared
@@ -764,6 +773,10 @@ on_request(void *cls, struct MHD_Connection *conn, const char *url, const char *
     if (r->queued) {
         *upload_data_size = 0; /* already answered (413): drop the rest */
         return MHD_YES;
+    }
+    if (r->early) {
+        *upload_data_size = 0; /* none was declared; MHD passes none */
+        return queue_reply(r);
     }
     if (*upload_data_size > 0) {
         size_t n = *upload_data_size;

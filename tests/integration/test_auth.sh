@@ -32,6 +32,16 @@ upload "$(data classic/bob_small.off)" "" -H "Authorization: Basic Zm9vOmJhcg=="
 expect_error 401 unauthorized "not a bearer token"
 upload "$(data classic/bob_small.off)" "" -H "Authorization: Bearer $R"
 expect_error 403 forbidden "read token cannot upload"
+# a bodyless 401/403 keeps the connection (the second request reuses it)
+Z0=$(printf '%064d' 0)
+Z1=$(printf '%064d' 1)
+curl -sv -m 10 -o /dev/null -o /dev/null -X DELETE "$URL/v1/shapes/$Z0" "$URL/v1/shapes/$Z1" 2>"$T/reuse"
+check "DELETE without a token: 401 twice on one connection" \
+    bash -c "[ \$(grep -c '^< HTTP/1.1 401' '$T/reuse') = 2 ] && grep -q 'Re-using existing connection' '$T/reuse'"
+curl -sv -m 10 -o /dev/null -o /dev/null -X DELETE -H "Authorization: Bearer $R" "$URL/v1/shapes/$Z0" \
+    "$URL/v1/shapes/$Z1" 2>"$T/reuse"
+check "DELETE with a read token: 403 twice on one connection" \
+    bash -c "[ \$(grep -c '^< HTTP/1.1 403' '$T/reuse') = 2 ] && grep -q 'Re-using existing connection' '$T/reuse'"
 upload "$(data classic/bob_small.off)" "" -H "Authorization: Bearer $W"
 is "$STATUS" 202 "write token uploads"
 B=$(jbody .id)

@@ -222,5 +222,18 @@ while True:
 print(out.split(b'\r\n')[0].decode('latin-1'))
 PY
 is "$(cat "$T/slow")" "HTTP/1.1 200 OK" "a body sent in two parts 2 s apart, deadline 1 s: 200"
+# bodyless answers given before a body could come (404, 405, OPTIONS) keep
+# the connection: a pooled client does not reconnect after each
+reuse() { # reuse DESCRIPTION CURL_ARGS...: the second request reuses the connection
+    local d=$1
+    shift
+    curl -sv -m 10 -o /dev/null -o /dev/null "$@" 2>"$T/reuse"
+    check "$d" grep -q "Re-using existing connection" "$T/reuse"
+    check "$d: no Connection: close" bash -c "! grep -qi '^< connection: close' '$T/reuse'"
+}
+reuse "404 then health on one connection" "$URL/v1/nope" "$URL/v1/health"
+reuse "405 then 405 on one connection" -X PUT "$URL/v1/shapes" "$URL/v1/health"
+reuse "OPTIONS then OPTIONS on one connection" -X OPTIONS "$URL/v1/shapes" "$URL/v1/health"
+reuse "a %00 path (400) then health on one connection" "$URL/v1/shapes/a%00b" "$URL/v1/health"
 check "clean stop" stop_daemon
 done_testing
