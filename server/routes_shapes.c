@@ -321,35 +321,20 @@ shapes_post_work(req *r, bool canceled)
         }
         sqlite3_reset(st);
     }
-    if (!exists) {
-        st = db_stmt(d, "SELECT count(*) FROM shapes WHERE status IN ('queued', 'computing')");
-        long queued = 0;
-        if (st && sqlite3_step(st) == SQLITE_ROW) {
-            queued = sqlite3_column_int64(st, 0);
-        }
-        if (st) {
-            sqlite3_reset(st);
-        }
-        if (queued >= g_cfg.max_queued_shapes) {
-            free(blob);
-            sl2_mesh_destroy(m);
-            apierr e;
-            apierr_set(&e, 503, "overloaded", "",
-                       "%ld shapes are waiting for their eigen-system (max_queued_shapes); "
-                       "retry later", queued);
-            http_reply_err(r, &e);
-            return;
-        }
-    }
     int rc = SQLITE_DONE;
     bool inserted = false;
     json_t *warnings = mesh_warnings_json(m);
     char *wtext = json_dumps(warnings, JSON_COMPACT);
     if (!exists) {
+        /* max_queued_shapes is checked in the INSERT itself: a count
+         * taken by a statement of its own let concurrent uploads all pass
+         * it (a review saw 6 queued with the limit at 3). A SELECT needs
+         * a WHERE before ON CONFLICT; this one is the limit. */
         st = db_stmt(d,
                      "INSERT INTO shapes (id, name, label, format, input_vertices, vertices, "
                      "faces, area, mesh, status, created, updated, warnings) "
-                     "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'queued', ?, ?, ?) "
+                     "SELECT ?, ?, ?, ?, ?, ?, ?, ?, ?, 'queued', ?, ?, ? "
+                     "WHERE (SELECT count(*) FROM shapes WHERE status IN ('queued', 'computing')) < ?13 "
                      "ON CONFLICT (id) DO NOTHING");
         if (!st) {
             rc = SQLITE_ERROR;
@@ -369,6 +354,7 @@ shapes_post_work(req *r, bool canceled)
             if (wtext) {
                 sqlite3_bind_text(st, 12, wtext, -1, SQLITE_TRANSIENT);
             }
+            sqlite3_bind_int64(st, 13, (sqlite3_int64)g_cfg.max_queued_shapes);
             rc = sqlite3_step(st); /* autocommit: durable (synchronous=FULL) when it returns */
             inserted = rc == SQLITE_DONE && sqlite3_changes(db_sqlite(d)) == 1;
             sqlite3_reset(st);
@@ -426,6 +412,35 @@ shapes_post_work(req *r, bool canceled)
         return;
     }
     json_decref(warnings);
+    bool there = exists;
+    if (!there) {
+        /* inserted meanwhile by a concurrent upload of the same mesh? */
+        st = db_stmt(d, "SELECT 1 FROM shapes WHERE id = ?");
+        if (st) {
+            sqlite3_bind_text(st, 1, id, -1, SQLITE_TRANSIENT);
+            there = sqlite3_step(st) == SQLITE_ROW;
+            sqlite3_reset(st);
+        }
+    }
+    if (!there) {
+        /* not inserted and not there: the queue was full */
+        json_decref(dup_warn);
+        long queued = -1;
+        st = db_stmt(d, "SELECT count(*) FROM shapes WHERE status IN ('queued', 'computing')");
+        if (st && sqlite3_step(st) == SQLITE_ROW) {
+            queued = (long)sqlite3_column_int64(st, 0);
+        }
+        if (st) {
+            sqlite3_reset(st);
+        }
+        apierr e;
+        apierr_set(&e, 503, "overloaded", "",
+                   "%ld shapes are waiting for their eigen-system (max_queued_shapes = %ld); "
+                   "retry later",
+                   queued, (long)g_cfg.max_queued_shapes);
+        http_reply_err(r, &e);
+        return;
+    }
     reply_shape_warn(r, d, id, 200, dup_warn);
 }
 

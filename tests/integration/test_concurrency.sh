@@ -85,4 +85,38 @@ expect_error 504 deadline_exceeded "a search past the deadline"
 req GET /v1/health
 is "$STATUS" 200 "daemon fine after 504"
 check "clean stop" stop_daemon
+
+# max_queued_shapes holds under concurrent uploads: while one large
+# eigen-system computes on the only worker (seconds), nothing queued behind
+# it can finish, and 8 parallel uploads of new meshes with the limit at 3
+# get exactly two 202s (before, the count and the insert were separate
+# statements, and a review saw 6 queued)
+write_conf "max_queued_shapes=3" "k_max=100" "workers=1"
+start_daemon
+upload "$(data conte69_32k/lh.midthickness.off)"
+is "$STATUS" 202 "a 32k-vertex surface queued"
+BIG=$(jbody .id)
+wait_status "$BIG" computing 30
+ok $? "it is computing"
+for i in $(seq 1 8); do jitter "$(data analytic/icosphere_320faces.off)" "$T/q$i.off" "$((200 + i))"; done
+pids=()
+for i in $(seq 1 8); do
+    curl -s -o "$T/q$i.json" -D "$T/qh$i" -w '%{http_code}\n' -X POST --data-binary "@$T/q$i.off" "$URL/v1/shapes" >"$T/qcode$i" &
+    pids+=($!)
+done
+wait "${pids[@]}"
+req GET "/v1/shapes/$BIG"
+is "$(jbody .status)" computing "the large one still computing after the uploads"
+is "$(cat "$T"/qcode* | sort | uniq -c | awk '{printf "%s:%s ", $2, $1}')" "202:2 503:6 " "2 queued, 6 refused with 503"
+for i in $(seq 1 8); do
+    if [ "$(cat "$T/qcode$i")" = 503 ]; then cp "$T/q$i.json" "$T/body"; cp "$T/qh$i" "$T/hdrs"; fi
+done
+STATUS=503
+expect_error 503 overloaded "a full shape queue"
+is "$(jbody .error.message)" "3 shapes are waiting for their eigen-system (max_queued_shapes = 3); retry later" \
+    "... says how many and the limit"
+check "... with Retry-After" test -n "$(header Retry-After)"
+req GET /v1/health
+is "$(jbody '.shapes.queued + .shapes.computing')" 3 "health: 3 queued or computing"
+check "clean stop" stop_daemon
 done_testing
