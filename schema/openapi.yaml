@@ -11,10 +11,21 @@ info:
     400 malformed JSON or parameters (n > k_max, n0 > n, unknown fields or
     query parameters), 401/403 authentication, 404, 405 (with `Allow`),
     409 (a shape not ready or failed, a finished job), 413 (body, mesh or
-    job over the limits), 415 (a form or non-JSON body), 422 (a well-formed
+    job over the limits), 415 (a JSON endpoint's body typed other than application/json, a
+    +json type such as application/merge-patch+json, text/plain or a form:
+    curl -d sends the form type, and the bytes are parsed as JSON either
+    way; so multipart/form-data or application/xml is 415), 422 (a well-formed
     but unusable mesh: the reader's message), 503 (queue full, out of
     memory, stopping; with `Retry-After`), 504 (deadline passed), 500 only
     for bugs (details in the server log under the request id).
+
+    The one exception is a request that is not valid HTTP/1.1, which
+    libmicrohttpd answers before specl2d sees it, with a short HTML body
+    and no request id (414, 431, 400 for a malformed header line, chunk
+    size or Content-Length, 505). A chunked body over max_body_bytes is
+    read to its end and answered 413, unless it goes on past 4 x
+    max_body_bytes: then the 413 is sent and the connection closed while
+    the client still sends.
 
     HEAD works wherever GET does (the same status and headers, no body).
     OPTIONS of a known path answers 204 with `Allow` (no token needed);

@@ -308,13 +308,23 @@ http_content_type(const req *r, char *out, size_t outlen)
     out[i] = '\0';
 }
 
+/* application/json, or a JSON-based type such as application/merge-patch+json
+ * (RFC 6839's +json suffix) */
+static bool
+json_media_type(const char *ct)
+{
+    size_t n = strlen(ct);
+    return strcmp(ct, "application/json") == 0 ||
+           (strncmp(ct, "application/", 12) == 0 && n > 17 && strcmp(ct + n - 5, "+json") == 0);
+}
+
 bool
 http_json_body_ok(req *r)
 {
     char ct[128];
     http_content_type(r, ct, sizeof ct);
-    if (ct[0] && strcmp(ct, "application/json") != 0 &&
-        strcmp(ct, "application/x-www-form-urlencoded") != 0 && strcmp(ct, "text/plain") != 0) {
+    if (ct[0] && !json_media_type(ct) && strcmp(ct, "application/x-www-form-urlencoded") != 0 &&
+        strcmp(ct, "text/plain") != 0) {
         http_error(r, 415, "unsupported_media_type", "Content-Type",
                    "this endpoint takes a JSON body (application/json), not %.64s", ct);
         return false;

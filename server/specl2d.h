@@ -342,7 +342,9 @@ int http_check_query(req *r, const char *const *allowed);
 bool http_accepts(const req *r, const char *type);
 /* Content-Type of the body, without parameters, lowercase ("" if none). */
 void http_content_type(const req *r, char *out, size_t outlen);
-/* True for a JSON body or an untyped one (curl -d sends a form type);
+/* True for a JSON body (application/json or a +json type such as
+ * application/merge-patch+json), an untyped one, or one typed as a form or
+ * text/plain (curl -d sends a form type; its bytes are parsed as JSON);
  * otherwise answers 415 and returns false. */
 bool http_json_body_ok(req *r);
 

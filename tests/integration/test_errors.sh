@@ -115,6 +115,10 @@ expect_error 400 bad_parameter "unknown status filter"
 
 req POST /v1/distance -H "Content-Type: application/xml" -d '<a/>'
 expect_error 415 unsupported_media_type "XML body"
+req POST /v1/distance -H "Content-Type: application/merge-patch+json" -d '{"a":"x"'
+expect_error 400 bad_json "a +json type is JSON (parsed: 400 for the bad JSON, not 415)"
+req POST /v1/distance -H "Content-Type: application/+json" -d '{}'
+expect_error 415 unsupported_media_type "application/+json (no subtype) is not a JSON type"
 req POST /v1/shapes -F "file=@$(data analytic/icosphere_80faces.off)"
 expect_error 415 unsupported_media_type "multipart upload"
 
