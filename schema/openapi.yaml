@@ -489,8 +489,8 @@ paths:
       summary: upload a mesh (any format; sniffed from the bytes)
       security: [{bearer: []}, {}]
       parameters:
-        - {name: name, in: query, schema: {type: string, maxLength: 256}}
-        - {name: label, in: query, schema: {type: string, maxLength: 256}}
+        - {name: name, in: query, description: 'at most 256 bytes of UTF-8 without control characters (256 ASCII characters; fewer where a character takes more bytes: maxLength is the bound in characters that follows)', schema: {type: string, maxLength: 256}}
+        - {name: label, in: query, description: 'at most 256 bytes of UTF-8 without control characters (256 ASCII characters; fewer where a character takes more bytes: maxLength is the bound in characters that follows)', schema: {type: string, maxLength: 256}}
         - {name: largest_component, in: query, description: 'keep the largest connected component (by vertices) of a mesh with several, instead of answering 422; the shape is that component', schema: {type: string, enum: ['true', 'false'], default: 'false'}}
         - {name: drop_degenerate, in: query, description: 'drop the faces with a repeated vertex or zero area and the repeats of an earlier face, with a warning, instead of answering 422; the other triangles keep their input numbers', schema: {type: string, enum: ['true', 'false'], default: 'false'}}
       requestBody:
@@ -530,7 +530,7 @@ paths:
               schema:
                 type: object
                 properties:
-                  shapes: {type: array, items: {$ref: '#/components/schemas/Shape'}}
+                  shapes: {type: array, description: 'each record as GET /v1/shapes/{id} answers it, with k, count, max_residual and solve_s when ready but without the eigenvalues', items: {$ref: '#/components/schemas/Shape'}}
                   count: {type: integer, description: 'items on this page (not the total: follow next_cursor for more)'}
                   next_cursor: {type: string, nullable: true}
         default: {$ref: '#/components/responses/Error'}
@@ -559,8 +559,8 @@ paths:
               additionalProperties: false
               minProperties: 1
               properties:
-                name: {type: string, maxLength: 256}
-                label: {type: string, maxLength: 256}
+                name: {type: string, maxLength: 256, description: 'at most 256 bytes of UTF-8 without control characters (256 ASCII characters; fewer where a character takes more bytes: maxLength is the bound in characters that follows)'}
+                label: {type: string, maxLength: 256, description: 'at most 256 bytes of UTF-8 without control characters (256 ASCII characters; fewer where a character takes more bytes: maxLength is the bound in characters that follows)'}
       responses:
         '200':
           description: the updated record

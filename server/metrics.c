@@ -21,7 +21,7 @@
 static const int statuses[] = {200, 201, 202, 204, 400, 401, 403, 404, 405,
                                409, 413, 415, 422, 500, 503, 504};
 #define NSTATUS ((int)(sizeof statuses / sizeof statuses[0]))
-#define NROUTES 32 /* >= g_route_count + 2 ("method_not_allowed", "unmatched") */
+#define NROUTES 32 /* >= g_route_count + 3 ("options", "method_not_allowed", "unmatched") */
 static const double buckets[] = {0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05,
                                  0.1,    0.25,  0.5,    1,     2.5,  5,    10, 30};
 #define NBUCKET ((int)(sizeof buckets / sizeof buckets[0]))
@@ -32,15 +32,18 @@ static atomic_ulong lat_sum_ns[NROUTES];
 static atomic_ulong dist_hits, dist_misses, shape_hits, shape_misses;
 static atomic_ulong eigen_ok, eigen_failed, eigen_ms;
 
-/* a route's slot; -2 (a known path, another method: 405) and -1 (no such
- * path: 404) have the last two */
+/* a route's slot; -3 (OPTIONS of a known path: 204), -2 (a known path,
+ * another method: 405) and -1 (no such path: 404) have the last three */
 static int
 route_slot(int ri)
 {
+    if (ri == -3) {
+        return NROUTES - 3;
+    }
     if (ri == -2) {
         return NROUTES - 2;
     }
-    if (ri < 0 || ri >= g_route_count || ri >= NROUTES - 2) {
+    if (ri < 0 || ri >= g_route_count || ri >= NROUTES - 3) {
         return NROUTES - 1;
     }
     return ri;
@@ -128,9 +131,12 @@ put(sbuf *b, const char *fmt, ...)
 static void
 route_labels(int r, const char **pattern, const char **method)
 {
-    if (r < g_route_count && r < NROUTES - 2) {
+    if (r < g_route_count && r < NROUTES - 3) {
         *pattern = g_routes[r].pattern;
         *method = g_routes[r].method;
+    } else if (r == NROUTES - 3) {
+        *pattern = "options"; /* OPTIONS of any known path */
+        *method = "OPTIONS";
     } else if (r == NROUTES - 2) {
         *pattern = "method_not_allowed"; /* a known path asked with another method */
         *method = "any";
@@ -151,7 +157,7 @@ metrics_render(db *d, size_t *len)
     put(&b, "# HELP specl2d_requests_total Requests answered, by route, method and status.\n");
     put(&b, "# TYPE specl2d_requests_total counter\n");
     for (int r = 0; r < NROUTES; r++) {
-        if (r >= g_route_count && r < NROUTES - 2) {
+        if (r >= g_route_count && r < NROUTES - 3) {
             continue;
         }
         const char *pat, *meth;
@@ -172,7 +178,7 @@ metrics_render(db *d, size_t *len)
     put(&b, "# HELP specl2d_request_duration_seconds Time from the first byte to the queued reply.\n");
     put(&b, "# TYPE specl2d_request_duration_seconds histogram\n");
     for (int r = 0; r < NROUTES; r++) {
-        if (r >= g_route_count && r < NROUTES - 2) {
+        if (r >= g_route_count && r < NROUTES - 3) {
             continue;
         }
         unsigned long tot = 0;

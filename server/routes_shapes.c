@@ -27,8 +27,9 @@ static const char *const SQL_SHAPE =
 
 static const char *const SQL_LIST =
     "SELECT s.id, s.name, s.label, s.format, s.input_vertices, s.vertices, s.faces, s.area, "
-    "s.status, s.error_code, s.error_message, s.created, s.updated, NULL, NULL, NULL, NULL, "
-    "NULL, s.rowid, s.warnings FROM shapes s "
+    "s.status, s.error_code, s.error_message, s.created, s.updated, e.k, e.count, "
+    "e.max_residual, e.solve_s, NULL, s.rowid, s.warnings "
+    "FROM shapes s LEFT JOIN eigen e ON e.shape_id = s.id "
     "WHERE (?1 IS NULL OR s.label = ?1) AND (?2 IS NULL OR s.status = ?2) AND s.rowid > ?3 "
     "ORDER BY s.rowid LIMIT ?4 OFFSET ?5";
 
@@ -69,13 +70,17 @@ shape_json(sqlite3_stmt *st, bool with_eigenvalues)
         json_object_set_new(j, "error", json_pack("{s:s,s:s}", "code", col_text(st, 9),
                                                   "message", col_text(st, 10)));
     }
-    if (with_eigenvalues && sqlite3_column_type(st, 17) == SQLITE_BLOB) {
-        size_t nb = (size_t)sqlite3_column_bytes(st, 17);
-        const double *v = sqlite3_column_blob(st, 17);
+    /* the list has these too (not the eigenvalues): a client can pick
+     * the shapes that hold enough eigenpairs for its n from one page */
+    if (sqlite3_column_type(st, 13) != SQLITE_NULL) {
         json_object_set_new(j, "k", json_integer(sqlite3_column_int64(st, 13)));
         json_object_set_new(j, "count", json_integer(sqlite3_column_int64(st, 14)));
         json_object_set_new(j, "max_residual", json_real(sqlite3_column_double(st, 15)));
         json_object_set_new(j, "solve_s", json_real(sqlite3_column_double(st, 16)));
+    }
+    if (with_eigenvalues && sqlite3_column_type(st, 17) == SQLITE_BLOB) {
+        size_t nb = (size_t)sqlite3_column_bytes(st, 17);
+        const double *v = sqlite3_column_blob(st, 17);
         /* the blob is not guaranteed aligned: copy */
         size_t n = nb / sizeof(double);
         double *tmp = malloc(nb ? nb : 1);

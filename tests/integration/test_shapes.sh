@@ -107,9 +107,14 @@ req GET "/v1/shapes/$A/spectrum"
 is "$STATUS" 200 "spectrum file"
 is "$(head -c 7 "$T/body")" SL2SPEC "spectrum magic"
 
+req GET "/v1/shapes/$A"
+ONE=$(jq -c '{k, count, max_residual, solve_s}' "$T/body")
 req GET "/v1/shapes?label=sphere"
 is "$(jbody '.shapes | length')" 1 "filter by label"
 is "$(jbody '.shapes[0].id')" "$A" "the sphere"
+is "$(jq -c '.shapes[0] | {k, count, max_residual, solve_s}' "$T/body")" "$ONE" \
+    "a ready shape's list item has its k, count, max_residual and solve_s"
+is "$(jbody '.shapes[0] | has("eigenvalues")')" false "... but not the eigenvalues"
 req GET "/v1/shapes?status=ready&limit=2"
 is "$(jbody '.shapes | length')" 2 "limit 2"
 CUR=$(jbody .next_cursor)
