@@ -216,11 +216,13 @@ components:
         sign_vectors: {type: integer}
         timings:
           type: object
+          description: 'this request''s: a cached answer''s load_s, build_s and search_s are 0, and computed_search_s is the search time of the request that computed the value'
           properties:
             load_s: {type: number}
             build_s: {type: number}
             search_s: {type: number}
             total_s: {type: number}
+            computed_search_s: {type: number, description: 'cached answers only'}
     NearestRequest:
       type: object
       required: [shape]

@@ -441,6 +441,16 @@ distance_json(const params *p, const dist_out *o)
                           "sign_vectors", (json_int_t)o->res.sign_vectors, "timings", "load_s",
                           o->load_s, "build_s", o->res.build_s, "search_s", o->res.search_s,
                           "total_s", o->total_s);
+    if (j && o->cached) {
+        /* this request's timings: a cache hit searched nothing; the
+         * search time of the one that computed the value (the cache
+         * keeps that one) is reported beside them */
+        json_t *t = json_object_get(j, "timings");
+        json_object_set_new(t, "computed_search_s", json_real(o->res.search_s));
+        json_object_set_new(t, "load_s", json_real(0.0));
+        json_object_set_new(t, "build_s", json_real(0.0));
+        json_object_set_new(t, "search_s", json_real(0.0));
+    }
     if (j && p->cutoff < INFINITY) {
         /* a cached value is exact: above the cutoff it says so too (with
          * its signs, ab and ba, which are known) */

@@ -36,6 +36,8 @@ cp "$T/body" "$T/first.json"
 dist "$A" "$B" 8
 is "$(jbody .cached)" true "second time cached"
 check "cached answer identical" jq -e --slurpfile f "$T/first.json" '.distance == $f[0].distance and .ab == $f[0].ab and .ba == $f[0].ba and .signs == $f[0].signs' "$T/body"
+check "cached timings are this request's (search_s 0), the computing search's beside them" \
+    jq -e --slurpfile f "$T/first.json" '.timings.search_s == 0 and .timings.build_s == 0 and .timings.computed_search_s == $f[0].timings.search_s and .timings.total_s < $f[0].timings.total_s' "$T/body"
 dist "$A" "$B" 8 '"n0":4,"method":"fbs"'
 is "$(jbody .cached)" true "explicit defaults hit the same cache entry"
 
