@@ -170,8 +170,10 @@ codec_int(json_t *o, const char *key, long def, long lo, long hi, long *out, api
     double big = json_is_real(v) ? json_real_value(v) : 0;
     if (fabs(big) >= 0x1p63 && big == floor(big)) {
         /* an integer past 64 bits (parse_big_ints) */
-        apierr_set(e, 400, "bad_parameter", key, "%s = %.*g is out of range [%ld, %ld]", key,
-                   fabs(big) < 1e21 ? 21 : 3, big, lo, hi);
+        /* its digits are gone (a double holds 17): quoted as what it is
+         * about, not as a number the client did not send */
+        apierr_set(e, 400, "bad_parameter", key, "%s = about %.3g (past 64 bits) is out of range [%ld, %ld]",
+                   key, big, lo, hi);
         return -1;
     }
     if (!json_is_integer(v)) {

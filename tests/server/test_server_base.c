@@ -263,7 +263,8 @@ test_errors_codec(void)
     json_decref(o);
     body = "{\"n\": 1e19}";
     o = codec_parse_object(body, strlen(body), some, &e);
-    tap_ok(o && codec_int(o, "n", 20, 1, 64, &v, &e) != 0 && strstr(e.message, "out of range [1, 64]"),
+    tap_ok(o && codec_int(o, "n", 20, 1, 64, &v, &e) != 0 &&
+               strcmp(e.message, "n = about 1e+19 (past 64 bits) is out of range [1, 64]") == 0,
            "n 1e19 (past 64 bits): out of range: %s", o ? e.message : "");
     json_decref(o);
     json_t *arr = codec_doubles((double[]){0.1, 1.0 / 3.0}, 2);
