@@ -354,10 +354,10 @@ accept_next(const char **p, const char **range, size_t *rn, double *q)
 }
 
 /* q of `type` under accept, from its most specific matching range: its
- * own (*spec_out 3), else its major type's wildcard (2), else (any_ok)
- * the any-type one (1); -1 (and 0) when none matches */
+ * own, else its major type's wildcard, else (any_ok) the any-type one;
+ * -1 when none matches */
 static double
-accept_q(const char *accept, const char *type, bool any_ok, int *spec_out)
+accept_q(const char *accept, const char *type, bool any_ok)
 {
     const char *slash = strchr(type, '/');
     size_t major = slash ? (size_t)(slash - type) : strlen(type);
@@ -383,7 +383,6 @@ accept_q(const char *accept, const char *type, bool any_ok, int *spec_out)
             q = v;
         }
     }
-    *spec_out = best;
     return q;
 }
 
@@ -393,10 +392,8 @@ codec_accept_prefers(const char *accept, const char *type)
     if (!accept) {
         return false;
     }
-    int st, sj;
-    double qt = accept_q(accept, type, false, &st);
-    double qj = accept_q(accept, "application/json", true, &sj);
-    (void)st;
+    double qt = accept_q(accept, type, false);
+    double qj = accept_q(accept, "application/json", true);
     /* a tie is JSON's, the default: "application/json, text/plain, * / *"
      * (axios's default) asks for JSON */
     return qt > 0.0 && qt > qj;
