@@ -764,73 +764,88 @@ map_csv_check(const char *path, map_csv *mc, const sl2_mesh *src, const char *sr
     return ok;
 }
 
-/* Truth per source input vertex (target input vertex, -1 unknown), n_src
- * entries. spec: "identity", "A.vts:B.vts" (1-based pairs) or a text file
- * (row i = target vertex of source vertex i, 0-based). */
-static int64_t *
-read_truth(const char *spec, size_t n_src)
+/* Correspondence pairs (source input vertex, target input vertex; target
+ * < 0: unknown), in the file's order. spec: "identity" (i <-> i),
+ * "A.vts:B.vts" (row k of A <-> row k of B, 1-based; a source vertex may
+ * have several rows: TOSCA's files pair 888 of cat0's 5000 vertices with
+ * 2-6 cat1 vertices, and each row is a pair to evaluate) or a text file
+ * (row i = the target vertex of source vertex i, 0-based). */
+typedef struct truth_pairs {
+    int64_t *src, *dst;
+    size_t n;
+} truth_pairs;
+
+static void
+truth_free(truth_pairs *tp)
 {
-    int64_t *t = malloc((n_src ? n_src : 1) * sizeof(int64_t));
-    if (!t) {
-        return NULL;
-    }
-    for (size_t i = 0; i < n_src; i++) {
-        t[i] = -1;
-    }
-    if (strcmp(spec, "identity") == 0) {
-        for (size_t i = 0; i < n_src; i++) {
-            t[i] = (int64_t)i;
-        }
-        return t;
-    }
+    free(tp->src);
+    free(tp->dst);
+    tp->src = tp->dst = NULL;
+    tp->n = 0;
+}
+
+static bool
+read_truth(const char *spec, size_t n_src, truth_pairs *tp)
+{
+    tp->src = tp->dst = NULL;
+    tp->n = 0;
     const char *colon = strchr(spec, ':');
-    if (colon) {
-        char a[4096];
-        snprintf(a, sizeof(a), "%.*s", (int)(colon - spec), spec);
-        int64_t *va = NULL, *vb = NULL;
-        size_t na, nb;
-        if (!read_ints(a, &va, &na, true) || !read_ints(colon + 1, &vb, &nb, true)) {
-            free(va);
-            free(t);
-            return NULL;
-        }
-        if (na != nb) {
-            fprintf(stderr, "specl2: %s has %zu rows but %s has %zu; they must pair row by row\n", a,
-                    na, colon + 1, nb);
-            free(va);
-            free(vb);
-            free(t);
-            return NULL;
-        }
-        for (size_t k = 0; k < na; k++) {
-            if (va[k] < 0 || (size_t)va[k] >= n_src) {
-                fprintf(stderr, "specl2: %s:%zu: source vertex %lld (1-based) is out of range 1..%zu\n",
-                        a, k + 1, (long long)va[k] + 1, n_src);
-                free(va);
-                free(vb);
-                free(t);
-                return NULL;
+    if (strcmp(spec, "identity") == 0 || !colon) {
+        int64_t *v = NULL;
+        size_t n = n_src;
+        if (strcmp(spec, "identity") != 0) {
+            if (!read_ints(spec, &v, &n, false)) {
+                return false;
             }
-            t[va[k]] = vb[k];
+            if (n != n_src) {
+                fprintf(stderr, "specl2: warning: %s has %zu rows for %zu source vertices\n", spec, n, n_src);
+            }
+            n = n < n_src ? n : n_src;
         }
+        tp->src = malloc((n ? n : 1) * sizeof(int64_t));
+        tp->dst = malloc((n ? n : 1) * sizeof(int64_t));
+        if (!tp->src || !tp->dst) {
+            free(v);
+            truth_free(tp);
+            fprintf(stderr, "specl2: out of memory\n");
+            return false;
+        }
+        for (size_t i = 0; i < n; i++) {
+            tp->src[i] = (int64_t)i;
+            tp->dst[i] = v ? v[i] : (int64_t)i;
+        }
+        tp->n = n;
+        free(v);
+        return true;
+    }
+    char a[4096];
+    snprintf(a, sizeof(a), "%.*s", (int)(colon - spec), spec);
+    int64_t *va = NULL, *vb = NULL;
+    size_t na, nb;
+    if (!read_ints(a, &va, &na, true) || !read_ints(colon + 1, &vb, &nb, true)) {
+        free(va);
+        return false;
+    }
+    if (na != nb) {
+        fprintf(stderr, "specl2: %s has %zu rows but %s has %zu; they must pair row by row\n", a, na,
+                colon + 1, nb);
         free(va);
         free(vb);
-        return t;
+        return false;
     }
-    int64_t *v = NULL;
-    size_t n;
-    if (!read_ints(spec, &v, &n, false)) {
-        free(t);
-        return NULL;
+    for (size_t k = 0; k < na; k++) {
+        if (va[k] < 0 || (size_t)va[k] >= n_src) {
+            fprintf(stderr, "specl2: %s:%zu: source vertex %lld (1-based) is out of range 1..%zu\n", a,
+                    k + 1, (long long)va[k] + 1, n_src);
+            free(va);
+            free(vb);
+            return false;
+        }
     }
-    for (size_t i = 0; i < n && i < n_src; i++) {
-        t[i] = v[i];
-    }
-    if (n != n_src) {
-        fprintf(stderr, "specl2: warning: %s has %zu rows for %zu source vertices\n", spec, n, n_src);
-    }
-    free(v);
-    return t;
+    tp->src = va;
+    tp->dst = vb;
+    tp->n = na;
+    return true;
 }
 
 static json_t *
@@ -907,62 +922,106 @@ cmd_evaluate_map(int argc, char **argv)
     int rc = 0;
     /* complete (map_csv_check): the rows are the source's vertices */
     size_t ns = mc.rows, rows = mc.rows;
-    int64_t *truth_in = NULL, *sym_in = NULL, *selfsym = NULL;
+    truth_pairs tp = {NULL, NULL, 0}, sp = {NULL, NULL, 0};
+    int64_t *selfsym = NULL, *sym_dense = NULL, *row_of = NULL;
+    int32_t *mapped = NULL, *mtri = NULL, *tr = NULL, *st = NULL;
+    double *bary = NULL, *e = NULL, *es = NULL;
     size_t nself = 0;
+    bool sym_rows = false;
     if (!map_csv_check(map_path, &mc, NULL, NULL, m, tpath)) {
         rc = EXIT_BAD_INPUT;
-        goto out0;
+        goto out1;
     }
-    truth_in = read_truth(truth_spec, ns);
-    if (!truth_in) {
+    if (!read_truth(truth_spec, ns, &tp)) {
         rc = EXIT_BAD_INPUT;
-        goto out0;
+        goto out1;
     }
     if (sym_spec) {
         if (strchr(sym_spec, ':')) {
-            sym_in = read_truth(sym_spec, ns);
-            if (!sym_in) {
+            if (!read_truth(sym_spec, ns, &sp)) {
                 rc = EXIT_BAD_INPUT;
-                goto out0;
+                goto out1;
+            }
+            /* A.vts:B.sym.vts beside A.vts:B.vts: row k mirrors row k */
+            sym_rows = sp.n == tp.n && memcmp(sp.src, tp.src, tp.n * sizeof(int64_t)) == 0;
+            if (!sym_rows) {
+                /* else by source vertex, which must then have one mirror */
+                sym_dense = malloc((ns ? ns : 1) * sizeof(int64_t));
+                if (!sym_dense) {
+                    fprintf(stderr, "specl2: out of memory\n");
+                    rc = EXIT_INTERNAL;
+                    goto out1;
+                }
+                for (size_t i = 0; i < ns; i++) {
+                    sym_dense[i] = -1;
+                }
+                for (size_t k = 0; k < sp.n; k++) {
+                    int64_t *d = &sym_dense[sp.src[k]];
+                    if (*d >= 0 && *d != sp.dst[k]) {
+                        fprintf(stderr,
+                                "specl2: --symmetry %s: source vertex %lld has two mirror vertices (rows "
+                                "for it disagree), and its rows do not follow --truth's; give both as "
+                                "row-by-row pairs over the same source file (A.vts:B.vts and "
+                                "A.vts:B.sym.vts)\n",
+                                sym_spec, (long long)sp.src[k] + 1);
+                        rc = EXIT_BAD_INPUT;
+                        goto out1;
+                    }
+                    *d = sp.dst[k];
+                }
             }
         } else if (!read_ints(sym_spec, &selfsym, &nself, false)) {
             rc = EXIT_BAD_INPUT;
-            goto out0;
+            goto out1;
         } else if (nself != sl2_mesh_input_vertex_count(m)) {
             fprintf(stderr, "specl2: %s has %zu rows but the target has %zu vertices (a symmetry "
                             "file maps each target vertex to its mirror image)\n",
                     sym_spec, nself, sl2_mesh_input_vertex_count(m));
             rc = EXIT_BAD_INPUT;
-            goto out0;
+            goto out1;
         }
     }
-    int32_t *mapped = malloc((rows ? rows : 1) * sizeof(int32_t));
-    int32_t *mtri = malloc((rows ? rows : 1) * sizeof(int32_t));
-    double *bary = malloc(3 * (rows ? rows : 1) * sizeof(double));
-    int32_t *tr = malloc((rows ? rows : 1) * sizeof(int32_t));
-    int32_t *st = malloc((rows ? rows : 1) * sizeof(int32_t));
-    double *e = malloc((rows ? rows : 1) * sizeof(double)), *es = malloc((rows ? rows : 1) * sizeof(double));
-    if (!mapped || !mtri || !bary || !tr || !st || !e || !es) {
+    /* one entry per truth pair: its source vertex's row of the map */
+    size_t np = tp.n;
+    row_of = malloc((ns ? ns : 1) * sizeof(int64_t));
+    mapped = malloc((np ? np : 1) * sizeof(int32_t));
+    mtri = malloc((np ? np : 1) * sizeof(int32_t));
+    bary = malloc(3 * (np ? np : 1) * sizeof(double));
+    tr = malloc((np ? np : 1) * sizeof(int32_t));
+    st = malloc((np ? np : 1) * sizeof(int32_t));
+    e = malloc((np ? np : 1) * sizeof(double));
+    es = malloc((np ? np : 1) * sizeof(double));
+    if (!row_of || !mapped || !mtri || !bary || !tr || !st || !e || !es) {
         fprintf(stderr, "specl2: out of memory\n");
         rc = EXIT_INTERNAL;
         goto out1;
     }
-    /* rows with truth, deterministic even subsample when --samples */
-    size_t with = 0;
+    for (size_t i = 0; i < ns; i++) {
+        row_of[i] = -1;
+    }
     for (size_t r = 0; r < rows; r++) {
-        with += truth_in[mc.vertex[r]] >= 0 && mc.nearest[r] >= 0;
+        if (mc.vertex[r] >= 0 && (size_t)mc.vertex[r] < ns) {
+            row_of[mc.vertex[r]] = (int64_t)r;
+        }
+    }
+    /* pairs with truth and a mapped row; deterministic even subsample
+     * when --samples */
+    size_t with = 0;
+    for (size_t k = 0; k < np; k++) {
+        int64_t r = row_of[tp.src[k]];
+        with += tp.dst[k] >= 0 && r >= 0 && mc.nearest[r] >= 0;
     }
     size_t stride = (samples > 0 && (size_t)samples < with) ? with / (size_t)samples : 1;
     size_t seen = 0, used = 0;
-    for (size_t r = 0; r < rows; r++) {
-        int64_t s = mc.vertex[r], tv = truth_in[s];
-        tr[r] = -1;
-        st[r] = -1;
-        mapped[r] = 0;
-        mtri[r] = 0;
-        bary[3 * r] = 1;
-        bary[3 * r + 1] = bary[3 * r + 2] = 0;
-        if (tv < 0 || mc.nearest[r] < 0) {
+    for (size_t k = 0; k < np; k++) {
+        int64_t s = tp.src[k], tv = tp.dst[k], r = row_of[s];
+        tr[k] = -1;
+        st[k] = -1;
+        mapped[k] = 0;
+        mtri[k] = 0;
+        bary[3 * k] = 1;
+        bary[3 * k + 1] = bary[3 * k + 2] = 0;
+        if (tv < 0 || r < 0 || mc.nearest[r] < 0) {
             continue;
         }
         if (seen++ % stride != 0 || (samples > 0 && used == (size_t)samples)) {
@@ -972,23 +1031,25 @@ cmd_evaluate_map(int argc, char **argv)
         char w2[600];
         snprintf(w2, sizeof(w2), "--truth %s: source vertex %lld corresponds to target vertex", truth_spec,
                  (long long)s);
-        if (!to_compact(m, tpath, tv, &tr[r], w2, ", which")) {
+        if (!to_compact(m, tpath, tv, &tr[k], w2, ", which")) {
             rc = EXIT_BAD_INPUT;
             goto out1;
         }
-        mapped[r] = mc.cnear[r];
-        mtri[r] = mc.ctri[r];
-        memcpy(bary + 3 * r, mc.w + 3 * r, 3 * sizeof(double));
+        mapped[k] = mc.cnear[r];
+        mtri[k] = mc.ctri[r];
+        memcpy(bary + 3 * k, mc.w + 3 * r, 3 * sizeof(double));
         int64_t sv = -1;
-        if (sym_in) {
-            sv = sym_in[s];
+        if (sym_rows) {
+            sv = sp.dst[k];
+        } else if (sym_dense) {
+            sv = sym_dense[s];
         } else if (selfsym) {
             sv = (tv < (int64_t)nself) ? selfsym[tv] : -1;
         }
         char w3[600];
         snprintf(w3, sizeof(w3), "--symmetry %s: the mirror image of source vertex %lld's true vertex is",
                  sym_spec, (long long)s);
-        if (sv >= 0 && !to_compact(m, tpath, sv, &st[r], w3, ", which")) {
+        if (sv >= 0 && !to_compact(m, tpath, sv, &st[k], w3, ", which")) {
             rc = EXIT_BAD_INPUT;
             goto out1;
         }
@@ -997,8 +1058,8 @@ cmd_evaluate_map(int argc, char **argv)
     sl2_map_eval ev;
     double t0 = now_s();
     if (sl2_geodesic_build(m, NULL, &g, &err) != SL2_OK ||
-        sl2_map_evaluate(g, sl2_mesh_area(m), rows, mapped, nearest ? NULL : mtri,
-                         nearest ? NULL : bary, tr, (sym_in || selfsym) ? st : NULL, threads, &ev,
+        sl2_map_evaluate(g, sl2_mesh_area(m), np, mapped, nearest ? NULL : mtri,
+                         nearest ? NULL : bary, tr, (sp.n || selfsym) ? st : NULL, threads, &ev,
                          e, es, &err) != SL2_OK) {
         sl2_geodesic_destroy(g);
         rc = fail(tpath, &err);
@@ -1006,7 +1067,7 @@ cmd_evaluate_map(int argc, char **argv)
     }
     double secs = now_s() - t0;
     sl2_geodesic_destroy(g);
-    bool sym = sym_in || selfsym;
+    bool sym = sp.n || selfsym;
     if (errors_out) {
         FILE *f = open_out(errors_out);
         if (!f) {
@@ -1014,13 +1075,13 @@ cmd_evaluate_map(int argc, char **argv)
             goto out1;
         }
         fprintf(f, "vertex,error%s\n", sym ? ",error_sym" : "");
-        for (size_t r = 0; r < rows; r++) {
-            if (e[r] < 0) {
+        for (size_t k = 0; k < np; k++) {
+            if (e[k] < 0) {
                 continue;
             }
-            fprintf(f, "%lld,%.6g", (long long)mc.vertex[r], e[r]);
+            fprintf(f, "%lld,%.6g", (long long)tp.src[k], e[k]);
             if (sym) {
-                fprintf(f, ",%.6g", es[r]);
+                fprintf(f, ",%.6g", es[k]);
             }
             fputc('\n', f);
         }
@@ -1048,7 +1109,7 @@ cmd_evaluate_map(int argc, char **argv)
         }
         rc = json_print(j);
     } else {
-        printf("map %s -> %s: %zu vertices with truth (point: %s); errors are geodesic distances "
+        printf("map %s -> %s: %zu pairs with truth (point: %s); errors are geodesic distances "
                "divided by sqrt(target area) = %.6g\n",
                map_path, tpath, ev.pairs, point, ev.sqrt_area);
         printf("mean %.4f  median %.4f  max %.4f", ev.mean, ev.median, ev.max);
@@ -1066,6 +1127,7 @@ cmd_evaluate_map(int argc, char **argv)
         }
     }
 out1:
+    free(row_of);
     free(mapped);
     free(mtri);
     free(bary);
@@ -1073,9 +1135,9 @@ out1:
     free(st);
     free(e);
     free(es);
-out0:
-    free(truth_in);
-    free(sym_in);
+    truth_free(&tp);
+    truth_free(&sp);
+    free(sym_dense);
     free(selfsym);
     sl2_mesh_destroy(m);
     map_csv_free(&mc);

@@ -75,6 +75,31 @@ PY
 out=$("$SPECL2" evaluate-map "$T/m.csv" "$T/bob_perm.off" --truth "$T/wrong.txt" --symmetry "$T/sym.txt" --json)
 ok $(yes_if jq -e '.mean > 0.01 and .mean_sym < 1e-6 and .curve_sym[0] == 1' <<<"$out") \
    "symmetric-aware error counts the mirror image: $(jq -c '{mean,mean_sym}' <<<"$out")"
+# row-by-row pairs (TOSCA's A.vts:B.vts, 1-based) where a source vertex has
+# two rows: each row is a pair (before, the last row replaced the others)
+/usr/bin/python3 - "$T/perm.txt" "$T/a.vts" "$T/b.vts" "$T/bs.vts" <<'PY'
+import sys
+perm = [int(x) for x in open(sys.argv[1])]
+n = len(perm)
+A = list(range(n)) + [0]            # source vertex 0 twice
+B = perm + [perm[1]]                # its second row names vertex 1's image
+S = perm + [perm[0]]                # ... whose "mirror" is vertex 0's image
+for path, rows in ((sys.argv[2], A), (sys.argv[3], B), (sys.argv[4], S)):
+    open(path, "w").write("".join("%d\n" % (r + 1) for r in rows))
+PY
+out=$("$SPECL2" evaluate-map "$T/m.csv" "$T/bob_perm.off" --truth "$T/a.vts:$T/b.vts" --errors "$T/pe.csv" --json)
+ok $(yes_if jq -e '.pairs == 251 and .mean > 0 and .curve[0] == (250 / 251)' <<<"$out") \
+   "A.vts:B.vts: every row is a pair, a source vertex's two rows included: $(jq -c '{pairs,mean,c0:.curve[0]}' <<<"$out")"
+got=$(awk -F, '$1 == 0 {printf "%s%s", n++ ? " " : "", ($2 < 1e-9 ? "0" : "wrong")}' "$T/pe.csv")
+ok $(yes_if [ "$got" = "0 wrong" ]) "--errors: a row per pair, vertex 0 twice: its true image (error 0), then the wrong one ($got)"
+out=$("$SPECL2" evaluate-map "$T/m.csv" "$T/bob_perm.off" --truth "$T/a.vts:$T/b.vts" --symmetry "$T/a.vts:$T/bs.vts" --json)
+ok $(yes_if jq -e '.pairs == 251 and .mean_sym < 1e-9 and .curve_sym[0] == 1' <<<"$out") \
+   "A.vts:B.sym.vts pairs its rows with --truth's: the mirror of row 251 is counted ($(jq -c '{mean,mean_sym}' <<<"$out"))"
+printf '1\n1\n' > "$T/a2.vts"
+printf '1\n2\n' > "$T/s2.vts"
+"$SPECL2" evaluate-map "$T/m.csv" "$T/bob_perm.off" --truth "$T/a.vts:$T/b.vts" --symmetry "$T/a2.vts:$T/s2.vts" >/dev/null 2>"$T/err"; rc=$?
+ok $(yes_if [ $rc = 2 ] && grep -q "source vertex 1 has two mirror vertices" "$T/err") \
+   "a symmetry file out of step with --truth that gives a vertex two mirrors is refused: $(cat "$T/err")"
 "$SPECL2" evaluate-map "$T/m.csv" "$T/bob_perm.off" --truth "$T/nonexistent" >/dev/null 2>"$T/err"; rc=$?
 ok $(yes_if [ $rc = 2 ]) "missing truth file exits 2"
 printf 'a,b\n' > "$T/bad.csv"

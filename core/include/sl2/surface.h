@@ -206,7 +206,7 @@ sl2_status sl2_vertex_areas(const sl2_mesh *m, double *area, sl2_error *err);
 #define SL2_EVAL_STEPS 26 /* thresholds 0, 0.01, ..., 0.25 */
 
 typedef struct sl2_map_eval {
-    size_t pairs;                   /* source vertices evaluated */
+    size_t pairs;                   /* source entries evaluated (one per truth pair) */
     double mean, mean_sym;          /* mean normalised error (sym: -1 without symmetry) */
     double median, median_sym;
     double max, max_sym;
