@@ -666,8 +666,8 @@ remote_upload(client *c, int argc, char **argv, const ropts *o)
         }
         for (size_t i = 0; i < n; i++) {
             if (!labels[i] || !labels[i][0]) {
-                fprintf(stderr, "specl2: remote upload: %s has no row `file,label` in %s\n",
-                        paths[i], o->labels_csv);
+                fprintf(stderr, "specl2: remote upload: %s has an empty label in %s\n", paths[i],
+                        o->labels_csv);
                 rc = EXIT_BAD_INPUT;
                 goto done;
             }

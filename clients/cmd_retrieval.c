@@ -516,7 +516,9 @@ dir_label(const char *path)
 }
 
 /* --labels CSV: rows file,label; a row matches a FILE argument by the path
- * as given, by its base name with extension or without. */
+ * as given, by its base name with extension or without. Every shape needs
+ * a row (exit 2 naming the first without); rows for other files are
+ * ignored, so one file can label a whole collection. */
 int
 labels_from_csv(const char *csv, char **paths, size_t n, char **names, char **labels)
 {
@@ -529,6 +531,12 @@ labels_from_csv(const char *csv, char **paths, size_t n, char **names, char **la
     const char *p = text;
     char **f = NULL;
     int cap = 0, line = 0, rc = 0;
+    bool *got = calloc(n ? n : 1, sizeof(bool));
+    if (!got) {
+        free(text);
+        fprintf(stderr, "specl2: out of memory\n");
+        return EXIT_INTERNAL;
+    }
     while (*p) {
         line++;
         int nf = csv_record(&p, &f, &cap);
@@ -562,6 +570,7 @@ labels_from_csv(const char *csv, char **paths, size_t n, char **names, char **la
                     strcmp(names[i], f[0]) == 0 || (fstem && strcmp(names[i], fstem) == 0)) {
                     free(labels[i]);
                     labels[i] = strdup(f[1]);
+                    got[i] = true;
                 }
             }
             free(fstem);
@@ -569,6 +578,27 @@ labels_from_csv(const char *csv, char **paths, size_t n, char **names, char **la
         free(f[0]);
         free(f[1]);
     }
+    /* the file replaces the labels: a shape it leaves out would keep one
+     * from elsewhere (its name, its folder, the matrix) and be evaluated
+     * under it without a word */
+    size_t missing = 0, first = 0;
+    for (size_t i = 0; rc == 0 && i < n; i++) {
+        if (!got[i] && missing++ == 0) {
+            first = i;
+        }
+    }
+    if (missing > 0) {
+        char more[64] = "";
+        if (missing > 1) {
+            snprintf(more, sizeof more, " (and %zu more of the %zu shapes)", missing - 1, n);
+        }
+        fprintf(stderr,
+                "specl2: %s has no row `file,label` for %s%s; a row names the file's path, its file "
+                "name, or the shape's name (%s)\n",
+                csv, paths ? paths[first] : names[first], more, names[first]);
+        rc = EXIT_BAD_INPUT;
+    }
+    free(got);
     free(f);
     free(text);
     return rc;
@@ -993,6 +1023,15 @@ cmd_matrix(int argc, char **argv)
     if (labels_csv && (rc = labels_from_csv(labels_csv, paths, n, m.names, m.labels)) != 0) {
         goto done;
     }
+    for (size_t i = 0; confusion && i < n; i++) {
+        if (!m.labels[i][0]) {
+            /* asked for, it could not be written: say so before the work */
+            fprintf(stderr, "specl2: matrix: --confusion needs a label for every shape, and %s has none%s\n",
+                    paths[i], labels_csv ? " (an empty label in the CSV)" : " (its name or folder gives none)");
+            rc = EXIT_BAD_INPUT;
+            goto done;
+        }
+    }
     size_t p = 0;
     for (size_t a = 0; a < n; a++) {
         for (size_t b = a + 1; b < n; b++) {
@@ -1406,7 +1445,8 @@ write_svg(const char *path, const lmatrix *m, const double *xy, int dims, const 
                                           "#bcbd22", "#17becf", "#393b79", "#637939",
                                           "#8c6d31", "#843c39", "#7b4173", "#3182bd"};
     const int np = (int)(sizeof(palette) / sizeof(palette[0]));
-    FILE *f = fopen(path, "w");
+    bool to_stdout = strcmp(path, "-") == 0;
+    FILE *f = to_stdout ? stdout : fopen(path, "w");
     if (!f) {
         fprintf(stderr, "specl2: %s: cannot create: %s\n", path, strerror(errno));
         return EXIT_BAD_INPUT;
@@ -1479,9 +1519,9 @@ write_svg(const char *path, const lmatrix *m, const double *xy, int dims, const 
     }
     fprintf(f, "</svg>\n");
     int bad = ferror(f);
-    bad |= fclose(f);
+    bad |= to_stdout ? fflush(f) : fclose(f);
     if (bad) {
-        fprintf(stderr, "specl2: %s: write failed\n", path);
+        fprintf(stderr, "specl2: %s: write failed\n", to_stdout ? "stdout" : path);
         return EXIT_BAD_INPUT;
     }
     return 0;
@@ -1521,6 +1561,11 @@ cmd_mds(int argc, char **argv)
     if (optind + 1 != argc) {
         return usage_error("%s needs exactly one MATRIX.csv argument (from `specl2 matrix -o`)",
                            "mds");
+    }
+    if (svg && strcmp(svg, "-") == 0 && (json || !out || strcmp(out, "-") == 0)) {
+        return usage_error("mds: --svg - would share standard output with the %s; give -o FILE (or an "
+                           "SVG file name)",
+                           json ? "JSON" : "coordinates' CSV");
     }
     const char *path = argv[optind];
     lmatrix m;
@@ -1633,6 +1678,9 @@ cmd_evaluate(int argc, char **argv)
     }
     if (optind + 1 != argc) {
         return usage_error("%s needs exactly one MATRIX.csv argument", "evaluate");
+    }
+    if (!output_ok(confusion)) {
+        return EXIT_BAD_INPUT; /* before the metrics are printed */
     }
     lmatrix m;
     int rc = lmatrix_read(argv[optind], &m);

@@ -33,6 +33,14 @@ check "matrix --confusion without labels refused (no evaluation would write it):
 "$SPECL2" matrix "$ICO" "$ICO" -n 6 --labels-from dir --confusion "$T/c0.csv" >/dev/null 2>"$T/err"; rc=$?
 check "matrix --confusion without -o or --json refused: $(cat "$T/err")" \
     test $rc = 2 -a "$(cat "$T/err")" = "specl2: matrix: --confusion comes with the evaluation, which needs -o MATRIX.csv or --json; see \`specl2 help\`"
+printf 'e1.off,egg\n' >"$T/lab1.csv"
+"$SPECL2" matrix "$T"/egg/e1.off "$T"/egg/e2.off -n 6 --labels "$T/lab1.csv" -o "$T/m1.csv" --confusion "$T/c1.csv" >/dev/null 2>"$T/err"; rc=$?
+check "matrix --labels leaving a shape out: exit 2 before the work, no files: $(cat "$T/err")" \
+    test $rc = 2 -a ! -e "$T/m1.csv" -a ! -e "$T/c1.csv"
+printf 'e1.off,egg\ne2.off,\n' >"$T/lab2.csv"
+"$SPECL2" matrix "$T"/egg/e1.off "$T"/egg/e2.off -n 6 --labels "$T/lab2.csv" -o "$T/m2.csv" --confusion "$T/c2.csv" >/dev/null 2>"$T/err"; rc=$?
+check "matrix --confusion with an empty label: exit 2 before the work: $(cat "$T/err")" \
+    test $rc = 2 -a ! -e "$T/m2.csv" -a "$(cat "$T/err")" = "specl2: matrix: --confusion needs a label for every shape, and $T/egg/e2.off has none (an empty label in the CSV)"
 # ---- matrix
 "$SPECL2" matrix "$T"/egg/e1.off "$T"/egg/e2.off "$T"/cigar/c1.off "$T"/cigar/c2.off -n 6 --n0 3 \
     --labels-from dir -o "$T/m.csv" >"$T/out" 2>"$T/err"
@@ -98,6 +106,20 @@ printf 'file,label\np0,X\np1,X\np2,X\np3,X\np4,Y\np5,Y\n' >"$T/relabel.csv"
 # x = 0 1 5 2 6 100, labels X X X X Y Y: nearest p1 p0 p4 p1 p2 p4, so p2 (-> Y) and p4
 # (-> X) are wrong, 4 of 6 right
 check "evaluate --labels overrides the labels (4 of 6 correct)" jq -e '.correct == 4 and .classes == ["X","Y"]' "$T/ev2"
+# a labels file must label every shape: one that leaves some out (or names
+# none of them: P0 is not p0) would evaluate under the matrix's own labels
+printf 'p0,X\np1,X\nother,Z\n' >"$T/part.csv"
+"$SPECL2" evaluate "$T/line.csv" --labels "$T/part.csv" >"$T/out" 2>"$T/err"; rc=$?
+check "evaluate --labels without a row for every shape: exit 2, nothing printed: $(cat "$T/err")" \
+    test $rc = 2 -a ! -s "$T/out" -a "$(cat "$T/err")" = "specl2: $T/part.csv has no row \`file,label\` for p2 (and 3 more of the 6 shapes); a row names the file's path, its file name, or the shape's name (p2)"
+printf 'P0,X\nP1,X\nP2,X\nP3,X\nP4,Y\nP5,Y\n' >"$T/case.csv"
+"$SPECL2" mds "$T/line.csv" --labels "$T/case.csv" >/dev/null 2>"$T/err"; rc=$?
+check "mds --labels naming no shape: exit 2" test $rc = 2 -a -n "$(grep 'has no row' "$T/err")"
+printf 'p0,X\np1,X\np2,X\np3,X\np4,Y\np5,Y\nextra,Z\n' >"$T/super.csv"
+"$SPECL2" evaluate "$T/line.csv" --labels "$T/super.csv" --json >"$T/ev3"
+check "rows for other files are ignored (one file labels a collection)" jq -e '.correct == 4' "$T/ev3"
+"$SPECL2" evaluate "$T/line.csv" --confusion /nonexistent/c.csv >"$T/out" 2>"$T/err"; rc=$?
+check "evaluate --confusion into a missing folder: exit 2 before the metrics" test $rc = 2 -a ! -s "$T/out"
 
 # ---- mds: a planar point set is recovered up to a rigid motion
 {

@@ -63,7 +63,7 @@ is "$RC" 2 "--name with two files: exit 2"
 printf 'file,label\nbob_small.off,toy\n' >"$T/part.csv"
 run upload "$FBOB" "$FKNIGHT" --labels "$T/part.csv" --server "$S"
 is "$RC" 2 "--labels CSV without a row for a file: exit 2"
-check "names the file without a label" grep -q "decimated-knight.off has no row" "$T/err"
+check "names the file without a label" grep -q "part.csv has no row \`file,label\` for .*decimated-knight.off" "$T/err"
 
 # --labels-from dir: DATA/<label>/<files> in one command, as clients/classify.sh
 mkdir -p "$T/d/blob" "$T/d/round"
