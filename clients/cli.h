@@ -25,6 +25,12 @@ int usage_error(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
  * the option and return 2 */
 int option_error(const char *cmd, int c, char **argv);
 bool parse_int(const char *s, int lo, int hi, int *out);
+/* A thread count option (--threads, or matrix's --jobs), the same for every
+ * command: 0..1024, 0 = the CPU count. 0 on success, else prints
+ * "specl2: CMD: OPT needs ..." naming the option as typed and returns 2 */
+int parse_threads(const char *cmd, const char *opt, const char *s, int *out);
+/* threads > 0 as it is, else the number of online CPUs */
+int cpu_threads(int threads);
 /* the whole of s as a number in [lo, hi] (not NaN, not out of double's
  * range: strtod's ERANGE); lo, hi may be infinite */
 bool parse_real(const char *s, double lo, double hi, double *out);

@@ -340,8 +340,8 @@ parse_pair_args(int argc, char **argv, const char *cmd, pair_args *a, int defaul
         case 'x': a->exhaustive = true; break;
         case 'j': a->json = true; break;
         case 'T':
-            if (!parse_int(optarg, 0, 1024, &a->threads)) {
-                return usage_error("--threads needs an integer between 0 and 1024, not '%s'", optarg);
+            if (parse_threads(cmd, "--threads", optarg, &a->threads) != 0) {
+                return EXIT_BAD_INPUT;
             }
             break;
         case 'o': a->out = optarg; break;
@@ -349,9 +349,10 @@ parse_pair_args(int argc, char **argv, const char *cmd, pair_args *a, int defaul
         case 'L': a->mo.largest_component = true; break;
         case 'G': a->mo.drop_degenerate = true; break;
         case 'C':
-            if (!parse_real(optarg, -INFINITY, INFINITY, &a->cutoff)) {
-                return usage_error("--cutoff needs a number (the distance to decide against), not '%s'",
-                                   optarg);
+            if (!parse_real(optarg, 0.0, INFINITY, &a->cutoff)) {
+                return usage_error("%s: --cutoff needs a number >= 0 (the distance to decide against; every "
+                                   "distance is >= 0), not '%s'",
+                                   cmd, optarg);
             }
             break;
         default: return option_error(cmd, c, argv);

@@ -858,15 +858,6 @@ search_check(const char *cmd, matrix_job *j, bool n0_set)
     return n0_check(cmd, &j->n0, n0_set, j->n);
 }
 
-static int
-cpu_threads(int threads)
-{
-    if (threads > 0) {
-        return threads;
-    }
-    long cpus = sysconf(_SC_NPROCESSORS_ONLN);
-    return cpus > 0 ? (int)cpus : 1;
-}
 
 static void
 mshapes_free(mshape *shapes, size_t n)
@@ -909,7 +900,8 @@ cmd_matrix(int argc, char **argv)
     bool n0_set = false, json = false;
     const char *labels_csv = NULL, *labels_from = NULL, *out = NULL, *confusion = NULL;
     int jobs = 0, c;
-    while ((c = getopt_long(argc, argv, ":n:o:", opts, NULL)) != -1) {
+    int li = -1;
+    while ((c = getopt_long(argc, argv, ":n:o:", opts, &li)) != -1) {
         switch (c) {
         case 'n':
         case 'b':
@@ -938,11 +930,14 @@ cmd_matrix(int argc, char **argv)
             break;
         case 'o': out = optarg; break;
         case 'j': json = true; break;
-        case 'J':
-            if (!parse_int(optarg, 0, 1024, &jobs)) {
-                return usage_error("--jobs needs an integer between 0 and 1024, not '%s'", optarg);
+        case 'J': {
+            char on[16]; /* the option as typed: --jobs or --threads */
+            snprintf(on, sizeof on, "--%s", li >= 0 ? opts[li].name : "jobs");
+            if (parse_threads("matrix", on, optarg, &jobs) != 0) {
+                return EXIT_BAD_INPUT;
             }
             break;
+        }
         case 'L': j.mo.largest_component = true; break;
         case 'G': j.mo.drop_degenerate = true; break;
         case 'c': confusion = optarg; break;
@@ -1269,8 +1264,8 @@ cmd_nearest(int argc, char **argv)
         case 'P': prune = false; break;
         case 'j': json = true; break;
         case 'T':
-            if (!parse_int(optarg, 0, 1024, &threads)) {
-                return usage_error("--threads needs an integer between 0 and 1024, not '%s'", optarg);
+            if (parse_threads("nearest", "--threads", optarg, &threads) != 0) {
+                return EXIT_BAD_INPUT;
             }
             break;
         case 'L': j.mo.largest_component = true; break;

@@ -894,8 +894,8 @@ cmd_evaluate_map(int argc, char **argv)
             }
             break;
         case 'p':
-            if (!parse_int(optarg, 1, 64, &threads)) {
-                return usage_error("evaluate-map: --threads '%s' must be 1..64", optarg);
+            if (parse_threads("evaluate-map", "--threads", optarg, &threads) != 0) {
+                return EXIT_BAD_INPUT;
             }
             break;
         default: return option_error("evaluate-map", c, argv);
@@ -1059,7 +1059,7 @@ cmd_evaluate_map(int argc, char **argv)
     double t0 = now_s();
     if (sl2_geodesic_build(m, NULL, &g, &err) != SL2_OK ||
         sl2_map_evaluate(g, sl2_mesh_area(m), np, mapped, nearest ? NULL : mtri,
-                         nearest ? NULL : bary, tr, (sp.n || selfsym) ? st : NULL, threads, &ev,
+                         nearest ? NULL : bary, tr, (sp.n || selfsym) ? st : NULL, cpu_threads(threads), &ev,
                          e, es, &err) != SL2_OK) {
         sl2_geodesic_destroy(g);
         rc = fail(tpath, &err);
@@ -1520,8 +1520,8 @@ cmd_sulci(int argc, char **argv)
         case 'P': so.per_vertex = true; break;
         case 't': truth = optarg; break;
         case 'p':
-            if (!parse_int(optarg, 0, 256, &so.threads)) {
-                return usage_error("sulci: --threads '%s' must be 0..256", optarg);
+            if (parse_threads("sulci", "--threads", optarg, &so.threads) != 0) {
+                return EXIT_BAD_INPUT;
             }
             break;
         case 'j': json = true; break;

@@ -100,6 +100,25 @@ parse_int(const char *s, int lo, int hi, int *out)
     return true;
 }
 
+int
+parse_threads(const char *cmd, const char *opt, const char *s, int *out)
+{
+    if (!parse_int(s, 0, 1024, out)) {
+        return usage_error("%s: %s needs an integer between 0 (the CPU count) and 1024, not '%s'", cmd, opt, s);
+    }
+    return 0;
+}
+
+int
+cpu_threads(int threads)
+{
+    if (threads > 0) {
+        return threads;
+    }
+    long cpus = sysconf(_SC_NPROCESSORS_ONLN);
+    return cpus > 0 ? (int)cpus : 1;
+}
+
 bool
 parse_real(const char *s, double lo, double hi, double *out)
 {

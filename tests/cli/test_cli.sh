@@ -211,6 +211,18 @@ check "--cutoff just below the value: above_cutoff true ($(jq -c '[.distance, .c
 ok $(grep -q "^d_12(.*) > .*: certified lower bound" "$T/out" && echo 0 || echo 1) "--cutoff text answer says > cutoff"
 "$SPECL2" distance "$T/bob.sl2" "$T/sph.sl2" --cutoff nan 2>"$T/err"; rc=$?
 ok $([ $rc = 2 ] && grep -q "cutoff needs a number" "$T/err" && echo 0 || echo 1) "--cutoff nan is a usage error (exit 2)"
+# a negative cutoff is below every distance: it answered 'distance 0, above_cutoff'
+want_err "specl2: distance: --cutoff needs a number >= 0 (the distance to decide against; every distance is >= 0), not '-1'; see \`specl2 help\`" \
+  "--cutoff -1 refused" "$SPECL2" distance "$T/bob.sl2" "$T/sph.sl2" --cutoff -1 --json
+# --threads: one range (0 = the CPU count) and one message for every command,
+# naming the option as typed
+for cmd in distance map nearest matrix evaluate-map sulci; do
+  "$SPECL2" $cmd --threads 2000 >/dev/null 2>"$T/err"; rc=$?
+  ok $([ $rc = 2 ] && [ "$(cat "$T/err")" = "specl2: $cmd: --threads needs an integer between 0 (the CPU count) and 1024, not '2000'; see \`specl2 help\`" ] && echo 0 || echo 1) \
+     "$cmd --threads 2000 refused: $(cat "$T/err")"
+done
+want_err "specl2: matrix: --jobs needs an integer between 0 (the CPU count) and 1024, not '-1'; see \`specl2 help\`" \
+  "matrix --jobs -1 names --jobs" "$SPECL2" matrix "$T/bob.sl2" "$T/sph.sl2" --jobs -1
 "$SPECL2" map "$T/bob.sl2" "$T/sph.sl2" -n 12 -o "$T/m.csv" --cutoff 1 2>"$T/err"; rc=$?
 ok $([ $rc = 2 ] && grep -q "cutoff belongs to" "$T/err" && echo 0 || echo 1) "map refuses --cutoff (exit 2)"
 
