@@ -41,6 +41,26 @@ int output_errno(const char *path);
 /* the same, printing "specl2: PATH: cannot create: REASON" (the CSV and
  * text writers' message); NULL path: nothing to write, true */
 bool output_ok(const char *path);
+/* An output written whole or not at all. out_open: "-" (or NULL) is
+ * standard output; a new or regular file is written under a temporary
+ * name beside it (PATH.specl2-XXXXXX) and out_close renames it over PATH,
+ * so a write that fails (a full disk, a file-size limit) leaves no
+ * partial file and an older PATH as it was; anything else (/dev/null, a
+ * FIFO) is written in place. NULL with "specl2: PATH: cannot create:
+ * REASON" printed. out_close: 0, or EXIT_INTERNAL with one line "specl2:
+ * PATH: cannot write: REASON" and the temporary removed; out_discard
+ * drops an output abandoned before its end (the temporary removed). */
+typedef struct outfile {
+    FILE *f;
+    const char *path;
+    char *tmp; /* NULL: written in place */
+    int err;   /* out_write: the errno of a short write */
+} outfile;
+FILE *out_open(outfile *o, const char *path);
+/* fwrite to o->f, keeping the errno of a short write for out_close */
+void out_write(outfile *o, const void *p, size_t n);
+int out_close(outfile *o);
+void out_discard(outfile *o);
 /* The rest of stream f in a new NUL-terminated buffer (free()), *size its
  * length, at most 4 GB; NULL with errno set (ENOMEM, or the read error: a
  * directory opens, then reads EISDIR). Pipes work: the stream is read once. */

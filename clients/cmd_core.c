@@ -534,9 +534,9 @@ write_map(const char *path, const shape *src, const shape *dst, const sl2_embed 
         free(near);
         return fail(NULL, &err);
     }
-    FILE *f = strcmp(path, "-") == 0 ? stdout : fopen(path, "w");
+    outfile o;
+    FILE *f = out_open(&o, path);
     if (!f) {
-        fprintf(stderr, "specl2: %s: cannot create: %s\n", path, strerror(errno));
         free(tri);
         free(bary);
         free(near);
@@ -554,18 +554,10 @@ write_map(const char *path, const shape *src, const shape *dst, const sl2_embed 
                 sl2_mesh_triangle_input_index(dst->mesh, (size_t)tri[c]), bary[3 * c],
                 bary[3 * c + 1], bary[3 * c + 2], sl2_mesh_input_index(dst->mesh, (size_t)near[c]));
     }
-    int bad = ferror(f);
-    if (f != stdout) {
-        bad |= fclose(f);
-    }
     free(tri);
     free(bary);
     free(near);
-    if (bad) {
-        fprintf(stderr, "specl2: %s: write failed\n", path);
-        return EXIT_BAD_INPUT;
-    }
-    return 0;
+    return out_close(&o);
 }
 
 /* Signs for the reverse direction: signs flip B relative to A; flipping A

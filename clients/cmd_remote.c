@@ -1111,9 +1111,9 @@ job_outputs(client *c, json_t *j, const ropts *o)
             goto done;
         }
         json_t *pts = json_object_get(mds, "points");
-        FILE *f = strcmp(o->mds, "-") == 0 ? stdout : fopen(o->mds, "w");
+        outfile of;
+        FILE *f = out_open(&of, o->mds);
         if (!f) {
-            fprintf(stderr, "specl2: %s: cannot create: %s\n", o->mds, strerror(errno));
             rc = EXIT_BAD_INPUT;
             goto done;
         }
@@ -1137,11 +1137,7 @@ job_outputs(client *c, json_t *j, const ropts *o)
             }
             fputc('\n', f);
         }
-        int bad = ferror(f);
-        bad |= f == stdout ? fflush(f) : fclose(f);
-        if (bad) {
-            fprintf(stderr, "specl2: %s: write failed\n", o->mds);
-            rc = EXIT_BAD_INPUT;
+        if ((rc = out_close(&of)) != 0) {
             goto done;
         }
     }

@@ -305,9 +305,9 @@ out:
 static int
 lmatrix_write(const char *path, const lmatrix *m)
 {
-    FILE *f = strcmp(path, "-") == 0 ? stdout : fopen(path, "w");
+    outfile o;
+    FILE *f = out_open(&o, path);
     if (!f) {
-        fprintf(stderr, "specl2: %s: cannot create: %s\n", path, strerror(errno));
         return EXIT_BAD_INPUT;
     }
     fputs("name,label", f);
@@ -325,13 +325,7 @@ lmatrix_write(const char *path, const lmatrix *m)
         }
         fputc('\n', f);
     }
-    int bad = ferror(f);
-    bad |= f == stdout ? fflush(f) : fclose(f);
-    if (bad) {
-        fprintf(stderr, "specl2: %s: write failed\n", path);
-        return EXIT_BAD_INPUT;
-    }
-    return 0;
+    return out_close(&o);
 }
 
 /* ------------------------------------------------------------ evaluation output */
@@ -375,9 +369,9 @@ eval_print(FILE *f, const sl2_eval *ev)
 static int
 write_confusion(const char *path, const lmatrix *m, const size_t *conf)
 {
-    FILE *f = strcmp(path, "-") == 0 ? stdout : fopen(path, "w");
+    outfile o;
+    FILE *f = out_open(&o, path);
     if (!f) {
-        fprintf(stderr, "specl2: %s: cannot create: %s\n", path, strerror(errno));
         return EXIT_BAD_INPUT;
     }
     fputs("true\\predicted", f);
@@ -393,13 +387,7 @@ write_confusion(const char *path, const lmatrix *m, const size_t *conf)
         }
         fputc('\n', f);
     }
-    int bad = ferror(f);
-    bad |= f == stdout ? fflush(f) : fclose(f);
-    if (bad) {
-        fprintf(stderr, "specl2: %s: write failed\n", path);
-        return EXIT_BAD_INPUT;
-    }
-    return 0;
+    return out_close(&o);
 }
 
 /* Evaluate m (labels must all be set); prints or returns JSON. */
@@ -1440,10 +1428,9 @@ write_svg(const char *path, const lmatrix *m, const double *xy, int dims, const 
                                           "#bcbd22", "#17becf", "#393b79", "#637939",
                                           "#8c6d31", "#843c39", "#7b4173", "#3182bd"};
     const int np = (int)(sizeof(palette) / sizeof(palette[0]));
-    bool to_stdout = strcmp(path, "-") == 0;
-    FILE *f = to_stdout ? stdout : fopen(path, "w");
+    outfile o;
+    FILE *f = out_open(&o, path);
     if (!f) {
-        fprintf(stderr, "specl2: %s: cannot create: %s\n", path, strerror(errno));
         return EXIT_BAD_INPUT;
     }
     double x0 = INFINITY, x1 = -INFINITY, y0 = INFINITY, y1 = -INFINITY;
@@ -1513,13 +1500,7 @@ write_svg(const char *path, const lmatrix *m, const double *xy, int dims, const 
         fprintf(f, "</text>\n");
     }
     fprintf(f, "</svg>\n");
-    int bad = ferror(f);
-    bad |= to_stdout ? fflush(f) : fclose(f);
-    if (bad) {
-        fprintf(stderr, "specl2: %s: write failed\n", to_stdout ? "stdout" : path);
-        return EXIT_BAD_INPUT;
-    }
-    return 0;
+    return out_close(&o);
 }
 
 int
@@ -1615,9 +1596,9 @@ cmd_mds(int argc, char **argv)
             goto done;
         }
     }
-    FILE *f = !out || strcmp(out, "-") == 0 ? stdout : fopen(out, "w");
+    outfile o;
+    FILE *f = out_open(&o, out);
     if (!f) {
-        fprintf(stderr, "specl2: %s: cannot create: %s\n", out, strerror(errno));
         rc = EXIT_BAD_INPUT;
         goto done;
     }
@@ -1635,12 +1616,7 @@ cmd_mds(int argc, char **argv)
         }
         fputc('\n', f);
     }
-    int bad = ferror(f);
-    bad |= f == stdout ? fflush(f) : fclose(f);
-    if (bad) {
-        fprintf(stderr, "specl2: %s: write failed\n", out ? out : "stdout");
-        rc = EXIT_BAD_INPUT;
-    }
+    rc = out_close(&o);
 done:
     free(xy);
     free(ev);

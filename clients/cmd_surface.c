@@ -257,35 +257,6 @@ any_label(const int32_t *lab, size_t n)
     return false;
 }
 
-static FILE *
-open_out(const char *path)
-{
-    if (!path || strcmp(path, "-") == 0) {
-        return stdout;
-    }
-    FILE *f = fopen(path, "w");
-    if (!f) {
-        fprintf(stderr, "specl2: %s: cannot create: %s\n", path, strerror(errno));
-    }
-    return f;
-}
-
-static int
-close_out(FILE *f, const char *path)
-{
-    int bad = ferror(f);
-    if (f != stdout) {
-        bad |= fclose(f);
-    } else {
-        fflush(f);
-    }
-    if (bad) {
-        fprintf(stderr, "specl2: %s: write failed\n", path ? path : "stdout");
-        return EXIT_BAD_INPUT;
-    }
-    return 0;
-}
-
 /* An output named *.gii (any case) is written as GIfTI, anything else
  * (and "-") as text. */
 static bool
@@ -343,7 +314,8 @@ write_vertex_scalars(const char *path, const sl2_mesh *m, const double *v)
     if (gifti_name(path)) {
         return write_vertex_gifti(path, m, v, NULL);
     }
-    FILE *f = open_out(path);
+    outfile o;
+    FILE *f = out_open(&o, path);
     if (!f) {
         return EXIT_BAD_INPUT;
     }
@@ -356,7 +328,7 @@ write_vertex_scalars(const char *path, const sl2_mesh *m, const double *v)
             fprintf(f, "%.10g\n", v[c]);
         }
     }
-    return close_out(f, path);
+    return out_close(&o);
 }
 
 static int
@@ -365,7 +337,8 @@ write_vertex_labels(const char *path, const sl2_mesh *m, const int32_t *v)
     if (gifti_name(path)) {
         return write_vertex_gifti(path, m, NULL, v);
     }
-    FILE *f = open_out(path);
+    outfile o;
+    FILE *f = out_open(&o, path);
     if (!f) {
         return EXIT_BAD_INPUT;
     }
@@ -374,7 +347,7 @@ write_vertex_labels(const char *path, const sl2_mesh *m, const int32_t *v)
         int64_t c = sl2_mesh_compact_index(m, i);
         fprintf(f, "%ld\n", c < 0 ? 0L : (long)v[c]);
     }
-    return close_out(f, path);
+    return out_close(&o);
 }
 
 /* input vertex -> compact, with a message when dropped or out of range:
@@ -1069,7 +1042,8 @@ cmd_evaluate_map(int argc, char **argv)
     sl2_geodesic_destroy(g);
     bool sym = sp.n || selfsym;
     if (errors_out) {
-        FILE *f = open_out(errors_out);
+        outfile o;
+        FILE *f = out_open(&o, errors_out);
         if (!f) {
             rc = EXIT_BAD_INPUT;
             goto out1;
@@ -1085,7 +1059,7 @@ cmd_evaluate_map(int argc, char **argv)
             }
             fputc('\n', f);
         }
-        rc = close_out(f, errors_out);
+        rc = out_close(&o);
         if (rc) {
             goto out1;
         }
@@ -1286,18 +1260,22 @@ cmd_export(int argc, char **argv)
                          "curvature, positions, map:MAP.csv)",
                          spec);
     }
-    if (rc == 0 && strcmp(out, "-") == 0) {
-        /* standard output: the same bytes */
+    if (rc == 0) {
+        /* packed, then written whole or not at all (out_open), to a file
+         * or standard output: the same bytes as sl2_ply_write_colored */
         void *ply = NULL;
         size_t size = 0;
+        outfile o;
+        FILE *f;
         if (sl2_ply_pack_colored(s.mesh, rgb, &ply, &size, &err) != SL2_OK) {
             rc = fail(NULL, &err);
-        } else if (fwrite(ply, 1, size, stdout) != size) {
-            rc = close_out(stdout, NULL);
+        } else if (!(f = out_open(&o, out))) {
+            rc = EXIT_BAD_INPUT;
+        } else {
+            out_write(&o, ply, size);
+            rc = out_close(&o);
         }
         free(ply);
-    } else if (rc == 0 && sl2_ply_write_colored(out, s.mesh, rgb, &err) != SL2_OK) {
-        rc = fail(out, &err);
     }
     free(rgb);
     shape_finish(&s);
@@ -1802,7 +1780,8 @@ cmd_refine_map(int argc, char **argv)
             corner[F[3 * t + k]] = (int8_t)k;
         }
     }
-    FILE *f = open_out(out);
+    outfile o;
+    FILE *f = out_open(&o, out);
     if (!f) {
         rc = EXIT_BAD_INPUT;
         goto done;
@@ -1821,7 +1800,7 @@ cmd_refine_map(int argc, char **argv)
                 sl2_mesh_triangle_input_index(sb.mesh, (size_t)corner_face[b]), k == 0, k == 1,
                 k == 2, sl2_mesh_input_index(sb.mesh, (size_t)b));
     }
-    rc = close_out(f, out);
+    rc = out_close(&o);
     if (rc == 0) {
         fprintf(stderr, "specl2: wrote %s (ZoomOut k %d..%d step %d: %.2f s, total %.2f s)\n", out,
                 k0, k1, step, refine_s, now_s() - t0);

@@ -165,6 +165,107 @@ output_errno(const char *path)
     return 0;
 }
 
+FILE *
+out_open(outfile *o, const char *path)
+{
+    o->f = NULL;
+    o->path = path ? path : "-";
+    o->tmp = NULL;
+    o->err = 0;
+    if (strcmp(o->path, "-") == 0) {
+        return o->f = stdout;
+    }
+    struct stat sb;
+    bool exists = lstat(path, &sb) == 0; /* a symlink is written through, in place */
+    if (!exists || S_ISREG(sb.st_mode)) {
+        size_t n = strlen(path) + sizeof(".specl2-XXXXXX");
+        o->tmp = malloc(n);
+        if (!o->tmp) {
+            fprintf(stderr, "specl2: %s: cannot create: %s\n", path, strerror(ENOMEM));
+            return NULL;
+        }
+        snprintf(o->tmp, n, "%s.specl2-XXXXXX", path);
+        int fd = mkstemp(o->tmp);
+        if (fd >= 0) {
+            /* mkstemp's 0600, made what fopen would create (umask applies) */
+            mode_t um = umask(0);
+            umask(um);
+            fchmod(fd, exists ? sb.st_mode & 07777 : 0666 & ~um);
+            o->f = fdopen(fd, "w");
+            if (!o->f) {
+                close(fd);
+            }
+        }
+        if (!o->f) {
+            int e = errno;
+            if (fd >= 0) {
+                unlink(o->tmp);
+            }
+            free(o->tmp);
+            o->tmp = NULL;
+            fprintf(stderr, "specl2: %s: cannot create: %s\n", path, strerror(e));
+        }
+        return o->f;
+    }
+    o->f = fopen(path, "w");
+    if (!o->f) {
+        fprintf(stderr, "specl2: %s: cannot create: %s\n", path, strerror(errno));
+    }
+    return o->f;
+}
+
+void
+out_write(outfile *o, const void *p, size_t n)
+{
+    if (fwrite(p, 1, n, o->f) != n && !o->err) {
+        o->err = errno ? errno : EIO;
+    }
+}
+
+int
+out_close(outfile *o)
+{
+    if (!o->f) {
+        return EXIT_INTERNAL;
+    }
+    /* the flush at the end fails again where a write failed (the
+     * stream's buffer still holds what did not go out), with its errno */
+    bool had = ferror(o->f);
+    errno = 0;
+    int r = o->f == stdout ? fflush(stdout) : fclose(o->f);
+    int e = r != 0 ? (errno ? errno : EIO) : had ? (o->err ? o->err : EIO) : 0;
+    o->f = NULL;
+    if (!e && o->tmp && rename(o->tmp, o->path) != 0) {
+        e = errno;
+    }
+    if (e) {
+        if (e != EPIPE || strcmp(o->path, "-") != 0) {
+            fprintf(stderr, "specl2: %s: cannot write: %s\n",
+                    strcmp(o->path, "-") == 0 ? "standard output" : o->path, strerror(e));
+        }
+        if (o->tmp) {
+            unlink(o->tmp);
+        }
+    }
+    free(o->tmp);
+    o->tmp = NULL;
+    return e ? EXIT_INTERNAL : 0;
+}
+
+void
+out_discard(outfile *o)
+{
+    if (o->f && o->f != stdout) {
+        fclose(o->f);
+    }
+    if (o->tmp) {
+        unlink(o->tmp);
+    }
+    free(o->tmp);
+    o->tmp = NULL;
+    o->f = NULL;
+}
+
 char *
 slurp_stream(FILE *f, size_t *size)
 {

@@ -168,7 +168,9 @@ finish_stdout(int rc)
 {
     if (fflush(stdout) != 0 || ferror(stdout)) {
         int e = errno;
-        if (e != EPIPE) {
+        /* a command that failed has said why (out_close names standard
+         * output): one line */
+        if (e != EPIPE && rc == 0) {
             fprintf(stderr, "specl2: writing the results to standard output failed: %s\n", strerror(e));
         }
         return rc != 0 ? rc : EXIT_INTERNAL;

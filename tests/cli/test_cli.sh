@@ -97,6 +97,23 @@ if [ -c /dev/full ]; then
     "$SPECL2" info "$ICO" --json >/dev/full 2>"$T/err"; rc=$?
     ok $([ $rc = 1 ] && grep -q "^specl2: writing the results to standard output failed: No space left on device" "$T/err" && echo 0 || echo 1) "results to a full stdout: exit 1 with a message: $(cat "$T/err")"
 fi
+# an output whose write fails (a file-size limit: any user may lower it) is
+# not left half written, an older file of that name stays as it was, and
+# the failure is one line, exit 1 (not bad input); each output is over 1 KB
+echo "an older file" >"$T/keep.csv"
+for cmd in "map $ICO $ICO -n 6 -o $T/keep.csv" "map $ICO $ICO -n 6 -o $T/new.csv" "export $ICO -o $T/new.ply"; do
+  out=${cmd##* }
+  bash -c "trap '' XFSZ; ulimit -f 1; \"$SPECL2\" $cmd" >/dev/null 2>"$T/err"; rc=$?
+  ok $([ $rc = 1 ] && [ "$(cat "$T/err")" = "specl2: $out: cannot write: File too large" ] && echo 0 || echo 1) \
+     "${cmd%% *} -o past a file-size limit: exit 1, one line: $(cat "$T/err")"
+done
+ok $([ "$(cat "$T/keep.csv")" = "an older file" ] && [ ! -e "$T/new.csv" ] && [ ! -e "$T/new.ply" ] &&
+     [ -z "$(ls "$T" | grep specl2-)" ] && echo 0 || echo 1) "... the older file kept, no new or temporary file left"
+if [ -c /dev/full ]; then
+    "$SPECL2" map "$ICO" "$ICO" -n 6 -o - >/dev/full 2>"$T/err"; rc=$?
+    ok $([ $rc = 1 ] && [ "$(cat "$T/err")" = "specl2: standard output: cannot write: No space left on device" ] && echo 0 || echo 1) \
+       "map -o - to a full stdout: exit 1, one line: $(cat "$T/err")"
+fi
 # an output that cannot be created is refused before the work, with the writer's own message
 # (the second mesh does not exist: the output is checked first)
 want_err "specl2: $T/no/m.csv: cannot create: No such file or directory" "map -o in a missing folder, before loading" \
