@@ -95,6 +95,11 @@ typedef struct shape {
     double load_s, eigen_s;
 } shape;
 bool file_is_spectrum(const char *path);
+/* "specl2: warning: ..." when one eigen-system is of the lumped mass
+ * matrix and the other of the consistent one (spectrum files made with
+ * and without `eigen --lumped`): their distance compares two
+ * discretisations, not two shapes alone */
+void warn_mass_mix(const char *pa, const sl2_eigen *a, const char *pb, const sl2_eigen *b);
 /* Whether path (a mesh of nv vertices, or a spectrum file holding `held`)
  * can give need eigenpairs beyond lambda_0; if not, SL2_EINVAL in err with
  * a message naming path, what it holds and why (the option that asks,

@@ -75,9 +75,10 @@ cmd_info(int argc, char **argv)
             for (size_t i = 0; i < sl2_eigen_count(e); i++) {
                 json_array_append_new(ev, json_real(sl2_eigen_values(e)[i]));
             }
-            json_object_set_new(j, "spectrum", json_pack("{s:I, s:o, s:f}", "eigenpairs",
+            json_object_set_new(j, "spectrum", json_pack("{s:I, s:o, s:f, s:b}", "eigenpairs",
                                                          (json_int_t)sl2_eigen_count(e), "eigenvalues", ev,
-                                                         "max_residual", sl2_eigen_max_residual(e)));
+                                                         "max_residual", sl2_eigen_max_residual(e),
+                                                         "lumped_mass", sl2_eigen_lumped(e)));
         }
         sl2_mesh_destroy(m);
         sl2_eigen_destroy(e);
@@ -107,8 +108,8 @@ cmd_info(int argc, char **argv)
     }
     if (e) {
         size_t cnt = sl2_eigen_count(e);
-        printf("spectrum file      %zu eigenpairs (lambda_0 .. lambda_%zu), max residual %.2e\n", cnt,
-               cnt - 1, sl2_eigen_max_residual(e));
+        printf("spectrum file      %zu eigenpairs (lambda_0 .. lambda_%zu), max residual %.2e, %s mass\n",
+               cnt, cnt - 1, sl2_eigen_max_residual(e), sl2_eigen_lumped(e) ? "lumped" : "consistent");
         for (size_t i = 0; i < cnt; i++) {
             printf("  lambda_%-3zu %.17g\n", i, sl2_eigen_values(e)[i]);
         }
@@ -434,9 +435,11 @@ pair_run_start(char **argv, const pair_args *a, pair_run *r)
         rc = fail(argv[0], &err);
     } else if (shape_load(&r->sb, argv[1], &a->mo, a->n, why, false, &err) != SL2_OK) {
         rc = fail(argv[1], &err);
-    } else if (pair_distance(&r->sa, &r->sb, a, &r->ea, &r->eb, &r->res, &r->embed_s, &err) !=
-               SL2_OK) {
-        rc = fail(NULL, &err);
+    } else {
+        warn_mass_mix(argv[0], r->sa.eigen, argv[1], r->sb.eigen);
+        if (pair_distance(&r->sa, &r->sb, a, &r->ea, &r->eb, &r->res, &r->embed_s, &err) != SL2_OK) {
+            rc = fail(NULL, &err);
+        }
     }
     if (rc != 0) {
         pair_run_finish(r);

@@ -847,6 +847,21 @@ search_check(const char *cmd, matrix_job *j, bool n0_set)
 }
 
 
+/* warn_mass_mix for a set: once, naming one shape of each mass type */
+static void
+mshapes_mass_check(const mshape *shapes, size_t n)
+{
+    const mshape *l = NULL, *c = NULL;
+    for (size_t i = 0; i < n; i++) {
+        if (shapes[i].eigen) {
+            *(sl2_eigen_lumped(shapes[i].eigen) ? &l : &c) = &shapes[i];
+        }
+    }
+    if (l && c) {
+        warn_mass_mix(l->path, l->eigen, c->path, c->eigen);
+    }
+}
+
 static void
 mshapes_free(mshape *shapes, size_t n)
 {
@@ -1084,6 +1099,7 @@ cmd_matrix(int argc, char **argv)
     if (t_loaded == 0) {
         t_loaded = now_s();
     }
+    mshapes_mass_check(j.shapes, n);
     double total_s = now_s() - t0, total_cpu = cpu_s();
     if (tty) {
         fprintf(stderr, "\r\033[K");
@@ -1342,6 +1358,7 @@ cmd_nearest(int argc, char **argv)
         rc = fail(j.err_file, &j.err);
         goto done;
     }
+    mshapes_mass_check(j.shapes, n);
     double load_s = now_s() - t0;
     nn_cli ctx = {&j, threads, prune, 0, 0, 0, NULL};
     int levels = prune ? NN_NFOLD : 0;

@@ -165,6 +165,17 @@ output_errno(const char *path)
     return 0;
 }
 
+void
+warn_mass_mix(const char *pa, const sl2_eigen *a, const char *pb, const sl2_eigen *b)
+{
+    if (a && b && sl2_eigen_lumped(a) != sl2_eigen_lumped(b)) {
+        fprintf(stderr,
+                "specl2: warning: %s holds the eigen-system of the %s mass matrix and %s of the %s one; "
+                "their distance mixes two discretisations (make both with or both without `eigen --lumped`)\n",
+                pa, sl2_eigen_lumped(a) ? "lumped" : "consistent", pb, sl2_eigen_lumped(b) ? "lumped" : "consistent");
+    }
+}
+
 FILE *
 out_open(outfile *o, const char *path)
 {

@@ -1344,6 +1344,7 @@ sl2_eigen_solve(const sl2_operator *op, const sl2_eigen_opts *opts, sl2_eigen **
     e->iterations = S.iterations;
     e->solves = S.solves;
     e->sigma = opts->sigma;
+    e->lumped = sl2_operator_lumped(op);
     e->inertia_count = opts->complete ? inertia : -1;
     e->inertia_tau = opts->complete && inertia >= 0 ? tau : 0.0;
     e->timings.factor_s = S.t_factor;

@@ -4,6 +4,8 @@
 
 #include "sl2/eigen.h"
 
+#include <stdbool.h>
+
 struct sl2_eigen {
     size_t n;          /* vertices (rows) */
     size_t count;      /* eigenpairs */
@@ -16,6 +18,7 @@ struct sl2_eigen {
     double sigma;
     int64_t inertia_count; /* -1: not checked */
     double inertia_tau;
+    bool lumped; /* of the lumped mass matrix (sl2_eigen_lumped) */
 };
 
 /* Allocate an eigen object with uninitialised arrays (residuals zeroed). */

@@ -98,5 +98,6 @@ sl2_eigen_timings_get(const sl2_eigen *e, sl2_eigen_timings *t)
 int sl2_eigen_iterations(const sl2_eigen *e) { return e->iterations; }
 int sl2_eigen_solves(const sl2_eigen *e) { return e->solves; }
 double sl2_eigen_sigma(const sl2_eigen *e) { return e->sigma; }
+bool sl2_eigen_lumped(const sl2_eigen *e) { return e->lumped; }
 int64_t sl2_eigen_inertia_count(const sl2_eigen *e) { return e->inertia_count; }
 double sl2_eigen_inertia_tau(const sl2_eigen *e) { return e->inertia_tau; }

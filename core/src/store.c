@@ -17,6 +17,7 @@
 #include <unistd.h>
 
 #include "sl2/store.h"
+#include "eigen_int.h"
 #include "mesh_int.h"
 #include "util.h"
 
@@ -197,6 +198,9 @@ sl2_spectrum_unpack(const void *data, size_t size, const char *name, sl2_mesh **
         }
     }
     st = sl2_eigen_from_arrays(n, count, lam, phi, res, eout, err);
+    if (st == SL2_OK) {
+        (*eout)->lumped = (sl2i_get_le32(b + 12) & 1u) != 0;
+    }
 done:
     if (st != SL2_OK) {
         sl2_mesh_destroy(*mout);

@@ -204,6 +204,18 @@ check "moved copy at distance < 1e-8 (exhaustive): $(jq -c .distance <<<"$out")"
 "$SPECL2" eigen "$BOB" -k 12 -o "$T/bob.sl2" >/dev/null
 "$SPECL2" eigen "$DATA/classic/sphere_small.off" -k 12 -o "$T/sph.sl2" >/dev/null
 d1=$("$SPECL2" distance "$T/bob.sl2" "$T/sph.sl2" -n 12 --json | jq .distance)
+# the mass matrix a spectrum file was solved with: info says it, and a pair
+# that mixes the two is warned about (a different number, not an error)
+"$SPECL2" eigen "$BOB" -k 12 --lumped -o "$T/bobL.sl2" >/dev/null
+check "info: a lumped spectrum file says lumped_mass true" jq -e '.spectrum.lumped_mass == true' <<<"$("$SPECL2" info "$T/bobL.sl2" --json)"
+check "info: a consistent one false" jq -e '.spectrum.lumped_mass == false' <<<"$("$SPECL2" info "$T/bob.sl2" --json)"
+"$SPECL2" distance "$T/bobL.sl2" "$T/sph.sl2" -n 12 >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 0 ] && [ "$(cat "$T/err")" = "specl2: warning: $T/bobL.sl2 holds the eigen-system of the lumped mass matrix and $T/sph.sl2 of the consistent one; their distance mixes two discretisations (make both with or both without \`eigen --lumped\`)" ] && echo 0 || echo 1) \
+   "distance of a lumped and a consistent spectrum: exit 0 with a warning: $(cat "$T/err")"
+"$SPECL2" distance "$T/bob.sl2" "$T/sph.sl2" -n 12 >/dev/null 2>"$T/err"
+ok $([ ! -s "$T/err" ] && echo 0 || echo 1) "two consistent spectra: no warning"
+"$SPECL2" matrix "$T/bobL.sl2" "$T/sph.sl2" "$T/bob.sl2" -n 4 >/dev/null 2>"$T/err"
+ok $([ "$(grep -c 'mixes two discretisations' "$T/err")" = 1 ] && echo 0 || echo 1) "matrix over a mixed set: one warning"
 d2=$("$SPECL2" distance "$BOB" "$DATA/classic/sphere_small.off" -n 12 --json | jq .distance)
 ok $([ -n "$d1" ] && [ "$d1" = "$d2" ] && echo 0 || echo 1) "spectrum files and meshes give the same distance ($d1 vs $d2)"
 d3=$("$SPECL2" distance "$T/sph.sl2" "$T/bob.sl2" -n 12 --json | jq .distance)

@@ -271,6 +271,7 @@ test_dense(void)
             snprintf(name, sizeof(name), "%s%s", files[f], lumped ? " (lumped)" : "");
             sl2_eigen *e = solve_k(op, 30, name);
             check_contract(op, e, 30, name);
+            tap_ok(sl2_eigen_lumped(e) == (lumped != 0), "%s: sl2_eigen_lumped says the mass matrix", name);
             double *ref = dense_eigenvalues(op);
             const double *lam = sl2_eigen_values(e);
             size_t c = sl2_eigen_count(e), n = t.nv;

@@ -41,8 +41,18 @@ main(void)
     tap_ok(sl2_mesh_input_index(m2, 2) == 3 && sl2_mesh_compact_index(m2, 2) == -1, "input numbering kept");
     tap_ok(memcmp(sl2_eigen_vectors(e2), phi, sizeof(phi)) == 0 && memcmp(sl2_eigen_values(e2), lam, sizeof(lam)) == 0 &&
            memcmp(sl2_eigen_residuals(e2), res, sizeof(res)) == 0, "eigen-system bit-exact");
+    tap_ok(!sl2_eigen_lumped(e2) && !sl2_eigen_lumped(e), "consistent mass: sl2_eigen_lumped false");
     sl2_mesh_destroy(m2);
     sl2_eigen_destroy(e2);
+    /* the lumped flag (header bit 0) comes back as sl2_eigen_lumped */
+    void *bufl;
+    size_t sizel;
+    tap_ok(sl2_spectrum_pack(m, e, true, &bufl, &sizel, &err) == SL2_OK &&
+               sl2_spectrum_unpack(bufl, sizel, "l", &m2, &e2, &err) == SL2_OK && sl2_eigen_lumped(e2),
+           "a lumped spectrum reads back lumped");
+    sl2_mesh_destroy(m2);
+    sl2_eigen_destroy(e2);
+    free(bufl);
 
     /* every truncation is an error, never a crash */
     int all = 1;

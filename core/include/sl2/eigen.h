@@ -113,6 +113,10 @@ void sl2_eigen_timings_get(const sl2_eigen *e, sl2_eigen_timings *t);
 int sl2_eigen_iterations(const sl2_eigen *e);   /* ARPACK restarts used (total over windows) */
 int sl2_eigen_solves(const sl2_eigen *e);       /* ARPACK OP applications */
 double sl2_eigen_sigma(const sl2_eigen *e);
+/* Whether the eigen-system is of the lumped mass matrix (sl2_operator_opts
+ * lumped_mass; a spectrum file's flag when read back): false for the
+ * consistent mass and for sl2_eigen_from_arrays(). */
+bool sl2_eigen_lumped(const sl2_eigen *e);
 /* Eigenvalues below tau counted by inertia at the end (the completeness
  * certificate), and tau itself; -1/0 when not checked. */
 int64_t sl2_eigen_inertia_count(const sl2_eigen *e);
