@@ -207,16 +207,16 @@ out_open(outfile *o, const char *path)
                 close(fd);
             }
         }
-        if (!o->f) {
-            int e = errno;
-            if (fd >= 0) {
-                unlink(o->tmp);
-            }
-            free(o->tmp);
-            o->tmp = NULL;
-            fprintf(stderr, "specl2: %s: cannot create: %s\n", path, strerror(e));
+        if (o->f) {
+            return o->f;
         }
-        return o->f;
+        if (fd >= 0) {
+            unlink(o->tmp);
+        }
+        free(o->tmp);
+        o->tmp = NULL;
+        /* no file can be made beside it (a read-only folder holding a
+         * writable file): written in place, as fopen would */
     }
     o->f = fopen(path, "w");
     if (!o->f) {
