@@ -42,12 +42,14 @@ int output_errno(const char *path);
  * text writers' message); NULL path: nothing to write, true */
 bool output_ok(const char *path);
 /* An output written whole or not at all. out_open: "-" (or NULL) is
- * standard output; a new or regular file is written under a temporary
- * name beside it (PATH.specl2-XXXXXX) and out_close renames it over PATH,
- * so a write that fails (a full disk, a file-size limit) leaves no
- * partial file and an older PATH as it was; anything else (/dev/null, a
- * FIFO) is written in place. NULL with "specl2: PATH: cannot create:
- * REASON" printed. out_close: 0, or EXIT_INTERNAL with one line "specl2:
+ * standard output; a new file, or a plain one of ours (writable, one
+ * link, no set-id bits), is written under a temporary name beside it
+ * (PATH.specl2-XXXXXX) and out_close renames it over PATH, so a write
+ * that fails (a full disk, a file-size limit) leaves no partial file and
+ * an older PATH as it was; anything else (another owner's file, a hard
+ * link, a symlink, /dev/null, a FIFO, or where no temporary can be made)
+ * is written in place as fopen would. NULL with "specl2: PATH: cannot
+ * create: REASON" printed. out_close: 0, or EXIT_INTERNAL with one line "specl2:
  * PATH: cannot write: REASON" and the temporary removed; out_discard
  * drops an output abandoned before its end (the temporary removed). */
 typedef struct outfile {

@@ -186,37 +186,40 @@ out_open(outfile *o, const char *path)
     if (strcmp(o->path, "-") == 0) {
         return o->f = stdout;
     }
+    /* A temporary and a rename only where the result is what writing in
+     * place would give: a new file, or a plain one of ours that we may
+     * write, with one link and no set-id bits. Anything else (a file of
+     * another owner or read-only to us, a hard link, a symlink, /dev/null,
+     * a FIFO) is written in place, so its permissions, owner and links
+     * stay what they are and fopen decides; so is one where no temporary
+     * can be made (a read-only folder, a name at the length limit). */
     struct stat sb;
-    bool exists = lstat(path, &sb) == 0; /* a symlink is written through, in place */
-    if (!exists || S_ISREG(sb.st_mode)) {
+    bool exists = lstat(path, &sb) == 0;
+    bool plain = exists && S_ISREG(sb.st_mode) && sb.st_uid == geteuid() && sb.st_nlink == 1 &&
+                 !(sb.st_mode & (S_ISUID | S_ISGID)) && access(path, W_OK) == 0;
+    if (!exists || plain) {
         size_t n = strlen(path) + sizeof(".specl2-XXXXXX");
         o->tmp = malloc(n);
-        if (!o->tmp) {
-            fprintf(stderr, "specl2: %s: cannot create: %s\n", path, strerror(ENOMEM));
-            return NULL;
+        int fd = -1;
+        if (o->tmp) {
+            snprintf(o->tmp, n, "%s.specl2-XXXXXX", path);
+            fd = mkstemp(o->tmp);
         }
-        snprintf(o->tmp, n, "%s.specl2-XXXXXX", path);
-        int fd = mkstemp(o->tmp);
         if (fd >= 0) {
-            /* mkstemp's 0600, made what fopen would create (umask applies) */
+            /* mkstemp makes 0600: give it the file's mode, or a new
+             * file's (0666 less the umask), as fopen would */
             mode_t um = umask(0);
             umask(um);
-            fchmod(fd, exists ? sb.st_mode & 07777 : 0666 & ~um);
+            fchmod(fd, exists ? sb.st_mode & 0777 : 0666 & ~um);
             o->f = fdopen(fd, "w");
-            if (!o->f) {
-                close(fd);
+            if (o->f) {
+                return o->f;
             }
-        }
-        if (o->f) {
-            return o->f;
-        }
-        if (fd >= 0) {
+            close(fd);
             unlink(o->tmp);
         }
         free(o->tmp);
         o->tmp = NULL;
-        /* no file can be made beside it (a read-only folder holding a
-         * writable file): written in place, as fopen would */
     }
     o->f = fopen(path, "w");
     if (!o->f) {

@@ -7,6 +7,7 @@
 #define _GNU_SOURCE
 #include <errno.h>
 #include <getopt.h>
+#include <signal.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -188,6 +189,10 @@ main(int argc, char **argv)
      * would differ in their last bits between machines and between the
      * CLI and the daemon; the parallelism lives in specl2's own threads. */
     openblas_set_num_threads(1);
+    /* a write past a file-size limit (ulimit -f) fails with EFBIG, which
+     * out_close reports and cleans up after, instead of killing the
+     * process with a temporary file left behind */
+    signal(SIGXFSZ, SIG_IGN);
     if (argc < 2) {
         fputs(usage_text(), stderr);
         return EXIT_BAD_INPUT;

@@ -4,6 +4,7 @@
 # and the recovery of a vertex permutation.
 # usage: test_cli.sh SPECL2_BINARY
 set -u
+. "$(dirname "$0")/../jq_strict.sh"
 SPECL2=$1
 DATA=${SL2_DATA_DIR:?}
 TDATA=${SL2_TEST_DATA:?}
@@ -97,18 +98,46 @@ if [ -c /dev/full ]; then
     "$SPECL2" info "$ICO" --json >/dev/full 2>"$T/err"; rc=$?
     ok $([ $rc = 1 ] && grep -q "^specl2: writing the results to standard output failed: No space left on device" "$T/err" && echo 0 || echo 1) "results to a full stdout: exit 1 with a message: $(cat "$T/err")"
 fi
-# an output whose write fails (a file-size limit: any user may lower it) is
+# an output whose write fails (a file-size limit: any user may lower it;
+# specl2 ignores SIGXFSZ, so the write fails instead of killing it) is
 # not left half written, an older file of that name stays as it was, and
 # the failure is one line, exit 1 (not bad input); each output is over 1 KB
 echo "an older file" >"$T/keep.csv"
 for cmd in "map $ICO $ICO -n 6 -o $T/keep.csv" "map $ICO $ICO -n 6 -o $T/new.csv" "export $ICO -o $T/new.ply"; do
   out=${cmd##* }
-  bash -c "trap '' XFSZ; ulimit -f 1; \"$SPECL2\" $cmd" >/dev/null 2>"$T/err"; rc=$?
+  bash -c "ulimit -f 1; \"$SPECL2\" $cmd" >/dev/null 2>"$T/err"; rc=$?
   ok $([ $rc = 1 ] && [ "$(cat "$T/err")" = "specl2: $out: cannot write: File too large" ] && echo 0 || echo 1) \
      "${cmd%% *} -o past a file-size limit: exit 1, one line: $(cat "$T/err")"
 done
 ok $([ "$(cat "$T/keep.csv")" = "an older file" ] && [ ! -e "$T/new.csv" ] && [ ! -e "$T/new.ply" ] &&
      [ -z "$(ls "$T" | grep specl2-)" ] && echo 0 || echo 1) "... the older file kept, no new or temporary file left"
+# what may be replaced: a file of ours, writable, with one link; another
+# user's file, or one read-only to us, is written in place or refused as
+# fopen would (checked as nobody, when root can make this test run so)
+ln "$T/keep.csv" "$T/keep_link.csv"
+"$SPECL2" map "$ICO" "$ICO" -n 6 -o "$T/keep.csv" 2>/dev/null
+ok $(cmp -s "$T/keep.csv" "$T/keep_link.csv" && head -1 "$T/keep.csv" | grep -q '^vertex,' && echo 0 || echo 1) \
+   "a hard-linked output is written in place: both names see the new map"
+P=$(mktemp -d)
+chmod 777 "$P"
+cp "$ICO" "$P/ico.off"
+chmod 644 "$P/ico.off"
+if [ "$(id -u)" = 0 ] && command -v setpriv >/dev/null &&
+   setpriv --reuid=65534 --regid=65534 --clear-groups "$SPECL2" help >/dev/null 2>&1; then
+  NB() { setpriv --reuid=65534 --regid=65534 --clear-groups "$@"; }
+  echo root > "$P/ro.csv"; chmod 444 "$P/ro.csv"
+  NB "$SPECL2" map "$P/ico.off" "$P/ico.off" -n 6 -o "$P/ro.csv" >/dev/null 2>"$T/err"; rc=$?
+  ok $([ $rc = 2 ] && [ "$(cat "$P/ro.csv")" = root ] && [ "$(stat -c %U "$P/ro.csv")" = root ] && echo 0 || echo 1) \
+     "as nobody, root's read-only file is refused and kept: $(cat "$T/err")"
+  echo root > "$P/rw.csv"; chmod 666 "$P/rw.csv"
+  NB "$SPECL2" map "$P/ico.off" "$P/ico.off" -n 6 -o "$P/rw.csv" >/dev/null 2>&1; rc=$?
+  ok $([ $rc = 0 ] && head -1 "$P/rw.csv" | grep -q '^vertex,' && [ "$(stat -c '%U %a' "$P/rw.csv")" = "root 666" ] && echo 0 || echo 1) \
+     "as nobody, root's writable file is written in place: owner and mode kept ($(stat -c '%U %a' "$P/rw.csv"))"
+else
+  ok 0 "# SKIP not root, no setpriv, or nobody cannot run $SPECL2 (a private folder): the other-owner cases"
+  ok 0 "# SKIP (the same)"
+fi
+rm -rf "$P"
 if [ -c /dev/full ]; then
     "$SPECL2" map "$ICO" "$ICO" -n 6 -o - >/dev/full 2>"$T/err"; rc=$?
     ok $([ $rc = 1 ] && [ "$(cat "$T/err")" = "specl2: standard output: cannot write: No space left on device" ] && echo 0 || echo 1) \

@@ -5,6 +5,7 @@
 # distances of a planar point set for mds.
 # usage: test_retrieval_cli.sh SPECL2_BINARY
 set -u
+. "$(dirname "$0")/../jq_strict.sh"
 SPECL2=$1
 TDATA=${SL2_TEST_DATA:?}
 T=$(mktemp -d)

@@ -5,6 +5,7 @@
 # its ZoomOut refinement recover a vertex permutation), bad input exits 2.
 # usage: test_surface_cli.sh SPECL2_BINARY
 set -u
+. "$(dirname "$0")/../jq_strict.sh"
 SPECL2=$1
 DATA=${SL2_DATA_DIR:?}
 T=$(mktemp -d)
@@ -83,7 +84,9 @@ perm = [int(x) for x in open(sys.argv[1])]
 n = len(perm)
 A = list(range(n)) + [0]            # source vertex 0 twice
 B = perm + [perm[1]]                # its second row names vertex 1's image
-S = perm + [perm[0]]                # ... whose "mirror" is vertex 0's image
+S = perm + [perm[0]]                # ... whose "mirror" is vertex 0's image,
+S[0] = perm[2]                      # and its first row another mirror: only
+                                    # row by row are the two told apart
 for path, rows in ((sys.argv[2], A), (sys.argv[3], B), (sys.argv[4], S)):
     open(path, "w").write("".join("%d\n" % (r + 1) for r in rows))
 PY

@@ -6,6 +6,7 @@
 # Environment (from tests/meson.build): SPECL2D (the binary), SPECL2 (the
 # CLI, may be empty), SL2_DATA_DIR, SL2_TEST_DATA, SPECL2D_SRC (source root).
 set -u
+. "$(dirname "${BASH_SOURCE[0]}")/../jq_strict.sh"
 
 T=$(mktemp -d /tmp/specl2d_it.XXXXXX)
 PID=""
