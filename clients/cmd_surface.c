@@ -932,11 +932,11 @@ cmd_evaluate_map(int argc, char **argv)
                     int64_t *d = &sym_dense[sp.src[k]];
                     if (*d >= 0 && *d != sp.dst[k]) {
                         fprintf(stderr,
-                                "specl2: --symmetry %s: source vertex %lld has two mirror vertices (rows "
-                                "for it disagree), and its rows do not follow --truth's; give both as "
-                                "row-by-row pairs over the same source file (A.vts:B.vts and "
+                                "specl2: --symmetry %s: source vertex %lld (0-based, as in the map; row %zu) "
+                                "has two mirror vertices, and its rows do not follow --truth's; give both "
+                                "as row-by-row pairs over the same source file (A.vts:B.vts and "
                                 "A.vts:B.sym.vts)\n",
-                                sym_spec, (long long)sp.src[k] + 1);
+                                sym_spec, (long long)sp.src[k], k + 1);
                         rc = EXIT_BAD_INPUT;
                         goto out1;
                     }

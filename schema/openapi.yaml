@@ -31,8 +31,8 @@ info:
     OPTIONS of a known path answers 204 with `Allow` (no token needed);
     the `Allow` of a 405 lists the same methods, HEAD and OPTIONS included.
 
-    An integer field takes any JSON number with an integral value (10,
-    10.0 or 1e1), and a fraction is 400 `bad_parameter`.
+    An integer field takes any JSON number with an integral value below
+    2^53 (10, 10.0 or 1e1), and a fraction is 400 `bad_parameter`.
 
     An integer in a JSON body past 64 bits is checked by its field like
     any other value (400 `bad_parameter` naming the field and its range;
@@ -46,10 +46,11 @@ info:
     Answers are JSON unless `Accept` asks for the one other type an
     endpoint offers (text/csv of /v1/map, text/plain of /v1/sulci,
     application/octet-stream of /v1/shapes/{id}/eigen) more than for JSON:
-    by its own range or its major type's wildcard, with a q-value above
-    JSON's (whose range may be `*/*`); a tie is JSON's. So `text/csv` and
-    `text/*` are CSV, while `text/csv;q=0, application/json`,
-    `text/csv, application/json` and `*/*` are JSON.
+    each takes the q-value of its most specific matching range (its own,
+    its major type's wildcard, or `*/*`), and a tie is JSON's. So
+    `text/csv`, `text/*` and `*/*, application/json;q=0.5` are CSV, while
+    `text/csv;q=0, application/json`, `text/csv, application/json` and
+    `*/*` are JSON.
 
     URLs are routed from their raw bytes: `%00` (a NUL byte) in the path
     is 400 `bad_request`, in a query parameter 400 `bad_parameter` naming

@@ -63,8 +63,9 @@ parse_big_ints(const char *body, size_t len)
 
 /* JSON has one number type, and many serialisers write an integer as
  * 10.0 or 1e1 (Python's json.dumps of a float, JavaScript's of some
- * computed values): every real with an integral value that fits in 64
- * bits becomes that integer, in objects and arrays at any depth, so each
+ * computed values): every real with an integral value below 2^53 (where
+ * a double still holds every integer, so the value is the one sent)
+ * becomes that integer, in objects and arrays at any depth, so each
  * integer field (and what a job stores of its body) takes it as one. */
 static void
 integral_reals(json_t *j)
@@ -75,7 +76,7 @@ integral_reals(json_t *j)
         json_object_foreach(j, k, v) {
             if (json_is_real(v)) {
                 double x = json_real_value(v);
-                if (x == floor(x) && fabs(x) < 0x1p63) {
+                if (x == floor(x) && fabs(x) < 0x1p53) {
                     json_object_set_new(j, k, json_integer((json_int_t)x));
                 }
             } else {
@@ -87,7 +88,7 @@ integral_reals(json_t *j)
             json_t *v = json_array_get(j, i);
             if (json_is_real(v)) {
                 double x = json_real_value(v);
-                if (x == floor(x) && fabs(x) < 0x1p63) {
+                if (x == floor(x) && fabs(x) < 0x1p53) {
                     json_array_set_new(j, i, json_integer((json_int_t)x));
                 }
             } else {
@@ -168,12 +169,13 @@ codec_int(json_t *o, const char *key, long def, long lo, long hi, long *out, api
         return 0;
     }
     double big = json_is_real(v) ? json_real_value(v) : 0;
-    if (fabs(big) >= 0x1p63 && big == floor(big)) {
-        /* an integer past 64 bits (parse_big_ints) */
-        /* its digits are gone (a double holds 17): quoted as what it is
-         * about, not as a number the client did not send */
-        apierr_set(e, 400, "bad_parameter", key, "%s = about %.3g (past 64 bits) is out of range [%ld, %ld]",
-                   key, big, lo, hi);
+    if (fabs(big) >= 0x1p53 && big == floor(big)) {
+        /* an integer past 64 bits (parse_big_ints) or a real past 2^53
+         * (integral_reals): its digits are gone (a double holds 17), so
+         * it is quoted as what it is about, not as a number the client
+         * did not send */
+        apierr_set(e, 400, "bad_parameter", key, "%s = about %.3g is out of range [%ld, %ld]", key, big,
+                   lo, hi);
         return -1;
     }
     if (!json_is_integer(v)) {
@@ -313,9 +315,50 @@ codec_is_hex_id(const char *s)
     return i == 64;
 }
 
+/* RFC 9110's qvalue: "0" ["." 0*3DIGIT] / "1" ["." 0*3("0")] (more
+ * digits are taken, the first three counted), then the end of the
+ * parameter; false for anything else (a hex or signed number, 5) */
+static bool
+qvalue(const char *s, double *q)
+{
+    if ((s[0] != '0' && s[0] != '1')) {
+        return false;
+    }
+    double v = s[0] - '0', scale = 0.1;
+    int i = 1;
+    if (s[i] == '.') {
+        /* digits past the third are more than the RFC allows: read, not counted */
+        for (i++; s[i] >= '0' && s[i] <= '9'; i++) {
+            v += i < 5 ? (s[i] - '0') * scale : 0.0;
+            scale *= 0.1;
+        }
+    }
+    while (s[i] == ' ' || s[i] == '\t') {
+        i++;
+    }
+    if ((s[i] && s[i] != ',' && s[i] != ';') || v > 1.0) {
+        return false;
+    }
+    *q = v;
+    return true;
+}
+
+/* past a quoted string at s ('"'), backslash escapes included */
+static const char *
+skip_quoted(const char *s)
+{
+    for (s++; *s && *s != '"'; s++) {
+        if (*s == '\\' && s[1]) {
+            s++;
+        }
+    }
+    return *s ? s + 1 : s;
+}
+
 /* One element of an Accept list at *p: its media range (without
  * parameters, spaces trimmed) into range/rn and its q (1 when absent or
- * unreadable, clamped to [0, 1]); *p moves past the element. */
+ * not a qvalue); *p moves past the element. Parameter values may be
+ * quoted strings, whose commas and semicolons are theirs. */
 static void
 accept_next(const char **p, const char **range, size_t *rn, double *q)
 {
@@ -340,24 +383,23 @@ accept_next(const char **p, const char **range, size_t *rn, double *q)
             e++;
         }
         if ((e[0] == 'q' || e[0] == 'Q') && e[1] == '=') {
-            char *end;
-            double v = strtod(e + 2, &end);
-            if (end != e + 2 && isfinite(v)) {
-                *q = v < 0.0 ? 0.0 : v > 1.0 ? 1.0 : v;
+            double v;
+            if (qvalue(e + 2, &v)) {
+                *q = v;
             }
         }
         while (*e && *e != ',' && *e != ';') {
-            e++;
+            e = *e == '"' ? skip_quoted(e) : e + 1;
         }
     }
     *p = e;
 }
 
 /* q of `type` under accept, from its most specific matching range: its
- * own, else its major type's wildcard, else (any_ok) the any-type one;
- * -1 when none matches */
+ * own, else its major type's wildcard, else the any-type one; -1 when
+ * none matches */
 static double
-accept_q(const char *accept, const char *type, bool any_ok)
+accept_q(const char *accept, const char *type)
 {
     const char *slash = strchr(type, '/');
     size_t major = slash ? (size_t)(slash - type) : strlen(type);
@@ -375,7 +417,7 @@ accept_q(const char *accept, const char *type, bool any_ok)
         } else if (rn == major + 2 && strncasecmp(r, type, major) == 0 && r[major] == '/' &&
                    r[major + 1] == '*') {
             spec = 2;
-        } else if (any_ok && rn == 3 && strncmp(r, "*/*", 3) == 0) {
+        } else if (rn == 3 && strncmp(r, "*/*", 3) == 0) {
             spec = 1;
         }
         if (spec > best) {
@@ -392,8 +434,8 @@ codec_accept_prefers(const char *accept, const char *type)
     if (!accept) {
         return false;
     }
-    double qt = accept_q(accept, type, false);
-    double qj = accept_q(accept, "application/json", true);
+    double qt = accept_q(accept, type);
+    double qj = accept_q(accept, "application/json");
     /* a tie is JSON's, the default: "application/json, text/plain, * / *"
      * (axios's default) asks for JSON */
     return qt > 0.0 && qt > qj;

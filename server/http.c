@@ -676,7 +676,9 @@ reply_too_big(req *r)
  * an unknown path (404) or method (405), a missing or insufficient token
  * (401/403), a declared body over max_body_bytes (413). Answering before
  * the body means no "100 Continue" and no upload: a client without a token
- * hears 401 before it sends 256 MB. true when answered. */
+ * hears 401 before it sends 256 MB (a request that declares no body is
+ * queued at the final call, see on_request, and may hear "100 Continue"
+ * first when it asked for one). true when answered. */
 static bool
 answer_before_body(req *r)
 {

@@ -210,15 +210,16 @@ char *codec_dump(json_t *j, size_t *len); /* compact, 17 digits; malloc'd */
 json_t *codec_doubles(const double *v, size_t n);
 bool codec_is_hex_id(const char *s); /* 64 lowercase hex digits */
 /* Content negotiation between an endpoint's JSON default and one other
- * media type: true when the Accept header value asks for `type` (its own
- * range or its major type's wildcard, with q > 0) more than for
- * application/json (whose most specific range may be the any-type
- * wildcard; no range: not acceptable); a tie is JSON's. So "text/csv" and
- * the text wildcard alone are CSV; "text/csv;q=0, application/json",
- * "text/csv, application/json" (axios sends "application/json,
- * text/plain" and the any-type wildcard), the application wildcard
- * alone and the any-type one alone (a browser's, curl's) are JSON. NULL
- * accept: false. RFC 9110, 12.5.1. */
+ * media type (RFC 9110, 12.5.1): each takes the q of its most specific
+ * matching range (its own, its major type's wildcard, the any-type
+ * wildcard; none: not acceptable), and `type` is chosen when its q is
+ * above 0 and above JSON's; a tie is JSON's. So "text/csv" and the text
+ * wildcard alone are CSV, as is "any-type wildcard, application/json;
+ * q=0.5"; "text/csv;q=0, application/json", "text/csv, application/json"
+ * (axios sends "application/json, text/plain" and the any-type
+ * wildcard), the application wildcard alone and the any-type one alone
+ * (a browser's, curl's) are JSON. Quoted parameter values are skipped; a
+ * q that is not a qvalue counts as 1. NULL accept: false. */
 bool codec_accept_prefers(const char *accept, const char *type);
 
 /* ----------------------------------------------------------- pipeline.c */

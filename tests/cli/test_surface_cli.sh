@@ -101,7 +101,7 @@ ok $(yes_if jq -e '.pairs == 251 and .mean_sym < 1e-9 and .curve_sym[0] == 1' <<
 printf '1\n1\n' > "$T/a2.vts"
 printf '1\n2\n' > "$T/s2.vts"
 "$SPECL2" evaluate-map "$T/m.csv" "$T/bob_perm.off" --truth "$T/a.vts:$T/b.vts" --symmetry "$T/a2.vts:$T/s2.vts" >/dev/null 2>"$T/err"; rc=$?
-ok $(yes_if [ $rc = 2 ] && grep -q "source vertex 1 has two mirror vertices" "$T/err") \
+ok $(yes_if [ $rc = 2 ] && grep -q "source vertex 0 (0-based, as in the map; row 2) has two mirror vertices" "$T/err") \
    "a symmetry file out of step with --truth that gives a vertex two mirrors is refused: $(cat "$T/err")"
 "$SPECL2" evaluate-map "$T/m.csv" "$T/bob_perm.off" --truth "$T/nonexistent" >/dev/null 2>"$T/err"; rc=$?
 ok $(yes_if [ $rc = 2 ]) "missing truth file exits 2"

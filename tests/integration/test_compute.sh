@@ -106,10 +106,10 @@ check "... and the exact value, below it" jq -e --slurpfile f "$T/cd.json" '.abo
 dist "$A" "$B" 9223372036854775808
 expect_error 400 bad_parameter "n = 2^63"
 is "$(jbody .error.where)" n "... where: n"
-is "$(jbody .error.message)" "n = about 9.22e+18 (past 64 bits) is out of range [1, 20]" "... with its range"
+is "$(jbody .error.message)" "n = about 9.22e+18 is out of range [1, 20]" "... with its range"
 dist "$A" "$B" 4 '"n0":-99999999999999999999'
 expect_error 400 bad_parameter "n0 = -1e20"
-is "$(jbody .error.message)" "n0 = about -1e+20 (past 64 bits) is out of range [1, 4]" "... names n0 and its range"
+is "$(jbody .error.message)" "n0 = about -1e+20 is out of range [1, 4]" "... names n0 and its range"
 dist "$A" "$B" 99999999999999999999 '"n0":'
 expect_error 400 bad_json "a big integer in a body that is not JSON: bad_json"
 check "... at the place of the first error" grep -q "too big integer" <<<"$(jbody .error.message)"

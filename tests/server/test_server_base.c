@@ -261,10 +261,17 @@ test_errors_codec(void)
     json_t *cd = o ? json_array_get(json_object_get(json_object_get(o, "c"), "d"), 0) : NULL;
     tap_ok(cd && json_is_integer(cd) && json_integer_value(cd) == 4, "nested 4e0 is the integer 4");
     json_decref(o);
+    /* past 2^53 a double no longer holds every integer: not taken as one */
+    body = "{\"n\": 9007199254740993.0}";
+    o = codec_parse_object(body, strlen(body), some, &e);
+    tap_ok(o && codec_int(o, "n", 20, 1, 64, &v, &e) != 0 &&
+               strcmp(e.message, "n = about 9.01e+15 is out of range [1, 64]") == 0,
+           "n 9007199254740993.0 (past 2^53): about its value: %s", o ? e.message : "");
+    json_decref(o);
     body = "{\"n\": 1e19}";
     o = codec_parse_object(body, strlen(body), some, &e);
     tap_ok(o && codec_int(o, "n", 20, 1, 64, &v, &e) != 0 &&
-               strcmp(e.message, "n = about 1e+19 (past 64 bits) is out of range [1, 64]") == 0,
+               strcmp(e.message, "n = about 1e+19 is out of range [1, 64]") == 0,
            "n 1e19 (past 64 bits): out of range: %s", o ? e.message : "");
     json_decref(o);
     json_t *arr = codec_doubles((double[]){0.1, 1.0 / 3.0}, 2);
@@ -320,6 +327,13 @@ test_accept(void)
         {"text/csv;q=abc", "text/csv", true},
         {"text/csv;q=5, application/json;q=0.9", "text/csv", true},
         {",,text/csv,,", "text/csv", true},
+        {"*/*, application/json;q=0.5", "text/csv", true},
+        {"text/csv;foo=\"a;q=0\"", "text/csv", true},
+        {"text/csv;foo=\"a,b\";q=0.2, application/json;q=0.5", "text/csv", false},
+        {"text/csv;foo=\"a,b\", application/json;q=0.5", "text/csv", true},
+        {"text/csv;q=0.0001, application/json;q=0.5", "text/csv", false},
+        {"text/csv;q=0x1, application/json;q=0.5", "text/csv", true},
+        {"text/csv;q=0.5x, application/json;q=0.9", "text/csv", true},
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
         bool got = codec_accept_prefers(cases[i].accept, cases[i].type);
