@@ -110,7 +110,7 @@ for cmd in "map $ICO $ICO -n 6 -o $T/keep.csv" "map $ICO $ICO -n 6 -o $T/new.csv
      "${cmd%% *} -o past a file-size limit: exit 1, one line: $(cat "$T/err")"
 done
 ok $([ "$(cat "$T/keep.csv")" = "an older file" ] && [ ! -e "$T/new.csv" ] && [ ! -e "$T/new.ply" ] &&
-     [ -z "$(ls "$T" | grep specl2-)" ] && echo 0 || echo 1) "... the older file kept, no new or temporary file left"
+     [ -z "$(ls -A "$T" | grep specl2-)" ] && echo 0 || echo 1) "... the older file kept, no new or temporary file left"
 # what may be replaced: a file of ours, writable, with one link; another
 # user's file, or one read-only to us, is written in place or refused as
 # fopen would (checked as nobody, when root can make this test run so)
@@ -327,7 +327,12 @@ L = open(sys.argv[1]).read().split('\n')
 nv, nf = map(int, L[1].split()[:2])
 faces = [set(map(int, L[2 + nv + f].split()[1:4])) for f in range(nf)]
 rows = list(csv.DictReader(open(sys.argv[2])))
-print(sum(1 for r in rows if r['triangle'] and (int(r['triangle']) in (0, 2) or int(r['vertex']) not in faces[int(r['triangle'])])))
+# every input vertex has its row, and the used ones a triangle (an empty or
+# short map must not count as 0 wrong)
+if len(rows) != nv or sum(1 for r in rows if r['triangle']) == 0:
+    print('rows=%d of %d' % (len(rows), nv))
+else:
+    print(sum(1 for r in rows if r['triangle'] and (int(r['triangle']) in (0, 2) or int(r['vertex']) not in faces[int(r['triangle'])])))
 PY
 )
 ok $([ "$bad" = 0 ] && echo 0 || echo 1) "every row names, by its input number, a kept face holding its vertex ($bad wrong)"

@@ -101,7 +101,7 @@ ok $(yes_if jq -e '.pairs == 251 and .mean_sym < 1e-9 and .curve_sym[0] == 1' <<
 printf '1\n1\n' > "$T/a2.vts"
 printf '1\n2\n' > "$T/s2.vts"
 "$SPECL2" evaluate-map "$T/m.csv" "$T/bob_perm.off" --truth "$T/a.vts:$T/b.vts" --symmetry "$T/a2.vts:$T/s2.vts" >/dev/null 2>"$T/err"; rc=$?
-ok $(yes_if [ $rc = 2 ] && grep -q "source vertex 0 (0-based, as in the map; row 2) has two mirror vertices" "$T/err") \
+ok $([ $rc = 2 ] && grep -q "source vertex 0 (0-based, as in the map; row 2) has two mirror vertices" "$T/err" && echo 0 || echo 1) \
    "a symmetry file out of step with --truth that gives a vertex two mirrors is refused: $(cat "$T/err")"
 "$SPECL2" evaluate-map "$T/m.csv" "$T/bob_perm.off" --truth "$T/nonexistent" >/dev/null 2>"$T/err"; rc=$?
 ok $(yes_if [ $rc = 2 ]) "missing truth file exits 2"
@@ -249,7 +249,7 @@ same_ply "a float64 .shape.gii reads as its text values" "scalar:$T/one.txt" "sc
 same_ply "a gzipped float32 ASCII .func.gii, its vector after an n x 3 array, reads as its values" "scalar:$T/f32.txt" "scalar:$T/f32.func.gii.gz"
 same_ply "an int32 .label.gii (GZipBase64Binary) reads as its text labels" "labels:$T/lab.txt" "labels:$T/lab.label.gii"
 "$SPECL2" export "$ICO" --color "scalar:$T/one.txt" -o "$T/pc.ply" 2>/dev/null
-ok $(cmp -s "$T/pa.ply" "$T/pc.ply" && echo 1 || echo 0) "  (the label and scalar PLYs differ, so the comparison can fail)"
+ok $([ -s "$T/pc.ply" ] && ! cmp -s "$T/pa.ply" "$T/pc.ply" && echo 0 || echo 1) "  (the label and scalar PLYs differ, so the comparison can fail)"
 "$SPECL2" export "$ICO" --color "scalar:$T/short.shape.gii" -o "$T/o.ply" 2>"$T/err"; rc=$?
 ok $([ $rc = 2 ] && grep -q "10 values" "$T/err" && grep -q "642" "$T/err" && echo 0 || echo 1) \
   "a .shape.gii of 10 values for 642 vertices: exit 2, both counts named: $(cat "$T/err")"

@@ -11,6 +11,7 @@
 # same files, its evaluation and MDS must equal `specl2 evaluate` / `mds` of
 # that matrix, and such separated classes must be classified without error.
 set -u
+. "$(dirname "$0")/../jq_strict.sh"
 SPECL2D=$1
 SPECL2=$2
 CLASSIFY=$3

@@ -189,17 +189,34 @@ import socket, sys, time
 ss = []
 for i in range(120):
     s = socket.create_connection(('127.0.0.1', int(sys.argv[1])), timeout=5)
-    s.sendall(b'GET /v1/health HTTP/1.1\r\nHost: x\r\n')
+    try:
+        s.sendall(b'GET /v1/health HTTP/1.1\r\nHost: x\r\n')
+    except OSError:
+        pass
     ss.append(s)
 time.sleep(1.0)
+# a refused connection was closed by the server (EOF or a reset), a held
+# one still waits for the rest of its request
+refused = 0
+for s in ss:
+    s.setblocking(False)
+    try:
+        refused += s.recv(1) == b''
+    except BlockingIOError:
+        pass
+    except OSError:
+        refused += 1
 for s in ss:
     s.close()
+print(refused)
 PY
 ok $? "120 idle connections opened and closed"
+check "past max_connections_per_ip = 40, the other 80 were refused ($(tail -1 "$T/flood.out") closed by the server)" \
+    test "$(tail -1 "$T/flood.out")" = 80
 req GET /v1/health
 is "$STATUS" 200 "the daemon answers at once after the flood"
-check "libmicrohttpd's messages are rate-limited (at most a few lines for 80 refusals)" \
-    test "$(grep -c libmicrohttpd "$T/stderr")" -le 4
+check "libmicrohttpd's messages are rate-limited (some held back, at most a few lines for 80 refusals)" \
+    bash -c "grep -q 'earlier messages of the last second not logged' '$T/stderr' && [ \$(grep -c libmicrohttpd '$T/stderr') -le 4 ]"
 check "clean stop" stop_daemon
 
 # request_timeout_s starts when the body is in: a mesh body to /v1/nearest

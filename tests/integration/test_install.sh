@@ -42,8 +42,9 @@ if command -v systemd-analyze >/dev/null && systemd-analyze --version >/dev/null
     sed "s|^ExecStart=$exe |ExecStart=$T$exe |" "$unit" >"$T/specl2d.service"
     systemd-analyze verify "$T/specl2d.service" >"$T/verify" 2>&1
     rc=$?
-    # a missing User= on this machine is not the unit's fault
-    grep -v -e "specl2d.*user" -e "Failed to resolve user" "$T/verify" | grep -qi "error\|invalid\|unknown" && rc=1 || rc=0
+    # a missing User= on this machine is not the unit's fault (it also makes
+    # verify's status non-zero); anything else it says is
+    [ -z "$(grep -v -e "specl2d.*user" -e "Failed to resolve user" "$T/verify")" ] && rc=0 || rc=1
     ok $rc "systemd-analyze verify: no errors in the unit ($(head -2 "$T/verify" | tr '\n' ' '))"
 fi
 # the library: headers, libspecl2.a and specl2.pc are installed, and a

@@ -196,13 +196,14 @@ done
 check "the job got 2 or more of its 6 pairs done ($d1)" test "$d1" -ge 2
 stop_daemon
 start_daemon
-low=99
+low=""
 for _ in $(seq 1 40); do
     d=$(curl -s "$URL/v1/jobs/$J6" | jq -r .progress.done)
-    [ "$d" -lt "$low" ] && low=$d
+    case $d in '' | *[!0-9]*) continue ;; esac # a poll that failed proves nothing
+    if [ -z "$low" ] || [ "$d" -lt "$low" ]; then low=$d; fi
     sleep 0.05
 done
-check "after the restart done stays at or above $d1 (lowest seen: $low)" test "$low" -ge "$d1"
+check "after the restart done stays at or above $d1 (lowest seen: ${low:-none})" test -n "$low" -a "${low:-0}" -ge "$d1"
 check "the job finishes" wait_job "$J6" done 120
 req GET "/v1/jobs/$J6"
 check "with 6 of 6 pairs done, computed at most 6" jq -e '.progress.done == 6 and .progress.computed <= 6' "$T/body"

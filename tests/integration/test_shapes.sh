@@ -130,7 +130,7 @@ check "  said to be out of range" jq -e '.error.message | test("offset = 9999999
 req GET "/v1/shapes?limit=%201"
 expect_error 400 bad_parameter "a limit with a leading space"
 req GET "/v1/shapes?status=failed"
-is "$(jbody '.shapes | length')" 0 "no failed shapes"
+is "$STATUS $(jbody '.shapes | length')" "200 0" "no failed shapes"
 
 # every invalid input (without special reader options): the reader's status
 # and message, with the upload named "body"

@@ -259,7 +259,7 @@ is "$STATUS" 200 "export eigenfunction:3 200"
 cli_export "$T/$A.sl2" eigenfunction:3
 check "eigenfunction:3: byte-identical to specl2 export SPECTRUM" cmp -s "$T/cli.ply" "$T/body"
 cli_export "$T/$A.sl2" eigenfunction:4
-check "eigenfunction:3 and :4 differ" sh -c "! cmp -s '$T/cli.ply' '$T/body'"
+check "eigenfunction:3 and :4 differ" sh -c "test -s '$T/cli.ply' && ! cmp -s '$T/cli.ply' '$T/body'"
 export_post "$A" '{"color":"eigenfunction:20"}'
 is "$STATUS" 200 "POST eigenfunction:20 (the last stored) 200"
 cli_export "$T/$A.sl2" eigenfunction:20
