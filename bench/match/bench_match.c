@@ -287,6 +287,34 @@ main(int argc, char **argv)
             printf("  with A's index (built once in %.4f s, %.1f MB): FBS d_%d median %.4f s wall (build %.4f) against "
                    "%.4f s (%.2fx), the same bits\n",
                    ib, (double)sl2_index_bytes(ia) / 1e6, n, ti[runs / 2], tb[runs / 2], fbs_med, fbs_med / ti[runs / 2]);
+            /* and with both surfaces' indexes (what a store that kept every
+             * shape's hierarchies would reuse): the search alone, once the
+             * first run has built the levels' slabs */
+            sl2_index *ibx = NULL;
+            if (sl2_index_build(B.emb, n, n0, &ibx, &err) != SL2_OK) {
+                die("index", &err);
+            }
+            oi.index_b = ibx;
+            for (int k = 0; k < runs; k++) {
+                sl2_distance_result ri;
+                double t0 = bench_wall_s();
+                if (sl2_distance(A.emb, B.emb, &oi, &ri, &err) != SL2_OK) {
+                    die("distance with indexes", &err);
+                }
+                ti[k] = bench_wall_s() - t0;
+                tb[k] = ri.build_s;
+                if (ri.distance != r.distance || ri.signs != r.signs || ri.ab != r.ab || ri.ba != r.ba) {
+                    fprintf(stderr, "bench_match: the indexes changed the result (%.17g against %.17g)\n",
+                            ri.distance, r.distance);
+                    return 1;
+                }
+            }
+            qsort(ti, (size_t)runs, sizeof(double), bench_cmp_double);
+            qsort(tb, (size_t)runs, sizeof(double), bench_cmp_double);
+            printf("  with both indexes (the search alone): FBS d_%d median %.4f s wall (build %.4f) against %.4f s "
+                   "(%.2fx), the same bits\n",
+                   n, ti[runs / 2], tb[runs / 2], fbs_med, fbs_med / ti[runs / 2]);
+            sl2_index_free(ibx);
             sl2_index_free(ia);
         }
 
