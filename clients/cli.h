@@ -49,9 +49,8 @@ bool output_ok(const char *path);
  * an older PATH as it was; anything else (another owner's file, a hard
  * link, a symlink, /dev/null, a FIFO, or where no temporary can be made)
  * is written in place as fopen would. NULL with "specl2: PATH: cannot
- * create: REASON" printed. out_close: 0, or EXIT_INTERNAL with one line "specl2:
- * PATH: cannot write: REASON" and the temporary removed; out_discard
- * drops an output abandoned before its end (the temporary removed). */
+ * create: REASON" printed. out_close: 0, or EXIT_INTERNAL with one line
+ * "specl2: PATH: cannot write: REASON" and the temporary removed. */
 typedef struct outfile {
     FILE *f;
     const char *path;
@@ -62,7 +61,6 @@ FILE *out_open(outfile *o, const char *path);
 /* fwrite to o->f, keeping the errno of a short write for out_close */
 void out_write(outfile *o, const void *p, size_t n);
 int out_close(outfile *o);
-void out_discard(outfile *o);
 /* The rest of stream f in a new NUL-terminated buffer (free()), *size its
  * length, at most 4 GB; NULL with errno set (ENOMEM, or the read error: a
  * directory opens, then reads EISDIR). Pipes work: the stream is read once. */

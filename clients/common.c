@@ -266,20 +266,6 @@ out_close(outfile *o)
     return e ? EXIT_INTERNAL : 0;
 }
 
-void
-out_discard(outfile *o)
-{
-    if (o->f && o->f != stdout) {
-        fclose(o->f);
-    }
-    if (o->tmp) {
-        unlink(o->tmp);
-    }
-    free(o->tmp);
-    o->tmp = NULL;
-    o->f = NULL;
-}
-
 char *
 slurp_stream(FILE *f, size_t *size)
 {
