@@ -24,6 +24,7 @@
 #include "specl2d.h"
 
 #define BUCKETS 4096
+#define BUNDLE_INDEXES 4 /* (n, n0) hierarchies kept per shape */
 
 struct bundle {
     char id[65];
@@ -33,6 +34,12 @@ struct bundle {
     pthread_mutex_t mu;
     sl2_embed *emb[SL2_MAX_DIM + 1];
     sl2_fold *fold[SL2_MAX_DIM + 1];
+    /* sign-search hierarchies (bundle_index), keyed by (n, n0) */
+    struct {
+        int n, n0;
+        sl2_index *ix;
+    } ix[BUNDLE_INDEXES];
+    int nix;
     size_t bytes;
     bool cached;
     bundle *hnext;        /* hash chain */
@@ -59,6 +66,9 @@ bucket(const char *id)
 static void
 bundle_free(bundle *b)
 {
+    for (int i = 0; i < b->nix; i++) {
+        sl2_index_free(b->ix[i].ix); /* before the embeddings it points to */
+    }
     for (int i = 0; i <= SL2_MAX_DIM; i++) {
         sl2_embed_destroy(b->emb[i]);
         sl2_fold_destroy(b->fold[i]);
@@ -346,6 +356,41 @@ bundle_embed(bundle *b, int n, sl2_error *err)
     sl2_embed *em = embed_locked(b, n, err);
     pthread_mutex_unlock(&b->mu);
     return em;
+}
+
+const sl2_index *
+bundle_index(bundle *b, int n, int n0)
+{
+    sl2_error err;
+    sl2_error_clear(&err);
+    if (!dim_ok(n, &err)) {
+        return NULL;
+    }
+    pthread_mutex_lock(&b->mu);
+    sl2_index *ix = NULL;
+    for (int i = 0; i < b->nix && !ix; i++) {
+        if (b->ix[i].n == n && b->ix[i].n0 == n0) {
+            ix = b->ix[i].ix;
+        }
+    }
+    if (ix) {
+        metrics_index_cache(true);
+    } else if (b->nix < BUNDLE_INDEXES) {
+        sl2_embed *em = embed_locked(b, n, &err);
+        if (em && sl2_index_build(em, n, n0, &ix, &err) == SL2_OK) {
+            metrics_index_cache(false);
+            b->ix[b->nix].n = n;
+            b->ix[b->nix].n0 = n0;
+            b->ix[b->nix].ix = ix;
+            b->nix++;
+            /* counted at its full size: searches build its levels later */
+            bundle_grew(b, sl2_index_bytes_full(ix));
+        } else {
+            ix = NULL;
+        }
+    }
+    pthread_mutex_unlock(&b->mu);
+    return ix;
 }
 
 const sl2_fold *

@@ -44,6 +44,7 @@ config_defaults(config *c)
     c->max_bodies_bytes = (size_t)1024 << 20;
     c->auth_reads = false;
     c->cache_bytes = (size_t)1024 << 20;
+    c->cache_indexes = true;
     c->distance_threads = 1;
     c->job_threads = 0;
     c->nearest_bound_max_n = 0;
@@ -89,6 +90,7 @@ static const key keys[] = {
     {"max_bodies_mb", K_MB, F(max_bodies_bytes), 1, 1e7, 0},
     {"auth_reads", K_BOOL, F(auth_reads), 0, 0, 0},
     {"cache_mb", K_MB, F(cache_bytes), 0, 1e7, 0},
+    {"cache_indexes", K_BOOL, F(cache_indexes), 0, 0, 0},
     {"distance_threads", K_INT, F(distance_threads), 0, 256, 0},
     {"job_threads", K_INT, F(job_threads), 0, 256, 0},
     {"nearest_bound_max_n", K_INT, F(nearest_bound_max_n), 0, 16, 0},

@@ -6,6 +6,7 @@
  * specl2d_background_queued{kind}               shapes / jobs waiting
  * specl2d_distance_cache_{hits,misses}_total    SQLite distance cache
  * specl2d_shape_cache_{hits,misses}_total       in-memory shape cache
+ * specl2d_index_cache_{hits,misses}_total       sign-search hierarchies kept by it
  * specl2d_shapes{status}                        shapes stored
  * specl2d_folds_stored{n}                       shapes with a stored fold at fold_store_n
  * specl2d_eigen_{computed,failed}_total, specl2d_eigen_seconds_total
@@ -29,7 +30,7 @@ static const double buckets[] = {0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05
 static atomic_ulong req_count[NROUTES][NSTATUS + 1]; /* last: other statuses */
 static atomic_ulong lat_bucket[NROUTES][NBUCKET + 1];
 static atomic_ulong lat_sum_ns[NROUTES];
-static atomic_ulong dist_hits, dist_misses, shape_hits, shape_misses;
+static atomic_ulong dist_hits, dist_misses, shape_hits, shape_misses, index_hits, index_misses;
 static atomic_ulong eigen_ok, eigen_failed, eigen_ms;
 
 /* a route's slot; -3 (OPTIONS of a known path: 204), -2 (a known path,
@@ -77,6 +78,12 @@ void
 metrics_distance_cache(bool hit)
 {
     atomic_fetch_add_explicit(hit ? &dist_hits : &dist_misses, 1, memory_order_relaxed);
+}
+
+void
+metrics_index_cache(bool hit)
+{
+    atomic_fetch_add_explicit(hit ? &index_hits : &index_misses, 1, memory_order_relaxed);
 }
 
 void
@@ -233,18 +240,24 @@ metrics_render(db *d, size_t *len)
     put(&b, "# TYPE specl2d_background_queued gauge\n");
     put(&b, "specl2d_background_queued{kind=\"eigen\"} %ld\n", counts[0] + counts[1]);
     put(&b, "specl2d_background_queued{kind=\"job\"} %ld\n", jobs_queued);
-    put(&b, "# HELP specl2d_distance_cache_hits_total Distances answered from the SQLite cache.\n");
-    put(&b, "# TYPE specl2d_distance_cache_hits_total counter\nspecl2d_distance_cache_hits_total %lu\n",
-        atomic_load(&dist_hits));
-    put(&b, "# HELP specl2d_distance_cache_misses_total Distances computed.\n");
-    put(&b, "# TYPE specl2d_distance_cache_misses_total counter\nspecl2d_distance_cache_misses_total %lu\n",
-        atomic_load(&dist_misses));
-    put(&b, "# HELP specl2d_shape_cache_hits_total Shapes found loaded in memory.\n");
-    put(&b, "# TYPE specl2d_shape_cache_hits_total counter\nspecl2d_shape_cache_hits_total %lu\n",
-        atomic_load(&shape_hits));
-    put(&b, "# HELP specl2d_shape_cache_misses_total Shapes unpacked from SQLite.\n");
-    put(&b, "# TYPE specl2d_shape_cache_misses_total counter\nspecl2d_shape_cache_misses_total %lu\n",
-        atomic_load(&shape_misses));
+    /* the cache counters: name, help, value */
+    const struct {
+        const char *name, *help;
+        unsigned long v;
+    } counters[] = {
+        {"specl2d_distance_cache_hits_total", "Distances answered from the SQLite cache.", atomic_load(&dist_hits)},
+        {"specl2d_distance_cache_misses_total", "Distances computed.", atomic_load(&dist_misses)},
+        {"specl2d_shape_cache_hits_total", "Shapes found loaded in memory.", atomic_load(&shape_hits)},
+        {"specl2d_shape_cache_misses_total", "Shapes unpacked from SQLite.", atomic_load(&shape_misses)},
+        {"specl2d_index_cache_hits_total", "Sign-search hierarchies found in the shape cache (cache_indexes).",
+         atomic_load(&index_hits)},
+        {"specl2d_index_cache_misses_total", "Sign-search hierarchies built into the shape cache.",
+         atomic_load(&index_misses)},
+    };
+    for (size_t i = 0; i < sizeof counters / sizeof counters[0]; i++) {
+        put(&b, "# HELP %s %s\n# TYPE %s counter\n%s %lu\n", counters[i].name, counters[i].help,
+            counters[i].name, counters[i].name, counters[i].v);
+    }
     size_t ce, cb;
     cache_stats(&ce, &cb);
     put(&b, "# HELP specl2d_shape_cache_bytes Memory held by loaded shapes.\n");

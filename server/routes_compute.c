@@ -118,7 +118,8 @@ cache_store(db *d, const char *a, const char *b, const dist_req *q, const sl2_di
 static int
 compute_bundles_cut(db *d, bundle *ba, bundle *bb, const char *ida, const char *idb,
                     const dist_req *q, double cutoff, int threads, const sl2_index *ia,
-                    sl2_progress_fn progress, void *user, dist_out *out, apierr *e)
+                    const sl2_index *ib, sl2_progress_fn progress, void *user, dist_out *out,
+                    apierr *e)
 {
     double t0 = now_s();
     sl2_error err;
@@ -144,6 +145,7 @@ compute_bundles_cut(db *d, bundle *ba, bundle *bb, const char *ida, const char *
     o.progress_user = user;
     o.cutoff = cutoff;
     o.index_a = ia;
+    o.index_b = ib;
     memset(out, 0, sizeof *out);
     if (sl2_distance(ea, eb, &o, &out->res, &err) != SL2_OK) {
         if (err.code == SL2_EINVAL) {
@@ -166,7 +168,7 @@ compute_distance_bundles(db *d, bundle *ba, bundle *bb, const char *ida, const c
                          const dist_req *q, sl2_progress_fn progress, void *user, dist_out *out,
                          apierr *e)
 {
-    return compute_bundles_cut(d, ba, bb, ida, idb, q, INFINITY, g_cfg.distance_threads, NULL,
+    return compute_bundles_cut(d, ba, bb, ida, idb, q, INFINITY, g_cfg.distance_threads, NULL, NULL,
                                progress, user, out, e);
 }
 
@@ -245,7 +247,14 @@ compute_distance_cut(db *d, const dist_req *q, double cutoff, held_index *h,
         return -1;
     }
     double load_s = now_s() - t0;
-    int rc = compute_bundles_cut(d, ba, bb, q->a, q->b, q, cutoff, g_cfg.distance_threads, ia,
+    /* a single request (no held index: /v1/distance, a map's or sulci's
+     * signs) uses, and leaves, each shape's hierarchy in its cache entry */
+    const sl2_index *ib = NULL;
+    if (!h && g_cfg.cache_indexes) {
+        ia = bundle_index(ba, q->n, q->n0);
+        ib = bundle_index(bb, q->n, q->n0);
+    }
+    int rc = compute_bundles_cut(d, ba, bb, q->a, q->b, q, cutoff, g_cfg.distance_threads, ia, ib,
                                  progress, user, out, e);
     bundle_unref(ba);
     bundle_unref(bb);
@@ -1043,7 +1052,7 @@ nn_level(void *user, size_t x, int level, double cutoff, double *value, bool *ab
             }
         }
         rc = compute_bundles_cut(c->d, c->qb, ob, NULL, NULL, &q, cutoff, c->threads,
-                                 level == c->levels ? c->qix : NULL, http_progress, c->r, &o, &c->e);
+                                 level == c->levels ? c->qix : NULL, NULL, http_progress, c->r, &o, &c->e);
         ah_pause(c, false);
         bundle_unref(ob);
     }

@@ -61,6 +61,7 @@ typedef struct config {
     int max_connections_per_ip; /* of them from one address */
     bool auth_reads;          /* reads need a token once one exists */
     size_t cache_bytes;       /* in-memory shape cache budget */
+    bool cache_indexes;       /* POST /v1/distance keeps each shape's sign-search hierarchy */
     int distance_threads;     /* threads of one sl2_distance call */
     int job_threads;          /* pairs of one matrix job computed at once (0: one per CPU) */
     int nearest_bound_max_n;  /* nearest: exhaustive d_m bounds, m = 2, 4, .. up to this (0: none) */
@@ -267,6 +268,11 @@ const sl2_eigen *bundle_eigen(const bundle *b);
 const sl2_embed *bundle_embed(bundle *b, int n, sl2_error *err);
 /* The fold of dimension n (sign-free bounds; built once, then shared). */
 const sl2_fold *bundle_fold(bundle *b, int n, sl2_error *err);
+/* The sign-search hierarchy of the embedding of dimension n for bands of
+ * n0 (sl2_index; built once, then shared by any number of searches,
+ * counted in the cache at its full size). NULL when it cannot be built or
+ * the bundle holds its 4 already: the search then builds its own. */
+const sl2_index *bundle_index(bundle *b, int n, int n0);
 /* A new reference to a cached bundle whose fold of dimension n is built,
  * else NULL (never loads). */
 bundle *cache_peek_fold(const char *id, int n);
@@ -304,6 +310,7 @@ void folds_backfill_kick(void);
 
 void metrics_request(int route, int status, double seconds);
 void metrics_distance_cache(bool hit);
+void metrics_index_cache(bool hit);
 void metrics_shape_cache(bool hit);
 void metrics_eigen_done(bool ok, double seconds);
 /* Prometheus text exposition (malloc'd). */

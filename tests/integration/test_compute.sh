@@ -226,6 +226,22 @@ dist "$A" "$C" 5
 is "$(jbody .cached)" true "again: cached"
 is "$(( $(metric specl2d_distance_cache_misses_total) - M0 )),$(( $(metric specl2d_distance_cache_hits_total) - H0 ))" "1,1" \
     "metrics: one miss for the computed distance (it counted two), one hit for the repeat"
+# cache_indexes (default yes): a shape's hierarchy at (n, n0) is built once
+# and reused by its next distance; the values are the ones without it (the
+# CLI's, checked further down, and the cached ones above). Three new shapes,
+# so that none holds its 4 hierarchies already.
+for i in 1 2 3; do jitter "$(data classic/bob_small.off)" "$T/ij$i.off" "$((300 + i))"; done
+E1=$(up "$T/ij1.off" "name=ij1")
+E2=$(up "$T/ij2.off" "name=ij2")
+E3=$(up "$T/ij3.off" "name=ij3")
+for e in "$E1" "$E2" "$E3"; do wait_status "$e" ready 60 || diag "$e not ready"; done
+I0=$(metric specl2d_index_cache_misses_total)
+J0=$(metric specl2d_index_cache_hits_total)
+dist "$E1" "$E2" 8
+D_12=$(jbody .distance)
+dist "$E1" "$E3" 8
+is "$(( $(metric specl2d_index_cache_misses_total) - I0 )),$(( $(metric specl2d_index_cache_hits_total) - J0 ))" "3,1" \
+    "metrics: (e1, e2) and (e1, e3) build 3 hierarchies and reuse e1's once"
 
 # a shape too small for n: 8 vertices keep k = 6 eigenfunctions beyond lambda_0
 Q=$(up "$(testdata valid/cube_quads.off)" "name=cube&label=sphere")
@@ -251,6 +267,11 @@ is "$(jbody '.results | length'),$(jbody .too_small)" "2,0" "with n = 6 the cube
 if [ -n "${SPECL2:-}" ]; then
     curl -s -o "$T/a.sl2" "$URL/v1/shapes/$A/spectrum"
     curl -s -o "$T/b.sl2" "$URL/v1/shapes/$B/spectrum"
+    curl -s -o "$T/e1.sl2" "$URL/v1/shapes/$E1/spectrum"
+    curl -s -o "$T/e2.sl2" "$URL/v1/shapes/$E2/spectrum"
+    "$SPECL2" distance "$T/e1.sl2" "$T/e2.sl2" -n 8 --json >"$T/e12_cli.json" 2>/dev/null
+    check "a distance with kept hierarchies (cache_indexes) is the CLI's to the bit" \
+        jq -e --arg d "$D_12" '.distance == ($d | tonumber)' "$T/e12_cli.json"
     "$SPECL2" distance "$T/a.sl2" "$T/b.sl2" -n 8 --json >"$T/cli.json" 2>/dev/null
     ok $? "specl2 distance on the daemon's spectra"
     check "distance, ab, ba, signs bit-identical to the CLI" jq -e --slurpfile c "$T/cli.json" '.distance == $c[0].distance and .ab == $c[0].ab and .ba == $c[0].ba and .signs == $c[0].signs' "$T/first.json"
