@@ -251,8 +251,10 @@ compute_distance_cut(db *d, const dist_req *q, double cutoff, held_index *h,
      * signs) uses, and leaves, each shape's hierarchy in its cache entry */
     const sl2_index *ib = NULL;
     if (!h && g_cfg.cache_indexes) {
-        ia = bundle_index(ba, q->n, q->n0);
-        ib = bundle_index(bb, q->n, q->n0);
+        /* the levels the search uses: exhaustive search's are of at most 4 signs */
+        int n0 = q->method == SL2_SEARCH_EXHAUSTIVE && q->n0 > 4 ? 4 : q->n0;
+        ia = bundle_index(ba, q->n, n0);
+        ib = bundle_index(bb, q->n, n0);
     }
     int rc = compute_bundles_cut(d, ba, bb, q->a, q->b, q, cutoff, g_cfg.distance_threads, ia, ib,
                                  progress, user, out, e);

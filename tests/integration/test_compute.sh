@@ -272,6 +272,16 @@ if [ -n "${SPECL2:-}" ]; then
     "$SPECL2" distance "$T/e1.sl2" "$T/e2.sl2" -n 8 --json >"$T/e12_cli.json" 2>/dev/null
     check "a distance with kept hierarchies (cache_indexes) is the CLI's to the bit" \
         jq -e --arg d "$D_12" '.distance == ($d | tonumber)' "$T/e12_cli.json"
+    # exhaustive search (levels of 4 signs) through kept hierarchies, twice: built, then reused
+    req POST /v1/distance -d "{\"a\":\"$E2\",\"b\":\"$E3\",\"n\":8,\"method\":\"exhaustive\"}"
+    cp "$T/body" "$T/e23_ex.json"
+    req POST /v1/distance -d "{\"a\":\"$E3\",\"b\":\"$E1\",\"n\":8,\"method\":\"exhaustive\"}"
+    curl -s -o "$T/e3.sl2" "$URL/v1/shapes/$E3/spectrum"
+    "$SPECL2" distance "$T/e2.sl2" "$T/e3.sl2" -n 8 --exhaustive --json >"$T/e23_cli.json" 2>/dev/null
+    "$SPECL2" distance "$T/e3.sl2" "$T/e1.sl2" -n 8 --exhaustive --json >"$T/e31_cli.json" 2>/dev/null
+    check "exhaustive distances with kept hierarchies are the CLI's to the bit" \
+        jq -e --slurpfile a "$T/e23_ex.json" --slurpfile c "$T/e23_cli.json" --slurpfile d "$T/e31_cli.json" \
+        '$a[0].distance == $c[0].distance and $a[0].signs == $c[0].signs and .distance == $d[0].distance and .signs == $d[0].signs' "$T/body"
     "$SPECL2" distance "$T/a.sl2" "$T/b.sl2" -n 8 --json >"$T/cli.json" 2>/dev/null
     ok $? "specl2 distance on the daemon's spectra"
     check "distance, ab, ba, signs bit-identical to the CLI" jq -e --slurpfile c "$T/cli.json" '.distance == $c[0].distance and .ab == $c[0].ab and .ba == $c[0].ba and .signs == $c[0].signs' "$T/first.json"
