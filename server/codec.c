@@ -67,32 +67,36 @@ parse_big_ints(const char *body, size_t len)
  * a double still holds every integer, so the value is the one sent)
  * becomes that integer, in objects and arrays at any depth, so each
  * integer field (and what a job stores of its body) takes it as one. */
+static void integral_reals(json_t *j);
+
+/* v as the integer it should be read as (new), or NULL to keep it, after
+ * converting what it holds */
+static json_t *
+as_integer(json_t *v)
+{
+    if (!json_is_real(v)) {
+        integral_reals(v);
+        return NULL;
+    }
+    double x = json_real_value(v);
+    return x == floor(x) && fabs(x) < 0x1p53 ? json_integer((json_int_t)x) : NULL;
+}
+
 static void
 integral_reals(json_t *j)
 {
+    json_t *v, *x;
     if (json_is_object(j)) {
         const char *k;
-        json_t *v;
         json_object_foreach(j, k, v) {
-            if (json_is_real(v)) {
-                double x = json_real_value(v);
-                if (x == floor(x) && fabs(x) < 0x1p53) {
-                    json_object_set_new(j, k, json_integer((json_int_t)x));
-                }
-            } else {
-                integral_reals(v);
+            if ((x = as_integer(v))) {
+                json_object_set_new(j, k, x);
             }
         }
     } else if (json_is_array(j)) {
         for (size_t i = 0; i < json_array_size(j); i++) {
-            json_t *v = json_array_get(j, i);
-            if (json_is_real(v)) {
-                double x = json_real_value(v);
-                if (x == floor(x) && fabs(x) < 0x1p53) {
-                    json_array_set_new(j, i, json_integer((json_int_t)x));
-                }
-            } else {
-                integral_reals(v);
+            if ((x = as_integer(json_array_get(j, i)))) {
+                json_array_set_new(j, i, x);
             }
         }
     }

@@ -120,6 +120,36 @@ unload(shape *s)
 /* Plain scan of `count` query vertices of q (evenly spread) against all
  * triangles of t, signs applied to the query. Returns seconds; checks the
  * distances against map_dist (sl2_map of q onto t). */
+/* Medians of `runs` searches of (a, b) with o's indexes: wall time and
+ * build_s; false (with a message) when a result differs from r's bits. */
+static bool
+time_indexed(const sl2_embed *a, const sl2_embed *b, const sl2_distance_opts *o, int runs,
+             const sl2_distance_result *r, double *wall, double *build)
+{
+    double ti[100], tb[100];
+    sl2_error err;
+    sl2_error_clear(&err);
+    for (int k = 0; k < runs; k++) {
+        sl2_distance_result ri;
+        double t0 = bench_wall_s();
+        if (sl2_distance(a, b, o, &ri, &err) != SL2_OK) {
+            die("distance with an index", &err);
+        }
+        ti[k] = bench_wall_s() - t0;
+        tb[k] = ri.build_s;
+        if (ri.distance != r->distance || ri.signs != r->signs || ri.ab != r->ab || ri.ba != r->ba) {
+            fprintf(stderr, "bench_match: an index changed the result (%.17g against %.17g)\n", ri.distance,
+                    r->distance);
+            return false;
+        }
+    }
+    qsort(ti, (size_t)runs, sizeof(double), bench_cmp_double);
+    qsort(tb, (size_t)runs, sizeof(double), bench_cmp_double);
+    *wall = ti[runs / 2];
+    *build = tb[runs / 2];
+    return true;
+}
+
 static double
 scan(const sl2_embed *q, const sl2_embed *t, int n, uint64_t signs, size_t count, const double *map_dist,
      double *maxdiff)
@@ -267,26 +297,13 @@ main(int argc, char **argv)
             double ib = bench_wall_s() - i0;
             sl2_distance_opts oi = o;
             oi.index_a = ia;
-            double ti[100], tb[100];
-            for (int k = 0; k < runs; k++) {
-                sl2_distance_result ri;
-                double t0 = bench_wall_s();
-                if (sl2_distance(A.emb, B.emb, &oi, &ri, &err) != SL2_OK) {
-                    die("distance with index", &err);
-                }
-                ti[k] = bench_wall_s() - t0;
-                tb[k] = ri.build_s;
-                if (ri.distance != r.distance || ri.signs != r.signs || ri.ab != r.ab || ri.ba != r.ba) {
-                    fprintf(stderr, "bench_match: the index changed the result (%.17g against %.17g)\n", ri.distance,
-                            r.distance);
-                    return 1;
-                }
+            double tw, tbuild;
+            if (!time_indexed(A.emb, B.emb, &oi, runs, &r, &tw, &tbuild)) {
+                return 1;
             }
-            qsort(ti, (size_t)runs, sizeof(double), bench_cmp_double);
-            qsort(tb, (size_t)runs, sizeof(double), bench_cmp_double);
             printf("  with A's index (built once in %.4f s, %.1f MB): FBS d_%d median %.4f s wall (build %.4f) against "
                    "%.4f s (%.2fx), the same bits\n",
-                   ib, (double)sl2_index_bytes(ia) / 1e6, n, ti[runs / 2], tb[runs / 2], fbs_med, fbs_med / ti[runs / 2]);
+                   ib, (double)sl2_index_bytes(ia) / 1e6, n, tw, tbuild, fbs_med, fbs_med / tw);
             /* and with both surfaces' indexes (what a store that kept every
              * shape's hierarchies would reuse): the search alone, once the
              * first run has built the levels' slabs */
@@ -295,25 +312,12 @@ main(int argc, char **argv)
                 die("index", &err);
             }
             oi.index_b = ibx;
-            for (int k = 0; k < runs; k++) {
-                sl2_distance_result ri;
-                double t0 = bench_wall_s();
-                if (sl2_distance(A.emb, B.emb, &oi, &ri, &err) != SL2_OK) {
-                    die("distance with indexes", &err);
-                }
-                ti[k] = bench_wall_s() - t0;
-                tb[k] = ri.build_s;
-                if (ri.distance != r.distance || ri.signs != r.signs || ri.ab != r.ab || ri.ba != r.ba) {
-                    fprintf(stderr, "bench_match: the indexes changed the result (%.17g against %.17g)\n",
-                            ri.distance, r.distance);
-                    return 1;
-                }
+            if (!time_indexed(A.emb, B.emb, &oi, runs, &r, &tw, &tbuild)) {
+                return 1;
             }
-            qsort(ti, (size_t)runs, sizeof(double), bench_cmp_double);
-            qsort(tb, (size_t)runs, sizeof(double), bench_cmp_double);
             printf("  with both indexes (the search alone): FBS d_%d median %.4f s wall (build %.4f) against %.4f s "
                    "(%.2fx), the same bits\n",
-                   n, ti[runs / 2], tb[runs / 2], fbs_med, fbs_med / ti[runs / 2]);
+                   n, tw, tbuild, fbs_med, fbs_med / tw);
             sl2_index_free(ibx);
             sl2_index_free(ia);
         }

@@ -261,19 +261,20 @@ test_errors_codec(void)
     json_t *cd = o ? json_array_get(json_object_get(json_object_get(o, "c"), "d"), 0) : NULL;
     tap_ok(cd && json_is_integer(cd) && json_integer_value(cd) == 4, "nested 4e0 is the integer 4");
     json_decref(o);
-    /* past 2^53 a double no longer holds every integer: not taken as one */
-    body = "{\"n\": 9007199254740993.0}";
-    o = codec_parse_object(body, strlen(body), some, &e);
-    tap_ok(o && codec_int(o, "n", 20, 1, 64, &v, &e) != 0 &&
-               strcmp(e.message, "n = about 9.01e+15 is out of range [1, 64]") == 0,
-           "n 9007199254740993.0 (past 2^53): about its value: %s", o ? e.message : "");
-    json_decref(o);
-    body = "{\"n\": 1e19}";
-    o = codec_parse_object(body, strlen(body), some, &e);
-    tap_ok(o && codec_int(o, "n", 20, 1, 64, &v, &e) != 0 &&
-               strcmp(e.message, "n = about 1e+19 is out of range [1, 64]") == 0,
-           "n 1e19 (past 64 bits): out of range: %s", o ? e.message : "");
-    json_decref(o);
+    /* past 2^53 a double no longer holds every integer: not taken as one,
+     * and quoted as about its value (past 2^53, past 64 bits) */
+    static const struct {
+        const char *body, *message;
+    } big[] = {
+        {"{\"n\": 9007199254740993.0}", "n = about 9.01e+15 is out of range [1, 64]"},
+        {"{\"n\": 1e19}", "n = about 1e+19 is out of range [1, 64]"},
+    };
+    for (size_t i = 0; i < sizeof big / sizeof big[0]; i++) {
+        o = codec_parse_object(big[i].body, strlen(big[i].body), some, &e);
+        tap_ok(o && codec_int(o, "n", 20, 1, 64, &v, &e) != 0 && strcmp(e.message, big[i].message) == 0,
+               "%s: about its value: %s", big[i].body, o ? e.message : "");
+        json_decref(o);
+    }
     json_t *arr = codec_doubles((double[]){0.1, 1.0 / 3.0}, 2);
     s = codec_dump(arr, NULL);
     tap_str(s, "[0.10000000000000001,0.33333333333333331]", "17 significant digits");
