@@ -668,6 +668,70 @@ fill_slots(sl2i_bvh *b, const double *pts, int stride, const int32_t *faces, con
     }
 }
 
+/* The distinct vertices of every node that gets a slab, ascending (what
+ * slab_fill reads at every query dimension m, so they are collected once
+ * per tree): a leaf sorts its triangles' ids, a larger node merges its two
+ * children's lists (children have larger indices: done first). False when
+ * out of memory. */
+static bool
+slab_vertices(sl2i_bvh *b)
+{
+    size_t cap = 0;
+    for (size_t nd = 0; nd < b->nnodes; nd++) {
+        size_t c = (size_t)(b->rng[2 * nd + 1] - b->rng[2 * nd]);
+        cap += c <= SL2I_SLAB_MAX ? 3 * c : 0;
+    }
+    b->svl = sl2i_malloc_array(b->nnodes, 2 * sizeof(int32_t));
+    b->sv = sl2i_malloc_array(cap > 0 ? cap : 1, sizeof(int32_t));
+    if (!b->svl || !b->sv) {
+        return false;
+    }
+    size_t pos = 0;
+    for (size_t nd = b->nnodes; nd-- > 0;) {
+        const int32_t lo = b->rng[2 * nd], hi = b->rng[2 * nd + 1];
+        int32_t *out = b->sv + pos;
+        size_t nv = 0;
+        b->svl[2 * nd] = (int32_t)pos;
+        b->svl[2 * nd + 1] = 0;
+        if (hi - lo > SL2I_SLAB_MAX) {
+            continue;
+        }
+        int32_t first = b->node[2 * nd], count = b->node[2 * nd + 1];
+        if (count > 0) {
+            /* insertion of each id into the sorted distinct ones */
+            for (int32_t i = lo; i < hi; i++) {
+                for (int j = 0; j < 3; j++) {
+                    int32_t x = b->vid[3 * (size_t)i + (size_t)j];
+                    size_t p = nv;
+                    while (p > 0 && out[p - 1] > x) {
+                        p--;
+                    }
+                    if (p > 0 && out[p - 1] == x) {
+                        continue;
+                    }
+                    memmove(out + p + 1, out + p, (nv - p) * sizeof(int32_t));
+                    out[p] = x;
+                    nv++;
+                }
+            }
+        } else {
+            const int32_t *l = b->sv + b->svl[2 * (size_t)first], *r = b->sv + b->svl[2 * (size_t)first + 2];
+            size_t nl = (size_t)b->svl[2 * (size_t)first + 1], nr = (size_t)b->svl[2 * (size_t)first + 3];
+            size_t i = 0, k = 0;
+            while (i < nl || k < nr) {
+                int32_t x = k >= nr || (i < nl && l[i] <= r[k]) ? l[i] : r[k];
+                i += i < nl && l[i] == x;
+                k += k < nr && r[k] == x;
+                out[nv++] = x;
+            }
+        }
+        b->svl[2 * nd + 1] = (int32_t)nv;
+        pos += nv;
+    }
+    b->nsv = pos;
+    return true;
+}
+
 sl2_status
 sl2i_bvh_build(const double *pts, size_t nv, int stride, int n, const int32_t *faces, size_t nf,
                double scale, sl2i_bvh **out, sl2_error *err)
@@ -768,6 +832,10 @@ sl2i_bvh_build_par(const double *pts, size_t nv, int stride, int n, const int32_
     sl2i_free(cent);
     sl2i_free(idx);
     sl2i_free(kv);
+    if (!slab_vertices(b)) {
+        sl2i_bvh_destroy(b);
+        return SL2_ENOMEM_ERR(err, "a triangle hierarchy");
+    }
     *out = b;
     return SL2_OK;
 }
@@ -828,7 +896,7 @@ norm2(const double *v, int m)
 _Static_assert(SL2I_SLAB_AXES == 4, "node_d2 projects onto the slab axes 4 lanes at once");
 
 SL2_HOT static void
-slab_fill(const sl2i_bvh *b, int m, size_t lo, size_t hi, double *sl)
+slab_fill(const sl2i_bvh *b, int m, size_t nd, size_t lo, size_t hi, double *sl)
 {
     double *c = sl, *ext = sl + (SL2I_SLAB_AXES + 1) * (size_t)m;
     double u[SL2I_SLAB_AXES][SL2_MAX_DIM];
@@ -836,24 +904,9 @@ slab_fill(const sl2i_bvh *b, int m, size_t lo, size_t hi, double *sl)
         memset(u[j], 0, (size_t)m * sizeof(double));
     }
     ext[2 * SL2I_SLAB_AXES] = -1.0;
-    /* the node's distinct vertices, sorted (a patch shares most of them) */
-    int32_t vs[3 * SLAB_MAX];
-    size_t nv = 0;
-    for (size_t i = lo; i < hi; i++) {
-        for (int j = 0; j < 3; j++) {
-            int32_t x = b->vid[3 * i + (size_t)j];
-            size_t p = nv;
-            while (p > 0 && vs[p - 1] > x) {
-                p--;
-            }
-            if (p > 0 && vs[p - 1] == x) {
-                continue;
-            }
-            memmove(vs + p + 1, vs + p, (nv - p) * sizeof(int32_t));
-            vs[p] = x;
-            nv++;
-        }
-    }
+    /* the node's distinct vertices, ascending (a patch shares most of them) */
+    const int32_t *vs = b->sv + b->svl[2 * nd];
+    const size_t nv = (size_t)b->svl[2 * nd + 1];
     const double *g = b->geo + ((lo + hi) / 2) * b->gstride;
     for (int k = 0; k < m; k++) {
         c[k] = g[GP(k)] + (g[GP(k) + 4] + g[GP(k) + 8]) / 3.0;
@@ -1022,7 +1075,7 @@ sl2i_bvh_view_fill(const sl2i_bvh *b, sl2i_bvh_view *v, size_t part, size_t npar
         double *sl = v->slab + nd * SL2I_SLAB(m);
         sl[SL2I_SLAB(m) - 1] = -1.0;
         if (m >= 3 && hi - lo <= SLAB_MAX) {
-            slab_fill(b, m, (size_t)lo, (size_t)hi, sl);
+            slab_fill(b, m, nd, (size_t)lo, (size_t)hi, sl);
         }
     }
 }
@@ -1051,6 +1104,8 @@ sl2i_bvh_destroy(sl2i_bvh *b)
     sl2i_free(b->box);
     sl2i_free(b->node);
     sl2i_free(b->rng);
+    sl2i_free(b->svl);
+    sl2i_free(b->sv);
     sl2i_free(b);
 }
 

@@ -50,6 +50,10 @@ typedef struct sl2i_bvh {
     int32_t *node;     /* 2 per node: (first, count); count > 0: leaf slots
                           [first, first+count); count == 0: children first, first+1 */
     int32_t *rng;      /* 2 per node: the slots [lo, hi) of its triangles */
+    int32_t *svl;      /* 2 per node: (offset in sv, count) of a node that gets a slab
+                          (at most SL2I_SLAB_MAX triangles); count 0 for the others */
+    int32_t *sv;       /* those nodes' distinct vertex ids, ascending, node by node */
+    size_t nsv;        /* ids in sv */
     double tol;        /* absolute distance tolerance for pruning */
     const double *pts; /* borrowed vertex coordinates (row stride `stride`) */
     int stride;

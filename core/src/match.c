@@ -648,7 +648,7 @@ sl2_index_build(const sl2_embed *e, int n, int n0, sl2_index **out, sl2_error *e
     const sl2i_bvh *b = ix->tree;
     ix->tree_bytes = sizeof(*ix) + (size_t)nl * (sizeof(sl2i_bvh_view) + sizeof(atomic_int)) + sizeof(*b) +
                      b->nt * (b->gstride + SL2I_GRAM) * sizeof(double) + b->nt * 5 * sizeof(int32_t) +
-                     b->nnodes * (b->bstride * sizeof(double) + 4 * sizeof(int32_t));
+                     b->nnodes * (b->bstride * sizeof(double) + 6 * sizeof(int32_t)) + b->nsv * sizeof(int32_t);
     *out = ix;
     return SL2_OK;
 }

@@ -553,6 +553,51 @@ same_tree(const sl2i_bvh *x, const sl2i_bvh *y)
            !memcmp(x->gram, y->gram, x->nt * SL2I_GRAM * sizeof(double));
 }
 
+static int
+cmp_i32(const void *x, const void *y)
+{
+    int32_t a = *(const int32_t *)x, b = *(const int32_t *)y;
+    return (a > b) - (a < b);
+}
+
+/* The vertex lists the slab fits read (collected once per tree: leaves
+ * sorted, larger nodes merged from their children) are each small node's
+ * distinct vertex ids in ascending order, sorted here directly. */
+static void
+check_slab_vertices(const char *what, const sl2i_bvh *b)
+{
+    size_t bad = 0, nodes = 0, ids = 0;
+    for (size_t nd = 0; nd < b->nnodes; nd++) {
+        int32_t lo = b->rng[2 * nd], hi = b->rng[2 * nd + 1];
+        size_t got = (size_t)b->svl[2 * nd + 1];
+        if (hi - lo > SL2I_SLAB_MAX) {
+            bad += got != 0;
+            continue;
+        }
+        int32_t v[3 * SL2I_SLAB_MAX];
+        size_t n = 0;
+        for (int32_t i = lo; i < hi; i++) {
+            for (int j = 0; j < 3; j++) {
+                v[n++] = b->vid[3 * (size_t)i + (size_t)j];
+            }
+        }
+        qsort(v, n, sizeof(int32_t), cmp_i32);
+        size_t u = 0;
+        for (size_t i = 0; i < n; i++) {
+            if (u == 0 || v[i] != v[u - 1]) {
+                v[u++] = v[i];
+            }
+        }
+        nodes++;
+        ids += u;
+        bad += got != u || (size_t)b->svl[2 * nd] + got > b->nsv ||
+               memcmp(b->sv + b->svl[2 * nd], v, u * sizeof(int32_t)) != 0;
+    }
+    tap_ok(bad == 0 && nodes > 0 && ids == b->nsv,
+           "%s: the slab vertex lists of %zu small nodes (%zu ids) are their distinct vertices, ascending (%zu bad)",
+           what, nodes, ids, bad);
+}
+
 static void
 check_bvh(const char *what, const double *pts, size_t nv, int stride, int m, const int32_t *faces, size_t nf,
           const double *queries, size_t nq, int qstride)
@@ -571,6 +616,7 @@ check_bvh(const char *what, const double *pts, size_t nv, int stride, int m, con
                same_tree(b, bp),
            "%s: the two-thread build is the serial build's tree (%zu nodes)", what, b->nnodes);
     sl2i_bvh_destroy(bp);
+    check_slab_vertices(what, b);
     int bad_d = 0, bad_f = 0, bad_hint = 0, bad_bound = 0, bad_v = 0;
     uint64_t visits = 0;
     for (size_t i = 0; i < nq; i++) {
