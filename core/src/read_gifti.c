@@ -110,7 +110,79 @@ typedef struct xml_check {
     bool z_end, z_bad;
     size_t file_size;
     gifti_patch *patch; /* where libgiftiio must be given a smaller Dimensionality */
+    const char *parent[8]; /* element names at depths 1..7 (GIfTI nests at most 5) */
+    int other;             /* depth of an element GIfTI does not define, whose subtree
+                              libgiftiio skips (0: none open) */
 } xml_check;
+
+/* The GIfTI elements and where each may appear: libgiftiio's handlers
+ * dereference the parent's state unchecked (<GIFTI><Name/> or
+ * <GIFTI><MatrixData/> is a NULL dereference in gifti_xml.c), so any other
+ * placement is refused before it sees the file. */
+static const char *const gifti_places[][2] = {
+    {"MetaData", "GIFTI"},
+    {"MetaData", "DataArray"},
+    {"MD", "MetaData"},
+    {"Name", "MD"},
+    {"Value", "MD"},
+    {"LabelTable", "GIFTI"},
+    {"Label", "LabelTable"},
+    {"DataArray", "GIFTI"},
+    {"Data", "DataArray"},
+    {"CoordinateSystemTransformMatrix", "DataArray"},
+    {"DataSpace", "CoordinateSystemTransformMatrix"},
+    {"TransformedSpace", "CoordinateSystemTransformMatrix"},
+    {"MatrixData", "CoordinateSystemTransformMatrix"},
+};
+#define GIFTI_PLACES (sizeof gifti_places / sizeof gifti_places[0])
+
+/* The parent name recorded for an element GIfTI does not define */
+static const char other_element[] = "an element GIfTI does not define";
+
+static bool
+gifti_element(const char *el)
+{
+    for (size_t i = 0; i < GIFTI_PLACES; i++) {
+        if (strcmp(el, gifti_places[i][0]) == 0) {
+            return true;
+        }
+    }
+    return strcmp(el, "GIFTI") == 0;
+}
+
+/* el's name as a static string when parent may hold it, else NULL (expat's
+ * name buffers do not outlive the callback) */
+static const char *
+placement_ok(const char *el, const char *parent)
+{
+    for (size_t i = 0; i < GIFTI_PLACES; i++) {
+        if (strcmp(el, gifti_places[i][0]) == 0 && parent && strcmp(parent, gifti_places[i][1]) == 0) {
+            return gifti_places[i][0];
+        }
+    }
+    return NULL;
+}
+
+/* The message for el inside parent, where placement_ok refused it: the
+ * parents GIfTI allows it in, or that GIfTI has no such element. */
+static void
+placement_msg(char *msg, size_t size, const char *el, const char *parent)
+{
+    char where[160] = "";
+    size_t len = 0;
+    for (size_t i = 0; i < GIFTI_PLACES; i++) {
+        if (strcmp(el, gifti_places[i][0]) == 0 && len < sizeof where) {
+            len += (size_t)snprintf(where + len, sizeof where - len, "%s%s", len ? " or " : "", gifti_places[i][1]);
+        }
+    }
+    if (strcmp(el, "GIFTI") == 0) {
+        snprintf(msg, size, "a GIFTI element inside %.40s; GIFTI is only the root element", parent);
+    } else if (len == 0) {
+        snprintf(msg, size, "a %.40s element, which GIfTI does not define (inside %.40s)", el, parent);
+    } else {
+        snprintf(msg, size, "a %.40s element inside %.40s; GIfTI allows it only inside %s", el, parent, where);
+    }
+}
 
 static int
 type_size(const char *t)
@@ -466,6 +538,33 @@ xml_start(void *ud, const XML_Char *el, const XML_Char **attr)
     if (c->problem) {
         return;
     }
+    /* Elements of other schemas are left alone, as libgiftiio skips them
+     * with all they hold (measured: even a misplaced MetaData or
+     * MatrixData inside one is harmless), but a GIFTI element anywhere
+     * below the root is refused. DataArray and Data are checked below
+     * wherever they are. */
+    const int max_depth = (int)(sizeof c->parent / sizeof c->parent[0]) - 1;
+    const char *parent = c->depth >= 2 && c->depth - 1 <= max_depth ? c->parent[c->depth - 1] : "deeper elements";
+    const char *known = NULL;
+    if (c->depth == 1) {
+        known = "GIFTI";
+    } else if (c->other > 0 || !gifti_element(el)) {
+        known = strcmp(el, "GIFTI") == 0 ? NULL : other_element;
+        if (c->other == 0) {
+            c->other = c->depth;
+        }
+    } else if (c->depth <= max_depth) {
+        known = placement_ok(el, parent);
+    }
+    if (!known) {
+        placement_msg(c->msg, sizeof c->msg, el, parent);
+        c->problem = c->msg;
+        c->line = (size_t)XML_GetCurrentLineNumber(c->p);
+        return;
+    }
+    if (c->depth <= max_depth) {
+        c->parent[c->depth] = known;
+    }
     bool bad = false;
     if (c->depth == 1) {
         if (strcmp(el, "GIFTI") != 0) {
@@ -539,6 +638,9 @@ xml_end(void *ud, const XML_Char *el)
         c->bits = 0;
         c->nbits = c->pad = 0;
         c->in_tok = c->z_end = c->z_bad = false;
+    }
+    if (c->other == c->depth) {
+        c->other = 0;
     }
     c->depth--;
 }

@@ -590,18 +590,35 @@ check_vtk_strip(bool binary)
     sl2i_soup_finish(&s);
 }
 
+/* extras: every element GIfTI defines, each where it belongs (metadata,
+ * a label table, a coordinate transform), and elements of another schema
+ * holding GIfTI names, which libgiftiio skips */
 static void
-write_gifti_ascii(const char *name, bool col_major)
+write_gifti_ascii(const char *name, bool col_major, bool extras)
 {
     FILE *f = open_w(name);
     fprintf(f, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
                "<!DOCTYPE GIFTI SYSTEM \"http://www.nitrc.org/frs/download.php/115/gifti.dtd\">\n"
                "<GIFTI Version=\"1.0\" NumberOfDataArrays=\"2\">\n");
+    if (extras) {
+        fprintf(f, "<MetaData><MD><Name>AnatomicalStructurePrimary</Name><Value>CortexLeft</Value></MD>"
+                   "</MetaData>\n<LabelTable><Label Key=\"0\">unknown</Label></LabelTable>\n"
+                   "<x:Extra xmlns:x=\"urn:example\"><MetaData><MetaData/></MetaData><Name>n</Name>"
+                   "<MatrixData>1</MatrixData></x:Extra>\n");
+    }
     const char *order = col_major ? "ColumnMajorOrder" : "RowMajorOrder";
     fprintf(f, "<DataArray Intent=\"NIFTI_INTENT_POINTSET\" DataType=\"NIFTI_TYPE_FLOAT32\" "
                "ArrayIndexingOrder=\"%s\" Dimensionality=\"2\" Dim0=\"5\" Dim1=\"3\" "
                "Encoding=\"ASCII\" Endian=\"LittleEndian\" ExternalFileName=\"\" "
-               "ExternalFileOffset=\"\">\n<Data>", order);
+               "ExternalFileOffset=\"\">\n", order);
+    if (extras) {
+        fprintf(f, "<MetaData><MD><Name>Name</Name><Value>pyramid</Value></MD><Other/></MetaData>\n"
+                   "<CoordinateSystemTransformMatrix><DataSpace>NIFTI_XFORM_UNKNOWN</DataSpace>"
+                   "<TransformedSpace>NIFTI_XFORM_UNKNOWN</TransformedSpace>"
+                   "<MatrixData>1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1</MatrixData>"
+                   "</CoordinateSystemTransformMatrix>\n");
+    }
+    fprintf(f, "<Data>");
     for (int i = 0; i < 15; i++) {
         int v = col_major ? i % 5 : i / 3, c = col_major ? i / 5 : i % 3;
         fprintf(f, "%.9g ", (double)(float)V[v][c]);
@@ -1003,10 +1020,13 @@ main(void)
     check_vtk_strip(false);
     check_vtk_strip(true);
 
-    write_gifti_ascii("row.gii", false);
-    write_gifti_ascii("col.gii", true);
+    write_gifti_ascii("row.gii", false, false);
+    write_gifti_ascii("col.gii", true, false);
+    write_gifti_ascii("extras.gii", false, true);
     check_pyramid("gifti ascii row-major", tmp("row.gii"), "gifti", true, false, true);
     check_pyramid("gifti ascii column-major", tmp("col.gii"), "gifti", true, false, true);
+    check_pyramid("gifti with metadata, labels, a transform and foreign elements", tmp("extras.gii"), "gifti", true,
+                  false, true);
 
     /* gzip is undone for any format, and the name plays no part. */
     gzip_file("comments.off", "comments.off.gz");
