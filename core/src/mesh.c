@@ -590,13 +590,11 @@ mesh_build(const sl2i_soup *s, const sl2_mesh_opts *opts, sl2_mesh **out, sl2_er
     sorted_tri_keys(s, keys);
     {
         /* report the duplicate with the smallest later face number */
-        size_t best = SIZE_MAX, first = 0;
+        size_t best = SIZE_MAX, first = 0, j = 0; /* j: start of the current run */
         for (size_t i = 1; i < nt; i++) {
-            if (memcmp(keys[i].v, keys[i - 1].v, sizeof(keys[i].v)) == 0) {
-                size_t j = i;
-                while (j > 0 && memcmp(keys[j - 1].v, keys[i].v, sizeof(keys[i].v)) == 0) {
-                    j--;
-                }
+            if (memcmp(keys[i].v, keys[i - 1].v, sizeof(keys[i].v)) != 0) {
+                j = i;
+            } else {
                 if (keys[i].t < best) {
                     best = keys[i].t;
                     first = keys[j].t;
