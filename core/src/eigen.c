@@ -982,11 +982,33 @@ done:
     return s;
 }
 
+/* The most pairs a window of m = k + 1 may grow to so as not to cut a
+ * cluster: room for a sphere's (multiplicity 2l + 1 <= 2 sqrt(m) + 1 at
+ * the window's end), not for a cluster that is a fair part of the
+ * spectrum (n sheets sharing one edge: multiplicity n - 1), which would
+ * end in a dense solve of any size. */
+#define CLUSTER_SLACK 64
+
+static size_t
+cluster_cap(size_t m)
+{
+    return m + (m > CLUSTER_SLACK ? m : CLUSTER_SLACK);
+}
+
+/* The largest problem solved densely (two n x n matrices: 400 MB) */
+#define DENSE_MAX 5000
+
 /* All n pairs by dense LAPACK (tiny problems only). */
 static sl2_status
 run_dense(solver *S, sl2_error *err)
 {
     size_t n = S->n, nn;
+    if (n > DENSE_MAX) {
+        return SL2_ERR(err, SL2_ELIMIT, NULL,
+                       "the eigen-solve would need all %zu eigenpairs of this surface by dense LAPACK, more than "
+                       "the %d it solves that way; choose a smaller k",
+                       n, DENSE_MAX);
+    }
     if (sl2i_mul_overflow(n, n, &nn)) {
         return SL2_ERR(err, SL2_ELIMIT, NULL, "a dense %zu x %zu eigenproblem is not representable", n, n);
     }
@@ -1165,8 +1187,9 @@ sl2_eigen_solve(const sl2_operator *op, const sl2_eigen_opts *opts, sl2_eigen **
     }
     if ((size_t)opts->k + 1 >= n) {
         return SL2_ERR(err, SL2_EINVAL, NULL,
-                       "k = %d needs k+1 = %d eigenpairs but the mesh has only %zu vertices; choose k <= %zu",
-                       opts->k, opts->k + 1, n, n >= 2 ? n - 2 : 0);
+                       "k = %d needs k+1 = %d eigenpairs; a mesh of %zu vertices gives at most %zu (all but its "
+                       "largest); choose k <= %zu",
+                       opts->k, opts->k + 1, n, n >= 1 ? n - 1 : 0, n >= 2 ? n - 2 : 0);
     }
     if (n > (size_t)INT_MAX / 3) {
         return SL2_ERR(err, SL2_ELIMIT, NULL, "the mesh has %zu vertices; the eigen-solver handles at most %d", n, INT_MAX / 3);
@@ -1300,6 +1323,15 @@ sl2_eigen_solve(const sl2_operator *op, const sl2_eigen_opts *opts, sl2_eigen **
          * past lambda_{c-1}. They are the smallest eigenvalues in the
          * complement of what was found, so a deflated run finds them. */
         need = (int)(inertia - (int64_t)c);
+        if ((size_t)inertia > cluster_cap(m)) {
+            s = SL2_ERR(err, SL2_ENUMERIC, NULL,
+                        "eigenvalue %.6g repeats too often: %lld eigenvalues lie below %.6g, more than the %zu "
+                        "pairs that k = %d may grow to so as not to cut a cluster; such a spectrum gives no "
+                        "stable embedding (a surface of many sheets sharing one edge does this: check the "
+                        "mesh's non-manifold edges)",
+                        lc, (long long)inertia, tau, cluster_cap(m), opts->k);
+            goto fail;
+        }
         if (report(&S, 0.9)) {
             s = SL2_ERR(err, SL2_ECANCELED, NULL, "the eigen-solve was canceled by the progress callback");
             goto fail;

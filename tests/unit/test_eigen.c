@@ -549,6 +549,83 @@ progress_cancel(void *user, double f)
     return ++*n >= 3;
 }
 
+/* A "book": `pages` triangles (0, 1, 2 + p) sharing the edge 0-1. Its
+ * pages are alike, so one eigenvalue repeats pages - 1 times. */
+static sl2_operator *
+book_op(int pages)
+{
+    tmesh t;
+    t.nv = (size_t)pages + 2;
+    t.nf = (size_t)pages;
+    t.xyz = calloc(3 * t.nv, sizeof(double));
+    t.tri = calloc(3 * t.nf, sizeof(int64_t));
+    t.xyz[3] = 1.0;
+    for (int p = 0; p < pages; p++) {
+        double a = 2.0 * M_PI * p / pages;
+        t.xyz[3 * (2 + p)] = 0.5;
+        t.xyz[3 * (2 + p) + 1] = cos(a);
+        t.xyz[3 * (2 + p) + 2] = sin(a);
+        t.tri[3 * p] = 0;
+        t.tri[3 * p + 1] = 1;
+        t.tri[3 * p + 2] = 2 + p;
+    }
+    sl2_mesh_opts mo;
+    sl2_mesh_opts_init(&mo);
+    sl2_mesh *m = NULL;
+    sl2_error err;
+    sl2_error_clear(&err);
+    if (!tap_ok(sl2_mesh_from_arrays(t.nv, t.xyz, t.nf, t.tri, &mo, &m, &err) == SL2_OK, "book of %d pages: %s",
+                pages, err.message)) {
+        exit(tap_done());
+    }
+    tmesh_free(&t);
+    sl2_operator_opts oo;
+    sl2_operator_opts_init(&oo);
+    sl2_operator *op = NULL;
+    if (sl2_operator_build(m, &oo, &op, &err) != SL2_OK) {
+        tap_ok(0, "book operator: %s", err.message);
+        exit(tap_done());
+    }
+    sl2_mesh_destroy(m);
+    return op;
+}
+
+/* A cluster is never cut, but one that is a fair part of the spectrum is
+ * refused instead of growing the window to it (it would end in a dense
+ * solve of the whole mesh, 80 GB for 100,000 pages); a small one is
+ * still taken whole. */
+static void
+test_cluster_cap(void)
+{
+    sl2_eigen_opts o;
+    sl2_eigen_opts_init(&o);
+    o.k = 3;
+    sl2_error err;
+    sl2_error_clear(&err);
+    sl2_eigen *e = NULL;
+    sl2_operator *op = book_op(40);
+    sl2_status s = sl2_eigen_solve(op, &o, &e, &err);
+    size_t cnt = s == SL2_OK ? sl2_eigen_count(e) : 0;
+    const double *lam = s == SL2_OK ? sl2_eigen_values(e) : NULL;
+    tap_ok(s == SL2_OK && cnt == 40 && fabs(lam[1] - lam[39]) <= 1e-9 * lam[1] && lam[1] > 1.0,
+           "a book of 40 pages, k = 3: its 39-fold eigenvalue %g is taken whole (%zu pairs; %s)",
+           lam ? lam[1] : 0.0, cnt, err.message);
+    sl2_eigen_destroy(e);
+    sl2_operator_destroy(op);
+
+    op = book_op(300);
+    e = (sl2_eigen *)1;
+    sl2_error_clear(&err);
+    s = sl2_eigen_solve(op, &o, &e, &err);
+    tap_ok(s == SL2_ENUMERIC && e == NULL, "a book of 300 pages, k = 3: ENUMERIC (%s)", sl2_status_name(s));
+    tap_ok(strstr(err.message, " repeats too often: 300 eigenvalues lie below ") != NULL &&
+               strstr(err.message, "more than the 68 pairs that k = 3 may grow to so as not to cut a cluster; "
+                                   "such a spectrum gives no stable embedding (a surface of many sheets sharing "
+                                   "one edge does this: check the mesh's non-manifold edges)") != NULL,
+           "its message: %s", err.message);
+    sl2_operator_destroy(op);
+}
+
 static void
 test_errors(void)
 {
@@ -565,7 +642,9 @@ test_errors(void)
     sl2_error_clear(&err);
     o.k = 161;
     tap_ok(sl2_eigen_solve(op, &o, &e, &err) == SL2_EINVAL && e == NULL, "k+1 = n is EINVAL");
-    tap_str(err.message, "k = 161 needs k+1 = 162 eigenpairs but the mesh has only 162 vertices; choose k <= 160",
+    tap_str(err.message,
+            "k = 161 needs k+1 = 162 eigenpairs; a mesh of 162 vertices gives at most 161 (all but its largest); "
+            "choose k <= 160",
             "k too large: message");
     sl2_error_clear(&err);
     o.k = 0;
@@ -763,6 +842,7 @@ main(void)
     test_completeness();
     test_inertia();
     test_errors();
+    test_cluster_cap();
     test_alloc_failures();
     test_threads();
     return tap_done();
