@@ -10,6 +10,15 @@
  *           replaced by the identity, phi_0 = 0). The system is consistent
  *           (sum_i b_i = 0 because sum_i g_i = 0 per triangle), so this gives
  *           the exact solution up to the constant, removed by the shift.
+ * The matrices come from the intrinsic Delaunay triangulation of the mesh
+ * (Bobenko and Springborn 2007; for the heat method, Sharp, Soliman and
+ * Crane 2019): the same vertices and surface, edges flipped (by their
+ * lengths alone) until every interior edge's opposite angles sum to at most
+ * pi, so that no cotangent weight is negative. The mesh's own cotangent
+ * matrices, with obtuse triangles (61% of a 5k-vertex TOSCA cat's faces),
+ * are not M-matrices: the heat u went negative at half the vertices, its
+ * gradient pointed nowhere, and distances 35 edges from the source came
+ * out at a tenth of their length, or negative. Delaunay ones keep u > 0.
  * Each matrix is factored once (LL', supernodal when CHOLMOD chooses), and
  * a per-call cholmod_common is used for the solves, so a built object can be
  * used from several threads at once.
@@ -26,7 +35,9 @@
 #include "surf_int.h"
 
 struct sl2_geodesic {
-    sl2i_fem fem;
+    sl2i_fem fem;  /* the mesh's own tables (callers interpolate on its faces) */
+    sl2i_fem ifem; /* nv, nf, tri, g (z = 0), farea, mass of the intrinsic triangulation */
+    size_t flips;  /* edges flipped to make it Delaunay */
     double t;
     cholmod_common cc;      /* owns the factors' allocations (same malloc hooks) */
     cholmod_factor *heat_n; /* B + tA, Neumann */
@@ -66,6 +77,9 @@ assemble(const sl2i_fem *f, double alpha, double beta, const uint8_t *fixed, cho
                 double val = beta * f->farea[t] *
                              (g[3 * a] * g[3 * b] + g[3 * a + 1] * g[3 * b + 1] +
                               g[3 * a + 2] * g[3 * b + 2]);
+                if (a != b && i == j) {
+                    val *= 2.0; /* an intrinsic face may repeat a vertex: (a, b) and (b, a) both land here */
+                }
                 I[k] = i < j ? i : j;
                 J[k] = i < j ? j : i;
                 X[k] = val;
@@ -99,6 +113,223 @@ factor(cholmod_sparse *S, cholmod_common *cc)
     return L;
 }
 
+/* ------------------------------------------- intrinsic Delaunay flips
+ *
+ * Half-edge h = 3 f + k of face f runs from corner k to corner k + 1;
+ * hv[h] is its tail, len[h] its length, tw[h] its twin (-1: a boundary
+ * edge, a non-manifold one, or one between faces of opposite orientation,
+ * none of which is flipped). */
+typedef struct idt {
+    size_t nf;
+    int32_t *hv, *tw;
+    double *len;
+} idt;
+
+static inline size_t
+hnext(size_t h)
+{
+    return h % 3 == 2 ? h - 2 : h + 1;
+}
+
+/* cot of the angle opposite side a in a triangle of sides a, b, c */
+static double
+cot_opp(double a, double b, double c)
+{
+    double s2 = (a + b + c) * (-a + b + c) * (a - b + c) * (a + b - c); /* 16 area^2 */
+    double den = sqrt(s2 > 0 ? s2 : 0.0);
+    return den > 0 ? (b * b + c * c - a * a) / den : INFINITY;
+}
+
+typedef struct hkey {
+    int32_t a, b; /* min, max vertex */
+    int32_t h;
+} hkey;
+
+static int
+cmp_hkey(const void *x, const void *y)
+{
+    const hkey *p = x, *q = y;
+    if (p->a != q->a) {
+        return p->a < q->a ? -1 : 1;
+    }
+    if (p->b != q->b) {
+        return p->b < q->b ? -1 : 1;
+    }
+    return (p->h > q->h) - (p->h < q->h);
+}
+
+/* Flip t's edges until the triangulation is Delaunay; returns the flips,
+ * or -1 when out of memory. */
+static long
+idt_flip(idt *t)
+{
+    size_t nh = 3 * t->nf;
+    size_t *stack = sl2i_malloc_array(nh ? nh : 1, sizeof(size_t));
+    uint8_t *queued = sl2i_calloc(nh ? nh : 1, 1);
+    if (!stack || !queued) {
+        sl2i_free(stack);
+        sl2i_free(queued);
+        return -1;
+    }
+    size_t sp = 0;
+    for (size_t h = 0; h < nh; h++) {
+        if (t->tw[h] > (int32_t)h) {
+            stack[sp++] = h;
+            queued[h] = 1;
+        }
+    }
+    long flips = 0, cap = 50 * (long)nh + 1000; /* Delaunay flipping ends; the cap guards rounding */
+    while (sp > 0 && flips < cap) {
+        size_t h = stack[--sp];
+        queued[h] = 0;
+        if (t->tw[h] < 0) {
+            continue;
+        }
+        size_t o = (size_t)t->tw[h];
+        queued[o] = 0;
+        size_t f0 = h / 3, f1 = o / 3;
+        size_t h1 = hnext(h), h2 = hnext(h1), o1 = hnext(o), o2 = hnext(o1);
+        int32_t ext[4] = {t->tw[h1], t->tw[h2], t->tw[o1], t->tw[o2]};
+        bool local = f0 == f1;
+        for (int i = 0; i < 4; i++) {
+            local = local || (ext[i] >= 0 && ((size_t)ext[i] / 3 == f0 || (size_t)ext[i] / 3 == f1));
+        }
+        if (local) {
+            continue; /* a fold around a vertex of degree 1 or 2: left as it is */
+        }
+        double lab = t->len[h], lbc = t->len[h1], lca = t->len[h2], lad = t->len[o1], ldb = t->len[o2];
+        if (!(cot_opp(lab, lbc, lca) + cot_opp(lab, lad, ldb) < -1e-12)) {
+            continue; /* locally Delaunay */
+        }
+        /* lay the two faces out: a = (0, 0), b = (lab, 0), c above, d below */
+        double cx = (lab * lab + lca * lca - lbc * lbc) / (2.0 * lab);
+        double cy = sqrt(fmax(0.0, lca * lca - cx * cx));
+        double dx = (lab * lab + lad * lad - ldb * ldb) / (2.0 * lab);
+        double dy = -sqrt(fmax(0.0, lad * lad - dx * dx));
+        double lcd = sqrt((cx - dx) * (cx - dx) + (cy - dy) * (cy - dy));
+        if (!(lcd > 0) || !isfinite(lcd)) {
+            continue;
+        }
+        int32_t a = t->hv[h], b = t->hv[h1], c = t->hv[h2], d = t->hv[o2];
+        /* f0 = (a, d, c), f1 = (b, c, d) */
+        size_t e0 = 3 * f0, e1 = e0 + 1, e2 = e0 + 2, g0 = 3 * f1, g1 = g0 + 1, g2 = g0 + 2;
+        int32_t tw_bc = ext[0], tw_ca = ext[1], tw_ad = ext[2], tw_db = ext[3];
+        t->hv[e0] = a, t->len[e0] = lad, t->tw[e0] = tw_ad;
+        t->hv[e1] = d, t->len[e1] = lcd, t->tw[e1] = (int32_t)g1;
+        t->hv[e2] = c, t->len[e2] = lca, t->tw[e2] = tw_ca;
+        t->hv[g0] = b, t->len[g0] = lbc, t->tw[g0] = tw_bc;
+        t->hv[g1] = c, t->len[g1] = lcd, t->tw[g1] = (int32_t)e1;
+        t->hv[g2] = d, t->len[g2] = ldb, t->tw[g2] = tw_db;
+        const size_t outer[4] = {e0, e2, g0, g2};
+        for (int i = 0; i < 4; i++) {
+            size_t x = outer[i];
+            if (t->tw[x] >= 0) {
+                t->tw[t->tw[x]] = (int32_t)x;
+                size_t rep = (size_t)t->tw[x] < x ? (size_t)t->tw[x] : x;
+                size_t other = rep == x ? (size_t)t->tw[x] : x;
+                if (!queued[rep] && !queued[other]) {
+                    stack[sp++] = rep;
+                    queued[rep] = 1;
+                }
+            }
+        }
+        flips++;
+    }
+    sl2i_free(stack);
+    sl2i_free(queued);
+    return flips;
+}
+
+/* The intrinsic Delaunay triangulation of f's mesh (x: positions) into
+ * out: the heat method's tables, with each face's barycentric gradients
+ * in a plane layout of it (z = 0). */
+static sl2_status
+intrinsic_fem(const sl2i_fem *f, const double *x, sl2i_fem *out, size_t *nflips, sl2_error *err)
+{
+    size_t nf = f->nf, nh = 3 * nf;
+    memset(out, 0, sizeof(*out));
+    idt t = {nf, sl2i_malloc_array(nh ? nh : 1, sizeof(int32_t)), sl2i_malloc_array(nh ? nh : 1, sizeof(int32_t)),
+             sl2i_malloc_array(nh ? nh : 1, sizeof(double))};
+    hkey *key = sl2i_malloc_array(nh ? nh : 1, sizeof(hkey));
+    out->tri = sl2i_malloc_array(nh ? nh : 1, sizeof(int32_t));
+    out->g = sl2i_malloc_array(9 * (nf ? nf : 1), sizeof(double));
+    out->farea = sl2i_malloc_array(nf ? nf : 1, sizeof(double));
+    out->mass = sl2i_calloc(f->nv ? f->nv : 1, sizeof(double));
+    sl2_status st = SL2_OK;
+    if (!t.hv || !t.tw || !t.len || !key || !out->tri || !out->g || !out->farea || !out->mass) {
+        st = SL2_ENOMEM_ERR(err, "the intrinsic triangulation of the geodesic solver");
+        goto done;
+    }
+    for (size_t h = 0; h < nh; h++) {
+        int32_t a = f->tri[h], b = f->tri[h % 3 == 2 ? h - 2 : h + 1];
+        const double *p = x + 3 * (size_t)a, *q = x + 3 * (size_t)b;
+        t.hv[h] = a;
+        t.tw[h] = -1;
+        t.len[h] = sqrt((p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
+        key[h].a = a < b ? a : b;
+        key[h].b = a < b ? b : a;
+        key[h].h = (int32_t)h;
+    }
+    qsort(key, nh, sizeof(hkey), cmp_hkey);
+    for (size_t i = 0; i < nh;) {
+        size_t j = i + 1;
+        while (j < nh && key[j].a == key[i].a && key[j].b == key[i].b) {
+            j++;
+        }
+        /* two faces that run the edge in opposite directions */
+        if (j - i == 2 && t.hv[key[i].h] != t.hv[key[i + 1].h]) {
+            t.tw[key[i].h] = key[i + 1].h;
+            t.tw[key[i + 1].h] = key[i].h;
+        }
+        i = j;
+    }
+    long flips = idt_flip(&t);
+    if (flips < 0) {
+        st = SL2_ENOMEM_ERR(err, "the intrinsic triangulation of the geodesic solver");
+        goto done;
+    }
+    *nflips = (size_t)flips;
+    out->nv = f->nv;
+    out->nf = nf;
+    double area = 0.0;
+    for (size_t fc = 0; fc < nf; fc++) {
+        size_t h = 3 * fc;
+        /* corner k's vertex is hv[h + k]; side k (opposite corner k) is
+         * the half-edge from corner k + 1 */
+        double l01 = t.len[h], l12 = t.len[h + 1], l20 = t.len[h + 2];
+        double px = (l01 * l01 + l20 * l20 - l12 * l12) / (2.0 * l01);
+        double py = sqrt(fmax(0.0, l20 * l20 - px * px));
+        double P[3][2] = {{0.0, 0.0}, {l01, 0.0}, {px, py}};
+        double twoA = l01 * py;
+        double *g = out->g + 9 * fc;
+        out->farea[fc] = 0.5 * twoA;
+        area += 0.5 * twoA;
+        for (int k = 0; k < 3; k++) {
+            out->tri[h + (size_t)k] = t.hv[h + (size_t)k];
+            const double *p = P[(k + 1) % 3], *q = P[(k + 2) % 3]; /* side k: q - p */
+            if (twoA > 0 && isfinite(twoA)) {
+                g[3 * k] = -(q[1] - p[1]) / twoA;
+                g[3 * k + 1] = (q[0] - p[0]) / twoA;
+            } else {
+                g[3 * k] = g[3 * k + 1] = 0.0;
+            }
+            g[3 * k + 2] = 0.0;
+            out->mass[t.hv[h + (size_t)k]] += out->farea[fc] / 3.0;
+        }
+    }
+    out->area = area;
+    out->mean_edge = f->mean_edge;
+done:
+    sl2i_free(t.hv);
+    sl2i_free(t.tw);
+    sl2i_free(t.len);
+    sl2i_free(key);
+    if (st != SL2_OK) {
+        sl2i_fem_finish(out);
+    }
+    return st;
+}
+
 sl2_status
 sl2_geodesic_build(const sl2_mesh *m, const sl2_geodesic_opts *opts, sl2_geodesic **out,
                    sl2_error *err)
@@ -124,15 +355,21 @@ sl2_geodesic_build(const sl2_mesh *m, const sl2_geodesic_opts *opts, sl2_geodesi
         sl2i_free(g);
         return st;
     }
+    st = intrinsic_fem(&g->fem, sl2_mesh_positions(m), &g->ifem, &g->flips, err);
+    if (st != SL2_OK) {
+        sl2i_fem_finish(&g->fem);
+        sl2i_free(g);
+        return st;
+    }
     cholmod_l_start(&g->cc);
     g->cc.print = 0;
     g->cc.error_handler = NULL;
     g->t = o.t_factor * g->fem.mean_edge * g->fem.mean_edge;
     const char *which = "heat";
-    bool ok = (g->heat_n = factor(assemble(&g->fem, 1.0, g->t, NULL, &g->cc), &g->cc)) != NULL;
+    bool ok = (g->heat_n = factor(assemble(&g->ifem, 1.0, g->t, NULL, &g->cc), &g->cc)) != NULL;
     if (ok && o.boundary_average && g->fem.nboundary > 0 && g->fem.nboundary < g->fem.nv) {
         which = "Dirichlet heat";
-        ok = (g->heat_d = factor(assemble(&g->fem, 1.0, g->t, g->fem.boundary, &g->cc),
+        ok = (g->heat_d = factor(assemble(&g->ifem, 1.0, g->t, g->fem.boundary, &g->cc),
                                  &g->cc)) != NULL;
     }
     if (ok) {
@@ -143,7 +380,7 @@ sl2_geodesic_build(const sl2_mesh *m, const sl2_geodesic_opts *opts, sl2_geodesi
             return SL2_ENOMEM_ERR(err, "the geodesic solver");
         }
         ground[0] = 1;
-        g->poisson = factor(assemble(&g->fem, 0.0, 1.0, ground, &g->cc), &g->cc);
+        g->poisson = factor(assemble(&g->ifem, 0.0, 1.0, ground, &g->cc), &g->cc);
         sl2i_free(ground);
     }
     if (!ok || !g->poisson) {
@@ -176,6 +413,7 @@ sl2_geodesic_destroy(sl2_geodesic *g)
     cholmod_l_free_factor(&g->poisson, &g->cc);
     cholmod_l_finish(&g->cc);
     sl2i_fem_finish(&g->fem);
+    sl2i_fem_finish(&g->ifem);
     sl2i_free(g);
 }
 
@@ -225,7 +463,7 @@ static sl2_status
 heat_columns(const sl2_geodesic *g, size_t k, const int32_t *src, size_t nsrc_one, double *u,
              double *work, sl2_error *err)
 {
-    const sl2i_fem *f = &g->fem;
+    const sl2i_fem *f = &g->ifem;
     size_t n = f->nv;
     cholmod_common cc;
     cholmod_l_start(&cc);
@@ -247,7 +485,7 @@ heat_columns(const sl2_geodesic *g, size_t k, const int32_t *src, size_t nsrc_on
         memcpy(work, u, n * k * sizeof(double));
         for (size_t j = 0; j < k; j++) {
             for (size_t i = 0; i < n; i++) {
-                if (f->boundary[i]) {
+                if (g->fem.boundary[i]) {
                     work[j * n + i] = 0;
                 }
             }

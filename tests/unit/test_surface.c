@@ -10,6 +10,7 @@
 #include "sl2/surface.h"
 #include "tap.h"
 #include "surf_gen.h"
+#include "meshgen.h"
 
 /* ---------------------------------------------------------------- geodesic */
 
@@ -123,6 +124,117 @@ test_geodesic_plane(void)
     }
     tap_ok(mx < 0.08, "plane: two corner sources, max |error| %.4f < 0.08", mx);
     free(d);
+    sl2_geodesic_destroy(g);
+    sl2_mesh_destroy(m);
+}
+
+/* A 40 x 40 grid of the parallelogram spanned by (1, 0) and (shear, 1),
+ * each cell split along its long diagonal, so that every triangle is
+ * obtuse (the angle at the split's far corners near 180 degrees for a large
+ * shear) and no interior edge is Delaunay. The domain is convex: the
+ * geodesic distance is the Euclidean one. Without the intrinsic Delaunay
+ * flips the cotangent matrices are not M-matrices and the heat field
+ * oscillates in sign (on TOSCA meshes distances came out at a tenth of
+ * their length); with them the error is the regular grid's. */
+static void
+test_geodesic_obtuse(void)
+{
+    const int N = 40;
+    const double shear = 3.0;
+    tmesh t;
+    t.nv = (size_t)(N + 1) * (size_t)(N + 1);
+    t.nf = 2 * (size_t)N * (size_t)N;
+    t.xyz = calloc(3 * t.nv, sizeof(double));
+    t.tri = malloc(3 * t.nf * sizeof(int64_t));
+    for (int j = 0; j <= N; j++) {
+        for (int i = 0; i <= N; i++) {
+            size_t v = (size_t)j * (size_t)(N + 1) + (size_t)i;
+            t.xyz[3 * v] = ((double)i + shear * j) / N;
+            t.xyz[3 * v + 1] = (double)j / N;
+        }
+    }
+    size_t f = 0;
+    for (int j = 0; j < N; j++) {
+        for (int i = 0; i < N; i++) {
+            int64_t v00 = (int64_t)j * (N + 1) + i, v10 = v00 + 1, v01 = v00 + (N + 1), v11 = v01 + 1;
+            int64_t q[6] = {v00, v10, v11, v00, v11, v01}; /* v00-v11: the long diagonal */
+            memcpy(t.tri + 3 * f, q, sizeof(q));
+            f += 2;
+        }
+    }
+    sl2_mesh *m = tmesh_build(&t);
+    tmesh_free(&t);
+    size_t n = sl2_mesh_vertex_count(m);
+    const double *x = sl2_mesh_positions(m);
+    sl2_geodesic *g = NULL;
+    sl2_error err = {0};
+    tap_ok(sl2_geodesic_build(m, NULL, &g, &err) == SL2_OK, "obtuse grid: solver builds (%s)", err.message);
+    int32_t src = 20 * (N + 1) + 20; /* the centre */
+    double *d = malloc(n * sizeof(double));
+    tap_ok(sl2_geodesic_distance(g, 1, &src, d, &err) == SL2_OK, "obtuse grid: one field");
+    double rsum = 0, rmax = 0, dmin = INFINITY;
+    size_t cnt = 0;
+    for (size_t i = 0; i < n; i++) {
+        double truth = hypot(x[3 * i] - x[3 * (size_t)src], x[3 * i + 1] - x[3 * (size_t)src + 1]);
+        dmin = fmin(dmin, d[i]);
+        if (truth > 0.25) { /* beyond a few edges, where the heat method's smoothing is small */
+            double r = fabs(d[i] - truth) / truth;
+            rsum += r;
+            rmax = fmax(rmax, r);
+            cnt++;
+        }
+    }
+    tap_ok(dmin >= 0.0, "obtuse grid: no distance below 0 (smallest %.3g)", dmin);
+    tap_ok(rsum / cnt < 0.03 && rmax < 0.10,
+           "obtuse grid: mean relative error %.4f < 3%%, largest %.4f < 10%% beyond r = 0.25 (%zu vertices)",
+           rsum / cnt, rmax, cnt);
+    free(d);
+    sl2_geodesic_destroy(g);
+    sl2_mesh_destroy(m);
+}
+
+/* A real scan-like mesh (tosca_r5k cat1, 61% of its faces obtuse): a
+ * geodesic is never shorter than the straight line between its ends
+ * (before the intrinsic flips, 66% of the distances from vertex 0 were
+ * below 0.95 x the chord, the smallest at 0.015 x). */
+static void
+test_geodesic_chord(void)
+{
+    sl2_mesh *m = mesh_from_off("tosca_r5k/cat1.off");
+    size_t n = sl2_mesh_vertex_count(m);
+    const double *x = sl2_mesh_positions(m);
+    sl2_geodesic *g = NULL;
+    sl2_error err = {0};
+    tap_ok(sl2_geodesic_build(m, NULL, &g, &err) == SL2_OK, "cat1: solver builds (%s)", err.message);
+    double h = sqrt(sl2_mesh_area(m) / (double)sl2_mesh_face_count(m)); /* about an edge */
+    const int32_t sources[2] = {0, 2000};
+    for (int k = 0; k < 2; k++) {
+        double *d = malloc(n * sizeof(double));
+        tap_ok(sl2_geodesic_distance(g, 1, &sources[k], d, &err) == SL2_OK, "cat1: field from %d", sources[k]);
+        const double *s = x + 3 * (size_t)sources[k];
+        size_t below = 0, far = 0;
+        double worst = INFINITY, dmax = 0, cmax = 0;
+        for (size_t i = 0; i < n; i++) {
+            const double *p = x + 3 * i;
+            double chord = sqrt((p[0] - s[0]) * (p[0] - s[0]) + (p[1] - s[1]) * (p[1] - s[1]) +
+                                (p[2] - s[2]) * (p[2] - s[2]));
+            dmax = fmax(dmax, d[i]);
+            cmax = fmax(cmax, chord);
+            if (chord > 4 * h) {
+                far++;
+                worst = fmin(worst, d[i] / chord);
+                below += d[i] < 0.97 * chord;
+            }
+        }
+        /* the heat method's smoothing leaves a few vertices some edges
+         * from the source a little short (0.94-0.96 measured) */
+        tap_ok(below * 100 < far && worst > 0.9 && dmax > cmax,
+               "cat1 from vertex %d: beyond 4 edges, under 1%% of the distances below 0.97 x the chord "
+               "(%zu of %zu) and none below 0.9 x (smallest ratio %.3f); the largest %.4g exceeds the "
+               "largest chord %.4g",
+               sources[k], below, far, worst, dmax, cmax);
+        free(d);
+    }
     sl2_geodesic_destroy(g);
     sl2_mesh_destroy(m);
 }
@@ -651,6 +763,8 @@ main(void)
 {
     test_geodesic_sphere();
     test_geodesic_plane();
+    test_geodesic_obtuse();
+    test_geodesic_chord();
     test_curvature();
     test_curvature_freesurfer();
     test_segment();
