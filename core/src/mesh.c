@@ -341,16 +341,41 @@ add_warning(sl2_mesh *m, sl2_error *err, const char *fmt, ...)
     return SL2_OK;
 }
 
+#define AREA_MIN 1e-140
+#define AREA_MAX 1e140
+
+/* Twice the area of triangle (a, b, c), |u x v| with u = b - a, v = c - a,
+ * in file units; with scale2, instead |u x v| and *scale2 = |u|^2 |v|^2
+ * both in units scaled by one power of two, for the scale-free test
+ * |u x v| / (|u| |v|) of a degenerate face at any coordinate scale. */
 static double
 tri_area2(const double *a, const double *b, const double *c, double *scale2)
 {
     double u[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
     double v[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+    /* scaled by a power of two near the largest difference (exact), so
+     * that the squares neither overflow nor underflow at any coordinate
+     * scale; the results are scaled back (then inf or 0 only where the
+     * true value is out of range) */
+    double big = 0.0;
+    for (int k = 0; k < 3; k++) {
+        big = fmax(big, fmax(fabs(u[k]), fabs(v[k])));
+    }
+    int e = 0;
+    if (big > 0.0 && isfinite(big)) {
+        (void)frexp(big, &e);
+        for (int k = 0; k < 3; k++) {
+            u[k] = ldexp(u[k], -e);
+            v[k] = ldexp(v[k], -e);
+        }
+    }
     double w[3] = {u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]};
     if (scale2) {
+        /* |u|^2 |v|^2 in the scaled units of the value returned with it */
         *scale2 = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]) * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+        return sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
     }
-    return sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+    return ldexp(sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]), 2 * e);
 }
 
 static const char *
@@ -749,6 +774,17 @@ mesh_build(const sl2i_soup *s, const sl2_mesh_opts *opts, sl2_mesh **out, sl2_er
     for (size_t t = 0; t < cnf; t++) {
         const int32_t *v = m->faces + 3 * t;
         m->area += 0.5 * tri_area2(m->pos + 3 * v[0], m->pos + 3 * v[1], m->pos + 3 * v[2], NULL);
+    }
+    /* Every result is scale-free (the surface is scaled to unit area), but
+     * the operator's sums are formed in file units: squares of coordinates
+     * past ~1e150 overflow, below ~1e-150 they lose precision. */
+    if (!(m->area >= AREA_MIN && m->area <= AREA_MAX)) {
+        st = SL2_ERR(err, SL2_EMESH, NULL,
+                     "the mesh's area is %.3g square units, outside the %.0e to %.0e that specl2 computes "
+                     "in (coordinates up to about 1e70); rescale the coordinates: any scale gives the same "
+                     "results, the surface being scaled to unit area",
+                     m->area, AREA_MIN, AREA_MAX);
+        goto fail;
     }
 
     /* edges: boundary, non-manifold, orientation */
