@@ -182,8 +182,9 @@ reject_form(req *r)
 
 static void shapes_post_work(req *r, bool canceled);
 
-/* Bodies from this size on are read by a worker (about 40k vertices of
- * ASCII OFF; parsing and validating them takes tens of milliseconds). */
+/* Bodies from this size on, and gzip bodies, are read by a worker (about
+ * 40k vertices of ASCII OFF; parsing and validating them takes tens of
+ * milliseconds). */
 #define UPLOAD_DEFER_BYTES ((size_t)2 << 20)
 
 void
@@ -210,17 +211,20 @@ route_shapes_post(req *r)
         return;
     }
     size_t len;
-    http_body(r, &len);
+    const unsigned char *body = (const unsigned char *)http_body(r, &len);
     if (len == 0) {
         http_error(r, 400, "empty_body", "body",
                    "the body is empty; send a mesh file (curl --data-binary @mesh.off)");
         return;
     }
+    /* a gzip body's size says little of the mesh's (a 23 KB body can hold
+     * 2M faces): it is read by a worker whatever its size */
+    bool gz = len >= 2 && body[0] == 0x1f && body[1] == 0x8b;
     /* Reading and validating a large mesh (up to max_vertices) is real
      * work: it goes to the pool. A small one takes milliseconds and is read
      * here, so uploads do not queue behind long searches; so is a large one
      * when the queue is full (an upload is never answered 503 for that). */
-    if (len < UPLOAD_DEFER_BYTES || http_try_defer(r, shapes_post_work) != 0) {
+    if ((len < UPLOAD_DEFER_BYTES && !gz) || http_try_defer(r, shapes_post_work) != 0) {
         shapes_post_work(r, false);
     }
 }

@@ -67,6 +67,17 @@ upload "$(data classic/bob_small.off)" "name=bob&label=toy" -H "Content-Type: ap
 is "$STATUS" 202 "upload whatever the Content-Type"
 C=$(jbody .id)
 
+# a gzip body is read by a worker whatever its size (a few KB can hold 2M
+# faces); the answers are those of a plain body
+gzip -c "$ICO" >"$T/ico.off.gz"
+upload "$T/ico.off.gz"
+is "$STATUS" 200 "gzip body of a stored surface: 200"
+is "$(jbody .id)" "$A" "gzip body: the same id"
+printf 'OFF\n3 2 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n3 2 1 0\n' | gzip -c >"$T/dup.off.gz"
+upload "$T/dup.off.gz"
+expect_error 422 mesh_invalid "gzip body of a repeated face"
+check "gzip body: the reader's message" jq -e '.error.message | startswith("face 1 repeats face 0")' "$T/body"
+
 check "ico becomes ready" wait_status "$A" ready 60
 check "obj becomes ready" wait_status "$B" ready 60
 check "bob becomes ready" wait_status "$C" ready 60
