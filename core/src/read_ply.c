@@ -178,6 +178,13 @@ parse_header(sl2i_text *t, ply *h, const char *name, sl2_error *err)
             }
             snprintf(p->name, sizeof p->name, "%.*s", (int)(len < NAME_LEN ? len : NAME_LEN - 1),
                      tok);
+            for (size_t q = 0; q < e->nprops; q++) {
+                if (strcmp(e->props[q].name, p->name) == 0) {
+                    HDR_ERR("%s:%zu: element '%s' declares property '%s' twice; which one holds "
+                            "the data is ambiguous",
+                            name, t->line, e->name, p->name);
+                }
+            }
             int pi = (int)e->nprops;
             if (e->kind == ELEM_VERTEX && p->count_type == SL2I_NONE) {
                 for (int k = 0; k < 3; k++) {

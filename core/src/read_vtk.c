@@ -380,7 +380,12 @@ read_cells(vtk *v, const char *kwname, cell_kind kind)
         if ((st = value(v, SL2I_I32, true, NULL, &k, what)) != SL2_OK) {
             break;
         }
-        if (k < 0 || k > size - used - 1) {
+        if (k < 0) {
+            st = VTK_ERR(v, SL2_EFORMAT, "%s cell %lld claims %lld points; a count cannot be negative",
+                         kwname, (long long)c, (long long)k);
+            break;
+        }
+        if (k > size - used - 1) {
             st = VTK_ERR(v, SL2_EFORMAT, "%s cell %lld claims %lld points, more than the %lld "
                          "values left of the declared size", kwname, (long long)c, (long long)k,
                          (long long)(size - used - 1));
