@@ -137,7 +137,8 @@ components:
                 (413), numerical_failure (422), no_convergence (422),
                 out_of_memory (503); its io_error and internal_error are
                 answered 500 internal_error and its canceled 504
-                deadline_exceeded.
+                deadline_exceeded (503 shutting_down when the server's
+                stop canceled it).
             message: {type: string, description: one sentence for a person}
             where: {type: string, description: 'the place: "body:12", "face 7", a field or parameter; "" if none'}
             request_id: {type: string}

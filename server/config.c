@@ -291,6 +291,11 @@ config_load_file(config *c, const char *path, char *msg, size_t msglen)
             break;
         }
     }
+    if (rc == 0 && ferror(f)) {
+        /* a directory opens, then fails to read (EISDIR): not an empty file */
+        snprintf(msg, msglen, "cannot read config file %s: %s", path, strerror(errno));
+        rc = -1;
+    }
     fclose(f);
     return rc;
 }

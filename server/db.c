@@ -50,6 +50,19 @@ db_open(const char *path, int busy_ms, char *msg, size_t msglen)
         return NULL;
     }
     sqlite3_busy_timeout(d->h, busy_ms);
+    /* before PRAGMA journal_mode=WAL: on a file this user cannot write it
+     * creates DB-wal and DB-shm with the file's read-only mode, and those
+     * keep the next start from writing after the file itself is fixed */
+    if (sqlite3_db_readonly(d->h, "main") == 1) {
+        snprintf(msg, msglen,
+                 "%s: the database is read-only for this user; specl2d writes it (uploads, "
+                 "eigen-systems, cached distances): check the permissions of the file, of %s-wal "
+                 "and -shm if they exist, and of its directory",
+                 path, path);
+        sqlite3_close(d->h);
+        free(d);
+        return NULL;
+    }
     static const char *const pragmas[] = {
         "PRAGMA journal_mode=WAL",
         "PRAGMA synchronous=FULL",

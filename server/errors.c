@@ -12,6 +12,8 @@
 #include <stdio.h>
 #include <string.h>
 
+#include <stdatomic.h>
+
 #include "specl2d.h"
 
 static const struct {
@@ -74,14 +76,29 @@ apierr_set(apierr *e, int status, const char *code, const char *where, const cha
     e->retry_after = (status == 503) ? g_cfg.retry_after_s : 0;
 }
 
+/* Set once the server stops (pool_stop): a search canceled from then on
+ * was canceled by the stop, not by its deadline. */
+static atomic_bool stopping;
+
+void
+errors_server_stopping(void)
+{
+    atomic_store(&stopping, true);
+}
+
 void
 apierr_from_sl2(apierr *e, const sl2_error *err)
 {
     int http = errors_http_status(err->code);
+    if (err->code == SL2_ECANCELED && atomic_load(&stopping)) {
+        /* canceled by a SIGTERM, as a queued request is answered */
+        apierr_set(e, 503, "shutting_down", "", "the server is stopping; retry shortly");
+        return;
+    }
     if (err->code == SL2_ECANCELED) {
         apierr_set(e, 504, "deadline_exceeded", "",
-                   "the request took longer than its deadline of %g s (or the server is "
-                   "stopping); retry, or raise request_timeout_s",
+                   "the request took longer than its deadline of %g s; retry, or raise "
+                   "request_timeout_s",
                    g_cfg.request_timeout_s);
         return;
     }
@@ -115,4 +132,31 @@ errors_envelope(const apierr *e, const char *request_id)
     ascii_copy(where, sizeof where, e->where);
     return json_pack("{s:{s:s,s:s,s:s,s:s}}", "error", "code", e->code, "message", msg, "where",
                      where, "request_id", request_id ? request_id : "");
+}
+
+bool
+apierr_storage(apierr *e, int rc, const char *what)
+{
+    const char *why = NULL;
+    switch (rc & 0xff) {
+    case SQLITE_BUSY:
+    case SQLITE_LOCKED:
+        why = "the database is locked by another process or too busy; retry later";
+        break;
+    case SQLITE_FULL:
+        why = "the disk that holds the database is full; retry once the server's operator "
+              "has freed space";
+        break;
+    case SQLITE_READONLY:
+        why = "the database cannot be written (read-only); retry once the server's operator "
+              "has made it writable";
+        break;
+    case SQLITE_IOERR:
+        why = "the database could not be written (an I/O error on the server); retry later";
+        break;
+    default:
+        return false;
+    }
+    apierr_set(e, 503, "unavailable", "database", "%s: %s", what, why);
+    return true;
 }

@@ -16,6 +16,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <getopt.h>
+#include <limits.h>
 #ifdef __GLIBC__
 #include <malloc.h>
 #endif
@@ -164,8 +165,29 @@ cmd_token(int argc, char **argv)
 static int
 lock_database(const char *db_path, char *msg, size_t msglen)
 {
-    char path[4200];
-    snprintf(path, sizeof path, "%s.lock", db_path);
+    /* by the database's real path: a symlink or another spelling of the
+     * same file (./x.db, /srv/x.db -> /var/lib/x.db) takes the same lock */
+    char real[PATH_MAX], path[PATH_MAX + 8];
+    if (!realpath(db_path, real)) {
+        /* not created yet: its directory's real path and its name */
+        char dir[PATH_MAX], rdir[PATH_MAX];
+        snprintf(dir, sizeof dir, "%s", db_path);
+        char *slash = strrchr(dir, '/');
+        const char *base = slash ? slash + 1 : db_path;
+        if (slash == dir) {
+            snprintf(dir, sizeof dir, "/");
+        } else if (slash) {
+            *slash = '\0';
+        } else {
+            snprintf(dir, sizeof dir, ".");
+        }
+        if (!realpath(dir, rdir) ||
+            snprintf(real, sizeof real, "%s/%s", strcmp(rdir, "/") == 0 ? "" : rdir, base) >=
+                (int)sizeof real) {
+            snprintf(real, sizeof real, "%s", db_path);
+        }
+    }
+    snprintf(path, sizeof path, "%s.lock", real);
     int fd = open(path, O_RDWR | O_CREAT | O_CLOEXEC, 0644);
     if (fd < 0) {
         snprintf(msg, msglen, "cannot open the lock file %.512s: %s (%s)", path, strerror(errno),
@@ -333,6 +355,10 @@ main(int argc, char **argv)
     sigemptyset(&set);
     sigaddset(&set, SIGINT);
     sigaddset(&set, SIGTERM);
+    /* SIGHUP's default action ends the process at once (no cleanup, and
+     * systemd's Restart=on-failure counts a SIGHUP death as clean, so it
+     * would stay down): take it here and keep running */
+    sigaddset(&set, SIGHUP);
     pthread_sigmask(SIG_BLOCK, &set, NULL);
 
     /* connections are file descriptors: take the hard limit, and fit
@@ -374,7 +400,10 @@ main(int argc, char **argv)
             g_cfg.k_max);
 
     int sig = 0;
-    sigwait(&set, &sig);
+    while (sigwait(&set, &sig) == 0 && sig == SIGHUP) {
+        log_msg(LOG_WARN, "SIGHUP ignored: specl2d does not reload its configuration; restart it "
+                          "to apply changes");
+    }
     log_msg(LOG_INFO, "signal %d: stopping", sig);
     http_stop(); /* also stops the pool */
     cache_clear();

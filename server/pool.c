@@ -182,6 +182,7 @@ pool_background_limit(void)
 void
 pool_stop(void)
 {
+    errors_server_stopping(); /* before anything is canceled */
     pthread_mutex_lock(&g.mu);
     g.stopping = true;
     pthread_cond_broadcast(&g.cv);

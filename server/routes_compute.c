@@ -1470,7 +1470,8 @@ nearest_work(req *r, bool canceled)
     size_t cap = 64, nc = 0;
     cand *cs = malloc(cap * sizeof *cs);
     bool oom = !c || !cs;
-    while (!oom && sqlite3_step(st) == SQLITE_ROW) {
+    int src = SQLITE_DONE;
+    while (!oom && (src = sqlite3_step(st)) == SQLITE_ROW) {
         if (nc == cap) {
             cand *c2 = realloc(cs, 2 * cap * sizeof *cs);
             if (!c2) {
@@ -1486,6 +1487,12 @@ nearest_work(req *r, bool canceled)
         cs[nc].gone = false;
         nc++;
     }
+    /* an error ends the walk as the last row does: a candidate list cut
+     * short would answer 200 with a wrong top k */
+    bool read_failed = !oom && src != SQLITE_DONE;
+    if (read_failed) {
+        log_msg(LOG_ERROR, "listing nearest candidates: %s", db_errmsg(d));
+    }
     sqlite3_reset(st);
     size_t k = (size_t)p->k;
     double *lower = oom ? NULL : calloc(nc ? nc : 1, sizeof *lower);
@@ -1495,7 +1502,10 @@ nearest_work(req *r, bool canceled)
     size_t calls[NN_MAX_LEVELS + 1] = {0};
     sl2_knn_result kres = {0};
     int rc = 0;
-    if (oom || !lower || !start || !idx || !val) {
+    if (read_failed) {
+        apierr_set(&e, 500, "internal_error", "", "internal error reading the database");
+        rc = -1;
+    } else if (oom || !lower || !start || !idx || !val) {
         apierr_set(&e, 503, "out_of_memory", "", "out of memory; retry later");
         rc = -1;
     } else {

@@ -238,14 +238,26 @@ route_jobs_post(req *r)
         }
     } else {
         sqlite3_stmt *st = db_stmt(d, "SELECT id FROM shapes WHERE label = ? ORDER BY rowid");
+        int src = SQLITE_ERROR;
         if (st) {
             sqlite3_bind_text(st, 1, label, -1, SQLITE_TRANSIENT);
-            while (sqlite3_step(st) == SQLITE_ROW &&
+            while ((src = sqlite3_step(st)) == SQLITE_ROW &&
                    json_array_size(ids) <= (size_t)g_cfg.max_job_shapes) {
                 json_array_append_new(ids, json_string((const char *)sqlite3_column_text(st, 0)));
             }
-            sqlite3_reset(st);
         }
+        /* an error ends the walk as the last row does: a job over part of
+         * its label would be answered 202 */
+        if (src != SQLITE_DONE && src != SQLITE_ROW) {
+            log_msg(LOG_ERROR, "listing the shapes of label %s: %s", label, db_errmsg(d));
+            if (st) {
+                sqlite3_reset(st);
+            }
+            json_decref(ids);
+            apierr_set(&e, 500, "internal_error", "", "internal error reading the database");
+            goto bad;
+        }
+        sqlite3_reset(st);
     }
     size_t m = json_array_size(ids);
     if (m > (size_t)g_cfg.max_job_shapes) {
@@ -319,6 +331,12 @@ route_jobs_post(req *r)
     json_decref(o);
     if (rc != SQLITE_DONE) {
         log_msg(LOG_ERROR, "storing a job: %s", db_errmsg(d));
+        apierr se;
+        if (apierr_storage(&se, rc, "the job was not stored")) {
+            work_store_failed("the job was not stored", db_errmsg(d));
+            http_reply_err(r, &se);
+            return;
+        }
         http_error(r, 500, "internal_error", "", "internal error storing the job");
         return;
     }
@@ -383,6 +401,12 @@ route_job_delete(req *r)
     int changed = sqlite3_changes(db_sqlite(d));
     sqlite3_reset(st);
     if (rc != SQLITE_DONE) {
+        apierr se;
+        if (apierr_storage(&se, rc, "the job was not canceled")) {
+            work_store_failed("the job was not canceled", db_errmsg(d));
+            http_reply_err(r, &se);
+            return;
+        }
         http_error(r, 500, "internal_error", "", "internal error canceling the job");
         return;
     }

@@ -581,6 +581,12 @@ route_shape_patch(req *r)
     json_decref(o);
     if (rc != SQLITE_DONE) {
         log_msg(LOG_ERROR, "updating shape %s: %s", id, db_errmsg(d));
+        apierr se;
+        if (apierr_storage(&se, rc, "the shape was not updated")) {
+            work_store_failed("the shape was not updated", db_errmsg(d));
+            http_reply_err(r, &se);
+            return;
+        }
         http_error(r, 500, "internal_error", "", "internal error updating the shape");
         return;
     }
@@ -611,6 +617,12 @@ route_shape_delete(req *r)
     sqlite3_reset(st);
     if (rc != SQLITE_DONE) {
         log_msg(LOG_ERROR, "deleting shape %s: %s", id, db_errmsg(d));
+        apierr se;
+        if (apierr_storage(&se, rc, "the shape was not deleted")) {
+            work_store_failed("the shape was not deleted", db_errmsg(d));
+            http_reply_err(r, &se);
+            return;
+        }
         http_error(r, 500, "internal_error", "", "internal error deleting the shape");
         return;
     }

@@ -105,8 +105,14 @@ typedef struct apierr {
 
 void apierr_set(apierr *e, int status, const char *code, const char *where, const char *fmt, ...)
     __attribute__((format(printf, 5, 6)));
-/* From a core error, through the one mapping table. */
+/* A write that failed for the storage's state (locked, full, read-only,
+ * I/O): 503 "unavailable" saying which, what = "the shape was not stored";
+ * the caller records it (work_store_failed) for GET /v1/health. False for other errors (bugs: 500). */
+bool apierr_storage(apierr *e, int rc, const char *what);
+/* From a core error, through the one mapping table; SL2_ECANCELED is 504
+ * deadline_exceeded, or 503 shutting_down after errors_server_stopping(). */
 void apierr_from_sl2(apierr *e, const sl2_error *err);
+void errors_server_stopping(void);
 int errors_http_status(sl2_status s);
 const char *errors_default_code(int http_status);
 /* The envelope {"error":{"code","message","where","request_id"}} (new reference). */

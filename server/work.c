@@ -350,7 +350,11 @@ run_one_eigen(db *d)
     free(blob);
     free(fblob);
     sl2_eigen_destroy(e);
-    metrics_eigen_done(ok, now_s() - t0);
+    /* a solve whose result was not stored (the storage's trouble: retried;
+     * or the shape deleted meanwhile) is neither computed nor failed */
+    if (ok && changed == 1) {
+        metrics_eigen_done(true, now_s() - t0);
+    }
     if (ok && changed == 1) {
         log_msg(LOG_INFO, "eigen-system of %s: %zu pairs in %.3f s", id, count, solve_s);
         if (refold) {
@@ -552,8 +556,8 @@ job_pairs(jobrun *r, db *d, bool progress)
         if (rc != 0) {
             if (e.status == 409 && strcmp(e.code, "shape_not_ready") == 0) {
                 r->requeue = true;
-            } else if (e.status == 504) {
-                r->stop = true;
+            } else if (e.status == 504 || strcmp(e.code, "shutting_down") == 0) {
+                r->stop = true; /* canceled (the job, or the server's stop): not a failure */
             } else if (!r->fail_code) {
                 r->fail_code = e.code;
                 snprintf(r->fail_msg, sizeof r->fail_msg, "pair (%zu, %zu): %.360s", i, j,

@@ -31,6 +31,23 @@ is "$?" 1 "a second specl2d on the same database exits 1"
 check "it names the running one's pid" grep -q "the database $T/db is in use by another specl2d (pid $PID)" "$T/second.err"
 req GET /v1/health
 is "$STATUS" 200 "the first one goes on serving"
+# the lock goes by the database's real path: a symlink to it is the same database
+ln -s "$T/db" "$T/alias.db"
+"$SPECL2D" --db "$T/alias.db" --listen 127.0.0.1:0 --config "$T/conf" >/dev/null 2>"$T/second.err"
+is "$?" 1 "a second specl2d through a symlink to the database exits 1"
+check "... naming the running one's pid" grep -q "is in use by another specl2d (pid $PID)" "$T/second.err"
+(cd "$T" && "$SPECL2D" --db db --listen 127.0.0.1:0 --config "$T/conf" >/dev/null 2>"$T/second.err")
+is "$?" 1 "... and through a relative path"
+# SIGHUP (a log rotation's, a closed terminal's) neither stops nor kills it
+kill -HUP "$PID"
+sleep 0.5
+req GET /v1/health
+is "$STATUS" 200 "SIGHUP: still serving"
+check "... and the log says it was ignored" grep -q "SIGHUP ignored: specl2d does not reload its configuration; restart it to apply changes" "$T/stderr"
+# a directory as --config is an error, not a file of defaults
+"$SPECL2D" --config "$T" --db "$T/cfgdir.db" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
+is "$?" 2 "--config DIRECTORY: exit 2"
+check "... saying it cannot be read" grep -q "cannot read config file $T: Is a directory" "$T/err"
 # startup refuses what it cannot run on
 sqlite3 "$T/other.db" 'CREATE TABLE foo (x)'
 "$SPECL2D" --db "$T/other.db" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
@@ -77,6 +94,8 @@ mkdir -p "$T/ro" && cp "$T/db" "$T/ro/s.db" && chmod 755 "$T" && chmod 444 "$T/r
 "${as_user[@]}" "$SPECL2D" --db "$T/ro/s.db" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
 is "$?" 1 "a database this user cannot write: exit 1 at startup (not a healthy-looking daemon)"
 check "... saying it is read-only" grep -q "the database is read-only for this user" "$T/err"
+ok $([ ! -e "$T/ro/s.db-wal" ] && [ ! -e "$T/ro/s.db-shm" ] && echo 0 || echo 1) \
+    "... before it made -wal and -shm files (read-only ones would block the next start)"
 # the directory read-only too: the lock file cannot be made
 rm -f "$T/ro/s.db.lock" && chmod 555 "$T/ro"
 "${as_user[@]}" "$SPECL2D" --db "$T/ro/s.db" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
@@ -170,6 +189,23 @@ sleep 5
 req GET /v1/health
 check "... and the health is ok again" jq -e '.status == "ok" and .storage == {"writes_ok": true}' "$T/body"
 check "... the log names the database and says what happens" grep -q "cannot write the database $T/db: database is locked; eigen-systems and jobs pause for 5 s, then retry" "$T/stderr"
+# a PATCH that cannot be stored for the same reason is 503, not a 500 "bug"
+python3 - "$T/db" "$T/held2" <<'PY' &
+import sqlite3, sys, time
+c = sqlite3.connect(sys.argv[1], isolation_level=None)
+c.execute('BEGIN EXCLUSIVE')
+open(sys.argv[2], 'w').write('held\n')
+time.sleep(2)
+PY
+HOLDER=$!
+for i in $(seq 1 100); do [ -s "$T/held2" ] && break; sleep 0.05; done
+req PATCH "/v1/shapes/$L" -d '{"name":"renamed"}'
+expect_error 503 unavailable "PATCH while another process holds the database locked"
+check "... saying what was not done and why" jq -e '.error.message == "the shape was not updated: the database is locked by another process or too busy; retry later"' "$T/body"
+check "... with Retry-After" test -n "$(header Retry-After)"
+wait "$HOLDER"
+req PATCH "/v1/shapes/$L" -d '{"name":"renamed"}'
+is "$STATUS" 200 "... and the same PATCH once it is released: 200"
 check "stop" stop_daemon
 
 # a file-size limit (ulimit -f; any user may lower the soft limit and raise it again): the
