@@ -5,6 +5,7 @@
  * documents each one at its default (tests/integration checks that the two
  * agree: starting with that file must change nothing).
  */
+#include <arpa/inet.h>
 #include <ctype.h>
 #include <errno.h>
 #include <limits.h>
@@ -121,10 +122,8 @@ config_parse_listen(config *c, const char *text, char *msg, size_t msglen)
     char addr[64];
     memcpy(addr, text, (size_t)(colon - text));
     addr[colon - text] = '\0';
-    unsigned a, b, cc, d;
-    char extra;
-    if (sscanf(addr, "%u.%u.%u.%u%c", &a, &b, &cc, &d, &extra) != 4 || a > 255 || b > 255 ||
-        cc > 255 || d > 255) {
+    struct in_addr ia; /* inet_pton is strict: no sign, space or missing part (sscanf's %u took "+127") */
+    if (inet_pton(AF_INET, addr, &ia) != 1) {
         snprintf(msg, msglen, "listen address '%s' is not a dotted IPv4 address", addr);
         return -1;
     }
@@ -153,6 +152,11 @@ config_set(config *c, const char *name, const char *value, char *msg, size_t msg
     case K_LISTEN:
         return config_parse_listen(c, value, msg, msglen);
     case K_STR:
+        if ((value[0] == '"' || value[0] == '\'') && strlen(value) >= 2 && value[strlen(value) - 1] == value[0]) {
+            snprintf(msg, msglen, "%s: values are written without quotes (%s = %.*s)", name, name,
+                     (int)(strlen(value) - 2 > 200 ? 200 : strlen(value) - 2), value + 1);
+            return -1;
+        }
         if (strcmp(name, "db") == 0 && value[0] == '\0') {
             snprintf(msg, msglen, "db must name the database file (default ./specl2.db), not be empty");
             return -1;
@@ -191,7 +195,7 @@ config_set(config *c, const char *name, const char *value, char *msg, size_t msg
      * and an exponent */
     bool whole = k->type != K_DOUBLE;
     const char *q = value + (value[0] == '-' || value[0] == '+');
-    bool digits = isdigit((unsigned char)*q) != 0;
+    bool digits = isdigit((unsigned char)*q) || (!whole && q[0] == '.' && isdigit((unsigned char)q[1]));
     for (; *q && digits; q++) {
         digits = isdigit((unsigned char)*q) || (!whole && strchr(".eE+-", *q) != NULL);
     }

@@ -95,6 +95,14 @@ cmd_token(int argc, char **argv)
     const char *dbpath = NULL, *which = NULL;
     int scope = -1;
     for (int i = 3; i < argc; i++) {
+        if ((strcmp(argv[i], "--db") == 0 || (create && strcmp(argv[i], "--scope") == 0)) && i + 1 >= argc) {
+            fprintf(stderr, "specl2d: token %s: %s needs a value\n", sub, argv[i]);
+            return 2;
+        }
+        if ((strcmp(argv[i], "--db") == 0 && dbpath) || (strcmp(argv[i], "--scope") == 0 && scope >= 0)) {
+            fprintf(stderr, "specl2d: token %s: %s is given twice; give it once\n", sub, argv[i]);
+            return 2;
+        }
         if (strcmp(argv[i], "--db") == 0 && i + 1 < argc) {
             dbpath = argv[++i];
         } else if (create && strcmp(argv[i], "--scope") == 0 && i + 1 < argc) {

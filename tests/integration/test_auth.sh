@@ -17,6 +17,12 @@ ok $? "token create --scope write"
 R=$("$SPECL2D" token create --db "$T/db" --scope read)
 AD=$("$SPECL2D" token create --db "$T/db" --scope admin)
 check "token looks like sl2_<id>_<secret>" grep -Eq '^sl2_[0-9a-f]{16}_[0-9a-f]{64}$' <<<"$W"
+"$SPECL2D" token create --db "$T/db" --scope read --scope admin >/dev/null 2>"$T/err"
+is "$?" 2 "token create with --scope twice: exit 2"
+is "$(cat "$T/err")" "specl2d: token create: --scope is given twice; give it once" "... saying so"
+"$SPECL2D" token list --db >/dev/null 2>"$T/err"
+is "$?" 2 "token list --db without a value: exit 2"
+is "$(cat "$T/err")" "specl2d: token list: --db needs a value" "... saying so"
 "$SPECL2D" token create --db "$T/db" --scope root >/dev/null 2>&1
 is "$?" 2 "unknown scope: usage error"
 check "the secret is not in the database file" bash -c "! grep -q '${W:21}' '$T/db' '$T/db-wal' 2>/dev/null"

@@ -49,6 +49,15 @@ test_config(void)
     tap_str(msg, "k_max must be a whole number in [2, 1000], not '1'", "range message");
     tap_ok(config_set(&a, "workers", "2.5", msg, sizeof msg) != 0, "fractional workers rejected");
     tap_str(msg, "workers must be a whole number in [1, 256], not '2.5'", "  it says a whole number");
+    tap_ok(config_set(&a, "request_timeout_s", ".5", msg, sizeof msg) == 0 && a.request_timeout_s == 0.5,
+           "request_timeout_s = .5 (a real number may start with its point)");
+    tap_ok(config_set(&a, "workers", ".5", msg, sizeof msg) != 0, "workers = .5 rejected");
+    tap_ok(config_set(&a, "listen", "+127.0.0.1:8080", msg, sizeof msg) != 0 &&
+               config_set(&a, "listen", "127.0.0.01:8080", msg, sizeof msg) != 0 &&
+               config_set(&a, "listen", "127.0.0.1:8080", msg, sizeof msg) == 0,
+           "listen takes a dotted IPv4 address only as inet_pton reads it (no sign, no leading zeros)");
+    tap_ok(config_set(&a, "db", "\"/srv/x.db\"", msg, sizeof msg) != 0, "a quoted db rejected");
+    tap_str(msg, "db: values are written without quotes (db = /srv/x.db)", "... saying how to write it");
     tap_ok(config_set(&a, "no_such", "1", msg, sizeof msg) != 0, "unknown key rejected");
     tap_str(msg, "unknown setting 'no_such' (see etc/specl2d.conf for the list)", "unknown key message");
     tap_ok(config_set(&a, "auth_reads", "yes", msg, sizeof msg) == 0 && a.auth_reads, "bool yes");
