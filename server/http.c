@@ -626,12 +626,17 @@ path_decode(req *r, const char *raw)
 
 /* Called by libmicrohttpd with the raw URI, before it decodes it: the req
  * is made here so that the path is routed from the raw bytes. */
+/* Requests between on_uri and on_completed (answers not yet sent), for
+ * the drain at http_stop */
+static atomic_int g_inflight;
+
 static void *
 on_uri(void *cls, const char *uri, struct MHD_Connection *conn)
 {
     (void)cls;
     req *r = calloc(1, sizeof *r);
     if (r) {
+        atomic_fetch_add(&g_inflight, 1);
         r->conn = conn;
         path_decode(r, uri);
     }
@@ -878,6 +883,7 @@ on_completed(void *cls, struct MHD_Connection *conn, void **con_cls,
         free(r->rbody);
         free(r);
         *con_cls = NULL;
+        atomic_fetch_sub(&g_inflight, 1);
     }
 }
 
@@ -995,6 +1001,8 @@ http_port(void)
     return g_port;
 }
 
+#define DRAIN_S 10
+
 void
 http_stop(void)
 {
@@ -1008,6 +1016,17 @@ http_stop(void)
         close(s);
     }
     pool_stop();
+    /* Then let the answers in flight be sent (a 66 MB eigen read was cut
+     * with 'Empty reply'), for at most DRAIN_S; idle keep-alive
+     * connections hold no request and do not wait. */
+    int left = atomic_load(&g_inflight);
+    if (left > 0) {
+        log_msg(LOG_INFO, "stopping: waiting up to %d s for %d answer%s to be sent", DRAIN_S, left,
+                left == 1 ? "" : "s");
+    }
+    for (int i = 0; i < DRAIN_S * 100 && atomic_load(&g_inflight) > 0; i++) {
+        usleep(10000);
+    }
     MHD_stop_daemon(g_daemon);
     g_daemon = NULL;
 }

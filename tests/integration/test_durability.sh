@@ -206,7 +206,17 @@ check "... with Retry-After" test -n "$(header Retry-After)"
 wait "$HOLDER"
 req PATCH "/v1/shapes/$L" -d '{"name":"renamed"}'
 is "$STATUS" 200 "... and the same PATCH once it is released: 200"
-check "stop" stop_daemon
+# SIGTERM while a large answer is being sent (61 eigenvectors of 32k values,
+# ~40 MB, read at 8 MB/s): it is sent whole before the daemon exits
+curl -s --limit-rate 8M -o "$T/big.json" "$URL/v1/shapes/$L/eigen?vectors=1" &
+CURLPID=$!
+sleep 1
+check "stop while a large answer is being sent" stop_daemon
+wait "$CURLPID"
+ok $? "... the client got the whole answer (curl exit 0)"
+check "... a complete JSON body" jq -e '.eigenvectors | length == 61' "$T/big.json"
+check "... and the log said it waited" grep -q "stopping: waiting up to 10 s for 1 answer to be sent" "$T/stderr"
+rm -f "$T/big.json"
 
 # a file-size limit (ulimit -f; any user may lower the soft limit and raise it again): the
 # write fails with EFBIG, the daemon answers 503 and goes on, instead of dying of SIGXFSZ
