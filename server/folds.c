@@ -162,6 +162,33 @@ folds_load(db *d, const char *id, int n, sl2_fold **out)
     return 0;
 }
 
+/* Once every shape has its fold at fold_store_n: drop the folds stored
+ * at another n (an earlier fold_store_n) or in another format, which no
+ * shape would be folded at again (0.78 MB each at n = 20 on 5k vertices) */
+static void
+prune_stale(db *d, int depth, int leaf)
+{
+    sqlite3_stmt *st = db_stmt(d, "DELETE FROM folds WHERE rowid IN (SELECT f.rowid FROM folds f "
+                                  "JOIN eigen e ON e.shape_id = f.shape_id WHERE NOT (f.n = min(?1, "
+                                  "e.count - 1) AND f.version = ?2 AND f.depth = ?3 AND f.leaf = ?4))");
+    if (!st) {
+        return;
+    }
+    sqlite3_bind_int(st, 1, g_cfg.fold_store_n);
+    sqlite3_bind_int(st, 2, (int)SL2_FOLD_VERSION);
+    sqlite3_bind_int(st, 3, depth);
+    sqlite3_bind_int(st, 4, leaf);
+    int rc = sqlite3_step(st);
+    int gone = rc == SQLITE_DONE ? sqlite3_changes(db_sqlite(d)) : 0;
+    sqlite3_reset(st);
+    if (rc != SQLITE_DONE) {
+        log_msg(LOG_WARN, "removing folds stored at another n: %s (tried again at the next start)", db_errmsg(d));
+    } else if (gone > 0) {
+        log_msg(LOG_INFO, "removed %d fold%s stored at another n or in an older format (fold_store_n = %d)", gone,
+                gone == 1 ? "" : "s", g_cfg.fold_store_n);
+    }
+}
+
 bool
 folds_backfill_one(db *d)
 {
@@ -197,6 +224,7 @@ folds_backfill_one(db *d)
     sqlite3_reset(st);
     if (!id[0]) {
         if (rc == SQLITE_DONE) {
+            prune_stale(d, depth, leaf);
             atomic_store(&g_backfill_idle, true);
         }
         return false;

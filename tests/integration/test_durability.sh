@@ -279,4 +279,25 @@ if [ "$(id -u)" = 0 ] && mount -t tmpfs -o size=4m specl2d_test "$T/small" 2>/de
 else
     echo "ok $((NTEST += 1)) # skip the disk-full case needs root to mount a small tmpfs"
 fi
+
+# folds stored at an earlier fold_store_n are removed once every shape has
+# its fold at the new one
+DB=$T/folds.db
+write_conf fold_store_n=6
+start_daemon
+upload "$(data classic/bob_small.off)" "name=fold"
+FO=$(jbody .id)
+check "a shape ready (fold_store_n = 6)" wait_status "$FO" ready 60
+check "stop" stop_daemon
+is "$(sqlite3 "$DB" 'SELECT group_concat(n) FROM folds')" 6 "its fold is stored at n = 6"
+write_conf fold_store_n=8
+start_daemon
+for i in $(seq 1 100); do
+    [ "$(sqlite3 "$DB" 'SELECT group_concat(n) FROM folds')" = 8 ] && break
+    sleep 0.1
+done
+is "$(sqlite3 "$DB" 'SELECT group_concat(n) FROM folds')" 8 "after a restart at fold_store_n = 8: the fold at 8 only"
+check "... the log says what was removed" grep -q "removed 1 fold stored at another n or in an older format (fold_store_n = 8)" "$T/stderr"
+check "stop" stop_daemon
+unset DB
 done_testing
