@@ -38,6 +38,7 @@ struct sl2_geodesic {
     sl2i_fem fem;  /* the mesh's own tables (callers interpolate on its faces) */
     sl2i_fem ifem; /* nv, nf, tri, g (z = 0), farea, mass of the intrinsic triangulation */
     size_t flips;  /* edges flipped to make it Delaunay */
+    size_t undelaunay; /* interior edges left with opposite angles summing past pi */
     double t;
     cholmod_common cc;      /* owns the factors' allocations (same malloc hooks) */
     cholmod_factor *heat_n; /* B + tA, Neumann */
@@ -190,12 +191,8 @@ idt_flip(idt *t)
         size_t f0 = h / 3, f1 = o / 3;
         size_t h1 = hnext(h), h2 = hnext(h1), o1 = hnext(o), o2 = hnext(o1);
         int32_t ext[4] = {t->tw[h1], t->tw[h2], t->tw[o1], t->tw[o2]};
-        bool local = f0 == f1;
-        for (int i = 0; i < 4; i++) {
-            local = local || (ext[i] >= 0 && ((size_t)ext[i] / 3 == f0 || (size_t)ext[i] / 3 == f1));
-        }
-        if (local) {
-            continue; /* a fold around a vertex of degree 1 or 2: left as it is */
+        if (f0 == f1) {
+            continue; /* the edge's two sides are one face (a fold around a vertex of degree 1) */
         }
         double lab = t->len[h], lbc = t->len[h1], lca = t->len[h2], lad = t->len[o1], ldb = t->len[o2];
         if (!(cot_opp(lab, lbc, lca) + cot_opp(lab, lad, ldb) < -1e-12)) {
@@ -209,6 +206,24 @@ idt_flip(idt *t)
         double lcd = sqrt((cx - dx) * (cx - dx) + (cy - dy) * (cy - dy));
         if (!(lcd > 0) || !isfinite(lcd)) {
             continue;
+        }
+        /* an outer edge glued to another outer edge of the pair (at a cone
+         * vertex of degree 2 or 3: an ear's or a hoof's tip): its twin's new
+         * slot */
+        for (int i = 0; i < 4; i++) {
+            size_t x = (size_t)ext[i];
+            if (ext[i] < 0) {
+                continue;
+            }
+            if (x == h1) {
+                ext[i] = (int32_t)(3 * f1); /* b -> c becomes g0 */
+            } else if (x == h2) {
+                ext[i] = (int32_t)(3 * f0 + 2); /* c -> a becomes e2 */
+            } else if (x == o1) {
+                ext[i] = (int32_t)(3 * f0); /* a -> d becomes e0 */
+            } else if (x == o2) {
+                ext[i] = (int32_t)(3 * f1 + 2); /* d -> b becomes g2 */
+            }
         }
         int32_t a = t->hv[h], b = t->hv[h1], c = t->hv[h2], d = t->hv[o2];
         /* f0 = (a, d, c), f1 = (b, c, d) */
@@ -243,8 +258,24 @@ idt_flip(idt *t)
 /* The intrinsic Delaunay triangulation of f's mesh (x: positions) into
  * out: the heat method's tables, with each face's barycentric gradients
  * in a plane layout of it (z = 0). */
+/* Interior edges of t that are not Delaunay (what idt_flip leaves) */
+static size_t
+idt_undelaunay(const idt *t)
+{
+    size_t bad = 0;
+    for (size_t h = 0; h < 3 * t->nf; h++) {
+        if (t->tw[h] <= (int32_t)h || (size_t)t->tw[h] / 3 == h / 3) {
+            continue;
+        }
+        size_t o = (size_t)t->tw[h], h1 = hnext(h), h2 = hnext(h1), o1 = hnext(o), o2 = hnext(o1);
+        bad += cot_opp(t->len[h], t->len[h1], t->len[h2]) + cot_opp(t->len[h], t->len[o1], t->len[o2]) < -1e-12;
+    }
+    return bad;
+}
+
 static sl2_status
-intrinsic_fem(const sl2i_fem *f, const double *x, sl2i_fem *out, size_t *nflips, sl2_error *err)
+intrinsic_fem(const sl2i_fem *f, const double *x, sl2i_fem *out, size_t *nflips, size_t *undelaunay,
+              sl2_error *err)
 {
     size_t nf = f->nf, nh = 3 * nf;
     memset(out, 0, sizeof(*out));
@@ -289,6 +320,7 @@ intrinsic_fem(const sl2i_fem *f, const double *x, sl2i_fem *out, size_t *nflips,
         goto done;
     }
     *nflips = (size_t)flips;
+    *undelaunay = idt_undelaunay(&t);
     out->nv = f->nv;
     out->nf = nf;
     double area = 0.0;
@@ -355,7 +387,7 @@ sl2_geodesic_build(const sl2_mesh *m, const sl2_geodesic_opts *opts, sl2_geodesi
         sl2i_free(g);
         return st;
     }
-    st = intrinsic_fem(&g->fem, sl2_mesh_positions(m), &g->ifem, &g->flips, err);
+    st = intrinsic_fem(&g->fem, sl2_mesh_positions(m), &g->ifem, &g->flips, &g->undelaunay, err);
     if (st != SL2_OK) {
         sl2i_fem_finish(&g->fem);
         sl2i_free(g);
@@ -433,6 +465,51 @@ double
 sl2_geodesic_time(const sl2_geodesic *g)
 {
     return g->t;
+}
+
+void
+sl2i_geodesic_check(const sl2_geodesic *g, sl2i_geodesic_facts *out)
+{
+    memset(out, 0, sizeof(*out));
+    out->flips = g->flips;
+    out->undelaunay = g->undelaunay;
+    const sl2i_fem *f = &g->ifem;
+    for (size_t t = 0; t < f->nf; t++) {
+        const int32_t *v = f->tri + 3 * t;
+        out->repeated += v[0] == v[1] || v[0] == v[2] || v[1] == v[2];
+    }
+    /* A 1 through the very matrix the solver factors (upper triangle) */
+    cholmod_common cc;
+    cholmod_l_start(&cc);
+    cc.print = 0;
+    cc.error_handler = NULL;
+    cholmod_sparse *A = assemble(f, 0.0, 1.0, NULL, &cc);
+    double *y = A ? sl2i_calloc(f->nv ? f->nv : 1, sizeof(double)) : NULL;
+    out->rowsum = -1.0;
+    if (y) {
+        const int64_t *Ap = A->p, *Ai = A->i;
+        const double *Ax = A->x;
+        double diag = 0.0;
+        for (size_t j = 0; j < f->nv; j++) {
+            for (int64_t k = Ap[j]; k < Ap[j + 1]; k++) {
+                size_t i = (size_t)Ai[k];
+                y[i] += Ax[k];
+                if (i != j) {
+                    y[j] += Ax[k];
+                } else {
+                    diag = fmax(diag, fabs(Ax[k]));
+                }
+            }
+        }
+        double worst = 0.0;
+        for (size_t i = 0; i < f->nv; i++) {
+            worst = fmax(worst, fabs(y[i]));
+        }
+        out->rowsum = diag > 0 ? worst / diag : worst;
+    }
+    sl2i_free(y);
+    cholmod_l_free_sparse(&A, &cc);
+    cholmod_l_finish(&cc);
 }
 
 /* Solve L x = b for a dense n x k right-hand side in place (col-major). */
@@ -517,10 +594,17 @@ heat_columns(const sl2_geodesic *g, size_t k, const int32_t *src, size_t nsrc_on
         for (size_t t = 0; t < f->nf; t++) {
             double gu[3];
             sl2i_fem_grad(f, t, uj, gu);
-            double len = sqrt(gu[0] * gu[0] + gu[1] * gu[1] + gu[2] * gu[2]);
-            if (!(len > 0)) {
+            /* only the direction counts: scaled by its largest component
+             * first, as |grad u| scales as 1/size^3 and its square would
+             * underflow (or overflow) on meshes far from unit size */
+            double big = fmax(fabs(gu[0]), fmax(fabs(gu[1]), fabs(gu[2])));
+            if (!(big > 0) || !isfinite(big)) {
                 continue;
             }
+            for (int c = 0; c < 3; c++) {
+                gu[c] /= big;
+            }
+            double len = sqrt(gu[0] * gu[0] + gu[1] * gu[1] + gu[2] * gu[2]);
             double s = -f->farea[t] / len;
             const double *gg = f->g + 9 * t;
             const int32_t *v = f->tri + 3 * t;

@@ -781,8 +781,8 @@ mesh_build(const sl2i_soup *s, const sl2_mesh_opts *opts, sl2_mesh **out, sl2_er
     if (!(m->area >= AREA_MIN && m->area <= AREA_MAX)) {
         st = SL2_ERR(err, SL2_EMESH, NULL,
                      "the mesh's area is %.3g square units, outside the %.0e to %.0e that specl2 computes "
-                     "in (coordinates up to about 1e70); rescale the coordinates: any scale gives the same "
-                     "results, the surface being scaled to unit area",
+                     "in (sizes between about 1e-70 and 1e70); rescale the coordinates: spectra, distances "
+                     "and maps do not depend on the scale (the surface is scaled to unit area)",
                      m->area, AREA_MIN, AREA_MAX);
         goto fail;
     }

@@ -43,6 +43,15 @@ struct sl2_geodesic;
 /* the finite-element tables inside a geodesic solver (borrowed) */
 const sl2i_fem *sl2i_geodesic_fem(const struct sl2_geodesic *g);
 
+/* For tests: facts of a geodesic solver's intrinsic Delaunay triangulation */
+typedef struct sl2i_geodesic_facts {
+    size_t flips;      /* edges flipped */
+    size_t undelaunay; /* interior edges left non-Delaunay (0 expected) */
+    size_t repeated;   /* faces that repeat a vertex (folds around cone vertices) */
+    double rowsum;     /* max |A 1| / max |A_ii| of the assembled stiffness (0 up to rounding) */
+} sl2i_geodesic_facts;
+void sl2i_geodesic_check(const struct sl2_geodesic *g, sl2i_geodesic_facts *out);
+
 /* the gradient of P1 field u on face t, out[3] */
 static inline void
 sl2i_fem_grad(const sl2i_fem *f, size_t t, const double *u, double *out)

@@ -11,6 +11,7 @@
 #include "tap.h"
 #include "surf_gen.h"
 #include "meshgen.h"
+#include "../../core/src/surf_int.h"
 
 /* ---------------------------------------------------------------- geodesic */
 
@@ -237,6 +238,75 @@ test_geodesic_chord(void)
     }
     sl2_geodesic_destroy(g);
     sl2_mesh_destroy(m);
+}
+
+/* The intrinsic triangulation itself, on a mesh with cone vertices
+ * (horse0's ear and hoof tips, where flips glue a pair's outer edges and
+ * fold faces around a vertex): every interior edge Delaunay, and the
+ * assembled stiffness annihilates constants (A 1 = 0), which needs the
+ * doubled entry of a face that repeats a vertex. */
+static void
+test_geodesic_intrinsic(void)
+{
+    sl2_mesh *m = mesh_from_off("tosca_r5k/horse0.off");
+    sl2_geodesic *g = NULL;
+    sl2_error err = {0};
+    if (!tap_ok(sl2_geodesic_build(m, NULL, &g, &err) == SL2_OK, "horse0: solver builds (%s)", err.message)) {
+        sl2_mesh_destroy(m);
+        return;
+    }
+    sl2i_geodesic_facts f;
+    sl2i_geodesic_check(g, &f);
+    tap_ok(f.flips > 0 && f.undelaunay == 0, "horse0: %zu flips leave no interior edge non-Delaunay (%zu left)",
+           f.flips, f.undelaunay);
+    tap_ok(f.repeated > 0 && f.rowsum >= 0 && f.rowsum < 1e-12,
+           "horse0: %zu faces repeat a vertex, and max |A 1| / max A_ii = %.2g < 1e-12", f.repeated, f.rowsum);
+    sl2_geodesic_destroy(g);
+    sl2_mesh_destroy(m);
+}
+
+/* Distances scale with the mesh, to rounding, far from unit size too
+ * (the heat gradient scales as 1/size^3: its squared norm underflowed at
+ * 1e52 and every distance came out 0) */
+static void
+test_geodesic_scale(void)
+{
+    tmesh t = tmesh_read_off(tap_data("analytic/icosphere_1280faces.off"));
+    sl2_mesh *m = tmesh_build(&t);
+    size_t n = sl2_mesh_vertex_count(m);
+    double *d0 = malloc(n * sizeof(double)), *d = malloc(n * sizeof(double));
+    sl2_geodesic *g = NULL;
+    sl2_error err = {0};
+    int32_t src = 5;
+    bool ok = sl2_geodesic_build(m, NULL, &g, &err) == SL2_OK && sl2_geodesic_distance(g, 1, &src, d0, &err) == SL2_OK;
+    sl2_geodesic_destroy(g);
+    sl2_mesh_destroy(m);
+    tap_ok(ok, "unit-size icosphere: one field (%s)", err.message);
+    const int e2[4] = {-200, -170, 170, 200}; /* 2^200 = 1.6e60 */
+    for (int k = 0; k < 4 && ok; k++) {
+        tmesh ts = t;
+        ts.xyz = malloc(3 * t.nv * sizeof(double));
+        for (size_t i = 0; i < 3 * t.nv; i++) {
+            ts.xyz[i] = ldexp(t.xyz[i], e2[k]);
+        }
+        m = tmesh_build(&ts);
+        free(ts.xyz);
+        g = NULL;
+        bool okk = sl2_geodesic_build(m, NULL, &g, &err) == SL2_OK && sl2_geodesic_distance(g, 1, &src, d, &err) == SL2_OK;
+        double worst = 0, dmax = 0;
+        for (size_t i = 0; okk && i < n; i++) {
+            worst = fmax(worst, fabs(ldexp(d[i], -e2[k]) - d0[i]));
+            dmax = fmax(dmax, d0[i]);
+        }
+        tap_ok(okk && dmax > 1.0 && worst < 1e-9 * dmax,
+               "icosphere scaled by 2^%d: distances / scale equal the unit-size ones (max difference %.2g)", e2[k],
+               worst);
+        sl2_geodesic_destroy(g);
+        sl2_mesh_destroy(m);
+    }
+    free(d0);
+    free(d);
+    tmesh_free(&t);
 }
 
 /* --------------------------------------------------------------- curvature */
@@ -765,6 +835,8 @@ main(void)
     test_geodesic_plane();
     test_geodesic_obtuse();
     test_geodesic_chord();
+    test_geodesic_intrinsic();
+    test_geodesic_scale();
     test_curvature();
     test_curvature_freesurfer();
     test_segment();
