@@ -43,6 +43,7 @@ config_defaults(config *c)
     c->max_connections = 4096;
     c->max_connections_per_ip = 256;
     c->max_bodies_bytes = (size_t)1024 << 20;
+    c->max_answers_bytes = (size_t)1024 << 20;
     c->auth_reads = false;
     c->cache_bytes = (size_t)1024 << 20;
     c->cache_indexes = true;
@@ -89,6 +90,7 @@ static const key keys[] = {
     {"max_connections", K_INT, F(max_connections), 16, 1000000, 0},
     {"max_connections_per_ip", K_INT, F(max_connections_per_ip), 1, 1000000, 0},
     {"max_bodies_mb", K_MB, F(max_bodies_bytes), 1, 1e7, 0},
+    {"max_answers_mb", K_MB, F(max_answers_bytes), 1, 1e7, 0},
     {"auth_reads", K_BOOL, F(auth_reads), 0, 0, 0},
     {"cache_mb", K_MB, F(cache_bytes), 0, 1e7, 0},
     {"cache_indexes", K_BOOL, F(cache_indexes), 0, 0, 0},

@@ -94,6 +94,7 @@ struct req {
     int status;
     char *rbody;
     size_t rlen;
+    size_t held; /* bytes of this answer counted in g_answer_bytes */
     char rtype[64];
     char hname[MAX_HEADERS][32];
     char hval[MAX_HEADERS][160];
@@ -357,6 +358,13 @@ http_add_header(req *r, const char *name, const char *value)
     }
 }
 
+/* Bytes of large answers (from ANSWER_COUNTED on) from their reply until
+ * libmicrohttpd has sent them, over all requests, against
+ * max_answers_bytes: readers that never read could otherwise hold any
+ * number of 66 MB eigenvector answers. */
+#define ANSWER_COUNTED ((size_t)1 << 20)
+static atomic_size_t g_answer_bytes;
+
 void
 http_reply(req *r, int status, const char *type, char *body, size_t len)
 {
@@ -364,6 +372,22 @@ http_reply(req *r, int status, const char *type, char *body, size_t len)
         log_msg(LOG_ERROR, "request %s: second reply (%d) ignored", r->request_id, status);
         free(body);
         return;
+    }
+    if (len >= ANSWER_COUNTED) {
+        size_t now = atomic_fetch_add(&g_answer_bytes, len) + len;
+        if (now - len > 0 && now > g_cfg.max_answers_bytes) { /* one answer alone always goes */
+            atomic_fetch_sub(&g_answer_bytes, len);
+            free(body);
+            log_msg(LOG_WARN, "request %s: a %zu-byte answer refused: answers being sent hold %zu MiB "
+                              "(max_answers_mb = %zu)", r->request_id, len, (now - len) >> 20,
+                    g_cfg.max_answers_bytes >> 20);
+            http_error(r, 503, "overloaded", "",
+                       "large answers being sent to other clients hold max_answers_mb = %zu MiB; retry "
+                       "shortly",
+                       g_cfg.max_answers_bytes >> 20);
+            return;
+        }
+        r->held = len;
     }
     r->replied = true;
     r->status = status;
@@ -880,6 +904,9 @@ on_completed(void *cls, struct MHD_Connection *conn, void **con_cls,
             r->state_free(r->state);
         }
         body_release(r);
+        if (r->held) {
+            atomic_fetch_sub(&g_answer_bytes, r->held);
+        }
         free(r->rbody);
         free(r);
         *con_cls = NULL;

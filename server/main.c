@@ -324,6 +324,12 @@ main(int argc, char **argv)
     mallopt(M_ARENA_MAX, 1);
 #endif
     signal(SIGPIPE, SIG_IGN);
+    /* SIGHUP from here on waits for the sigwait below (which logs and
+     * ignores it): not a death during the lock, migration or recovery */
+    sigset_t hup;
+    sigemptyset(&hup);
+    sigaddset(&hup, SIGHUP);
+    pthread_sigmask(SIG_BLOCK, &hup, NULL);
     /* a file-size limit (ulimit -f, LimitFSIZE=) makes a write fail with
      * EFBIG, which SQLite reports and the storage-trouble path handles,
      * instead of killing the daemon */
@@ -340,15 +346,7 @@ main(int argc, char **argv)
         fprintf(stderr, "specl2d: %s\n", msg);
         return 1;
     }
-    if (sqlite3_db_readonly(db_sqlite(d), "main") == 1) {
-        fprintf(stderr,
-                "specl2d: %s: the database is read-only for this user; specl2d writes it (uploads, "
-                "eigen-systems, cached distances): check the permissions of the file and of its "
-                "directory (SQLite writes %s-wal and -shm beside it)\n",
-                g_cfg.db_path, g_cfg.db_path);
-        db_close(d);
-        return 1;
-    }
+    /* (a read-only database is refused by db_open, before WAL files are made) */
     int version = db_migrate(d, msg, sizeof msg);
     if (version < 0) {
         fprintf(stderr, "specl2d: %s: %s\n", g_cfg.db_path, msg);

@@ -1503,7 +1503,9 @@ nearest_work(req *r, bool canceled)
     sl2_knn_result kres = {0};
     int rc = 0;
     if (read_failed) {
-        apierr_set(&e, 500, "internal_error", "", "internal error reading the database");
+        if (!apierr_storage(&e, src, "the candidates could not be read")) {
+            apierr_set(&e, 500, "internal_error", "", "internal error reading the database");
+        }
         rc = -1;
     } else if (oom || !lower || !start || !idx || !val) {
         apierr_set(&e, 503, "out_of_memory", "", "out of memory; retry later");

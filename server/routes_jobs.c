@@ -254,7 +254,9 @@ route_jobs_post(req *r)
                 sqlite3_reset(st);
             }
             json_decref(ids);
-            apierr_set(&e, 500, "internal_error", "", "internal error reading the database");
+            if (!apierr_storage(&e, src, "the label's shapes could not be read")) {
+                apierr_set(&e, 500, "internal_error", "", "internal error reading the database");
+            }
             goto bad;
         }
         sqlite3_reset(st);
@@ -401,6 +403,7 @@ route_job_delete(req *r)
     int changed = sqlite3_changes(db_sqlite(d));
     sqlite3_reset(st);
     if (rc != SQLITE_DONE) {
+        log_msg(LOG_ERROR, "canceling job %s: %s", id, db_errmsg(d));
         apierr se;
         if (apierr_storage(&se, rc, "the job was not canceled")) {
             work_store_failed("the job was not canceled", db_errmsg(d));

@@ -224,7 +224,15 @@ route_shapes_post(req *r)
      * work: it goes to the pool. A small one takes milliseconds and is read
      * here, so uploads do not queue behind long searches; so is a large one
      * when the queue is full (an upload is never answered 503 for that). */
-    if ((len < UPLOAD_DEFER_BYTES && !gz) || http_try_defer(r, shapes_post_work) != 0) {
+    if (len < UPLOAD_DEFER_BYTES && !gz) {
+        shapes_post_work(r, false);
+    } else if (http_try_defer(r, shapes_post_work) != 0) {
+        if (gz) {
+            /* its size says nothing of the work: not read on this thread */
+            http_error(r, 503, "overloaded", "",
+                       "the work queue is full; a gzip upload is read by a worker: retry shortly");
+            return;
+        }
         shapes_post_work(r, false);
     }
 }

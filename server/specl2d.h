@@ -52,6 +52,7 @@ typedef struct config {
     int max_job_shapes;       /* shapes in one matrix job */
     size_t max_body_bytes;    /* request body */
     size_t max_bodies_bytes;    /* request bodies held in memory at once */
+    size_t max_answers_bytes;   /* large answers held in memory at once */
     size_t max_vertices;      /* vertices of an uploaded mesh */
     size_t max_faces;         /* triangles of an uploaded mesh */
     long max_queued_shapes;   /* shapes waiting for their eigen-system before 503 */

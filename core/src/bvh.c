@@ -681,6 +681,9 @@ slab_vertices(sl2i_bvh *b)
         size_t c = (size_t)(b->rng[2 * nd + 1] - b->rng[2 * nd]);
         cap += c <= SL2I_SLAB_MAX ? 3 * c : 0;
     }
+    if (cap > (size_t)INT32_MAX) {
+        return false; /* offsets are int32: past ~2.4e8 triangles (reported as out of memory) */
+    }
     b->svl = sl2i_malloc_array(b->nnodes, 2 * sizeof(int32_t));
     b->sv = sl2i_malloc_array(cap > 0 ? cap : 1, sizeof(int32_t));
     if (!b->svl || !b->sv) {

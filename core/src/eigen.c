@@ -1005,9 +1005,10 @@ run_dense(solver *S, sl2_error *err)
     size_t n = S->n, nn;
     if (n > DENSE_MAX) {
         return SL2_ERR(err, SL2_ELIMIT, NULL,
-                       "the eigen-solve would need all %zu eigenpairs of this surface by dense LAPACK, more than "
-                       "the %d it solves that way; choose a smaller k",
-                       n, DENSE_MAX);
+                       "the eigen-solve would need all %zu eigenpairs of this surface by dense LAPACK, which "
+                       "specl2 does only up to %d vertices; choose k below about %zu (half the vertex count, "
+                       "where ARPACK solves it)",
+                       n, DENSE_MAX, n > 8 ? (n - 6) / 2 : 1);
     }
     if (sl2i_mul_overflow(n, n, &nn)) {
         return SL2_ERR(err, SL2_ELIMIT, NULL, "a dense %zu x %zu eigenproblem is not representable", n, n);

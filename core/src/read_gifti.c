@@ -113,6 +113,7 @@ typedef struct xml_check {
     const char *parent[8]; /* element names at depths 1..7 (GIfTI nests at most 5) */
     int other;             /* depth of an element GIfTI does not define, whose subtree
                               libgiftiio skips (0: none open) */
+    int md_name, md_value; /* Name and Value elements in the open MD */
 } xml_check;
 
 /* The GIfTI elements and where each may appear: libgiftiio's handlers
@@ -564,6 +565,18 @@ xml_start(void *ud, const XML_Char *el, const XML_Char **attr)
     }
     if (c->depth <= max_depth) {
         c->parent[c->depth] = known;
+    }
+    /* libgiftiio keeps one Name and one Value per MD and leaks any other
+     * (2 MB per MB of input, measured): GIfTI has one of each */
+    if (known == gifti_places[2][0]) { /* MD */
+        c->md_name = c->md_value = 0;
+    } else if ((known == gifti_places[3][0] && ++c->md_name > 1) ||
+               (known == gifti_places[4][0] && ++c->md_value > 1)) {
+        snprintf(c->msg, sizeof c->msg, "an MD element with more than one %s; GIfTI gives each MD one Name "
+                 "and one Value", known);
+        c->problem = c->msg;
+        c->line = (size_t)XML_GetCurrentLineNumber(c->p);
+        return;
     }
     bool bad = false;
     if (c->depth == 1) {

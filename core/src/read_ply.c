@@ -178,10 +178,12 @@ parse_header(sl2i_text *t, ply *h, const char *name, sl2_error *err)
             }
             snprintf(p->name, sizeof p->name, "%.*s", (int)(len < NAME_LEN ? len : NAME_LEN - 1),
                      tok);
-            for (size_t q = 0; q < e->nprops; q++) {
+            /* (names of NAME_LEN - 1 bytes or more are kept cut short: such a
+             * pair could differ past the cut, so it is not compared) */
+            for (size_t q = 0; q < e->nprops && len < NAME_LEN - 1; q++) {
                 if (strcmp(e->props[q].name, p->name) == 0) {
                     HDR_ERR("%s:%zu: element '%s' declares property '%s' twice; which one holds "
-                            "the data is ambiguous",
+                            "the data is ambiguous: remove one",
                             name, t->line, e->name, p->name);
                 }
             }

@@ -119,4 +119,33 @@ check "... with Retry-After" test -n "$(header Retry-After)"
 req GET /v1/health
 is "$(jbody '.shapes.queued + .shapes.computing')" 3 "health: 3 queued or computing"
 check "clean stop" stop_daemon
+
+# max_answers_mb: large answers that clients are slow to read are bounded
+# in memory; one alone is always sent
+write_conf "max_answers_mb=1"
+start_daemon
+upload "$(data conte69_32k/lh.midthickness.off)" "name=ans"
+AN=$(jbody .id)
+check "a 32k-vertex shape ready" wait_status "$AN" ready 120
+# 21 eigenvectors of 32k values (~14 MB, more than the sockets buffer), read at 100 KB/s
+curl -s --limit-rate 100k -o "$T/slow.json" "$URL/v1/shapes/$AN/eigen?vectors=1" &
+SLOW=$!
+sleep 1
+req GET "/v1/shapes/$AN/eigen?vectors=1"
+expect_error 503 overloaded "a second large answer while one is being read slowly"
+is "$(jbody .error.message)" "large answers being sent to other clients hold max_answers_mb = 1 MiB; retry shortly" \
+    "... says why and the limit"
+req GET "/v1/shapes/$AN/eigen?k=3"
+is "$STATUS" 200 "... a small answer meanwhile: 200"
+kill "$SLOW" 2>/dev/null
+wait "$SLOW" 2>/dev/null
+ok=1
+for i in $(seq 1 50); do
+    req GET "/v1/shapes/$AN/eigen?vectors=1"
+    [ "$STATUS" = 200 ] && { ok=0; break; }
+    sleep 0.1
+done
+ok $ok "once the slow reader is gone, the large answer is sent (200)"
+check "... whole" jq -e '.eigenvectors | length == 21' "$T/body"
+check "clean stop" stop_daemon
 done_testing

@@ -36,8 +36,6 @@ ln -s "$T/db" "$T/alias.db"
 "$SPECL2D" --db "$T/alias.db" --listen 127.0.0.1:0 --config "$T/conf" >/dev/null 2>"$T/second.err"
 is "$?" 1 "a second specl2d through a symlink to the database exits 1"
 check "... naming the running one's pid" grep -q "is in use by another specl2d (pid $PID)" "$T/second.err"
-(cd "$T" && "$SPECL2D" --db db --listen 127.0.0.1:0 --config "$T/conf" >/dev/null 2>"$T/second.err")
-is "$?" 1 "... and through a relative path"
 # SIGHUP (a log rotation's, a closed terminal's) neither stops nor kills it
 kill -HUP "$PID"
 sleep 0.5

@@ -67,8 +67,8 @@ upload "$(data classic/bob_small.off)" "name=bob&label=toy" -H "Content-Type: ap
 is "$STATUS" 202 "upload whatever the Content-Type"
 C=$(jbody .id)
 
-# a gzip body is read by a worker whatever its size (a few KB can hold 2M
-# faces); the answers are those of a plain body
+# a gzip body gets the answers of a plain one (it is read by a worker
+# whatever its size, which these answers do not show)
 gzip -c "$ICO" >"$T/ico.off.gz"
 upload "$T/ico.off.gz"
 is "$STATUS" 200 "gzip body of a stored surface: 200"

@@ -624,6 +624,21 @@ test_cluster_cap(void)
                                    "one edge does this: check the mesh's non-manifold edges)") != NULL,
            "its message: %s", err.message);
     sl2_operator_destroy(op);
+
+    /* k near n on a mesh past the dense solver's 5,000 vertices: refused at once */
+    tmesh t = tmesh_read_off(tap_data("analytic/icosphere_20480faces.off"));
+    op = build_op(&t, false);
+    tmesh_free(&t);
+    o.k = 9000;
+    e = (sl2_eigen *)1;
+    sl2_error_clear(&err);
+    s = sl2_eigen_solve(op, &o, &e, &err);
+    tap_ok(s == SL2_ELIMIT && e == NULL, "10,242 vertices, k = 9000: ELIMIT (%s)", sl2_status_name(s));
+    tap_str(err.message,
+            "the eigen-solve would need all 10242 eigenpairs of this surface by dense LAPACK, which specl2 does "
+            "only up to 5000 vertices; choose k below about 5118 (half the vertex count, where ARPACK solves it)",
+            "... its message");
+    sl2_operator_destroy(op);
 }
 
 static void
