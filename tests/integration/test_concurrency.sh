@@ -130,7 +130,8 @@ check "a 32k-vertex shape ready" wait_status "$AN" ready 120
 # 21 eigenvectors of 32k values (~14 MB, more than the sockets buffer), read at 100 KB/s
 curl -s --limit-rate 100k -o "$T/slow.json" "$URL/v1/shapes/$AN/eigen?vectors=1" &
 SLOW=$!
-sleep 1
+for i in $(seq 1 200); do [ -s "$T/slow.json" ] && break; sleep 0.05; done # its answer is being sent
+check "the slow reader is receiving its answer" test -s "$T/slow.json"
 req GET "/v1/shapes/$AN/eigen?vectors=1"
 expect_error 503 overloaded "a second large answer while one is being read slowly"
 is "$(jbody .error.message)" "large answers being sent to other clients hold max_answers_mb = 1 MiB; retry shortly" \

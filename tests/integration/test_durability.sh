@@ -208,7 +208,7 @@ is "$STATUS" 200 "... and the same PATCH once it is released: 200"
 # ~40 MB, read at 8 MB/s): it is sent whole before the daemon exits
 curl -s --limit-rate 8M -o "$T/big.json" "$URL/v1/shapes/$L/eigen?vectors=1" &
 CURLPID=$!
-sleep 1
+for i in $(seq 1 200); do [ -s "$T/big.json" ] && break; sleep 0.05; done # its answer is being sent
 check "stop while a large answer is being sent" stop_daemon
 wait "$CURLPID"
 ok $? "... the client got the whole answer (curl exit 0)"
