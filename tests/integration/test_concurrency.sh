@@ -122,24 +122,25 @@ check "clean stop" stop_daemon
 
 # max_answers_mb: large answers that clients are slow to read are bounded
 # in memory; one alone is always sent
-write_conf "max_answers_mb=1"
+write_conf "max_answers_mb=1" "k_max=60"
 start_daemon
 upload "$(data conte69_32k/lh.midthickness.off)" "name=ans"
 AN=$(jbody .id)
 check "a 32k-vertex shape ready" wait_status "$AN" ready 120
-# 21 eigenvectors of 32k values (~14 MB, more than the sockets buffer), read at 100 KB/s
-curl -s --limit-rate 100k -o "$T/slow.json" "$URL/v1/shapes/$AN/eigen?vectors=1" &
-SLOW=$!
-for i in $(seq 1 200); do [ -s "$T/slow.json" ] && break; sleep 0.05; done # its answer is being sent
-check "the slow reader is receiving its answer" test -s "$T/slow.json"
+# a client that asks for 61 eigenvectors of 32k values (~40 MB) and reads
+# nothing: the kernel buffers a few MB of it, the daemon holds the rest
+HP=${URL#http://}
+exec 3<>"/dev/tcp/${HP%:*}/${HP##*:}"
+printf 'GET /v1/shapes/%s/eigen?vectors=1 HTTP/1.1\r\nHost: %s\r\n\r\n' "$AN" "$HP" >&3
+IFS= read -r -t 60 -u 3 line
+is "${line%$'\r'}" "HTTP/1.1 200 OK" "the reader's answer is being sent (its status line read, nothing more)"
 req GET "/v1/shapes/$AN/eigen?vectors=1"
 expect_error 503 overloaded "a second large answer while one is being read slowly"
 is "$(jbody .error.message)" "large answers being sent to other clients hold max_answers_mb = 1 MiB; retry shortly" \
     "... says why and the limit"
 req GET "/v1/shapes/$AN/eigen?k=3"
 is "$STATUS" 200 "... a small answer meanwhile: 200"
-kill "$SLOW" 2>/dev/null
-wait "$SLOW" 2>/dev/null
+exec 3>&- # the reader goes away: its answer is dropped
 ok=1
 for i in $(seq 1 50); do
     req GET "/v1/shapes/$AN/eigen?vectors=1"
@@ -147,6 +148,6 @@ for i in $(seq 1 50); do
     sleep 0.1
 done
 ok $ok "once the slow reader is gone, the large answer is sent (200)"
-check "... whole" jq -e '.eigenvectors | length == 21' "$T/body"
+check "... whole" jq -e '.eigenvectors | length == 61' "$T/body"
 check "clean stop" stop_daemon
 done_testing
