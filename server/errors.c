@@ -152,7 +152,7 @@ apierr_storage(apierr *e, int rc, const char *what)
               "has made it writable";
         break;
     case SQLITE_IOERR:
-        why = "the database could not be written (an I/O error on the server); retry later";
+        why = "an I/O error on the server's disk; retry later";
         break;
     default:
         return false;

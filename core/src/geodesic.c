@@ -255,9 +255,6 @@ idt_flip(idt *t)
     return flips;
 }
 
-/* The intrinsic Delaunay triangulation of f's mesh (x: positions) into
- * out: the heat method's tables, with each face's barycentric gradients
- * in a plane layout of it (z = 0). */
 /* Interior edges of t that are not Delaunay (what idt_flip leaves) */
 static size_t
 idt_undelaunay(const idt *t)
@@ -273,12 +270,19 @@ idt_undelaunay(const idt *t)
     return bad;
 }
 
+/* The intrinsic Delaunay triangulation of f's mesh (x: positions) into
+ * out: the heat method's tables, with each face's barycentric gradients
+ * in a plane layout of it (z = 0). */
 static sl2_status
 intrinsic_fem(const sl2i_fem *f, const double *x, sl2i_fem *out, size_t *nflips, size_t *undelaunay,
               sl2_error *err)
 {
     size_t nf = f->nf, nh = 3 * nf;
     memset(out, 0, sizeof(*out));
+    if (nh > (size_t)INT32_MAX) {
+        return SL2_ERR(err, SL2_ELIMIT, NULL,
+                       "the geodesic solver takes at most %d faces; the mesh has %zu", INT32_MAX / 3, nf);
+    }
     idt t = {nf, sl2i_malloc_array(nh ? nh : 1, sizeof(int32_t)), sl2i_malloc_array(nh ? nh : 1, sizeof(int32_t)),
              sl2i_malloc_array(nh ? nh : 1, sizeof(double))};
     hkey *key = sl2i_malloc_array(nh ? nh : 1, sizeof(hkey));
