@@ -220,7 +220,7 @@ db_migrate(db *d, char *msg, size_t msglen)
                      "use a newer specl2d",
                      v, schema_migration_count);
             db_rollback(d);
-            return -1;
+            return -2;
         }
         if (v >= target) {
             db_rollback(d);

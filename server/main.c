@@ -16,6 +16,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <getopt.h>
+#include <sys/stat.h>
 #include <limits.h>
 #ifdef __GLIBC__
 #include <malloc.h>
@@ -268,6 +269,14 @@ main(int argc, char **argv)
     int c;
     opterr = 0;
     while ((c = getopt_long(argc, argv, "h", opts, NULL)) != -1) {
+        if (c == 'h') { /* before anything it could fail on */
+            usage(stdout);
+            return 0;
+        }
+        if (c == 'V') {
+            printf("specl2d %s\n", SPECL2D_VERSION);
+            return 0;
+        }
         if (c == 'c' && config_load_file(&g_cfg, optarg, msg, sizeof msg) != 0) {
             fprintf(stderr, "specl2d: %s\n", msg);
             return 2;
@@ -335,6 +344,12 @@ main(int argc, char **argv)
      * instead of killing the daemon */
     signal(SIGXFSZ, SIG_IGN);
 
+    struct stat dst;
+    if (stat(g_cfg.db_path, &dst) == 0 && S_ISDIR(dst.st_mode)) {
+        fprintf(stderr, "specl2d: %s is a directory; --db (or db =) names the database file, e.g. %s/specl2.db\n",
+                g_cfg.db_path, g_cfg.db_path);
+        return 2;
+    }
     /* One daemon per database: a second one would put the first one's
      * running work back in the queue (work_recover) and run it again. */
     if (lock_database(g_cfg.db_path, msg, sizeof msg) != 0) {
@@ -351,7 +366,7 @@ main(int argc, char **argv)
     if (version < 0) {
         fprintf(stderr, "specl2d: %s: %s\n", g_cfg.db_path, msg);
         db_close(d);
-        return 1;
+        return version == -2 ? 2 : 1; /* a newer schema: retrying cannot help */
     }
     work_recover(d);
     db_close(d);

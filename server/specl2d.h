@@ -127,7 +127,8 @@ typedef struct db db;
 db *db_open(const char *path, int busy_ms, char *msg, size_t msglen);
 void db_close(db *d);
 /* Apply schema/sql migrations above PRAGMA user_version. Returns the new
- * version, -1 with msg on failure. */
+ * version, -1 with msg on failure, -2 when the database is of a newer
+ * schema than this build knows (retrying cannot help). */
 int db_migrate(db *d, char *msg, size_t msglen);
 /* This thread's connection (opened on first use with g_cfg.db_path). NULL
  * if it cannot be opened (logged). Closed when the thread exits. */

@@ -42,6 +42,21 @@ sleep 0.5
 req GET /v1/health
 is "$STATUS" 200 "SIGHUP: still serving"
 check "... and the log says it was ignored" grep -q "SIGHUP ignored: specl2d does not reload its configuration; restart it to apply changes" "$T/stderr"
+# --help first, whatever else is wrong on the line
+"$SPECL2D" --help --config "$T/no/such.conf" >"$T/out" 2>"$T/err"
+is "$?" 0 "--help with a missing --config: exit 0"
+check "... printing the usage" grep -q "usage" "$T/out"
+# a directory as --db: exit 2, naming what it wants
+mkdir -p "$T/dbdir"
+"$SPECL2D" --db "$T/dbdir" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
+is "$?" 2 "--db DIRECTORY: exit 2"
+is "$(cat "$T/err")" "specl2d: $T/dbdir is a directory; --db (or db =) names the database file, e.g. $T/dbdir/specl2.db" "... saying what to give"
+ok $([ ! -e "$T/dbdir.lock" ] && echo 0 || echo 1) "... and no lock file beside it"
+# a database of a newer schema: exit 2 (systemd does not retry it)
+sqlite3 "$T/future.db" 'PRAGMA user_version = 999'
+"$SPECL2D" --db "$T/future.db" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
+is "$?" 2 "a database of a newer schema: exit 2"
+check "... saying so" grep -q "database schema version 999 is newer than this specl2d" "$T/err"
 # a directory as --config is an error, not a file of defaults
 "$SPECL2D" --config "$T" --db "$T/cfgdir.db" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
 is "$?" 2 "--config DIRECTORY: exit 2"
