@@ -240,10 +240,13 @@ write_port_file(const char *path, int port)
         return -1;
     }
     fprintf(f, "%d\n", port);
-    if (fclose(f) != 0) {
+    if (fclose(f) != 0 || rename(tmp, path) != 0) {
+        int e = errno;
+        unlink(tmp); /* no leftover (ENOSPC, a full quota) */
+        errno = e;
         return -1;
     }
-    return rename(tmp, path);
+    return 0;
 }
 
 int
@@ -408,14 +411,15 @@ main(int argc, char **argv)
         pool_stop();
         return 1;
     }
-    printf("listening on %s:%d\n", g_cfg.listen_addr, http_port());
-    fflush(stdout);
     if (g_cfg.port_file[0] && write_port_file(g_cfg.port_file, http_port()) != 0) {
-        /* whoever asked for the file waits for it: fail, do not run unseen */
+        /* whoever asked for the file waits for it: fail, do not run unseen
+         * (and before 'listening on', which would say the opposite) */
         fprintf(stderr, "specl2d: cannot write the port file %s: %s\n", g_cfg.port_file, strerror(errno));
         http_stop();
         return 1;
     }
+    printf("listening on %s:%d\n", g_cfg.listen_addr, http_port());
+    fflush(stdout);
     log_msg(LOG_INFO, "specl2d %s: database %s (schema %d), %d HTTP threads, %d workers, k_max %d",
             SPECL2D_VERSION, g_cfg.db_path, version, g_cfg.http_threads, g_cfg.workers,
             g_cfg.k_max);

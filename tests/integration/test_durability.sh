@@ -93,9 +93,10 @@ printf 'db =\n' >"$T/empty.conf"
 "$SPECL2D" --config "$T/empty.conf" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
 is "$?" 2 "db = (empty) in the config: exit 2"
 check "... naming the file and line" grep -q "empty.conf:1: db must name the database file" "$T/err"
-"$SPECL2D" --db "$T/pf.db" --listen 127.0.0.1:0 --port-file "$T/no/such/dir/port" >/dev/null 2>"$T/err"
+"$SPECL2D" --db "$T/pf.db" --listen 127.0.0.1:0 --port-file "$T/no/such/dir/port" >"$T/out" 2>"$T/err"
 is "$?" 1 "an unwritable --port-file: exit 1, not a daemon nobody can find"
 check "... saying so" grep -q "cannot write the port file $T/no/such/dir/port" "$T/err"
+is "$(cat "$T/out")" "" "... and not 'listening on' first"
 # a database this user cannot write; root may write anything, so as root
 # the check runs as nobody (setpriv, util-linux)
 as_user=()
