@@ -248,6 +248,29 @@ sl2i_type_is_int(sl2i_type t)
     return t != SL2I_NONE && t != SL2I_F32 && t != SL2I_F64;
 }
 
+bool
+sl2i_int_fits(int64_t v, sl2i_type t)
+{
+    switch (t) {
+    case SL2I_I8: return v >= INT8_MIN && v <= INT8_MAX;
+    case SL2I_U8: return v >= 0 && v <= UINT8_MAX;
+    case SL2I_I16: return v >= INT16_MIN && v <= INT16_MAX;
+    case SL2I_U16: return v >= 0 && v <= UINT16_MAX;
+    case SL2I_I32: return v >= INT32_MIN && v <= INT32_MAX;
+    case SL2I_U32: return v >= 0 && v <= (int64_t)UINT32_MAX;
+    case SL2I_U64: return v >= 0;
+    default: return true;
+    }
+}
+
+const char *
+sl2i_type_name(sl2i_type t)
+{
+    static const char *const names[] = {"none", "char", "uchar", "short", "ushort", "int", "uint",
+                                        "int64", "uint64", "float", "double"};
+    return (unsigned)t < sizeof names / sizeof names[0] ? names[t] : "?";
+}
+
 int64_t
 sl2i_get_int(const unsigned char *b, sl2i_type t, bool big)
 {

@@ -79,6 +79,10 @@ typedef enum sl2i_type {
 } sl2i_type;
 size_t sl2i_type_size(sl2i_type t);
 bool sl2i_type_is_int(sl2i_type t);
+/* Whether integer v is in t's range (true for the 64-bit signed and float types) */
+bool sl2i_int_fits(int64_t v, sl2i_type t);
+/* t's PLY name: char, uchar, short, ... */
+const char *sl2i_type_name(sl2i_type t);
 /* Value of one binary scalar (b holds sl2i_type_size(t) bytes). Integers
  * that do not fit int64 (u64 > INT64_MAX) are reported as INT64_MAX. */
 double sl2i_get_double(const unsigned char *b, sl2i_type t, bool big);

@@ -401,6 +401,15 @@ read_ascii(sl2i_text *t, const ply *h, const char *name, sl2i_soup *s, sl2_error
                                  sl2i_tok_desc(desc, sizeof desc, tok, len, t->p >= t->end));
                     goto done;
                 }
+                if (!sl2i_int_fits(n, p->count_type)) {
+                    sl2i_where_line(where, sizeof where, name, t->line);
+                    st = SL2_ERR(err, SL2_EFORMAT, where,
+                                 "%s:%zu: the length %lld of list '%s' of %s %llu does not fit its declared "
+                                 "type %s; declare a wider count type in the header",
+                                 name, t->line, (long long)n, p->name, e->name, (unsigned long long)i,
+                                 sl2i_type_name(p->count_type));
+                    goto done;
+                }
                 bool keep = (int)pi == e->indices;
                 if (keep && (st = grow_idx(&idx, &idx_cap, (size_t)n, err)) != SL2_OK) {
                     goto done;
