@@ -16,7 +16,16 @@ check "a ready" wait_status "$A" ready 60
 check "b ready" wait_status "$B" ready 60
 req POST /v1/distance -d "{\"a\":\"$A\",\"b\":\"$B\",\"n\":6}"
 D=$(jbody .distance)
+# a search that a stop cuts short (exhaustive d_16: seconds) is answered 503 shutting_down,
+# not 504 as if its deadline had passed
+curl -s -o "$T/cut.json" -w '%{http_code}' -X POST -d "{\"a\":\"$A\",\"b\":\"$B\",\"n\":16,\"method\":\"exhaustive\"}" \
+    "$URL/v1/distance" >"$T/cut.code" &
+CUT=$!
+sleep 1
 check "clean stop" stop_daemon
+wait "$CUT"
+is "$(cat "$T/cut.code")" 503 "a search cut by the stop: 503"
+is "$(jq -r .error.code "$T/cut.json")" shutting_down "... shutting_down"
 start_daemon
 req GET "/v1/shapes/$A"
 is "$(jbody .status)" ready "after restart: shape still ready"
