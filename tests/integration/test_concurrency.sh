@@ -120,6 +120,33 @@ req GET /v1/health
 is "$(jbody '.shapes.queued + .shapes.computing')" 3 "health: 3 queued or computing"
 check "clean stop" stop_daemon
 
+# a gzip upload is read by a worker whatever its size: with the only worker
+# busy and the queue full it is 503, where a small plain upload is read on
+# the HTTP thread (202)
+write_conf "workers=1" "queue_size=1" "request_timeout_s=60"
+start_daemon
+upload "$(data analytic/icosphere_320faces.off)" "name=gz_a"
+GA=$(jbody .id)
+upload "$(data classic/bob_small.off)" "name=gz_b"
+GB=$(jbody .id)
+check "two shapes ready" wait_status "$GA" ready 60
+check "... both" wait_status "$GB" ready 60
+busy=()
+for n in 16 15; do # exhaustive d_16 of this pair: ~5 s on one worker; the second waits in the queue
+    curl -s -o /dev/null -X POST -d "{\"a\":\"$GA\",\"b\":\"$GB\",\"n\":$n,\"method\":\"exhaustive\"}" "$URL/v1/distance" &
+    busy+=($!)
+done
+sleep 1
+jitter "$(data analytic/icosphere_320faces.off)" "$T/gz.off" 7
+gzip -c "$T/gz.off" >"$T/gz.off.gz"
+upload "$T/gz.off.gz" "name=gz"
+expect_error 503 overloaded "a gzip upload while the worker and the queue are full"
+is "$(jbody .error.message)" "the work queue is full; a gzip upload is read by a worker: retry shortly" "... saying why"
+upload "$T/gz.off" "name=plain"
+is "$STATUS" 202 "... while the same mesh, plain and small, is read at once: 202"
+wait "${busy[@]}"
+check "clean stop" stop_daemon
+
 # max_answers_mb: large answers that clients are slow to read are bounded
 # in memory; one alone is always sent
 write_conf "max_answers_mb=1" "k_max=60"
@@ -127,7 +154,8 @@ start_daemon
 upload "$(data conte69_32k/lh.midthickness.off)" "name=ans"
 AN=$(jbody .id)
 check "a 32k-vertex shape ready" wait_status "$AN" ready 120
-# a client that asks for 61 eigenvectors of 32k values (~40 MB) and reads
+# a client that asks for the eigenvectors of 32k values (21 to 101 of them, as this
+# database's earlier daemons solved it: 14-66 MB) and reads
 # nothing: the kernel buffers a few MB of it, the daemon holds the rest
 HP=${URL#http://}
 exec 3<>"/dev/tcp/${HP%:*}/${HP##*:}"
@@ -148,6 +176,6 @@ for i in $(seq 1 50); do
     sleep 0.1
 done
 ok $ok "once the slow reader is gone, the large answer is sent (200)"
-check "... whole" jq -e '.eigenvectors | length == 61' "$T/body"
+check "... whole" jq -e '(.eigenvectors | length) == (.eigenvalues | length) and (.eigenvectors[-1] | length) == .vertices' "$T/body"
 check "clean stop" stop_daemon
 done_testing
