@@ -333,13 +333,7 @@ route_jobs_post(req *r)
     json_decref(o);
     if (rc != SQLITE_DONE) {
         log_msg(LOG_ERROR, "storing a job: %s", db_errmsg(d));
-        apierr se;
-        if (apierr_storage(&se, rc, "the job was not stored")) {
-            work_store_failed("the job was not stored", db_errmsg(d));
-            http_reply_err(r, &se);
-            return;
-        }
-        http_error(r, 500, "internal_error", "", "internal error storing the job");
+        work_reply_write_failed(r, rc, "the job was not stored", db_errmsg(d), "internal error storing the job");
         return;
     }
     pool_kick();
@@ -404,13 +398,7 @@ route_job_delete(req *r)
     sqlite3_reset(st);
     if (rc != SQLITE_DONE) {
         log_msg(LOG_ERROR, "canceling job %s: %s", id, db_errmsg(d));
-        apierr se;
-        if (apierr_storage(&se, rc, "the job was not canceled")) {
-            work_store_failed("the job was not canceled", db_errmsg(d));
-            http_reply_err(r, &se);
-            return;
-        }
-        http_error(r, 500, "internal_error", "", "internal error canceling the job");
+        work_reply_write_failed(r, rc, "the job was not canceled", db_errmsg(d), "internal error canceling the job");
         return;
     }
     if (changed == 0) {

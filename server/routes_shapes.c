@@ -390,27 +390,8 @@ shapes_post_work(req *r, bool canceled)
             work_store_failed(w, db_errmsg(d));
         }
         /* storage trouble is the server's state, not a bug: 503, saying which */
-        const char *why = NULL;
-        switch (rc & 0xff) {
-        case SQLITE_BUSY:
-        case SQLITE_LOCKED:
-            why = "the database is locked by another process or too busy; retry later";
-            break;
-        case SQLITE_FULL:
-            why = "the disk that holds the database is full; retry once the server's operator "
-                  "has freed space";
-            break;
-        case SQLITE_READONLY:
-            why = "the database cannot be written (read-only); retry once the server's operator "
-                  "has made it writable";
-            break;
-        case SQLITE_IOERR:
-            why = "the database could not be written (an I/O error on the server); retry later";
-            break;
-        }
-        if (why) {
-            apierr e;
-            apierr_set(&e, 503, "unavailable", "database", "the shape was not stored: %s", why);
+        apierr e;
+        if (apierr_storage(&e, rc, "the shape was not stored")) {
             http_reply_err(r, &e);
         } else {
             http_error(r, 500, "internal_error", "", "internal error storing the shape");
@@ -589,13 +570,7 @@ route_shape_patch(req *r)
     json_decref(o);
     if (rc != SQLITE_DONE) {
         log_msg(LOG_ERROR, "updating shape %s: %s", id, db_errmsg(d));
-        apierr se;
-        if (apierr_storage(&se, rc, "the shape was not updated")) {
-            work_store_failed("the shape was not updated", db_errmsg(d));
-            http_reply_err(r, &se);
-            return;
-        }
-        http_error(r, 500, "internal_error", "", "internal error updating the shape");
+        work_reply_write_failed(r, rc, "the shape was not updated", db_errmsg(d), "internal error updating the shape");
         return;
     }
     if (changed == 0) {
@@ -625,13 +600,7 @@ route_shape_delete(req *r)
     sqlite3_reset(st);
     if (rc != SQLITE_DONE) {
         log_msg(LOG_ERROR, "deleting shape %s: %s", id, db_errmsg(d));
-        apierr se;
-        if (apierr_storage(&se, rc, "the shape was not deleted")) {
-            work_store_failed("the shape was not deleted", db_errmsg(d));
-            http_reply_err(r, &se);
-            return;
-        }
-        http_error(r, 500, "internal_error", "", "internal error deleting the shape");
+        work_reply_write_failed(r, rc, "the shape was not deleted", db_errmsg(d), "internal error deleting the shape");
         return;
     }
     if (changed == 0) {

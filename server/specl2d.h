@@ -436,6 +436,10 @@ int work_shape_counts(db *d, long counts[4]);
  * message): background work pauses a few seconds, and GET /v1/health says
  * so. */
 void work_store_failed(const char *what, const char *error);
+/* Answer a request whose write failed with SQLite code rc: 503 unavailable
+ * "WHAT: why" (apierr_storage), recorded by work_store_failed, when the
+ * storage's state caused it; else 500 with the internal message. */
+void work_reply_write_failed(req *r, int rc, const char *what, const char *error, const char *internal);
 /* True while writes are in trouble (paused after a failure, or a shape or
  * job waits to be put back to the queue): *error the last failure, *at its
  * wall time. */

@@ -60,6 +60,18 @@ work_store_failed(const char *what, const char *error)
     pthread_mutex_unlock(&g_trouble.mu);
 }
 
+void
+work_reply_write_failed(req *r, int rc, const char *what, const char *error, const char *internal)
+{
+    apierr e;
+    if (apierr_storage(&e, rc, what)) {
+        work_store_failed(what, error);
+        http_reply_err(r, &e);
+    } else {
+        http_error(r, 500, "internal_error", "", "%s", internal);
+    }
+}
+
 bool
 work_storage_state(char *error, size_t len, double *at)
 {

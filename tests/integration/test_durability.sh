@@ -5,6 +5,21 @@
 # a write that fails (the database locked, the disk full) pauses the
 # background work instead of looping on it, and it resumes without a restart.
 . "$(dirname "$0")/lib.sh"
+# hold_db DB SECONDS: another process holds DB's write lock (BEGIN
+# EXCLUSIVE) for SECONDS, in the background (its pid in HOLDER); returns
+# once the lock is held
+hold_db() {
+    rm -f "$T/held"
+    python3 - "$1" "$T/held" "$2" <<'PY' &
+import sqlite3, sys, time
+c = sqlite3.connect(sys.argv[1], isolation_level=None)
+c.execute('BEGIN EXCLUSIVE')
+open(sys.argv[2], 'w').write('held\n')
+time.sleep(float(sys.argv[3]))
+PY
+    HOLDER=$!
+    for _ in $(seq 1 100); do [ -s "$T/held" ] && break; sleep 0.05; done
+}
 write_conf
 start_daemon
 
@@ -83,15 +98,7 @@ is "$(cat "$T/err")" "specl2d: $T/text.db is not an SQLite database (or it is da
     "... one line naming it and what to do"
 "$SPECL2D" token create --db "$T/held.db" --scope read >/dev/null 2>&1
 printf 'busy_timeout_ms = 200\n' >"$T/busy.conf"
-python3 - "$T/held.db" "$T/held" <<'PY' &
-import sqlite3, sys, time
-c = sqlite3.connect(sys.argv[1], isolation_level=None)
-c.execute('BEGIN EXCLUSIVE')
-open(sys.argv[2], 'w').write('held\n')
-time.sleep(3)
-PY
-HOLDER=$!
-for i in $(seq 1 100); do [ -s "$T/held" ] && break; sleep 0.05; done
+hold_db "$T/held.db" 3
 "$SPECL2D" --db "$T/held.db" --config "$T/busy.conf" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
 is "$?" 1 "a database another process holds locked: exit 1"
 is "$(cat "$T/err")" "specl2d: $T/held.db: the database is locked by another process (waited busy_timeout_ms); end what holds it (an sqlite3 shell in a transaction?) and start again" \
@@ -213,15 +220,7 @@ req GET /v1/health
 check "... and the health is ok again" jq -e '.status == "ok" and .storage == {"writes_ok": true}' "$T/body"
 check "... the log names the database and says what happens" grep -q "cannot write the database $T/db: database is locked; eigen-systems and jobs pause for 5 s, then retry" "$T/stderr"
 # a PATCH that cannot be stored for the same reason is 503, not a 500 "bug"
-python3 - "$T/db" "$T/held2" <<'PY' &
-import sqlite3, sys, time
-c = sqlite3.connect(sys.argv[1], isolation_level=None)
-c.execute('BEGIN EXCLUSIVE')
-open(sys.argv[2], 'w').write('held\n')
-time.sleep(2)
-PY
-HOLDER=$!
-for i in $(seq 1 100); do [ -s "$T/held2" ] && break; sleep 0.05; done
+hold_db "$T/db" 2
 req PATCH "/v1/shapes/$L" -d '{"name":"renamed"}'
 expect_error 503 unavailable "PATCH while another process holds the database locked"
 check "... saying what was not done and why" jq -e '.error.message == "the shape was not updated: the database is locked by another process or too busy; retry later"' "$T/body"
