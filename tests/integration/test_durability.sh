@@ -322,4 +322,39 @@ is "$(sqlite3 "$DB" 'SELECT group_concat(n) FROM folds')" 8 "after a restart at 
 check "... the log says what was removed" grep -q "removed 1 fold stored at another n or in an older format (fold_store_n = 8)" "$T/stderr"
 check "stop" stop_daemon
 unset DB
+# a damaged page under the shapes table: what cannot be read is answered
+# 500 with the envelope (not 200 with the candidates that could be read),
+# and the daemon goes on serving
+DB=$T/damaged.db
+write_conf
+start_daemon
+upload "$(data analytic/icosphere_320faces.off)" "name=d1&label=L"
+D1=$(jbody .id)
+upload "$(data classic/bob_small.off)" "name=d2&label=L"
+D2=$(jbody .id)
+check "two shapes ready" wait_status "$D1" ready 60
+check "... and the second" wait_status "$D2" ready 60
+check "stop" stop_daemon
+PAGE=$(python3 - "$DB" <<'PY'
+import sqlite3, sys
+c = sqlite3.connect(sys.argv[1])
+leaves = [p for (p,) in c.execute("SELECT pageno FROM dbstat WHERE name = 'shapes' AND pagetype = 'leaf' ORDER BY pageno")]
+size = c.execute('PRAGMA page_size').fetchone()[0]
+print(leaves[-1], size)
+PY
+)
+read -r PNO PSIZE <<<"$PAGE"
+printf '\000' | dd of="$DB" bs=1 seek=$(((PNO - 1) * PSIZE)) conv=notrunc 2>/dev/null # page type 0: invalid
+check "the page is damaged (integrity_check says so)" test "$(sqlite3 "$DB" 'PRAGMA integrity_check' 2>&1)" != ok
+start_daemon
+req POST "/v1/nearest?k=1&n=4" --data-binary "@$(data analytic/icosphere_320faces.off)"
+expect_error 500 internal_error "nearest with a mesh body over a damaged shapes table"
+check "... the log names the read that failed" grep -q "listing nearest candidates: database disk image is malformed" "$T/stderr"
+req POST /v1/jobs -d '{"type":"matrix","label":"L","n":4}'
+expect_error 500 internal_error "a label job over a damaged shapes table"
+check "... the log names the read that failed" grep -q "listing the shapes of label L: database disk image is malformed" "$T/stderr"
+req GET /v1/health
+is "$STATUS" 200 "... and the daemon goes on serving"
+check "stop" stop_daemon
+unset DB
 done_testing
