@@ -1,5 +1,6 @@
 /* core/src/retrieval.c: classical MDS, retrieval metrics, ShapeDNA and
  * exact k-nearest search with lower-bound pruning (see sl2/retrieval.h). */
+#include <float.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -103,6 +104,15 @@ sl2_mds(size_t count, const double *d, int dims, double *coords, double *eigenva
             b[i * count + j] = -0.5 * (b[i * count + j] - mean[i] - mean[j] + grand);
         }
     }
+    /* ||B||_F bounds |lambda| for every eigenvalue, so count eps ||B||_F
+     * bounds dsyevr's rounding: an eigenvalue below it is 0 (a Euclidean
+     * matrix of lower rank), whose axis would be noise of size
+     * sqrt(rounding) (2.5e-8 on 7 points in R^3 asked for 7 axes). */
+    double fro = 0.0;
+    for (size_t i = 0; i < nn; i++) {
+        fro += b[i] * b[i];
+    }
+    const double lam_tol = (double)count * DBL_EPSILON * sqrt(fro);
     /* The dims largest eigenpairs: indices count-dims+1 .. count (1-based,
      * ascending order). */
     lapack_int n = (lapack_int)count, m = 0;
@@ -120,7 +130,7 @@ sl2_mds(size_t count, const double *d, int dims, double *coords, double *eigenva
     for (size_t a = 0; a < k; a++) {
         size_t c = k - 1 - a;
         double lam = w[c];
-        double s = lam > 0 ? sqrt(lam) : 0.0;
+        double s = lam > lam_tol ? sqrt(lam) : 0.0;
         size_t best = 0;
         for (size_t i = 1; i < count; i++) {
             if (fabs(z[i * k + c]) > fabs(z[best * k + c])) {
@@ -129,7 +139,8 @@ sl2_mds(size_t count, const double *d, int dims, double *coords, double *eigenva
         }
         double sign = z[best * k + c] < 0 ? -1.0 : 1.0;
         for (size_t i = 0; i < count; i++) {
-            coords[i * k + a] = sign * s * z[i * k + c];
+            double x = sign * s * z[i * k + c];
+            coords[i * k + a] = x != 0.0 ? x : 0.0; /* no -0 in the output */
         }
         if (eigenvalues) {
             eigenvalues[a] = lam;

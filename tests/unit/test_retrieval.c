@@ -163,6 +163,25 @@ test_mds_space(void)
     tap_near(max_dist_error(c, n, 3, d), 0, 1e-9, "3-D MDS reproduces the distances");
     tap_ok(ev[0] >= ev[1] && ev[1] >= ev[2] && ev[2] > 0, "eigenvalues descending and positive");
     free(d);
+
+    /* 7 points in R^3 asked for all 7 axes: axes 4..7 have eigenvalue 0
+     * up to rounding (one of them a tiny positive one on this set, whose
+     * axis came out as noise up to 2.5e-8): exactly 0, never -0 */
+    const double q3[7 * 3] = {0, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 3, 1, 1, 1, -1, 2, 0.5, 0.3, -0.7, 2};
+    double *d7 = dist_matrix(q3, 7, 3);
+    double c7[7 * 7], ev7[7];
+    tap_ok(sl2_mds(7, d7, 7, c7, ev7, &err) == SL2_OK, "mds of 7 points in R^3 into 7-D");
+    int nonzero = 0, negzero = 0;
+    for (size_t i = 0; i < 7; i++) {
+        for (size_t a = 3; a < 7; a++) {
+            nonzero += c7[7 * i + a] != 0.0;
+            negzero += c7[7 * i + a] == 0.0 && signbit(c7[7 * i + a]);
+        }
+    }
+    tap_ok(nonzero == 0 && negzero == 0, "... axes 4-7 exactly 0 (%d non-zero, %d -0; eigenvalue 4 %.3g)", nonzero,
+           negzero, ev7[3]);
+    tap_near(max_dist_error(c7, 7, 7, d7), 0, 1e-12, "... and the distances reproduced");
+    free(d7);
 }
 
 static void

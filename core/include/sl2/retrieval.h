@@ -95,7 +95,8 @@ sl2_status sl2_distance_matrix_check(size_t count, const double *d, sl2_error *e
  * the symmetric part is used) into dims dimensions, 1 <= dims <= count.
  * coords: count x dims row-major (caller allocated). eigenvalues: the dims
  * largest eigenvalues of B, descending (may be NULL); a coordinate whose
- * eigenvalue is <= 0 (D not Euclidean in that many dimensions) is 0.
+ * eigenvalue is <= 0 (D not Euclidean in that many dimensions) or at
+ * rounding level (<= count * DBL_EPSILON * ||B||_F: D of lower rank) is 0.
  * Each axis is oriented so its entry of largest magnitude is positive
  * (ties: lowest index), so the output is deterministic.
  * Errors: SL2_EINVAL, SL2_ENUMERIC (LAPACK failed), SL2_ENOMEM. */

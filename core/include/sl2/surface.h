@@ -79,7 +79,8 @@ sl2_status sl2_geodesic_distance_each(const sl2_geodesic *g, size_t k, const int
  * with M Meyer et al.'s mixed Voronoi area of vertex i (not the one-third
  * lumped mass B of the Notation above, which is off by about 15% at
  * vertices of obtuse triangles), n_i the area-weighted vertex normal, oriented outward for a closed
- * surface (the orientation of positive enclosed volume). Sign convention as
+ * surface (the orientation of positive enclosed volume; on an open surface
+ * the faces' own orientation, so reversing them flips H). Sign convention as
  * FreeSurfer's `curv`: H > 0 where the surface is concave (sulci), H < 0
  * where it is convex (gyri); a sphere of radius r has H = -1/r, a cylinder
  * of radius r has H = -1/(2r). Boundary vertices (where the Laplacian of x
