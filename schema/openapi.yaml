@@ -467,19 +467,21 @@ paths:
                       stored: {type: integer}
                   storage:
                     type: object
-                    description: 'writes_ok is false for a few seconds after a write to the database failed (the disk full, the database locked by another process past busy_timeout_ms, read-only, an I/O error) and while a shape or job waits to be put back to the queue; error names the last failure'
+                    description: 'writes_ok is false for a few seconds after a write to the database failed (the disk full, the database locked by another process past busy_timeout_ms, read-only, an I/O error) and while a shape or job waits to be put back to the queue; error names the last failure. damaged is true (and stays true until a restart) once SQLite found the database file damaged; damage says so and what to do; answers that read the damaged part are 500'
                     required: [writes_ok]
                     additionalProperties: false
                     properties:
                       writes_ok: {type: boolean}
                       error: {type: string}
                       seconds_ago: {type: number}
+                      damaged: {type: boolean}
+                      damage: {type: string}
         '503': {$ref: '#/components/responses/Error'}
   /metrics:
     get:
       tags: [operations]
       summary: Prometheus text exposition
-      description: query parameters are ignored (scrapers may add cache-busting ones); requests by route, method and status; latency histograms; queue depth; cache hits; shapes stored by status; shapes with a stored fold (specl2d_folds_stored{n}); eigen-system counters
+      description: query parameters are ignored (scrapers may add cache-busting ones); requests by route, method and status; latency histograms; queue depth; cache hits; shapes stored by status; shapes with a stored fold (specl2d_folds_stored{n}); specl2d_database_damaged (1 once the database file was found damaged); eigen-system counters
       responses:
         '200':
           description: ok

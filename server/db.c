@@ -22,6 +22,72 @@
 
 #define STMT_CACHE 96
 
+/* ------------------------------------------------------- SQLite's log */
+
+static struct {
+    pthread_mutex_t mu;
+    bool armed; /* serving: startup reports its own errors */
+    bool damaged;
+    char msg[256];
+} g_damage = {.mu = PTHREAD_MUTEX_INITIALIZER};
+
+/* SQLite's error log (SQLITE_CONFIG_LOG): called on the thread that hit
+ * the error, and it must not call SQLite. Corruption is logged once with
+ * the advice and kept for GET /v1/health; the other codes reach the
+ * client and the log through the call that failed, so only warnings are
+ * passed on, at debug level. */
+static void
+sqlite_log(void *arg, int code, const char *text)
+{
+    (void)arg;
+    int prim = code & 0xff;
+    if (prim == SQLITE_CORRUPT || prim == SQLITE_NOTADB) {
+        pthread_mutex_lock(&g_damage.mu);
+        bool first = g_damage.armed && !g_damage.damaged;
+        if (first) {
+            g_damage.damaged = true;
+            snprintf(g_damage.msg, sizeof g_damage.msg,
+                     "the database file is damaged (SQLite: %s); answers that read the damaged part "
+                     "fail with 500: stop specl2d, check the file with sqlite3 FILE 'PRAGMA "
+                     "integrity_check' and restore it from a backup",
+                     sqlite3_errstr(prim));
+        }
+        pthread_mutex_unlock(&g_damage.mu);
+        if (first) {
+            log_msg(LOG_ERROR, "%s: %s (%s)", g_cfg.db_path, g_damage.msg,
+                    text ? text : "");
+        }
+    } else if (prim == SQLITE_WARNING) {
+        log_msg(LOG_DEBUG, "sqlite: %s", text ? text : "");
+    }
+}
+
+void
+db_log_init(void)
+{
+    sqlite3_config(SQLITE_CONFIG_LOG, sqlite_log, NULL);
+}
+
+void
+db_log_arm(void)
+{
+    pthread_mutex_lock(&g_damage.mu);
+    g_damage.armed = true;
+    pthread_mutex_unlock(&g_damage.mu);
+}
+
+bool
+db_damaged(char *msg, size_t len)
+{
+    pthread_mutex_lock(&g_damage.mu);
+    bool d = g_damage.damaged;
+    if (d && msg && len) {
+        snprintf(msg, len, "%s", g_damage.msg);
+    }
+    pthread_mutex_unlock(&g_damage.mu);
+    return d;
+}
+
 struct db {
     sqlite3 *h;
     struct {

@@ -252,6 +252,7 @@ write_port_file(const char *path, int port)
 int
 main(int argc, char **argv)
 {
+    db_log_init(); /* before SQLite is used */
     if (argc >= 2 && strcmp(argv[1], "token") == 0) {
         config_defaults(&g_cfg);
         log_set_level(LOG_WARN);
@@ -371,6 +372,7 @@ main(int argc, char **argv)
         db_close(d);
         return version == -2 ? 2 : 1; /* a newer schema: retrying cannot help */
     }
+    db_log_arm(); /* the file opened: damage found from here on is reported */
     work_recover(d);
     db_close(d);
 

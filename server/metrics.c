@@ -236,6 +236,8 @@ metrics_render(db *d, size_t *len)
         put(&b, "# TYPE specl2d_folds_stored gauge\nspecl2d_folds_stored{n=\"%d\"} %ld\n", g_cfg.fold_store_n,
             folds);
     }
+    put(&b, "# HELP specl2d_database_damaged 1 once SQLite found the database file damaged (see GET /v1/health).\n");
+    put(&b, "# TYPE specl2d_database_damaged gauge\nspecl2d_database_damaged %d\n", db_damaged(NULL, 0) ? 1 : 0);
     put(&b, "# HELP specl2d_background_queued Background work waiting or running.\n");
     put(&b, "# TYPE specl2d_background_queued gauge\n");
     put(&b, "specl2d_background_queued{kind=\"eigen\"} %ld\n", counts[0] + counts[1]);

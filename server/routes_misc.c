@@ -21,14 +21,21 @@ route_health(req *r)
         return;
     }
     long folds = folds_stored(d);
-    char serr[256];
+    char serr[256], derr[256];
     double sat = 0;
     bool trouble = work_storage_state(serr, sizeof serr, &sat);
+    bool damaged = db_damaged(derr, sizeof derr);
     json_t *storage = trouble ? json_pack("{s:b,s:s,s:f}", "writes_ok", 0, "error", serr,
                                           "seconds_ago", fmax(0.0, wall_s() - sat))
                               : json_pack("{s:b}", "writes_ok", 1);
+    if (damaged) {
+        /* sticky: a damaged file does not mend itself; the write error, if
+         * any, stays in "error" */
+        json_object_set_new(storage, "damaged", json_true());
+        json_object_set_new(storage, "damage", json_string(derr));
+    }
     json_t *j = json_pack("{s:s,s:s,s:i,s:{s:I,s:I,s:I,s:I},s:I,s:i,s:i,s:i,s:i,s:{s:i,s:I},s:o}",
-                          "status", trouble ? "degraded" : "ok",
+                          "status", trouble || damaged ? "degraded" : "ok",
                           "version", SPECL2D_VERSION, "schema_version", schema_migration_count,
                           "shapes", "queued", (json_int_t)counts[0], "computing",
                           (json_int_t)counts[1], "ready", (json_int_t)counts[2], "failed",

@@ -123,6 +123,16 @@ json_t *errors_envelope(const apierr *e, const char *request_id);
 
 typedef struct db db;
 
+/* Before any connection: route SQLite's error log through log_msg, so
+ * that a damaged database file (SQLITE_CORRUPT, SQLITE_NOTADB), which
+ * SQLite reports there wherever it finds it, is logged once with what to
+ * do and shown by db_damaged(). */
+void db_log_init(void);
+/* From now on (serving) a damaged database is reported; before, startup
+ * reports what it cannot open itself. */
+void db_log_arm(void);
+/* True once SQLite found the database damaged; msg (len bytes) says so. */
+bool db_damaged(char *msg, size_t len);
 /* Open a connection: WAL, synchronous=FULL, foreign keys, busy timeout. */
 db *db_open(const char *path, int busy_ms, char *msg, size_t msglen);
 void db_close(db *d);

@@ -334,6 +334,10 @@ upload "$(data classic/bob_small.off)" "name=d2&label=L"
 D2=$(jbody .id)
 check "two shapes ready" wait_status "$D1" ready 60
 check "... and the second" wait_status "$D2" ready 60
+req GET /metrics
+check "an intact database: specl2d_database_damaged 0" grep -qx 'specl2d_database_damaged 0' "$T/body"
+req GET /v1/health
+check "... and GET /v1/health has no storage.damaged" jq -e '.status == "ok" and (.storage | has("damaged") | not)' "$T/body"
 check "stop" stop_daemon
 PAGE=$(python3 - "$DB" <<'PY'
 import sqlite3, sys
@@ -355,6 +359,10 @@ expect_error 500 internal_error "a label job over a damaged shapes table"
 check "... the log names the read that failed" grep -q "listing the shapes of label L: database disk image is malformed" "$T/stderr"
 req GET /v1/health
 is "$STATUS" 200 "... and the daemon goes on serving"
+check "... GET /v1/health: degraded, the damage named with what to do" jq -e '.status == "degraded" and .storage.writes_ok == true and .storage.damaged == true and (.storage.damage | startswith("the database file is damaged (SQLite: database disk image is malformed)")) and (.storage.damage | contains("PRAGMA integrity_check"))' "$T/body"
+is "$(grep -c 'the database file is damaged' "$T/stderr")" 1 "... logged once, though two reads failed"
+req GET /metrics
+check "... /metrics: specl2d_database_damaged 1" grep -qx 'specl2d_database_damaged 1' "$T/body"
 check "stop" stop_daemon
 unset DB
 done_testing
