@@ -353,15 +353,27 @@ eval_json(const lmatrix *m, const sl2_eval *ev, const size_t *conf)
 #undef NUM
 }
 
+/* a metric to 4 decimals, or n/a when no shape has another of its class
+ * (as classify.sh prints it) */
+static void
+metric_line(FILE *f, const char *name, double v)
+{
+    if (isnan(v)) {
+        fprintf(f, "%s: n/a\n", name);
+    } else {
+        fprintf(f, "%s: %.4f\n", name, v);
+    }
+}
+
 static void
 eval_print(FILE *f, const sl2_eval *ev)
 {
     fprintf(f, "accuracy: %.4f (%zu of %zu shapes, 1-nearest-neighbour leave-one-out)\n",
             ev->accuracy, ev->correct, ev->count);
-    fprintf(f, "nearest-neighbor: %.4f\n", ev->nearest_neighbor);
-    fprintf(f, "first-tier: %.4f\n", ev->first_tier);
-    fprintf(f, "second-tier: %.4f\n", ev->second_tier);
-    fprintf(f, "mAP: %.4f\n", ev->mean_ap);
+    metric_line(f, "nearest-neighbor", ev->nearest_neighbor);
+    metric_line(f, "first-tier", ev->first_tier);
+    metric_line(f, "second-tier", ev->second_tier);
+    metric_line(f, "mAP", ev->mean_ap);
     fprintf(f, "(%zu queries over %zu classes; a shape alone in its class is no query)\n",
             ev->queries, ev->classes);
 }

@@ -119,6 +119,13 @@ check "mds --labels naming no shape: exit 2" test $rc = 2 -a -n "$(grep 'has no 
 printf 'p0,X\np1,X\np2,X\np3,X\np4,Y\np5,Y\nextra,Z\n' >"$T/super.csv"
 "$SPECL2" evaluate "$T/line.csv" --labels "$T/super.csv" --json >"$T/ev3"
 check "rows for other files are ignored (one file labels a collection)" jq -e '.correct == 4' "$T/ev3"
+# every shape alone in its class: no queries, so the ranking metrics are n/a (null in JSON)
+printf 'p0,A\np1,B\np2,C\np3,D\np4,E\np5,F\n' >"$T/alone.csv"
+"$SPECL2" evaluate "$T/line.csv" --labels "$T/alone.csv" >"$T/txt"
+check "no shape with another of its class: the metrics print n/a, not nan" \
+    test "$(sed -n 2,5p "$T/txt" | tr '\n' ' ')" = "nearest-neighbor: n/a first-tier: n/a second-tier: n/a mAP: n/a "
+"$SPECL2" evaluate "$T/line.csv" --labels "$T/alone.csv" --json >"$T/ev4"
+check "... and null in JSON" jq -e '.queries == 0 and .mean_ap == null and .first_tier == null' "$T/ev4"
 "$SPECL2" evaluate "$T/line.csv" --confusion /nonexistent/c.csv >"$T/out" 2>"$T/err"; rc=$?
 check "evaluate --confusion into a missing folder: exit 2 before the metrics" test $rc = 2 -a ! -s "$T/out"
 
