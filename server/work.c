@@ -547,6 +547,30 @@ job_take(jobrun *r, size_t *i, size_t *j)
     return true;
 }
 
+/* True when one of the job's shapes was deleted (msg says which); *rc
+ * SQLITE_DONE when every lookup ran, else the error. */
+static bool
+job_shapes_gone(db *d, json_t *ids, char *msg, size_t len, int *rc)
+{
+    sqlite3_stmt *st = db_stmt(d, "SELECT 1 FROM shapes WHERE id = ?");
+    *rc = st ? SQLITE_DONE : SQLITE_ERROR;
+    for (size_t i = 0; st && i < json_array_size(ids); i++) {
+        const char *sid = json_string_value(json_array_get(ids, i));
+        sqlite3_bind_text(st, 1, sid, -1, SQLITE_STATIC);
+        int src = sqlite3_step(st);
+        sqlite3_reset(st);
+        if (src == SQLITE_DONE) {
+            snprintf(msg, len, "shape %.64s (shapes[%zu]) was deleted while the job ran", sid, i);
+            return true;
+        }
+        if (src != SQLITE_ROW) {
+            *rc = src;
+            return false;
+        }
+    }
+    return false;
+}
+
 static void
 job_pairs(jobrun *r, db *d, bool progress)
 {
@@ -687,6 +711,8 @@ run_one_job(db *d)
     const char *fail_msg = r.fail_msg;
     bool requeue = r.requeue, stop = r.stop;
     rate = r.rate;
+    char fail_buf[200];
+    int gone_rc = SQLITE_DONE;
     double run_s = now_s() - t0;
     if (D && (computed > 0 || fail_code || requeue || stop)) {
         job_counts(d, id, done, &computed, &compute_s, &rate);
@@ -702,6 +728,17 @@ run_one_job(db *d)
         /* canceled (the row already says so) or the server is stopping:
          * back to queued, so it resumes at the next start */
         job_finish(d, id, "queued", NULL, NULL, NULL, run_s, 0);
+    } else if (job_shapes_gone(d, ids, fail_buf, sizeof fail_buf, &gone_rc) || gone_rc != SQLITE_DONE) {
+        if (gone_rc != SQLITE_DONE) { /* could not check: try again later */
+            store_trouble(d, "checking the shapes of job", id, NULL, NULL);
+            job_finish(d, id, "queued", NULL, NULL, NULL, run_s, wall_s() + 5);
+        } else {
+            /* the row's shape is held for the whole row, and pairs done
+             * before the delete have their values: the job would end done
+             * with a deleted shape's row */
+            job_finish(d, id, "failed", "not_found", fail_buf, NULL, run_s, 0);
+            log_msg(LOG_WARN, "job %s failed: %s", id, fail_buf);
+        }
     } else {
         json_t *mat = json_array();
         for (size_t i = 0; i < m; i++) {

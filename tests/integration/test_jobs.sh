@@ -207,4 +207,25 @@ check "after the restart done stays at or above $d1 (lowest seen: ${low:-none})"
 check "the job finishes" wait_job "$J6" done 120
 req GET "/v1/jobs/$J6"
 check "with 6 of 6 pairs done, computed at most 6" jq -e '.progress.done == 6 and .progress.computed <= 6' "$T/body"
+# a shape deleted while a job runs fails the job with not_found, also when
+# it is the row being worked through (its data held for the row) and the
+# pairs that need it started before the delete
+jitter "$(data analytic/icosphere_320faces.off)" "$T/row.off" 7
+upload "$T/row.off" "name=row"
+ROW=$(jbody .id)
+check "row shape ready" wait_status "$ROW" ready 60
+req POST /v1/jobs -d "{\"type\":\"matrix\",\"shapes\":[\"$ROW\",\"${ids[1]}\",\"${ids[2]}\"],\"n\":12,\"method\":\"exhaustive\"}"
+J7=$(jbody .id)
+check "job running" wait_job "$J7" running 30
+sleep 0.3
+req DELETE "/v1/shapes/$ROW"
+is "$STATUS" 200 "the row shape deleted while the job runs"
+for _ in $(seq 1 600); do
+    s=$(curl -s "$URL/v1/jobs/$J7" | jq -r .status)
+    [ "$s" = running ] || [ "$s" = queued ] || break
+    sleep 0.1
+done
+req GET "/v1/jobs/$J7"
+check "the job fails with not_found naming the shape, not done with its row: $(jq -c .error "$T/body")" \
+    jq -e --arg r "$ROW" '.status == "failed" and .error.code == "not_found" and (.error.message | contains($r))' "$T/body"
 done_testing
