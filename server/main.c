@@ -269,6 +269,18 @@ main(int argc, char **argv)
         {NULL, 0, NULL, 0},
     };
     char msg[1024];
+    /* --help and --version answer whatever else is on the line, even as
+     * the value of another option (specl2d --db --version) */
+    for (int i = 1; i < argc; i++) {
+        if (strcmp(argv[i], "--help") == 0 || strcmp(argv[i], "-h") == 0) {
+            usage(stdout);
+            return 0;
+        }
+        if (strcmp(argv[i], "--version") == 0) {
+            printf("specl2d %s\n", SPECL2D_VERSION);
+            return 0;
+        }
+    }
     /* pass 1: the config file, so that options override it */
     int c;
     opterr = 0;
@@ -317,6 +329,16 @@ main(int argc, char **argv)
     if (optind != argc) {
         fprintf(stderr, "specl2d: unexpected argument '%s'\n", argv[optind]);
         usage(stderr);
+        return 2;
+    }
+    if (g_cfg.max_bodies_bytes < g_cfg.max_body_bytes) {
+        /* a body between the two would get 503 "retry later" forever */
+        fprintf(stderr,
+                "specl2d: max_bodies_mb = %zu is below max_body_bytes = %zu (%.1f MiB): a body between "
+                "the two could never be received; raise max_bodies_mb to at least %zu or lower "
+                "max_body_bytes\n",
+                g_cfg.max_bodies_bytes >> 20, g_cfg.max_body_bytes, (double)g_cfg.max_body_bytes / 1048576.0,
+                (g_cfg.max_body_bytes + 1048575) >> 20);
         return 2;
     }
     log_set_level(g_cfg.log_level);

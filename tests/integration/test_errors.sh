@@ -152,18 +152,33 @@ check "port file removed" test ! -e "$T/port"
 # bodies in memory at once are bounded (max_bodies_mb); a flood of idle
 # connections is refused past max_connections_per_ip, logged once a second,
 # and gone at once when the client closes them
-write_conf "max_bodies_mb=1" "max_body_bytes=4000000" "max_connections_per_ip=40"
+write_conf "max_bodies_mb=2" "max_body_bytes=2000000" "max_connections_per_ip=40"
 start_daemon
 python3 -c "print('OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n' + '#' * 1500000)" >"$T/big_comment.off"
+# another upload holds 1.2 MB of its body in memory (sent, the rest not yet)
+python3 - "$PORT" "$T/held1" <<'PY' &
+import socket, sys, time
+s = socket.create_connection(('127.0.0.1', int(sys.argv[1])), timeout=5)
+s.sendall(b'POST /v1/shapes HTTP/1.1\r\nHost: x\r\nContent-Length: 1500000\r\n\r\n' + b'#' * 1200000)
+time.sleep(0.5)
+open(sys.argv[2], 'w').write('held\n')
+time.sleep(6)
+PY
+HOLD1=$!
+for _ in $(seq 1 100); do [ -s "$T/held1" ] && break; sleep 0.05; done
 req POST /v1/shapes --data-binary "@$T/big_comment.off"
-expect_error 503 overloaded "a body past max_bodies_mb (under max_body_bytes)"
+expect_error 503 overloaded "a body that, with another one arriving, is past max_bodies_mb"
 check "with Retry-After" test -n "$(header Retry-After)"
 req POST /v1/shapes -H "Transfer-Encoding: chunked" --data-binary "@$T/big_comment.off"
 expect_error 503 overloaded "the same body chunked (no Content-Length: found while it is read)"
+kill "$HOLD1" 2>/dev/null
+wait "$HOLD1" 2>/dev/null
+req POST /v1/shapes --data-binary "@$T/big_comment.off"
+check "once the other body is gone, the same upload is read (not 503: $STATUS)" test "$STATUS" != 503
 req POST /v1/shapes --data-binary "@$(data classic/bob_small.off)"
 is "$STATUS" 202 "a small body still fits"
 # the budget is taken as body bytes arrive, not for a declared length:
-# connections that declare 900 kB each (under max_bodies_mb = 1) and send
+# connections that declare 900 kB each (3.6 MB, over max_bodies_mb = 2) and send
 # nothing do not make other bodies wait
 python3 - "$PORT" "$T/held" <<'PY' &
 import socket, sys, time
