@@ -125,6 +125,20 @@ fmt_s() { # seconds -> "1:23 min" / "12 s"
     elif [ "$s" -ge 60 ]; then printf '%d:%02d min' $((s / 60)) $((s % 60))
     else printf '%d s' "$s"; fi
 }
+# the file name without a mesh format's extension (and .gz), as specl2
+# names it: a FreeSurfer surface (lh.pial) has none and keeps its name
+shape_name() {
+    local n ext
+    n=$(basename "$1")
+    case $n in *.gz | *.GZ) n=${n%.*} ;; esac
+    for ext in .off .obj .ply .stl .vtk .surf.gii .gii; do
+        if [ "${#n}" -gt "${#ext}" ] && [ "$(printf %s "${n: -${#ext}}" | tr '[:upper:]' '[:lower:]')" = "$ext" ]; then
+            n=${n:0:$((${#n} - ${#ext}))}
+            break
+        fi
+    done
+    printf '%s\n' "$n"
+}
 say() { [ $TTY = 1 ] && printf '\r\033[K' >&2; echo "$*" >&2; }
 status_line() { if [ $TTY = 1 ]; then printf '\r\033[K%s' "$*" >&2; fi; }
 
@@ -217,9 +231,7 @@ else
     NAMES=()
     for i in "${!FILES[@]}"; do
         f=${FILES[$i]}
-        name=$(basename "$f")
-        name=${name%.gz}
-        name=${name%.*}
+        name=$(shape_name "$f")
         q="name=$(jq -rn --arg v "$name" '$v|@uri')&label=$(jq -rn --arg v "${LABELS[$i]}" '$v|@uri')"
         status_line "classify.sh: uploading $((i + 1))/$COUNT $f"
         code=$(api POST "/v1/shapes?$q" --data-binary "@$f" -H 'Content-Type: application/octet-stream')

@@ -140,7 +140,9 @@ int cmd_remote(int argc, char **argv);   /* cmd_remote.c: the specl2d client (li
 
 /* cmd_retrieval.c helpers shared with cmd_remote.c */
 void csv_field(FILE *f, const char *s);            /* one RFC 4180 field */
-char *base_name(const char *path);                 /* new: "dir/cat0.off" -> "cat0" */
+/* new: "dir/cat0.off" -> "cat0", "lh.pial" -> "lh.pial": the file name
+ * without a mesh or spectrum format's extension (and .gz) */
+char *base_name(const char *path);
 char *prefix_label(const char *name);              /* new: "cat10" -> "cat" */
 char *dir_label(const char *path);                 /* new: "data/cat/cat0.off" -> "cat" */
 /* --labels CSV (rows file,label) onto labels[0..n) by path or name */

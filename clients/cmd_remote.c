@@ -726,6 +726,23 @@ remote_upload(client *c, int argc, char **argv, const ropts *o)
             rc = EXIT_INTERNAL;
             goto done;
         }
+        /* two files of one surface are one shape (its id is the canonical
+         * mesh's hash): listed once, so that the list feeds `remote job
+         * --shapes @FILE`, which takes each shape once */
+        size_t same = i;
+        for (size_t k = 0; k < i; k++) {
+            if (recs[k] && strcmp(jstr(recs[k], "id"), jstr(recs[i], "id")) == 0) {
+                same = k;
+                break;
+            }
+        }
+        if (same < i) {
+            fprintf(stderr, "specl2: remote: warning: %s is the same surface as %s (shape %s); listed once\n",
+                    paths[i], paths[same], jstr(recs[i], "id"));
+            json_decref(recs[i]);
+            recs[i] = NULL;
+            continue;
+        }
         const char *stored = jstr(recs[i], "label");
         if (labels[i][0] && strcmp(stored, labels[i]) != 0) {
             fprintf(stderr,

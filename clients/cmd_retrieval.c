@@ -21,6 +21,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 #include <sys/stat.h>
 #include <sys/resource.h>
 #include <time.h>
@@ -470,13 +471,19 @@ base_name(const char *path)
     if (!s) {
         return NULL;
     }
+    /* only a format's extension goes: a FreeSurfer surface (lh.pial,
+     * lh.white) has none, and its name is all of it */
+    static const char *const exts[] = {".off", ".obj", ".ply", ".stl", ".vtk", ".surf.gii", ".gii", ".sl2", ".spec"};
     size_t len = strlen(s);
-    if (len > 3 && strcmp(s + len - 3, ".gz") == 0) {
+    if (len > 3 && strcasecmp(s + len - 3, ".gz") == 0) {
         s[len -= 3] = '\0';
     }
-    char *dot = strrchr(s, '.');
-    if (dot && dot != s) {
-        *dot = '\0';
+    for (size_t i = 0; i < sizeof exts / sizeof exts[0]; i++) {
+        size_t el = strlen(exts[i]);
+        if (len > el && strcasecmp(s + len - el, exts[i]) == 0) {
+            s[len - el] = '\0';
+            break;
+        }
     }
     return s;
 }

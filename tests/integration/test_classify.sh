@@ -32,7 +32,8 @@ ok() { n=$((n + 1)); if [ "$1" = 0 ]; then echo "ok $n - $2"; else echo "not ok 
 check() { local d=$1; shift; if "$@" >/dev/null 2>&1; then ok 0 "$d"; else ok 1 "$d"; fi; }
 bail() { echo "Bail out! $*"; [ -f "$T/log" ] && sed 's/^/# daemon: /' "$T/log" | tail -20; exit 1; }
 
-# ---- the labelled set: DATA/<label>/<name>.off
+# ---- the labelled set: DATA/<label>/<name>.off (one without an extension,
+# as FreeSurfer names its surfaces: its name is the whole file name)
 ICO=$TDATA/valid/icosphere_320.off
 [ -f "$ICO" ] || bail "missing $ICO"
 ellipsoid() { # label name ax ay az angle scale
@@ -42,18 +43,18 @@ ellipsoid() { # label name ax ay az angle scale
         NR == 2 { print; nv = $1; next }
         NR - 2 <= nv { x = $1 * ax; y = $2 * ay; z = $3 * az
                        printf "%.12g %.12g %.12g\n", s * (cos(t) * x - sin(t) * y), s * (sin(t) * x + cos(t) * y), s * z; next }
-        { print }' "$ICO" >"$T/data/$1/$2.off"
+        { print }' "$ICO" >"$T/data/$1/$2"
 }
-ellipsoid egg e1 1 1.4 2.0 0 1
-ellipsoid egg e2 1 1.42 2.0 0.7 3
-ellipsoid egg e3 1.02 1.4 2.03 2.1 0.5
-ellipsoid cigar c1 1 1.3 4.0 0 1
-ellipsoid cigar c2 1 1.32 4.1 1.3 2
-ellipsoid cigar c3 1.01 1.3 3.95 -0.4 7
-ellipsoid lens l1 1 2.5 3.5 0 1
-ellipsoid lens l2 1 2.55 3.5 0.9 0.3
-ellipsoid lens l3 1.02 2.5 3.55 2.6 4
-FILES=$(find "$T/data" -name '*.off' | sort)
+ellipsoid egg e1.off 1 1.4 2.0 0 1
+ellipsoid egg e2.off 1 1.42 2.0 0.7 3
+ellipsoid egg lh.e3 1.02 1.4 2.03 2.1 0.5
+ellipsoid cigar c1.off 1 1.3 4.0 0 1
+ellipsoid cigar c2.off 1 1.32 4.1 1.3 2
+ellipsoid cigar c3.off 1.01 1.3 3.95 -0.4 7
+ellipsoid lens l1.off 1 2.5 3.5 0 1
+ellipsoid lens l2.off 1 2.55 3.5 0.9 0.3
+ellipsoid lens l3.off 1.02 2.5 3.55 2.6 4
+FILES=$(find "$T/data" -type f | sort)
 
 # ---- the daemon: free loopback port, temporary database, small k_max
 printf 'k_max = 12\nworkers = 2\nlog_level = warn\n' >"$T/conf"
@@ -80,6 +81,8 @@ ok $([ "$(grep '^accuracy: ' "$T/stdout")" = "accuracy: 1" ] && echo 0 || echo 1
 M=$T/out/matrix.csv
 check "matrix.csv header is name,label + 9 names" \
     bash -c "head -1 '$M' | awk -F, '\$1 == \"name\" && \$2 == \"label\" && NF == 11 { f = 1 } END { exit !f }'"
+check "... the names: the files' without .off, lh.e3 whole (no format extension)" \
+    test "$(head -1 "$M")" = "name,label,c1,c2,c3,e1,e2,lh.e3,l1,l2,l3"
 check "matrix.csv has 9 rows with labels egg/cigar/lens" \
     bash -c "[ \$(tail -n +2 '$M' | wc -l) = 9 ] && tail -n +2 '$M' | cut -d, -f2 | sort -u | tr '\n' ' ' | grep -qx 'cigar egg lens '"
 check "matrix.csv is symmetric with a zero diagonal and positive off-diagonal" \

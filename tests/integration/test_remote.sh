@@ -65,6 +65,21 @@ run upload "$FBOB" "$FKNIGHT" --labels "$T/part.csv" --server "$S"
 is "$RC" 2 "--labels CSV without a row for a file: exit 2"
 check "names the file without a label" grep -q "part.csv has no row \`file,label\` for .*decimated-knight.off" "$T/err"
 
+# two files of one surface in one upload: one shape, listed once with a
+# warning naming both, so the list feeds `remote job --shapes @FILE`; a
+# FreeSurfer surface keeps its whole file name (lh.pial has no extension)
+mkdir -p "$T/same"
+cp "$SL2_TEST_DATA/valid/cube_quads.off" "$SL2_TEST_DATA/valid/cube_quads.obj" "$T/same/"
+cp "$SL2_TEST_DATA/valid/lh.icosphere_80" "$T/same/lh.pial"
+run upload "$T/same/cube_quads.off" "$T/same/cube_quads.obj" "$T/same/lh.pial" --wait --server "$S"
+is "$RC" 0 "upload of two files of one surface: exit 0"
+is "$(cut -d' ' -f3 "$T/out" | tr '\n' '|')" "$T/same/cube_quads.off|$T/same/lh.pial|" "... the surface listed once"
+check "... with a warning naming both files" grep -q "^specl2: remote: warning: $T/same/cube_quads.obj is the same surface as $T/same/cube_quads.off (shape [0-9a-f]*); listed once" "$T/err"
+cp "$T/out" "$T/same.txt"
+run job --shapes @"$T/same.txt" -n 3 --server "$S" -o "$T/same.csv"
+is "$RC" 0 "... and the list makes a job: exit 0 ($(cat "$T/err" | tail -1))"
+is "$(head -1 "$T/same.csv")" "name,label,cube_quads,lh.pial" "... whose matrix names lh.pial by its whole file name"
+
 # --labels-from dir: DATA/<label>/<files> in one command, as clients/classify.sh
 mkdir -p "$T/d/blob" "$T/d/round"
 jitter "$FBOB" "$T/d/blob/b1.off" 1
