@@ -32,12 +32,48 @@ sl2_sulci_opts_init(sl2_sulci_opts *o)
     o->progress_user = NULL;
 }
 
+static int
+i32_cmp(const void *x, const void *y)
+{
+    int32_t a = *(const int32_t *)x, b = *(const int32_t *)y;
+    return (a > b) - (a < b);
+}
+
+/* The distinct values of x[0..n) and 0, ascending (0 first): new, count
+ * in *k; NULL when out of memory. */
+static int32_t *
+distinct_values(const int32_t *x, size_t n, size_t *k)
+{
+    int32_t *v = sl2i_malloc_array(n + 1, sizeof(int32_t));
+    if (!v) {
+        return NULL;
+    }
+    v[0] = 0;
+    memcpy(v + 1, x, n * sizeof(int32_t));
+    qsort(v, n + 1, sizeof(int32_t), i32_cmp);
+    size_t m = 1;
+    for (size_t i = 1; i <= n; i++) {
+        if (v[i] != v[m - 1]) {
+            v[m++] = v[i];
+        }
+    }
+    *k = m;
+    return v;
+}
+
+/* the index of value x in v[0..k) (present) */
+static size_t
+value_index(const int32_t *v, size_t k, int32_t x)
+{
+    const int32_t *p = bsearch(&x, v, k, sizeof(int32_t), i32_cmp);
+    return (size_t)(p - v);
+}
+
 sl2_status
 sl2_sulci_assign(size_t n_target, const int32_t *region, const double *area,
                  const int32_t *map_vertex, size_t n_template, const int32_t *tlabel,
                  double min_overlap, int32_t *out, sl2_error *err)
 {
-    int32_t nreg = 0, nlab = 0;
     for (size_t i = 0; i < n_target; i++) {
         if (region[i] < 0) {
             return SL2_ERR(err, SL2_EINVAL, NULL, "target region %ld of vertex %zu is negative",
@@ -49,54 +85,66 @@ sl2_sulci_assign(size_t n_target, const int32_t *region, const double *area,
                            "%zu vertices",
                            i, (long)map_vertex[i], n_template);
         }
-        nreg = region[i] > nreg ? region[i] : nreg;
     }
     for (size_t j = 0; j < n_template; j++) {
         if (tlabel[j] < 0) {
             return SL2_ERR(err, SL2_EINVAL, NULL, "template label %ld of vertex %zu is negative",
                            (long)tlabel[j], j);
         }
-        nlab = tlabel[j] > nlab ? tlabel[j] : nlab;
     }
-    size_t cells;
-    if (sl2i_mul_overflow((size_t)nreg + 1, (size_t)nlab + 1, &cells) || cells > ((size_t)1 << 28)) {
+    /* the table is over the regions and labels present, whatever their
+     * values (a label 100000000 is one column, not 10^8) */
+    size_t nreg = 0, nlab = 0, cells = 0;
+    int32_t *rv = distinct_values(region, n_target, &nreg);
+    int32_t *lv = rv ? distinct_values(tlabel, n_template, &nlab) : NULL;
+    if (lv && (sl2i_mul_overflow(nreg, nlab, &cells) || cells > ((size_t)1 << 28))) {
+        sl2i_free(rv);
+        sl2i_free(lv);
         return SL2_ERR(err, SL2_ELIMIT, NULL,
-                       "%ld regions x %ld labels is too large an overlap table; use fewer labels",
-                       (long)nreg, (long)nlab);
+                       "%zu regions x %zu distinct labels is too large an overlap table (at most 2^28 "
+                       "cells); use fewer regions or labels",
+                       nreg - 1, nlab - 1);
     }
-    double *ov = sl2i_calloc(cells, sizeof(double));
-    double *tot = sl2i_calloc((size_t)nreg + 1, sizeof(double));
-    int32_t *best = sl2i_malloc_array((size_t)nreg + 1, sizeof(int32_t));
-    if (!ov || !tot || !best) {
+    double *ov = lv ? sl2i_calloc(cells, sizeof(double)) : NULL;
+    double *tot = ov ? sl2i_calloc(nreg, sizeof(double)) : NULL;
+    int32_t *best = tot ? sl2i_malloc_array(nreg, sizeof(int32_t)) : NULL;
+    size_t *ri = best ? sl2i_malloc_array(n_target ? n_target : 1, sizeof(size_t)) : NULL;
+    if (!ri) {
+        sl2i_free(rv);
+        sl2i_free(lv);
         sl2i_free(ov);
         sl2i_free(tot);
         sl2i_free(best);
         return SL2_ENOMEM_ERR(err, "the region overlap table");
     }
-    size_t w = (size_t)nlab + 1;
     for (size_t i = 0; i < n_target; i++) {
         double a = area ? area[i] : 1.0;
-        ov[(size_t)region[i] * w + (size_t)tlabel[map_vertex[i]]] += a;
-        tot[region[i]] += a;
+        ri[i] = value_index(rv, nreg, region[i]);
+        size_t l = value_index(lv, nlab, tlabel[map_vertex[i]]);
+        ov[ri[i] * nlab + l] += a;
+        tot[ri[i]] += a;
     }
-    best[0] = 0;
-    for (int32_t r = 1; r <= nreg; r++) {
+    for (size_t r = 0; r < nreg; r++) {
         int32_t b = 0;
         double bv = 0;
-        for (int32_t l = 1; l <= nlab; l++) { /* ties: the lower label */
-            if (ov[(size_t)r * w + (size_t)l] > bv) {
-                bv = ov[(size_t)r * w + (size_t)l];
-                b = l;
+        for (size_t l = 1; l < nlab; l++) { /* ascending: ties go to the lower label */
+            if (ov[r * nlab + l] > bv) {
+                bv = ov[r * nlab + l];
+                b = lv[l];
             }
         }
-        best[r] = (tot[r] > 0 && bv >= min_overlap * tot[r]) ? b : 0;
+        /* region 0 (rv[0]) is no region: no label */
+        best[r] = (rv[r] != 0 && tot[r] > 0 && bv >= min_overlap * tot[r]) ? b : 0;
     }
     for (size_t i = 0; i < n_target; i++) {
-        out[i] = best[region[i]];
+        out[i] = best[ri[i]];
     }
+    sl2i_free(rv);
+    sl2i_free(lv);
     sl2i_free(ov);
     sl2i_free(tot);
     sl2i_free(best);
+    sl2i_free(ri);
     return SL2_OK;
 }
 

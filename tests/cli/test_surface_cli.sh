@@ -367,6 +367,15 @@ out=$("$SPECL2" sulci --template "$BOB" --labels "$T/reg.txt" "$T/bob_perm.off" 
       -o "$T/sul.txt" --truth "$T/reg_perm.txt" --json 2>/dev/null); rc=$?
 ok $rc "sulci exits 0"
 ok $(yes_if jq -e '.mean_dice == 1' <<<"$out") "sulci on a re-ordered copy: Dice 1 ($(jq -c '{mean_dice,regions}' <<<"$out"))"
+# label values of 10^8 and more: one overlap column and one Dice entry per label present
+# (the overlap table was sized by the largest value and refused, the Dice loop ran over 10^8 labels)
+awk '{ print $1 ? $1 + 100000000 : 0 }' "$T/reg.txt" >"$T/reg_big.txt"
+awk '{ print $1 ? $1 + 100000000 : 0 }' "$T/reg_perm.txt" >"$T/reg_perm_big.txt"
+out2=$("$SPECL2" sulci --template "$BOB" --labels "$T/reg_big.txt" "$T/bob_perm.off" -n 12 --mu 20 \
+      -o "$T/sul_big.txt" --truth "$T/reg_perm_big.txt" --json 2>"$T/err"); rc=$?
+ok $rc "sulci with labels above 10^8 exits 0 ($(head -c 300 "$T/err"))"
+ok $(yes_if jq -e --argjson a "$out" '.mean_dice == 1 and ((.dice | keys) == ($a.dice | keys | map(tonumber + 100000000 | tostring)))' <<<"$out2") \
+   "... Dice 1, keyed by the large labels ($(jq -c '.dice | keys' <<<"$out2"))"
 ok $(yes_if jq -e '(.signs | length) == 12 and all(.signs[]; . == 1 or . == -1)' <<<"$out") \
    "sulci --json signs: +1/-1 per eigenfunction, as distance --json: $(jq -c .signs <<<"$out")"
 map_err "specl2: sulci: --n0 4 is wider than the embedding, -n 3; use --n0 <= 3; see \`specl2 help\`" \

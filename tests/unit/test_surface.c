@@ -597,6 +597,27 @@ test_segment(void)
         }
     }
     tap_ok(oka, "north cap gets 7 (best overlap), south cap 4, outside 0");
+    /* the same with label values 2e9 and 1e8 and region ids 1e6 apart: the
+     * overlap table is over the values present (it was (regions+1) x
+     * (largest label+1) cells, refused as too large) */
+    {
+        int32_t *tl2 = malloc(n * sizeof(int32_t)), *lab2 = malloc(n * sizeof(int32_t));
+        int32_t *out2 = malloc(n * sizeof(int32_t));
+        for (size_t i = 0; i < n; i++) {
+            tl2[i] = tl[i] == 7 ? 2000000000 : tl[i] == 4 ? 100000000 : 0;
+            lab2[i] = lab[i] * 1000000;
+        }
+        tap_ok(sl2_sulci_assign(n, lab2, area, mapv, n, tl2, 0.1, out2, &err) == SL2_OK,
+               "assign with labels 2e9 and 1e8 and sparse region ids runs: %s", err.message);
+        bool same = true;
+        for (size_t i = 0; i < n; i++) {
+            same &= out2[i] == (out[i] == 7 ? 2000000000 : out[i] == 4 ? 100000000 : 0);
+        }
+        tap_ok(same, "... and gives the same assignment under those values");
+        free(tl2);
+        free(lab2);
+        free(out2);
+    }
     tap_ok(sl2_sulci_assign(n, lab, area, mapv, n, tl, 0.9, out, &err) == SL2_OK, "assign, min 0.9");
     bool okb = true;
     for (size_t i = 0; i < n; i++) {
