@@ -40,7 +40,7 @@ SPECL2=${SPECL2:-specl2}
 INPUT=""
 
 die() { echo "classify.sh: $*" >&2; exit "${EXIT:-2}"; }
-usage() { sed -n '2,24p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,/^[^#]/p' "$0" | sed '$d' | sed 's/^# \{0,1\}//'; } # the comment block above
 
 while [ $# -gt 0 ]; do
     case $1 in

@@ -217,7 +217,7 @@ cache_get(db *d, const char *id, bundle **out, apierr *e)
         if (status && strcmp(status, "failed") == 0) {
             const char *msg = (const char *)sqlite3_column_text(st, 1);
             apierr_set(e, 409, "shape_failed", id,
-                       "shape %.64s has no eigen-system: its computation failed (%.200s)", id,
+                       "shape %.64s has no eigen-system: its computation failed (%.600s)", id,
                        msg ? msg : "unknown error");
         } else {
             apierr_set(e, 409, "shape_not_ready", id,

@@ -414,7 +414,7 @@ check_ready(db *d, const char *id, const char *field, apierr *e)
     int ret = 0;
     if (strcmp(status, "failed") == 0) {
         const char *msg = (const char *)sqlite3_column_text(st, 1);
-        apierr_set(e, 409, "shape_failed", field, "shape %.64s has no eigen-system: %.200s", id,
+        apierr_set(e, 409, "shape_failed", field, "shape %.64s has no eigen-system: %.600s", id,
                    msg ? msg : "its computation failed");
         ret = -1;
     } else if (strcmp(status, "ready") != 0) {

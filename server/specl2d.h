@@ -100,7 +100,7 @@ typedef struct apierr {
     int status;          /* HTTP status */
     const char *code;    /* stable snake_case identifier */
     char where[128];
-    char message[384];
+    char message[768];
     int retry_after;     /* seconds, 0 = no header */
 } apierr;
 

@@ -524,7 +524,7 @@ typedef struct jobrun {
     double compute_s;      /* their seconds, shared out over the threads */
     double rate;           /* job_counts' */
     const char *fail_code;
-    char fail_msg[420];
+    char fail_msg[800];
     bool requeue, stop;
 } jobrun;
 
@@ -596,7 +596,7 @@ job_pairs(jobrun *r, db *d, bool progress)
                 r->stop = true; /* canceled (the job, or the server's stop): not a failure */
             } else if (!r->fail_code) {
                 r->fail_code = e.code;
-                snprintf(r->fail_msg, sizeof r->fail_msg, "pair (%zu, %zu): %.360s", i, j,
+                snprintf(r->fail_msg, sizeof r->fail_msg, "pair (%zu, %zu): %.700s", i, j,
                          e.message);
             }
             break;

@@ -62,6 +62,8 @@ fi
 # --- options: per-command help on stdout (exit 0); one line naming a bad option (exit 2)
 "$SPECL2" distance --help >"$T/out" 2>"$T/err"; rc=$?
 ok $([ $rc = 0 ] && head -1 "$T/out" | grep -q '^usage: specl2 distance A B' && [ ! -s "$T/err" ] && echo 0 || echo 1) "distance --help: usage on stdout, exit 0"
+"$SPECL2" help --help >"$T/out" 2>"$T/err"; rc=$?
+ok $([ $rc = 0 ] && head -1 "$T/out" | grep -q '^usage: specl2 COMMAND' && echo 0 || echo 1) "help --help: the usage, exit 0"
 "$SPECL2" help map >"$T/out" 2>"$T/err"; rc=$?
 ok $([ $rc = 0 ] && head -1 "$T/out" | grep -q '^usage: specl2 map A B' && ! grep -q '^usage: specl2 info' "$T/out" && grep -q -- '--largest-component' "$T/out" && echo 0 || echo 1) "help map: map's lines only, --largest-component among them"
 "$SPECL2" distance --help | grep -q -- '--largest-component'

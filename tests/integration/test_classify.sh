@@ -64,6 +64,12 @@ for _ in $(seq 100); do [ -s "$T/port" ] && break; sleep 0.1; done
 [ -s "$T/port" ] || bail "specl2d did not start"
 URL="http://127.0.0.1:$(cat "$T/port")"
 
+# ---- --help: the whole comment block, to its exit statuses
+bash "$CLASSIFY" --help >"$T/help" 2>&1
+ok $? "classify.sh --help exits 0"
+check "... its last line gives the exit statuses (the text is not cut)" \
+    test "$(tail -1 "$T/help")" = "Needs bash, curl and jq. Exit status: 0 ok, 2 bad input, 1 server or job failure."
+
 # ---- classify.sh against the daemon
 bash "$CLASSIFY" --server "$URL" -n 8 --n0 4 --poll 0.2 --out "$T/out" "$T/data" >"$T/stdout" 2>"$T/stderr"
 rc=$?
