@@ -152,7 +152,7 @@ components:
         id: {type: string}
         name: {type: string}
         label: {type: string}
-        format: {type: string, description: 'format the upload was read as: off, obj, ply, stl, gifti, freesurfer, vtk'}
+        format: {type: string, description: 'format the first upload of this surface was read as: off, obj, ply, stl, gifti, freesurfer, vtk (a later upload of the same surface in another format is the same shape and keeps it)'}
         input_vertices: {type: integer, description: vertices in the uploaded file}
         vertices: {type: integer, description: vertices used by faces}
         faces: {type: integer, description: triangles after fan triangulation}
@@ -423,7 +423,16 @@ components:
             elapsed_s: {type: number}
             computed: {type: integer, description: 'pairs this job computed itself (all its runs); the others came from the distance cache'}
             remaining_s: {type: number, nullable: true, description: 'estimate in seconds: the pairs left at the recent rate of the pairs the job computed (cached pairs cost nothing; an exponentially weighted mean over about the last 50, so a restart on a faster build or a quieter machine shows within minutes); null before the first computed pair'}
-        params: {type: object}
+        params:
+          type: object
+          description: 'the job as accepted: the shape ids (a label job: its shapes when it was accepted, in upload order) and the search parameters with the defaults filled in'
+          required: [shapes, n, n0, method]
+          additionalProperties: false
+          properties:
+            shapes: {type: array, items: {type: string}}
+            n: {type: integer}
+            n0: {type: integer}
+            method: {type: string, enum: [fbs, exhaustive]}
         error:
           type: object
           properties:
@@ -453,7 +462,16 @@ paths:
                   status: {type: string, enum: [ok, degraded], description: 'degraded while writes to the database fail (see storage); reads are still answered'}
                   version: {type: string}
                   schema_version: {type: integer}
-                  shapes: {type: object}
+                  shapes:
+                    type: object
+                    description: shapes stored, by status
+                    required: [queued, computing, ready, failed]
+                    additionalProperties: false
+                    properties:
+                      queued: {type: integer}
+                      computing: {type: integer}
+                      ready: {type: integer}
+                      failed: {type: integer}
                   queue_depth: {type: integer}
                   workers: {type: integer}
                   workers_busy: {type: integer}
@@ -461,7 +479,7 @@ paths:
                   max_n: {type: integer}
                   folds:
                     type: object
-                    description: 'the coarse folds stored for the nearest bounds (config fold_store_n): `stored` shapes have one at n (the background pass folds the others; compare with shapes.ready)'
+                    description: 'the coarse folds stored for the nearest bounds (config fold_store_n): `stored` shapes have one at n (the background pass folds the others; compare with shapes.ready, less the shapes with fewer than n eigenfunctions, which get none)'
                     properties:
                       n: {type: integer}
                       stored: {type: integer}
@@ -849,7 +867,18 @@ paths:
                   mean_ap: {type: number, nullable: true}
                   classes: {type: array, items: {type: string}}
                   confusion: {type: array, items: {type: array, items: {type: integer}}}
-                  shapes: {type: array, items: {type: object}}
+                  shapes:
+                    type: array
+                    description: one per shape of the job, in its order, with the class its nearest neighbour predicts
+                    items:
+                      type: object
+                      required: [id, name, label, predicted]
+                      additionalProperties: false
+                      properties:
+                        id: {type: string}
+                        name: {type: string}
+                        label: {type: string}
+                        predicted: {type: string}
         default: {$ref: '#/components/responses/Error'}
   /v1/sulci:
     post:
