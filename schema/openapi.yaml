@@ -131,7 +131,8 @@ components:
                 job_too_large, unsupported_media_type, mesh_invalid,
                 numerical_failure, no_convergence, invalid_argument,
                 overloaded, out_of_memory, unavailable, shutting_down,
-                deadline_exceeded, internal_error. The library's own codes
+                deadline_exceeded, not_implemented (501: a
+                Transfer-Encoding other than chunked), internal_error. The library's own codes
                 pass through as they are (server/errors.c): invalid_argument
                 (400), bad_format (400), mesh_invalid (422), limit_exceeded
                 (413), numerical_failure (422), no_convergence (422),

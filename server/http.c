@@ -87,7 +87,8 @@ struct req {
     bool too_big;
     bool busy; /* its body would pass max_bodies_mb: 503 */
     bool early; /* answered at the first call, queued at the final one */
-    char request_id[24];
+    bool close; /* answer with Connection: close (the framing was refused) */
+    char request_id[72];
     double t0, deadline;
     /* reply */
     bool replied, queued;
@@ -152,6 +153,10 @@ route_request(req *r)
 {
     bool path_known = false;
     const char *m = strcmp(r->method, "HEAD") == 0 ? "GET" : r->method;
+    if (strcmp(r->path, "*") == 0 && strcmp(r->method, "OPTIONS") == 0) {
+        r->route = -3; /* OPTIONS *: the server as a whole (RFC 9110 9.3.7) */
+        return;
+    }
     for (int i = 0; i < g_route_count; i++) {
         if (match(g_routes[i].pattern, r->path, NULL)) {
             path_known = true;
@@ -171,6 +176,11 @@ static void
 add_allow(req *r, char allow[128])
 {
     allow[0] = '\0';
+    if (strcmp(r->path, "*") == 0) {
+        snprintf(allow, 128, "GET, HEAD, POST, PATCH, DELETE, OPTIONS");
+        http_add_header(r, "Allow", allow);
+        return;
+    }
     for (int i = 0; i < g_route_count; i++) {
         if (match(g_routes[i].pattern, r->path, NULL)) {
             bool get = strcmp(g_routes[i].method, "GET") == 0;
@@ -460,6 +470,13 @@ queue_reply(req *r)
         MHD_add_response_header(resp, "Content-Type", r->rtype);
     }
     MHD_add_response_header(resp, "X-Request-Id", r->request_id);
+    /* answers depend on the Accept header (JSON, CSV, raw doubles) and on
+     * the database, which changes: no cache may keep or mix them */
+    MHD_add_response_header(resp, "Vary", "Accept");
+    MHD_add_response_header(resp, "Cache-Control", "no-store");
+    if (r->close) {
+        MHD_add_response_header(resp, "Connection", "close");
+    }
     for (int i = 0; i < r->nheaders; i++) {
         MHD_add_response_header(resp, r->hname[i], r->hval[i]);
     }
@@ -632,6 +649,13 @@ static void
 path_decode(req *r, const char *raw)
 {
     size_t o = 0;
+    /* the absolute form (GET http://host/v1/health, RFC 9112 3.2.2, which
+     * a server must accept): the path is what follows the authority */
+    if (strncasecmp(raw, "http://", 7) == 0 || strncasecmp(raw, "https://", 8) == 0) {
+        const char *a = strstr(raw, "//") + 2;
+        const char *slash = strpbrk(a, "/?");
+        raw = slash && *slash == '/' ? slash : "/";
+    }
     for (size_t i = 0; raw[i] && raw[i] != '?' && o + 1 < sizeof r->path; i++) {
         int hi, lo;
         if (raw[i] == '%' && (hi = hexval(raw[i + 1])) >= 0 && (lo = hexval(raw[i + 2])) >= 0 &&
@@ -667,14 +691,23 @@ on_uri(void *cls, const char *uri, struct MHD_Connection *conn)
     return r;
 }
 
+typedef struct query_check {
+    const char *nul;  /* a parameter holding %00 */
+    const char *bare; /* a parameter without '=' */
+} query_check;
+
 static enum MHD_Result
 nul_iter(void *cls, enum MHD_ValueKind kind, const char *key, size_t key_size, const char *value,
          size_t value_size)
 {
     (void)kind;
+    query_check *qc = cls;
     if (strlen(key) != key_size || (value && strlen(value) != value_size)) {
-        *(const char **)cls = key;
+        qc->nul = key;
         return MHD_NO;
+    }
+    if (!value && !qc->bare) {
+        qc->bare = key; /* ?limit with no '=': not the same as absent */
     }
     return MHD_YES;
 }
@@ -684,14 +717,74 @@ nul_iter(void *cls, enum MHD_ValueKind kind, const char *key, size_t key_size, c
 static bool
 query_nul(req *r)
 {
-    const char *bad = NULL;
-    MHD_get_connection_values_n(r->conn, MHD_GET_ARGUMENT_KIND, nul_iter, &bad);
-    if (bad) {
-        http_error(r, 400, "bad_parameter", bad,
-                   "query parameter '%.64s' holds %%00 (a NUL byte); no parameter takes one", bad);
+    query_check qc = {NULL, NULL};
+    MHD_get_connection_values_n(r->conn, MHD_GET_ARGUMENT_KIND, nul_iter, &qc);
+    if (qc.nul) {
+        http_error(r, 400, "bad_parameter", qc.nul,
+                   "query parameter '%.64s' holds %%00 (a NUL byte); no parameter takes one", qc.nul);
+        return true;
+    }
+    if (qc.bare) {
+        http_error(r, 400, "bad_parameter", qc.bare,
+                   "query parameter '%.64s' has no value; write %.64s=VALUE (or leave it out for its default)",
+                   qc.bare, qc.bare);
         return true;
     }
     return false;
+}
+
+/* Content-Length headers: their count, and whether they differ */
+typedef struct cl_check {
+    int count;
+    const char *first;
+    bool differ;
+} cl_check;
+
+static enum MHD_Result
+cl_iter(void *cls, enum MHD_ValueKind kind, const char *key, const char *value)
+{
+    (void)kind;
+    cl_check *c = cls;
+    if (strcasecmp(key, "Content-Length") == 0) {
+        if (c->count++ == 0) {
+            c->first = value;
+        } else if (!value || !c->first || strcmp(value, c->first) != 0) {
+            c->differ = true;
+        }
+    }
+    return MHD_YES;
+}
+
+/* Framing that another reader of the same bytes (a proxy in front) could
+ * split into requests differently, refused and the connection closed
+ * (RFC 9112 6.1, 6.3): two Content-Lengths that differ, Content-Length
+ * beside Transfer-Encoding, a Transfer-Encoding other than chunked; and an
+ * HTTP/1.1 request without Host (RFC 9112 3.2). true when answered. */
+static bool
+framing_refused(req *r, const char *version)
+{
+    cl_check c = {0, NULL, false};
+    MHD_get_connection_values(r->conn, MHD_HEADER_KIND, cl_iter, &c);
+    const char *te = MHD_lookup_connection_value(r->conn, MHD_HEADER_KIND, "Transfer-Encoding");
+    if (c.differ) {
+        http_error(r, 400, "bad_request", "Content-Length",
+                   "the request has %d Content-Length headers that differ; send one", c.count);
+    } else if (te && c.count > 0) {
+        http_error(r, 400, "bad_request", "Transfer-Encoding",
+                   "the request has both Content-Length and Transfer-Encoding; send one of them");
+    } else if (te && strcasecmp(te, "chunked") != 0) {
+        http_error(r, 501, "not_implemented", "Transfer-Encoding",
+                   "Transfer-Encoding '%.64s' is not supported; send the body with Content-Length or "
+                   "Transfer-Encoding: chunked (a gzip-compressed mesh is taken as the body itself)",
+                   te);
+    } else if (version && strcmp(version, "HTTP/1.1") == 0 &&
+               !MHD_lookup_connection_value(r->conn, MHD_HEADER_KIND, "Host")) {
+        http_error(r, 400, "bad_request", "Host", "an HTTP/1.1 request needs a Host header");
+    } else {
+        return false;
+    }
+    r->close = true;
+    return true;
 }
 
 static void
@@ -765,13 +858,31 @@ dispatch(req *r)
     g_routes[r->route].fn(r);
 }
 
+/* A client's X-Request-Id is used as the request's id when it is 1-64
+ * characters of [A-Za-z0-9._:-] (what tracing headers hold); else specl2d
+ * makes one. */
+static bool
+client_request_id_ok(const char *id)
+{
+    if (!id || !*id) {
+        return false;
+    }
+    size_t n = 0;
+    for (; id[n]; n++) {
+        unsigned char c = (unsigned char)id[n];
+        if (n >= 64 || !(isalnum(c) || c == '.' || c == '_' || c == ':' || c == '-')) {
+            return false;
+        }
+    }
+    return true;
+}
+
 static enum MHD_Result
 on_request(void *cls, struct MHD_Connection *conn, const char *url, const char *method,
            const char *version, const char *upload_data, size_t *upload_data_size,
            void **con_cls)
 {
     (void)cls;
-    (void)version;
     (void)url; /* decoded by libmicrohttpd; r->path is ours (on_uri) */
     req *r = *con_cls;
     if (!r) {
@@ -782,9 +893,17 @@ on_request(void *cls, struct MHD_Connection *conn, const char *url, const char *
         r->t0 = now_s();
         snprintf(r->method, sizeof r->method, "%s", method);
         uint64_t n = atomic_fetch_add(&g_req_counter, 1) + 1;
-        snprintf(r->request_id, sizeof r->request_id, "%08x%08llx", g_req_prefix,
-                 (unsigned long long)n);
+        const char *cid = MHD_lookup_connection_value(conn, MHD_HEADER_KIND, "X-Request-Id");
+        if (client_request_id_ok(cid)) {
+            snprintf(r->request_id, sizeof r->request_id, "%s", cid); /* a tracer's id, kept */
+        } else {
+            snprintf(r->request_id, sizeof r->request_id, "%08x%08llx", g_req_prefix,
+                     (unsigned long long)n);
+        }
         route_request(r);
+        if (framing_refused(r, version)) {
+            return queue_reply(r); /* at once, and closed: the body's end is not known */
+        }
         const char *cl = MHD_lookup_connection_value(conn, MHD_HEADER_KIND, "Content-Length");
         unsigned long long clen = cl ? strtoull(cl, NULL, 10) : 0;
         r->too_big = clen > g_cfg.max_body_bytes;
@@ -802,13 +921,9 @@ on_request(void *cls, struct MHD_Connection *conn, const char *url, const char *
         /* The budget is reserved as the bytes arrive, not for the declared
          * length: a connection that declares a body and sends nothing (or
          * stalls) holds only what it sent, until connection_timeout_s
-         * closes it. A declared body that could never fit is 503 at once. */
+         * closes it. (A declared body alone always fits: max_bodies_mb is
+         * more than max_body_bytes, which answer_before_body checked.) */
         r->declared = (size_t)clen;
-        if (clen > 0 && (size_t)clen + 1 > g_cfg.max_bodies_bytes) {
-            r->busy = true;
-            dispatch(r); /* 503 without reading the body */
-            return queue_reply(r);
-        }
         return MHD_YES;
     }
     if (r->queued) {

@@ -331,14 +331,15 @@ main(int argc, char **argv)
         usage(stderr);
         return 2;
     }
-    if (g_cfg.max_bodies_bytes < g_cfg.max_body_bytes) {
-        /* a body between the two would get 503 "retry later" forever */
+    if (g_cfg.max_bodies_bytes <= g_cfg.max_body_bytes) {
+        /* a body of max_body_bytes (its buffer one byte more) would get
+         * 503 "retry later" forever */
         fprintf(stderr,
-                "specl2d: max_bodies_mb = %zu is below max_body_bytes = %zu (%.1f MiB): a body between "
-                "the two could never be received; raise max_bodies_mb to at least %zu or lower "
+                "specl2d: max_bodies_mb = %zu must be more than max_body_bytes = %zu (%.1f MiB): a body "
+                "that large could never be received; raise max_bodies_mb to at least %zu or lower "
                 "max_body_bytes\n",
                 g_cfg.max_bodies_bytes >> 20, g_cfg.max_body_bytes, (double)g_cfg.max_body_bytes / 1048576.0,
-                (g_cfg.max_body_bytes + 1048575) >> 20);
+                (g_cfg.max_body_bytes >> 20) + 1);
         return 2;
     }
     log_set_level(g_cfg.log_level);

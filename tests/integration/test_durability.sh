@@ -75,11 +75,11 @@ is "$?:$(cat "$T/out")" "0:$(
     "$SPECL2D" --version
 )" "--version as the value of --db: the version, exit 0"
 ok $([ ! -e "$T/--version" ] && [ ! -e "$T/--version.lock" ] && echo 0 || echo 1) "... and no database named --version"
-# max_bodies_mb below max_body_bytes: a body between them would get 503 "retry later" forever
+# max_bodies_mb not above max_body_bytes: a body that large would get 503 "retry later" forever
 printf 'max_bodies_mb = 1\n' >"$T/mb.conf"
 "$SPECL2D" --config "$T/mb.conf" --db "$T/mb.db" --listen 127.0.0.1:0 >/dev/null 2>"$T/err"
 is "$?" 2 "max_bodies_mb = 1 with max_body_bytes at its default: exit 2"
-is "$(cat "$T/err")" "specl2d: max_bodies_mb = 1 is below max_body_bytes = 268435456 (256.0 MiB): a body between the two could never be received; raise max_bodies_mb to at least 256 or lower max_body_bytes" "... saying what to change"
+is "$(cat "$T/err")" "specl2d: max_bodies_mb = 1 must be more than max_body_bytes = 268435456 (256.0 MiB): a body that large could never be received; raise max_bodies_mb to at least 257 or lower max_body_bytes" "... saying what to change"
 ok $([ ! -e "$T/mb.db" ] && echo 0 || echo 1) "... before the database is made"
 # a directory as --db: exit 2, naming what it wants
 mkdir -p "$T/dbdir"

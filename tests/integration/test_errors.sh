@@ -25,6 +25,54 @@ is "$(jbody .k_max)" 20 "k_max from the config"
 is "$(header Content-Type)" application/json "health is JSON"
 check "X-Request-Id present" test -n "$(header X-Request-Id)"
 
+check "Vary: Accept and Cache-Control: no-store on every answer" \
+    test "$(header Vary)|$(header Cache-Control)" = "Accept|no-store"
+# a tracer's X-Request-Id is the request's id; one outside [A-Za-z0-9._:-]{1,64} is replaced
+req GET /v1/nope -H 'X-Request-Id: trace-42.a:b_c'
+is "$(header X-Request-Id)|$(jbody .error.request_id)" "trace-42.a:b_c|trace-42.a:b_c" "a client's X-Request-Id is kept, in the header and the envelope"
+req GET /v1/nope -H 'X-Request-Id: bad id!'
+check "... one with a space or '!' is replaced by specl2d's own" \
+    test "$(header X-Request-Id)" != "bad id!" -a "$(header X-Request-Id)" = "$(jbody .error.request_id)"
+req GET "/v1/shapes?limit"
+expect_error 400 bad_parameter "a query parameter without a value (?limit)"
+is "$(jbody .error.message)" "query parameter 'limit' has no value; write limit=VALUE (or leave it out for its default)" "... saying how to write it"
+# raw requests: framing a proxy could read otherwise is refused at once and the
+# connection closed; OPTIONS *, the absolute form, Host
+raw() { # raw 'REQUEST WITH \r\n ESCAPES': the bytes the server sent back until it closed (3 s at most)
+    python3 - "$PORT" "$1" <<'PY'
+import socket, sys, time
+s = socket.create_connection(('127.0.0.1', int(sys.argv[1])), timeout=3)
+s.sendall(sys.argv[2].encode().decode('unicode_escape').encode('latin1'))
+out = b''
+try:
+    while True:
+        b = s.recv(65536)
+        if not b:
+            out += b'<EOF>'
+            break
+        out += b
+except socket.timeout:
+    out += b'<TIMEOUT>'
+sys.stdout.write(out.decode('latin1'))
+PY
+}
+out=$(raw 'POST /v1/distance HTTP/1.1\r\nHost: x\r\nContent-Length: 2\r\nContent-Length: 5\r\n\r\n{}GET /v1/health HTTP/1.1\r\nHost: x\r\n\r\n')
+check "two Content-Lengths that differ: 400 bad_request, closed, the bytes after them not served" \
+    bash -c '[ "$(grep -c "^HTTP/1.1" <<<"$1")" = 1 ] && grep -q "^HTTP/1.1 400" <<<"$1" && grep -q "^Connection: close" <<<"$1" && grep -q "\"code\":\"bad_request\",\"message\":\"the request has 2 Content-Length headers that differ; send one\"" <<<"$1" && grep -q "<EOF>$" <<<"$1"' _ "$out"
+out=$(raw 'POST /v1/distance HTTP/1.1\r\nHost: x\r\nContent-Length: 4\r\nTransfer-Encoding: chunked\r\n\r\n0\r\n\r\nGET /v1/health HTTP/1.1\r\nHost: x\r\n\r\n')
+check "Content-Length beside Transfer-Encoding: 400, closed, one answer" \
+    bash -c '[ "$(grep -c "^HTTP/1.1" <<<"$1")" = 1 ] && grep -q "^HTTP/1.1 400" <<<"$1" && grep -q "both Content-Length and Transfer-Encoding" <<<"$1" && grep -q "<EOF>$" <<<"$1"' _ "$out"
+out=$(raw 'POST /v1/distance HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: gzip\r\n\r\n{}')
+check "Transfer-Encoding gzip: 501 not_implemented at once (it hung until connection_timeout_s), closed" \
+    bash -c 'grep -q "^HTTP/1.1 501" <<<"$1" && grep -q "\"code\":\"not_implemented\"" <<<"$1" && grep -q "<EOF>$" <<<"$1"' _ "$out"
+out=$(raw 'GET /v1/health HTTP/1.1\r\n\r\n')
+check "HTTP/1.1 without Host: 400" bash -c 'grep -q "^HTTP/1.1 400" <<<"$1" && grep -q "needs a Host header" <<<"$1"' _ "$out"
+out=$(raw 'OPTIONS * HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n')
+check "OPTIONS *: 204 with the server's methods" \
+    bash -c 'grep -q "^HTTP/1.1 204" <<<"$1" && grep -q "^Allow: GET, HEAD, POST, PATCH, DELETE, OPTIONS" <<<"$1"' _ "$out"
+out=$(raw 'GET http://x/v1/health HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n')
+check "a target in absolute form is routed by its path: 200" bash -c 'grep -q "^HTTP/1.1 200" <<<"$1" && grep -q "\"status\":\"ok\"" <<<"$1"' _ "$out"
+
 req GET /v1/nope
 expect_error 404 not_found "unknown path"
 req GET /v1/shapes/
@@ -134,12 +182,12 @@ expect_error 404 not_found "malformed job id"
 req GET /metrics
 is "$STATUS" 200 "metrics 200"
 check "metrics content type is Prometheus text" grep -q "^text/plain; version=0.0.4" <<<"$(header Content-Type)"
-check "requests counted by route and status (HEADs with their GET)" grep -q '^specl2d_requests_total{route="/v1/health",method="GET",status="200"} 6$' "$T/body"
+check "requests counted by route and status (HEADs with their GET; the absolute-form one too)" grep -q '^specl2d_requests_total{route="/v1/health",method="GET",status="200"} 7$' "$T/body"
 check "405s counted as method_not_allowed, not unmatched" grep -q '^specl2d_requests_total{route="method_not_allowed",method="any",status="405"} [1-9]' "$T/body"
 check "OPTIONS counted as route options, not unmatched" grep -q '^specl2d_requests_total{route="options",method="OPTIONS",status="204"} [1-9]' "$T/body"
 check "no OPTIONS 204 counted as unmatched" bash -c "! grep -q '^specl2d_requests_total{route=\"unmatched\",method=\"any\",status=\"204\"} [1-9]' '$T/body'"
 check "404s of unknown paths counted as unmatched" grep -q '^specl2d_requests_total{route="unmatched",method="any",status="404"} [1-9]' "$T/body"
-check "latency histogram" grep -q '^specl2d_request_duration_seconds_bucket{route="/v1/health",method="GET",le="+Inf"} 6$' "$T/body"
+check "latency histogram (all statuses: the 7 above and the 400 without Host)" grep -q '^specl2d_request_duration_seconds_bucket{route="/v1/health",method="GET",le="+Inf"} 8$' "$T/body"
 check "queue depth" grep -q '^specl2d_queue_depth 0$' "$T/body"
 check "shapes stored" grep -q '^specl2d_shapes{status="ready"} 0$' "$T/body"
 check "distance cache counter" grep -q '^specl2d_distance_cache_hits_total 0$' "$T/body"
