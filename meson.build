@@ -70,6 +70,13 @@ if get_option('fuzz')
                         language: 'c')
 endif
 
+# ThreadSanitizer instruments the ifunc resolvers of bvh.c's target_clones,
+# which the loader runs before TSan's runtime is up: every binary crashed
+# before main. Such a build compiles the hot queries once (baseline).
+if get_option('b_sanitize').contains('thread')
+  add_project_arguments('-DSL2_NO_CLONES', language: 'c')
+endif
+
 subdir('core')
 subdir('clients')
 if get_option('server')
