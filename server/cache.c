@@ -51,6 +51,10 @@ static struct {
     bundle *table[BUCKETS];
     bundle *head, *tail;
     size_t bytes, entries;
+    /* cache_forget() calls so far: a load that saw another value before
+     * its database read does not enter the cache, since the shape it read
+     * may have been deleted (and forgotten) before its insert */
+    unsigned long forgets;
 } g = {.mu = PTHREAD_MUTEX_INITIALIZER};
 
 static unsigned
@@ -192,6 +196,7 @@ cache_get(db *d, const char *id, bundle **out, apierr *e)
         *out = b;
         return 0;
     }
+    unsigned long forgets = g.forgets;
     pthread_mutex_unlock(&g.mu);
     metrics_shape_cache(false);
 
@@ -268,6 +273,15 @@ cache_get(db *d, const char *id, bundle **out, apierr *e)
         pthread_mutex_unlock(&g.mu);
         bundle_free(b);
         *out = other;
+        return 0;
+    }
+    if (g.forgets != forgets) {
+        /* a shape was deleted since the read, perhaps this one: the
+         * caller's alone (a DELETE between the read and this insert left
+         * a deleted shape's bundle cached until evicted) */
+        pthread_mutex_unlock(&g.mu);
+        atomic_store(&b->refs, 1);
+        *out = b;
         return 0;
     }
     unsigned h = bucket(id);
@@ -451,6 +465,7 @@ void
 cache_forget(const char *id)
 {
     pthread_mutex_lock(&g.mu);
+    g.forgets++;
     bundle *b = lookup_locked(id);
     if (b) {
         detach(b);

@@ -35,6 +35,8 @@ if get_option('server')
   server_env.set('SPECL2D_CONF', meson.project_source_root() / 'etc' / 'specl2d.conf')
   test('server_base',
        executable('test_server_base', 'server/test_server_base.c',
+                  # the shape cache too, with its two metrics counters stubbed
+                  meson.project_source_root() / 'server' / 'cache.c',
                   dependencies: [specl2d_base_dep, test_util_dep]),
        protocol: 'tap', suite: ['unit', 'server'], env: server_env, timeout: 60)
   test('server_openapi', find_program('python3'),

@@ -2,7 +2,8 @@
  * etc/specl2d.conf states exactly the built-in defaults), migrations
  * (fresh database and in-place upgrade from schema version 1), tokens
  * (stored hashed, checked by hash), the status -> HTTP table, the error
- * envelope and the JSON request codec. */
+ * envelope, the JSON request codec, and the shape cache against a DELETE
+ * that overtakes a load. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -377,6 +378,110 @@ test_job_rate(void)
     tap_near(r10, r1, 1e-9, "batches of 10 weigh as 10 single pairs");
 }
 
+/* ---- the shape cache: a DELETE between a load's read and its insert */
+
+/* server/cache.c is linked in alone: its metrics counters are not tested here */
+void
+metrics_index_cache(bool hit)
+{
+    (void)hit;
+}
+
+void
+metrics_shape_cache(bool hit)
+{
+    (void)hit;
+}
+
+static int g_forgets_left;
+static const char *g_forget_id;
+
+/* SQLite's progress handler, during cache_get's read: the DELETE's
+ * cache_forget() lands there, as it can on another thread */
+static int
+forget_during_read(void *arg)
+{
+    (void)arg;
+    if (g_forgets_left > 0) {
+        g_forgets_left--;
+        cache_forget(g_forget_id);
+    }
+    return 0;
+}
+
+static void
+test_cache_forget_race(void)
+{
+    char path[300], msg[512];
+    snprintf(path, sizeof path, "%s/cache.db", tmpdir);
+    db *d = db_open(path, 1000, msg, sizeof msg);
+    tap_ok(d && db_migrate(d, msg, sizeof msg) == schema_migration_count, "cache: a fresh database");
+    /* a tetrahedron's spectrum, stored as a ready shape */
+    const double xyz[12] = {0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1};
+    const int64_t tri[12] = {0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3};
+    sl2_error err;
+    sl2_error_clear(&err);
+    sl2_mesh *m = NULL;
+    sl2_operator *op = NULL;
+    sl2_eigen *e = NULL;
+    sl2_eigen_opts eo;
+    sl2_eigen_opts_init(&eo);
+    eo.k = 2;
+    void *blob = NULL;
+    size_t bsize = 0;
+    bool built = sl2_mesh_from_arrays(4, xyz, 4, tri, NULL, &m, &err) == SL2_OK &&
+                 sl2_operator_build(m, NULL, &op, &err) == SL2_OK && sl2_eigen_solve(op, &eo, &e, &err) == SL2_OK &&
+                 sl2_spectrum_pack(m, e, false, &blob, &bsize, &err) == SL2_OK;
+    tap_ok(built, "cache: a tetrahedron's spectrum (%s)", built ? "ok" : err.message);
+    const char *id = "00000000000000000000000000000000000000000000000000000000000000aa";
+    sqlite3_stmt *st = NULL;
+    sqlite3_prepare_v2(db_sqlite(d),
+                       "INSERT INTO shapes (id, format, input_vertices, vertices, faces, area, mesh, status, "
+                       "created, updated) VALUES (?1, 'off', 4, 4, 4, 1, x'00', 'ready', 0, 0)",
+                       -1, &st, NULL);
+    sqlite3_bind_text(st, 1, id, -1, SQLITE_STATIC);
+    bool ins = sqlite3_step(st) == SQLITE_DONE;
+    sqlite3_finalize(st);
+    sqlite3_prepare_v2(db_sqlite(d),
+                       "INSERT INTO eigen (shape_id, format_version, k, count, sigma, tol, lumped, max_residual, "
+                       "solve_s, eigenvalues, spectrum, created) VALUES (?1, 2, 2, 3, 0, 0, 0, 0, 0, x'00', ?2, 0)",
+                       -1, &st, NULL);
+    sqlite3_bind_text(st, 1, id, -1, SQLITE_STATIC);
+    sqlite3_bind_blob(st, 2, blob, (int)bsize, SQLITE_STATIC);
+    ins = ins && sqlite3_step(st) == SQLITE_DONE;
+    sqlite3_finalize(st);
+    tap_ok(ins, "cache: the shape stored (%s)", ins ? "ok" : sqlite3_errmsg(db_sqlite(d)));
+    size_t entries = 9, bytes = 0;
+    bundle *b = NULL;
+    apierr ae;
+    tap_ok(cache_get(d, id, &b, &ae) == 0, "cache: the shape loads");
+    bundle_unref(b);
+    cache_stats(&entries, &bytes);
+    tap_ok(entries == 1, "cache: ... and stays cached (%zu entries)", entries);
+    cache_forget(id);
+    cache_stats(&entries, &bytes);
+    tap_ok(entries == 0, "cache: cache_forget removes it (%zu entries)", entries);
+    /* again, with the forget of a DELETE landing during the read: the
+     * bundle is the caller's and does not enter the cache (it did, and
+     * stayed until evicted though its shape was gone) */
+    g_forget_id = id;
+    g_forgets_left = 1;
+    sqlite3_progress_handler(db_sqlite(d), 1, forget_during_read, NULL);
+    b = NULL;
+    tap_ok(cache_get(d, id, &b, &ae) == 0 && b, "cache: a load that a DELETE's forget overtakes still answers");
+    sqlite3_progress_handler(db_sqlite(d), 0, NULL, NULL);
+    tap_ok(g_forgets_left == 0, "cache: ... the forget ran during its read");
+    bundle_unref(b);
+    cache_stats(&entries, &bytes);
+    tap_ok(entries == 0 && bytes == 0, "cache: ... and nothing is left cached (%zu entries, %zu bytes)", entries,
+           bytes);
+    free(blob);
+    sl2_eigen_destroy(e);
+    sl2_operator_destroy(op);
+    sl2_mesh_destroy(m);
+    db_close(d);
+}
+
 int
 main(void)
 {
@@ -392,6 +497,7 @@ main(void)
     test_errors_codec();
     test_accept();
     test_job_rate();
+    test_cache_forget_race();
     char cmd[300];
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", tmpdir);
     if (system(cmd) != 0) {
