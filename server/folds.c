@@ -9,6 +9,7 @@
  * deleted and folded again, so a damaged blob costs one slow bound, never
  * a wrong one (the blob's CRC-32 is checked by sl2_fold_unpack). */
 #include <stdatomic.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -109,14 +110,21 @@ folds_stored(db *d)
 /* The background pass walks the eigen rows once in rowid order (so a
  * database of many shapes costs one scan, not one per shape), folding
  * those without a current fold; a kick starts it again from the first. */
-static atomic_bool g_backfill_idle;        /* the last pass found nothing more to fold */
-static atomic_llong g_backfill_from;       /* rowid of the last row it took */
+static struct {
+    pthread_mutex_t mu;
+    bool idle;            /* the last pass found nothing more to fold */
+    long long from;       /* rowid of the last row it took */
+    unsigned long kicks;  /* a pass's result stands only if no kick came meanwhile */
+} g_backfill = {.mu = PTHREAD_MUTEX_INITIALIZER};
 
 void
 folds_backfill_kick(void)
 {
-    atomic_store(&g_backfill_from, 0);
-    atomic_store(&g_backfill_idle, false);
+    pthread_mutex_lock(&g_backfill.mu);
+    g_backfill.from = 0;
+    g_backfill.idle = false;
+    g_backfill.kicks++;
+    pthread_mutex_unlock(&g_backfill.mu);
     pool_kick();
 }
 
@@ -192,7 +200,12 @@ prune_stale(db *d, int depth, int leaf)
 bool
 folds_backfill_one(db *d)
 {
-    if (g_cfg.fold_store_n < 1 || atomic_load(&g_backfill_idle)) {
+    pthread_mutex_lock(&g_backfill.mu);
+    bool idle = g_backfill.idle;
+    long long from = g_backfill.from;
+    unsigned long kicks = g_backfill.kicks;
+    pthread_mutex_unlock(&g_backfill.mu);
+    if (g_cfg.fold_store_n < 1 || idle) {
         return false;
     }
     int depth, leaf;
@@ -211,21 +224,31 @@ folds_backfill_one(db *d)
     sqlite3_bind_int(st, 2, (int)SL2_FOLD_VERSION);
     sqlite3_bind_int(st, 3, depth);
     sqlite3_bind_int(st, 4, leaf);
-    sqlite3_bind_int64(st, 5, (sqlite3_int64)atomic_load(&g_backfill_from));
+    sqlite3_bind_int64(st, 5, (sqlite3_int64)from);
     char id[65] = "";
     void *spec = NULL;
     size_t spec_size = 0;
     double created = 0;
     int rc = sqlite3_step(st);
     if (rc == SQLITE_ROW) {
-        atomic_store(&g_backfill_from, (long long)sqlite3_column_int64(st, 0));
+        /* a kick since the pass began (a damaged fold deleted, a failed
+         * insert) restarts it from the first row: its from = 0 stays */
+        pthread_mutex_lock(&g_backfill.mu);
+        if (g_backfill.kicks == kicks) {
+            g_backfill.from = (long long)sqlite3_column_int64(st, 0);
+        }
+        pthread_mutex_unlock(&g_backfill.mu);
         snprintf(id, sizeof id, "%s", (const char *)sqlite3_column_text(st, 1));
     }
     sqlite3_reset(st);
     if (!id[0]) {
         if (rc == SQLITE_DONE) {
             prune_stale(d, depth, leaf);
-            atomic_store(&g_backfill_idle, true);
+            pthread_mutex_lock(&g_backfill.mu);
+            if (g_backfill.kicks == kicks) {
+                g_backfill.idle = true; /* else the kick's rows are still to be seen */
+            }
+            pthread_mutex_unlock(&g_backfill.mu);
         }
         return false;
     }

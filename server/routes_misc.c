@@ -6,14 +6,9 @@
 
 #include "specl2d.h"
 
-static double g_started;
-
 void
 route_health(req *r)
 {
-    if (g_started == 0) {
-        g_started = now_s();
-    }
     db *d = db_thread();
     long counts[4];
     if (!d || work_shape_counts(d, counts) != 0) {
