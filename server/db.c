@@ -46,11 +46,12 @@ sqlite_log(void *arg, int code, const char *text)
         bool first = g_damage.armed && !g_damage.damaged;
         if (first) {
             g_damage.damaged = true;
+            /* sqlite3_errstr()'s words, spelled out: no SQLite call here */
             snprintf(g_damage.msg, sizeof g_damage.msg,
                      "the database file is damaged (SQLite: %s); answers that read the damaged part "
                      "fail with 500: stop specl2d, check the file with sqlite3 FILE 'PRAGMA "
                      "integrity_check' and restore it from a backup",
-                     sqlite3_errstr(prim));
+                     prim == SQLITE_CORRUPT ? "database disk image is malformed" : "file is not a database");
         }
         pthread_mutex_unlock(&g_damage.mu);
         if (first) {

@@ -730,7 +730,8 @@ run_one_job(db *d)
         job_finish(d, id, "queued", NULL, NULL, NULL, run_s, 0);
     } else if (job_shapes_gone(d, ids, fail_buf, sizeof fail_buf, &gone_rc) || gone_rc != SQLITE_DONE) {
         if (gone_rc != SQLITE_DONE) { /* could not check: try again later */
-            store_trouble(d, "checking the shapes of job", id, NULL, NULL);
+            log_msg(LOG_ERROR, "job %s: cannot check that its shapes still exist: %s; it goes back to "
+                               "the queue (its pairs are cached)", id, db_errmsg(d));
             job_finish(d, id, "queued", NULL, NULL, NULL, run_s, wall_s() + 5);
         } else {
             /* the row's shape is held for the whole row, and pairs done
