@@ -17,7 +17,14 @@ info:
     way; so multipart/form-data or application/xml is 415), 422 (a well-formed
     but unusable mesh: the reader's message), 503 (queue full, out of
     memory, stopping; with `Retry-After`), 504 (deadline passed), 500 only
-    for bugs (details in the server log under the request id).
+    for bugs and a damaged database (details in the server log under the
+    request id). Framing a proxy could split otherwise is refused and the
+    connection closed: two differing Content-Length headers or
+    Content-Length beside Transfer-Encoding (400 bad_request), a
+    Transfer-Encoding other than chunked (501 not_implemented); so is an
+    HTTP/1.1 request without Host (400). A query parameter without a value
+    (?limit) is 400. Every answer has Vary: Accept and Cache-Control:
+    no-store.
 
     The one exception is a request that is not valid HTTP/1.1, which
     libmicrohttpd answers before specl2d sees it, with a short HTML body
@@ -94,7 +101,7 @@ components:
       schema: {type: string, pattern: '^[0-9a-f]{32}$'}
   headers:
     RequestId:
-      description: the request id, also in every error body
+      description: 'the request id, also in every error body and the server log: the X-Request-Id the client sent when it is 1 to 64 characters of A-Z a-z 0-9 . _ : - (a tracer''s id), else one the server makes'
       schema: {type: string}
     RetryAfter:
       description: seconds to wait before retrying (503, 409 not ready)
