@@ -136,7 +136,15 @@ for n in 16 15; do # exhaustive d_16 of this pair: ~5 s on one worker; the secon
     curl -s -o /dev/null -X POST -d "{\"a\":\"$GA\",\"b\":\"$GB\",\"n\":$n,\"method\":\"exhaustive\"}" "$URL/v1/distance" &
     busy+=($!)
 done
-sleep 1
+# both taken (one running, one queued), however loaded the machine: a fixed
+# sleep let the upload find the queue not yet full (202) under load
+full=1
+for _ in $(seq 1 200); do
+    req GET /v1/health
+    jq -e '.workers_busy == 1 and .queue_depth == 1' "$T/body" >/dev/null && { full=0; break; }
+    sleep 0.05
+done
+ok $full "the worker busy and the queue full (GET /v1/health)"
 jitter "$(data analytic/icosphere_320faces.off)" "$T/gz.off" 7
 gzip -c "$T/gz.off" >"$T/gz.off.gz"
 upload "$T/gz.off.gz" "name=gz"
