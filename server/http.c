@@ -7,8 +7,11 @@
  *  1. first call (!req->started; on_uri made the req from the raw URI):
  *     match the route, authorise; a bad path (400), an unknown route
  *     (404/405), a missing token (401/403), a query parameter holding %00
- *     (400) and a Content-Length over max_body_bytes (413) are answered at
- *     once, before any body byte is accepted (so no "100 Continue");
+ *     or without a value (400), the route's own header checks (unknown
+ *     query parameters, Content-Type: route.headers) and a Content-Length
+ *     over max_body_bytes (413) are answered at once, before any body byte
+ *     is accepted (so no "100 Continue"); framing a proxy could read
+ *     otherwise (framing_refused) is answered and the connection closed;
  *  2. upload calls: append the raw body (no post processor: a mesh sent by
  *     `curl --data-binary` arrives as application/x-www-form-urlencoded and
  *     is still just bytes); past the limit (a chunked body has no
@@ -45,27 +48,27 @@
 #include "specl2d.h"
 
 const route g_routes[] = {
-    {"GET", "/v1/health", route_health, SCOPE_NONE},
-    {"GET", "/metrics", route_metrics, SCOPE_READ},
-    {"POST", "/v1/shapes", route_shapes_post, SCOPE_WRITE},
-    {"GET", "/v1/shapes", route_shapes_list, SCOPE_READ},
-    {"GET", "/v1/shapes/*", route_shape_get, SCOPE_READ},
-    {"DELETE", "/v1/shapes/*", route_shape_delete, SCOPE_WRITE},
-    {"PATCH", "/v1/shapes/*", route_shape_patch, SCOPE_WRITE},
-    {"GET", "/v1/shapes/*/eigen", route_shape_eigen, SCOPE_READ},
-    {"GET", "/v1/shapes/*/spectrum", route_shape_spectrum, SCOPE_READ},
-    {"POST", "/v1/distance", route_distance, SCOPE_READ},
-    {"POST", "/v1/nearest", route_nearest, SCOPE_READ},
-    {"POST", "/v1/map", route_map, SCOPE_READ},
-    {"POST", "/v1/jobs", route_jobs_post, SCOPE_WRITE},
-    {"GET", "/v1/jobs", route_jobs_list, SCOPE_READ},
-    {"GET", "/v1/jobs/*", route_job_get, SCOPE_READ},
-    {"DELETE", "/v1/jobs/*", route_job_delete, SCOPE_WRITE},
-    {"GET", "/v1/jobs/*/mds", route_job_mds, SCOPE_READ},               /* routes_retrieval.c */
-    {"GET", "/v1/jobs/*/evaluation", route_job_evaluation, SCOPE_READ}, /* routes_retrieval.c */
-    {"POST", "/v1/sulci", route_sulci, SCOPE_READ},                       /* routes_surface.c */
-    {"GET", "/v1/shapes/*/export", route_shape_export, SCOPE_READ},       /* routes_surface.c */
-    {"POST", "/v1/shapes/*/export", route_shape_export, SCOPE_READ},      /* routes_surface.c */
+    {"GET", "/v1/health", route_health, SCOPE_NONE, NULL},
+    {"GET", "/metrics", route_metrics, SCOPE_READ, NULL},
+    {"POST", "/v1/shapes", route_shapes_post, SCOPE_WRITE, route_shapes_post_headers},
+    {"GET", "/v1/shapes", route_shapes_list, SCOPE_READ, NULL},
+    {"GET", "/v1/shapes/*", route_shape_get, SCOPE_READ, NULL},
+    {"DELETE", "/v1/shapes/*", route_shape_delete, SCOPE_WRITE, NULL},
+    {"PATCH", "/v1/shapes/*", route_shape_patch, SCOPE_WRITE, route_shape_patch_headers},
+    {"GET", "/v1/shapes/*/eigen", route_shape_eigen, SCOPE_READ, NULL},
+    {"GET", "/v1/shapes/*/spectrum", route_shape_spectrum, SCOPE_READ, NULL},
+    {"POST", "/v1/distance", route_distance, SCOPE_READ, route_distance_headers},
+    {"POST", "/v1/nearest", route_nearest, SCOPE_READ, route_nearest_headers},
+    {"POST", "/v1/map", route_map, SCOPE_READ, route_map_headers},
+    {"POST", "/v1/jobs", route_jobs_post, SCOPE_WRITE, route_jobs_post_headers},
+    {"GET", "/v1/jobs", route_jobs_list, SCOPE_READ, NULL},
+    {"GET", "/v1/jobs/*", route_job_get, SCOPE_READ, NULL},
+    {"DELETE", "/v1/jobs/*", route_job_delete, SCOPE_WRITE, NULL},
+    {"GET", "/v1/jobs/*/mds", route_job_mds, SCOPE_READ, NULL},               /* routes_retrieval.c */
+    {"GET", "/v1/jobs/*/evaluation", route_job_evaluation, SCOPE_READ, NULL}, /* routes_retrieval.c */
+    {"POST", "/v1/sulci", route_sulci, SCOPE_READ, route_sulci_headers},  /* routes_surface.c */
+    {"GET", "/v1/shapes/*/export", route_shape_export, SCOPE_READ, NULL},       /* routes_surface.c */
+    {"POST", "/v1/shapes/*/export", route_shape_export, SCOPE_READ, route_shape_export_headers},
 };
 const int g_route_count = (int)(sizeof g_routes / sizeof g_routes[0]);
 
@@ -829,6 +832,9 @@ answer_before_body(req *r)
     }
     if (!authorise(r) || query_nul(r)) {
         return true;
+    }
+    if (g_routes[r->route].headers && g_routes[r->route].headers(r)) {
+        return true; /* a query parameter or Content-Type the body would not change */
     }
     if (r->too_big) {
         reply_too_big(r);

@@ -490,12 +490,18 @@ distance_work(req *r, bool canceled)
     http_reply_json(r, 200, distance_json(p, &o));
 }
 
+bool
+route_distance_headers(req *r)
+{
+    static const char *const qp[] = {NULL};
+    return http_check_query(r, qp) != 0 || !http_json_body_ok(r);
+}
+
 void
 route_distance(req *r)
 {
     static const char *const fields[] = {"a", "b", "n", "n0", "method", "cutoff", NULL};
-    static const char *const qp[] = {NULL};
-    if (http_check_query(r, qp) != 0 || !http_json_body_ok(r)) {
+    if (route_distance_headers(r)) {
         return;
     }
     size_t len;
@@ -1653,12 +1659,28 @@ nearest_work(req *r, bool canceled)
     http_reply_json(r, 200, j);
 }
 
+bool
+route_nearest_headers(req *r)
+{
+    static const char *const qp[] = {"k", "n", "n0", "method", "label", "prune", "largest_component", "drop_degenerate", NULL};
+    if (http_check_query(r, qp) != 0) {
+        return true;
+    }
+    char ct[128];
+    http_content_type(r, ct, sizeof ct);
+    if (strncmp(ct, "multipart/", 10) == 0) {
+        http_error(r, 415, "unsupported_media_type", "Content-Type",
+                   "send a JSON body or the mesh file itself (curl --data-binary @FILE), not a form");
+        return true;
+    }
+    return false;
+}
+
 void
 route_nearest(req *r)
 {
     static const char *const fields[] = {"shape", "k", "n", "n0", "method", "label", "prune", NULL};
-    static const char *const qp[] = {"k", "n", "n0", "method", "label", "prune", "largest_component", "drop_degenerate", NULL};
-    if (http_check_query(r, qp) != 0) {
+    if (route_nearest_headers(r)) {
         return;
     }
     size_t len;
@@ -1670,11 +1692,6 @@ route_nearest(req *r)
         skip++;
     }
     bool is_json = strcmp(ct, "application/json") == 0 || (skip < len && body[skip] == '{');
-    if (strncmp(ct, "multipart/", 10) == 0) {
-        http_error(r, 415, "unsupported_media_type", "Content-Type",
-                   "send a JSON body or the mesh file itself (curl --data-binary @FILE), not a form");
-        return;
-    }
     apierr e;
     params *p = calloc(1, sizeof *p);
     if (!p) {
@@ -1901,12 +1918,18 @@ map_work(req *r, bool canceled)
     http_reply_json(r, 200, j);
 }
 
+bool
+route_map_headers(req *r)
+{
+    static const char *const qp[] = {NULL};
+    return http_check_query(r, qp) != 0 || !http_json_body_ok(r);
+}
+
 void
 route_map(req *r)
 {
     static const char *const fields[] = {"source", "target", "n", "n0", "method", NULL};
-    static const char *const qp[] = {NULL};
-    if (http_check_query(r, qp) != 0 || !http_json_body_ok(r)) {
+    if (route_map_headers(r)) {
         return;
     }
     size_t len;

@@ -149,12 +149,18 @@ route_jobs_list(req *r)
     http_reply_page(r, d, st, limit, 16, job_json, "jobs", "jobs");
 }
 
+bool
+route_jobs_post_headers(req *r)
+{
+    static const char *const qp[] = {NULL};
+    return http_check_query(r, qp) != 0 || !http_json_body_ok(r);
+}
+
 void
 route_jobs_post(req *r)
 {
     static const char *const fields[] = {"type", "shapes", "label", "n", "n0", "method", NULL};
-    static const char *const qp[] = {NULL};
-    if (http_check_query(r, qp) != 0 || !http_json_body_ok(r)) {
+    if (route_jobs_post_headers(r)) {
         return;
     }
     size_t len;

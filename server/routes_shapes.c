@@ -187,11 +187,17 @@ static void shapes_post_work(req *r, bool canceled);
  * milliseconds). */
 #define UPLOAD_DEFER_BYTES ((size_t)2 << 20)
 
+bool
+route_shapes_post_headers(req *r)
+{
+    static const char *const params[] = {"name", "label", "largest_component", "drop_degenerate", NULL};
+    return http_check_query(r, params) != 0 || reject_form(r);
+}
+
 void
 route_shapes_post(req *r)
 {
-    static const char *const params[] = {"name", "label", "largest_component", "drop_degenerate", NULL};
-    if (http_check_query(r, params) != 0 || reject_form(r)) {
+    if (route_shapes_post_headers(r)) {
         return;
     }
     bool lc, dd;
@@ -517,13 +523,19 @@ route_shape_get(req *r)
 
 /* PATCH /v1/shapes/{id} {"name", "label"}: rename or relabel a shape
  * (the mesh and everything computed from it stay). */
+bool
+route_shape_patch_headers(req *r)
+{
+    static const char *const params[] = {NULL};
+    return http_check_query(r, params) != 0 || !check_id(r, http_path_arg(r, 0)) || !http_json_body_ok(r);
+}
+
 void
 route_shape_patch(req *r)
 {
-    static const char *const params[] = {NULL};
     static const char *const fields[] = {"name", "label", NULL};
     const char *id = http_path_arg(r, 0);
-    if (http_check_query(r, params) != 0 || !check_id(r, id) || !http_json_body_ok(r)) {
+    if (route_shape_patch_headers(r)) {
         return;
     }
     size_t len;

@@ -351,13 +351,19 @@ sulci_work(req *r, bool canceled)
     http_reply_json(r, 200, j);
 }
 
+bool
+route_sulci_headers(req *r)
+{
+    static const char *const qp[] = {NULL};
+    return http_check_query(r, qp) != 0 || !http_json_body_ok(r);
+}
+
 void
 route_sulci(req *r)
 {
     static const char *const fields[] = {"template", "labels", "target", "n", "n0", "mu",
                                          "min_region", "min_overlap", "per_vertex", NULL};
-    static const char *const qp[] = {NULL};
-    if (http_check_query(r, qp) != 0 || !http_json_body_ok(r)) {
+    if (route_sulci_headers(r)) {
         return;
     }
     surf *s = calloc(1, sizeof *s);
@@ -601,16 +607,23 @@ check_fields(json_t *o, enum color_kind kind, apierr *e)
     return 0;
 }
 
+bool
+route_shape_export_headers(req *r)
+{
+    static const char *const qp_get[] = {"color", NULL};
+    static const char *const qp_post[] = {NULL};
+    bool post = strcmp(http_method(r), "POST") == 0;
+    return http_check_query(r, post ? qp_post : qp_get) != 0 || (post && !http_json_body_ok(r));
+}
+
 void
 route_shape_export(req *r)
 {
     static const char *const fields[] = {"color", "labels", "values", "source",
                                          "n",     "n0",     "method", NULL};
-    static const char *const qp_get[] = {"color", NULL};
-    static const char *const qp_post[] = {NULL};
     bool post = strcmp(http_method(r), "POST") == 0;
     const char *id = http_path_arg(r, 0);
-    if (http_check_query(r, post ? qp_post : qp_get) != 0 || (post && !http_json_body_ok(r))) {
+    if (route_shape_export_headers(r)) {
         return;
     }
     surf *s = calloc(1, sizeof *s);

@@ -345,6 +345,11 @@ typedef struct route {
     const char *pattern;  /* segments, "*" matches one id segment */
     handler_fn fn;
     int scope;            /* needed once a token exists (SCOPE_READ: only with auth_reads) */
+    /* a route with a body: its checks that need only the headers (query
+     * parameters, Content-Type), run at the first call, before the body is
+     * read (and before "100 Continue"); true when it answered. The handler
+     * runs them again (the same answer). NULL: none. */
+    bool (*headers)(req *r);
 } route;
 
 extern const route g_routes[];
@@ -407,23 +412,31 @@ int http_progress(void *user, double fraction);
 void route_health(req *r);
 void route_metrics(req *r);
 void route_shapes_post(req *r);
+bool route_shapes_post_headers(req *r);
 void route_shapes_list(req *r);
 void route_shape_get(req *r);
 void route_shape_patch(req *r);
+bool route_shape_patch_headers(req *r);
 void route_shape_delete(req *r);
 void route_shape_eigen(req *r);
 void route_shape_spectrum(req *r);
 void route_distance(req *r);
+bool route_distance_headers(req *r);
 void route_nearest(req *r);
+bool route_nearest_headers(req *r);
 void route_map(req *r);
+bool route_map_headers(req *r);
 void route_jobs_list(req *r);
 void route_jobs_post(req *r);
+bool route_jobs_post_headers(req *r);
 void route_job_get(req *r);
 void route_job_delete(req *r);
 void route_job_mds(req *r);        /* routes_retrieval.c */
 void route_job_evaluation(req *r); /* routes_retrieval.c */
 void route_sulci(req *r);          /* routes_surface.c */
+bool route_sulci_headers(req *r);
 void route_shape_export(req *r);   /* routes_surface.c: GET and POST */
+bool route_shape_export_headers(req *r);
 
 /* A matrix job's rate (estimate.c): seconds per computed pair as an
  * exponentially weighted mean with a memory of about JOB_RATE_PAIRS

@@ -65,6 +65,17 @@ check "Content-Length beside Transfer-Encoding: 400, closed, one answer" \
 out=$(raw 'POST /v1/distance HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: gzip\r\n\r\n{}')
 check "Transfer-Encoding gzip: 501 not_implemented at once (it hung until connection_timeout_s), closed" \
     bash -c 'grep -q "^HTTP/1.1 501" <<<"$1" && grep -q "\"code\":\"not_implemented\"" <<<"$1" && grep -q "<EOF>$" <<<"$1"' _ "$out"
+# what needs only the headers (query parameters, Content-Type) is answered before the body,
+# without "100 Continue": a client does not upload 150 kB to hear 400 or 415
+out=$(raw 'POST /v1/nearest?bogus=1&k=1 HTTP/1.1\r\nHost: x\r\nContent-Length: 150000\r\nExpect: 100-continue\r\n\r\n')
+check "an unknown query parameter with Expect: 100-continue: 400 unknown_parameter, no 100 Continue" \
+    bash -c 'head -1 <<<"$1" | grep -q "^HTTP/1.1 400" && ! grep -q "100 Continue" <<<"$1" && grep -q "\"code\":\"unknown_parameter\"" <<<"$1"' _ "$out"
+out=$(raw 'POST /v1/distance HTTP/1.1\r\nHost: x\r\nContent-Type: application/xml\r\nContent-Length: 150000\r\nExpect: 100-continue\r\n\r\n')
+check "a JSON endpoint's body typed application/xml with Expect: 100-continue: 415 first" \
+    bash -c 'head -1 <<<"$1" | grep -q "^HTTP/1.1 415" && ! grep -q "100 Continue" <<<"$1"' _ "$out"
+out=$(raw 'POST /v1/shapes HTTP/1.1\r\nHost: x\r\nContent-Type: multipart/form-data; boundary=x\r\nContent-Length: 150000\r\nExpect: 100-continue\r\n\r\n')
+check "a form upload with Expect: 100-continue: 415 first" \
+    bash -c 'head -1 <<<"$1" | grep -q "^HTTP/1.1 415" && ! grep -q "100 Continue" <<<"$1"' _ "$out"
 out=$(raw 'GET /v1/health HTTP/1.1\r\n\r\n')
 check "HTTP/1.1 without Host: 400" bash -c 'grep -q "^HTTP/1.1 400" <<<"$1" && grep -q "needs a Host header" <<<"$1"' _ "$out"
 out=$(raw 'OPTIONS * HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n')
