@@ -603,7 +603,7 @@ paths:
     delete:
       tags: [shapes]
       summary: delete a shape with its eigen-system and cached distances
-      description: 'A matrix job that still needs the shape fails with code not_found, naming the pair (finished jobs keep their matrices).'
+      description: 'An eigen-system being computed for it stops within half a second. A matrix job that still needs the shape fails with code not_found, naming it (finished jobs keep their matrices).'
       security: [{bearer: []}, {}]
       responses:
         '200':

@@ -170,14 +170,43 @@ store_ok(db *d)
 static const char *const SQL_CLAIM_SHAPE =
     "UPDATE shapes SET status = 'computing', updated = ?1 WHERE id = "
     "(SELECT id FROM shapes WHERE status = 'queued' ORDER BY created, rowid LIMIT 1) "
-    "RETURNING id, mesh";
+    "RETURNING id, mesh, created";
+
+/* A running eigen-system's watch: the server's stop, and its shape's row
+ * (checked twice a second), so that a DELETE, or a DELETE and the same
+ * mesh uploaded again (a new row that another worker computes), ends the
+ * solve instead of leaving it to run for nothing. */
+typedef struct eigen_watch {
+    db *d;
+    const char *id;
+    double created; /* the row claimed (a rowid can come back after a delete) */
+    double next;         /* now_s() of the next look at the row */
+    bool gone;
+} eigen_watch;
 
 static int
 stop_progress(void *user, double fraction)
 {
-    (void)user;
     (void)fraction;
-    return pool_stopping() ? 1 : 0;
+    eigen_watch *w = user;
+    if (pool_stopping()) {
+        return 1;
+    }
+    double now = now_s();
+    if (!w || now < w->next) {
+        return 0;
+    }
+    w->next = now + 0.5;
+    sqlite3_stmt *st = db_stmt(w->d, "SELECT created FROM shapes WHERE id = ?");
+    if (!st) {
+        return 0;
+    }
+    sqlite3_bind_text(st, 1, w->id, -1, SQLITE_STATIC);
+    int rc = sqlite3_step(st);
+    /* a read error is no reason to stop: only a row that is gone or new */
+    w->gone = rc == SQLITE_DONE || (rc == SQLITE_ROW && sqlite3_column_double(st, 0) != w->created);
+    sqlite3_reset(st);
+    return w->gone ? 1 : 0;
 }
 
 static bool
@@ -222,6 +251,7 @@ run_one_eigen(db *d)
     }
     char id[65];
     snprintf(id, sizeof id, "%s", (const char *)sqlite3_column_text(st, 0));
+    double created = sqlite3_column_double(st, 2);
     size_t mlen = (size_t)sqlite3_column_bytes(st, 1);
     void *mblob = malloc(mlen ? mlen : 1);
     if (mblob) {
@@ -253,8 +283,15 @@ run_one_eigen(db *d)
     sl2_eigen *e = NULL;
     double solve_s = 0;
     double t0 = now_s();
+    eigen_watch watch = {d, id, created, now_s() + 0.5, false};
     if (s == SL2_OK) {
-        s = pipeline_eigen(m, stop_progress, NULL, &blob, &blob_size, &e, &solve_s, &err);
+        s = pipeline_eigen(m, stop_progress, &watch, &blob, &blob_size, &e, &solve_s, &err);
+    }
+    if (s == SL2_ECANCELED && watch.gone) {
+        /* nothing to store or to put back: the row is gone, or another's */
+        log_msg(LOG_INFO, "eigen-system of %s: stopped, the shape was deleted", id);
+        sl2_mesh_destroy(m);
+        return true;
     }
     /* the packed fold for the nearest bounds (folds.c), stored with it; if
      * that fails, the background pass tries again once this commits */

@@ -318,4 +318,31 @@ for p in eigen spectrum; do
     expect_error 409 shape_failed "$p of a failed shape"
     is "$(header Retry-After)" "" "... without Retry-After"
 done
+# a DELETE while the shape's eigen-system is computing stops the solve (it
+# ran on for nothing, holding the background worker), also when the same
+# mesh is uploaded again at once: the new row is computed, the old solve
+# stops and stores nothing
+stop_daemon
+DB=$T/solve.db
+write_conf "k_max=100"
+start_daemon
+BIG=$(data conte69_32k/lh.midthickness.off) # 32k vertices: about 6 s at k_max = 100 here
+upload "$BIG" "name=big"
+GID=$(jbody .id)
+for _ in $(seq 1 200); do
+    [ "$(curl -s "$URL/v1/shapes/$GID" | jq -r .status)" = computing ] && break
+    sleep 0.05
+done
+req GET "/v1/shapes/$GID"
+is "$(jbody .status)" computing "a 32k-vertex shape computing"
+req DELETE "/v1/shapes/$GID"
+is "$STATUS" 200 "... deleted while it computes"
+upload "$BIG" "name=big2"
+is "$STATUS:$(jbody .id)" "202:$GID" "... and uploaded again at once: 202, the same id"
+check "the new row's eigen-system is computed" wait_status "$GID" ready 120
+is "$(grep -c "eigen-system of $GID: stopped, the shape was deleted" "$T/stderr")" 1 "the first solve stopped (the log says so)"
+is "$(grep -c "eigen-system of $GID: started" "$T/stderr")" 2 "... and the second ran: two starts"
+is "$(sqlite3 "$DB" "SELECT count(*) || ' ' || max(count) FROM eigen WHERE shape_id = '$GID'")" "1 101" "one eigen-system stored, of the new row"
+check "stop" stop_daemon
+unset DB
 done_testing
