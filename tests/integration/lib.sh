@@ -52,6 +52,13 @@ is() { # is GOT WANT DESCRIPTION
 }
 diag() { echo "# $*"; }
 done_testing() {
+    # a sanitizer build's daemons report into their stderr and may go on
+    # (UBSan, TSan) or be killed -9 by cleanup before their exit status is
+    # seen: their reports fail the suite here
+    local san=""
+    [ -f "$T/stderr" ] && san=$(grep -m 3 -E 'ERROR: (Address|Leak)Sanitizer|WARNING: ThreadSanitizer|runtime error:' "$T/stderr")
+    ok "$([ -z "$san" ] && echo 0 || echo 1)" "no sanitizer report in the daemons' stderr"
+    [ -n "$san" ] && sed 's/^/#   /' <<<"$san"
     echo "1..$NTEST"
     if [ "$NTEST" -eq 0 ] || [ "$NFAIL" -ne 0 ]; then exit 1; fi
     exit 0
