@@ -1824,11 +1824,17 @@ map_work(req *r, bool canceled)
     apierr e;
     dist_out o;
     if (compute_distance(d, &p->q, http_progress, r, &o, &e) != 0) {
+        /* its errors name the distance's fields: the map's are source, target */
+        if (strcmp(e.where, "a") == 0 || strcmp(e.where, "b") == 0) {
+            snprintf(e.where, sizeof e.where, "%s", e.where[0] == 'a' ? "source" : "target");
+        }
         http_reply_err(r, &e);
         return;
     }
     bundle *bs = NULL, *bt = NULL;
     if (cache_get(d, p->a, &bs, &e) != 0 || cache_get(d, p->b, &bt, &e) != 0) {
+        /* deleted since the search (cache_get's where is the id) */
+        snprintf(e.where, sizeof e.where, "%s", bs ? "target" : "source");
         bundle_unref(bs);
         http_reply_err(r, &e);
         return;
