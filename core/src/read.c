@@ -693,6 +693,20 @@ gunzip(const char *data, size_t size, const char *name, size_t limit, char **out
                 inflateReset(&z);
                 continue;
             }
+            /* zeros after the end are padding (tar, tape), as gzip -d
+             * takes them; other bytes mean damage or two files joined,
+             * which gzip -d reports too ("trailing garbage") */
+            size_t junk = 0;
+            while (junk < in_left && in[junk] == 0) {
+                junk++;
+            }
+            if (junk < in_left) {
+                sl2i_where_byte(where, sizeof where, name, size - in_left + junk);
+                st = SL2_ERR(err, SL2_EFORMAT, where,
+                             "%s: byte %zu: %zu bytes after the end of the gzip data are not gzip; the "
+                             "file is damaged, or something was appended to it",
+                             name, size - in_left + junk, in_left - junk);
+            }
             break;
         }
         if (r == Z_BUF_ERROR && z.avail_out != 0 && in_left == 0) {

@@ -29,6 +29,15 @@ out=$("$SPECL2" info "$ICO" --json); rc=$?
 ok $rc "info --json exits 0"
 check "info: 162 vertices, 320 faces, genus 0, 1 component" \
   jq -e '.vertices == 162 and .faces == 320 and .genus == 0 and .components == 1 and .boundary_edges == 0 and (.warnings|length) == 0' <<<"$out"
+# gzip: zeros after the data are padding (read), other bytes are refused with where they start
+{ gzip -n -c "$ICO"; head -c 512 /dev/zero; } >"$T/pad.off.gz"
+out=$("$SPECL2" info "$T/pad.off.gz" --json); rc=$?
+ok $([ $rc = 0 ] && [ "$(jq -r .vertices <<<"$out")" = "$("$SPECL2" info "$ICO" --json | jq -r .vertices)" ] && echo 0 || echo 1) \
+   "a gzip file padded with zeros reads as the mesh"
+{ gzip -n -c "$ICO"; echo junk; } >"$T/junk.off.gz"
+"$SPECL2" info "$T/junk.off.gz" >/dev/null 2>"$T/err"; rc=$?
+ok $([ $rc = 2 ] && grep -q ': 5 bytes after the end of the gzip data are not gzip; the file is damaged, or something was appended to it$' "$T/err" && echo 0 || echo 1) \
+   "a gzip file with bytes appended: exit 2, saying so ($(cat "$T/err"))"
 out=$("$SPECL2" info "$DATA/classic/hemisphere.off" --json)
 check "info: hemisphere has a boundary and a warning" jq -e '.boundary_edges == 32 and .boundary_loops == 1 and (.warnings|length) == 1' <<<"$out"
 

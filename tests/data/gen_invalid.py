@@ -18,6 +18,8 @@ case('unknown_format', 'hello world\nthis is not a mesh\n')
 case('binary_garbage', bytes(range(256))[::3] + b'\x00' * 10)
 case('gzip_truncated', gzip.compress(TET.encode(), mtime=0)[:30])
 case('gzip_corrupt', b'\x1f\x8b\x08\x00' + b'\x00' * 6 + b'\xff' * 40)
+# a whole gzip member, then bytes that are not gzip (zeros would be padding)
+case('gzip_trailing_garbage', gzip.compress(TET.encode(), mtime=0) + b'\x00\x00appended junk\n')
 # ---- OFF
 case('off_truncated_vertices', 'OFF\n5 5 0\n0 0 0\n1 0 0\n')
 case('off_lying_header', 'OFF\n2000000000 1 0\n0 0 0\n')
