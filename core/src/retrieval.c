@@ -108,11 +108,15 @@ sl2_mds(size_t count, const double *d, int dims, double *coords, double *eigenva
      * bounds dsyevr's rounding: an eigenvalue below it is 0 (a Euclidean
      * matrix of lower rank), whose axis would be noise of size
      * sqrt(rounding) (2.5e-8 on 7 points in R^3 asked for 7 axes). */
-    double fro = 0.0;
+    double amax = 0.0, fro = 0.0;
     for (size_t i = 0; i < nn; i++) {
-        fro += b[i] * b[i];
+        amax = fabs(b[i]) > amax ? fabs(b[i]) : amax;
     }
-    const double lam_tol = (double)count * DBL_EPSILON * sqrt(fro);
+    for (size_t i = 0; amax > 0.0 && i < nn; i++) {
+        double x = b[i] / amax; /* scaled: distances of 1e80 square to 1e160 */
+        fro += x * x;
+    }
+    const double lam_tol = (double)count * DBL_EPSILON * amax * sqrt(fro);
     /* The dims largest eigenpairs: indices count-dims+1 .. count (1-based,
      * ascending order). */
     lapack_int n = (lapack_int)count, m = 0;

@@ -182,6 +182,12 @@ test_mds_space(void)
            negzero, ev7[3]);
     tap_near(max_dist_error(c7, 7, 7, d7), 0, 1e-12, "... and the distances reproduced");
     free(d7);
+
+    /* the rounding cut at any scale: distances 3e80, 4e80, 5e80 (B ~ 1e160,
+     * whose squares overflow an unscaled norm, which cut every axis to 0) */
+    double dbig[9] = {0, 3e80, 4e80, 3e80, 0, 5e80, 4e80, 5e80, 0}, cbig[6];
+    tap_ok(sl2_mds(3, dbig, 2, cbig, NULL, &err) == SL2_OK, "mds of a 3-4-5 triangle at 1e80");
+    tap_near(max_dist_error(cbig, 3, 2, dbig) / 5e80, 0, 1e-12, "... reproduces its distances (relative)");
 }
 
 static void
