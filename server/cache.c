@@ -54,7 +54,7 @@ static struct {
     /* cache_forget() calls so far: a load that saw another value before
      * its database read does not enter the cache, since the shape it read
      * may have been deleted (and forgotten) before its insert */
-    unsigned long forgets;
+    atomic_ulong forgets; /* changed under mu; read without it by cache_forget_count */
 } g = {.mu = PTHREAD_MUTEX_INITIALIZER};
 
 static unsigned
@@ -196,7 +196,7 @@ cache_get(db *d, const char *id, bundle **out, apierr *e)
         *out = b;
         return 0;
     }
-    unsigned long forgets = g.forgets;
+    unsigned long forgets = atomic_load(&g.forgets);
     pthread_mutex_unlock(&g.mu);
     metrics_shape_cache(false);
 
@@ -275,7 +275,7 @@ cache_get(db *d, const char *id, bundle **out, apierr *e)
         *out = other;
         return 0;
     }
-    if (g.forgets != forgets) {
+    if (atomic_load(&g.forgets) != forgets) {
         /* a shape was deleted since the read, perhaps this one: the
          * caller's alone (a DELETE between the read and this insert left
          * a deleted shape's bundle cached until evicted) */
@@ -465,13 +465,19 @@ void
 cache_forget(const char *id)
 {
     pthread_mutex_lock(&g.mu);
-    g.forgets++;
+    atomic_fetch_add(&g.forgets, 1);
     bundle *b = lookup_locked(id);
     if (b) {
         detach(b);
     }
     pthread_mutex_unlock(&g.mu);
     bundle_unref(b);
+}
+
+unsigned long
+cache_forget_count(void)
+{
+    return atomic_load(&g.forgets);
 }
 
 void

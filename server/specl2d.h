@@ -295,6 +295,9 @@ const sl2_index *bundle_index(bundle *b, int n, int n0);
  * else NULL (never loads). */
 bundle *cache_peek_fold(const char *id, int n);
 void cache_forget(const char *id); /* after DELETE */
+/* cache_forget() calls so far (one per DELETE): a cheap "was anything
+ * deleted since" without the database */
+unsigned long cache_forget_count(void);
 /* A bundle that is not in the cache (a query mesh): takes m and e; refs = 1. */
 bundle *bundle_new(const char *id, sl2_mesh *m, sl2_eigen *e);
 void cache_stats(size_t *entries, size_t *bytes);

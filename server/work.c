@@ -181,6 +181,7 @@ typedef struct eigen_watch {
     const char *id;
     double created; /* the row claimed (a rowid can come back after a delete) */
     double next;         /* now_s() of the next look at the row */
+    unsigned long forgets; /* cache_forget_count() at the last look */
     bool gone;
 } eigen_watch;
 
@@ -197,6 +198,13 @@ stop_progress(void *user, double fraction)
         return 0;
     }
     w->next = now + 0.5;
+    /* the solver calls this holding its ARPACK lock: the database is read
+     * only after some DELETE, never on every look */
+    unsigned long f = cache_forget_count();
+    if (f == w->forgets) {
+        return 0;
+    }
+    w->forgets = f;
     sqlite3_stmt *st = db_stmt(w->d, "SELECT created FROM shapes WHERE id = ?");
     if (!st) {
         return 0;
@@ -283,7 +291,7 @@ run_one_eigen(db *d)
     sl2_eigen *e = NULL;
     double solve_s = 0;
     double t0 = now_s();
-    eigen_watch watch = {d, id, created, now_s() + 0.5, false};
+    eigen_watch watch = {d, id, created, now_s() + 0.5, cache_forget_count(), false};
     if (s == SL2_OK) {
         s = pipeline_eigen(m, stop_progress, &watch, &blob, &blob_size, &e, &solve_s, &err);
     }
