@@ -131,7 +131,7 @@ shape_name() {
     local n ext
     n=$(basename "$1")
     case $n in *.gz | *.GZ) n=${n%.*} ;; esac
-    for ext in .off .obj .ply .stl .vtk .surf.gii .gii; do
+    for ext in .off .obj .ply .stl .vtk .surf.gii .gii .sl2 .spec; do
         if [ "${#n}" -gt "${#ext}" ] && [ "$(printf %s "${n: -${#ext}}" | tr '[:upper:]' '[:lower:]')" = "$ext" ]; then
             n=${n:0:$((${#n} - ${#ext}))}
             break

@@ -23,7 +23,8 @@ info:
     Content-Length beside Transfer-Encoding (400 bad_request), a
     Transfer-Encoding other than chunked (501 not_implemented); so is an
     HTTP/1.1 request without Host (400). A query parameter without a value
-    (?limit) is 400. Every answer has Vary: Accept and Cache-Control:
+    (?limit) is 400 where the endpoint takes parameters (/v1/health and
+    /metrics ignore theirs). Every answer has Vary: Accept and Cache-Control:
     no-store.
 
     The one exception is a request that is not valid HTTP/1.1, which
@@ -603,7 +604,7 @@ paths:
     delete:
       tags: [shapes]
       summary: delete a shape with its eigen-system and cached distances
-      description: 'An eigen-system being computed for it stops within half a second. A matrix job that still needs the shape fails with code not_found, naming it (finished jobs keep their matrices).'
+      description: 'An eigen-system being computed for it stops at the solver''s next progress point (within half a second while ARPACK iterates; a factorisation or inertia check runs to its end first). A matrix job that still needs the shape fails with code not_found, naming it (finished jobs keep their matrices).'
       security: [{bearer: []}, {}]
       responses:
         '200':

@@ -7,8 +7,8 @@
  *  1. first call (!req->started; on_uri made the req from the raw URI):
  *     match the route, authorise; a bad path (400), an unknown route
  *     (404/405), a missing token (401/403), a query parameter holding %00
- *     or without a value (400), the route's own header checks (unknown
- *     query parameters, Content-Type: route.headers) and a Content-Length
+ *     (400), the route's own header checks (unknown query parameters or
+ *     ones without a value, Content-Type: route.headers) and a Content-Length
  *     over max_body_bytes (413) are answered at once, before any body byte
  *     is accepted (so no "100 Continue"); framing a proxy could read
  *     otherwise (framing_refused) is answered and the connection closed;
@@ -246,6 +246,7 @@ struct qcheck {
     const char *const *allowed;
     const char *bad;
     const char *repeated;
+    const char *bare; /* a known parameter without '=' (?limit): not the same as absent */
     const char *seen[MAX_QUERY];
     int nseen;
 };
@@ -254,7 +255,6 @@ static enum MHD_Result
 query_iter(void *cls, enum MHD_ValueKind kind, const char *key, const char *value)
 {
     (void)kind;
-    (void)value;
     struct qcheck *q = cls;
     for (int i = 0; i < q->nseen; i++) {
         if (strcmp(q->seen[i], key) == 0) {
@@ -267,6 +267,9 @@ query_iter(void *cls, enum MHD_ValueKind kind, const char *key, const char *valu
     }
     for (const char *const *a = q->allowed; *a; a++) {
         if (strcmp(*a, key) == 0) {
+            if (!value && !q->bare) {
+                q->bare = key;
+            }
             return MHD_YES;
         }
     }
@@ -277,7 +280,7 @@ query_iter(void *cls, enum MHD_ValueKind kind, const char *key, const char *valu
 int
 http_check_query(req *r, const char *const *allowed)
 {
-    struct qcheck q = {allowed, NULL, NULL, {NULL}, 0};
+    struct qcheck q = {allowed, NULL, NULL, NULL, {NULL}, 0};
     MHD_get_connection_values(r->conn, MHD_GET_ARGUMENT_KIND, query_iter, &q);
     if (q.repeated) {
         http_error(r, 400, "bad_parameter", q.repeated,
@@ -295,6 +298,12 @@ http_check_query(req *r, const char *const *allowed)
         http_error(r, 400, "unknown_parameter", q.bad,
                    "unknown query parameter '%.64s'; this endpoint takes: %s", q.bad,
                    allowed[0] ? list : "none");
+        return -1;
+    }
+    if (q.bare) {
+        http_error(r, 400, "bad_parameter", q.bare,
+                   "query parameter '%.64s' has no value; write %.64s=VALUE (or leave it out for its default)",
+                   q.bare, q.bare);
         return -1;
     }
     return 0;
@@ -695,8 +704,7 @@ on_uri(void *cls, const char *uri, struct MHD_Connection *conn)
 }
 
 typedef struct query_check {
-    const char *nul;  /* a parameter holding %00 */
-    const char *bare; /* a parameter without '=' */
+    const char *nul; /* a parameter holding %00 */
 } query_check;
 
 static enum MHD_Result
@@ -709,9 +717,6 @@ nul_iter(void *cls, enum MHD_ValueKind kind, const char *key, size_t key_size, c
         qc->nul = key;
         return MHD_NO;
     }
-    if (!value && !qc->bare) {
-        qc->bare = key; /* ?limit with no '=': not the same as absent */
-    }
     return MHD_YES;
 }
 
@@ -720,17 +725,11 @@ nul_iter(void *cls, enum MHD_ValueKind kind, const char *key, size_t key_size, c
 static bool
 query_nul(req *r)
 {
-    query_check qc = {NULL, NULL};
+    query_check qc = {NULL};
     MHD_get_connection_values_n(r->conn, MHD_GET_ARGUMENT_KIND, nul_iter, &qc);
     if (qc.nul) {
         http_error(r, 400, "bad_parameter", qc.nul,
                    "query parameter '%.64s' holds %%00 (a NUL byte); no parameter takes one", qc.nul);
-        return true;
-    }
-    if (qc.bare) {
-        http_error(r, 400, "bad_parameter", qc.bare,
-                   "query parameter '%.64s' has no value; write %.64s=VALUE (or leave it out for its default)",
-                   qc.bare, qc.bare);
         return true;
     }
     return false;
@@ -977,6 +976,11 @@ on_request(void *cls, struct MHD_Connection *conn, const char *url, const char *
             }
             if (r->declared >= r->len + n && cap > r->declared + 1) {
                 cap = r->declared + 1; /* all it can need (MHD stops at Content-Length) */
+            }
+            if (cap > g_cfg.max_body_bytes + 1) {
+                /* a chunked body past max_body_bytes is refused above, so no
+                 * more is needed: a body alone always fits max_bodies_mb */
+                cap = g_cfg.max_body_bytes + 1;
             }
             if (!body_reserve(cap - r->cap)) {
                 r->busy = true;

@@ -123,6 +123,9 @@ check "clean stop" stop_daemon
 # a gzip upload is read by a worker whatever its size: with the only worker
 # busy and the queue full it is 503, where a small plain upload is read on
 # the HTTP thread (202)
+# (a database of its own: the one before holds shapes whose background
+# work, eigen-systems or folds, could keep the one worker busy)
+DB=$T/gz.db
 write_conf "workers=1" "queue_size=1" "request_timeout_s=60"
 start_daemon
 upload "$(data analytic/icosphere_320faces.off)" "name=gz_a"
@@ -131,6 +134,11 @@ upload "$(data classic/bob_small.off)" "name=gz_b"
 GB=$(jbody .id)
 check "two shapes ready" wait_status "$GA" ready 60
 check "... both" wait_status "$GB" ready 60
+for _ in $(seq 1 200); do # the background work done (folds stored with the eigen-systems)
+    req GET /v1/health
+    jq -e '.workers_busy == 0 and .queue_depth == 0' "$T/body" >/dev/null && break
+    sleep 0.05
+done
 busy=()
 for n in 16 15; do # exhaustive d_16 of this pair: ~5 s on one worker; the second waits in the queue
     curl -s -o /dev/null -X POST -d "{\"a\":\"$GA\",\"b\":\"$GB\",\"n\":$n,\"method\":\"exhaustive\"}" "$URL/v1/distance" &
@@ -145,6 +153,7 @@ for _ in $(seq 1 200); do
     sleep 0.05
 done
 ok $full "the worker busy and the queue full (GET /v1/health)"
+[ $full = 0 ] || diag "health: $(jq -c '{workers_busy, queue_depth, workers}' "$T/body")"
 jitter "$(data analytic/icosphere_320faces.off)" "$T/gz.off" 7
 gzip -c "$T/gz.off" >"$T/gz.off.gz"
 upload "$T/gz.off.gz" "name=gz"
@@ -154,6 +163,7 @@ upload "$T/gz.off" "name=plain"
 is "$STATUS" 202 "... while the same mesh, plain and small, is read at once: 202"
 wait "${busy[@]}"
 check "clean stop" stop_daemon
+unset DB
 
 # max_answers_mb: large answers that clients are slow to read are bounded
 # in memory; one alone is always sent

@@ -232,7 +232,11 @@ req POST /v1/shapes -H "Transfer-Encoding: chunked" --data-binary "@$T/big_comme
 expect_error 503 overloaded "the same body chunked (no Content-Length: found while it is read)"
 kill "$HOLD1" 2>/dev/null
 wait "$HOLD1" 2>/dev/null
-req POST /v1/shapes --data-binary "@$T/big_comment.off"
+for _ in $(seq 1 40); do # the server sees the close a moment later
+    req POST /v1/shapes --data-binary "@$T/big_comment.off"
+    [ "$STATUS" != 503 ] && break
+    sleep 0.05
+done
 check "once the other body is gone, the same upload is read (not 503: $STATUS)" test "$STATUS" != 503
 req POST /v1/shapes --data-binary "@$(data classic/bob_small.off)"
 is "$STATUS" 202 "a small body still fits"
@@ -292,6 +296,21 @@ is "$STATUS" 200 "the daemon answers at once after the flood"
 check "libmicrohttpd's messages are rate-limited (some held back, at most a few lines for 80 refusals)" \
     bash -c "grep -q 'earlier messages of the last second not logged' '$T/stderr' && [ \$(grep -c libmicrohttpd '$T/stderr') -le 4 ]"
 check "clean stop" stop_daemon
+
+# a chunked body alone always fits max_bodies_mb (> max_body_bytes): its buffer, which
+# doubles as the bytes come, stops at max_body_bytes + 1 (it reached 4 MiB of a 3 MiB budget)
+write_conf "max_body_bytes=3000000" "max_bodies_mb=3"
+start_daemon
+python3 -c "print('OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n' + '#' * 2500000)" >"$T/big25.off"
+req POST /v1/shapes -H "Transfer-Encoding: chunked" --data-binary "@$T/big25.off"
+check "a 2.5 MB chunked upload alone, max_body_bytes 3000000, max_bodies_mb 3: read, not 503 ($STATUS)" \
+    test "$STATUS" != 503 -a "$STATUS" != 413
+# a bare query key: 400 where the endpoint takes parameters, ignored by /metrics and /v1/health
+req GET "/metrics?1700000000"
+is "$STATUS" 200 "/metrics with a bare cache-buster (?1700000000): 200"
+req GET "/v1/health?x"
+is "$STATUS" 200 "/v1/health?x: 200"
+check "stop" stop_daemon
 
 # request_timeout_s starts when the body is in: a mesh body to /v1/nearest
 # sent in two parts 2 s apart (under connection_timeout_s, over the 1 s
