@@ -23,13 +23,6 @@
 
 /* What the first bytes of a file that should hold text numbers say it is
  * instead ("an OFF mesh", ...), or NULL for text. */
-static int
-int32_cmp(const void *x, const void *y)
-{
-    int32_t a = *(const int32_t *)x, b = *(const int32_t *)y;
-    return (a > b) - (a < b);
-}
-
 static const char *
 not_text(const unsigned char *b, size_t n)
 {
@@ -1595,47 +1588,24 @@ cmd_sulci(int argc, char **argv)
     json_t *dj = NULL;
     if (tru) {
         /* Dice per label of the truth, over its distinct labels (a label
-         * 100000000 is one entry, not 10^8): both labelings renumbered
-         * 1..K in ascending label order, a label absent from the truth 0 */
-        int32_t *tl_sorted = malloc((n ? n : 1) * sizeof(int32_t));
-        int32_t *ltc = malloc((n ? n : 1) * sizeof(int32_t)), *trc = malloc((n ? n : 1) * sizeof(int32_t));
+         * 100000000 is one entry, not 10^8) */
+        int32_t *labels = malloc((n ? n : 1) * sizeof(int32_t));
         double *area = malloc((n ? n : 1) * sizeof(double));
         double *dice = malloc((n ? n : 1) * sizeof(double));
         size_t K = 0;
-        if (tl_sorted && ltc && trc && area && dice && sl2_vertex_areas(sg.mesh, area, &err) == SL2_OK) {
-            for (size_t i = 0; i < n; i++) {
-                if (tru[i] > 0) {
-                    tl_sorted[K++] = tru[i];
-                }
-            }
-            qsort(tl_sorted, K, sizeof(int32_t), int32_cmp);
-            size_t u = 0;
-            for (size_t i = 0; i < K; i++) {
-                if (u == 0 || tl_sorted[i] != tl_sorted[u - 1]) {
-                    tl_sorted[u++] = tl_sorted[i];
-                }
-            }
-            K = u;
-            for (size_t i = 0; i < n; i++) {
-                const int32_t *p = bsearch(&tru[i], tl_sorted, K, sizeof(int32_t), int32_cmp);
-                const int32_t *q = bsearch(&lab[i], tl_sorted, K, sizeof(int32_t), int32_cmp);
-                trc[i] = tru[i] > 0 && p ? (int32_t)(p - tl_sorted) + 1 : 0;
-                ltc[i] = lab[i] > 0 && q ? (int32_t)(q - tl_sorted) + 1 : 0;
-            }
-            sl2_dice(n, ltc, trc, area, (int)K, dice);
+        if (labels && area && dice && sl2_vertex_areas(sg.mesh, area, &err) == SL2_OK &&
+            sl2_dice_present(n, lab, tru, area, labels, dice, &K, &err) == SL2_OK) {
             double sum = 0;
             dj = json_object();
             for (size_t l = 0; l < K; l++) {
                 char key[16];
-                snprintf(key, sizeof(key), "%d", (int)tl_sorted[l]);
+                snprintf(key, sizeof(key), "%d", (int)labels[l]);
                 json_object_set_new(dj, key, json_real(dice[l]));
                 sum += dice[l];
             }
             mean_dice = K ? sum / (double)K : -1;
         }
-        free(tl_sorted);
-        free(ltc);
-        free(trc);
+        free(labels);
         free(dice);
         free(area);
     }

@@ -189,6 +189,39 @@ sl2_dice(size_t n, const int32_t *a, const int32_t *b, const double *area, int m
 }
 
 sl2_status
+sl2_dice_present(size_t n, const int32_t *a, const int32_t *truth, const double *area, int32_t *labels,
+                 double *dice, size_t *count, sl2_error *err)
+{
+    *count = 0;
+    size_t k = 0;
+    int32_t *v = distinct_values(truth, n, &k); /* 0 among them */
+    int32_t *ac = v ? sl2i_malloc_array(n ? n : 1, sizeof(int32_t)) : NULL;
+    int32_t *tc = ac ? sl2i_malloc_array(n ? n : 1, sizeof(int32_t)) : NULL;
+    if (!tc) {
+        sl2i_free(v);
+        sl2i_free(ac);
+        return SL2_ENOMEM_ERR(err, "the Dice scores");
+    }
+    size_t first = value_index(v, k, 0) + 1; /* the positive labels: v[first..k) */
+    /* both labelings renumbered 1..K over those; any other value is 0 */
+    for (size_t i = 0; i < n; i++) {
+        tc[i] = truth[i] > 0 ? (int32_t)(value_index(v, k, truth[i]) - first + 1) : 0;
+        const int32_t *p = a[i] > 0 ? bsearch(&a[i], v + first, k - first, sizeof(int32_t), i32_cmp) : NULL;
+        ac[i] = p ? (int32_t)(p - (v + first)) + 1 : 0;
+    }
+    size_t K = k - first;
+    sl2_dice(n, ac, tc, area, (int)K, dice);
+    for (size_t j = 0; j < K; j++) {
+        labels[j] = v[first + j];
+    }
+    *count = K;
+    sl2i_free(v);
+    sl2i_free(ac);
+    sl2i_free(tc);
+    return SL2_OK;
+}
+
+sl2_status
 sl2_sulci_identify(const sl2_mesh *tmpl, const sl2_embed *tmpl_embed, const int32_t *tlabel,
                    const sl2_mesh *target, const sl2_embed *target_embed,
                    const sl2_sulci_opts *opts, int32_t *out, sl2_sulci_result *res,

@@ -630,6 +630,18 @@ test_segment(void)
     sl2_dice(6, a, b, NULL, 4, dice);
     tap_ok(fabs(dice[0] - 2.0 / 3) < 1e-12 && fabs(dice[1] - 0.5) < 1e-12 && dice[2] == 0 &&
            dice[3] == -1, "Dice per label: 2/3, 1/2, 0, absent (-1)");
+    /* the same over the truth's labels, renumbered far apart: b = 1, 2 ->
+     * 7, 2000000000; a's 3 (not in the truth) counts for no label */
+    {
+        int32_t a2[6] = {7, 7, 2000000000, 0, 2000000000, 3}, b2[6] = {7, 2000000000, 2000000000, 0, 0, 0};
+        int32_t lab2[6];
+        double d2[6];
+        size_t k2 = 99;
+        sl2_status ds = sl2_dice_present(6, a2, b2, NULL, lab2, d2, &k2, &err);
+        tap_ok(ds == SL2_OK && k2 == 2 && lab2[0] == 7 &&
+                   lab2[1] == 2000000000 && fabs(d2[0] - 2.0 / 3) < 1e-12 && fabs(d2[1] - 0.5) < 1e-12,
+               "Dice over the labels present: 7 -> 2/3, 2000000000 -> 1/2 (%zu labels)", k2);
+    }
     /* bad input */
     I[3] = NAN;
     sl2_error_clear(&err);

@@ -192,6 +192,12 @@ sl2_status sl2_sulci_identify(const sl2_mesh *tmpl, const sl2_embed *tmpl_embed,
  * -1 when a label occurs in neither. */
 void sl2_dice(size_t n, const int32_t *a, const int32_t *b, const double *area, int max_label,
               double *dice);
+/* As sl2_dice over the labels the truth holds, whatever their values (a
+ * label 100000000 is one entry): labels[j] its distinct positive labels,
+ * ascending, and dice[j] their Dice with a, for j < *count (labels and
+ * dice: room for n). Errors: SL2_ENOMEM. */
+sl2_status sl2_dice_present(size_t n, const int32_t *a, const int32_t *truth, const double *area,
+                            int32_t *labels, double *dice, size_t *count, sl2_error *err);
 
 /* Lumped vertex areas (one third of incident triangle areas) in file units. */
 sl2_status sl2_vertex_areas(const sl2_mesh *m, double *area, sl2_error *err);
