@@ -67,7 +67,7 @@ const route g_routes[] = {
     {"GET", "/v1/jobs/*/mds", route_job_mds, SCOPE_READ, NULL},               /* routes_retrieval.c */
     {"GET", "/v1/jobs/*/evaluation", route_job_evaluation, SCOPE_READ, NULL}, /* routes_retrieval.c */
     {"POST", "/v1/sulci", route_sulci, SCOPE_READ, route_sulci_headers},  /* routes_surface.c */
-    {"GET", "/v1/shapes/*/export", route_shape_export, SCOPE_READ, NULL},       /* routes_surface.c */
+    {"GET", "/v1/shapes/*/export", route_shape_export, SCOPE_READ, route_shape_export_headers},       /* routes_surface.c */
     {"POST", "/v1/shapes/*/export", route_shape_export, SCOPE_READ, route_shape_export_headers},
 };
 const int g_route_count = (int)(sizeof g_routes / sizeof g_routes[0]);

@@ -501,9 +501,6 @@ void
 route_distance(req *r)
 {
     static const char *const fields[] = {"a", "b", "n", "n0", "method", "cutoff", NULL};
-    if (route_distance_headers(r)) {
-        return;
-    }
     size_t len;
     const char *body = http_body(r, &len);
     apierr e;
@@ -1680,9 +1677,6 @@ void
 route_nearest(req *r)
 {
     static const char *const fields[] = {"shape", "k", "n", "n0", "method", "label", "prune", NULL};
-    if (route_nearest_headers(r)) {
-        return;
-    }
     size_t len;
     const char *body = http_body(r, &len);
     char ct[128];
@@ -1935,9 +1929,6 @@ void
 route_map(req *r)
 {
     static const char *const fields[] = {"source", "target", "n", "n0", "method", NULL};
-    if (route_map_headers(r)) {
-        return;
-    }
     size_t len;
     const char *body = http_body(r, &len);
     apierr e;

@@ -160,9 +160,6 @@ void
 route_jobs_post(req *r)
 {
     static const char *const fields[] = {"type", "shapes", "label", "n", "n0", "method", NULL};
-    if (route_jobs_post_headers(r)) {
-        return;
-    }
     size_t len;
     const char *body = http_body(r, &len);
     apierr e;

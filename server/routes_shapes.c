@@ -197,9 +197,6 @@ route_shapes_post_headers(req *r)
 void
 route_shapes_post(req *r)
 {
-    if (route_shapes_post_headers(r)) {
-        return;
-    }
     bool lc, dd;
     apierr le;
     if (codec_param_bool("largest_component", http_query(r, "largest_component"), false, &lc, &le) != 0 ||
@@ -535,9 +532,6 @@ route_shape_patch(req *r)
 {
     static const char *const fields[] = {"name", "label", NULL};
     const char *id = http_path_arg(r, 0);
-    if (route_shape_patch_headers(r)) {
-        return;
-    }
     size_t len;
     const char *body = http_body(r, &len);
     apierr e;

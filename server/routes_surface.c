@@ -363,9 +363,6 @@ route_sulci(req *r)
 {
     static const char *const fields[] = {"template", "labels", "target", "n", "n0", "mu",
                                          "min_region", "min_overlap", "per_vertex", NULL};
-    if (route_sulci_headers(r)) {
-        return;
-    }
     surf *s = calloc(1, sizeof *s);
     if (!s) {
         reply_oom(r);
@@ -623,9 +620,6 @@ route_shape_export(req *r)
                                          "n",     "n0",     "method", NULL};
     bool post = strcmp(http_method(r), "POST") == 0;
     const char *id = http_path_arg(r, 0);
-    if (route_shape_export_headers(r)) {
-        return;
-    }
     surf *s = calloc(1, sizeof *s);
     if (!s) {
         reply_oom(r);

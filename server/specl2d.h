@@ -351,7 +351,8 @@ typedef struct route {
     /* a route with a body: its checks that need only the headers (query
      * parameters, Content-Type), run at the first call, before the body is
      * read (and before "100 Continue"); true when it answered. The handler
-     * runs them again (the same answer). NULL: none. */
+     * relies on them (it runs only when they passed). NULL: the handler
+     * checks its query itself. */
     bool (*headers)(req *r);
 } route;
 
